@@ -1,0 +1,152 @@
+"""The only place that converts between core values (numpy) and ROS messages."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import TransformStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from numpy.typing import NDArray
+from sensor_msgs.msg import LaserScan, PointCloud2, PointField
+from std_msgs.msg import Header
+
+from planar_robot.se2 import quaternion_to_yaw, yaw_to_quaternion
+
+SECOND_NS = 1_000_000_000
+
+
+def stamp_to_ns(stamp: TimeMsg) -> int:
+    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return int(stamp.sec) * SECOND_NS + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> TimeMsg:
+    """Integer nanoseconds as a ``builtin_interfaces/Time``."""
+    sec, nanosec = divmod(int(ns), SECOND_NS)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
+def header(frame_id: str, stamp_ns: int) -> Header:
+    """A header for ``frame_id`` at ``stamp_ns``."""
+    return Header(frame_id=frame_id, stamp=ns_to_stamp(stamp_ns))
+
+
+def pose_to_transform(pose: NDArray[np.float64], parent: str, child: str,
+                      stamp_ns: int) -> TransformStamped:
+    """``child``'s pose [x, y, theta] in ``parent`` as a ``TransformStamped``."""
+    msg = TransformStamped()
+    msg.header = header(parent, stamp_ns)
+    msg.child_frame_id = child
+    msg.transform.translation.x = float(pose[0])
+    msg.transform.translation.y = float(pose[1])
+    q = yaw_to_quaternion(pose[2])
+    msg.transform.rotation.z = float(q[2])
+    msg.transform.rotation.w = float(q[3])
+    return msg
+
+
+def transform_to_pose(msg: TransformStamped) -> tuple[str, str, int, NDArray[np.float64]]:
+    """``(parent, child, stamp_ns, pose)`` of a ``TransformStamped`` (z, roll, pitch dropped)."""
+    t, r = msg.transform.translation, msg.transform.rotation
+    yaw = float(quaternion_to_yaw([r.x, r.y, r.z, r.w]))
+    return (msg.header.frame_id, msg.child_frame_id, stamp_to_ns(msg.header.stamp),
+            np.array([t.x, t.y, yaw]))
+
+
+def odometry(pose: NDArray[np.float64], v: float, w: float, frame_id: str, child_frame_id: str,
+             stamp_ns: int, pose_variance: NDArray[np.float64],
+             twist_variance: NDArray[np.float64]) -> Odometry:
+    """``nav_msgs/Odometry``: pose in ``frame_id``, twist (v, w) in ``child_frame_id``.
+
+    ``pose_variance``/``twist_variance`` are the 6 diagonal entries (x y z roll pitch yaw).
+    """
+    msg = Odometry()
+    msg.header = header(frame_id, stamp_ns)
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(pose[0])
+    msg.pose.pose.position.y = float(pose[1])
+    q = yaw_to_quaternion(pose[2])
+    msg.pose.pose.orientation.z = float(q[2])
+    msg.pose.pose.orientation.w = float(q[3])
+    msg.pose.covariance = np.diag(np.asarray(pose_variance, dtype=np.float64)).ravel()
+    msg.twist.twist.linear.x = float(v)
+    msg.twist.twist.angular.z = float(w)
+    msg.twist.covariance = np.diag(np.asarray(twist_variance, dtype=np.float64)).ravel()
+    return msg
+
+
+def odometry_to_pose(msg: Odometry) -> tuple[int, NDArray[np.float64]]:
+    """``(stamp_ns, [x, y, theta])`` of an ``Odometry`` message."""
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return (stamp_to_ns(msg.header.stamp),
+            np.array([p.x, p.y, float(quaternion_to_yaw([q.x, q.y, q.z, q.w]))]))
+
+
+def laser_scan(ranges: NDArray[np.float64], frame_id: str, stamp_ns: int, angle_min: float,
+               angle_increment: float, range_min: float, range_max: float,
+               scan_time: float = 0.0, time_increment: float = 0.0,
+               intensities: NDArray[np.float64] | None = None) -> LaserScan:
+    """A ``sensor_msgs/LaserScan`` of ``(N,)`` ranges (m); invalid beams kept as they are."""
+    msg = LaserScan()
+    msg.header = header(frame_id, stamp_ns)
+    msg.angle_min = float(angle_min)
+    msg.angle_increment = float(angle_increment)
+    msg.angle_max = float(angle_min + (len(ranges) - 1) * angle_increment)
+    msg.range_min = float(range_min)
+    msg.range_max = float(range_max)
+    msg.scan_time = float(scan_time)
+    msg.time_increment = float(time_increment)
+    msg.ranges = np.asarray(ranges, dtype=np.float32)
+    if intensities is not None:
+        msg.intensities = np.asarray(intensities, dtype=np.float32)
+    return msg
+
+
+def scan_arrays(msg: LaserScan) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """``(ranges, intensities or None)`` of a ``LaserScan`` as float64 arrays."""
+    ranges = np.asarray(msg.ranges, dtype=np.float64)
+    intensities = np.asarray(msg.intensities, dtype=np.float64)
+    return ranges, (intensities if intensities.size == ranges.size else None)
+
+
+_NP_TO_FIELD = {
+    np.dtype(np.int8): PointField.INT8, np.dtype(np.uint8): PointField.UINT8,
+    np.dtype(np.int16): PointField.INT16, np.dtype(np.uint16): PointField.UINT16,
+    np.dtype(np.int32): PointField.INT32, np.dtype(np.uint32): PointField.UINT32,
+    np.dtype(np.float32): PointField.FLOAT32, np.dtype(np.float64): PointField.FLOAT64,
+}
+_FIELD_TO_NP = {v: k for k, v in _NP_TO_FIELD.items()}
+
+
+def point_cloud(points: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud2:
+    """An unorganized ``PointCloud2`` (height 1) from a structured numpy array, one field each."""
+    if points.dtype.names is None:
+        raise ValueError('points must be a structured array (one named field per PointField)')
+    points = np.ascontiguousarray(points)
+    msg = PointCloud2()
+    msg.header = header(frame_id, stamp_ns)
+    msg.height = 1
+    msg.width = int(points.shape[0])
+    msg.fields = [
+        PointField(name=name, offset=int(points.dtype.fields[name][1]),
+                   datatype=_NP_TO_FIELD[points.dtype.fields[name][0]], count=1)
+        for name in points.dtype.names
+    ]
+    msg.is_bigendian = False
+    msg.point_step = points.dtype.itemsize
+    msg.row_step = msg.point_step * msg.width
+    msg.is_dense = True
+    msg.data = points.tobytes()
+    return msg
+
+
+def point_cloud_array(msg: PointCloud2) -> np.ndarray:
+    """The structured numpy array of an unorganized little-endian ``PointCloud2``."""
+    dtype = np.dtype({
+        'names': [f.name for f in msg.fields],
+        'formats': [_FIELD_TO_NP[f.datatype].newbyteorder('>' if msg.is_bigendian else '<')
+                    for f in msg.fields],
+        'offsets': [f.offset for f in msg.fields],
+        'itemsize': msg.point_step,
+    })
+    return np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)

@@ -1,0 +1,170 @@
+"""Exact differential-drive kinematics (numpy only, no ROS).
+
+Wheel i rolls at ``v_i = r * phi_dot_i`` (m/s). The body moves at ``v = (v_r + v_l) / 2`` and
+turns at ``w = (v_r - v_l) / l`` (``l`` = wheel separation); the lab text halves twice.
+With both constant over ``t`` the robot follows an arc about the ICC, radius ``R = v / w``::
+
+    x' = x - R sin(th) + R sin(th + w t)
+    y' = y + R cos(th) - R cos(th + w t)
+    th' = th + w t
+
+Written with the half-angle identity this is ``x' = x + v t cos(th + w t / 2) sinc(w t / 2)``
+(and ``sin`` for y), which stays exact as ``w -> 0`` where ``R`` blows up. ``sinc`` uses its
+Taylor series below ``|u| < SERIES_BELOW``: the straight-line branch (``x' = x + v t cos th``
+at ``w = 0``). Both branches agree at the seam to rounding (tested).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planar_robot.se2 import check_pose, wrap_angle
+
+__all__ = [
+    'SERIES_BELOW', 'Trajectory', 'body_to_wheels', 'check_actions', 'diffdrive', 'pose_at',
+    'simulate', 'wheel_linear_speed', 'wheels_to_body',
+]
+
+Array = NDArray[np.float64]
+
+SERIES_BELOW = 1e-3
+"""|w t / 2| (rad) below which sinc uses its series: the straight-line branch."""
+
+
+def _sinc(u: Array) -> Array:
+    """``sin(u) / u`` with its series ``1 - u^2/6 + u^4/120`` near 0 (error < u^6/5040)."""
+    u = np.asarray(u, dtype=np.float64)
+    small = np.abs(u) < SERIES_BELOW
+    safe = np.where(small, 1.0, u)
+    u2 = u * u
+    return np.where(small, 1.0 - u2 / 6.0 + u2 * u2 / 120.0, np.sin(safe) / safe)
+
+
+def wheel_linear_speed(phi_dot: ArrayLike, wheel_radius: float) -> Array:
+    """Linear rim speed ``r * phi_dot`` (m/s) of wheels spinning at ``phi_dot`` (rad/s)."""
+    if not wheel_radius > 0.0:
+        raise ValueError(f'wheel_radius must be > 0 m, got {wheel_radius}')
+    return wheel_radius * np.asarray(phi_dot, dtype=np.float64)
+
+
+def wheels_to_body(v_left: ArrayLike, v_right: ArrayLike,
+                   wheel_separation: float) -> tuple[Array, Array]:
+    """Body twist ``(v, w)`` (m/s, rad/s) from linear wheel speeds (m/s)."""
+    _check_separation(wheel_separation)
+    vl = np.asarray(v_left, dtype=np.float64)
+    vr = np.asarray(v_right, dtype=np.float64)
+    return 0.5 * (vr + vl), (vr - vl) / wheel_separation
+
+
+def body_to_wheels(v: ArrayLike, w: ArrayLike, wheel_separation: float) -> tuple[Array, Array]:
+    """Linear wheel speeds ``(v_left, v_right)`` (m/s) for a body twist ``(v, w)``."""
+    _check_separation(wheel_separation)
+    v = np.asarray(v, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)
+    half = 0.5 * wheel_separation * w
+    return v - half, v + half
+
+
+def diffdrive(pose: ArrayLike, v_left: ArrayLike, v_right: ArrayLike, t: ArrayLike,
+              wheel_separation: float) -> Array:
+    """Pose after driving ``t`` seconds at constant wheel speeds: the exact ICC arc.
+
+    ``pose`` ``(..., 3)`` [x, y, theta] (m, m, rad) in the global frame; ``v_left``,
+    ``v_right`` linear wheel speeds (m/s) and ``t`` (s), all broadcast against ``pose[..., 0]``.
+    Returns ``(..., 3)`` with theta wrapped to (-pi, pi].
+    """
+    p = check_pose(pose)
+    v, w = wheels_to_body(v_left, v_right, wheel_separation)
+    t = np.asarray(t, dtype=np.float64)
+    half = 0.5 * w * t
+    chord = v * t * _sinc(half)
+    heading = p[..., 2] + half
+    x = p[..., 0] + chord * np.cos(heading)
+    y = p[..., 1] + chord * np.sin(heading)
+    theta = wrap_angle(p[..., 2] + w * t)
+    x, y, theta = np.broadcast_arrays(x, y, theta)
+    return np.stack([x, y, theta], axis=-1)
+
+
+def check_actions(actions: ArrayLike) -> Array:
+    """Actions as a ``(K, 3)`` array of rows (v_left m/s, v_right m/s, duration s).
+
+    Raises ``ValueError`` naming the row for non-finite values or negative durations.
+    """
+    a = np.asarray(actions, dtype=np.float64)
+    if a.ndim == 1 and a.size == 3:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError('actions must be rows of (v_left, v_right, duration), '
+                         f'got shape {a.shape}')
+    bad = ~np.all(np.isfinite(a), axis=1) | (a[:, 2] < 0.0)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f'action row {i} is invalid: {a[i].tolist()} '
+                         '(values must be finite and the duration >= 0)')
+    return a
+
+
+class Trajectory(NamedTuple):
+    """Sampled motion: ``times`` (M,) s from the start and ``poses`` (M, 3) [x, y, theta]."""
+
+    times: Array
+    poses: Array
+
+
+def simulate(pose0: ArrayLike, actions: ArrayLike, wheel_separation: float,
+             dt: float | None = None) -> Trajectory:
+    """Drive through ``actions`` (rows v_left, v_right, duration) from ``pose0``.
+
+    ``dt=None``: the K+1 poses at the action boundaries (the lab's table). With ``dt`` (s):
+    within each action a pose every ``dt`` from its start, then its end; a remainder
+    ``duration - k dt`` is integrated too (the lab's ``round(t/dt)`` drops or adds it).
+    Exact integration: the boundary poses do not depend on ``dt``.
+    """
+    p = check_pose(pose0, 'pose0')
+    if p.ndim != 1:
+        raise ValueError(f'pose0 must be one pose [x, y, theta], got shape {p.shape}')
+    a = check_actions(actions)
+    if dt is not None and not (np.isfinite(dt) and dt > 0.0):
+        raise ValueError(f'dt must be a finite number > 0 s, got {dt}')
+    times = [np.zeros(1)]
+    poses = [p[None, :]]
+    t0 = 0.0
+    for vl, vr, duration in a:
+        if dt is None:
+            offsets = np.array([duration])
+        else:
+            k = int(np.floor(duration / dt + 1e-9))
+            offsets = np.arange(1, k + 1) * dt
+            offsets = offsets[offsets < duration - 1e-12]
+            offsets = np.append(offsets, duration)
+        poses.append(diffdrive(p, vl, vr, offsets, wheel_separation))
+        times.append(t0 + offsets)
+        # The next action starts from this one's exact end pose, not from a sampled one.
+        p = poses[-1][-1]
+        t0 += duration
+    return Trajectory(np.concatenate(times), np.concatenate(poses))
+
+
+def pose_at(pose0: ArrayLike, actions: ArrayLike, wheel_separation: float,
+            t: ArrayLike) -> Array:
+    """Closed-form pose at times ``t`` (s from the start, any shape) through ``actions``.
+
+    Before 0 the pose is ``pose0``; after the last action the robot stands still.
+    """
+    a = check_actions(actions)
+    boundary = simulate(pose0, a, wheel_separation).poses
+    starts = np.concatenate([[0.0], np.cumsum(a[:, 2])])
+    t = np.asarray(t, dtype=np.float64)
+    idx = np.clip(np.searchsorted(starts, t, side='right') - 1, 0, len(a))
+    padded = np.vstack([a, [[0.0, 0.0, np.inf]]])
+    elapsed = np.clip(t - starts[idx], 0.0, None)
+    return diffdrive(boundary[idx], padded[idx, 0], padded[idx, 1], elapsed, wheel_separation)
+
+
+def _check_separation(wheel_separation: float) -> None:
+    if not (np.isfinite(wheel_separation) and wheel_separation > 0.0):
+        raise ValueError(f'wheel_separation must be a finite number > 0 m, got {wheel_separation}')

@@ -1,0 +1,79 @@
+"""What every node shares: parameter declaration with descriptors, and the Jazzy ``main()``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import sys
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+EXIT_CONFIG = 2
+"""Exit status of a node refused to start for a bad configuration."""
+
+
+class ConfigError(ValueError):
+    """A configuration a node refuses to start with; the message names the parameter."""
+
+
+def declare(node: Node, name: str, default: Any, description: str, *,
+            read_only: bool = False, min_value: float | None = None,
+            max_value: float | None = None, integer: bool = False) -> Any:
+    """Declare ``name`` with a descriptor (and a range when bounds are given); return its value.
+
+    An override that violates the range or type raises ``ConfigError`` naming the parameter.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if min_value is not None or max_value is not None:
+        lo = -sys.float_info.max if min_value is None else min_value
+        hi = sys.float_info.max if max_value is None else max_value
+        if integer:
+            descriptor.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except (InvalidParameterValueException, InvalidParameterTypeException,
+            ParameterException) as exc:
+        raise ConfigError(f'parameter {name!r}: {exc}') from None
+
+
+def require(condition: bool, name: str, message: str) -> None:
+    """Raise ``ConfigError`` for parameter ``name`` unless ``condition``."""
+    if not condition:
+        raise ConfigError(f'parameter {name!r}: {message}')
+
+
+def run(make_node: Callable[[], Node], args: Sequence[str] | None = None,
+        spin: Callable[[Node], None] = rclpy.spin) -> int:
+    """Init, build the node, spin until Ctrl-C or shutdown; return the exit status.
+
+    A ``ConfigError`` (or a ``ValueError`` from the core) while building the node prints
+    ``error: ...`` and returns ``EXIT_CONFIG``.
+    """
+    rclpy.init(args=args)
+    node: Node | None = None
+    try:
+        node = make_node()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        if node is not None:
+            raise
+        print(f'error: {exc}', file=sys.stderr, flush=True)
+        return EXIT_CONFIG
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

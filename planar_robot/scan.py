@@ -1,0 +1,145 @@
+"""Laser scans: ``laserscan.dat`` I/O, polar ranges to points, validity (numpy only, no ROS).
+
+File format: plain text, ranges in metres separated by any whitespace (spaces, tabs, CRLF).
+One row is one scan; a single column is one scan too; several rows are several scans of
+equal length. ``nan``/``inf`` tokens are kept (they are invalid beams, not parse errors).
+
+Beam ``i`` is at ``angle_min + i * angle_increment`` in the laser frame (REP-103: x forward,
+y left, angles counter-clockwise). A beam is valid iff its range is finite and
+``range_min <= r <= range_max`` (both bounds inclusive, as in sensor_msgs/LaserScan's docs).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    'ScanFileError', 'angle_increment_for', 'beam_angles', 'check_ranges', 'load_scan',
+    'save_scan', 'scan_points', 'valid_mask',
+]
+
+Array = NDArray[np.float64]
+
+
+class ScanFileError(ValueError):
+    """A scan file that cannot be read; the message names the file and the position."""
+
+    def __init__(self, path: str | os.PathLike[str], message: str,
+                 line: int | None = None, column: int | None = None) -> None:
+        where = str(path)
+        if line is not None:
+            where += f':{line}'
+            if column is not None:
+                where += f':{column}'
+        super().__init__(f'{where}: {message}')
+        self.path = str(path)
+        self.line = line
+        self.column = column
+
+
+def load_scan(path: str | os.PathLike[str]) -> Array:
+    """Read a scan file; return ``(S, N)`` ranges (m): S scans of N beams.
+
+    Raises ``ScanFileError`` (a ``ValueError``) for a missing, unreadable, empty or
+    malformed file, naming the file, the 1-based line and the 1-based column (token number).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding='utf-8')
+    except IsADirectoryError:
+        raise ScanFileError(p, 'is a directory, not a scan file') from None
+    except FileNotFoundError:
+        raise ScanFileError(p, 'no such file') from None
+    except PermissionError:
+        raise ScanFileError(p, 'permission denied') from None
+    except UnicodeDecodeError as exc:
+        raise ScanFileError(p, f'not a text file ({exc.reason} at byte {exc.start})') from None
+    except OSError as exc:
+        raise ScanFileError(p, f'cannot be read: {exc.strerror or exc}') from None
+    rows: list[Array] = []
+    line_numbers: list[int] = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        tokens = line.split()
+        if not tokens:
+            continue
+        try:
+            rows.append(np.array(tokens, dtype=np.float64))
+        except ValueError:
+            column = next(i for i, tok in enumerate(tokens, start=1) if not _is_float(tok))
+            raise ScanFileError(p, f'not a number: {tokens[column - 1][:40]!r}',
+                                line=number, column=column) from None
+        line_numbers.append(number)
+    if not rows:
+        raise ScanFileError(p, 'empty file: no ranges')
+    if all(r.size == 1 for r in rows):
+        return np.concatenate(rows)[None, :]
+    width = rows[0].size
+    for r, number in zip(rows, line_numbers):
+        if r.size != width:
+            raise ScanFileError(p, f'ragged rows: {r.size} ranges where line '
+                                f'{line_numbers[0]} has {width}', line=number)
+    return np.vstack(rows)
+
+
+def save_scan(path: str | os.PathLike[str], ranges: ArrayLike, decimals: int = 2) -> None:
+    """Write ``(N,)`` or ``(S, N)`` ranges (m) one scan per row, ``decimals`` places."""
+    r = np.atleast_2d(np.asarray(ranges, dtype=np.float64))
+    if r.ndim != 2:
+        raise ValueError(f'ranges must be (N,) or (S, N), got shape {r.shape}')
+    lines = (' '.join(f'{v:.{decimals}f}' for v in row) for row in r)
+    Path(path).write_text('\n'.join(lines) + '\n', encoding='utf-8')
+
+
+def check_ranges(ranges: ArrayLike) -> Array:
+    """Return ``ranges`` as a non-empty 1-D float array (m); raise ``ValueError`` otherwise."""
+    r = np.asarray(ranges, dtype=np.float64)
+    if r.ndim != 1 or r.size == 0:
+        raise ValueError(f'ranges must be a non-empty 1-D array, got shape {r.shape}')
+    return r
+
+
+def angle_increment_for(beams: int, angle_min: float, angle_max: float) -> float:
+    """Angle step (rad) for ``beams`` beams spanning [angle_min, angle_max] inclusive."""
+    if beams < 2:
+        raise ValueError(f'need at least 2 beams to span an angle, got {beams}')
+    if not angle_max > angle_min:
+        raise ValueError(f'angle_max ({angle_max}) must be greater than angle_min ({angle_min})')
+    return (angle_max - angle_min) / (beams - 1)
+
+
+def beam_angles(beams: int, angle_min: float, angle_increment: float) -> Array:
+    """``(N,)`` beam angles (rad, laser frame): ``angle_min + i * angle_increment``."""
+    return angle_min + np.arange(beams, dtype=np.float64) * angle_increment
+
+
+def valid_mask(ranges: ArrayLike, range_min: float, range_max: float) -> NDArray[np.bool_]:
+    """``(N,)`` True where the range is finite and ``range_min <= r <= range_max``."""
+    r = np.asarray(ranges, dtype=np.float64)
+    with np.errstate(invalid='ignore'):
+        return np.isfinite(r) & (r >= range_min) & (r <= range_max)
+
+
+def scan_points(ranges: ArrayLike, angle_min: float, angle_increment: float,
+                range_min: float, range_max: float) -> tuple[Array, NDArray[np.bool_]]:
+    """Polar ranges to Cartesian points in the laser frame.
+
+    Returns ``(N, 2)`` points (m, laser frame) and the ``(N,)`` validity mask; invalid beams
+    get NaN points, so they can never be mistaken for obstacles.
+    """
+    r = check_ranges(ranges)
+    mask = valid_mask(r, range_min, range_max)
+    a = beam_angles(r.size, angle_min, angle_increment)
+    rr = np.where(mask, r, np.nan)
+    return np.stack([rr * np.cos(a), rr * np.sin(a)], axis=-1), mask
+
+
+def _is_float(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True

@@ -1,0 +1,1 @@
+"""Test helpers (used by test/ and bench/): private DDS domains, processes, polling."""
