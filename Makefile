@@ -29,7 +29,7 @@ $(STAMP): requirements.txt | $(VPY)
 	touch $@
 
 setup: $(STAMP)
-	$(VENV)/bin/colcon --log-base build/log build --symlink-install --paths . \
+	flock $(VENV)/.colcon.lock $(VENV)/bin/colcon --log-base build/log build --symlink-install --paths . \
 	  --build-base build --install-base install --event-handlers console_direct- console_cohesion- \
 	  >/dev/null || { echo 'error: colcon build failed (see build/log)'; exit 1; }
 	@tools/write_setup_bash.sh > setup.bash
