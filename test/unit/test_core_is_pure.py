@@ -1,0 +1,37 @@
+"""The pure core imports numpy and the standard library only: no ROS anywhere."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
+CORE = ['se2', 'frames', 'kinematics', 'scan']
+ALLOWED = {'numpy', 'planar_robot', '__future__'} | set(sys.stdlib_module_names)
+
+
+@pytest.mark.parametrize('module', CORE)
+def test_core_imports_only_numpy_and_stdlib(module: str) -> None:
+    tree = ast.parse((PACKAGE / f'{module}.py').read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {alias.name.split('.')[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            imported.add(node.module.split('.')[0])
+    assert imported, 'the scan found no imports at all: it is broken'
+    assert imported <= ALLOWED, f'{module} imports {sorted(imported - ALLOWED)}'
+
+
+def test_core_loads_without_rclpy_in_a_fresh_interpreter() -> None:
+    code = ('import sys; import planar_robot.se2, planar_robot.frames, '
+            'planar_robot.kinematics, planar_robot.scan; '
+            "bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs', 'nav_msgs', "
+            "'sensor_msgs', 'builtin_interfaces')]; print(bad); sys.exit(1 if bad else 0)")
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
