@@ -36,7 +36,7 @@ setup: $(STAMP)
 	@echo 'setup done: `source setup.bash` for ros2-run-style executables on PATH'
 
 lint: setup
-	$(VENV)/bin/ruff check planar_robot test bench tools launch setup.py
+	$(VENV)/bin/ruff check $(wildcard planar_robot test bench tools launch) setup.py
 
 test: setup lint
 	source setup.bash && python -m pytest $(PYTEST_ARGS) test
