@@ -1,0 +1,271 @@
+"""The lab's figures: plain arrays in, PNG/GIF files out (matplotlib, Agg canvas, no pyplot).
+
+Every function takes numpy arrays in a named frame and a file path, draws one figure on its
+own ``Figure`` (no global pyplot state, safe to call from any thread), writes the file and
+returns its path. Axes are equal (metres on both), gridded, labelled and titled; each
+drawn element has a legend entry. Poses are ``[x, y, theta]`` (m, m, rad).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planar_robot.se2 import check_pose
+
+__all__ = [
+    'ARROW_COUNT', 'GIF_MAX_FRAMES', 'animation_frames', 'render_animation', 'render_positions',
+    'render_scan_global', 'render_scan_laser', 'render_trajectory',
+]
+
+Array = NDArray[np.float64]
+PathLike = str | os.PathLike[str]
+
+ROBOT_COLOR = 'tab:red'
+LASER_COLOR = 'tab:green'
+POINT_COLOR = 'tab:blue'
+CLOSED_FORM_COLOR = 'tab:orange'
+ARROW_COUNT = 16
+"""Heading arrows drawn along a measured trajectory (evenly spaced in time)."""
+GIF_MAX_FRAMES = 60
+"""Upper bound on the animation's frames: the motion is subsampled to stay small."""
+DPI = 100
+
+
+def _figure(size: tuple[float, float] = (6.4, 5.6)) -> tuple[Figure, Axes]:
+    fig = Figure(figsize=size, dpi=DPI, layout='constrained')
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.grid(True, alpha=0.4)
+    return fig, ax
+
+
+def _labels(ax: Axes, frame: str, title: str) -> None:
+    ax.set_xlabel(f'x [m] ({frame} frame)')
+    ax.set_ylabel(f'y [m] ({frame} frame)')
+    ax.set_title(title)
+
+
+def _save(fig: Figure, path: PathLike) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
+
+
+def _points(points: ArrayLike, name: str) -> Array:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f'{name} must have shape (N, 2), got {p.shape}')
+    return p
+
+
+def _poses(poses: ArrayLike, name: str) -> Array:
+    p = check_pose(poses, name)
+    if p.ndim != 2 or p.shape[0] == 0:
+        raise ValueError(f'{name} must have shape (M, 3) with M >= 1, got {p.shape}')
+    return p
+
+
+def _scatter_points(ax: Axes, points: Array, label: str) -> int:
+    """Plot the finite points (NaN marks an invalid beam); return how many were drawn."""
+    finite = np.all(np.isfinite(points), axis=1)
+    ax.plot(points[finite, 0], points[finite, 1], 'o', ms=3.0, color=POINT_COLOR,
+            label=f'{label} ({int(finite.sum())} points)')
+    return int(finite.sum())
+
+
+def _pose_marker(ax: Axes, pose: Array, color: str, label: str, arrow: float) -> None:
+    """A filled marker at the pose's position and an arrow ``arrow`` m long along its heading."""
+    ax.plot(pose[0], pose[1], 'o', ms=10.0, mfc=color, mec='k', label=label)
+    ax.quiver(pose[0], pose[1], np.cos(pose[2]), np.sin(pose[2]), color=color,
+              angles='xy', scale_units='xy', scale=1.0 / arrow, width=0.006, zorder=3)
+
+
+def render_scan_laser(points_laser: ArrayLike, path: PathLike, *, laser_frame: str = 'laser',
+                      title: str = 'Laser scan in the laser frame') -> Path:
+    """Scan points ``(N, 2)`` (m, laser frame; NaN rows = invalid beams) with the sensor origin."""
+    pts = _points(points_laser, 'points_laser')
+    fig, ax = _figure()
+    _scatter_points(ax, pts, 'scan')
+    _pose_marker(ax, np.zeros(3), LASER_COLOR, f'{laser_frame} origin (x forward)', 0.5)
+    _labels(ax, laser_frame, title)
+    ax.legend(loc='best', fontsize='small')
+    return _save(fig, path)
+
+
+def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike, *,
+                     global_frame: str = 'odom', base_frame: str = 'base_link',
+                     laser_frame: str = 'laser', margin: float = 0.5,
+                     title: str | None = None) -> Path:
+    """Robot and laser poses (m, m, rad; both in the global frame), arrows along their x axes."""
+    base = _poses(np.atleast_2d(base_pose), 'base_pose')[0]
+    laser = _poses(np.atleast_2d(laser_pose), 'laser_pose')[0]
+    fig, ax = _figure()
+    ax.set_aspect('equal', adjustable='box')
+    ax.plot([base[0], laser[0]], [base[1], laser[1]], '-', color='0.5', lw=1.0,
+            label=f'mount {base_frame} -> {laser_frame}')
+    _pose_marker(ax, base, ROBOT_COLOR,
+                 f'robot {base_frame} ({base[0]:.2f}, {base[1]:.2f}, {base[2]:.3f} rad)', 0.3)
+    _pose_marker(ax, laser, LASER_COLOR,
+                 f'laser {laser_frame} ({laser[0]:.2f}, {laser[1]:.2f}, {laser[2]:.3f} rad)',
+                 0.3)
+    centre = 0.5 * (base[:2] + laser[:2])
+    half = margin + 0.5 * float(np.max(np.abs(laser[:2] - base[:2])))
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    _labels(ax, global_frame, title or f'Robot and laser in the global frame ({global_frame})')
+    ax.legend(loc='upper right', fontsize='small', title='arrows: x axis of each frame',
+              title_fontsize='small')
+    return _save(fig, path)
+
+
+def render_scan_global(points_global: ArrayLike, base_pose: ArrayLike, laser_pose: ArrayLike,
+                       path: PathLike, *, global_frame: str = 'odom',
+                       base_frame: str = 'base_link', laser_frame: str = 'laser',
+                       title: str | None = None) -> Path:
+    """Scan points ``(N, 2)`` (m, global frame) with the robot and laser poses (global frame)."""
+    pts = _points(points_global, 'points_global')
+    base = _poses(np.atleast_2d(base_pose), 'base_pose')[0]
+    laser = _poses(np.atleast_2d(laser_pose), 'laser_pose')[0]
+    fig, ax = _figure()
+    _scatter_points(ax, pts, 'scan')
+    _pose_marker(ax, base, ROBOT_COLOR, f'robot {base_frame}', 0.8)
+    _pose_marker(ax, laser, LASER_COLOR, f'laser {laser_frame}', 0.8)
+    _labels(ax, global_frame, title or f'Scan in the global frame ({global_frame})')
+    ax.legend(loc='best', fontsize='small')
+    return _save(fig, path)
+
+
+def _arrow_indices(times: Array, count: int) -> NDArray[np.intp]:
+    """Indices of ``count`` samples evenly spaced in time (first and last included)."""
+    if times.size <= count:
+        return np.arange(times.size)
+    targets = np.linspace(times[0], times[-1], count)
+    idx = np.clip(np.searchsorted(times, targets), 0, times.size - 1)
+    return np.unique(idx)
+
+
+def _boundary_labels(boundary: Array, tol: float = 1e-3) -> list[tuple[str, Array]]:
+    """Number the boundary poses (0 = start, k = after action k); coinciding ones share a label.
+
+    A turn in place leaves the position unchanged: its two poses get one label ``'5,6'``.
+    """
+    groups: list[tuple[list[int], Array]] = []
+    for i, xy in enumerate(boundary[:, :2]):
+        for members, at in groups:
+            if np.hypot(*(xy - at)) < tol:
+                members.append(i)
+                break
+        else:
+            groups.append(([i], xy))
+    return [(','.join(map(str, members)), at) for members, at in groups]
+
+
+def render_trajectory(poses: ArrayLike, path: PathLike, *, times: ArrayLike | None = None,
+                      boundary_poses: ArrayLike | None = None, global_frame: str = 'odom',
+                      arrows: int = ARROW_COUNT, arrow_length: float = 0.15,
+                      title: str = 'Robot trajectory') -> Path:
+    """Measured trajectory ``(M, 3)`` (global frame) with start/end markers and heading arrows.
+
+    ``times`` ``(M,)`` s (default: the sample index) spaces the arrows evenly in time.
+    ``boundary_poses`` ``(K + 1, 3)``: the closed-form poses at the action boundaries,
+    drawn as numbered open circles with their own arrows.
+    """
+    p = _poses(poses, 'poses')
+    t = np.arange(p.shape[0], dtype=np.float64) if times is None else np.asarray(times, float)
+    if t.shape != (p.shape[0],):
+        raise ValueError(f'times must have shape ({p.shape[0]},), got {t.shape}')
+    fig, ax = _figure()
+    ax.plot(p[:, 0], p[:, 1], '-', color=POINT_COLOR, lw=1.5,
+            label=f'measured ({p.shape[0]} poses)')
+    idx = _arrow_indices(t, arrows)
+    ax.quiver(p[idx, 0], p[idx, 1], np.cos(p[idx, 2]), np.sin(p[idx, 2]), color='k',
+              angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.004,
+              label='heading (measured)')
+    if boundary_poses is not None:
+        b = _poses(boundary_poses, 'boundary_poses')
+        ax.plot(b[:, 0], b[:, 1], 'o', ms=11.0, mfc='none', mec=CLOSED_FORM_COLOR, mew=2.0,
+                label='closed form, action boundaries')
+        ax.quiver(b[:, 0], b[:, 1], np.cos(b[:, 2]), np.sin(b[:, 2]), color=CLOSED_FORM_COLOR,
+                  angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.004)
+        for label, (x, y) in _boundary_labels(b):
+            ax.annotate(label, (x, y), textcoords='offset points', xytext=(8, -12),
+                        fontsize='small', color=CLOSED_FORM_COLOR, weight='bold')
+    ax.plot(p[0, 0], p[0, 1], 'o', ms=10.0, mfc='tab:green', mec='k', label='start')
+    ax.plot(p[-1, 0], p[-1, 1], 'o', ms=10.0, mfc=ROBOT_COLOR, mec='k', label='end')
+    _labels(ax, global_frame, title)
+    ax.legend(loc='best', fontsize='small')
+    return _save(fig, path)
+
+
+def animation_frames(times: ArrayLike, max_frames: int = GIF_MAX_FRAMES) -> NDArray[np.intp]:
+    """Sample indices of at most ``max_frames`` frames evenly spaced in time, last included."""
+    t = np.asarray(times, dtype=np.float64)
+    if t.ndim != 1 or t.size == 0:
+        raise ValueError(f'times must be a non-empty 1-D array, got shape {t.shape}')
+    if max_frames < 2:
+        raise ValueError(f'max_frames must be >= 2, got {max_frames}')
+    return _arrow_indices(t, max_frames)
+
+
+def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
+                     boundary_poses: ArrayLike | None = None, global_frame: str = 'odom',
+                     max_frames: int = GIF_MAX_FRAMES, fps: float = 10.0,
+                     arrow_length: float = 0.4, size: float = 4.5,
+                     title: str = 'Robot motion') -> Path:
+    """Animated GIF of the motion: the path so far, the robot and its heading, time in the title.
+
+    ``times`` ``(M,)`` s and ``poses`` ``(M, 3)`` (global frame); at most ``max_frames``
+    frames, evenly spaced in time (Pillow writer, ``fps`` frames per second).
+    """
+    from matplotlib.animation import PillowWriter
+
+    p = _poses(poses, 'poses')
+    t = np.asarray(times, dtype=np.float64)
+    if t.shape != (p.shape[0],):
+        raise ValueError(f'times must have shape ({p.shape[0]},), got {t.shape}')
+    frames = animation_frames(t, max_frames)
+    fig, ax = _figure((size, size))
+    fig.set_dpi(80)
+    # Fixed limits: the whole path plus an arrow's length, so the view does not jump.
+    lo = p[:, :2].min(axis=0) - arrow_length - 0.1
+    hi = p[:, :2].max(axis=0) + arrow_length + 0.1
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect('equal', adjustable='box')
+    if boundary_poses is not None:
+        b = _poses(boundary_poses, 'boundary_poses')
+        ax.plot(b[:, 0], b[:, 1], 'o', ms=8.0, mfc='none', mec=CLOSED_FORM_COLOR, mew=1.5,
+                label='closed form, action boundaries')
+    ax.plot(p[0, 0], p[0, 1], 'o', ms=8.0, mfc='tab:green', mec='k', label='start')
+    (trail,) = ax.plot([], [], '-', color=POINT_COLOR, lw=1.5, label='path so far')
+    (robot,) = ax.plot([], [], 'o', ms=9.0, mfc=ROBOT_COLOR, mec='k', label='robot')
+    heading = ax.quiver([p[0, 0]], [p[0, 1]], [np.cos(p[0, 2])], [np.sin(p[0, 2])], color='k',
+                        angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.008)
+    _labels(ax, global_frame, title)
+    ax.legend(loc='upper left', fontsize='x-small')
+    # Lay the figure out once for the longest title; per-frame constrained layout is slow.
+    ax.set_title(f'{title}, t = {t[-1] - t[0]:5.2f} s')
+    fig.canvas.draw()
+    fig.set_layout_engine('none')
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    writer = PillowWriter(fps=fps)
+    with writer.saving(fig, str(out), dpi=80):
+        for i in frames:
+            trail.set_data(p[: i + 1, 0], p[: i + 1, 1])
+            robot.set_data([p[i, 0]], [p[i, 1]])
+            heading.set_offsets([[p[i, 0], p[i, 1]]])
+            heading.set_UVC([np.cos(p[i, 2])], [np.sin(p[i, 2])])
+            ax.set_title(f'{title}, t = {t[i] - t[0]:5.2f} s')
+            writer.grab_frame()
+    return out
+
