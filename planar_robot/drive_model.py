@@ -1,0 +1,444 @@
+"""The differential-drive command timeline behind ``diffdrive_sim`` (numpy only, no ROS).
+
+Commands are wheel speeds ``(v_left, v_right)`` (m/s) stamped in integer nanoseconds. Each
+holds until the next one (zero-order hold), so the wheel speeds are piecewise constant and
+the pose at any stamp is an exact chain of ICC arcs (``kinematics.diffdrive`` per piece)::
+
+    commands   c0@t0        c1@t1            c2@t2
+    pieces     |--- c0 ---|---- c1 ----|---- c2 ---------------> (held)
+    state_at(t) = diffdrive(state at the start of t's piece, piece speeds, t - start)
+
+The timeline answers ``state_at(stamp)`` for any stamp from its oldest kept state on, so a
+node can publish the pose *at a message's stamp*. Commands may come out of order:
+
+- one stamped in the future (up to ``look_ahead``) waits in the timeline until its stamp;
+- one stamped in the past (up to ``look_back``) is inserted at its stamp and everything after
+  it is re-integrated from the last state before it (older ones: ``StaleCommandError``).
+
+Besides the commands the timeline holds
+
+- ``cmd_timeout``: ``cmd_timeout`` s after the latest command's stamp without a newer one the
+  target drops to zero (0 disables);
+- ``max_wheel_speed``: a command whose faster wheel exceeds it is scaled down, both wheels by
+  the same factor, so the path's curvature is kept (0 disables);
+- ``max_wheel_acceleration``: each wheel steps toward its target by at most
+  ``max_wheel_acceleration * acceleration_step`` every ``acceleration_step`` s, starting at the
+  command's stamp: a staircase of constant pieces, so integration stays exact for the model
+  it defines (0 disables; it needs a speed limit so every ramp is finite).
+
+Everything is a function of the set of commands (ties at one stamp: the later arrival wins),
+not of their arrival order: the timeline restarts from a stored context at every command
+and timeout stamp, and regenerates only from the last such point before a new command.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_left, bisect_right, insort
+from dataclasses import dataclass
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planar_robot.kinematics import diffdrive, wheels_to_body
+from planar_robot.se2 import check_pose, wrap_angle
+
+__all__ = [
+    'Command', 'CommandError', 'DriveConfig', 'DriveConfigError', 'DriveModel', 'DriveModelError',
+    'DriveState', 'FutureCommandError', 'NonFiniteCommandError', 'StaleCommandError',
+    'StampOutOfRangeError',
+]
+
+Array = NDArray[np.float64]
+SECOND_NS = 1_000_000_000
+MAX_RAMP_STEPS = 100_000
+"""Most staircase steps a full-range ramp (-max to +max wheel speed) may take."""
+
+
+class DriveModelError(ValueError):
+    """Base of the drive model's errors."""
+
+
+class DriveConfigError(DriveModelError):
+    """An invalid drive configuration; the message names the field."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f'{field}: {message}')
+        self.field = field
+
+
+class CommandError(DriveModelError):
+    """A command the timeline refused; the state is unchanged."""
+
+
+class NonFiniteCommandError(CommandError):
+    """A command with a NaN or infinite wheel speed."""
+
+
+class StaleCommandError(CommandError):
+    """A command stamped before the look-back window (or before the kept history)."""
+
+
+class FutureCommandError(CommandError):
+    """A command stamped beyond the look-ahead window."""
+
+
+class StampOutOfRangeError(DriveModelError):
+    """A query for a stamp older than the oldest kept state."""
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """Geometry and command handling of the simulated base (SI units: m, s)."""
+
+    wheel_separation: float = 0.5
+    """Distance between the wheels' contact points, m (> 0)."""
+    wheel_radius: float = 0.05
+    """Wheel radius, m (> 0): converts rim speed to joint speed for the joint angles."""
+    cmd_timeout: float = 0.5
+    """Silence after the latest command's stamp that stops the wheels, s (0 disables)."""
+    max_wheel_speed: float = 0.0
+    """Largest wheel rim speed, m/s (0 disables)."""
+    max_wheel_acceleration: float = 0.0
+    """Largest wheel rim acceleration, m/s^2 (0 disables; needs ``max_wheel_speed``)."""
+    acceleration_step: float = 0.001
+    """Duration of one staircase step of an acceleration-limited ramp, s (> 0)."""
+    look_ahead: float = 1.0
+    """How far in the future a command may be stamped, s (>= 0)."""
+    look_back: float = 0.25
+    """How far in the past a command may be stamped (re-integration window), s (>= 0)."""
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ``DriveConfigError`` naming the first bad one."""
+        for name in ('wheel_separation', 'wheel_radius', 'acceleration_step'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise DriveConfigError(name, f'must be a finite number > 0, got {value}')
+        for name in ('cmd_timeout', 'max_wheel_speed', 'max_wheel_acceleration', 'look_ahead',
+                     'look_back'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise DriveConfigError(name, f'must be a finite number >= 0, got {value}')
+        if self.max_wheel_acceleration > 0.0:
+            if self.max_wheel_speed <= 0.0:
+                raise DriveConfigError('max_wheel_acceleration',
+                                       'an acceleration limit needs max_wheel_speed > 0')
+            steps = 2.0 * self.max_wheel_speed / (self.max_wheel_acceleration
+                                                  * self.acceleration_step)
+            if steps > MAX_RAMP_STEPS:
+                raise DriveConfigError(
+                    'acceleration_step',
+                    f'a full ramp would take {steps:.0f} steps (at most {MAX_RAMP_STEPS}): '
+                    'raise acceleration_step or max_wheel_acceleration')
+
+    @property
+    def timeout_ns(self) -> int:
+        """``cmd_timeout`` in integer nanoseconds (0: disabled)."""
+        return round(self.cmd_timeout * SECOND_NS)
+
+    @property
+    def step_ns(self) -> int:
+        """``acceleration_step`` in integer nanoseconds (at least 1)."""
+        return max(1, round(self.acceleration_step * SECOND_NS))
+
+
+class DriveState(NamedTuple):
+    """The base at one stamp."""
+
+    stamp_ns: int
+    """ROS time, ns."""
+    pose: Array
+    """(3,) [x, y, theta] of the base in the odometry frame, m, m, rad in (-pi, pi]."""
+    wheel_angles: Array
+    """(2,) [left, right] joint angles, rad (not wrapped)."""
+    wheel_speeds: Array
+    """(2,) [left, right] rim speeds in effect, m/s."""
+    v: float
+    """Body forward speed in the base frame, m/s."""
+    w: float
+    """Body yaw rate, rad/s."""
+
+
+class Command(NamedTuple):
+    """A command as the timeline accepted it."""
+
+    stamp_ns: int
+    """The stamp it applies at (a zero stamp is replaced by ``now``), ns."""
+    v_left: float
+    """Left rim speed after the speed limit, m/s."""
+    v_right: float
+    """Right rim speed after the speed limit, m/s."""
+    limited: bool
+    """Whether the speed limit scaled it down."""
+
+
+class _Context(NamedTuple):
+    """What the timeline needs to restart at a stamp (after that stamp's commands)."""
+
+    speed_in: tuple[float, float]
+    target: tuple[float, float]
+    last_cmd_ns: int | None
+
+
+_ZERO = (0.0, 0.0)
+
+
+class DriveModel:
+    """The command timeline of one differential-drive base.
+
+    ``pose0`` [x, y, theta] (m, m, rad) at ``stamp_ns`` with the wheels at rest; queries and
+    commands use integer-nanosecond ROS time.
+    """
+
+    def __init__(self, config: DriveConfig, pose0: ArrayLike, stamp_ns: int,
+                 wheel_angles: ArrayLike = (0.0, 0.0)) -> None:
+        self._config = config
+        self._seq = 0
+        self.reset(pose0, stamp_ns, wheel_angles)
+
+    # -- queries -------------------------------------------------------------------------
+
+    @property
+    def config(self) -> DriveConfig:
+        """The configuration in effect."""
+        return self._config
+
+    @property
+    def start_ns(self) -> int:
+        """The oldest stamp the timeline can answer for."""
+        return self._starts[0]
+
+    @property
+    def pending(self) -> int:
+        """Number of commands kept (within the look-back window or in the future)."""
+        return len(self._events)
+
+    def state_at(self, stamp_ns: int) -> DriveState:
+        """The base at ``stamp_ns`` (>= ``start_ns``): the exact arc within its piece."""
+        stamp_ns = int(stamp_ns)
+        k = self._piece(stamp_ns)
+        dt = (stamp_ns - self._starts[k]) / SECOND_NS
+        vl, vr = self._speeds[k]
+        pose = diffdrive(self._poses[k], vl, vr, dt, self._config.wheel_separation)
+        angles = self._angles[k] + self._speeds[k] * (dt / self._config.wheel_radius)
+        v, w = wheels_to_body(vl, vr, self._config.wheel_separation)
+        return DriveState(stamp_ns, pose, angles, self._speeds[k].copy(), float(v), float(w))
+
+    def target_at(self, stamp_ns: int) -> tuple[float, float]:
+        """Commanded (limited) rim speeds in effect at ``stamp_ns``, m/s (0 after a timeout)."""
+        return self._context_at(self._piece(int(stamp_ns))).target
+
+    # -- commands ------------------------------------------------------------------------
+
+    def command(self, v_left: float, v_right: float, stamp_ns: int, now_ns: int) -> Command:
+        """Apply rim speeds ``(v_left, v_right)`` (m/s) from ``stamp_ns`` on (0: ``now_ns``).
+
+        Raises ``NonFiniteCommandError``, ``StaleCommandError`` or ``FutureCommandError``
+        (state unchanged) for a non-finite speed or a stamp outside the windows around
+        ``now_ns``.
+        """
+        vl, vr = float(v_left), float(v_right)
+        if not (math.isfinite(vl) and math.isfinite(vr)):
+            raise NonFiniteCommandError(f'wheel speeds must be finite, got ({vl}, {vr}) m/s')
+        now_ns = int(now_ns)
+        stamp_ns = now_ns if int(stamp_ns) == 0 else int(stamp_ns)
+        cfg = self._config
+        oldest = now_ns - round(cfg.look_back * SECOND_NS)
+        if stamp_ns < oldest or stamp_ns <= self._starts[0]:
+            raise StaleCommandError(
+                f'command stamped {(now_ns - stamp_ns) / SECOND_NS:.6f} s ago: older than '
+                f'look_back ({cfg.look_back} s) or the kept history')
+        if stamp_ns > now_ns + round(cfg.look_ahead * SECOND_NS):
+            raise FutureCommandError(
+                f'command stamped {(stamp_ns - now_ns) / SECOND_NS:.6f} s ahead: beyond '
+                f'look_ahead ({cfg.look_ahead} s)')
+        limited_l, limited_r = self._limit((vl, vr))
+        self._seq += 1
+        insort(self._events, (stamp_ns, self._seq, vl, vr))
+        self._regenerate(self._restart_before(stamp_ns))
+        return Command(stamp_ns, limited_l, limited_r, (limited_l, limited_r) != (vl, vr))
+
+    def command_wheel(self, side: str, speed: float, now_ns: int) -> Command:
+        """Set one wheel's rim speed (m/s) at ``now_ns``; the other keeps its current target."""
+        if side not in ('left', 'right'):
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        vl, vr = self.target_at(max(int(now_ns), self._starts[0]))
+        if side == 'left':
+            vl = speed
+        else:
+            vr = speed
+        return self.command(vl, vr, now_ns, now_ns)
+
+    # -- maintenance ---------------------------------------------------------------------
+
+    def forget(self, now_ns: int) -> None:
+        """Drop history older than the look-back window before ``now_ns`` (keeps memory flat)."""
+        cutoff = int(now_ns) - round(self._config.look_back * SECOND_NS)
+        r = self._restart_at_or_before(cutoff)
+        if r <= 0:
+            return
+        base = self._starts[r]
+        del self._events[:bisect_right(self._events, (base, math.inf))]
+        self._starts = self._starts[r:]
+        self._contexts = self._contexts[r:]
+        self._poses = self._poses[r:]
+        self._angles = self._angles[r:]
+        self._speeds = self._speeds[r:]
+
+    def reset(self, pose: ArrayLike, stamp_ns: int, wheel_angles: ArrayLike = (0.0, 0.0)) -> None:
+        """Start over at ``pose`` at ``stamp_ns`` with the wheels at rest; drop all commands."""
+        p = check_pose(pose, 'pose')
+        if p.shape != (3,):
+            raise ValueError(f'pose must be one pose [x, y, theta], got shape {p.shape}')
+        a = np.asarray(wheel_angles, dtype=np.float64)
+        if a.shape != (2,) or not np.all(np.isfinite(a)):
+            raise ValueError(f'wheel_angles must be 2 finite angles, got {a.tolist()}')
+        self._events: list[tuple[int, int, float, float]] = []
+        self._starts: list[int] = [int(stamp_ns)]
+        self._contexts: list[_Context | None] = [_Context(_ZERO, _ZERO, None)]
+        self._poses = np.array([[p[0], p[1], float(wrap_angle(p[2]))]])
+        self._angles = a[None, :].copy()
+        self._speeds = np.zeros((1, 2))
+
+    def reconfigure(self, config: DriveConfig, now_ns: int) -> None:
+        """Use ``config`` from ``now_ns`` on; commands stamped after ``now_ns`` are kept.
+
+        The state at ``now_ns`` becomes the oldest kept one (no look-back across a change).
+        """
+        now_ns = max(int(now_ns), self._starts[0])
+        k = self._piece(now_ns)
+        state = self.state_at(now_ns)
+        ctx = self._context_at(k)
+        self._config = config
+        restart = _Context(tuple(float(s) for s in self._speeds[k]), self._limit(ctx.target),
+                           ctx.last_cmd_ns)
+        del self._events[:bisect_right(self._events, (now_ns, math.inf))]
+        self._starts = [now_ns]
+        self._contexts = [restart]
+        self._poses = state.pose[None, :].copy()
+        self._angles = state.wheel_angles[None, :].copy()
+        self._speeds = np.zeros((1, 2))
+        self._regenerate(0)
+
+    # -- internals -----------------------------------------------------------------------
+
+    def _piece(self, stamp_ns: int) -> int:
+        if stamp_ns < self._starts[0]:
+            raise StampOutOfRangeError(
+                f'stamp {stamp_ns} ns is {(self._starts[0] - stamp_ns) / SECOND_NS:.6f} s '
+                'before the oldest kept state')
+        return bisect_right(self._starts, stamp_ns) - 1
+
+    def _context_at(self, k: int) -> _Context:
+        while self._contexts[k] is None:
+            k -= 1
+        ctx = self._contexts[k]
+        assert ctx is not None
+        return ctx
+
+    def _restart_before(self, stamp_ns: int) -> int:
+        """Index of the last restart piece starting strictly before ``stamp_ns``."""
+        k = bisect_left(self._starts, stamp_ns) - 1
+        while self._contexts[k] is None:
+            k -= 1
+        return k
+
+    def _restart_at_or_before(self, stamp_ns: int) -> int:
+        k = bisect_right(self._starts, stamp_ns) - 1
+        while k > 0 and self._contexts[k] is None:
+            k -= 1
+        return k
+
+    def _limit(self, speeds: tuple[float, float]) -> tuple[float, float]:
+        vmax = self._config.max_wheel_speed
+        peak = max(abs(speeds[0]), abs(speeds[1]))
+        if vmax <= 0.0 or peak <= vmax:
+            return speeds
+        scale = vmax / peak
+        return (speeds[0] * scale, speeds[1] * scale)
+
+    def _regenerate(self, r: int) -> None:
+        """Rebuild every piece from restart piece ``r`` on, from its stored context."""
+        ctx = self._contexts[r]
+        assert ctx is not None
+        events = self._events[bisect_right(self._events, (self._starts[r], math.inf)):]
+        starts, speeds, contexts = self._schedule(self._starts[r], ctx, events)
+        poses, angles = self._integrate(self._poses[r], self._angles[r], starts, speeds)
+        self._starts = self._starts[:r] + starts
+        self._contexts = self._contexts[:r] + contexts
+        self._poses = np.concatenate([self._poses[:r], poses])
+        self._angles = np.concatenate([self._angles[:r], angles])
+        self._speeds = np.concatenate([self._speeds[:r], speeds])
+
+    def _schedule(self, t: int, ctx: _Context, events: list[tuple[int, int, float, float]],
+                  ) -> tuple[list[int], Array, list[_Context | None]]:
+        """Piece starts, (M, 2) piece speeds and restart contexts from ``t`` on."""
+        cfg = self._config
+        timeout_ns, step_ns = cfg.timeout_ns, cfg.step_ns
+        dv = cfg.max_wheel_acceleration * cfg.acceleration_step
+        speed, target, last = ctx.speed_in, ctx.target, ctx.last_cmd_ns
+        starts: list[int] = []
+        speeds: list[tuple[float, float]] = []
+        contexts: list[_Context | None] = []
+        i, n = 0, len(events)
+        while True:
+            if timeout_ns and last is not None and last + timeout_ns <= t:
+                target = _ZERO
+            contexts.append(_Context(speed, target, last))
+            t_event = events[i][0] if i < n else None
+            t_timeout = (last + timeout_ns if timeout_ns and last is not None and target != _ZERO
+                         else None)
+            t_next = min((x for x in (t_event, t_timeout) if x is not None), default=None)
+            k = 0
+            while True:
+                speed = target if dv <= 0.0 else _step(speed, target, dv)
+                starts.append(t + k * step_ns)
+                speeds.append(speed)
+                k += 1
+                if speed == target or (t_next is not None and t + k * step_ns >= t_next):
+                    break
+                contexts.append(None)
+            if t_next is None:
+                break
+            t = t_next
+            if t_next == t_event:
+                while i < n and events[i][0] == t:
+                    target = self._limit((events[i][2], events[i][3]))
+                    last = t
+                    i += 1
+            else:
+                target = _ZERO
+        return starts, np.array(speeds, dtype=np.float64).reshape(-1, 2), contexts
+
+    def _integrate(self, pose0: Array, angles0: Array, starts: list[int],
+                   speeds: Array) -> tuple[Array, Array]:
+        """States (M, 3) and (M, 2) at each piece start, from ``pose0``/``angles0`` at the first.
+
+        Heading first (a sum of ``w dt``), then each piece's chord from its start heading
+        (``diffdrive`` from the origin), summed: one vectorized pass, same arithmetic as
+        chaining ``diffdrive`` piece by piece.
+        """
+        cfg = self._config
+        m = len(starts)
+        if m == 1:
+            return pose0[None, :].copy(), angles0[None, :].copy()
+        dt = np.diff(np.asarray(starts, dtype=np.int64)) / SECOND_NS
+        vl, vr = speeds[:-1, 0], speeds[:-1, 1]
+        _, w = wheels_to_body(vl, vr, cfg.wheel_separation)
+        heading = pose0[2] + np.concatenate([[0.0], np.cumsum(w * dt)])
+        local = np.zeros((m - 1, 3))
+        local[:, 2] = heading[:-1]
+        chords = diffdrive(local, vl, vr, dt, cfg.wheel_separation)[:, :2]
+        xy = pose0[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(chords, axis=0)])
+        poses = np.column_stack([xy, wrap_angle(heading)])
+        turns = np.concatenate([np.zeros((1, 2)), np.cumsum(speeds[:-1] * dt[:, None], axis=0)])
+        return poses, angles0 + turns / cfg.wheel_radius
+
+
+def _step(speed: tuple[float, float], target: tuple[float, float],
+          dv: float) -> tuple[float, float]:
+    """One staircase step of each wheel toward its target, by at most ``dv`` m/s."""
+    return tuple(  # type: ignore[return-value]
+        t if abs(t - s) <= dv else (s + dv if t > s else s - dv)
+        for s, t in zip(speed, target))
