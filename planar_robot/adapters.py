@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import TransformStamped
+from geometry_msgs.msg import TransformStamped, Twist
 from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.typing import NDArray
-from sensor_msgs.msg import LaserScan, PointCloud2, PointField
+from sensor_msgs.msg import JointState, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 
 from planar_robot.se2 import quaternion_to_yaw, yaw_to_quaternion
@@ -80,6 +80,37 @@ def odometry_to_pose(msg: Odometry) -> tuple[int, NDArray[np.float64]]:
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     return (stamp_to_ns(msg.header.stamp),
             np.array([p.x, p.y, float(quaternion_to_yaw([q.x, q.y, q.z, q.w]))]))
+
+
+def joint_state(names: list[str], positions: NDArray[np.float64],
+                velocities: NDArray[np.float64], stamp_ns: int) -> JointState:
+    """``sensor_msgs/JointState`` of joints ``names``: positions (rad), velocities (rad/s)."""
+    msg = JointState()
+    msg.header = header('', stamp_ns)
+    msg.name = list(names)
+    msg.position = [float(p) for p in positions]
+    msg.velocity = [float(v) for v in velocities]
+    return msg
+
+
+def joint_velocities(msg: JointState, names: list[str]) -> NDArray[np.float64]:
+    """Velocities (rad/s) of joints ``names`` in a ``JointState``, in that order.
+
+    Raises ``ValueError`` if a joint is missing or the message has no velocity for it.
+    """
+    if len(msg.velocity) != len(msg.name):
+        raise ValueError(f'JointState has {len(msg.name)} names but {len(msg.velocity)} '
+                         'velocities')
+    index = {name: i for i, name in enumerate(msg.name)}
+    missing = [name for name in names if name not in index]
+    if missing:
+        raise ValueError(f'JointState lacks joints {missing} (has {list(msg.name)})')
+    return np.array([msg.velocity[index[name]] for name in names], dtype=np.float64)
+
+
+def twist_to_body(msg: Twist) -> tuple[float, float]:
+    """Planar body twist ``(v, w)`` (m/s, rad/s) of a ``Twist``: linear.x and angular.z."""
+    return float(msg.linear.x), float(msg.angular.z)
 
 
 def laser_scan(ranges: NDArray[np.float64], frame_id: str, stamp_ns: int, angle_min: float,
