@@ -130,13 +130,13 @@ def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike
 def render_scan_global(points_global: ArrayLike, base_pose: ArrayLike, laser_pose: ArrayLike,
                        path: PathLike, *, global_frame: str = 'odom',
                        base_frame: str = 'base_link', laser_frame: str = 'laser',
-                       title: str | None = None) -> Path:
+                       points_label: str = 'scan', title: str | None = None) -> Path:
     """Scan points ``(N, 2)`` (m, global frame) with the robot and laser poses (global frame)."""
     pts = _points(points_global, 'points_global')
     base = _poses(np.atleast_2d(base_pose), 'base_pose')[0]
     laser = _poses(np.atleast_2d(laser_pose), 'laser_pose')[0]
     fig, ax = _figure()
-    _scatter_points(ax, pts, 'scan')
+    _scatter_points(ax, pts, points_label)
     _pose_marker(ax, base, ROBOT_COLOR, f'robot {base_frame}', 0.8)
     _pose_marker(ax, laser, LASER_COLOR, f'laser {laser_frame}', 0.8)
     _labels(ax, global_frame, title or f'Scan in the global frame ({global_frame})')

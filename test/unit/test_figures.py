@@ -1,4 +1,4 @@
-"""The lab's figures: arrays in, readable PNG/GIF files out, bad shapes refused."""
+"""The lab's figures (arrays in, PNG/GIF out) and plot_bag on a bag written by rosbags."""
 
 from __future__ import annotations
 
@@ -6,12 +6,14 @@ from pathlib import Path
 
 from matplotlib.colors import to_rgb
 import numpy as np
-from numpy.testing import assert_array_equal
+from numpy.testing import assert_allclose, assert_array_equal
 from PIL import Image
 import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
 
 from planar_robot import kinematics, se2
-from planar_robot.lab import figures
+from planar_robot.lab import bagdata, figures, plot_bag
 
 LAB_ACTIONS = [[0.1, 0.5, 2.0], [0.5, 0.1, 2.0], [0.2, 0.2, 2.0], [1.0, 0.0, 4.0],
                [0.4, 0.4, 2.0], [0.2, -0.2, 2.0], [0.5, 0.5, 2.0]]
@@ -133,3 +135,178 @@ def test_poses_must_be_finite_and_times_must_match(tmp_path: Path) -> None:
         figures.render_trajectory(poses, tmp_path / 'x.png')
     with pytest.raises(ValueError, match='times'):
         figures.render_animation(np.arange(4.0), np.zeros((5, 3)), tmp_path / 'x.gif')
+
+
+# -- bagdata and plot_bag on a bag written by rosbags' own writer (no project writer code) --
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+TYPES = STORE.types
+T0_NS = 1_700_000_000 * 10**9
+ACTIONS_YAML = """drive_script:
+  ros__parameters:
+    actions: [0.1, 0.5, 2.0, 0.5, 0.1, 2.0, 0.2, 0.2, 2.0, 1.0, 0.0, 4.0,
+              0.4, 0.4, 2.0, 0.2, -0.2, 2.0, 0.5, 0.5, 2.0]
+"""
+
+
+def _header(frame: str, ns: int) -> object:
+    stamp = TYPES['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9)
+    return TYPES['std_msgs/msg/Header'](stamp=stamp, frame_id=frame)
+
+
+def _quat(yaw: float) -> object:
+    q = se2.yaw_to_quaternion(yaw)
+    return TYPES['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=float(q[2]), w=float(q[3]))
+
+
+def _vec(x: float = 0.0, y: float = 0.0) -> object:
+    return TYPES['geometry_msgs/msg/Vector3'](x=float(x), y=float(y), z=0.0)
+
+
+def _odom(pose: np.ndarray, ns: int) -> object:
+    t = TYPES
+    p = t['geometry_msgs/msg/Pose'](
+        position=t['geometry_msgs/msg/Point'](x=float(pose[0]), y=float(pose[1]), z=0.0),
+        orientation=_quat(pose[2]))
+    twist = t['geometry_msgs/msg/Twist'](linear=_vec(), angular=_vec())
+    return t['nav_msgs/msg/Odometry'](
+        header=_header('odom', ns), child_frame_id='base_link',
+        pose=t['geometry_msgs/msg/PoseWithCovariance'](pose=p, covariance=np.zeros(36)),
+        twist=t['geometry_msgs/msg/TwistWithCovariance'](twist=twist, covariance=np.zeros(36)))
+
+
+def _link(parent: str, child: str, pose: np.ndarray, ns: int) -> object:
+    transform = TYPES['geometry_msgs/msg/Transform'](translation=_vec(pose[0], pose[1]),
+                                                     rotation=_quat(pose[2]))
+    return TYPES['geometry_msgs/msg/TransformStamped'](
+        header=_header(parent, ns), child_frame_id=child, transform=transform)
+
+
+def _scan(ranges: np.ndarray, ns: int) -> object:
+    inc = np.pi / (ranges.size - 1)
+    return TYPES['sensor_msgs/msg/LaserScan'](
+        header=_header('laser', ns), angle_min=-np.pi / 2, angle_max=np.pi / 2,
+        angle_increment=inc, time_increment=0.0, scan_time=0.1, range_min=0.02,
+        range_max=30.0, ranges=ranges.astype(np.float32),
+        intensities=np.zeros(0, np.float32))
+
+
+def _cloud(xy: np.ndarray, ns: int) -> object:
+    field = TYPES['sensor_msgs/msg/PointField']
+    arr = np.zeros(len(xy), dtype=[('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('index', '<u4')])
+    arr['x'], arr['y'], arr['index'] = xy[:, 0], xy[:, 1], np.arange(len(xy))
+    fields = [field(name=n, offset=4 * i, datatype=d, count=1)
+              for i, (n, d) in enumerate([('x', 7), ('y', 7), ('z', 7), ('index', 6)])]
+    return TYPES['sensor_msgs/msg/PointCloud2'](
+        header=_header('odom', ns), height=1, width=len(xy), fields=fields,
+        is_bigendian=False, point_step=16, row_step=16 * len(xy),
+        data=np.frombuffer(arr.tobytes(), np.uint8), is_dense=True)
+
+
+def _write_bag(path: Path, messages: list[tuple[str, str, int, object]]) -> Path:
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections: dict[str, object] = {}
+        for topic, msgtype, ns, msg in sorted(messages, key=lambda m: m[2]):
+            if topic not in connections:
+                connections[topic] = writer.add_connection(topic, msgtype, typestore=STORE)
+            writer.write(connections[topic], ns, STORE.serialize_cdr(msg, msgtype))
+    return path
+
+
+@pytest.fixture
+def lab_bag(tmp_path: Path) -> tuple[Path, kinematics.Trajectory, np.ndarray]:
+    """The lab's motion (odom + frames every 20 ms), the mount, 3 scans with their clouds."""
+    traj = kinematics.simulate([0.0, 0.0, np.pi / 4], LAB_ACTIONS, 0.5, dt=0.02)
+    stamps = T0_NS + np.round(traj.times * 1e9).astype(np.int64)
+    msgs: list[tuple[str, str, int, object]] = []
+    for ns, pose in zip(stamps.tolist(), traj.poses):
+        msgs.append(('/odom', 'nav_msgs/msg/Odometry', ns, _odom(pose, ns)))
+        msgs.append(('/frames', 'geometry_msgs/msg/TransformStamped', ns,
+                     _link('odom', 'base_link', pose, ns)))
+    msgs.append(('/frames_static', 'geometry_msgs/msg/TransformStamped', T0_NS,
+                 _link('base_link', 'laser', MOUNT, T0_NS)))
+    ranges = np.random.default_rng(7).uniform(1.0, 8.0, 181)
+    ranges[[3, 50]] = np.nan
+    angles = np.linspace(-np.pi / 2, np.pi / 2, ranges.size)
+    clouds = []
+    for k in range(3):
+        ns = T0_NS + 5_000_000 + k * 100_000_000
+        pose = kinematics.pose_at([0.0, 0.0, np.pi / 4], LAB_ACTIONS, 0.5, (ns - T0_NS) / 1e9)
+        laser2odom = se2.pose_to_matrix(*pose) @ se2.pose_to_matrix(*MOUNT)
+        ok = np.isfinite(ranges)
+        pts = np.stack([ranges * np.cos(angles), ranges * np.sin(angles)], axis=-1)[ok]
+        clouds.append(se2.transform_points(laser2odom, pts))
+        msgs.append(('/scan', 'sensor_msgs/msg/LaserScan', ns, _scan(ranges, ns)))
+        msgs.append(('/cloud', 'sensor_msgs/msg/PointCloud2', ns, _cloud(clouds[-1], ns)))
+    return _write_bag(tmp_path / 'lab_bag', msgs), traj, clouds[-1]
+
+
+def test_bagdata_reads_back_what_was_written(lab_bag: tuple) -> None:
+    path, traj, last_cloud = lab_bag
+    data = bagdata.load(path)
+    n = traj.times.size
+    assert data.counts == {'/cloud': 3, '/frames': n, '/frames_static': 1, '/odom': n,
+                           '/scan': 3}
+    assert bagdata.topic_counts(path) == data.counts
+    assert data.odom is not None and data.odom.frame_id == 'odom'
+    assert_allclose(data.odom.times(), traj.times, atol=1e-9)
+    assert_allclose(data.odom.poses, traj.poses, atol=1e-12)
+    assert len(data.scans) == 3 and np.isnan(data.scans[0].ranges[3])
+    assert int(np.isnan(data.scans[0].points()[:, 0]).sum()) == 2
+    assert_allclose(data.clouds[-1].points, last_cloud, atol=1e-5)  # float32 on the wire
+    graph = data.frame_graph()
+    stamp = T0_NS + 1_234_567_890
+    expected = kinematics.pose_at([0.0, 0.0, np.pi / 4], LAB_ACTIONS, 0.5, 1.23456789)
+    # Links every 20 ms, interpolated linearly: within the chord error of a 20 ms arc.
+    got = se2.matrix_to_pose(graph.lookup('odom', 'base_link', stamp))
+    assert_allclose(got, expected, atol=2e-4)
+    assert graph.parent_of('laser') == 'base_link'
+
+
+def test_plot_bag_renders_every_figure_from_the_bag(lab_bag: tuple, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    path, _, _ = lab_bag
+    actions = tmp_path / 'actions.yaml'
+    actions.write_text(ACTIONS_YAML)
+    out = tmp_path / 'figs'
+    assert plot_bag.main([str(path), '-o', str(out), '--actions', str(actions),
+                          '--max-frames', '8']) == 0
+    printed = capsys.readouterr().out
+    for name in ('scan_laser.png', 'positions.png', 'scan_global.png', 'trajectory.png'):
+        assert str(out / name) in printed
+        assert _pixels(out / name).shape[0] > 300
+    with Image.open(out / 'motion.gif') as im:
+        assert im.n_frames == 8
+    assert _has_color(_pixels(out / 'trajectory.png'), figures.CLOSED_FORM_COLOR)
+
+
+def test_plot_bag_skips_what_the_bag_cannot_show(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    still = np.array([5.0, -7.0, -np.pi / 4])
+    msgs = [('/odom', 'nav_msgs/msg/Odometry', T0_NS + k, _odom(still, T0_NS + k))
+            for k in range(0, 10**9, 10**8)]
+    path = _write_bag(tmp_path / 'still', msgs)
+    assert plot_bag.main([str(path), '-o', str(tmp_path / 'figs')]) == 1
+    printed = capsys.readouterr().out
+    assert 'trajectory   skipped: the robot did not move' in printed
+    assert 'scan_laser   skipped: no LaserScan' in printed
+    assert not (tmp_path / 'figs' / 'trajectory.png').exists()
+
+
+def test_plot_bag_names_a_missing_bag(tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert plot_bag.main([str(tmp_path / 'nope'), '-o', str(tmp_path / 'figs')]) == 1
+    assert 'nope: no such bag' in capsys.readouterr().err
+
+
+def test_actions_file_rows_or_flat(tmp_path: Path) -> None:
+    flat = tmp_path / 'flat.yaml'
+    flat.write_text(ACTIONS_YAML)
+    rows = tmp_path / 'rows.yaml'
+    rows.write_text('/**:\n  ros__parameters:\n    actions: [[0.1, 0.5, 2.0], [1.0, 0.0, 4.0]]\n')
+    assert_allclose(plot_bag.load_actions(flat), LAB_ACTIONS, atol=0)
+    assert_allclose(plot_bag.load_actions(rows), [[0.1, 0.5, 2.0], [1.0, 0.0, 4.0]], atol=0)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('drive_script:\n  ros__parameters:\n    actions: [0.1, 0.5]\n')
+    with pytest.raises(ValueError, match='triples'):
+        plot_bag.load_actions(bad)

@@ -1,0 +1,282 @@
+"""Read a project bag back (rosbags ``AnyReader``, Jazzy typestore): poses, scans, clouds, links.
+
+An independent reader: no rclpy, no project writer code, only the bag on disk. Topics are
+found by message type (so remapped or namespaced recordings work); when several topics
+carry one type the conventional name wins (``/odom``, ``/scan``, ``/cloud``).
+Stamps are int nanoseconds from the message headers; poses are ``[x, y, theta]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+import contextlib
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.typesys import Stores, get_typestore
+
+from planar_robot import scan as scan_core
+from planar_robot.frames import FrameGraph
+from planar_robot.se2 import quaternion_to_yaw
+
+__all__ = [
+    'CLOUD', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData', 'BagReadError', 'Cloud', 'Link',
+    'Poses', 'Scan', 'frame_graph', 'load', 'open_bag', 'pick_topic', 'topic_counts',
+]
+
+Array = NDArray[np.float64]
+SECOND_NS = 1_000_000_000
+
+ODOMETRY = 'nav_msgs/msg/Odometry'
+SCAN = 'sensor_msgs/msg/LaserScan'
+CLOUD = 'sensor_msgs/msg/PointCloud2'
+TRANSFORM = 'geometry_msgs/msg/TransformStamped'
+TF = 'tf2_msgs/msg/TFMessage'
+PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud'}
+
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+# sensor_msgs/PointField datatypes (INT8 = 1 .. FLOAT64 = 8) as numpy scalar types.
+_FIELD_DTYPES = {1: 'i1', 2: 'u1', 3: 'i2', 4: 'u2', 5: 'i4', 6: 'u4', 7: 'f4', 8: 'f8'}
+
+
+class BagReadError(ValueError):
+    """A bag that cannot be read as asked; the message names the bag."""
+
+
+class Poses(NamedTuple):
+    """Odometry read back: ``stamps_ns`` (M,) int64, ``poses`` (M, 3) in ``frame_id``."""
+
+    stamps_ns: NDArray[np.int64]
+    poses: Array
+    frame_id: str
+    child_frame_id: str
+
+    def times(self) -> Array:
+        """(M,) s since the first stamp."""
+        return (self.stamps_ns - self.stamps_ns[0]).astype(np.float64) / SECOND_NS
+
+
+class Scan(NamedTuple):
+    """One ``LaserScan``: ranges (N,) m in ``frame_id`` and its beam geometry."""
+
+    stamp_ns: int
+    frame_id: str
+    ranges: Array
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+
+    def points(self) -> Array:
+        """(N, 2) points in the laser frame, m; NaN rows for invalid beams."""
+        pts, _ = scan_core.scan_points(self.ranges, self.angle_min, self.angle_increment,
+                                       self.range_min, self.range_max)
+        return pts
+
+
+class Cloud(NamedTuple):
+    """One ``PointCloud2``: its (N, 2) x, y points (m) in ``frame_id``."""
+
+    stamp_ns: int
+    frame_id: str
+    points: Array
+
+
+class Link(NamedTuple):
+    """One frame link: ``child``'s pose in ``parent`` at ``stamp_ns``."""
+
+    stamp_ns: int
+    parent: str
+    child: str
+    pose: Array
+    static: bool
+
+
+@dataclass
+class BagData:
+    """Everything the figures and the report need from one bag."""
+
+    path: Path
+    counts: dict[str, int]
+    types: dict[str, str]
+    start_ns: int
+    end_ns: int
+    odom: Poses | None = None
+    scans: list[Scan] = field(default_factory=list)
+    clouds: list[Cloud] = field(default_factory=list)
+    links: list[Link] = field(default_factory=list)
+    link_topics: list[str] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        """Time between the first and the last message (bag receive times), s."""
+        return (self.end_ns - self.start_ns) / SECOND_NS
+
+    def frame_graph(self, tolerance_ns: int = SECOND_NS // 10) -> FrameGraph:
+        """The bag's links in a ``FrameGraph`` holding the whole recording."""
+        return frame_graph(self.links, tolerance_ns=tolerance_ns)
+
+
+@contextlib.contextmanager
+def open_bag(path: str | os.PathLike[str]) -> Iterator[AnyReader]:
+    """An open ``AnyReader`` over the rosbag2 directory ``path`` (Jazzy types as fallback)."""
+    p = Path(path)
+    if not p.exists():
+        raise BagReadError(f'{p}: no such bag')
+    try:
+        reader = AnyReader([p], default_typestore=_TYPESTORE)
+        reader.open()
+    except (AnyReaderError, OSError) as exc:
+        raise BagReadError(f'{p}: cannot be read as a rosbag2 bag: {exc}') from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None) -> str | None:
+    """The topic carrying ``msgtype``: ``topic`` if given, else the preferred or only one.
+
+    Returns None when no topic has that type; raises ``BagReadError`` when ``topic`` has
+    another type or several topics qualify and none has the conventional name.
+    """
+    if topic is not None:
+        if types.get(topic) != msgtype:
+            raise BagReadError(f'topic {topic!r} is not {msgtype} '
+                               f'(it is {types.get(topic, "absent")})')
+        return topic
+    candidates = sorted(t for t, ty in types.items() if ty == msgtype)
+    if not candidates:
+        return None
+    if len(candidates) == 1:
+        return candidates[0]
+    if PREFERRED.get(msgtype) in candidates:
+        return PREFERRED[msgtype]
+    raise BagReadError(f'several {msgtype} topics ({", ".join(candidates)}): choose one')
+
+
+def topic_counts(path: str | os.PathLike[str]) -> dict[str, int]:
+    """Messages per topic, counted by reading every record (not from the metadata)."""
+    with open_bag(path) as reader:
+        counts = dict.fromkeys(sorted(reader.topics), 0)
+        for connection, _, _ in reader.messages():
+            counts[connection.topic] += 1
+    return counts
+
+
+def _stamp(header: Any) -> int:
+    return int(header.stamp.sec) * SECOND_NS + int(header.stamp.nanosec)
+
+
+def _yaw(q: Any) -> float:
+    return float(quaternion_to_yaw([q.x, q.y, q.z, q.w]))
+
+
+def _scan(msg: Any) -> Scan:
+    return Scan(_stamp(msg.header), msg.header.frame_id,
+                np.asarray(msg.ranges, dtype=np.float64), float(msg.angle_min),
+                float(msg.angle_increment), float(msg.range_min), float(msg.range_max))
+
+
+def cloud_xy(msg: Any) -> Array:
+    """(N, 2) x, y of a ``PointCloud2`` (any field layout with float x and y), m."""
+    names = [f.name for f in msg.fields]
+    if 'x' not in names or 'y' not in names:
+        raise BagReadError(f'PointCloud2 without x and y fields (fields: {names})')
+    order = '>' if msg.is_bigendian else '<'
+    xy = [f for f in msg.fields if f.name in ('x', 'y')]
+    dtype = np.dtype({
+        'names': [f.name for f in xy],
+        'formats': [order + _FIELD_DTYPES[int(f.datatype)] for f in xy],
+        'offsets': [int(f.offset) for f in xy],
+        'itemsize': int(msg.point_step),
+    })
+    data = np.asarray(msg.data, dtype=np.uint8).tobytes()
+    arr = np.frombuffer(data, dtype=dtype, count=int(msg.width) * int(msg.height))
+    return np.stack([arr['x'], arr['y']], axis=-1).astype(np.float64)
+
+
+def _cloud(msg: Any) -> Cloud:
+    return Cloud(_stamp(msg.header), msg.header.frame_id, cloud_xy(msg))
+
+
+def _link(msg: Any, static: bool) -> Link:
+    t, r = msg.transform.translation, msg.transform.rotation
+    return Link(_stamp(msg.header), msg.header.frame_id, msg.child_frame_id,
+                np.array([t.x, t.y, _yaw(r)]), static)
+
+
+def _is_static(topic: str) -> bool:
+    return topic.rstrip('/').endswith('_static')
+
+
+def _link_topics(types: dict[str, str]) -> list[str]:
+    """The frame-link topics to read: ``frames``/``frames_static`` if any, else ``/tf*``.
+
+    The recorder writes the same links both ways; reading one family avoids duplicates.
+    """
+    stamped = sorted(t for t, ty in types.items() if ty == TRANSFORM)
+    return stamped or sorted(t for t, ty in types.items() if ty == TF)
+
+
+def load(path: str | os.PathLike[str], odom_topic: str | None = None,
+         scan_topic: str | None = None, cloud_topic: str | None = None) -> BagData:
+    """Read the whole bag once: counts, types, odometry, scans, clouds and frame links."""
+    with open_bag(path) as reader:
+        types = {topic: info.msgtype for topic, info in reader.topics.items()}
+        topics = {
+            'odom': pick_topic(types, ODOMETRY, odom_topic),
+            'scan': pick_topic(types, SCAN, scan_topic),
+            'cloud': pick_topic(types, CLOUD, cloud_topic),
+        }
+        link_topics = _link_topics(types)
+        wanted = {t for t in topics.values() if t is not None} | set(link_topics)
+        counts = dict.fromkeys(sorted(types), 0)
+        stamps: list[int] = []
+        poses: list[Array] = []
+        frames = ('', '')
+        data = BagData(Path(path), counts, types, reader.start_time, reader.end_time,
+                       link_topics=link_topics)
+        for connection, _, raw in reader.messages():
+            topic = connection.topic
+            counts[topic] += 1
+            if topic not in wanted:
+                continue
+            msg = reader.deserialize(raw, connection.msgtype)
+            if topic == topics['odom']:
+                p, q = msg.pose.pose.position, msg.pose.pose.orientation
+                stamps.append(_stamp(msg.header))
+                poses.append(np.array([p.x, p.y, _yaw(q)]))
+                frames = (msg.header.frame_id, msg.child_frame_id)
+            elif topic == topics['scan']:
+                data.scans.append(_scan(msg))
+            elif topic == topics['cloud']:
+                data.clouds.append(_cloud(msg))
+            elif connection.msgtype == TF:
+                data.links.extend(_link(t, _is_static(topic)) for t in msg.transforms)
+            else:
+                data.links.append(_link(msg, _is_static(topic)))
+    if poses:
+        order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
+        data.odom = Poses(np.asarray(stamps, dtype=np.int64)[order], np.vstack(poses)[order],
+                          *frames)
+    return data
+
+
+def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10) -> FrameGraph:
+    """A ``FrameGraph`` with every link (history spanning all of them).
+
+    ``tolerance_ns``: lookups up to that far outside a dynamic link's samples hold the
+    nearest one (a scan stamped just before the first pose of a robot standing still).
+    """
+    stamps = [link.stamp_ns for link in links] or [0]
+    graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
+                       tolerance_ns=tolerance_ns)
+    for link in sorted(links, key=lambda k: k.stamp_ns):
+        graph.set_transform(link.parent, link.child, link.stamp_ns, link.pose, static=link.static)
+    return graph

@@ -1,0 +1,241 @@
+"""plot_bag: the lab's figures from any bag the project records.
+
+``plot_bag BAG -o DIR`` reads BAG back (``bagdata``, rosbags) and writes what its data allows:
+
+- scans: ``scan_laser.png`` (the last scan in the laser frame);
+- scans + frame links: ``positions.png`` (robot and laser in the global frame) and
+  ``scan_global.png`` (the cloud recorded with that scan, or the scan projected through the
+  recorded links when there is no cloud);
+- odometry that moves: ``trajectory.png`` and ``motion.gif``; with ``--actions`` the
+  closed-form poses at the action boundaries are overlaid (from ``--initial-pose``, default
+  the first recorded pose).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import sys
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+import yaml
+
+from planar_robot import kinematics, se2
+from planar_robot.frames import FrameError
+from planar_robot.lab import figures
+from planar_robot.lab.bagdata import BagData, BagReadError, Scan, load
+
+__all__ = ['Motion', 'Rendered', 'load_actions', 'main', 'node_params', 'render_bag']
+
+Array = NDArray[np.float64]
+MOVED_M = 1e-3
+"""A recording whose odometry spans less than this (m, and rad) shows no trajectory."""
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The closed form a recorded trajectory is compared with: start pose, actions, geometry."""
+
+    pose0: Array
+    """[x, y, theta] at the start of the first action (m, m, rad, global frame)."""
+    actions: Array
+    """(K, 3) rows (v_left m/s, v_right m/s, duration s)."""
+    wheel_separation: float
+    """m."""
+
+    def boundary_poses(self) -> Array:
+        """(K + 1, 3) closed-form poses at the action boundaries (``kinematics.simulate``)."""
+        return kinematics.simulate(self.pose0, self.actions, self.wheel_separation).poses
+
+    def pose_at(self, t: Any) -> Array:
+        """Closed-form poses at ``t`` s from the start of the first action."""
+        return kinematics.pose_at(self.pose0, self.actions, self.wheel_separation, t)
+
+    @property
+    def duration(self) -> float:
+        """Total duration of the actions, s."""
+        return float(np.sum(self.actions[:, 2]))
+
+
+@dataclass
+class Rendered:
+    """The files written and, for each figure not drawn, why not."""
+
+    files: dict[str, Path] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+
+
+def node_params(path: str | os.PathLike[str], node: str) -> dict[str, Any]:
+    """The ``ros__parameters`` for ``node`` in a ROS params file (``/**`` entries first)."""
+    with open(path, encoding='utf-8') as fh:
+        doc = yaml.safe_load(fh) or {}
+    if not isinstance(doc, dict):
+        raise ValueError(f'{path}: not a ROS parameters file (top level is not a mapping)')
+    params: dict[str, Any] = {}
+    for key in ('/**', node, '/' + node):
+        entry = doc.get(key)
+        if isinstance(entry, dict):
+            params.update(entry.get('ros__parameters') or {})
+    return params
+
+
+def load_actions(path: str | os.PathLike[str], node: str = 'drive_script') -> Array:
+    """(K, 3) actions from a params file: ``actions`` as rows or flat (v_l, v_r, t) triples."""
+    params = node_params(path, node)
+    if 'actions' not in params:
+        raise ValueError(f'{path}: no {node}.ros__parameters.actions')
+    flat = np.asarray(params['actions'], dtype=np.float64).ravel()
+    if flat.size == 0 or flat.size % 3:
+        raise ValueError(f'{path}: actions must be (v_left, v_right, duration) triples, '
+                         f'got {flat.size} numbers')
+    return kinematics.check_actions(flat.reshape(-1, 3))
+
+
+def _chosen_scan(data: BagData) -> Scan:
+    return data.scans[-1]
+
+
+def _global_frame(data: BagData) -> str:
+    if data.clouds:
+        return data.clouds[-1].frame_id
+    if data.odom is not None:
+        return data.odom.frame_id
+    return 'odom'
+
+
+def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
+    """Scan in the laser frame; robot, laser and scan in the global frame."""
+    if not data.scans:
+        for name in ('scan_laser', 'positions', 'scan_global'):
+            rendered.skipped[name] = 'no LaserScan in the bag'
+        return
+    scan = _chosen_scan(data)
+    laser = scan.frame_id
+    pts_laser = scan.points()
+    rendered.files['scan_laser'] = figures.render_scan_laser(
+        pts_laser, out_dir / 'scan_laser.png', laser_frame=laser)
+    graph = data.frame_graph()
+    base = graph.parent_of(laser)
+    world = _global_frame(data)
+    if base is None:
+        for name in ('positions', 'scan_global'):
+            rendered.skipped[name] = f'no frame link to {laser!r} in the bag'
+        return
+    try:
+        laser2world = graph.lookup(world, laser, scan.stamp_ns)
+        base2world = graph.lookup(world, base, scan.stamp_ns)
+    except FrameError as exc:
+        for name in ('positions', 'scan_global'):
+            rendered.skipped[name] = f'frames: {exc}'
+        return
+    laser_pose, base_pose = se2.matrix_to_pose(laser2world), se2.matrix_to_pose(base2world)
+    names = {'global_frame': world, 'base_frame': base, 'laser_frame': laser}
+    rendered.files['positions'] = figures.render_positions(
+        base_pose, laser_pose, out_dir / 'positions.png', **names)
+    cloud = _cloud_for(data, scan)
+    if cloud is not None:
+        pts_world, label = cloud, 'cloud'
+        title = f'Scan in the global frame ({world}): the recorded cloud'
+    else:
+        pts_world, label = se2.transform_points(laser2world, pts_laser), 'scan'
+        title = f'Scan projected into {world} through the recorded frames'
+    rendered.files['scan_global'] = figures.render_scan_global(
+        pts_world, base_pose, laser_pose, out_dir / 'scan_global.png', points_label=label,
+        title=title, **names)
+
+
+def _cloud_for(data: BagData, scan: Scan) -> Array | None:
+    """The recorded cloud of ``scan`` (same stamp), or None."""
+    for cloud in reversed(data.clouds):
+        if cloud.stamp_ns == scan.stamp_ns:
+            return cloud.points
+    return None
+
+
+def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
+                  motion: Motion | None = None,
+                  max_frames: int = figures.GIF_MAX_FRAMES) -> None:
+    """Trajectory (with the closed-form boundary poses) and the animation."""
+    odom = data.odom
+    if odom is None or odom.poses.shape[0] < 2:
+        reason = 'no Odometry in the bag' if odom is None else 'a single Odometry message'
+        rendered.skipped['trajectory'] = rendered.skipped['motion'] = reason
+        return
+    span = np.ptp(odom.poses, axis=0)
+    if np.all(span < MOVED_M):
+        rendered.skipped['trajectory'] = rendered.skipped['motion'] = (
+            f'the robot did not move (odometry spans < {MOVED_M} m)')
+        return
+    boundary = None if motion is None else motion.boundary_poses()
+    times = odom.times()
+    rendered.files['trajectory'] = figures.render_trajectory(
+        odom.poses, out_dir / 'trajectory.png', times=times, boundary_poses=boundary,
+        global_frame=odom.frame_id)
+    rendered.files['motion'] = figures.render_animation(
+        times, odom.poses, out_dir / 'motion.gif', boundary_poses=boundary,
+        global_frame=odom.frame_id, max_frames=max_frames)
+
+
+def render_bag(data: BagData, out_dir: str | os.PathLike[str], motion: Motion | None = None,
+               max_frames: int = figures.GIF_MAX_FRAMES) -> Rendered:
+    """Every figure ``data`` allows, written under ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rendered = Rendered()
+    render_sensing(data, out, rendered)
+    render_motion(data, out, rendered, motion, max_frames)
+    return rendered
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='plot_bag', description="The lab's figures (PNG, GIF) from a project bag.")
+    p.add_argument('bag', type=Path, help='rosbag2 directory (metadata.yaml + .mcap)')
+    p.add_argument('-o', '--out', type=Path, required=True, help='folder for the figures')
+    p.add_argument('--actions', type=Path,
+                   help='params file with drive_script actions: overlay the closed form')
+    p.add_argument('--initial-pose', type=float, nargs=3, metavar=('X', 'Y', 'THETA'),
+                   help='start pose of the closed form (default: the first recorded pose)')
+    p.add_argument('--wheel-separation', type=float, default=0.5, help='m (default 0.5)')
+    p.add_argument('--max-frames', type=int, default=figures.GIF_MAX_FRAMES,
+                   help=f'animation frames at most (default {figures.GIF_MAX_FRAMES})')
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: ``plot_bag BAG -o DIR [--actions FILE]``; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        data = load(args.bag)
+        motion = None
+        if args.actions is not None:
+            if args.initial_pose is not None:
+                pose0 = np.asarray(args.initial_pose, dtype=np.float64)
+            elif data.odom is not None:
+                pose0 = data.odom.poses[0]
+            else:
+                raise ValueError('--actions needs --initial-pose: the bag has no odometry')
+            motion = Motion(se2.check_pose(pose0, '--initial-pose'),
+                            load_actions(args.actions), args.wheel_separation)
+        if args.max_frames < 2:
+            raise ValueError(f'--max-frames must be >= 2, got {args.max_frames}')
+        rendered = render_bag(data, args.out, motion, args.max_frames)
+    except (BagReadError, OSError, ValueError) as exc:
+        print(f'plot_bag: error: {exc}', file=sys.stderr)
+        return 1
+    print(f'{args.bag}: {sum(data.counts.values())} messages on {len(data.counts)} topics, '
+          f'{data.duration_s:.2f} s')
+    for name, path in rendered.files.items():
+        print(f'  {name:12s} {path}')
+    for name, why in rendered.skipped.items():
+        print(f'  {name:12s} skipped: {why}')
+    return 0 if rendered.files else 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
