@@ -1,0 +1,122 @@
+"""Message types for bags: definitions, hashes and CDR re-encoding with rosbags' Jazzy typestore.
+
+No rclpy here. Type names are ROS 2 full names, ``pkg/msg/Type``.
+"""
+
+from __future__ import annotations
+
+from functools import cache, lru_cache
+import importlib
+import os
+from pathlib import Path
+from typing import Any
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+TF_TYPE = 'tf2_msgs/msg/TFMessage'
+TRANSFORM_TYPE = 'geometry_msgs/msg/TransformStamped'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+
+SCHEMA_ENCODING = 'ros2msg'
+MESSAGE_ENCODING = 'cdr'
+
+
+class UnknownTypeError(LookupError):
+    """A message type neither rosbags' Jazzy typestore nor any ``share/<pkg>/msg`` defines."""
+
+
+@lru_cache(maxsize=1)
+def typestore() -> Typestore:
+    """The process-wide Jazzy typestore (extended on demand with installed ``.msg`` files)."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _msg_file(msgtype: str) -> Path | None:
+    """The installed ``share/<pkg>/msg/<Type>.msg`` of ``msgtype`` on ``AMENT_PREFIX_PATH``."""
+    pkg, kind, name = msgtype.split('/')
+    for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
+        path = Path(prefix) / 'share' / pkg / kind / f'{name}.msg'
+        if path.is_file():
+            return path
+    return None
+
+
+def _referenced_types(fielddef: Any) -> list[str]:
+    """Complex type names referenced by one parsed field definition (nested in arrays)."""
+    names: list[str] = []
+    stack = [fielddef]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            if '/' in item:
+                names.append(item)
+        elif isinstance(item, tuple | list):
+            stack.extend(item)
+    return names
+
+
+def ensure_type(msgtype: str) -> None:
+    """Make ``msgtype`` (and its dependencies) known to the typestore; raise ``UnknownTypeError``.
+
+    Types missing from the Jazzy store are read from installed ``.msg`` files.
+    """
+    store = typestore()
+    if msgtype in store.fielddefs:
+        return
+    if msgtype.count('/') != 2:
+        raise UnknownTypeError(f'{msgtype!r} is not a full type name like pkg/msg/Type')
+    found: dict[str, Any] = {}
+    pending = [msgtype]
+    while pending:
+        name = pending.pop()
+        if name in store.fielddefs or name in found:
+            continue
+        path = _msg_file(name) if name.count('/') == 2 else None
+        if path is None:
+            raise UnknownTypeError(f'no definition of {name!r} (needed by {msgtype!r})')
+        types = get_types_from_msg(path.read_text(), name)
+        found.update(types)
+        for _consts, fields in types.values():
+            for _fname, fdef in fields:
+                pending.extend(_referenced_types(fdef))
+    store.register(found)
+
+
+@cache
+def message_definition(msgtype: str) -> str:
+    """The ``ros2msg`` text of ``msgtype`` with its dependencies, as rosbag2 stores it."""
+    ensure_type(msgtype)
+    text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
+    return text
+
+
+@cache
+def type_hash(msgtype: str) -> str:
+    """The ``RIHS01_...`` type description hash of ``msgtype``."""
+    ensure_type(msgtype)
+    return typestore().hash_rihs01(msgtype)
+
+
+def import_message_class(msgtype: str) -> type | None:
+    """The Python message class of ``pkg/msg/Type`` (``from pkg.msg import Type``), or None."""
+    try:
+        pkg, kind, name = msgtype.split('/')
+        cls = getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+    except (ValueError, ImportError, AttributeError):
+        return None
+    return cls if isinstance(cls, type) else None
+
+
+def transform_to_tf(cdr: bytes | memoryview) -> bytes:
+    """A ``TransformStamped`` CDR message as a one-link ``tf2_msgs/msg/TFMessage`` CDR message."""
+    store = typestore()
+    link = store.deserialize_cdr(cdr, TRANSFORM_TYPE)
+    tf_message = store.types[TF_TYPE](transforms=[link])
+    return bytes(store.serialize_cdr(tf_message, TF_TYPE))
+
+
+def decode(cdr: bytes | memoryview, msgtype: str) -> Any:
+    """Deserialize CDR bytes of ``msgtype`` into a rosbags message object (for checks, viewers)."""
+    ensure_type(msgtype)
+    return typestore().deserialize_cdr(cdr, msgtype)

@@ -1,0 +1,264 @@
+"""Write rosbag2-compatible MCAP bag directories with the mcap library's Writer.
+
+Layout as rosbag2 (Jazzy) writes it: ``DIR/metadata.yaml`` plus ``DIR/DIR_<i>.mcap`` files,
+profile ``ros2``, one ``ros2msg`` schema per type, one ``cdr`` channel per topic with
+``offered_qos_profiles`` and ``topic_type_hash`` metadata, a ``rosbag2`` metadata record.
+Unlike rosbag2 (and rosbags' MCAP writer) chunks carry CRCs, and chunks are closed by size
+*and* age, so a killed recorder leaves a file readable up to its last complete chunk.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import errno
+import os
+from pathlib import Path
+import time
+from types import TracebackType
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from planar_robot.bag import metadata as meta
+from planar_robot.bag import qos_yaml
+from planar_robot.bag.types import MESSAGE_ENCODING, SCHEMA_ENCODING, message_definition
+
+PROFILE = 'ros2'
+COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE}
+RECORD_OVERHEAD = 31
+"""Bytes an MCAP message record adds to its payload (opcode, length, channel, seq, 2 times)."""
+
+
+class BagWriteError(RuntimeError):
+    """The bag could not be written (e.g. the disk is full); the message says what to do."""
+
+
+@dataclass(frozen=True)
+class WriterOptions:
+    """How to write: chunk compression, chunk bounds, optional split of the bag into files."""
+
+    compression: str = 'zstd'
+    chunk_size: int = 768 * 1024
+    """Close a chunk once this many uncompressed bytes are in it (mcap's C++ default)."""
+    chunk_interval: float = 0.5
+    """Close a chunk once it is this old (s), so a crash loses at most that much."""
+    max_file_size: int = 0
+    """Split: start a new file once the current one has this many bytes (0: never)."""
+    max_file_duration: float = 0.0
+    """Split: start a new file once it spans this much log time (s) (0: never)."""
+
+    def __post_init__(self) -> None:
+        """Validate the options (``ValueError`` names the bad one)."""
+        if self.compression not in COMPRESSIONS:
+            raise ValueError(f'compression must be one of {sorted(COMPRESSIONS)}, '
+                             f'not {self.compression!r}')
+        if self.chunk_size <= 0 or self.chunk_interval <= 0:
+            raise ValueError('chunk_size and chunk_interval must be > 0')
+        if self.max_file_size < 0 or self.max_file_duration < 0:
+            raise ValueError('max_file_size and max_file_duration must be >= 0')
+
+
+class _File:
+    """One open ``.mcap`` file of the bag."""
+
+    def __init__(self, path: Path, options: WriterOptions) -> None:
+        self.path = path
+        self.info = meta.FileInfo(path.name)
+        self.stream: IO[bytes] = open(path, 'xb')  # noqa: SIM115 (closed in close())
+        self.mcap = Writer(self.stream, chunk_size=2**62,
+                           compression=COMPRESSIONS[options.compression], enable_crcs=True)
+        self.mcap.start(profile=PROFILE, library='planar_robot bag_record')
+        self.schemas: dict[str, int] = {}
+        self.channels: dict[str, int] = {}
+        self.chunk_bytes = 0
+        self.chunk_since = 0.0
+
+    def add_topic(self, topic: meta.TopicInfo) -> None:
+        if topic.type not in self.schemas:
+            self.schemas[topic.type] = self.mcap.register_schema(
+                topic.type, SCHEMA_ENCODING, message_definition(topic.type).encode())
+        self.channels[topic.name] = self.mcap.register_channel(
+            topic.name, MESSAGE_ENCODING, self.schemas[topic.type],
+            {'offered_qos_profiles': qos_yaml.dump(topic.offered_qos),
+             'topic_type_hash': topic.type_hash})
+
+    def size(self) -> int:
+        return self.stream.tell()
+
+    def close(self, info: dict[str, Any]) -> None:
+        try:
+            self.mcap.add_metadata('rosbag2', {
+                'serialized_metadata': meta.dump_information(info)})
+            self.mcap.finish()
+            self.stream.flush()
+            os.fsync(self.stream.fileno())
+        finally:
+            self.stream.close()
+
+
+class BagWriter:
+    """A bag directory being written; use as a context manager.
+
+    >>> with BagWriter(path) as bag:
+    ...     bag.add_topic('/chatter', 'std_msgs/msg/String', offered_qos)
+    ...     bag.write('/chatter', log_time_ns, cdr_bytes)
+    """
+
+    def __init__(self, bag_dir: Path | str, options: WriterOptions | None = None,
+                 custom_data: dict[str, str] | None = None) -> None:
+        self.path = Path(bag_dir)
+        self.options = options or WriterOptions()
+        self.custom_data = dict(custom_data or {})
+        self.topics: dict[str, meta.TopicInfo] = {}
+        self.files: list[meta.FileInfo] = []
+        self.bytes_written = 0
+        """Payload bytes (serialized messages) accepted."""
+        self._file: _File | None = None
+        self._closed_size = 0
+        self._broken: BagWriteError | None = None
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def open(self) -> BagWriter:
+        """Create the bag directory (it must not exist, or be empty) and its first file."""
+        if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
+            raise BagWriteError(f'{self.path} exists already and is not an empty directory')
+        self.path.mkdir(parents=True, exist_ok=True)
+        self._open_file()
+        return self
+
+    def __enter__(self) -> BagWriter:
+        """Open; return self."""
+        return self.open()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        """Close."""
+        self.close()
+
+    @property
+    def message_count(self) -> int:
+        """Messages accepted so far."""
+        return sum(f.count for f in self.files)
+
+    @property
+    def size(self) -> int:
+        """Bytes in the bag's files so far."""
+        return self._closed_size + (self._file.size() if self._file else 0)
+
+    def information(self) -> dict[str, Any]:
+        """The current ``rosbag2_bagfile_information`` of the bag."""
+        return meta.bag_information(list(self.topics.values()), self.files, self.custom_data)
+
+    def close(self) -> None:
+        """Finish the open file (summary, CRCs, ``rosbag2`` record) and write metadata.yaml.
+
+        Raises ``BagWriteError`` when the disk refuses; what was flushed before stays readable.
+        """
+        file, self._file = self._file, None
+        if file is None:
+            return
+        if self._broken is not None:
+            try:
+                file.stream.close()
+            except OSError:
+                pass
+            raise self._broken
+        self._guard(lambda: file.close(self.information()))
+        self._guard(lambda: meta.write_metadata(self.path, self.information()))
+
+    # -- writing -----------------------------------------------------------------------------
+    def add_topic(self, name: str, msgtype: str, offered_qos: list[qos_yaml.QosDict],
+                  type_hash: str = '') -> meta.TopicInfo:
+        """Register ``name`` (a channel in every file from now on); return its TopicInfo.
+
+        Raises ``UnknownTypeError`` when no definition of ``msgtype`` is known and
+        ``ValueError`` when ``name`` is registered already.
+        """
+        if name in self.topics:
+            raise ValueError(f'topic {name!r} is registered already')
+        if not type_hash:
+            from planar_robot.bag.types import type_hash as rihs01
+            type_hash = rihs01(msgtype)
+        topic = meta.TopicInfo(name, msgtype, list(offered_qos), type_hash)
+        file = self._require_file()
+        self._guard(lambda: file.add_topic(topic))
+        self.topics[name] = topic
+        return topic
+
+    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview,
+              publish_time_ns: int | None = None) -> None:
+        """Append one serialized message of a registered ``topic``, logged at ``log_time_ns``."""
+        file = self._require_file()
+        if self._should_split(file, log_time_ns):
+            file = self._split()
+        channel = file.channels[topic]
+        pub = log_time_ns if publish_time_ns is None else publish_time_ns
+        if file.chunk_bytes == 0:
+            file.chunk_since = time.monotonic()
+        self._guard(lambda: file.mcap.add_message(channel, log_time_ns, bytes(data), pub))
+        size = len(data)
+        file.chunk_bytes += size + RECORD_OVERHEAD
+        file.info.add(log_time_ns)
+        self.topics[topic].count += 1
+        self.bytes_written += size
+        if file.chunk_bytes >= self.options.chunk_size:
+            self.flush()
+
+    def tick(self) -> None:
+        """Close the open chunk when it is older than ``chunk_interval``; call it periodically."""
+        file = self._file
+        if file is not None and file.chunk_bytes and (
+                time.monotonic() - file.chunk_since >= self.options.chunk_interval):
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the open chunk and hand everything written to the OS."""
+        file = self._require_file()
+        self._guard(file.mcap.flush)
+        file.chunk_bytes = 0
+
+    # -- internals ---------------------------------------------------------------------------
+    def _require_file(self) -> _File:
+        if self._broken is not None:
+            raise self._broken
+        if self._file is None:
+            raise BagWriteError(f'bag {self.path} is not open')
+        return self._file
+
+    def _guard(self, action: Any) -> Any:
+        try:
+            return action()
+        except OSError as exc:
+            reason = 'the disk is full' if exc.errno == errno.ENOSPC else (
+                exc.strerror or str(exc))
+            self._broken = BagWriteError(
+                f'cannot write bag {self.path}: {reason}; what was written before is '
+                f'readable up to its last complete chunk (run `bag_repair {self.path}`)')
+            raise self._broken from exc
+
+    def _open_file(self) -> _File:
+        index = len(self.files)
+        path = self.path / f'{self.path.name}_{index}.mcap'
+        file = self._guard(lambda: _File(path, self.options))
+        self._file = file
+        self.files.append(file.info)
+        for topic in self.topics.values():
+            self._guard(lambda t=topic: file.add_topic(t))
+        return file
+
+    def _should_split(self, file: _File, log_time_ns: int) -> bool:
+        if not file.info.count:
+            return False
+        opts = self.options
+        if opts.max_file_size and file.size() + file.chunk_bytes >= opts.max_file_size:
+            return True
+        return bool(opts.max_file_duration) and (
+            log_time_ns - file.info.start_ns >= opts.max_file_duration * 1e9)
+
+    def _split(self) -> _File:
+        file = self._require_file()
+        self._guard(lambda: file.close(self.information()))
+        self._closed_size += file.path.stat().st_size
+        self._guard(lambda: meta.write_metadata(self.path, self.information()))
+        return self._open_file()
