@@ -1,0 +1,166 @@
+"""scan_to_world: project each ``LaserScan`` into the global frame as a ``PointCloud2``.
+
+Keeps a frame graph (core ``frames``) fed by ``frames`` (dynamic links) and ``frames_static``
+(the mount); looks up ``global_frame <- laser`` at the scan's stamp, interpolated between
+pose samples, and per beam (``stamp + i * time_increment``) when ``time_increment`` != 0.
+A scan whose chain is not covered yet waits in a bounded queue, retried whenever a frame
+arrives and on a timer, for up to ``wait_timeout`` s (node clock); then it is dropped with a
+throttled warning naming the missing link. The cloud (QoS SENSOR, frame ``global_frame``, the
+scan's stamp) holds the valid beams only: x, y, z float32 [, intensity float32], index uint32.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from geometry_msgs.msg import TransformStamped
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import LaserScan, PointCloud2
+
+from planar_robot import adapters
+from planar_robot.frames import SECOND_NS, ExtrapolationError, FrameError, FrameGraph
+from planar_robot.nodes.common import declare, run
+from planar_robot.projection import beam_stamps, cloud_array, project_scan
+from planar_robot.qos import LATCHED, SENSOR, STATE
+
+RETRY_PERIOD = 0.05
+"""Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
+THROTTLE = 2.0
+"""Seconds between two warnings of one kind."""
+
+
+@dataclass
+class _Pending:
+    msg: LaserScan
+    received_ns: int
+    error: str = ''
+
+
+class _Drop(Exception):
+    """A scan that can never be projected (bad fields, or older than the frame history)."""
+
+
+class ScanToWorld(Node):
+    """LaserScan in, PointCloud2 in the global frame out; one cloud per projected scan."""
+
+    def __init__(self) -> None:
+        super().__init__('scan_to_world')
+        self.global_frame = declare(self, 'global_frame', 'odom',
+                                    'frame of the clouds (the chain must reach it)',
+                                    read_only=True)
+        self.sensor_frame = declare(self, 'sensor_frame', '',
+                                    "the scans' frame; '' uses each scan's header.frame_id",
+                                    read_only=True)
+        wait = declare(self, 'wait_timeout', 0.5,
+                       'how long a scan may wait for its transforms (s) before it is dropped',
+                       min_value=0.0, max_value=60.0, read_only=True)
+        self.queue_size = declare(self, 'queue_size', 20, 'scans waiting for transforms, at most',
+                                  min_value=1, max_value=10000, integer=True, read_only=True)
+        history = declare(self, 'buffer_length', 10.0, 'frame history kept (s)',
+                          min_value=0.1, max_value=3600.0, read_only=True)
+        self.wait_ns = int(round(wait * SECOND_NS))
+        self.graph = FrameGraph(history_ns=int(round(history * SECOND_NS)))
+        self._pending: deque[_Pending] = deque()
+        self._dropped = 0
+
+        self._cloud_pub = self.create_publisher(PointCloud2, 'cloud', SENSOR)
+        self.create_subscription(LaserScan, 'scan', self.on_scan, SENSOR)
+        self.create_subscription(TransformStamped, 'frames',
+                                 lambda m: self.on_frame(m, static=False), STATE)
+        self.create_subscription(TransformStamped, 'frames_static',
+                                 lambda m: self.on_frame(m, static=True), LATCHED)
+        self.create_timer(RETRY_PERIOD, self.process)
+        self.get_logger().info(f'projecting scans into {self.global_frame!r}, waiting up to '
+                               f'{wait:g} s for transforms ({self.queue_size} scans at most)')
+
+    def on_scan(self, msg: LaserScan) -> None:
+        """Queue the scan and try to project what is pending."""
+        self._pending.append(_Pending(msg, self.get_clock().now().nanoseconds))
+        if len(self._pending) > self.queue_size:
+            old = self._pending.popleft()
+            self._drop(old, f'the queue is full ({self.queue_size} scans waiting); '
+                       f'last error: {old.error or "none"}')
+        self.process()
+
+    def on_frame(self, msg: TransformStamped, static: bool) -> None:
+        """Add one link sample to the graph, then retry the pending scans."""
+        parent, child, stamp_ns, pose = adapters.transform_to_pose(msg)
+        try:
+            restarted = self.graph.set_transform(parent, child, stamp_ns, pose, static=static)
+        except (FrameError, ValueError) as exc:
+            self.get_logger().warning(f'ignored link {parent!r} -> {child!r}: {exc}',
+                                      throttle_duration_sec=THROTTLE)
+            return
+        if restarted:
+            self.get_logger().warning(f'time went backwards on {parent!r} -> {child!r}: '
+                                      'its history restarts', throttle_duration_sec=THROTTLE)
+        self.process()
+
+    def process(self) -> None:
+        """Project every pending scan whose chain is covered; drop the expired ones."""
+        now = self.get_clock().now().nanoseconds
+        waiting: deque[_Pending] = deque()
+        for item in self._pending:
+            try:
+                cloud = self.project(item.msg)
+            except _Drop as exc:
+                self._drop(item, str(exc))
+            except FrameError as exc:
+                item.error = str(exc)
+                if now - item.received_ns >= self.wait_ns:
+                    self._drop(item, f'no transform {self.global_frame!r} <- '
+                               f'{self._frame(item.msg)!r} after {self.wait_ns / SECOND_NS:g} s: '
+                               f'{exc}')
+                else:
+                    waiting.append(item)
+            else:
+                self._cloud_pub.publish(cloud)
+        self._pending = waiting
+
+    def project(self, msg: LaserScan) -> PointCloud2:
+        """The scan's cloud; ``FrameError`` while the chain does not cover it yet."""
+        ranges, intensities = adapters.scan_arrays(msg)
+        stamp_ns = adapters.stamp_to_ns(msg.header.stamp)
+        frame = self._frame(msg)
+        try:
+            stamps = (beam_stamps(stamp_ns, ranges.size, msg.time_increment)
+                      if msg.time_increment != 0.0 else np.int64(stamp_ns))
+            laser2global = self.graph.lookup(self.global_frame, frame, stamps)
+        except ExtrapolationError as exc:
+            span = self.graph.time_range(exc.child)
+            if span is not None and int(np.min(stamps)) < span[0]:
+                raise _Drop(f'older than the frame history: {exc}') from None
+            raise
+        except FrameError:
+            raise
+        except ValueError as exc:
+            raise _Drop(f'bad scan: {exc}') from None
+        try:
+            points, index = project_scan(ranges, msg.angle_min, msg.angle_increment,
+                                         msg.range_min, msg.range_max, laser2global)
+        except ValueError as exc:
+            raise _Drop(f'bad scan: {exc}') from None
+        return adapters.point_cloud(cloud_array(points, index, intensities),
+                                    self.global_frame, stamp_ns)
+
+    def _frame(self, msg: LaserScan) -> str:
+        return self.sensor_frame or msg.header.frame_id
+
+    def _drop(self, item: _Pending, reason: str) -> None:
+        self._dropped += 1
+        stamp = adapters.stamp_to_ns(item.msg.header.stamp) / SECOND_NS
+        self.get_logger().warning(f'dropped the scan stamped {stamp:.3f} s '
+                                  f'({self._dropped} dropped so far): {reason}',
+                                  throttle_duration_sec=THROTTLE)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``scan_to_world --ros-args -p global_frame:=odom``."""
+    return run(ScanToWorld, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,218 @@
+"""scan_to_world as a process over real DDS: world clouds at the scan's stamp, waits, drops."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+import math
+from pathlib import Path
+import subprocess
+import time
+from typing import Any
+
+from geometry_msgs.msg import TransformStamped
+import numpy as np
+from numpy.testing import assert_allclose, assert_array_equal
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import LaserScan, PointCloud2
+
+from planar_robot import adapters
+from planar_robot.qos import LATCHED, SENSOR, STATE
+from planar_robot.room import load_room
+from planar_robot.scan import load_scan, valid_mask
+from planar_robot.se2 import pose_to_matrix
+from planar_robot.testing.fixtures import executable, wait_for
+
+ROOT = Path(__file__).resolve().parents[2]
+STARTUP = 15.0
+"""Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
+LAB_ROBOT = (5.0, -7.0, -math.pi / 4)
+LAB_MOUNT = (0.2, 0.0, math.pi)
+POINT_TOL = 1e-5
+"""m: float32 ranges, angles and cloud coordinates at 13 m are each good to ~1e-6 m."""
+ROUNDING = 0.005
+"""m: the scan file's two decimals put each range within 5 mm of the true one."""
+
+
+@pytest.fixture
+def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    yield lambda period: executor.spin_once(timeout_sec=period)
+    executor.shutdown()
+
+
+def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
+    received: list[Any] = []
+    node.create_subscription(msg_type, topic, received.append, qos)
+    return received
+
+
+def now_ns(node: Any) -> int:
+    return node.get_clock().now().nanoseconds
+
+
+def lab_points(ranges: np.ndarray, index: np.ndarray, robot: tuple[float, ...]) -> np.ndarray:
+    """The lab's formula T_robot @ T_mount @ p for beams ``index`` of a -pi/2..pi/2 scan."""
+    angles = np.linspace(-math.pi / 2, math.pi / 2, ranges.size)[index]
+    p = np.stack([ranges[index] * np.cos(angles), ranges[index] * np.sin(angles),
+                  np.ones(index.size)])
+    return (pose_to_matrix(*robot) @ pose_to_matrix(*LAB_MOUNT) @ p)[:2].T
+
+
+def cloud_xy(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
+    cloud = adapters.point_cloud_array(msg)
+    return np.stack([cloud['x'], cloud['y']], axis=-1).astype(np.float64), cloud
+
+
+def test_1_lab_scene_points_on_the_room_walls(spawn: Any, node: Any, spin: Any) -> None:
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
+    node.create_timer(0.02, lambda: frames_pub.publish(adapters.pose_to_transform(
+        np.array(LAB_ROBOT), 'odom', 'base_link', now_ns(node))))
+    spawn('scan_replayer')
+    spawn('scan_to_world')
+    wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
+    ranges = load_scan(ROOT / 'data' / 'laserscan.dat')[0]
+    room = load_room(ROOT / 'data' / 'room.yaml')
+    for msg in clouds:
+        assert msg.header.frame_id == 'odom'
+        assert [f.name for f in msg.fields] == ['x', 'y', 'z', 'index']
+        xy, cloud = cloud_xy(msg)
+        index = cloud['index'].astype(np.intp)
+        assert_array_equal(index, np.arange(ranges.size))  # every beam of the file is valid
+        assert_allclose(xy, lab_points(ranges, index, LAB_ROBOT), atol=POINT_TOL, rtol=0)
+        assert np.max(room.distance(xy)) <= ROUNDING + POINT_TOL
+        assert np.all(cloud['z'] == 0.0)
+
+
+def start_world(spawn: Any, node: Any, spin: Any, *args: str) -> tuple[Any, Any, Any, Any]:
+    """scan_to_world plus the test's publishers of scans and frames, all matched."""
+    proc = spawn('scan_to_world', '--ros-args', *args)
+    scan_pub = node.create_publisher(LaserScan, 'scan', SENSOR)
+    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
+    static_pub = node.create_publisher(TransformStamped, 'frames_static', LATCHED)
+    wait_for(lambda: all(p.get_subscription_count() > 0
+                         for p in (scan_pub, frames_pub, static_pub)), STARTUP, spin=spin)
+    return proc, scan_pub, frames_pub, static_pub
+
+
+def publish_until_cloud(scan_pub: Any, scan: LaserScan, clouds: list[Any], spin: Any,
+                        timeout: float = STARTUP) -> PointCloud2:
+    """Send ``scan`` (best effort) every 0.2 s until a cloud with its stamp comes back."""
+    stamp = adapters.stamp_to_ns(scan.header.stamp)
+    last = [-math.inf]
+
+    def arrived() -> PointCloud2 | None:
+        for msg in clouds:
+            if adapters.stamp_to_ns(msg.header.stamp) == stamp:
+                return msg
+        if time.monotonic() - last[0] > 0.2:
+            scan_pub.publish(scan)
+            last[0] = time.monotonic()
+        return None
+
+    return wait_for(arrived, timeout, spin=spin)
+
+
+def lab_scan(stamp_ns: int, ranges: np.ndarray, time_increment: float = 0.0,
+             intensities: np.ndarray | None = None, range_min: float = 0.02,
+             range_max: float = 30.0) -> LaserScan:
+    inc = math.pi / (ranges.size - 1)
+    return adapters.laser_scan(ranges, 'laser', stamp_ns, -math.pi / 2, inc, range_min,
+                               range_max, 0.1, time_increment, intensities)
+
+
+@pytest.mark.parametrize('time_increment', [0.0, 0.001])
+def test_2_moving_robot_uses_the_pose_at_the_scan_stamp(spawn: Any, node: Any, spin: Any,
+                                                        time_increment: float) -> None:
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    _, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
+    t0 = now_ns(node)
+    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
+    # The robot drives along +x at 1 m/s and turns at 0.5 rad/s: samples every 0.1 s, 2 s.
+    for k in range(21):
+        pose = np.array([0.1 * k, 0.0, 0.05 * k])
+        frames_pub.publish(adapters.pose_to_transform(pose, 'odom', 'base_link',
+                                                      t0 + k * 100_000_000))
+    ranges = np.full(361, 3.0)
+    stamp = t0 + 550_000_000  # between samples 5 and 6, long before the latest (k = 20)
+    msg = publish_until_cloud(scan_pub, lab_scan(stamp, ranges, time_increment), clouds, spin)
+    assert msg.header.frame_id == 'odom'
+    xy, cloud = cloud_xy(msg)
+    index = cloud['index'].astype(np.intp)
+    assert_array_equal(index, np.arange(361))
+    beam_t = 0.55 + index * time_increment  # s after t0; the truth is linear in t
+    expected = np.vstack([lab_points(ranges, np.array([i]), (t, 0.0, 0.5 * t))
+                          for i, t in zip(index, beam_t)])
+    assert_allclose(xy, expected, atol=POINT_TOL, rtol=0)
+    latest = lab_points(ranges, index, (2.0, 0.0, 1.0))
+    assert np.min(np.linalg.norm(xy - latest, axis=1)) > 0.5
+
+
+def test_3_no_frames_drops_with_a_warning_then_recovers(spawn: Any, node: Any,
+                                                        spin: Any) -> None:
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    proc = spawn('scan_to_world', '--ros-args', '-p', 'wait_timeout:=0.3')
+    spawn('scan_replayer')  # scans at 10 Hz and the mount; nobody publishes odom -> base_link
+    # The missing frame, by name (a scan that beat the latched mount may name 'laser').
+    wait_for(lambda: "unknown frame 'odom'" in proc.output, STARTUP, spin=spin)
+    warning = next(line for line in proc.output.splitlines() if "unknown frame 'odom'" in line)
+    assert 'WARN' in warning and 'dropped the scan' in warning and 'after 0.3 s' in warning
+    assert not clouds and proc.popen.poll() is None
+    # Frames arrive: the node, still running, projects the scans again.
+    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
+    node.create_timer(0.02, lambda: frames_pub.publish(adapters.pose_to_transform(
+        np.array(LAB_ROBOT), 'odom', 'base_link', now_ns(node))))
+    wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
+    assert proc.popen.poll() is None
+    assert all(m.width == 361 for m in clouds)
+
+
+def test_4_invalid_beams_are_excluded_counts_match_the_mask(spawn: Any, node: Any,
+                                                            spin: Any) -> None:
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    _, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
+    t0 = now_ns(node)
+    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
+    for k in range(3):
+        frames_pub.publish(adapters.pose_to_transform(np.array(LAB_ROBOT), 'odom', 'base_link',
+                                                      t0 + k * 500_000_000))
+    rng = np.random.default_rng(44)
+    ranges = rng.uniform(0.5, 9.0, size=361)
+    bad = rng.choice(np.arange(2, 361), size=60, replace=False)
+    ranges[bad[:15]] = np.nan
+    ranges[bad[15:30]] = np.inf
+    ranges[bad[30:40]] = -1.0
+    ranges[bad[40:50]] = 0.1      # below range_min = 0.2
+    ranges[bad[50:]] = 12.0       # above range_max = 10
+    ranges[0], ranges[1] = 0.2, 10.0   # both bounds are valid (inclusive)
+    intensities = rng.uniform(0.0, 1000.0, size=361)
+    mask = valid_mask(ranges.astype(np.float32), 0.2, 10.0)
+    assert mask.sum() == 361 - 60
+    with_i = publish_until_cloud(scan_pub, lab_scan(t0 + 10**8, ranges, 0.0, intensities,
+                                                    0.2, 10.0), clouds, spin)
+    assert [f.name for f in with_i.fields] == ['x', 'y', 'z', 'intensity', 'index']
+    xy, cloud = cloud_xy(with_i)
+    assert with_i.width == mask.sum()
+    assert_array_equal(cloud['index'], np.flatnonzero(mask))
+    assert_allclose(cloud['intensity'], intensities[mask], rtol=1e-7)
+    index = cloud['index'].astype(np.intp)
+    assert_allclose(xy, lab_points(ranges.astype(np.float32).astype(np.float64), index,
+                                   LAB_ROBOT), atol=POINT_TOL, rtol=0)
+    without_i = publish_until_cloud(scan_pub, lab_scan(t0 + 2 * 10**8, ranges, 0.0, None,
+                                                       0.2, 10.0), clouds, spin)
+    assert [f.name for f in without_i.fields] == ['x', 'y', 'z', 'index']
+    assert without_i.width == mask.sum()
+    # No valid beam at all: an empty cloud, and the node keeps running.
+    empty = publish_until_cloud(scan_pub, lab_scan(t0 + 3 * 10**8, np.full(361, np.nan)),
+                                clouds, spin)
+    assert empty.width == 0 and len(empty.data) == 0
+
+
+def test_5_bad_configuration_exits_naming_the_parameter(ros_env: dict[str, str]) -> None:
+    done = subprocess.run([executable('scan_to_world'), '--ros-args', '-p',
+                           'wait_timeout:=-1.0'], env=ros_env, capture_output=True, text=True,
+                          timeout=STARTUP)
+    assert done.returncode == 2
+    assert "error: parameter 'wait_timeout'" in done.stdout + done.stderr
