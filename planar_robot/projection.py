@@ -48,12 +48,13 @@ def project_scan(ranges: ArrayLike, angle_min: float, angle_increment: float,
     points, mask = scan_points(ranges, angle_min, angle_increment, range_min, range_max)
     T = np.asarray(laser2global, dtype=np.float64)
     index = np.flatnonzero(mask)
+    valid = points.take(index, axis=0)  # take: several times faster than points[index]
     if T.shape == (3, 3):
-        return transform_points(T, points[index]), index
+        return transform_points(T, valid), index
     if T.shape != (mask.size, 3, 3):
         raise ValueError(f'laser2global must be (3, 3) or ({mask.size}, 3, 3) for '
                          f'{mask.size} beams, got shape {T.shape}')
-    return transform_points(T[index], points[index]), index
+    return transform_points(T.take(index, axis=0), valid), index
 
 
 def cloud_dtype(intensity: bool = False) -> np.dtype:
