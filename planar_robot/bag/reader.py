@@ -18,7 +18,7 @@ from types import TracebackType
 from typing import IO, Any
 import zlib
 
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -242,10 +242,11 @@ class McapFile:
             except StopIteration:
                 return
             except READ_ERRORS as exc:
-                detail = f'{type(exc).__name__} {exc}'.strip()
-                report.append(f'{self.path.name}: truncated or damaged after byte '
-                              f'{self.readable_bytes} of {size} '
-                              f'({size - self.readable_bytes} B unreadable: {detail})')
+                cut = isinstance(exc, EndOfFile | struct.error)
+                detail = '' if cut else f': {type(exc).__name__} {exc}'.rstrip()
+                report.append(f'{self.path.name}: {"truncated" if cut else "damaged"} after '
+                              f'byte {self.readable_bytes} of {size} '
+                              f'({size - self.readable_bytes} B unreadable{detail})')
                 return
             if isinstance(record, Chunk):
                 try:
@@ -433,9 +434,13 @@ class BagReader:
         """
         wanted = None if topics is None else list(topics)
         for file in self.files:
-            for channel, message in file.messages(self.problems, wanted, start_ns):
-                yield BagMessage(channel.topic, message.log_time, message.publish_time,
-                                 bytes(message.data))
+            found: list[str] = []
+            try:
+                for channel, message in file.messages(found, wanted, start_ns):
+                    yield BagMessage(channel.topic, message.log_time, message.publish_time,
+                                     bytes(message.data))
+            finally:
+                self.problems.extend(p for p in found if p not in self.problems)
 
 
 def read_all(path: Path | str, topics: Iterable[str] | None = None) -> list[BagMessage]:

@@ -165,6 +165,7 @@ class BagWriter:
                 pass
             raise self._broken
         self._guard(lambda: file.close(self.information()))
+        self._closed_size += file.path.stat().st_size
         self._guard(lambda: meta.write_metadata(self.path, self.information()))
 
     # -- writing -----------------------------------------------------------------------------

@@ -1,0 +1,133 @@
+"""``bag_play``: publish a bag (directory or lone ``.mcap``) with its recorded timing."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+import signal
+import sys
+import time
+from types import FrameType
+
+EXIT_OK = 0
+EXIT_DAMAGED = 1
+EXIT_USAGE = 2
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line of bag_play."""
+    p = argparse.ArgumentParser(
+        prog='bag_play',
+        description='Play an MCAP bag (a bag directory or a lone .mcap, also from `ros2 bag '
+                    'record -s mcap`) with the recorded timing. A damaged bag is played as '
+                    'far as it is readable; then what was lost is reported and the exit '
+                    'status is 1.')
+    p.add_argument('bag', help='bag directory or .mcap file')
+    p.add_argument('-r', '--rate', type=float, default=1.0, help='speed factor (default 1)')
+    p.add_argument('-l', '--loop', action='store_true', help='play again and again')
+    p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                   help='start this many seconds after the first message')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
+    p.add_argument('--remap', nargs='+', default=[], metavar='OLD:=NEW',
+                   help='publish topic OLD as NEW')
+    p.add_argument('--clock', nargs='?', type=float, const=40.0, default=None, metavar='HZ',
+                   help='publish /clock with the bag time (default 40 Hz) for use_sim_time')
+    p.add_argument('-d', '--delay', type=float, default=0.0, metavar='S',
+                   help='wait this long after creating the publishers')
+    p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                   help='wait up to S seconds until every played topic has a subscriber')
+    return p
+
+
+def _remaps(items: list[str]) -> dict[str, str]:
+    remap: dict[str, str] = {}
+    for item in items:
+        old, sep, new = item.partition(':=')
+        if not sep or not old or not new:
+            raise ValueError(f'--remap {item!r}: expected OLD:=NEW')
+        old = old if old.startswith('/') else '/' + old
+        remap[old] = new if new.startswith('/') else '/' + new
+    return remap
+
+
+class _Stop:
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bag_play``; 0 when all played, 1 for a damaged bag, 2 for bad usage."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        argv, ros_args = argv[:i], argv[i:]
+    args = parser().parse_args(argv)
+
+    from planar_robot.bag.player import Player, PlayOptions
+    from planar_robot.bag.reader import BagReader, BagReadError
+
+    try:
+        options = PlayOptions(rate=args.rate, loop=args.loop, start_offset=args.start_offset,
+                              topics=args.topics, remap=_remaps(args.remap),
+                              clock=args.clock is not None,
+                              clock_rate=args.clock if args.clock is not None else 40.0)
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        bag = BagReader(args.bag).open()
+    except BagReadError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return EXIT_DAMAGED
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    stop = _Stop()
+    rclpy.init(args=['bag_play', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = rclpy.create_node('bag_play', enable_rosout=False, start_parameter_services=False)
+    try:
+        for problem in bag.problems:
+            say(f'warning: {problem}')
+        player = Player(node, bag, options, log=say, warn=lambda m: say(f'warning: {m}'))
+        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
+                args.wait_for_subscribers, lambda: stop.requested):
+            say('warning: not every topic has a subscriber; playing anyway')
+        if args.delay > 0:
+            deadline = time.monotonic() + args.delay
+            while time.monotonic() < deadline and not stop.requested:
+                time.sleep(0.01)
+        known = len(bag.problems)
+        stats = player.play(lambda: stop.requested)
+        say(f'played {stats.published} messages on {len(stats.per_topic)} topics'
+            + (f', {stats.clock_messages} /clock' if options.clock else '')
+            + (' (stopped)' if stats.stopped else ''))
+        if bag.problems:
+            fresh = bag.problems[known:]
+            for problem in fresh:
+                say(f'warning: {problem}')
+            expected = sum(t.count for n, t in bag.topics.items() if n in player.publishers)
+            say(f'error: {args.bag} is damaged: played the readable part '
+                f'({stats.published} messages'
+                + (f' of {expected} indexed' if expected > stats.published else '')
+                + f'); lost: {"; ".join(bag.problems)}')
+            return EXIT_DAMAGED
+        return EXIT_OK
+    finally:
+        bag.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

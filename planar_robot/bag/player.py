@@ -1,0 +1,194 @@
+"""Publish a bag's messages back onto the graph with their recorded timing (log time).
+
+Serialized bytes are published as they are (``publisher.publish(bytes)``), never decoded.
+Each topic is published with the QoS its recorded publishers offered (transient-local for
+static/latched topics). With a clock, ``/clock`` carries the bag time at a fixed rate, so
+nodes with ``use_sim_time`` follow the bag.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+import time
+
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from planar_robot.bag import ros_qos
+from planar_robot.bag.reader import BagReader, BagTopic
+from planar_robot.bag.types import import_message_class
+
+Log = Callable[[str], None]
+CLOCK_TOPIC = '/clock'
+SPIN_NS = 300_000
+"""The last stretch before a message's time is busy-waited (sleep is coarser than that)."""
+SLICE_S = 0.05
+"""The longest single sleep, so a stop request is seen quickly."""
+
+
+@dataclass
+class PlayOptions:
+    """How to play: speed, looping, where to start, which topics, renames, a clock."""
+
+    rate: float = 1.0
+    loop: bool = False
+    start_offset: float = 0.0
+    """Seconds after the bag's first message to start at."""
+    topics: list[str] | None = None
+    remap: dict[str, str] = field(default_factory=dict)
+    clock: bool = False
+    clock_rate: float = 40.0
+    """Hz of /clock messages (as rosbag2's ``--clock`` default)."""
+    record_timing: bool = False
+    """Keep each message's lateness vs its schedule (ns) in ``PlayStats.lateness_ns``."""
+
+    def __post_init__(self) -> None:
+        """Validate (``ValueError`` names the bad option)."""
+        if not self.rate > 0:
+            raise ValueError(f'--rate must be > 0, not {self.rate}')
+        if self.start_offset < 0:
+            raise ValueError(f'--start-offset must be >= 0, not {self.start_offset}')
+        if self.clock and not self.clock_rate > 0:
+            raise ValueError(f'--clock rate must be > 0 Hz, not {self.clock_rate}')
+
+
+@dataclass
+class PlayStats:
+    """What one play did."""
+
+    published: int = 0
+    per_topic: dict[str, int] = field(default_factory=dict)
+    clock_messages: int = 0
+    lateness_ns: list[int] = field(default_factory=list)
+    stopped: bool = False
+
+
+def _wait_until(target_ns: int, stop: Callable[[], bool]) -> bool:
+    """Sleep, then busy-wait the last ``SPIN_NS``, until ``perf_counter_ns() >= target_ns``.
+
+    Returns False when ``stop()`` became true first.
+    """
+    while True:
+        remaining = target_ns - time.perf_counter_ns()
+        if remaining <= 0:
+            return True
+        if stop():
+            return False
+        if remaining > SPIN_NS:
+            time.sleep(min((remaining - SPIN_NS) / 1e9, SLICE_S))
+
+
+class Player:
+    """Publishers for a bag's playable topics and the timed publishing loop."""
+
+    def __init__(self, node: Node, bag: BagReader, options: PlayOptions,
+                 log: Log | None = None, warn: Log | None = None) -> None:
+        self.node = node
+        self.bag = bag
+        self.options = options
+        self.log = log or (lambda msg: node.get_logger().info(msg))
+        self.warn = warn or (lambda msg: node.get_logger().warning(msg))
+        self.publishers: dict[str, Publisher] = {}
+        self.skipped: dict[str, str] = {}
+        self._clock_pub: Publisher | None = None
+        self._clock_cls: type | None = None
+        self._setup()
+
+    def _target(self, name: str) -> str:
+        remap = self.options.remap
+        return remap.get(name, remap.get(name.lstrip('/'), name))
+
+    def _setup(self) -> None:
+        wanted = None
+        if self.options.topics is not None:
+            wanted = {self.node.resolve_topic_name(t) for t in self.options.topics}
+        for name, topic in sorted(self.bag.topics.items()):
+            if wanted is not None and name not in wanted:
+                continue
+            self._add(name, topic)
+        if wanted is not None:
+            for name in sorted(wanted - set(self.bag.topics)):
+                self.warn(f'topic {name} is not in the bag')
+        if self.options.clock:
+            from rosgraph_msgs.msg import Clock
+
+            self._clock_cls = Clock
+            self._clock_pub = self.node.create_publisher(
+                Clock, CLOCK_TOPIC, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+
+    def _add(self, name: str, topic: BagTopic) -> None:
+        if topic.message_encoding != 'cdr':
+            self._skip(name, f'its encoding is {topic.message_encoding!r}, not cdr')
+            return
+        cls = import_message_class(topic.type)
+        if cls is None:
+            self._skip(name, f'type {topic.type} cannot be imported in this Python')
+            return
+        qos = ros_qos.replay_qos(topic.offered_qos)
+        target = self._target(name)
+        self.publishers[name] = self.node.create_publisher(cls, target, qos)
+        latched = ' (transient local)' if qos.durability.name == 'TRANSIENT_LOCAL' else ''
+        renamed = f' as {target}' if target != name else ''
+        self.log(f'playing {name}{renamed} [{topic.type}]{latched}')
+
+    def _skip(self, name: str, reason: str) -> None:
+        self.skipped[name] = reason
+        self.warn(f'skipping {name}: {reason}')
+
+    def wait_for_subscribers(self, timeout: float, stop: Callable[[], bool]) -> bool:
+        """Wait up to ``timeout`` s until every publisher has a subscriber; True if they do."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not stop():
+            if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
+                return True
+            time.sleep(0.01)
+        return all(p.get_subscription_count() > 0 for p in self.publishers.values())
+
+    def _publish_clock(self, bag_ns: int, stats: PlayStats) -> None:
+        assert self._clock_pub is not None and self._clock_cls is not None
+        sec, nanosec = divmod(int(bag_ns), 1_000_000_000)
+        msg = self._clock_cls()
+        msg.clock.sec, msg.clock.nanosec = sec, nanosec
+        self._clock_pub.publish(msg)
+        stats.clock_messages += 1
+
+    def play(self, stop: Callable[[], bool] = lambda: False) -> PlayStats:
+        """Play the bag (repeatedly with ``loop``) until done or ``stop()``; return stats."""
+        stats = PlayStats()
+        while True:
+            self._play_once(stats, stop)
+            if stats.stopped or not self.options.loop or not self.publishers:
+                return stats
+
+    def _play_once(self, stats: PlayStats, stop: Callable[[], bool]) -> None:
+        opts = self.options
+        if self.bag.start_ns == 2**63 - 1:
+            return
+        bag_t0 = self.bag.start_ns + int(round(opts.start_offset * 1e9))
+        wall_t0 = time.perf_counter_ns()
+        clock_period = int(1e9 / (opts.clock_rate * opts.rate)) if self._clock_pub else 0
+        next_clock = wall_t0
+
+        def bag_time(wall_ns: int) -> int:
+            return bag_t0 + int((wall_ns - wall_t0) * opts.rate)
+
+        for message in self.bag.messages(list(self.publishers), start_ns=bag_t0):
+            target = wall_t0 + int((message.log_time - bag_t0) / opts.rate)
+            while clock_period and next_clock <= target:
+                if not _wait_until(next_clock, stop):
+                    stats.stopped = True
+                    return
+                self._publish_clock(bag_time(next_clock), stats)
+                next_clock += clock_period
+            if not _wait_until(target, stop):
+                stats.stopped = True
+                return
+            self.publishers[message.topic].publish(message.data)
+            if opts.record_timing:
+                stats.lateness_ns.append(time.perf_counter_ns() - target)
+            stats.published += 1
+            stats.per_topic[message.topic] = stats.per_topic.get(message.topic, 0) + 1
+        if clock_period:
+            self._publish_clock(bag_time(time.perf_counter_ns()), stats)

@@ -1,0 +1,124 @@
+"""Repair a bag left by a killed recorder: a proper summary for each file, a new metadata.yaml.
+
+A file whose summary is valid is kept as it is. A file without one (or with a damaged one)
+is rewritten from its readable part (every complete, intact chunk) with the mcap Writer, the
+original kept as ``<file>.broken`` unless asked otherwise. metadata.yaml is then rebuilt from
+the files' contents (topics, types, offered QoS, counts, time ranges).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+
+from mcap.writer import Writer
+
+from planar_robot.bag import metadata as meta
+from planar_robot.bag import qos_yaml
+from planar_robot.bag.reader import BagReadError, McapFile, bag_files
+from planar_robot.bag.writer import COMPRESSIONS, PROFILE
+
+
+@dataclass
+class RepairReport:
+    """What a repair did, file by file."""
+
+    bag: Path
+    rewritten: list[str] = field(default_factory=list)
+    kept: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    message_count: int = 0
+    metadata_path: Path | None = None
+
+
+def _rewrite(file: McapFile, out_path: Path, compression: str) -> None:
+    """Write the readable messages of ``file`` into a new, finished MCAP at ``out_path``."""
+    report: list[str] = []
+    with open(out_path, 'xb') as stream:
+        writer = Writer(stream, compression=COMPRESSIONS[compression], enable_crcs=True)
+        writer.start(profile=PROFILE, library='planar_robot bag_repair')
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+        for sid, schema in sorted(file.schemas.items()):
+            schema_ids[sid] = writer.register_schema(schema.name, schema.encoding, schema.data)
+        for cid, channel in sorted(file.channels.items()):
+            channel_ids[cid] = writer.register_channel(
+                channel.topic, channel.message_encoding, schema_ids.get(channel.schema_id, 0),
+                dict(channel.metadata))
+        for channel, message in file.messages(report):
+            writer.add_message(channel_ids[channel.id], message.log_time, message.data,
+                               message.publish_time, message.sequence)
+        writer.finish()
+        stream.flush()
+        os.fsync(stream.fileno())
+
+
+def _topics(files: list[McapFile]) -> list[meta.TopicInfo]:
+    topics: dict[str, meta.TopicInfo] = {}
+    for file in files:
+        assert file.info is not None
+        for cid, channel in sorted(file.channels.items()):
+            schema = file.schemas.get(channel.schema_id)
+            topic = topics.get(channel.topic)
+            if topic is None:
+                topic = meta.TopicInfo(
+                    channel.topic, schema.name if schema else '',
+                    qos_yaml.parse(channel.metadata.get('offered_qos_profiles', '')),
+                    channel.metadata.get('topic_type_hash', ''),
+                    serialization_format=channel.message_encoding)
+                topics[channel.topic] = topic
+            topic.count += file.info.counts.get(cid, 0)
+    return list(topics.values())
+
+
+def repair_bag(path: Path | str, keep_broken: bool = True,
+               compression: str = 'zstd') -> RepairReport:
+    """Repair the bag directory (or lone ``.mcap``) at ``path``; return what was done.
+
+    Raises ``BagReadError`` when there is no MCAP file to repair.
+    """
+    path = Path(path)
+    bag_dir = path if path.is_dir() else path.parent
+    report = RepairReport(path)
+    files: list[McapFile] = []
+    infos: list[meta.FileInfo] = []
+    try:
+        for file_path in bag_files(path):
+            file = McapFile(file_path)
+            info = file.open()
+            if info.indexed:
+                report.kept.append(file_path.name)
+                files.append(file)
+            else:
+                report.problems.extend(info.problems)
+                tmp = file_path.with_suffix('.mcap.repairing')
+                tmp.unlink(missing_ok=True)
+                _rewrite(file, tmp, compression)
+                file.close()
+                if keep_broken:
+                    os.replace(file_path, file_path.with_suffix('.mcap.broken'))
+                os.replace(tmp, file_path)
+                report.rewritten.append(file_path.name)
+                file = McapFile(file_path)
+                file.open()
+                files.append(file)
+            assert file.info is not None
+            infos.append(meta.FileInfo(file_path.name, file.info.start_ns, file.info.end_ns,
+                                       file.info.message_count))
+        report.message_count = sum(f.count for f in infos)
+        if path.is_dir():
+            custom: dict[str, str] | None = None
+            try:
+                custom = meta.read_metadata(bag_dir).get('custom_data')
+            except (OSError, ValueError):
+                custom = None
+            info_map = meta.bag_information(_topics(files), infos, custom)
+            report.metadata_path = meta.write_metadata(bag_dir, info_map)
+    finally:
+        for file in files:
+            file.close()
+    return report
+
+
+__all__ = ['BagReadError', 'RepairReport', 'repair_bag']

@@ -1,0 +1,67 @@
+"""rclpy QoS <-> rosbag2 offered-QoS dicts, and the QoS a recorder or player uses (as rosbag2)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from planar_robot.bag import qos_yaml
+from planar_robot.qos import LATCHED
+
+INFINITE_NS = 2**63 - 1
+REPLAY_DEPTH = LATCHED.depth
+"""Depth of a player's publishers: a latched topic keeps this many messages for late joiners."""
+
+
+def _ns(value: Duration | object) -> int:
+    ns = getattr(value, 'nanoseconds', 0)
+    return int(ns)
+
+
+def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
+    """A publisher's offered profile (from ``get_publishers_info_by_topic``) as a rosbag2 dict."""
+    return qos_yaml.profile(
+        profile.history.name, profile.depth, profile.reliability.name,
+        profile.durability.name, _ns(profile.deadline), _ns(profile.lifespan),
+        profile.liveliness.name, _ns(profile.liveliness_lease_duration),
+        profile.avoid_ros_namespace_conventions)
+
+
+def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:
+    """The QoS a recorder subscribes with to match ``offers``, as rosbag2 adapts it.
+
+    Reliable iff every publisher is reliable, transient-local iff every one is (so latched
+    topics such as frames_static are received), keep-last ``depth``.
+    """
+    reliable = bool(offers) and all(
+        o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = bool(offers) and all(
+        o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                    else DurabilityPolicy.VOLATILE))
+
+
+def replay_qos(offered: list[qos_yaml.QosDict], depth: int = REPLAY_DEPTH) -> QoSProfile:
+    """The QoS a player publishes a recorded topic with, from its recorded offered profiles.
+
+    Transient-local iff every recorded publisher was (static/latched topics), reliable unless
+    a recorded publisher was best effort; lifespan/deadline/liveliness left at defaults.
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=(ReliabilityPolicy.RELIABLE if qos_yaml.is_reliable(offered)
+                     else ReliabilityPolicy.BEST_EFFORT),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos_yaml.is_latched(offered)
+                    else DurabilityPolicy.VOLATILE),
+        liveliness=LivelinessPolicy.AUTOMATIC)
