@@ -41,13 +41,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planar_robot.kinematics import diffdrive, wheels_to_body
+from planar_robot.kinematics import check_actions, diffdrive, wheels_to_body
 from planar_robot.se2 import check_pose, wrap_angle
 
 __all__ = [
     'Command', 'CommandError', 'DriveConfig', 'DriveConfigError', 'DriveModel', 'DriveModelError',
     'DriveState', 'FutureCommandError', 'NonFiniteCommandError', 'StaleCommandError',
-    'StampOutOfRangeError',
+    'StampOutOfRangeError', 'command_schedule',
 ]
 
 Array = NDArray[np.float64]
@@ -66,6 +66,7 @@ class DriveConfigError(DriveModelError):
     def __init__(self, field: str, message: str) -> None:
         super().__init__(f'{field}: {message}')
         self.field = field
+        self.detail = message
 
 
 class CommandError(DriveModelError):
@@ -442,3 +443,29 @@ def _step(speed: tuple[float, float], target: tuple[float, float],
     return tuple(  # type: ignore[return-value]
         t if abs(t - s) <= dv else (s + dv if t > s else s - dv)
         for s, t in zip(speed, target))
+
+
+def command_schedule(actions: ArrayLike, t0_ns: int, period_ns: int,
+                     ) -> tuple[NDArray[np.int64], Array]:
+    """Stamped commands that drive ``actions`` (rows v_left m/s, v_right m/s, duration s).
+
+    Action i runs over ``[b_i, b_i+1)`` with ``b_i = t0_ns + sum of earlier durations``
+    (each rounded to ns); it is commanded at ``b_i`` and then every ``period_ns`` within
+    its interval (a steady stream, as a teleop sends), and a zero command is stamped at the
+    end. Zero-duration rows send nothing. Returns ``(N,)`` stamps (ns, increasing) and
+    ``(N, 2)`` rim speeds (m/s).
+    """
+    a = check_actions(actions)
+    if not period_ns > 0:
+        raise ValueError(f'period_ns must be > 0, got {period_ns}')
+    durations = [round(float(d) * SECOND_NS) for d in a[:, 2]]
+    bounds = np.concatenate([[0], np.cumsum(durations, dtype=np.int64)]) + int(t0_ns)
+    stamps, speeds = [], []
+    for (vl, vr, _), start, end in zip(a, bounds[:-1], bounds[1:]):
+        if end > start:
+            block = np.arange(start, end, int(period_ns), dtype=np.int64)
+            stamps.append(block)
+            speeds.append(np.tile([vl, vr], (len(block), 1)))
+    stamps.append(bounds[-1:])
+    speeds.append(np.zeros((1, 2)))
+    return np.concatenate(stamps), np.concatenate(speeds)

@@ -1,0 +1,238 @@
+"""drive_script: drive a list of timed wheel-speed actions through stamped ``wheel_cmd``.
+
+Reads ``actions_file`` (YAML, ``actions: [[v_left m/s, v_right m/s, duration s], ...]``,
+at the top level or under ``<node>: ros__parameters:``; default: the installed
+``share/planar_robot/config/lab_actions.yaml``, the lab's seven rows). The file is read by
+this node itself: ROS parameters cannot hold a list of rows, so do not pass it as
+``--params-file``.
+
+Once ``wheel_cmd`` has ``min_subscribers`` subscribers (and the radius is known, see below)
+it picks one start time ``t0 = now + start_delay`` (node clock), logs ``t0_ns=<ns>``, and
+publishes ``sensor_msgs/JointState`` on ``wheel_cmd`` (QoS COMMAND): action i is stamped
+from ``t0 + sum of earlier durations`` and streamed every ``1 / stream_rate`` s within its
+interval (keep that shorter than the simulator's ``cmd_timeout``), then one zero command is
+stamped at the end. Each message is sent ``lead_time`` s before its stamp (keep it below the
+simulator's ``look_ahead``), so it is waiting in the simulator when its stamp comes: the run
+is exact whatever the latency. The first message is stamped exactly ``t0``. The node exits
+0 once the last stamp is due, 1 if nobody subscribed within ``wait_timeout`` s.
+
+Joint speeds are rim speeds over ``wheel_radius``, which must equal the simulator's: pass
+both nodes the same ``config/robot.yaml`` (its ``/**`` section sets ``wheel_radius`` for every
+node), or set ``wheel_radius_from`` to the simulator's node name (e.g. ``diffdrive_sim``)
+to read its ``wheel_radius`` parameter at start and use that.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import math
+from pathlib import Path
+import time
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+import yaml
+
+from planar_robot import adapters
+from planar_robot.drive_model import SECOND_NS, command_schedule
+from planar_robot.kinematics import check_actions
+from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.qos import COMMAND
+
+PACKAGE = 'planar_robot'
+DEFAULT_ACTIONS = Path('config') / 'lab_actions.yaml'
+TICK = 0.005
+"""Seconds between checks of what is due to be sent."""
+EXIT_NO_SUBSCRIBER = 1
+
+
+def default_actions_file() -> str:
+    """The installed ``share/planar_robot/config/lab_actions.yaml``, or '' if not installed."""
+    from ament_index_python.packages import (
+        PackageNotFoundError,
+        get_package_share_directory,
+    )
+
+    try:
+        return str(Path(get_package_share_directory(PACKAGE)) / DEFAULT_ACTIONS)
+    except PackageNotFoundError:
+        return ''
+
+
+def load_actions(path: str | Path) -> np.ndarray:
+    """The ``(K, 3)`` actions of a YAML file; ``ValueError`` naming the file on any problem."""
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f'{path}: cannot read actions: {exc}') from None
+    actions = _find_actions(doc)
+    if actions is None:
+        raise ValueError(f"{path}: no 'actions' list (top level or under "
+                         "'<node>: ros__parameters:')")
+    try:
+        return check_actions(actions)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{path}: {exc}') from None
+
+
+def _find_actions(doc: Any) -> Any:
+    if not isinstance(doc, dict):
+        return None
+    if 'actions' in doc:
+        return doc['actions']
+    for section in doc.values():
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            found = section['ros__parameters'].get('actions')
+            if found is not None:
+                return found
+    return None
+
+
+class DriveScript(Node):
+    """Publishes the actions as stamped wheel commands, then finishes."""
+
+    def __init__(self) -> None:
+        super().__init__('drive_script')
+        actions_file = declare(self, 'actions_file', default_actions_file(),
+                               'YAML file with actions: [[v_left m/s, v_right m/s, duration s]]',
+                               read_only=True)
+        self.radius = declare(self, 'wheel_radius', 0.05,
+                              "wheel radius (m); must equal the simulator's", read_only=True,
+                              min_value=0.0)
+        self.radius_from = declare(self, 'wheel_radius_from', '',
+                                   "node whose 'wheel_radius' parameter to use instead ('': "
+                                   'use wheel_radius)', read_only=True)
+        self.joints = [
+            declare(self, 'left_wheel_joint', 'left_wheel_joint', 'left wheel joint name',
+                    read_only=True),
+            declare(self, 'right_wheel_joint', 'right_wheel_joint', 'right wheel joint name',
+                    read_only=True),
+        ]
+        self.start_delay = declare(self, 'start_delay', 0.5,
+                                   'from ready to the first action (s)', read_only=True,
+                                   min_value=0.0, max_value=3600.0)
+        self.lead = declare(self, 'lead_time', 0.2,
+                            "send each command this long before its stamp (s); below the "
+                            "simulator's look_ahead", read_only=True, min_value=0.0,
+                            max_value=60.0)
+        rate = declare(self, 'stream_rate', 20.0,
+                       "commands per second within an action (Hz); above 1 / the simulator's "
+                       'cmd_timeout', read_only=True, min_value=0.0, max_value=1000.0)
+        self.min_subscribers = declare(self, 'min_subscribers', 1,
+                                       'wheel_cmd subscribers to wait for before starting',
+                                       read_only=True, min_value=0, max_value=100, integer=True)
+        self.wait_timeout = declare(self, 'wait_timeout', 30.0,
+                                    'give up waiting for subscribers / the radius after (s)',
+                                    read_only=True, min_value=0.0)
+        require(bool(actions_file), 'actions_file',
+                f'no default: {PACKAGE} is not installed (run `make setup`); set it')
+        require(self.radius > 0.0 and math.isfinite(self.radius), 'wheel_radius',
+                f'must be a finite number > 0 m, got {self.radius}')
+        require(rate > 0.0, 'stream_rate', f'must be > 0 Hz, got {rate}')
+        try:
+            self.actions = load_actions(actions_file)
+        except ValueError as exc:
+            raise ConfigError(f"parameter 'actions_file': {exc}") from None
+        self.actions_file = actions_file
+        self.period_ns = max(1, round(SECOND_NS / rate))
+        self.lead_ns = round(self.lead * SECOND_NS)
+
+        self.exit_status: int | None = None
+        self._stamps: np.ndarray | None = None
+        self._speeds: np.ndarray | None = None
+        self._next = 0
+        self._wait_started = time.monotonic()
+        self._radius_client = None
+        self._radius_future = None
+        if self.radius_from:
+            self._radius_client = self.create_client(
+                GetParameters, f'{self.radius_from}/get_parameters')
+        self._pub = self.create_publisher(JointState, 'wheel_cmd', COMMAND)
+        self._timer = self.create_timer(TICK, self.tick)
+        self.get_logger().info(
+            f'{actions_file}: {len(self.actions)} actions, '
+            f'{float(self.actions[:, 2].sum()):g} s; waiting for {self.min_subscribers} '
+            'wheel_cmd subscriber(s)' + (f' and {self.radius_from} wheel_radius'
+                                         if self.radius_from else ''))
+
+    def tick(self) -> None:
+        """Wait until ready, then send what is due; finish after the last stamp."""
+        if self.exit_status is not None:
+            return
+        if self._stamps is None:
+            self._wait()
+            return
+        now = self.get_clock().now().nanoseconds
+        while self._next < len(self._stamps) and self._stamps[self._next] - self.lead_ns <= now:
+            self._pub.publish(adapters.joint_state(
+                self.joints, np.empty(0), self._joint_speeds[self._next],
+                int(self._stamps[self._next])))
+            self._next += 1
+        if self._next == len(self._stamps) and now >= self._stamps[-1]:
+            self.get_logger().info(f'done: {len(self._stamps)} commands, last stamped '
+                                   f'{int(self._stamps[-1])} ns')
+            self.exit_status = 0
+
+    def _wait(self) -> None:
+        if time.monotonic() - self._wait_started > self.wait_timeout:
+            self.get_logger().error(
+                f'gave up after {self.wait_timeout:g} s: '
+                f'{self._pub.get_subscription_count()} wheel_cmd subscriber(s) of '
+                f'{self.min_subscribers}' + (f', {self.radius_from} wheel_radius '
+                                             'not read' if self._radius_client else ''))
+            self.exit_status = EXIT_NO_SUBSCRIBER
+            return
+        if self._radius_client is not None and not self._read_radius():
+            return
+        if self._pub.get_subscription_count() < self.min_subscribers:
+            return
+        t0 = self.get_clock().now().nanoseconds + round(self.start_delay * SECOND_NS)
+        self._stamps, self._speeds = command_schedule(self.actions, t0, self.period_ns)
+        self._joint_speeds = self._speeds / self.radius
+        self.get_logger().info(
+            f't0_ns={t0} wheel_radius={self.radius!r} lead_time={self.lead:g} s '
+            f'stream period {self.period_ns / SECOND_NS:g} s: {len(self._stamps)} commands')
+
+    def _read_radius(self) -> bool:
+        """Ask ``wheel_radius_from`` for its radius; True once known."""
+        assert self._radius_client is not None
+        if self._radius_future is None:
+            if self._radius_client.service_is_ready():
+                self._radius_future = self._radius_client.call_async(
+                    GetParameters.Request(names=['wheel_radius']))
+            return False
+        if not self._radius_future.done():
+            return False
+        values = self._radius_future.result().values
+        if len(values) != 1 or values[0].type != ParameterType.PARAMETER_DOUBLE \
+                or not values[0].double_value > 0.0:
+            self.get_logger().error(f'{self.radius_from} has no positive double '
+                                    f"'wheel_radius' parameter: {values}")
+            self.exit_status = EXIT_NO_SUBSCRIBER
+            return False
+        self.radius = values[0].double_value
+        self.get_logger().info(f'wheel_radius {self.radius!r} m from {self.radius_from}')
+        self._radius_client = None
+        return True
+
+
+def spin_until_done(node: DriveScript) -> None:
+    """Spin ``node`` until it finishes; a failure exits with its status."""
+    while node.exit_status is None:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    if node.exit_status:
+        raise SystemExit(node.exit_status)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``drive_script --ros-args -p actions_file:=...``."""
+    return run(DriveScript, args, spin=spin_until_done)  # type: ignore[arg-type]
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

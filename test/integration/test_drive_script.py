@@ -1,0 +1,192 @@
+"""drive_script + diffdrive_sim over real DDS: the lab's actions driven live, exactly."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+import math
+from pathlib import Path
+import re
+import subprocess
+from typing import Any
+
+from nav_msgs.msg import Odometry
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+
+from planar_robot import adapters, kinematics
+from planar_robot.nodes.drive_script import load_actions
+from planar_robot.qos import COMMAND, STATE
+from planar_robot.se2 import wrap_angle
+from planar_robot.testing.fixtures import executable, wait_for
+
+ROOT = Path(__file__).resolve().parents[2]
+STARTUP = 15.0
+"""Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
+LAB_START = (0.0, 0.0, math.pi / 4)
+L = 0.5
+EXACT = 1e-6
+"""m and rad: the issue's bound; exact integration gives ~1e-12 (float sums of ~300 pieces)."""
+LAB_FINAL = (0.30233557, 0.11617531, -2.53141653)
+"""The lab's final pose, to the 8 decimals printed (checked against the core below)."""
+S = 1_000_000_000
+
+
+@pytest.fixture
+def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    yield lambda period: executor.spin_once(timeout_sec=period)
+    executor.shutdown()
+
+
+def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
+    received: list[Any] = []
+    node.create_subscription(msg_type, topic, received.append, qos)
+    return received
+
+
+def t0_of(output: str) -> int:
+    match = re.search(r't0_ns=(\d+)', output)
+    assert match, f'drive_script logged no t0_ns:\n{output}'
+    return int(match.group(1))
+
+
+def run_to_exit(env: dict[str, str], *ros_args: str) -> tuple[int, str]:
+    """Run drive_script to its end; (exit status, stdout + stderr).
+
+    (Not ``spawn``: its teardown reads a closed log for a process that exited non-zero.)
+    """
+    done = subprocess.run([executable('drive_script'), '--ros-args', *ros_args], env=env,
+                          capture_output=True, text=True, timeout=STARTUP)
+    return done.returncode, done.stdout + done.stderr
+
+
+def sim_args(radius: float, *extra: str) -> list[str]:
+    return ['--ros-args', '-p', f'initial_pose:=[{LAB_START[0]}, {LAB_START[1]}, '
+            f'{LAB_START[2]!r}]', '-p', f'wheel_separation:={L}', '-p',
+            f'wheel_radius:={radius}', *extra]
+
+
+def test_lab_actions_file_is_the_lab_and_ends_at_its_final_pose() -> None:
+    actions = load_actions(ROOT / 'config' / 'lab_actions.yaml')
+    assert actions.shape == (7, 3)
+    final = kinematics.simulate(LAB_START, actions, L).poses[-1]
+    assert_allclose(final, LAB_FINAL, atol=5e-9)
+
+
+def test_1_every_odom_pose_is_the_closed_form_pose_at_its_stamp(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """The whole 16 s lab run; the sim's radius (0.1 m) is read by drive_script from it."""
+    actions = load_actions(ROOT / 'config' / 'lab_actions.yaml')
+    radius = 0.1
+    odoms = collect(node, Odometry, 'odom', STATE)
+    commands = collect(node, JointState, 'wheel_cmd', COMMAND)
+    spawn('diffdrive_sim', *sim_args(radius))
+    wait_for(lambda: odoms, STARTUP, spin=spin)
+    script = spawn('drive_script', '--ros-args', '-p', 'wheel_radius_from:=diffdrive_sim',
+                   '-p', 'min_subscribers:=2', '-p', 'start_delay:=0.5')
+    total = float(actions[:, 2].sum())
+    wait_for(lambda: script.popen.poll() is not None, STARTUP + total + 10.0, spin=spin)
+    assert script.popen.returncode == 0, script.output
+    t0 = t0_of(script.output)
+    end = t0 + round(total * S)
+    # Odometry until well after the end (the zero command then holds the robot).
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > end + S // 2, 5.0,
+             spin=spin)
+
+    stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms])
+    poses = np.array([adapters.odometry_to_pose(m)[1] for m in odoms])
+    expected = kinematics.pose_at(LAB_START, actions, L, (stamps - t0) / S)
+    assert np.abs(poses[:, :2] - expected[:, :2]).max() < EXACT
+    assert np.abs(wrap_angle(poses[:, 2] - expected[:, 2])).max() < EXACT
+    # ... through the whole sequence, from before t0 to after the end, at ~50 Hz (a loaded
+    # 2-core machine delays the sim's timer by 0.1 s now and then: allow gaps up to 0.5 s).
+    during = stamps[(stamps >= t0) & (stamps <= end)]
+    assert stamps[0] < t0 and stamps[-1] > end
+    assert np.diff(stamps).max() < S // 2
+    assert during.size > 0.8 * 50 * total
+    assert_allclose(poses[-1], LAB_FINAL, atol=5e-8)
+    assert_allclose(poses[-1], kinematics.simulate(LAB_START, actions, L).poses[-1],
+                    atol=EXACT)
+    # The twist is the active action's (v, w) in base_link, away from the boundaries.
+    bounds = t0 + np.round(np.concatenate([[0], np.cumsum(actions[:, 2])]) * S).astype(int)
+    for (vl, vr, _), start, stop in zip(actions, bounds[:-1], bounds[1:]):
+        inside = [m for m, s in zip(odoms, stamps) if start + S // 10 < s < stop - S // 10]
+        assert inside
+        v, w = kinematics.wheels_to_body(vl, vr, L)
+        for m in inside:
+            assert m.twist.twist.linear.x == pytest.approx(float(v), abs=1e-12)
+            assert m.twist.twist.angular.z == pytest.approx(float(w), abs=1e-12)
+    assert {m.header.frame_id for m in odoms} == {'odom'}
+    assert {m.child_frame_id for m in odoms} == {'base_link'}
+
+    # The commands: first stamped t0, one exactly at each boundary, rad/s with the sim's r.
+    cmd_stamps = [adapters.stamp_to_ns(m.header.stamp) for m in commands]
+    assert cmd_stamps[0] == t0
+    assert cmd_stamps == sorted(cmd_stamps)
+    assert set(bounds.tolist()) <= set(cmd_stamps)
+    assert np.diff(cmd_stamps).max() <= S // 20
+    first = adapters.joint_velocities(commands[0], ['left_wheel_joint', 'right_wheel_joint'])
+    assert_allclose(first, actions[0, :2] / radius, rtol=1e-15)
+    last = adapters.joint_velocities(commands[-1], ['left_wheel_joint', 'right_wheel_joint'])
+    assert cmd_stamps[-1] == end and np.all(last == 0.0)
+    assert f'wheel_radius {radius!r} m from diffdrive_sim' in script.output
+
+
+def test_short_actions_file_with_a_fractional_duration(spawn: Any, node: Any, spin: Any,
+                                                       tmp_path: Path) -> None:
+    """Another file, non-grid durations (0.37 s), streamed at 13 Hz: still exact."""
+    actions = np.array([[0.3, 0.1, 0.37], [0.0, 0.0, 0.0], [-0.2, 0.25, 1.0]])
+    path = tmp_path / 'actions.yaml'
+    path.write_text('actions:\n' + ''.join(f'  - [{a}, {b}, {c}]\n' for a, b, c in actions))
+    odoms = collect(node, Odometry, 'odom', STATE)
+    spawn('diffdrive_sim', *sim_args(0.05, '-p', 'publish_rate:=200.0'))
+    wait_for(lambda: odoms, STARTUP, spin=spin)
+    script = spawn('drive_script', '--ros-args', '-p', f'actions_file:={path}',
+                   '-p', 'stream_rate:=13.0', '-p', 'wheel_radius:=0.05')
+    wait_for(lambda: script.popen.poll() is not None, STARTUP + 10.0, spin=spin)
+    assert script.popen.returncode == 0, script.output
+    t0 = t0_of(script.output)
+    end = t0 + round(1.37 * S)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > end + S // 10, 5.0,
+             spin=spin)
+    stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms])
+    poses = np.array([adapters.odometry_to_pose(m)[1] for m in odoms])
+    expected = kinematics.pose_at(LAB_START, actions, L, (stamps - t0) / S)
+    assert np.abs(poses[:, :2] - expected[:, :2]).max() < EXACT
+    assert np.abs(wrap_angle(poses[:, 2] - expected[:, 2])).max() < EXACT
+    assert ((stamps > t0) & (stamps < end)).sum() > 0.8 * 200 * 1.37
+
+
+@pytest.mark.parametrize(('content', 'needle'), [
+    (None, 'cannot read actions'),
+    ('speed: 3\n', "no 'actions' list"),
+    ('actions: [[0.1, 0.2, -1.0]]\n', 'action row 0 is invalid'),
+    ('actions: [[0.1, .nan, 1.0]]\n', 'action row 0 is invalid'),
+    ('actions: [[0.1, 0.2]]\n', 'rows of (v_left, v_right, duration)'),
+    ('actions: [oops\n', 'cannot read actions'),
+])
+def test_bad_actions_file_exits_2_naming_it(ros_env: dict[str, str], tmp_path: Path,
+                                            content: str | None, needle: str) -> None:
+    path = tmp_path / 'bad.yaml'
+    if content is not None:
+        path.write_text(content)
+    status, output = run_to_exit(ros_env, '-p', f'actions_file:={path}')
+    assert status == 2, output
+    assert "error: parameter 'actions_file'" in output
+    assert str(path) in output and needle in output
+
+
+def test_no_subscriber_gives_up_with_status_1(ros_env: dict[str, str]) -> None:
+    status, output = run_to_exit(ros_env, '-p', 'wait_timeout:=1.0')
+    assert status == 1, output
+    assert '0 wheel_cmd subscriber(s) of 1' in output
+
+
+def test_bad_parameter_exits_2_naming_it(ros_env: dict[str, str]) -> None:
+    status, output = run_to_exit(ros_env, '-p', 'stream_rate:=0.0')
+    assert status == 2, output
+    assert "error: parameter 'stream_rate'" in output
