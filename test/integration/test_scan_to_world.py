@@ -67,9 +67,7 @@ def cloud_xy(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
 
 def test_1_lab_scene_points_on_the_room_walls(spawn: Any, node: Any, spin: Any) -> None:
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
-    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
-    node.create_timer(0.02, lambda: frames_pub.publish(adapters.pose_to_transform(
-        np.array(LAB_ROBOT), 'odom', 'base_link', now_ns(node))))
+    spawn('diffdrive_sim', '--ros-args', '-p', f'initial_pose:={list(LAB_ROBOT)}')
     spawn('scan_replayer')
     spawn('scan_to_world')
     wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
