@@ -9,6 +9,7 @@ Unlike rosbag2 (and rosbags' MCAP writer) chunks carry CRCs, and chunks are clos
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 import errno
 import os
@@ -28,6 +29,9 @@ COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
 RECORD_OVERHEAD = 31
 """Bytes an MCAP message record adds to its payload (opcode, length, channel, seq, 2 times)."""
+
+
+Opener = Callable[[Path, str], IO[bytes]]
 
 
 class BagWriteError(RuntimeError):
@@ -62,10 +66,10 @@ class WriterOptions:
 class _File:
     """One open ``.mcap`` file of the bag."""
 
-    def __init__(self, path: Path, options: WriterOptions) -> None:
+    def __init__(self, path: Path, options: WriterOptions, opener: Opener) -> None:
         self.path = path
         self.info = meta.FileInfo(path.name)
-        self.stream: IO[bytes] = open(path, 'xb')  # noqa: SIM115 (closed in close())
+        self.stream: IO[bytes] = opener(path, 'xb')
         self.mcap = Writer(self.stream, chunk_size=2**62,
                            compression=COMPRESSIONS[options.compression], enable_crcs=True)
         self.mcap.start(profile=PROFILE, library='planar_robot bag_record')
@@ -92,7 +96,8 @@ class _File:
                 'serialized_metadata': meta.dump_information(info)})
             self.mcap.finish()
             self.stream.flush()
-            os.fsync(self.stream.fileno())
+            if hasattr(self.stream, 'fileno'):
+                os.fsync(self.stream.fileno())
         finally:
             self.stream.close()
 
@@ -106,8 +111,9 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir: Path | str, options: WriterOptions | None = None,
-                 custom_data: dict[str, str] | None = None) -> None:
+                 custom_data: dict[str, str] | None = None, opener: Opener = open) -> None:
         self.path = Path(bag_dir)
+        self._opener = opener
         self.options = options or WriterOptions()
         self.custom_data = dict(custom_data or {})
         self.topics: dict[str, meta.TopicInfo] = {}
@@ -241,7 +247,7 @@ class BagWriter:
     def _open_file(self) -> _File:
         index = len(self.files)
         path = self.path / f'{self.path.name}_{index}.mcap'
-        file = self._guard(lambda: _File(path, self.options))
+        file = self._guard(lambda: _File(path, self.options, self._opener))
         self._file = file
         self.files.append(file.info)
         for topic in self.topics.values():

@@ -1,0 +1,345 @@
+"""Bag files without ROS: BagWriter output read back by rosbags and the mcap library, damage."""
+
+from __future__ import annotations
+
+import errno
+import io
+from pathlib import Path
+import shutil
+
+from mcap.reader import make_reader
+from mcap.stream_reader import CRCValidationError
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader as Rosbag2Reader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+import yaml
+
+from planar_robot.bag import qos_yaml
+from planar_robot.bag.info_cli import main as info_main
+from planar_robot.bag.metadata import NO_TIME, read_metadata
+from planar_robot.bag.reader import BagReader, McapFile, read_all
+from planar_robot.bag.repair import repair_bag
+from planar_robot.bag.repair_cli import main as repair_main
+from planar_robot.bag.types import TF_TYPE, decode, message_definition, transform_to_tf
+from planar_robot.bag.writer import BagWriteError, BagWriter, WriterOptions
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+T0 = 1_700_000_000_000_000_000
+INF = 2**63 - 1
+RELIABLE = [qos_yaml.profile('keep_last', 10, 'reliable', 'volatile', INF, INF, 'automatic',
+                             INF)]
+LATCHED = [qos_yaml.profile('unknown', 0, 'reliable', 'transient_local', INF, INF, 'automatic',
+                            INF)]
+
+
+def float64(value: float) -> bytes:
+    msg = STORE.types['std_msgs/msg/Float64'](data=value)
+    return bytes(STORE.serialize_cdr(msg, 'std_msgs/msg/Float64'))
+
+
+def link(parent: str, child: str, x: float, stamp_ns: int) -> bytes:
+    t = STORE.types
+    sec, nsec = divmod(stamp_ns, 10**9)
+    msg = t['geometry_msgs/msg/TransformStamped'](
+        header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec, nsec),
+                                        frame_id=parent),
+        child_frame_id=child,
+        transform=t['geometry_msgs/msg/Transform'](
+            translation=t['geometry_msgs/msg/Vector3'](x, 0.5, 0.0),
+            rotation=t['geometry_msgs/msg/Quaternion'](0.0, 0.0, 0.0, 1.0)))
+    return bytes(STORE.serialize_cdr(msg, 'geometry_msgs/msg/TransformStamped'))
+
+
+def write_bag(path: Path, n: int = 300, options: WriterOptions | None = None,
+              ) -> dict[str, list[bytes]]:
+    """A bag with a Float64 stream, dynamic and static links (+ /tf, /tf_static); its bytes."""
+    sent: dict[str, list[bytes]] = {'/value': [], '/frames': [], '/frames_static': [],
+                                    '/tf': [], '/tf_static': []}
+    with BagWriter(path, options or WriterOptions(chunk_size=4096)) as bag:
+        bag.add_topic('/value', 'std_msgs/msg/Float64', RELIABLE)
+        bag.add_topic('/frames', 'geometry_msgs/msg/TransformStamped', RELIABLE)
+        bag.add_topic('/tf', TF_TYPE, RELIABLE)
+        bag.add_topic('/frames_static', 'geometry_msgs/msg/TransformStamped', LATCHED)
+        bag.add_topic('/tf_static', TF_TYPE, LATCHED)
+        mount = link('base_link', 'laser', 0.2, T0)
+        for topic, data in (('/frames_static', mount), ('/tf_static', transform_to_tf(mount))):
+            bag.write(topic, T0, data)
+            sent[topic].append(data)
+        for i in range(n):
+            t = T0 + (i + 1) * 10_000_000
+            for topic, data in (('/value', float64(i)), ('/frames', link('odom', 'base_link',
+                                                                          0.01 * i, t))):
+                bag.write(topic, t, data)
+                sent[topic].append(data)
+            bag.write('/tf', t, transform_to_tf(sent['/frames'][-1]))
+            sent['/tf'].append(transform_to_tf(sent['/frames'][-1]))
+    return sent
+
+
+def by_topic(messages: list) -> dict[str, list[bytes]]:
+    out: dict[str, list[bytes]] = {}
+    for m in messages:
+        out.setdefault(m.topic, []).append(m.data)
+    return out
+
+
+def test_rosbags_reads_every_message_in_order(tmp_path: Path) -> None:
+    sent = write_bag(tmp_path / 'bag')
+    got: dict[str, list[bytes]] = {}
+    with AnyReader([tmp_path / 'bag'], default_typestore=STORE) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        for conn, _t, raw in reader.messages():
+            got.setdefault(conn.topic, []).append(bytes(raw))
+    assert counts == {k: len(v) for k, v in sent.items()}
+    assert got == sent
+    with Rosbag2Reader(tmp_path / 'bag') as reader:  # the metadata.yaml path (DirectoryReader)
+        assert reader.message_count == sum(len(v) for v in sent.values())
+        assert len(list(reader.messages())) == reader.message_count
+
+
+def test_mcap_reader_validates_crcs_and_decodes_from_the_schema_alone(tmp_path: Path) -> None:
+    sent = write_bag(tmp_path / 'bag')
+    got: dict[str, list[bytes]] = {}
+    with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as fh:
+        reader = make_reader(fh, validate_crcs=True)
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            assert schema.encoding == 'ros2msg' and channel.message_encoding == 'cdr'
+            store = get_typestore(Stores.EMPTY)
+            store.register(get_types_from_msg(schema.data.decode(), schema.name))
+            store.deserialize_cdr(message.data, schema.name)  # the schema alone decodes it
+            got.setdefault(channel.topic, []).append(message.data)
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert got == sent
+    info = yaml.safe_load(metadata['rosbag2']['serialized_metadata'])
+    assert info['message_count'] == sum(len(v) for v in sent.values())
+
+
+def test_metadata_yaml_matches_channels(tmp_path: Path) -> None:
+    sent = write_bag(tmp_path / 'bag')
+    info = read_metadata(tmp_path / 'bag')
+    assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
+    assert info['relative_file_paths'] == ['bag_0.mcap']
+    assert info['compression_format'] == '' and info['compression_mode'] == ''
+    assert info['starting_time']['nanoseconds_since_epoch'] == T0
+    assert info['duration']['nanoseconds'] == 300 * 10_000_000
+    with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as fh:
+        channels = {c.topic: c for c in make_reader(fh).get_summary().channels.values()}
+    for entry in info['topics_with_message_count']:
+        meta = entry['topic_metadata']
+        assert entry['message_count'] == len(sent[meta['name']])
+        channel = channels[meta['name']]
+        # rosbags' DirectoryReader matches these exactly: they must be the same profiles
+        assert yaml.safe_load(channel.metadata['offered_qos_profiles']) == (
+            meta['offered_qos_profiles'])
+        assert channel.metadata['topic_type_hash'] == meta['type_description_hash']
+        assert meta['type_description_hash'] == STORE.hash_rihs01(meta['type'])
+
+
+def test_tf_decodes_to_the_links(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', n=5)
+    with AnyReader([tmp_path / 'bag'], default_typestore=STORE) as reader:
+        conns = [c for c in reader.connections if c.topic in ('/tf', '/tf_static')]
+        links = [(c.topic, reader.deserialize(raw, c.msgtype).transforms)
+                 for c, _t, raw in reader.messages(connections=conns)]
+    assert [(t, len(x)) for t, x in links][:2] == [('/tf_static', 1), ('/tf', 1)]
+    static = links[0][1][0]
+    assert (static.header.frame_id, static.child_frame_id) == ('base_link', 'laser')
+    xs = [x[0].transform.translation.x for t, x in links if t == '/tf']
+    np.testing.assert_allclose(xs, 0.01 * np.arange(5), rtol=0, atol=1e-15)
+    assert all(x[0].header.frame_id == 'odom' for t, x in links if t == '/tf')
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+def test_compression_options(tmp_path: Path, compression: str) -> None:
+    sent = write_bag(tmp_path / 'bag', n=50, options=WriterOptions(compression=compression))
+    with BagReader(tmp_path / 'bag') as bag:
+        assert bag.summaries[0].compressions == {compression}
+        assert by_topic(list(bag.messages())) == sent
+        assert not bag.problems
+
+
+def test_split_by_size_and_duration(tmp_path: Path) -> None:
+    sent = write_bag(tmp_path / 'a', n=400, options=WriterOptions(chunk_size=2048,
+                                                                  max_file_size=8000))
+    files = read_metadata(tmp_path / 'a')['relative_file_paths']
+    assert len(files) >= 3 and files[:2] == ['a_0.mcap', 'a_1.mcap']
+    with AnyReader([tmp_path / 'a'], default_typestore=STORE) as reader:
+        assert sum(1 for _ in reader.messages()) == sum(len(v) for v in sent.values())
+    assert by_topic(read_all(tmp_path / 'a')) == sent
+    write_bag(tmp_path / 'b', n=400, options=WriterOptions(max_file_duration=1.0))
+    info = read_metadata(tmp_path / 'b')
+    # 2 static + 3 per 10 ms over 0.01 .. 4.00 s: files [0, 1), [1, 2), [2, 3), [3, 4), [4]
+    assert [f['message_count'] for f in info['files']] == [299, 300, 300, 300, 3]
+    assert all(f['duration']['nanoseconds'] < 10**9 for f in info['files'])
+
+
+def test_flipped_byte_in_a_chunk_is_detected(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag')
+    path = tmp_path / 'bag' / 'bag_0.mcap'
+    with open(path, 'rb') as fh:
+        chunk = make_reader(fh).get_summary().chunk_indexes[2]
+    data = bytearray(path.read_bytes())
+    data[chunk.chunk_start_offset + chunk.chunk_length - 3] ^= 0x10  # inside compressed data
+    path.write_bytes(bytes(data))
+    with pytest.raises((CRCValidationError, Exception)):  # noqa: B017 (zstd or CRC error)
+        with open(path, 'rb') as fh:
+            list(make_reader(fh, validate_crcs=True).iter_messages())
+    with BagReader(tmp_path / 'bag') as bag:
+        total = bag.message_count
+        got = list(bag.messages())
+        assert 0 < len(got) < total
+        assert len(bag.problems) == 1 and 'chunk' in bag.problems[0]
+
+
+def test_flipped_byte_in_the_summary_is_detected(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag')
+    path = tmp_path / 'bag' / 'bag_0.mcap'
+    data = bytearray(path.read_bytes())
+    data[-60] ^= 0x01
+    path.write_bytes(bytes(data))
+    with McapFile(path) as file:
+        assert not file.info.indexed  # summary CRC mismatch: fell back to a scan
+
+
+def truncated_copy(src: Path, dst: Path, fraction: float) -> Path:
+    shutil.copytree(src, dst)
+    path = dst / f'{src.name}_0.mcap'
+    path.rename(dst / f'{dst.name}_0.mcap')
+    path = dst / f'{dst.name}_0.mcap'
+    (dst / 'metadata.yaml').unlink()
+    data = path.read_bytes()
+    path.write_bytes(data[:int(len(data) * fraction)])
+    return path
+
+
+@pytest.mark.parametrize('fraction', [0.3, 0.77])
+def test_truncated_file_reads_as_a_prefix_and_repairs(tmp_path: Path, fraction: float) -> None:
+    sent = write_bag(tmp_path / 'bag')
+    truncated_copy(tmp_path / 'bag', tmp_path / 'cut', fraction)
+    with BagReader(tmp_path / 'cut') as bag:
+        got = by_topic(list(bag.messages()))
+        assert any('truncated' in p for p in bag.problems)
+    for topic, msgs in got.items():
+        assert msgs == sent[topic][:len(msgs)]
+    assert 0 < len(got['/value']) < len(sent['/value'])
+    with pytest.raises(Exception):  # noqa: B017 rosbags refuses a file without footer
+        with AnyReader([tmp_path / 'cut']) as reader:
+            list(reader.messages())
+    assert repair_main([str(tmp_path / 'cut')]) == 0
+    assert (tmp_path / 'cut' / 'cut_0.mcap.broken').exists()
+    with AnyReader([tmp_path / 'cut'], default_typestore=STORE) as reader:
+        repaired: dict[str, list[bytes]] = {}
+        for conn, _t, raw in reader.messages():
+            repaired.setdefault(conn.topic, []).append(bytes(raw))
+    assert repaired == got
+    info = read_metadata(tmp_path / 'cut')
+    assert info['message_count'] == sum(len(v) for v in got.values())
+    with BagReader(tmp_path / 'cut') as bag:
+        assert bag.summaries[0].indexed and not bag.problems
+
+
+def test_repair_keeps_a_finished_bag(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', n=20)
+    before = (tmp_path / 'bag' / 'bag_0.mcap').read_bytes()
+    report = repair_bag(tmp_path / 'bag')
+    assert report.kept == ['bag_0.mcap'] and not report.rewritten
+    assert (tmp_path / 'bag' / 'bag_0.mcap').read_bytes() == before
+
+
+class FullDisk(io.RawIOBase):
+    """A file that accepts ``room`` bytes, then fails with ENOSPC (as a full disk does)."""
+
+    def __init__(self, path: Path, room: int) -> None:
+        self.fh = open(path, 'wb')  # noqa: SIM115
+        self.room = room
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, data: bytes) -> int:
+        if len(data) > self.room:
+            self.fh.write(bytes(data[:self.room]))
+            self.fh.flush()
+            self.room = 0
+            raise OSError(errno.ENOSPC, 'No space left on device')
+        self.room -= len(data)
+        return self.fh.write(data)
+
+    def tell(self) -> int:
+        return self.fh.tell()
+
+    def close(self) -> None:
+        self.fh.close()
+        super().close()
+
+
+def test_disk_full_gives_a_clear_error_and_a_readable_prefix(tmp_path: Path) -> None:
+    bag = BagWriter(tmp_path / 'bag', WriterOptions(chunk_size=1024),
+                    opener=lambda path, mode: FullDisk(path, 20_000))
+    bag.open()
+    bag.add_topic('/value', 'std_msgs/msg/Float64', RELIABLE)
+    with pytest.raises(BagWriteError, match='disk is full.*bag_repair'):
+        for i in range(100_000):
+            bag.write('/value', T0 + i, float64(i))
+    with pytest.raises(BagWriteError):
+        bag.close()
+    report = repair_bag(tmp_path / 'bag')
+    values = [decode(m.data, 'std_msgs/msg/Float64').data for m in read_all(tmp_path / 'bag')]
+    assert report.message_count == len(values) > 100
+    assert values == list(range(len(values)))
+
+
+def test_empty_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with BagWriter(tmp_path / 'bag') as bag:
+        bag.add_topic('/value', 'std_msgs/msg/Float64', RELIABLE)
+    info = read_metadata(tmp_path / 'bag')
+    assert info['message_count'] == 0
+    assert info['starting_time']['nanoseconds_since_epoch'] == NO_TIME
+    with AnyReader([tmp_path / 'bag'], default_typestore=STORE) as reader:
+        assert [c.topic for c in reader.connections] == ['/value']
+    assert info_main([str(tmp_path / 'bag')]) == 0
+    assert 'Count: 0' in capsys.readouterr().out
+
+
+def test_bag_info_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sent = write_bag(tmp_path / 'bag', n=30)
+    assert info_main([str(tmp_path / 'bag')]) == 0
+    out = capsys.readouterr().out
+    assert f'Messages:          {sum(len(v) for v in sent.values())}' in out
+    assert 'Duration:          0.300000000s' in out
+    assert 'Chunk compression: zstd' in out
+    assert 'Topic: /tf            | Type: tf2_msgs/msg/TFMessage | Count: 30 |' in out
+    truncated_copy(tmp_path / 'bag', tmp_path / 'cut', 0.5)
+    assert info_main([str(tmp_path / 'cut')]) == 1
+    assert 'Problem:' in capsys.readouterr().out
+
+
+def test_writer_refuses_an_existing_bag_and_bad_options(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', n=1)
+    with pytest.raises(BagWriteError, match='exists'):
+        BagWriter(tmp_path / 'bag').open()
+    with pytest.raises(ValueError, match='compression'):
+        WriterOptions(compression='bz2')
+
+
+def test_qos_yaml_parses_both_metadata_versions() -> None:
+    v9 = qos_yaml.parse(qos_yaml.dump(LATCHED))
+    v8 = qos_yaml.parse('- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n'
+                        '  deadline: {sec: 9223372036, nsec: 854775807}\n'
+                        '  lifespan: {sec: 9223372036, nsec: 854775807}\n  liveliness: 1\n'
+                        '  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n'
+                        '  avoid_ros_namespace_conventions: false')
+    assert v8 == v9 == LATCHED
+    assert qos_yaml.is_latched(v8) and qos_yaml.is_reliable(v8)
+    assert not qos_yaml.is_latched(RELIABLE) and not qos_yaml.is_latched([])
+
+
+def test_message_definition_is_the_ros2msg_text() -> None:
+    text = message_definition('geometry_msgs/msg/TransformStamped')
+    assert text.startswith('std_msgs/Header header\n')
+    assert '\nMSG: builtin_interfaces/Time\n' in text
