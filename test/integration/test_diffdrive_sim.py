@@ -1,0 +1,307 @@
+"""diffdrive_sim as a process over real DDS: wheel topics, timeout, bad input, config, service."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+import math
+import os
+from pathlib import Path
+import subprocess
+from typing import Any
+
+from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Empty
+
+from planar_robot import adapters, kinematics
+from planar_robot.qos import COMMAND, STATE
+from planar_robot.se2 import wrap_angle
+from planar_robot.testing.fixtures import executable, wait_for
+
+STARTUP = 15.0
+"""Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
+LATENCY = 0.1
+"""Seconds: a generous bound on loopback delivery plus one 50 Hz tick on a loaded machine."""
+EXACT = 1e-6
+S = 1_000_000_000
+START = (1.0, -2.0, 0.5)
+
+
+@pytest.fixture
+def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    yield lambda period: executor.spin_once(timeout_sec=period)
+    executor.shutdown()
+
+
+def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
+    received: list[Any] = []
+    node.create_subscription(msg_type, topic, received.append, qos)
+    return received
+
+
+def now_ns(node: Any) -> int:
+    return node.get_clock().now().nanoseconds
+
+
+def stamps_poses(odoms: list[Odometry]) -> tuple[np.ndarray, np.ndarray]:
+    return (np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms]),
+            np.array([adapters.odometry_to_pose(m)[1] for m in odoms]))
+
+
+def pose_error(a: np.ndarray, b: np.ndarray) -> float:
+    d = np.abs(np.asarray(a) - np.asarray(b))
+    d[..., 2] = np.abs(wrap_angle(np.asarray(a)[..., 2] - np.asarray(b)[..., 2]))
+    return float(d.max())
+
+
+def pause(spin: Callable[[float], None], node: Any, seconds: float) -> None:
+    """Spin (processing messages) until ``seconds`` of node time have passed."""
+    until = now_ns(node) + round(seconds * S)
+    wait_for(lambda: now_ns(node) >= until, seconds + 5.0, period=0.005, spin=spin)
+
+
+def start_sim(spawn: Any, node: Any, spin: Any, *params: str) -> tuple[Any, list[Odometry]]:
+    odoms = collect(node, Odometry, 'odom', STATE)
+    args = ['--ros-args', '-p', f'initial_pose:=[{START[0]}, {START[1]}, {START[2]}]']
+    for p in params:
+        args += ['-p', p]
+    proc = spawn('diffdrive_sim', *args)
+    wait_for(lambda: odoms, STARTUP, spin=spin)
+    return proc, odoms
+
+
+def matched(pub: Any) -> Callable[[], bool]:
+    return lambda: pub.get_subscription_count() > 0
+
+
+def test_2_float64_wheels_move_the_robot_and_silence_stops_it(
+        spawn: Any, node: Any, spin: Any) -> None:
+    timeout = 0.3
+    _, odoms = start_sim(spawn, node, spin, f'cmd_timeout:={timeout}')
+    left = node.create_publisher(Float64, 'wheel_left/velocity', COMMAND)
+    right = node.create_publisher(Float64, 'wheel_right/velocity', COMMAND)
+    wait_for(lambda: matched(left)() and matched(right)(), STARTUP, spin=spin)
+    # Stream equal speeds at 20 Hz for 1 s: nearly straight along theta = 0.5 (the right
+    # wheel's first message comes a little after the left's: a slight turn till then).
+    first_sent = now_ns(node)
+    for _ in range(20):
+        left.publish(Float64(data=0.2))
+        right.publish(Float64(data=0.2))
+        last_sent = now_ns(node)
+        pause(spin, node, 0.05)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp)
+             > last_sent + round((timeout + 3 * LATENCY) * S), 5.0, spin=spin)
+    stamps, poses = stamps_poses(odoms)
+    speeds = np.array([m.twist.twist.linear.x for m in odoms])
+    moving = np.flatnonzero(speeds != 0.0)
+    assert moving.size > 0.8 * 50 * 1.0  # it moved for about the second of streaming
+    # (The first tick may fall between the left and the right wheel's first message.)
+    assert speeds[moving[0]] == pytest.approx(0.1, rel=1e-12) or speeds[moving[0]] == 0.2
+    assert_allclose(speeds[moving[1:]], 0.2, rtol=1e-12)
+    started, stopped = stamps[moving[0]], stamps[moving[-1] + 1]
+    assert first_sent - LATENCY * S < started < first_sent + LATENCY * S
+    # It stops cmd_timeout after the last command arrived, not before, not much after.
+    assert last_sent + timeout * S <= stopped
+    assert stopped < last_sent + (timeout + LATENCY) * S + S // 50
+    after = poses[moving[-1] + 1:]
+    assert len(after) > 5 and np.all(after == after[0])
+    assert np.all(speeds[moving[-1] + 1:] == 0.0)
+    # 0.2 m/s from start to stop (to a 50 Hz tick), turning only while one wheel ran alone.
+    travelled = np.hypot(*(after[0, :2] - START[:2]))
+    assert travelled == pytest.approx(0.2 * (stopped - started) / S, abs=0.2 / 50 * 2)
+    turn = abs(after[0, 2] - START[2])
+    assert turn < 0.2 / 0.5 * LATENCY
+    direction = (after[0, :2] - START[:2]) / travelled
+    assert_allclose(direction, [math.cos(START[2]), math.sin(START[2])], atol=2 * turn + 1e-12)
+
+
+def test_3_nan_and_inf_commands_are_rejected(spawn: Any, node: Any, spin: Any) -> None:
+    proc, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0')
+    left = node.create_publisher(Float64, 'wheel_left/velocity', COMMAND)
+    wheel_cmd = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(lambda: all(matched(p)() for p in (left, wheel_cmd, cmd_vel)), STARTUP, spin=spin)
+    joints = ['left_wheel_joint', 'right_wheel_joint']
+    for bad in (math.nan, math.inf, -math.inf):
+        left.publish(Float64(data=bad))
+        wheel_cmd.publish(adapters.joint_state(joints, np.empty(0), np.array([1.0, bad]), 0))
+        twist = TwistStamped()
+        twist.twist.linear.x = bad
+        cmd_vel.publish(twist)
+        twist = TwistStamped()
+        twist.twist.angular.z = bad
+        cmd_vel.publish(twist)
+    wait_for(lambda: all(f'{k} dropped' in proc.output
+                         for k in ('wheel_left/velocity', 'wheel_cmd', 'cmd_vel')),
+             STARTUP, spin=spin)
+    pause(spin, node, 0.1)
+    _, poses = stamps_poses(odoms)
+    assert_allclose(poses, np.tile(START, (len(poses), 1)), atol=1e-15)
+    # Throttled: one warning per input, not one per message.
+    assert proc.output.count('dropped') == 3
+    # Still alive and listening: a valid command after the bad ones (same topic, in order).
+    left.publish(Float64(data=0.3))
+    wait_for(lambda: odoms[-1].twist.twist.linear.x != 0.0, STARTUP, spin=spin)
+    pause(spin, node, 0.2)
+    _, poses = stamps_poses(odoms)
+    assert np.all(np.isfinite(poses))
+    assert pose_error(poses[-1], START) > 0.01
+    assert odoms[-1].twist.twist.linear.x == pytest.approx(0.15)  # (0.3 + 0) / 2
+
+
+def run_to_exit(env: dict[str, str], *ros_args: str) -> tuple[int, str]:
+    done = subprocess.run([executable('diffdrive_sim'), '--ros-args', *ros_args], env=env,
+                          capture_output=True, text=True, timeout=STARTUP)
+    return done.returncode, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize(('param', 'value'), [
+    ('wheel_separation', '0.0'), ('wheel_separation', '-0.5'), ('wheel_radius', '0.0'),
+    ('publish_rate', '0.0'), ('publish_rate', '20000.0'), ('initial_pose', '[1.0, 2.0]'),
+    ('initial_pose', '[1.0, 2.0, .nan]'), ('cmd_timeout', '-1.0'),
+    ('max_wheel_acceleration', '2.0'), ('pose_covariance_diagonal', '[0.1, 0.1]'),
+    ('wheel_separation', 'wide'), ('base_frame', 'odom'),
+])
+def test_4_bad_parameter_exits_2_naming_it(ros_env: dict[str, str], param: str,
+                                           value: str) -> None:
+    status, output = run_to_exit(ros_env, '-p', f'{param}:={value}')
+    assert status == 2, output
+    assert f"error: parameter '{param}'" in output
+
+
+def test_5_executable_resolved_as_ros2_run_starts_and_publishes(
+        spawn: Any, node: Any, spin: Any) -> None:
+    path = Path(executable('diffdrive_sim'))
+    assert path.parts[-3:] == ('lib', 'planar_robot', 'diffdrive_sim')
+    assert os.access(path, os.X_OK)
+    frames = collect(node, TransformStamped, 'frames', STATE)
+    joints = collect(node, JointState, 'joint_states', STATE)
+    _, odoms = start_sim(spawn, node, spin)
+    wait_for(lambda: len(odoms) >= 20 and len(frames) >= 20 and len(joints) >= 20, 5.0,
+             spin=spin)
+    odom = odoms[5]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+    assert_allclose(adapters.odometry_to_pose(odom)[1], START, atol=1e-15)
+    assert_allclose(np.diag(np.reshape(odom.pose.covariance, (6, 6))),
+                    [0.001, 0.001, 0.001, 0.001, 0.001, 0.01])
+    by_stamp = {adapters.stamp_to_ns(f.header.stamp): f for f in frames}
+    for m in odoms[:20]:
+        link = by_stamp[adapters.stamp_to_ns(m.header.stamp)]
+        parent, child, _, pose = adapters.transform_to_pose(link)
+        assert (parent, child) == ('odom', 'base_link')
+        assert_allclose(pose, adapters.odometry_to_pose(m)[1], atol=0)
+    assert list(joints[0].name) == ['left_wheel_joint', 'right_wheel_joint']
+    assert list(joints[0].velocity) == [0.0, 0.0]
+    stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms])
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
+    assert 40.0 < rate < 60.0  # publish_rate 50 Hz, the default
+
+
+def test_stamped_cmd_vel_in_the_future_is_applied_at_its_stamp(
+        spawn: Any, node: Any, spin: Any) -> None:
+    _, odoms = start_sim(spawn, node, spin, 'publish_rate:=200.0', 'cmd_timeout:=0.0',
+                         'look_ahead:=2.0')
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(cmd_vel), STARTUP, spin=spin)
+    t1 = now_ns(node) + S // 2
+    plan = [(t1, 0.2, 0.4), (t1 + 700_000_000, -0.1, -0.3), (t1 + 1_100_000_000, 0.0, 0.0)]
+    for stamp, v, w in plan:  # all sent now, up to 1.6 s ahead of their stamps
+        msg = TwistStamped()
+        msg.header = adapters.header('base_link', stamp)
+        msg.twist.linear.x, msg.twist.angular.z = v, w
+        cmd_vel.publish(msg)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > plan[-1][0] + S // 5,
+             STARTUP, spin=spin)
+    actions = []
+    for (stamp, v, w), (nxt, _, _) in zip(plan, plan[1:]):
+        vl, vr = kinematics.body_to_wheels(v, w, 0.5)
+        actions.append([float(vl), float(vr), (nxt - stamp) / S])
+    stamps, poses = stamps_poses(odoms)
+    expected = kinematics.pose_at(START, actions, 0.5, (stamps - t1) / S)
+    assert pose_error(poses, expected) < EXACT
+    assert ((stamps > t1) & (stamps < plan[-1][0])).sum() > 0.8 * 200 * 1.1
+
+
+def test_plain_twist_with_cmd_vel_stamped_false(spawn: Any, node: Any, spin: Any) -> None:
+    _, odoms = start_sim(spawn, node, spin, 'cmd_vel_stamped:=false')
+    cmd_vel = node.create_publisher(Twist, 'cmd_vel', COMMAND)
+    wait_for(matched(cmd_vel), STARTUP, spin=spin)
+    msg = Twist()
+    msg.linear.x, msg.angular.z = 0.1, -0.5
+    cmd_vel.publish(msg)
+    wait_for(lambda: odoms[-1].twist.twist.angular.z != 0.0, STARTUP, spin=spin)
+    assert odoms[-1].twist.twist.linear.x == pytest.approx(0.1, abs=1e-15)
+    assert odoms[-1].twist.twist.angular.z == pytest.approx(-0.5, abs=1e-15)
+
+
+def test_reset_service_returns_to_the_initial_pose(spawn: Any, node: Any, spin: Any) -> None:
+    _, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0')
+    joints = collect(node, JointState, 'joint_states', STATE)
+    right = node.create_publisher(Float64, 'wheel_right/velocity', COMMAND)
+    wait_for(matched(right), STARTUP, spin=spin)
+    right.publish(Float64(data=0.5))
+    wait_for(lambda: pose_error(adapters.odometry_to_pose(odoms[-1])[1], START) > 0.05,
+             STARTUP, spin=spin)
+    assert joints[-1].position[1] > 0.0 and joints[-1].velocity[1] == pytest.approx(10.0)
+    client = node.create_client(Empty, 'diffdrive_sim/reset')
+    wait_for(client.service_is_ready, STARTUP, spin=spin)
+    future = client.call_async(Empty.Request())
+    wait_for(future.done, STARTUP, spin=spin)
+    n = len(odoms)
+    wait_for(lambda: len(odoms) > n + 5, 5.0, spin=spin)
+    later = [adapters.odometry_to_pose(m)[1] for m in odoms[n + 1:]]
+    assert_allclose(later, np.tile(START, (len(later), 1)), atol=1e-15)
+    assert odoms[-1].twist.twist.linear.x == 0.0
+    assert list(joints[-1].position) == [0.0, 0.0]
+
+
+def set_parameters(node: Any, spin: Any, **values: Any) -> list[Any]:
+    client = node.create_client(SetParameters, 'diffdrive_sim/set_parameters')
+    wait_for(client.service_is_ready, STARTUP, spin=spin)
+    request = SetParameters.Request(
+        parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+    future = client.call_async(request)
+    wait_for(future.done, STARTUP, spin=spin)
+    return list(future.result().results)
+
+
+def test_runtime_parameter_changes_are_validated_or_refused(
+        spawn: Any, node: Any, spin: Any) -> None:
+    _, odoms = start_sim(spawn, node, spin)
+    refused = {
+        'wheel_separation': 1.0,  # read-only geometry
+        'cmd_timeout': -1.0,  # out of range
+        'max_wheel_acceleration': 1.0,  # needs max_wheel_speed
+        'initial_pose': [0.0, 1.0],  # not a pose
+    }
+    for name, value in refused.items():
+        (result,) = set_parameters(node, spin, **{name: value})
+        assert not result.successful, name
+        assert result.reason
+    (result,) = set_parameters(node, spin, max_wheel_acceleration=1.0)
+    assert 'max_wheel_speed' in result.reason
+    (result,) = set_parameters(node, spin, publish_rate=200.0)
+    assert result.successful, result.reason
+    n = len(odoms)
+    wait_for(lambda: len(odoms) > n + 100, 5.0, spin=spin)
+    stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms[n + 10:]])
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
+    assert 150.0 < rate < 220.0
+    # A limit set at run time applies to the next command.
+    (result,) = set_parameters(node, spin, max_wheel_speed=0.1)
+    assert result.successful, result.reason
+    left = node.create_publisher(Float64, 'wheel_left/velocity', COMMAND)
+    wait_for(matched(left), STARTUP, spin=spin)
+    left.publish(Float64(data=0.4))
+    wait_for(lambda: odoms[-1].twist.twist.linear.x != 0.0, STARTUP, spin=spin)
+    assert odoms[-1].twist.twist.linear.x == pytest.approx(0.05, abs=1e-15)  # (0.1 + 0) / 2
