@@ -17,6 +17,7 @@ from planar_robot.drive_model import (
     NonFiniteCommandError,
     StaleCommandError,
     StampOutOfRangeError,
+    command_schedule,
 )
 from planar_robot.se2 import wrap_angle
 
@@ -346,3 +347,30 @@ def test_acceleration_limit_needs_a_finite_ramp() -> None:
         DriveConfig(max_wheel_acceleration=1.0)
     with pytest.raises(DriveConfigError, match='acceleration_step'):
         DriveConfig(max_wheel_speed=100.0, max_wheel_acceleration=0.01, acceleration_step=1e-3)
+
+
+def test_command_schedule_streams_each_action_from_its_boundary() -> None:
+    actions = np.array([[0.1, 0.5, 0.12], [0.0, 0.0, 0.0], [0.3, -0.3, 0.1]])
+    stamps, speeds = command_schedule(actions, T0, 50_000_000)
+    assert stamps.tolist() == [T0, T0 + 50_000_000, T0 + 100_000_000,
+                               T0 + 120_000_000, T0 + 170_000_000, T0 + 220_000_000]
+    assert_allclose(speeds, [[0.1, 0.5]] * 3 + [[0.3, -0.3]] * 2 + [[0.0, 0.0]], atol=0)
+
+
+def test_command_schedule_drives_the_lab_exactly() -> None:
+    stamps, speeds = command_schedule(LAB_ACTIONS, T0, 50_000_000)
+    assert len(stamps) == 16 * 20 + 1
+    assert set(boundaries_ns(LAB_ACTIONS)) <= set(stamps.tolist())
+    model = DriveModel(DriveConfig(wheel_separation=L, wheel_radius=R), LAB_START, T0 - S)
+    for stamp, (vl, vr) in zip(stamps, speeds):  # each sent 0.2 s ahead of its stamp
+        model.command(vl, vr, int(stamp), int(stamp) - 200_000_000)
+    probe = sample_stamps(np.random.default_rng(5), 300, 16.0)
+    got = np.array([model.state_at(s).pose for s in probe])
+    want = k.pose_at(LAB_START, LAB_ACTIONS, L, [(s - T0) / S for s in probe])
+    assert pose_error(got, want).max() < 1e-12
+
+
+@pytest.mark.parametrize('period', [0, -5])
+def test_command_schedule_needs_a_positive_period(period: int) -> None:
+    with pytest.raises(ValueError, match='period_ns'):
+        command_schedule(LAB_ACTIONS, T0, period)
