@@ -1,27 +1,34 @@
 # The room the project's data/laserscan.dat is ray-cast in (tools/make_laserscan.py).
 #
-# World frame `odom`, metres, radians. An axis-aligned room 8.5 m x 13.5 m,
-# x in [-2.5, 6.0], y in [-12.5, 1.0], with four boxes standing in it.
+# Modelled on the lab's own scan (Práctica 1, "Sensado"): seen from the lab's pose, that
+# scan shows a wall 1.16 m to the robot's left, running parallel to its heading, a far wall
+# 9.75 m behind it, clutter 0.5 m to its right and "some objects" between x = -2..0 and
+# y = -11..-6 (odom). So the room is drawn in its own frame, aligned with the robot:
 #
-# The lab's scene: the robot stands at (5, -7, -pi/4) near the east wall, the laser is
-# mounted at (0.2, 0, pi) on it, so the laser sits at (5.141, -7.141) looking north-west
-# (yaw 3 pi/4) and sweeps world headings pi/4 .. 5 pi/4: the near east wall (about 1.2 m at
-# the first beam), the north wall and the far north-west corner (11.2 m), the west wall
-# and the south wall (7.6 m at the last beam). Boxes A and B stand between x = -2 and 0,
-# y = -11 and -6, where the lab's text sees "some objects" in its scan; box C is a table
-# near the north wall; box D a cabinet against the east wall, 2.6 m away, at beams 53..82.
+#   pose: the room frame is the robot's base_link at the lab pose (5, -7, -pi/4) in odom:
+#         x = the robot's heading, y = its left. Metres and radians.
+#   The laser is mounted at (0.2, 0, pi) on the robot: at (0.2, 0) here, looking back
+#   (-x); its 361 beams sweep from the left (+y, beam 0) through -x (beam 180) to the
+#   right (-y, beam 360).
 #
-# walls: segments [[x1, y1], [x2, y2]]
+#   4 walls: the rectangle x in [-9.55, 2.0], y in [-7.5, 1.16]: the left wall is 1.16 m
+#   from the laser (beam 0), the back wall 9.75 m (beam 180), the front wall never seen.
+#   4 boxes: a cabinet just right of the robot (0.5 m from the laser, the last 44 beams);
+#   two crates 5-6 m away on the right, where the lab saw its objects (odom x -2..0,
+#   y -11..-6); a shelf in the back-right corner. Ranges run from 0.50 to 11.32 m.
+#
+# walls: segments [[x1, y1], [x2, y2]] in the room frame
 # boxes: rectangles, center [x, y], size [sx, sy] (along the box's own x and y), yaw
 name: lab_room
 frame: odom
+pose: [5.0, -7.0, -0.7853981633974483]   # [x, y, -pi/4] in odom
 walls:
-  - [[-2.5, -12.5], [6.0, -12.5]]   # south
-  - [[6.0, -12.5], [6.0, 1.0]]      # east
-  - [[6.0, 1.0], [-2.5, 1.0]]       # north
-  - [[-2.5, 1.0], [-2.5, -12.5]]    # west
+  - [[2.0, 1.16], [-9.55, 1.16]]      # left, along the robot
+  - [[-9.55, 1.16], [-9.55, -7.5]]    # back, 9.75 m behind the laser
+  - [[-9.55, -7.5], [2.0, -7.5]]      # right
+  - [[2.0, -7.5], [2.0, 1.16]]        # front (behind the laser: never seen)
 boxes:
-  - {center: [-1.0, -8.0], size: [0.8, 0.8], yaw: 0.0}     # A: crate
-  - {center: [-1.3, -10.3], size: [0.6, 1.0], yaw: 0.3}    # B: crate, turned
-  - {center: [3.0, -1.0], size: [1.2, 0.6], yaw: 0.0}      # C: table
-  - {center: [5.7, -4.0], size: [0.6, 1.2], yaw: 0.0}      # D: cabinet on the east wall
+  - {center: [0.3, -0.8], size: [0.6, 0.6], yaw: 0.0}       # cabinet, right of the robot
+  - {center: [-4.6, -3.6], size: [0.6, 0.6], yaw: 0.0}      # crate
+  - {center: [-3.0, -4.6], size: [0.6, 1.0], yaw: 0.3}      # crate, turned
+  - {center: [-8.65, -6.4], size: [1.2, 1.6], yaw: 0.0}     # shelf in the back-right corner

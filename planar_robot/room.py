@@ -14,14 +14,16 @@ A ray hits the segment iff ``c(d, e) != 0``, ``t > 0`` and ``0 <= s <= 1``; its 
 smallest such ``t`` over all segments (``inf`` when it hits nothing). Rays parallel to a
 segment never hit it (a grazing ray sees the segment's end through the adjoining side).
 
-YAML layout (see ``data/room.yaml``)::
+YAML layout (see ``data/room.yaml``); walls and boxes are given in the room's own frame,
+placed at ``pose`` in the world frame (default: the identity)::
 
     name: lab_room
-    frame: odom
+    frame: odom                 # the world frame's name
+    pose: [5.0, -7.0, -0.785]   # the room's frame in the world: [x m, y m, yaw rad]
     walls:                      # segments [[x1, y1], [x2, y2]], m
-      - [[-2.5, -12.5], [6.0, -12.5]]
-    boxes:                      # rectangles: centre [x, y] m, size [sx, sy] m, yaw rad
-      - {center: [-1.0, -8.0], size: [0.8, 0.8], yaw: 0.0}
+      - [[-9.55, 1.16], [2.0, 1.16]]
+    boxes:                      # rectangles: center [x, y] m, size [sx, sy] m, yaw rad
+      - {center: [-1.5, -6.9], size: [0.8, 0.8], yaw: 0.0}
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import yaml
+
+from planar_robot.se2 import pose_to_matrix, transform_points
 
 __all__ = ['Room', 'box_segments', 'cast_rays', 'distance_to_segments', 'load_room']
 
@@ -169,5 +173,13 @@ def load_room(path: str | os.PathLike[str]) -> Room:
         segments.append(box_segments(_pair(box['center'], f'{where}.center'), size, float(yaw)))
     if not segments:
         raise ValueError(f'{p}: no walls and no boxes')
-    return Room(segments=np.concatenate(segments), name=str(doc.get('name', p.stem)),
+    room2world = np.eye(3)
+    if 'pose' in doc:
+        pose = np.asarray(doc['pose'], dtype=np.float64) if _is_numeric(doc['pose']) else None
+        if pose is None or pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f'{p}: pose: expected [x, y, yaw], got {doc["pose"]!r}')
+        room2world = pose_to_matrix(*pose)
+    room_segments = np.concatenate(segments)
+    world = transform_points(room2world, room_segments.reshape(-1, 2)).reshape(-1, 2, 2)
+    return Room(segments=world, name=str(doc.get('name', p.stem)),
                 frame=str(doc.get('frame', 'odom')))

@@ -95,7 +95,7 @@ def test_project_room_file_loads_walls_and_boxes() -> None:
     # The robot base and the laser stand in free space, inside the walls.
     lab = pose_to_matrix(5.0, -7.0, -math.pi / 4) @ pose_to_matrix(0.2, 0.0, math.pi)
     inside = np.array([[5.0, -7.0], lab[:2, 2]])
-    assert np.all(room.distance(inside) > 0.5)
+    assert np.all(room.distance(inside) >= 0.5 - 1e-12)  # the cabinet is 0.5 m from the laser
     assert np.all(np.isfinite(room.cast(lab, np.linspace(-math.pi, math.pi, 720))))
 
 
@@ -119,6 +119,26 @@ def test_malformed_room_files_name_the_file_and_entry(tmp_path: Path, text: str,
     assert where in str(info.value)
 
 
+def test_room_pose_places_the_room_frame_in_the_world(tmp_path: Path) -> None:
+    path = tmp_path / 'turned.yaml'
+    path.write_text('pose: [1.0, 2.0, 1.5707963267948966]\n'
+                    'walls: [[[0.0, 0.0], [3.0, 0.0]]]\n'
+                    'boxes: [{center: [1.0, 1.0], size: [2.0, 0.5]}]\n')
+    room = load_room(path)
+    # Room x is world y: the wall runs from (1, 2) to (1, 5).
+    assert_allclose(room.segments[0], [[1.0, 2.0], [1.0, 5.0]], atol=1e-12)
+    assert_allclose(room.segments[1:], box_segments([0.0, 3.0], [2.0, 0.5], math.pi / 2),
+                    atol=1e-12)
+
+
+@pytest.mark.parametrize('pose', ['[1.0, 2.0]', '[0, 0, .nan]', 'north'])
+def test_bad_room_pose_is_named(tmp_path: Path, pose: str) -> None:
+    path = tmp_path / 'room.yaml'
+    path.write_text(f'pose: {pose}\nwalls: [[[0, 0], [1, 0]]]\n')
+    with pytest.raises(ValueError, match=r'room.yaml: pose: expected \[x, y, yaw\]'):
+        load_room(path)
+
+
 def test_missing_room_file_is_named(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match='nowhere.yaml: cannot be read'):
         load_room(tmp_path / 'nowhere.yaml')
@@ -132,7 +152,7 @@ def test_generator_reproduces_the_committed_scan_file(tmp_path: Path) -> None:
     assert out.read_bytes() == (ROOT / 'data' / 'laserscan.dat').read_bytes()
     ranges = load_scan(out)
     assert ranges.shape == (1, 361)
-    assert 1.0 < ranges.min() and ranges.max() < 11.5
+    assert 0.5 <= ranges.min() and ranges.max() < 11.5
 
 
 def test_generator_refuses_a_laser_outside_the_room(tmp_path: Path) -> None:
