@@ -40,7 +40,7 @@ class _Pending:
 
 
 class _Drop(Exception):
-    """A scan that can never be projected (bad fields, or older than the frame history)."""
+    """A scan that can never be projected (bad fields, or older than the chain's samples)."""
 
 
 class ScanToWorld(Node):
@@ -132,7 +132,7 @@ class ScanToWorld(Node):
         except ExtrapolationError as exc:
             span = self.graph.time_range(exc.child)
             if span is not None and int(np.min(stamps)) < span[0]:
-                raise _Drop(f'older than the frame history: {exc}') from None
+                raise _Drop(f'older than every sample of the chain: {exc}') from None
             raise
         except FrameError:
             raise

@@ -148,6 +148,32 @@ def test_2_moving_robot_uses_the_pose_at_the_scan_stamp(spawn: Any, node: Any, s
     assert np.min(np.linalg.norm(xy - latest, axis=1)) > 0.5
 
 
+def test_2_a_scan_waits_in_the_queue_for_late_frames(spawn: Any, node: Any,
+                                                     spin: Any) -> None:
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    _, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin,
+                                                      '-p', 'wait_timeout:=20.0')
+    t0 = now_ns(node)
+    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
+    for k in range(2):  # odometry up to t0 + 0.1 s only
+        frames_pub.publish(adapters.pose_to_transform(np.array([0.1 * k, 0.0, 0.0]), 'odom',
+                                                      'base_link', t0 + k * 100_000_000))
+    ranges = np.full(361, 2.0)
+    scan = lab_scan(t0 + 300_000_000, ranges)
+    for _ in range(5):  # best effort: send it a few times; every copy must wait
+        scan_pub.publish(scan)
+        spin(0.1)
+    with pytest.raises(TimeoutError):  # no cloud while the chain stops at t0 + 0.1 s
+        wait_for(lambda: clouds, 1.0, spin=spin)
+    frames_pub.publish(adapters.pose_to_transform(np.array([0.5, 0.0, 0.0]), 'odom',
+                                                  'base_link', t0 + 500_000_000))
+    wait_for(lambda: clouds, STARTUP, spin=spin)  # from the queue: no scan was sent since
+    xy, cloud = cloud_xy(clouds[0])
+    assert adapters.stamp_to_ns(clouds[0].header.stamp) == t0 + 300_000_000
+    index = cloud['index'].astype(np.intp)
+    assert_allclose(xy, lab_points(ranges, index, (0.3, 0.0, 0.0)), atol=POINT_TOL, rtol=0)
+
+
 def test_3_no_frames_drops_with_a_warning_then_recovers(spawn: Any, node: Any,
                                                         spin: Any) -> None:
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
@@ -165,6 +191,14 @@ def test_3_no_frames_drops_with_a_warning_then_recovers(spawn: Any, node: Any,
     wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
     assert proc.popen.poll() is None
     assert all(m.width == 361 for m in clouds)
+
+
+def test_3_the_wait_queue_is_bounded(spawn: Any, node: Any, spin: Any) -> None:
+    proc = spawn('scan_to_world', '--ros-args', '-p', 'wait_timeout:=30.0',
+                 '-p', 'queue_size:=2')
+    spawn('scan_replayer')  # 10 Hz, and nothing ever covers odom <- laser
+    wait_for(lambda: 'the queue is full (2 scans waiting)' in proc.output, STARTUP, spin=spin)
+    assert proc.popen.poll() is None
 
 
 def test_4_invalid_beams_are_excluded_counts_match_the_mask(spawn: Any, node: Any,
