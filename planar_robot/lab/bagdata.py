@@ -25,8 +25,9 @@ from planar_robot.frames import FrameGraph
 from planar_robot.se2 import quaternion_to_yaw
 
 __all__ = [
-    'CLOUD', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData', 'BagReadError', 'Cloud', 'Link',
-    'Poses', 'Scan', 'frame_graph', 'load', 'open_bag', 'pick_topic', 'topic_counts',
+    'CLOUD', 'JOINT_STATE', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData', 'BagReadError',
+    'Cloud', 'Commands', 'Link', 'Poses', 'Scan', 'cloud_fields', 'frame_graph', 'load',
+    'open_bag', 'pick_topic', 'topic_counts',
 ]
 
 Array = NDArray[np.float64]
@@ -37,6 +38,7 @@ SCAN = 'sensor_msgs/msg/LaserScan'
 CLOUD = 'sensor_msgs/msg/PointCloud2'
 TRANSFORM = 'geometry_msgs/msg/TransformStamped'
 TF = 'tf2_msgs/msg/TFMessage'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
 PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud'}
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -80,11 +82,23 @@ class Scan(NamedTuple):
 
 
 class Cloud(NamedTuple):
-    """One ``PointCloud2``: its (N, 2) x, y points (m) in ``frame_id``."""
+    """One ``PointCloud2``: its (N, 2) x, y points (m) in ``frame_id``.
+
+    ``index`` (N,): each point's beam index when the cloud has an ``index`` field, else None.
+    """
 
     stamp_ns: int
     frame_id: str
     points: Array
+    index: NDArray[np.int64] | None = None
+
+
+class Commands(NamedTuple):
+    """Stamped wheel commands (``JointState`` on ``wheel_cmd``): (M,) stamps, (M, J) rad/s."""
+
+    stamps_ns: NDArray[np.int64]
+    velocities: Array
+    names: list[str]
 
 
 class Link(NamedTuple):
@@ -111,6 +125,7 @@ class BagData:
     clouds: list[Cloud] = field(default_factory=list)
     links: list[Link] = field(default_factory=list)
     link_topics: list[str] = field(default_factory=list)
+    commands: Commands | None = None
 
     @property
     def duration_s(self) -> float:
@@ -183,26 +198,28 @@ def _scan(msg: Any) -> Scan:
                 float(msg.angle_increment), float(msg.range_min), float(msg.range_max))
 
 
-def cloud_xy(msg: Any) -> Array:
-    """(N, 2) x, y of a ``PointCloud2`` (any field layout with float x and y), m."""
+def cloud_fields(msg: Any, wanted: tuple[str, ...] = ('x', 'y', 'index')) -> np.ndarray:
+    """The ``wanted`` fields present in a ``PointCloud2`` as a structured array (x, y needed)."""
     names = [f.name for f in msg.fields]
     if 'x' not in names or 'y' not in names:
         raise BagReadError(f'PointCloud2 without x and y fields (fields: {names})')
     order = '>' if msg.is_bigendian else '<'
-    xy = [f for f in msg.fields if f.name in ('x', 'y')]
+    chosen = [f for f in msg.fields if f.name in wanted]
     dtype = np.dtype({
-        'names': [f.name for f in xy],
-        'formats': [order + _FIELD_DTYPES[int(f.datatype)] for f in xy],
-        'offsets': [int(f.offset) for f in xy],
+        'names': [f.name for f in chosen],
+        'formats': [order + _FIELD_DTYPES[int(f.datatype)] for f in chosen],
+        'offsets': [int(f.offset) for f in chosen],
         'itemsize': int(msg.point_step),
     })
     data = np.asarray(msg.data, dtype=np.uint8).tobytes()
-    arr = np.frombuffer(data, dtype=dtype, count=int(msg.width) * int(msg.height))
-    return np.stack([arr['x'], arr['y']], axis=-1).astype(np.float64)
+    return np.frombuffer(data, dtype=dtype, count=int(msg.width) * int(msg.height))
 
 
 def _cloud(msg: Any) -> Cloud:
-    return Cloud(_stamp(msg.header), msg.header.frame_id, cloud_xy(msg))
+    arr = cloud_fields(msg)
+    xy = np.stack([arr['x'], arr['y']], axis=-1).astype(np.float64)
+    index = arr['index'].astype(np.int64) if 'index' in arr.dtype.names else None
+    return Cloud(_stamp(msg.header), msg.header.frame_id, xy, index)
 
 
 def _link(msg: Any, static: bool) -> Link:
@@ -225,8 +242,13 @@ def _link_topics(types: dict[str, str]) -> list[str]:
 
 
 def load(path: str | os.PathLike[str], odom_topic: str | None = None,
-         scan_topic: str | None = None, cloud_topic: str | None = None) -> BagData:
-    """Read the whole bag once: counts, types, odometry, scans, clouds and frame links."""
+         scan_topic: str | None = None, cloud_topic: str | None = None,
+         command_topic: str = '/wheel_cmd') -> BagData:
+    """Read the whole bag once: counts, types, odometry, scans, clouds, links, commands.
+
+    ``command_topic``: the stamped wheel commands (``JointState``), by name (``joint_states``
+    has the same type).
+    """
     with open_bag(path) as reader:
         types = {topic: info.msgtype for topic, info in reader.topics.items()}
         topics = {
@@ -235,7 +257,12 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             'cloud': pick_topic(types, CLOUD, cloud_topic),
         }
         link_topics = _link_topics(types)
+        if types.get(command_topic) == JOINT_STATE:
+            topics['commands'] = command_topic
         wanted = {t for t in topics.values() if t is not None} | set(link_topics)
+        cmd_stamps: list[int] = []
+        cmd_velocities: list[Array] = []
+        cmd_names: list[str] = []
         counts = dict.fromkeys(sorted(types), 0)
         stamps: list[int] = []
         poses: list[Array] = []
@@ -257,6 +284,10 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
                 data.scans.append(_scan(msg))
             elif topic == topics['cloud']:
                 data.clouds.append(_cloud(msg))
+            elif topic == topics.get('commands'):
+                cmd_stamps.append(_stamp(msg.header))
+                cmd_velocities.append(np.asarray(msg.velocity, dtype=np.float64))
+                cmd_names = list(msg.name)
             elif connection.msgtype == TF:
                 data.links.extend(_link(t, _is_static(topic)) for t in msg.transforms)
             else:
@@ -265,6 +296,12 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
         order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
         data.odom = Poses(np.asarray(stamps, dtype=np.int64)[order], np.vstack(poses)[order],
                           *frames)
+    if cmd_stamps:
+        width = max(v.size for v in cmd_velocities)
+        velocities = np.full((len(cmd_stamps), width), np.nan)
+        for i, v in enumerate(cmd_velocities):
+            velocities[i, :v.size] = v
+        data.commands = Commands(np.asarray(cmd_stamps, dtype=np.int64), velocities, cmd_names)
     return data
 
 

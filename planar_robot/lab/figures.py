@@ -20,8 +20,8 @@ from numpy.typing import ArrayLike, NDArray
 from planar_robot.se2 import check_pose
 
 __all__ = [
-    'ARROW_COUNT', 'GIF_MAX_FRAMES', 'animation_frames', 'render_animation', 'render_positions',
-    'render_scan_global', 'render_scan_laser', 'render_trajectory',
+    'ARROW_COUNT', 'GIF_MAX_FRAMES', 'animation_frames', 'motion_length', 'render_animation',
+    'render_positions', 'render_scan_global', 'render_scan_laser', 'render_trajectory',
 ]
 
 Array = NDArray[np.float64]
@@ -32,7 +32,7 @@ LASER_COLOR = 'tab:green'
 POINT_COLOR = 'tab:blue'
 CLOSED_FORM_COLOR = 'tab:orange'
 ARROW_COUNT = 16
-"""Heading arrows drawn along a measured trajectory (evenly spaced in time)."""
+"""Heading arrows drawn along a measured trajectory (evenly spaced along the motion)."""
 GIF_MAX_FRAMES = 60
 """Upper bound on the animation's frames: the motion is subsampled to stay small."""
 DPI = 100
@@ -144,13 +144,27 @@ def render_scan_global(points_global: ArrayLike, base_pose: ArrayLike, laser_pos
     return _save(fig, path)
 
 
-def _arrow_indices(times: Array, count: int) -> NDArray[np.intp]:
-    """Indices of ``count`` samples evenly spaced in time (first and last included)."""
-    if times.size <= count:
-        return np.arange(times.size)
-    targets = np.linspace(times[0], times[-1], count)
-    idx = np.clip(np.searchsorted(times, targets), 0, times.size - 1)
+def _evenly(values: Array, count: int) -> NDArray[np.intp]:
+    """Indices of about ``count`` samples evenly spaced in non-decreasing ``values``.
+
+    The first and last samples are included; repeated values (a robot at rest) give one.
+    """
+    if values.size <= count:
+        return np.arange(values.size)
+    targets = np.linspace(values[0], values[-1], count)
+    idx = np.clip(np.searchsorted(values, targets), 0, values.size - 1)
     return np.unique(idx)
+
+
+def motion_length(poses: Array, turn_radius: float = 0.1) -> Array:
+    """(M,) cumulative motion along ``poses``: path length plus ``turn_radius`` * |turn| (m).
+
+    Turning in place counts as the arc a point ``turn_radius`` m from the centre travels, so
+    arrows spread over turns in place too, and none pile up while the robot stands still.
+    """
+    step = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
+    turn = np.abs(np.diff(np.unwrap(poses[:, 2])))
+    return np.concatenate([[0.0], np.cumsum(step + turn_radius * turn)])
 
 
 def _boundary_labels(boundary: Array, tol: float = 1e-3) -> list[tuple[str, Array]]:
@@ -169,24 +183,21 @@ def _boundary_labels(boundary: Array, tol: float = 1e-3) -> list[tuple[str, Arra
     return [(','.join(map(str, members)), at) for members, at in groups]
 
 
-def render_trajectory(poses: ArrayLike, path: PathLike, *, times: ArrayLike | None = None,
+def render_trajectory(poses: ArrayLike, path: PathLike, *,
                       boundary_poses: ArrayLike | None = None, global_frame: str = 'odom',
                       arrows: int = ARROW_COUNT, arrow_length: float = 0.15,
                       title: str = 'Robot trajectory') -> Path:
     """Measured trajectory ``(M, 3)`` (global frame) with start/end markers and heading arrows.
 
-    ``times`` ``(M,)`` s (default: the sample index) spaces the arrows evenly in time.
+    ``arrows`` heading arrows are spaced evenly along the motion (``motion_length``).
     ``boundary_poses`` ``(K + 1, 3)``: the closed-form poses at the action boundaries,
     drawn as numbered open circles with their own arrows.
     """
     p = _poses(poses, 'poses')
-    t = np.arange(p.shape[0], dtype=np.float64) if times is None else np.asarray(times, float)
-    if t.shape != (p.shape[0],):
-        raise ValueError(f'times must have shape ({p.shape[0]},), got {t.shape}')
     fig, ax = _figure()
     ax.plot(p[:, 0], p[:, 1], '-', color=POINT_COLOR, lw=1.5,
             label=f'measured ({p.shape[0]} poses)')
-    idx = _arrow_indices(t, arrows)
+    idx = _evenly(motion_length(p), arrows)
     ax.quiver(p[idx, 0], p[idx, 1], np.cos(p[idx, 2]), np.sin(p[idx, 2]), color='k',
               angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.004,
               label='heading (measured)')
@@ -213,7 +224,7 @@ def animation_frames(times: ArrayLike, max_frames: int = GIF_MAX_FRAMES) -> NDAr
         raise ValueError(f'times must be a non-empty 1-D array, got shape {t.shape}')
     if max_frames < 2:
         raise ValueError(f'max_frames must be >= 2, got {max_frames}')
-    return _arrow_indices(t, max_frames)
+    return _evenly(t, max_frames)
 
 
 def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
@@ -251,7 +262,7 @@ def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
     heading = ax.quiver([p[0, 0]], [p[0, 1]], [np.cos(p[0, 2])], [np.sin(p[0, 2])], color='k',
                         angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.008)
     _labels(ax, global_frame, title)
-    ax.legend(loc='upper left', fontsize='x-small')
+    fig.legend(loc='outside lower center', ncols=2, fontsize='x-small')
     # Lay the figure out once for the longest title; per-frame constrained layout is slow.
     ax.set_title(f'{title}, t = {t[-1] - t[0]:5.2f} s')
     fig.canvas.draw()

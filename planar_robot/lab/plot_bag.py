@@ -172,13 +172,29 @@ def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
             f'the robot did not move (odometry spans < {MOVED_M} m)')
         return
     boundary = None if motion is None else motion.boundary_poses()
-    times = odom.times()
     rendered.files['trajectory'] = figures.render_trajectory(
-        odom.poses, out_dir / 'trajectory.png', times=times, boundary_poses=boundary,
+        odom.poses, out_dir / 'trajectory.png', boundary_poses=boundary,
         global_frame=odom.frame_id)
+    moving = moving_span(odom.poses, odom.times())
     rendered.files['motion'] = figures.render_animation(
-        times, odom.poses, out_dir / 'motion.gif', boundary_poses=boundary,
-        global_frame=odom.frame_id, max_frames=max_frames)
+        odom.times()[moving], odom.poses[moving], out_dir / 'motion.gif',
+        boundary_poses=boundary, global_frame=odom.frame_id, max_frames=max_frames)
+
+
+def moving_span(poses: Array, times: Array, pad: float = 0.5) -> slice:
+    """The samples from ``pad`` s before the robot first moves to ``pad`` s after it stops.
+
+    Moving: the pose differs from the first (or, for the end, the last) by more than 1e-9.
+    """
+    away = np.any(np.abs(poses - poses[0]) > 1e-9, axis=1)
+    still_at_end = np.all(np.abs(poses - poses[-1]) <= 1e-9, axis=1)
+    if not away.any():
+        return slice(0, poses.shape[0])
+    first = int(np.argmax(away)) - 1
+    last = int(poses.shape[0] - np.argmin(still_at_end[::-1]))
+    lo = int(np.searchsorted(times, times[max(first, 0)] - pad))
+    hi = int(np.searchsorted(times, times[min(last, poses.shape[0] - 1)] + pad, side='right'))
+    return slice(lo, hi)
 
 
 def render_bag(data: BagData, out_dir: str | os.PathLike[str], motion: Motion | None = None,

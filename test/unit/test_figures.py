@@ -75,10 +75,9 @@ def test_scan_global_differs_when_the_robot_moves(tmp_path: Path,
 def test_trajectory_with_closed_form_overlay(tmp_path: Path) -> None:
     traj = kinematics.simulate([0.0, 0.0, np.pi / 4], LAB_ACTIONS, 0.5, dt=0.05)
     boundary = kinematics.simulate([0.0, 0.0, np.pi / 4], LAB_ACTIONS, 0.5).poses
-    plain = _pixels(figures.render_trajectory(traj.poses, tmp_path / 'plain.png',
-                                              times=traj.times))
+    plain = _pixels(figures.render_trajectory(traj.poses, tmp_path / 'plain.png'))
     overlaid = _pixels(figures.render_trajectory(traj.poses, tmp_path / 'overlay.png',
-                                                 times=traj.times, boundary_poses=boundary))
+                                                 boundary_poses=boundary))
     assert _has_color(overlaid, figures.CLOSED_FORM_COLOR)
     assert not _has_color(plain, figures.CLOSED_FORM_COLOR)
     for color in ('tab:green', figures.ROBOT_COLOR, figures.POINT_COLOR):
@@ -90,6 +89,27 @@ def test_boundary_labels_merge_a_turn_in_place() -> None:
     labels = [label for label, _ in figures._boundary_labels(boundary)]
     # Action 6 (0.2, -0.2) turns in place: poses 5 and 6 share a position.
     assert labels == ['0', '1', '2', '3', '4', '5,6', '7']
+
+
+def test_motion_length_counts_turns_in_place_and_not_rest() -> None:
+    poses = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [3.0, 4.0, 0.0],
+                      [3.0, 4.0, np.pi], [3.0, 4.0, -np.pi / 2], [3.0, 4.0, -np.pi / 2]])
+    # rest, 5 m straight, a half turn, another half turn (across the +-pi seam), rest.
+    assert_allclose(figures.motion_length(poses, turn_radius=0.1),
+                    [0.0, 0.0, 5.0, 5.0 + 0.1 * np.pi, 5.0 + 0.15 * np.pi, 5.0 + 0.15 * np.pi],
+                    atol=1e-12)
+
+
+def test_moving_span_trims_rest_to_the_padding() -> None:
+    t = np.arange(0.0, 10.0, 0.1)
+    poses = np.zeros((t.size, 3))
+    moving = (t > 3.0) & (t < 6.0)
+    poses[moving, 0] = t[moving] - 3.0
+    poses[t >= 6.0, 0] = 3.0
+    span = plot_bag.moving_span(poses, t, pad=0.5)
+    # last still sample before the motion 3.0 s, first sample at the end pose 6.0 s, +-0.5 s.
+    assert_allclose([t[span][0], t[span][-1]], [2.5, 6.5], atol=1e-9)
+    assert plot_bag.moving_span(np.zeros((4, 3)), t[:4]) == slice(0, 4)
 
 
 @pytest.mark.parametrize(('samples', 'max_frames', 'expected'),
@@ -128,8 +148,6 @@ def test_points_of_the_wrong_shape_are_refused(tmp_path: Path, bad: np.ndarray) 
 
 def test_poses_must_be_finite_and_times_must_match(tmp_path: Path) -> None:
     poses = np.zeros((5, 3))
-    with pytest.raises(ValueError, match='times'):
-        figures.render_trajectory(poses, tmp_path / 'x.png', times=np.arange(4.0))
     poses[2, 1] = np.nan
     with pytest.raises(ValueError, match='finite'):
         figures.render_trajectory(poses, tmp_path / 'x.png')
