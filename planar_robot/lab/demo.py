@@ -636,6 +636,10 @@ def _run_dir(out: Path | None) -> Path:
     return path
 
 
+def _terminate(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``lab_demo`` / ``python -m planar_robot.lab.demo``; the exit status."""
     args = _parser().parse_args(argv)
@@ -646,6 +650,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print('lab_demo: error: --max-frames must be >= 2', file=sys.stderr)
         return 2
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # this process's monitor too
+    signal.signal(signal.SIGTERM, _terminate)  # stop the children as Ctrl-C does
     names = SCENARIOS if args.scenario == 'all' else (args.scenario,)
     run_dir = _run_dir(args.out)
     say = Progress()
@@ -669,6 +674,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (DemoError, bagdata.BagReadError, OSError, ValueError) as exc:
         say(f'error: {exc}')
         return 1
+    except KeyboardInterrupt:
+        say(f'interrupted: every process stopped; partial results in {run_dir}')
+        return 130
     (run_dir / 'report.json').write_text(json.dumps(report, indent=2) + '\n', encoding='utf-8')
     (run_dir / 'report.md').write_text(render_report(report, run_dir), encoding='utf-8')
     for name, s in report['scenarios'].items():
