@@ -26,6 +26,8 @@ SPIN_NS = 300_000
 """The last stretch before a message's time is busy-waited (sleep is coarser than that)."""
 SLICE_S = 0.05
 """The longest single sleep, so a stop request is seen quickly."""
+SETTLE_S = 0.5
+"""Time after publisher-side matching for subscribers to match back (see wait_for_...)."""
 
 
 @dataclass
@@ -138,13 +140,25 @@ class Player:
         self.warn(f'skipping {name}: {reason}')
 
     def wait_for_subscribers(self, timeout: float, stop: Callable[[], bool]) -> bool:
-        """Wait up to ``timeout`` s until every publisher has a subscriber; True if they do."""
+        """Wait up to ``timeout`` s until every publisher has a subscriber; True if they do.
+
+        A publisher sees a match before the subscriber may have matched it back (and a
+        reliable volatile reader drops samples of a writer it does not know yet), so after
+        every publisher has a match, ``SETTLE_S`` more pass before playing.
+        """
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not stop():
-            if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
-                return True
+
+        def matched() -> bool:
+            return all(p.get_subscription_count() > 0 for p in self.publishers.values())
+
+        while not matched():
+            if stop() or time.monotonic() >= deadline:
+                return False
             time.sleep(0.01)
-        return all(p.get_subscription_count() > 0 for p in self.publishers.values())
+        settle = time.monotonic() + SETTLE_S
+        while time.monotonic() < settle and not stop():
+            time.sleep(0.01)
+        return True
 
     def _publish_clock(self, bag_ns: int, stats: PlayStats) -> None:
         assert self._clock_pub is not None and self._clock_cls is not None
