@@ -10,6 +10,8 @@ each keeps its beam index. No per-beam Python loop anywhere.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -43,8 +45,12 @@ def project_scan(ranges: ArrayLike, angle_min: float, angle_increment: float,
 
     ``ranges`` ``(N,)`` m; ``laser2global`` one ``(3, 3)`` transform for the scan or
     ``(N, 3, 3)``, one per beam. Returns ``(M, 2)`` points (m, global frame) and the
-    ``(M,)`` indices of the valid beams they come from, in beam order.
+    ``(M,)`` indices of the valid beams they come from, in beam order. Raises ``ValueError``
+    for non-finite angles or transforms of the wrong shape.
     """
+    if not (math.isfinite(angle_min) and math.isfinite(angle_increment)):
+        raise ValueError(f'angle_min and angle_increment must be finite, got {angle_min} '
+                         f'and {angle_increment}')
     points, mask = scan_points(ranges, angle_min, angle_increment, range_min, range_max)
     T = np.asarray(laser2global, dtype=np.float64)
     index = np.flatnonzero(mask)

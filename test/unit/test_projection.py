@@ -83,6 +83,12 @@ def test_per_beam_transforms_must_match_the_beam_count(scan: np.ndarray) -> None
         project_scan(scan, -1.0, 0.01, 0.05, 15.0, np.broadcast_to(np.eye(3), (180, 3, 3)))
 
 
+@pytest.mark.parametrize(('angle_min', 'inc'), [(math.nan, 0.01), (-1.0, math.inf)])
+def test_non_finite_angles_are_refused(scan: np.ndarray, angle_min: float, inc: float) -> None:
+    with pytest.raises(ValueError, match='must be finite'):
+        project_scan(scan, angle_min, inc, 0.05, 15.0, np.eye(3))
+
+
 def test_moving_robot_each_beam_uses_the_pose_at_its_own_time() -> None:
     # base_link drives along +x at 2 m/s from t0; the laser turned by pi on it.
     t0 = 1_700_000_000 * 10**9
