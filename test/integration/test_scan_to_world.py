@@ -204,7 +204,7 @@ def test_3_the_wait_queue_is_bounded(spawn: Any, node: Any, spin: Any) -> None:
 def test_4_invalid_beams_are_excluded_counts_match_the_mask(spawn: Any, node: Any,
                                                             spin: Any) -> None:
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
-    _, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
+    proc, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
     t0 = now_ns(node)
     static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
     for k in range(3):
@@ -240,6 +240,19 @@ def test_4_invalid_beams_are_excluded_counts_match_the_mask(spawn: Any, node: An
     empty = publish_until_cloud(scan_pub, lab_scan(t0 + 3 * 10**8, np.full(361, np.nan)),
                                 clouds, spin)
     assert empty.width == 0 and len(empty.data) == 0
+    # A scan with a broken angle is dropped with a warning; the next good one goes through.
+    broken = lab_scan(t0 + 4 * 10**8, ranges)
+    broken.angle_increment = math.nan
+
+    def refused() -> bool:  # best effort: resend until the node has seen it
+        scan_pub.publish(broken)
+        spin(0.2)
+        return 'bad scan: angle_min and angle_increment must be finite' in proc.output
+
+    wait_for(refused, STARTUP, spin=spin)
+    publish_until_cloud(scan_pub, lab_scan(t0 + 5 * 10**8, ranges), clouds, spin)
+    assert not [m for m in clouds if adapters.stamp_to_ns(m.header.stamp) == t0 + 4 * 10**8]
+    assert proc.popen.poll() is None
 
 
 def test_5_bad_configuration_exits_naming_the_parameter(ros_env: dict[str, str]) -> None:
