@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+import math
+import time
 
 from geometry_msgs.msg import TransformStamped
 import numpy as np
@@ -29,7 +31,7 @@ from planar_robot.qos import LATCHED, SENSOR, STATE
 RETRY_PERIOD = 0.05
 """Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
 THROTTLE = 2.0
-"""Seconds between two warnings of one kind."""
+"""Seconds between two warnings of one kind (wall time: a paused /clock cannot mute them)."""
 
 
 @dataclass
@@ -65,6 +67,7 @@ class ScanToWorld(Node):
         self.graph = FrameGraph(history_ns=int(round(history * SECOND_NS)))
         self._pending: deque[_Pending] = deque()
         self._dropped = 0
+        self._warned: dict[str, tuple[float, int]] = {}
 
         self._cloud_pub = self.create_publisher(PointCloud2, 'cloud', SENSOR)
         self.create_subscription(LaserScan, 'scan', self.on_scan, SENSOR)
@@ -81,7 +84,7 @@ class ScanToWorld(Node):
         self._pending.append(_Pending(msg, self.get_clock().now().nanoseconds))
         if len(self._pending) > self.queue_size:
             old = self._pending.popleft()
-            self._drop(old, f'the queue is full ({self.queue_size} scans waiting); '
+            self._drop(old, 'queue full', f'the queue is full ({self.queue_size} scans waiting); '
                        f'last error: {old.error or "none"}')
         self.process()
 
@@ -91,12 +94,11 @@ class ScanToWorld(Node):
         try:
             restarted = self.graph.set_transform(parent, child, stamp_ns, pose, static=static)
         except (FrameError, ValueError) as exc:
-            self.get_logger().warning(f'ignored link {parent!r} -> {child!r}: {exc}',
-                                      throttle_duration_sec=THROTTLE)
+            self._warn('bad link', f'ignored link {parent!r} -> {child!r}: {exc}')
             return
         if restarted:
-            self.get_logger().warning(f'time went backwards on {parent!r} -> {child!r}: '
-                                      'its history restarts', throttle_duration_sec=THROTTLE)
+            self._warn('restart', f'time went backwards on {parent!r} -> {child!r}: '
+                       'its history restarts')
         self.process()
 
     def process(self) -> None:
@@ -107,11 +109,11 @@ class ScanToWorld(Node):
             try:
                 cloud = self.project(item.msg)
             except _Drop as exc:
-                self._drop(item, str(exc))
+                self._drop(item, 'bad', str(exc))
             except FrameError as exc:
                 item.error = str(exc)
                 if now - item.received_ns >= self.wait_ns:
-                    self._drop(item, f'no transform {self.global_frame!r} <- '
+                    self._drop(item, 'no transform', f'no transform {self.global_frame!r} <- '
                                f'{self._frame(item.msg)!r} after {self.wait_ns / SECOND_NS:g} s: '
                                f'{exc}')
                 else:
@@ -149,12 +151,22 @@ class ScanToWorld(Node):
     def _frame(self, msg: LaserScan) -> str:
         return self.sensor_frame or msg.header.frame_id
 
-    def _drop(self, item: _Pending, reason: str) -> None:
+    def _drop(self, item: _Pending, kind: str, reason: str) -> None:
         self._dropped += 1
         stamp = adapters.stamp_to_ns(item.msg.header.stamp) / SECOND_NS
-        self.get_logger().warning(f'dropped the scan stamped {stamp:.3f} s '
-                                  f'({self._dropped} dropped so far): {reason}',
-                                  throttle_duration_sec=THROTTLE)
+        self._warn(kind, f'dropped the scan stamped {stamp:.3f} s '
+                   f'({self._dropped} dropped so far): {reason}')
+
+    def _warn(self, kind: str, text: str) -> None:
+        """A warning, at most one per ``THROTTLE`` s of each kind (the rest are counted)."""
+        now = time.monotonic()
+        last, skipped = self._warned.get(kind, (-math.inf, 0))
+        if now - last < THROTTLE:
+            self._warned[kind] = (last, skipped + 1)
+            return
+        self._warned[kind] = (now, 0)
+        more = f' ({skipped} more like it since the last one)' if skipped else ''
+        self.get_logger().warning(text + more)
 
 
 def main(args: Sequence[str] | None = None) -> int:
