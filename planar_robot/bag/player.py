@@ -8,8 +8,11 @@ nodes with ``use_sim_time`` follow the bag.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+import queue
+import sys
+import threading
 import time
 
 from rclpy.node import Node
@@ -17,7 +20,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from planar_robot.bag import ros_qos
-from planar_robot.bag.reader import BagReader, BagTopic
+from planar_robot.bag.reader import BagMessage, BagReader, BagTopic
 from planar_robot.bag.types import import_message_class
 
 Log = Callable[[str], None]
@@ -181,28 +184,93 @@ class Player:
         if self.bag.start_ns == 2**63 - 1:
             return
         bag_t0 = self.bag.start_ns + int(round(opts.start_offset * 1e9))
-        wall_t0 = time.perf_counter_ns()
-        clock_period = int(1e9 / (opts.clock_rate * opts.rate)) if self._clock_pub else 0
-        next_clock = wall_t0
+        with _ReadAhead(self.bag.messages(list(self.publishers), start_ns=bag_t0)) as queue:
+            first = queue.get()  # the first chunk is read before the clock starts
+            wall_t0 = time.perf_counter_ns()
+            clock_period = int(1e9 / (opts.clock_rate * opts.rate)) if self._clock_pub else 0
+            next_clock = wall_t0
 
-        def bag_time(wall_ns: int) -> int:
-            return bag_t0 + int((wall_ns - wall_t0) * opts.rate)
+            def bag_time(wall_ns: int) -> int:
+                return bag_t0 + int((wall_ns - wall_t0) * opts.rate)
 
-        for message in self.bag.messages(list(self.publishers), start_ns=bag_t0):
-            target = wall_t0 + int((message.log_time - bag_t0) / opts.rate)
-            while clock_period and next_clock <= target:
-                if not _wait_until(next_clock, stop):
+            message = first
+            while message is not None:
+                target = wall_t0 + int((message.log_time - bag_t0) / opts.rate)
+                while clock_period and next_clock <= target:
+                    if not _wait_until(next_clock, stop):
+                        stats.stopped = True
+                        return
+                    self._publish_clock(bag_time(next_clock), stats)
+                    next_clock += clock_period
+                if not _wait_until(target, stop):
                     stats.stopped = True
                     return
-                self._publish_clock(bag_time(next_clock), stats)
-                next_clock += clock_period
-            if not _wait_until(target, stop):
-                stats.stopped = True
+                self.publishers[message.topic].publish(message.data)
+                if opts.record_timing:
+                    stats.lateness_ns.append(time.perf_counter_ns() - target)
+                stats.published += 1
+                stats.per_topic[message.topic] = stats.per_topic.get(message.topic, 0) + 1
+                message = queue.get()
+            if clock_period:
+                self._publish_clock(bag_time(time.perf_counter_ns()), stats)
+
+
+class _ReadAhead:
+    """Read messages in a thread ahead of the publishing loop (chunk decoding is slow).
+
+    While active, the interpreter's GIL switch interval is short, so the publishing thread
+    wakes on time even while a chunk is being decoded. ``get()`` returns None at the end.
+    """
+
+    SWITCH_INTERVAL_S = 1e-4
+
+    def __init__(self, messages: Iterator[BagMessage], depth: int = 20_000) -> None:
+        self._messages = messages
+        self._queue: queue.Queue[BagMessage | None] = queue.Queue(maxsize=depth)
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='bag_read_ahead', daemon=True)
+        self._error: BaseException | None = None
+        self._interval = sys.getswitchinterval()
+
+    def _run(self) -> None:
+        try:
+            for message in self._messages:
+                while not self._done.is_set():
+                    try:
+                        self._queue.put(message, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._done.is_set():
+                    return
+        except BaseException as exc:  # noqa: BLE001 handed to the consumer in get()
+            self._error = exc
+        finally:
+            self._put_end()
+
+    def _put_end(self) -> None:
+        while not self._done.is_set():
+            try:
+                self._queue.put(None, timeout=0.1)
                 return
-            self.publishers[message.topic].publish(message.data)
-            if opts.record_timing:
-                stats.lateness_ns.append(time.perf_counter_ns() - target)
-            stats.published += 1
-            stats.per_topic[message.topic] = stats.per_topic.get(message.topic, 0) + 1
-        if clock_period:
-            self._publish_clock(bag_time(time.perf_counter_ns()), stats)
+            except queue.Full:
+                continue
+
+    def get(self) -> BagMessage | None:
+        """The next message, or None after the last; re-raises the reader's error."""
+        message = self._queue.get()
+        if message is None and self._error is not None:
+            raise self._error
+        return message
+
+    def __enter__(self) -> _ReadAhead:
+        """Start reading."""
+        sys.setswitchinterval(self.SWITCH_INTERVAL_S)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Stop reading, restore the switch interval."""
+        self._done.set()
+        self._thread.join()
+        sys.setswitchinterval(self._interval)
