@@ -82,11 +82,12 @@ def _scatter_points(ax: Axes, points: Array, label: str) -> int:
     return int(finite.sum())
 
 
-def _pose_marker(ax: Axes, pose: Array, color: str, label: str, arrow: float) -> None:
+def _pose_marker(ax: Axes, pose: Array, color: str, label: str, arrow: float,
+                 zorder: float = 3.0) -> None:
     """A filled marker at the pose's position and an arrow ``arrow`` m long along its heading."""
-    ax.plot(pose[0], pose[1], 'o', ms=10.0, mfc=color, mec='k', label=label)
+    ax.plot(pose[0], pose[1], 'o', ms=10.0, mfc=color, mec='k', label=label, zorder=zorder)
     ax.quiver(pose[0], pose[1], np.cos(pose[2]), np.sin(pose[2]), color=color,
-              angles='xy', scale_units='xy', scale=1.0 / arrow, width=0.006, zorder=3)
+              angles='xy', scale_units='xy', scale=1.0 / arrow, width=0.006, zorder=zorder)
 
 
 def render_scan_laser(points_laser: ArrayLike, path: PathLike, *, laser_frame: str = 'laser',
@@ -114,9 +115,10 @@ def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike
             label=f'mount {base_frame} -> {laser_frame}')
     _pose_marker(ax, base, ROBOT_COLOR,
                  f'robot {base_frame} ({base[0]:.2f}, {base[1]:.2f}, {base[2]:.3f} rad)', 0.3)
+    # The lab's laser looks back at the robot: a shorter arrow on top keeps both visible.
     _pose_marker(ax, laser, LASER_COLOR,
                  f'laser {laser_frame} ({laser[0]:.2f}, {laser[1]:.2f}, {laser[2]:.3f} rad)',
-                 0.3)
+                 0.15, zorder=4.0)
     centre = 0.5 * (base[:2] + laser[:2])
     half = margin + 0.5 * float(np.max(np.abs(laser[:2] - base[:2])))
     ax.set_xlim(centre[0] - half, centre[0] + half)
