@@ -596,10 +596,11 @@ def render_report(report: dict[str, Any], run_dir: Path) -> str:
         lines += ['', 'Figures:', '']
         lines += [f'- {fig}: `{_rel(p, run_dir)}`' for fig, p in s['figures'].items()]
         lines.append('')
+    bag = next(iter(report['scenarios'].values()))['bag']
     lines += ['## Look at the bags', '',
-              f'- `bag_info {_rel(next(iter(report["scenarios"].values()))["bag"], run_dir)}`'
-              ' (here) or `ros2 bag info <bag>` (a ROS install)',
-              '- `plot_bag <bag> -o <folder>` renders these figures again',
+              f'- `bag_info {bag}` (after `source setup.bash`), or `ros2 bag info {bag}` on a '
+              'ROS install; `bag_play` / `ros2 bag play` publish it again',
+              f'- `plot_bag {bag} -o <folder>` renders these figures again',
               '- Foxglove: open the `.mcap` file inside a bag folder', '']
     return '\n'.join(lines)
 
