@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 import datetime
+import gc
 import re
 import signal
 import sys
@@ -17,6 +18,8 @@ from planar_robot.bag.writer import COMPRESSIONS, BagWriteError, WriterOptions
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
+BATCH_S = 0.0005
+"""While messages flow, how long the recorder lets a batch build up between takes."""
 
 
 def parser() -> argparse.ArgumentParser:
@@ -50,8 +53,9 @@ def parser() -> argparse.ArgumentParser:
                    help='split: new file at this size (0: never)')
     p.add_argument('-d', '--max-bag-duration', type=float, default=0.0, metavar='S',
                    help='split: new file after this much log time (0: never)')
-    p.add_argument('--qos-depth', type=int, default=1000, metavar='N',
-                   help='subscription queue depth (default 1000)')
+    p.add_argument('--qos-depth', type=int, default=10_000, metavar='N',
+                   help='subscription queue depth: the burst (or recorder stall) absorbed '
+                        'without loss (default 10000)')
     p.add_argument('--polling-interval', type=float, default=0.5, metavar='S',
                    help='topic discovery period (default 0.5 s)')
     p.add_argument('--max-duration', type=float, default=0.0, metavar='S',
@@ -125,11 +129,16 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         recorder = Recorder(node, writer, rec_options, log=say,
                             warn=lambda msg: say(f'warning: {msg}'))
         say(f'recording to {output} (Ctrl-C to stop)')
+        gc.freeze()  # what exists now (rclpy, typestore) is never traversed by a GC pause
         started = time.monotonic()
         last_count, last_time, rate = 0, started, 0.0
         try:
             while stop.signal is None:
-                executor.spin_once(timeout_sec=0.05)
+                if recorder.drain_all():
+                    # busy: take batches directly, far cheaper than an executor wake-up each
+                    time.sleep(BATCH_S)
+                else:
+                    executor.spin_once(timeout_sec=0.05)
                 recorder.tick()
                 now = time.monotonic()
                 if args.max_duration and now - started >= args.max_duration:

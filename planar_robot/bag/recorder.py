@@ -47,7 +47,7 @@ class RecordOptions:
     """Also write frames/frames_static as /tf and /tf_static."""
     frames_topic: str = 'frames'
     frames_static_topic: str = 'frames_static'
-    depth: int = 1000
+    depth: int = 10_000
     """Subscription queue depth (keep-last): the burst the recorder absorbs without loss."""
     discovery_period: float = 0.5
 
