@@ -152,11 +152,14 @@ def test_2_a_scan_waits_in_the_queue_for_late_frames(spawn: Any, node: Any,
                                                      spin: Any) -> None:
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     _, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin,
-                                                      '-p', 'wait_timeout:=20.0')
+                                                      '-p', 'wait_timeout:=20.0',
+                                                      '-p', 'global_frame:=map',
+                                                      '-p', 'sensor_frame:=lidar')
     t0 = now_ns(node)
-    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
+    # Frame names from parameters: map -> base_link -> lidar (the scans still say 'laser').
+    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'lidar', t0))
     for k in range(2):  # odometry up to t0 + 0.1 s only
-        frames_pub.publish(adapters.pose_to_transform(np.array([0.1 * k, 0.0, 0.0]), 'odom',
+        frames_pub.publish(adapters.pose_to_transform(np.array([0.1 * k, 0.0, 0.0]), 'map',
                                                       'base_link', t0 + k * 100_000_000))
     ranges = np.full(361, 2.0)
     scan = lab_scan(t0 + 300_000_000, ranges)
@@ -165,10 +168,11 @@ def test_2_a_scan_waits_in_the_queue_for_late_frames(spawn: Any, node: Any,
         spin(0.1)
     with pytest.raises(TimeoutError):  # no cloud while the chain stops at t0 + 0.1 s
         wait_for(lambda: clouds, 1.0, spin=spin)
-    frames_pub.publish(adapters.pose_to_transform(np.array([0.5, 0.0, 0.0]), 'odom',
+    frames_pub.publish(adapters.pose_to_transform(np.array([0.5, 0.0, 0.0]), 'map',
                                                   'base_link', t0 + 500_000_000))
     wait_for(lambda: clouds, STARTUP, spin=spin)  # from the queue: no scan was sent since
     xy, cloud = cloud_xy(clouds[0])
+    assert clouds[0].header.frame_id == 'map'
     assert adapters.stamp_to_ns(clouds[0].header.stamp) == t0 + 300_000_000
     index = cloud['index'].astype(np.intp)
     assert_allclose(xy, lab_points(ranges, index, (0.3, 0.0, 0.0)), atol=POINT_TOL, rtol=0)
