@@ -35,6 +35,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
+import os
+import signal
 import time
 from typing import Any
 
@@ -42,6 +44,8 @@ from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -61,6 +65,8 @@ from planar_robot.nodes.common import ConfigError, declare, require, run
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
+SPIN_PERIOD = 0.05
+"""Seconds the spin loop may block: how soon a signal is noticed."""
 THROTTLE = 2.0
 """Seconds between two warnings of one kind."""
 DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
@@ -305,9 +311,39 @@ class DiffDriveSim(Node):
         self.get_logger().warning(text + (f' (and {more} more like it)' if more else ''))
 
 
+def spin(node: Node) -> None:
+    """Spin ``node`` until SIGINT/SIGTERM or shutdown, with rclpy's EventsExecutor if present.
+
+    The events executor takes about a third less CPU than the default one at 1 kHz (see
+    bench/bench_diffdrive.py); ``PLANAR_ROBOT_EXECUTOR=single`` picks the default one. The
+    signals only set a flag checked between callbacks: a KeyboardInterrupt raised inside a
+    timer callback run by the events executor would be logged as a fatal error.
+    """
+    try:
+        from rclpy.experimental.events_executor import EventsExecutor
+    except ImportError:
+        EventsExecutor = None  # noqa: N806
+    if EventsExecutor is None or os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'single':
+        executor = SingleThreadedExecutor(context=node.context)
+    else:
+        executor = EventsExecutor(context=node.context)
+    stop: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, _: stop.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    executor.add_node(node)
+    try:
+        # spin_once in a loop: this build's EventsExecutor.spin() never runs the timers.
+        while not stop and rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+    finally:
+        executor.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``diffdrive_sim --ros-args -p wheel_separation:=0.5 ...``."""
-    return run(DiffDriveSim, args)
+    return run(DiffDriveSim, args, spin=spin)
 
 
 if __name__ == '__main__':

@@ -145,6 +145,7 @@ class DriveScript(Node):
         self.exit_status: int | None = None
         self._stamps: np.ndarray | None = None
         self._speeds: np.ndarray | None = None
+        self._joint_speeds: np.ndarray | None = None
         self._next = 0
         self._wait_started = time.monotonic()
         self._radius_client = None
@@ -169,6 +170,7 @@ class DriveScript(Node):
             return
         now = self.get_clock().now().nanoseconds
         while self._next < len(self._stamps) and self._stamps[self._next] - self.lead_ns <= now:
+            assert self._joint_speeds is not None
             self._pub.publish(adapters.joint_state(
                 self.joints, np.empty(0), self._joint_speeds[self._next],
                 int(self._stamps[self._next])))

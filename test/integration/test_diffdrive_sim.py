@@ -17,12 +17,13 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Empty
 
 from planar_robot import adapters, kinematics
-from planar_robot.qos import COMMAND, STATE
+from planar_robot.qos import COMMAND, LATCHED, STATE
 from planar_robot.se2 import wrap_angle
 from planar_robot.testing.fixtures import executable, wait_for
 
@@ -305,3 +306,60 @@ def test_runtime_parameter_changes_are_validated_or_refused(
     left.publish(Float64(data=0.4))
     wait_for(lambda: odoms[-1].twist.twist.linear.x != 0.0, STARTUP, spin=spin)
     assert odoms[-1].twist.twist.linear.x == pytest.approx(0.05, abs=1e-15)  # (0.1 + 0) / 2
+
+
+def test_use_sim_time_follows_clock(spawn: Any, node: Any, spin: Any) -> None:
+    """With use_sim_time the stamps are /clock's and commands are timed in it, exactly."""
+    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
+    sim_t = [1000 * S]
+
+    def advance() -> None:  # 10 ms of sim time per 5 ms of wall time: twice real time
+        sim_t[0] += 10_000_000
+        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
+
+    node.create_timer(0.005, advance)
+    _, odoms = start_sim(spawn, node, spin, 'use_sim_time:=true', 'publish_rate:=50.0',
+                         'cmd_timeout:=0.0', 'look_ahead:=5.0')
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(cmd_vel), STARTUP, spin=spin)
+    t1 = sim_t[0] + S
+    for stamp, v in ((t1, 0.3), (t1 + 2 * S, 0.0)):
+        msg = TwistStamped()
+        msg.header = adapters.header('base_link', stamp)
+        msg.twist.linear.x = v
+        cmd_vel.publish(msg)
+    n = len(odoms)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + 3 * S, STARTUP,
+             spin=spin)
+    stamps, poses = stamps_poses(odoms[n:])
+    assert stamps.min() > 1000 * S and stamps.max() <= sim_t[0]
+    expected = kinematics.pose_at(START, [[0.3, 0.3, 2.0]], 0.5, (stamps - t1) / S)
+    assert pose_error(poses, expected) < EXACT
+    assert_allclose(poses[-1, :2], np.array(START[:2]) + 0.6 * np.array(
+        [math.cos(START[2]), math.sin(START[2])]), atol=1e-12)
+    # Odometry at 50 Hz of sim time: about 0.02 s of sim time apart.
+    assert np.median(np.diff(stamps)) == pytest.approx(0.02 * S, rel=0.3)
+
+
+def test_late_wheel_cmd_is_integrated_from_its_stamp_and_a_stale_one_dropped(
+        spawn: Any, node: Any, spin: Any) -> None:
+    proc, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0', 'look_back:=0.25',
+                            'wheel_radius:=0.1', 'publish_rate:=100.0')
+    wheel_cmd = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    wait_for(matched(wheel_cmd), STARTUP, spin=spin)
+    pause(spin, node, 0.3)  # the sim's history must reach 0.1 s back (it began at its start)
+    joints = ['left_wheel_joint', 'right_wheel_joint']
+    sent = now_ns(node)
+    wheel_cmd.publish(adapters.joint_state(joints, np.empty(0), np.array([9.0, 9.0]),
+                                           sent - S))  # 1 s late: dropped
+    stamp = sent - S // 10  # 0.1 s late: integrated from its stamp
+    wheel_cmd.publish(adapters.joint_state(joints, np.empty(0), np.array([2.0, 3.0]), stamp))
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > sent + S // 2, STARTUP,
+             spin=spin)
+    assert 'wheel_cmd dropped' in proc.output and 'look_back' in proc.output
+    stamps, poses = stamps_poses(odoms)
+    later = stamps > sent + round(LATENCY * S)  # published after the command arrived
+    expected = kinematics.pose_at(START, [[0.2, 0.3, 100.0]], 0.5, (stamps[later] - stamp) / S)
+    assert later.sum() > 20
+    assert pose_error(poses[later], expected) < EXACT
+    assert odoms[-1].twist.twist.linear.x == pytest.approx(0.25, abs=1e-15)
