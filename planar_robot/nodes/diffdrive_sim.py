@@ -200,7 +200,8 @@ class DiffDriveSim(Node):
         try:
             self._accepted(self._model.command_wheel(side, msg.data, self._now_ns()), 'wheel')
         except CommandError as exc:
-            self._warn(f'wheel_{side}', f'wheel_{side}/velocity dropped: {exc}')
+            self._warn(f'wheel_{side}:{type(exc).__name__}',
+                       f'wheel_{side}/velocity dropped: {exc}')
 
     def on_wheel_cmd(self, msg: JointState) -> None:
         """Joint speeds (rad/s) of both wheels, applied at the message's stamp."""
@@ -210,7 +211,7 @@ class DiffDriveSim(Node):
             cmd = self._model.command(vl, vr, adapters.stamp_to_ns(msg.header.stamp),
                                       self._now_ns())
         except ValueError as exc:  # CommandError, or a malformed JointState
-            self._warn('wheel_cmd', f'wheel_cmd dropped: {exc}')
+            self._warn(f'wheel_cmd:{type(exc).__name__}', f'wheel_cmd dropped: {exc}')
             return
         self._accepted(cmd, 'wheel_cmd')
 
@@ -228,7 +229,7 @@ class DiffDriveSim(Node):
         try:
             cmd = self._model.command(vl, vr, stamp_ns, self._now_ns())
         except CommandError as exc:
-            self._warn('cmd_vel', f'cmd_vel dropped: {exc}')
+            self._warn(f'cmd_vel:{type(exc).__name__}', f'cmd_vel dropped: {exc}')
             return
         self._accepted(cmd, 'cmd_vel')
 
@@ -301,7 +302,11 @@ class DiffDriveSim(Node):
         return self.get_clock().now().nanoseconds
 
     def _warn(self, kind: str, text: str) -> None:
-        """Log ``text`` at most once every THROTTLE s per ``kind``, counting the rest."""
+        """Log ``text`` at most once every THROTTLE s per ``kind``, counting the rest.
+
+        Kinds are input and problem (``wheel_cmd:StaleCommandError``): a flood of one kind
+        does not hide another.
+        """
         now = time.monotonic()
         if now - self._last_warning.get(kind, -math.inf) < THROTTLE:
             self._suppressed[kind] = self._suppressed.get(kind, 0) + 1
