@@ -4,18 +4,13 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
 # DDS stays on loopback in every test run, before anything can import rclpy.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-import pytest  # noqa: E402
-
-from planar_robot.testing.fixtures import (  # noqa: E402, F401
-    domain_id,
-    node,
-    ros_context,
-    ros_env,
-    spawn,
-)
+# domain_id, ros_env, ros_context, node, spin, spawn
+pytest_plugins = ['planar_robot.testing.fixtures']
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -107,6 +107,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 time.sleep(0.01)
         known = len(bag.problems)
         stats = player.play(lambda: stop.requested)
+        if not stats.stopped and not player.wait_for_acks():
+            say('warning: some reliable subscribers did not acknowledge every message')
         say(f'played {stats.published} messages on {len(stats.per_topic)} topics'
             + (f', {stats.clock_messages} /clock' if options.clock else '')
             + (' (stopped)' if stats.stopped else ''))

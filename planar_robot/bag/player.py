@@ -163,6 +163,21 @@ class Player:
             time.sleep(0.01)
         return True
 
+    def wait_for_acks(self, timeout: float = 2.0) -> bool:
+        """Wait up to ``timeout`` s until every reliable subscriber has acknowledged all.
+
+        Exiting right after the last publish would otherwise lose the samples still in
+        flight to reliable readers. True when everything was acknowledged in time.
+        """
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout
+        done = True
+        for pub in self.publishers.values():
+            left = max(0.0, deadline - time.monotonic())
+            done &= pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        return done
+
     def _publish_clock(self, bag_ns: int, stats: PlayStats) -> None:
         assert self._clock_pub is not None and self._clock_cls is not None
         sec, nanosec = divmod(int(bag_ns), 1_000_000_000)

@@ -154,6 +154,29 @@ def node(ros_context: Any, request: pytest.FixtureRequest) -> Iterator[Any]:
 
 
 @pytest.fixture
+def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
+    """``spin(period)``: one ``spin_once`` of the test node (for ``wait_for(..., spin=spin)``)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    yield lambda period: executor.spin_once(timeout_sec=period)
+    executor.shutdown()
+
+
+def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
+    """Subscribe ``node`` to ``topic``; return the list the messages are appended to."""
+    received: list[Any] = []
+    node.create_subscription(msg_type, topic, received.append, qos)
+    return received
+
+
+def now_ns(node: Any) -> int:
+    """The node clock's time in nanoseconds."""
+    return node.get_clock().now().nanoseconds
+
+
+@pytest.fixture
 def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., Process]]:
     """Start package executables (``spawn('diffdrive_sim', '--ros-args', ...)``); stopped after."""
     started: list[Process] = []

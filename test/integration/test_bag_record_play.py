@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
 from pathlib import Path
 import re
 import signal
@@ -38,14 +37,6 @@ STORE = get_typestore(Stores.ROS2_JAZZY)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 DEEP_BEST_EFFORT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 INF = 2**63 - 1
-
-
-@pytest.fixture
-def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    yield lambda period: executor.spin_once(timeout_sec=period)
-    executor.shutdown()
 
 
 def recorded_count(proc: Any) -> int:
@@ -180,7 +171,12 @@ def test_round_trip_counts_bytes_tf_and_replay(node: Any, spin: Any, spawn: Any,
     for received in got.values():
         received.clear()
     play = spawn('bag_play', str(bag), '--wait-for-subscribers', str(STARTUP))
-    wait_for(lambda: all(len(got[k]) >= len(v) for k, v in sent.items()), STARTUP, spin=spin)
+    try:
+        wait_for(lambda: all(len(got[k]) >= len(v) for k, v in sent.items()), STARTUP,
+                 spin=spin)
+    except TimeoutError:
+        counts = {k: (len(got[k]), len(v)) for k, v in sent.items()}
+        raise AssertionError(f'replay (received, sent): {counts}\n{play.output}') from None
     assert play.wait(STARTUP) == 0, play.output
     assert got == recorded_wire
     assert 'skipping /tf: type tf2_msgs/msg/TFMessage cannot be imported' in play.output

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 import math
 import os
 from pathlib import Path
@@ -15,7 +15,6 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 from rcl_interfaces.srv import SetParameters
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -25,7 +24,7 @@ from std_srvs.srv import Empty
 from planar_robot import adapters, kinematics
 from planar_robot.qos import COMMAND, LATCHED, STATE
 from planar_robot.se2 import wrap_angle
-from planar_robot.testing.fixtures import executable, wait_for
+from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
 
 STARTUP = 15.0
 """Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
@@ -34,24 +33,6 @@ LATENCY = 0.1
 EXACT = 1e-6
 S = 1_000_000_000
 START = (1.0, -2.0, 0.5)
-
-
-@pytest.fixture
-def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    yield lambda period: executor.spin_once(timeout_sec=period)
-    executor.shutdown()
-
-
-def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
-    received: list[Any] = []
-    node.create_subscription(msg_type, topic, received.append, qos)
-    return received
-
-
-def now_ns(node: Any) -> int:
-    return node.get_clock().now().nanoseconds
 
 
 def stamps_poses(odoms: list[Odometry]) -> tuple[np.ndarray, np.ndarray]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
 import math
 from pathlib import Path
 import re
@@ -13,14 +12,13 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from planar_robot import adapters, kinematics
 from planar_robot.nodes.drive_script import load_actions
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.se2 import wrap_angle
-from planar_robot.testing.fixtures import executable, wait_for
+from planar_robot.testing.fixtures import collect, executable, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
@@ -32,20 +30,6 @@ EXACT = 1e-6
 LAB_FINAL = (0.30233557, 0.11617531, -2.53141653)
 """The lab's final pose, to the 8 decimals printed (checked against the core below)."""
 S = 1_000_000_000
-
-
-@pytest.fixture
-def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    yield lambda period: executor.spin_once(timeout_sec=period)
-    executor.shutdown()
-
-
-def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
-    received: list[Any] = []
-    node.create_subscription(msg_type, topic, received.append, qos)
-    return received
 
 
 def t0_of(output: str) -> int:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 import math
 from pathlib import Path
 import subprocess
@@ -12,25 +11,16 @@ from geometry_msgs.msg import TransformStamped
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import LaserScan
 
 from planar_robot import adapters
 from planar_robot.qos import LATCHED, SENSOR
 from planar_robot.scan import load_scan
-from planar_robot.testing.fixtures import executable, wait_for
+from planar_robot.testing.fixtures import collect, executable, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
 """Seconds allowed for a process to start and be discovered (discovery alone can take 2.5)."""
-
-
-@pytest.fixture
-def spin(node: Any, ros_context: Any) -> Callable[[float], None]:
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    yield lambda period: executor.spin_once(timeout_sec=period)
-    executor.shutdown()
 
 
 def run_to_exit(env: dict[str, str], *ros_args: str) -> tuple[int, str]:
@@ -38,12 +28,6 @@ def run_to_exit(env: dict[str, str], *ros_args: str) -> tuple[int, str]:
     done = subprocess.run([executable('scan_replayer'), '--ros-args', *ros_args], env=env,
                           capture_output=True, text=True, timeout=STARTUP)
     return done.returncode, done.stdout + done.stderr
-
-
-def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
-    received: list[Any] = []
-    node.create_subscription(msg_type, topic, received.append, qos)
-    return received
 
 
 def test_scans_of_the_installed_file_at_the_rate(spawn: Any, node: Any, spin: Any) -> None:

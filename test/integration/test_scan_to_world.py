@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
 import math
 from pathlib import Path
 import subprocess
@@ -13,7 +12,6 @@ from geometry_msgs.msg import TransformStamped
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import LaserScan, PointCloud2
 
 from planar_robot import adapters
@@ -21,7 +19,7 @@ from planar_robot.qos import LATCHED, SENSOR, STATE
 from planar_robot.room import load_room
 from planar_robot.scan import load_scan, valid_mask
 from planar_robot.se2 import pose_to_matrix
-from planar_robot.testing.fixtures import executable, wait_for
+from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
@@ -32,24 +30,6 @@ POINT_TOL = 1e-5
 """m: float32 ranges, angles and cloud coordinates at 13 m are each good to ~1e-6 m."""
 ROUNDING = 0.005
 """m: the scan file's two decimals put each range within 5 mm of the true one."""
-
-
-@pytest.fixture
-def spin(node: Any, ros_context: Any) -> Iterator[Callable[[float], None]]:
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    yield lambda period: executor.spin_once(timeout_sec=period)
-    executor.shutdown()
-
-
-def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
-    received: list[Any] = []
-    node.create_subscription(msg_type, topic, received.append, qos)
-    return received
-
-
-def now_ns(node: Any) -> int:
-    return node.get_clock().now().nanoseconds
 
 
 def lab_points(ranges: np.ndarray, index: np.ndarray, robot: tuple[float, ...]) -> np.ndarray:
