@@ -26,19 +26,14 @@ same arcs, so the same path and end pose, in 16/K s.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterator, Sequence
-import contextlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import datetime
-import fcntl
 import json
 import os
 from pathlib import Path
-import random
 import signal
-import subprocess
 import sys
-import tempfile
 import time
 from typing import IO, Any
 
@@ -49,19 +44,20 @@ import yaml
 from planar_robot import se2
 from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.figures import GIF_MAX_FRAMES
+from planar_robot.processes import (
+    Process,
+    claim_domain_ids,
+    domain_env,
+)
 
-__all__ = ['LOCK_DIR', 'DemoError', 'Scenario', 'claim_domain_ids', 'executable', 'main']
+__all__ = ['DemoError', 'Scenario', 'main']
 
 PACKAGE = 'planar_robot'
 SCENARIOS = ('sensing', 'locomotion')
 RECORDER = 'bag_record'
-DOMAIN_IDS = range(1, 101)
-LOCK_DIR = Path(tempfile.gettempdir()) / 'planar_robot_domains'
-"""The same lock files as ``planar_robot.testing.fixtures``: tests and demos never share ids."""
 SECOND_NS = 1_000_000_000
 STARTUP_TIMEOUT = 30.0
 """s for the recorder to subscribe to a scenario's topics (process start + discovery)."""
-STOP_TIMEOUT = 10.0
 DRIVER_SUBSCRIBERS = 2
 """wheel_cmd subscribers drive_script waits for: the simulator and the recorder."""
 
@@ -84,19 +80,6 @@ def share_dir() -> Path:
     except PackageNotFoundError:
         raise DemoError(f'{PACKAGE} is not installed: run `make setup` and '
                         '`source setup.bash`') from None
-
-
-def executable(name: str) -> str:
-    """Path of a package executable, resolved as ``ros2 run planar_robot NAME`` resolves it."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-
-    try:
-        path = Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE / name
-    except PackageNotFoundError:
-        raise DemoError(f'{PACKAGE} is not installed: run `make setup`') from None
-    if not os.access(path, os.X_OK):
-        raise DemoError(f'{path} is not an executable: run `make setup`')
-    return str(path)
 
 
 @dataclass(frozen=True)
@@ -163,78 +146,6 @@ def write_actions(path: Path, actions: Array, note: str) -> Path:
 
 
 # -- domains and processes ----------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def claim_domain_ids(count: int) -> Iterator[list[int]]:
-    """Hold exclusive locks on ``count`` free ROS domain ids (1..100), as the fixtures do."""
-    LOCK_DIR.mkdir(exist_ok=True)
-    ids = list(DOMAIN_IDS)
-    random.shuffle(ids)
-    held: list[tuple[int, IO[str]]] = []
-    try:
-        for did in ids:
-            if len(held) == count:
-                break
-            fh = open(LOCK_DIR / f'{did}.lock', 'w')  # noqa: SIM115 (held for the block)
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                fh.close()
-                continue
-            held.append((did, fh))
-        if len(held) < count:
-            raise DemoError(f'fewer than {count} free ROS domain ids in 1..100')
-        yield [did for did, _ in held]
-    finally:
-        for _, fh in held:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-            fh.close()
-
-
-def scenario_env(domain_id: int) -> dict[str, str]:
-    """The children's environment: their own domain, discovery on loopback only."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
-
-
-class Child:
-    """One started executable; stdout and stderr go to its log file."""
-
-    def __init__(self, name: str, args: list[str], env: dict[str, str], log_dir: Path) -> None:
-        self.name = name
-        self.argv = [executable(name), *args]
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_dir / f'{name}.log'
-        self._log: IO[str] = open(self.log_path, 'w', encoding='utf-8')  # noqa: SIM115
-        self.popen = subprocess.Popen(self.argv, env=env, stdout=self._log,
-                                      stderr=subprocess.STDOUT, text=True,
-                                      start_new_session=True)
-
-    def exited(self) -> int | None:
-        """The exit status if it has exited, else None."""
-        return self.popen.poll()
-
-    def tail(self, lines: int = 15) -> str:
-        """The last lines of its log, indented."""
-        self._log.flush()
-        text = self.log_path.read_text(encoding='utf-8', errors='replace').splitlines()
-        return '\n'.join(f'    {line}' for line in text[-lines:]) or '    (no output)'
-
-    def stop(self, timeout: float = STOP_TIMEOUT) -> int:
-        """SIGINT (as Ctrl-C), then SIGKILL after ``timeout`` s; return the exit status."""
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGINT)
-            try:
-                self.popen.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait()
-        self._log.close()
-        return self.popen.returncode
 
 
 class Monitor:
@@ -316,7 +227,7 @@ class Progress:
         print(f'[{time.monotonic() - self.t0:5.1f} s] {msg}', file=self.stream, flush=True)
 
 
-def _wait(monitor: Monitor, children: list[Child], done: Any, timeout: float,
+def _wait(monitor: Monitor, children: list[Process], done: Any, timeout: float,
           what: str, allowed_exits: Sequence[str] = ()) -> None:
     """Spin until ``done()`` is true; fail if a child dies or ``timeout`` s pass."""
     deadline = time.monotonic() + timeout
@@ -339,18 +250,19 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
     run = Run(scenario, domain_id, run_dir / 'bags' / tag, run_dir / 'logs' / tag,
               speedup=speedup)
     run.bag.parent.mkdir(parents=True, exist_ok=True)
-    env = scenario_env(domain_id)
+    env = domain_env(domain_id)
     started = time.monotonic()
     say(f'{tag}: {scenario.description} (ROS_DOMAIN_ID={domain_id}, loopback only)')
     monitor = Monitor(domain_id)
-    children: list[Child] = []
+    children: list[Process] = []
     try:
-        recorder = Child(RECORDER, ['-o', str(run.bag), '--polling-interval', '0.1',
+        recorder = Process(RECORDER, ['-o', str(run.bag), '--polling-interval', '0.1',
                                     '--status-interval', '60', '-x', '^/parameter_events$'],
-                         env, run.log_dir)
+                         env, run.log_dir, log_name=f'{RECORDER}.log')
         children.append(recorder)
         for name in scenario.nodes:
-            children.append(Child(name, scenario.ros_args(), env, run.log_dir))
+            children.append(Process(name, scenario.ros_args(), env, run.log_dir,
+                                    log_name=f'{name}.log'))
         say(f'{tag}: started {", ".join(c.name for c in children)}; logs in {run.log_dir}')
         _wait(monitor, children,
               lambda: monitor.recorded_topics(scenario.topics) == set(scenario.topics),
@@ -380,7 +292,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
     return run
 
 
-def _drive(scenario: Scenario, run: Run, monitor: Monitor, children: list[Child],
+def _drive(scenario: Scenario, run: Run, monitor: Monitor, children: list[Process],
            env: dict[str, str], say: Progress, speedup: float) -> None:
     """Start the driver with the (sped-up) actions; wait for it and ``settle`` s of odom."""
     source = Path(str(scenario.node_params('drive_script').get(
@@ -393,10 +305,10 @@ def _drive(scenario: Scenario, run: Run, monitor: Monitor, children: list[Child]
         run.bag.parent.parent / 'params' / f'{scenario.name}_actions.yaml', actions,
         f'{source} sped up {speedup:g}x (the same arcs in 1/{speedup:g} of the time)')
     total = float(actions[:, 2].sum())
-    driver = Child(scenario.driver, [*scenario.ros_args(), '-p',
+    driver = Process(scenario.driver, [*scenario.ros_args(), '-p',
                                      f'actions_file:={run.actions_file}', '-p',
                                      f'min_subscribers:={DRIVER_SUBSCRIBERS}'],
-                   env, run.log_dir)
+                   env, run.log_dir, log_name=f'{scenario.driver}.log')
     children.append(driver)
     say(f'{scenario.name}: {scenario.driver} drives {len(actions)} actions, {total:g} s '
         f'(speedup {speedup:g}x) from {run.actions_file}')

@@ -198,15 +198,6 @@ def test_plot_bag_renders_a_demo_bag_again(lab_run: dict[str, Any], tmp_path: Pa
                                                      'scan_global.png'}
 
 
-def test_demo_and_fixtures_share_the_domain_locks() -> None:
-    from planar_robot.testing import fixtures
-
-    assert demo.LOCK_DIR == fixtures.LOCK_DIR
-    assert demo.DOMAIN_IDS == fixtures.DOMAIN_IDS
-    with fixtures.claim_domain_id() as taken, demo.claim_domain_ids(3) as ids:
-        assert taken not in ids and len(set(ids)) == 3
-
-
 @pytest.mark.parametrize('argv', [['--locomotion-speedup', '0'], ['--max-frames', '1']])
 def test_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert demo.main(argv) == 2

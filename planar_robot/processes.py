@@ -1,0 +1,134 @@
+"""Running the package's executables in private ROS domains (used by the demo and the tests).
+
+A domain id is claimed with an exclusive lock file, so concurrent demos and test runs on one
+machine never share one; every child gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+Executables are resolved as ``ros2 run planar_robot NAME`` resolves them (ament index).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+import contextlib
+import fcntl
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import tempfile
+import time
+from typing import IO
+
+PACKAGE = 'planar_robot'
+DOMAIN_IDS = range(1, 101)
+LOCK_DIR = Path(tempfile.gettempdir()) / 'planar_robot_domains'
+STOP_TIMEOUT = 10.0
+"""Seconds a process gets to exit after SIGINT before it is killed."""
+
+
+class NotInstalledError(FileNotFoundError):
+    """The package or one of its executables is not installed (run ``make setup``)."""
+
+
+@contextlib.contextmanager
+def claim_domain_ids(count: int) -> Iterator[list[int]]:
+    """Hold exclusive locks on ``count`` free ROS domain ids (1..100) for the block."""
+    LOCK_DIR.mkdir(exist_ok=True)
+    ids = list(DOMAIN_IDS)
+    random.shuffle(ids)
+    held: list[tuple[int, IO[str]]] = []
+    try:
+        for did in ids:
+            if len(held) == count:
+                break
+            fh = open(LOCK_DIR / f'{did}.lock', 'w')  # noqa: SIM115 (held for the block)
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.close()
+                continue
+            held.append((did, fh))
+        if len(held) < count:
+            raise RuntimeError(f'fewer than {count} free ROS domain ids in 1..100')
+        yield [did for did, _ in held]
+    finally:
+        for _, fh in held:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+            fh.close()
+
+
+@contextlib.contextmanager
+def claim_domain_id() -> Iterator[int]:
+    """Hold an exclusive lock on one free ROS domain id for the block."""
+    with claim_domain_ids(1) as ids:
+        yield ids[0]
+
+
+def domain_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """A child environment on ``domain_id`` with discovery on loopback only."""
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def executable(name: str) -> str:
+    """Path of a package executable, resolved as ``ros2 run planar_robot NAME`` resolves it."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        path = Path(get_package_prefix(PACKAGE)) / 'lib' / PACKAGE / name
+    except PackageNotFoundError:
+        raise NotInstalledError(f'{PACKAGE} is not installed: run `make setup` and '
+                                '`source setup.bash`') from None
+    if not os.access(path, os.X_OK):
+        raise NotInstalledError(f'{path} is not an executable: run `make setup`')
+    return str(path)
+
+
+class Process:
+    """A package executable started in its own session; stdout and stderr go to a log file."""
+
+    def __init__(self, name: str, args: list[str], env: dict[str, str], log_dir: Path,
+                 log_name: str | None = None) -> None:
+        self.name = name
+        self.argv = [executable(name), *args]
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_path = log_dir / (log_name or f'{name}-{time.monotonic_ns()}.log')
+        self._log: IO[str] = open(self.log_path, 'w', encoding='utf-8')  # noqa: SIM115
+        self.popen = subprocess.Popen(self.argv, env=env, stdout=self._log,
+                                      stderr=subprocess.STDOUT, text=True,
+                                      start_new_session=True)
+
+    @property
+    def output(self) -> str:
+        """Everything it printed so far."""
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(encoding='utf-8', errors='replace')
+
+    def tail(self, lines: int = 15) -> str:
+        """The last lines of its output, indented."""
+        text = self.output.splitlines()
+        return '\n'.join(f'    {line}' for line in text[-lines:]) or '    (no output)'
+
+    def exited(self) -> int | None:
+        """The exit status if it has exited, else None."""
+        return self.popen.poll()
+
+    def wait(self, timeout: float) -> int:
+        """Wait up to ``timeout`` s for it to exit; its status (``TimeoutExpired`` otherwise)."""
+        return self.popen.wait(timeout=timeout)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT) -> int:
+        """Send ``sig`` (default SIGINT, as Ctrl-C), SIGKILL after ``timeout`` s; the status."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+        self._log.close()
+        return self.popen.returncode
