@@ -52,6 +52,8 @@ class _Link:
     stamps: list[int] = field(default_factory=list)
     poses: list[Array] = field(default_factory=list)
     _cache: tuple[NDArray[np.int64], Array] | None = None
+    matrix: Array | None = None
+    """A static link's ``child2parent`` (3, 3), computed once."""
 
     def arrays(self) -> tuple[NDArray[np.int64], Array]:
         if self._cache is None:
@@ -77,6 +79,8 @@ class FrameGraph:
         self.history_ns = int(history_ns)
         self.tolerance_ns = int(tolerance_ns)
         self._links: dict[str, _Link] = {}
+        self._paths: dict[tuple[str, str], tuple[list[str], list[str]]] = {}
+        """(target, source) -> the links (children) up from each to their common ancestor."""
 
     @property
     def frames(self) -> set[str]:
@@ -108,9 +112,11 @@ class FrameGraph:
             self._check_no_loop(parent, child)
             link = _Link(parent=parent, static=static)
             self._links[child] = link
+            self._paths.clear()
         link._cache = None
         if static:
             link.stamps, link.poses = [int(stamp_ns)], [p]
+            link.matrix = pose_to_matrix(*p)
             return False
         return self._insert(link, int(stamp_ns), p)
 
@@ -133,6 +139,7 @@ class FrameGraph:
     def clear(self) -> None:
         """Forget every link."""
         self._links.clear()
+        self._paths.clear()
 
     def _check_no_loop(self, parent: str, child: str) -> None:
         frame: str | None = parent
@@ -158,32 +165,45 @@ class FrameGraph:
         return link.stamps[0], link.stamps[-1]
 
     def _link_matrix(self, child: str, stamps: NDArray[np.int64]) -> Array:
-        """``child2parent`` at each stamp: ``(M, 3, 3)``."""
+        """``child2parent`` at each stamp: ``(M, 3, 3)``, or ``(3, 3)`` for a static link."""
         link = self._links[child]
+        if link.matrix is not None:
+            return link.matrix
         times, poses = link.arrays()
-        if link.static:
-            return np.broadcast_to(pose_to_matrix(*poses[0]), (stamps.size, 3, 3))
         lo, hi = int(times[0]), int(times[-1])
-        early = stamps < lo - self.tolerance_ns
-        late = stamps > hi + self.tolerance_ns
-        if np.any(early | late):
-            bad = int(stamps[np.flatnonzero(early | late)[0]])
+        first, last = int(stamps.min()), int(stamps.max())
+        if first < lo - self.tolerance_ns or last > hi + self.tolerance_ns:
+            bad = first if first < lo - self.tolerance_ns else last
             side = 'before the first' if bad < lo else 'after the last'
             raise ExtrapolationError(
                 f'{link.parent!r} -> {child!r} is unknown at {_fmt(bad)}: '
                 f'{_fmt(abs(bad - (lo if bad < lo else hi)))} {side} sample '
                 f'(samples cover {_fmt(lo)} .. {_fmt(hi)})', link.parent, child)
-        s = np.clip(stamps, lo, hi)
-        j = np.clip(np.searchsorted(times, s, side='right'), 1, max(len(times) - 1, 1))
         if len(times) == 1:
-            pose = np.broadcast_to(poses[0], (s.size, 3))
+            pose = np.broadcast_to(poses[0], (stamps.size, 3))
         else:
+            s = np.minimum(np.maximum(stamps, lo), hi)
+            j = np.searchsorted(times, s, side='right')
+            j = np.minimum(np.maximum(j, 1), len(times) - 1)
             t0, t1 = times[j - 1], times[j]
-            frac = ((s - t0) / (t1 - t0)).astype(np.float64)[:, None]
+            frac = (s - t0) / (t1 - t0)
             p0, p1 = poses[j - 1], poses[j]
-            pose = p0 + frac * (p1 - p0)
-            pose[:, 2] = wrap_angle(p0[:, 2] + frac[:, 0] * wrap_angle(p1[:, 2] - p0[:, 2]))
+            pose = p0 + frac[:, None] * (p1 - p0)
+            pose[:, 2] = p0[:, 2] + frac * wrap_angle(p1[:, 2] - p0[:, 2])
         return pose_to_matrix(pose[:, 0], pose[:, 1], pose[:, 2])
+
+    def _chains(self, target: str, source: str) -> tuple[list[str], list[str]]:
+        """The links up from ``source`` and from ``target`` to their common ancestor."""
+        key = (target, source)
+        if key not in self._paths:
+            up = self._path_to_root(source)
+            down = self._path_to_root(target)
+            if up[-1] != down[-1]:
+                raise UnknownFrameError(f'{source!r} and {target!r} are not connected '
+                                        f'(roots {up[-1]!r} and {down[-1]!r})')
+            common = next(f for f in up if f in set(down))
+            self._paths[key] = (up[:up.index(common)], down[:down.index(common)])
+        return self._paths[key]
 
     def lookup(self, target: str, source: str, stamp_ns: ArrayLike) -> Array:
         """``source2target`` at ``stamp_ns``: (3, 3) for one stamp, (M, 3, 3) for an array.
@@ -191,20 +211,17 @@ class FrameGraph:
         Raises ``UnknownFrameError`` or ``ExtrapolationError`` (both ``FrameError``).
         """
         stamps = np.atleast_1d(np.asarray(stamp_ns, dtype=np.int64))
-        up = self._path_to_root(source)
-        down = self._path_to_root(target)
-        if up[-1] != down[-1]:
-            raise UnknownFrameError(f'{source!r} and {target!r} are not connected '
-                                    f'(roots {up[-1]!r} and {down[-1]!r})')
-        common = next(f for f in up if f in set(down))
-        source2common = np.broadcast_to(np.eye(3), (stamps.size, 3, 3))
-        for child in up[:up.index(common)]:
+        up, down = self._chains(target, source)
+        source2common: Array = np.eye(3)
+        for child in up:
             source2common = self._link_matrix(child, stamps) @ source2common
-        target2common = np.broadcast_to(np.eye(3), (stamps.size, 3, 3))
-        for child in down[:down.index(common)]:
+        target2common: Array = np.eye(3)
+        for child in down:
             target2common = self._link_matrix(child, stamps) @ target2common
-        out = invert(target2common) @ source2common
-        return out[0] if np.ndim(stamp_ns) == 0 else out
+        out = invert(target2common) @ source2common if down else source2common
+        if np.ndim(stamp_ns) == 0:
+            return out if out.ndim == 2 else out[0]
+        return np.broadcast_to(out, (stamps.size, 3, 3)).copy() if out.ndim == 2 else out
 
     def can_transform(self, target: str, source: str, stamp_ns: ArrayLike) -> bool:
         """True when ``lookup`` would succeed."""
