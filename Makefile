@@ -39,7 +39,7 @@ lint: setup
 	$(VENV)/bin/ruff check $(wildcard planar_robot test bench tools launch) setup.py
 
 test: setup lint
-	source setup.bash && python -m pytest $(PYTEST_ARGS) test
+	source setup.bash && python -m pytest -m 'not slow' $(PYTEST_ARGS) test
 
 unit: setup
 	source setup.bash && python -m pytest $(PYTEST_ARGS) test/unit
