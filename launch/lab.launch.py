@@ -82,10 +82,8 @@ def _launch_processes(context: Any) -> list[Any]:
 
 def generate_launch_description() -> Any:
     """Launch arguments ``scenario``, ``record``, ``bag``, ``actions_file``; the processes."""
-    # (ruff files `launch` under first-party: this package has a launch/ folder.)
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
-
     from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
 
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value='sensing', choices=list(SCENARIOS),
