@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import math
 import sys
+import time
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -22,6 +24,35 @@ EXIT_CONFIG = 2
 
 class ConfigError(ValueError):
     """A configuration a node refuses to start with; the message names the parameter."""
+
+
+THROTTLE = 2.0
+"""Seconds between two warnings of one kind."""
+
+
+class ThrottledWarnings:
+    """Warnings at most once per ``period`` s of each kind, counting the ones held back.
+
+    Kinds are input and problem (``wheel_cmd:StaleCommandError``), so a flood of one kind
+    does not hide another. Wall time (monotonic): a paused /clock cannot mute them.
+    """
+
+    def __init__(self, logger: Any, period: float = THROTTLE) -> None:
+        self._logger = logger
+        self._period = period
+        self._last: dict[str, float] = {}
+        self._held: dict[str, int] = {}
+
+    def __call__(self, kind: str, text: str) -> None:
+        """Log ``text`` as a warning unless one of ``kind`` was logged within the period."""
+        now = time.monotonic()
+        if now - self._last.get(kind, -math.inf) < self._period:
+            self._held[kind] = self._held.get(kind, 0) + 1
+            return
+        self._last[kind] = now
+        held = self._held.pop(kind, 0)
+        self._logger.warning(text + (f' ({held} more like it since the last one)' if held
+                                     else ''))
 
 
 def declare(node: Node, name: str, default: Any, description: str, *,

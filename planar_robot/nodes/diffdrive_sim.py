@@ -37,7 +37,6 @@ from collections.abc import Sequence
 import math
 import os
 import signal
-import time
 from typing import Any
 
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
@@ -61,14 +60,12 @@ from planar_robot.drive_model import (
     DriveState,
 )
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
-from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.nodes.common import ConfigError, ThrottledWarnings, declare, require, run
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
 SPIN_PERIOD = 0.05
 """Seconds the spin loop may block: how soon a signal is noticed."""
-THROTTLE = 2.0
-"""Seconds between two warnings of one kind."""
 DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 DEFAULT_TWIST_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 MODEL_PARAMETERS = ('wheel_separation', 'wheel_radius', 'cmd_timeout', 'max_wheel_speed',
@@ -168,8 +165,7 @@ class DiffDriveSim(Node):
         self._settings = _Settings(values)
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
-        self._last_warning: dict[str, float] = {}
-        self._suppressed: dict[str, int] = {}
+        self._warn = ThrottledWarnings(self.get_logger())
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE)
         self._frames_pub = self.create_publisher(TransformStamped, 'frames', STATE)
@@ -300,20 +296,6 @@ class DiffDriveSim(Node):
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
-
-    def _warn(self, kind: str, text: str) -> None:
-        """Log ``text`` at most once every THROTTLE s per ``kind``, counting the rest.
-
-        Kinds are input and problem (``wheel_cmd:StaleCommandError``): a flood of one kind
-        does not hide another.
-        """
-        now = time.monotonic()
-        if now - self._last_warning.get(kind, -math.inf) < THROTTLE:
-            self._suppressed[kind] = self._suppressed.get(kind, 0) + 1
-            return
-        self._last_warning[kind] = now
-        more = self._suppressed.pop(kind, 0)
-        self.get_logger().warning(text + (f' (and {more} more like it)' if more else ''))
 
 
 def spin(node: Node) -> None:

@@ -14,8 +14,6 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-import math
-import time
 
 from geometry_msgs.msg import TransformStamped
 import numpy as np
@@ -24,14 +22,12 @@ from sensor_msgs.msg import LaserScan, PointCloud2
 
 from planar_robot import adapters
 from planar_robot.frames import SECOND_NS, ExtrapolationError, FrameError, FrameGraph
-from planar_robot.nodes.common import declare, run
+from planar_robot.nodes.common import ThrottledWarnings, declare, run
 from planar_robot.projection import beam_stamps, cloud_array, project_scan
 from planar_robot.qos import LATCHED, SENSOR, STATE
 
 RETRY_PERIOD = 0.05
 """Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
-THROTTLE = 2.0
-"""Seconds between two warnings of one kind (wall time: a paused /clock cannot mute them)."""
 
 
 @dataclass
@@ -67,7 +63,7 @@ class ScanToWorld(Node):
         self.graph = FrameGraph(history_ns=int(round(history * SECOND_NS)))
         self._pending: deque[_Pending] = deque()
         self._dropped = 0
-        self._warned: dict[str, tuple[float, int]] = {}
+        self._warn = ThrottledWarnings(self.get_logger())
 
         self._cloud_pub = self.create_publisher(PointCloud2, 'cloud', SENSOR)
         self.create_subscription(LaserScan, 'scan', self.on_scan, SENSOR)
@@ -156,17 +152,6 @@ class ScanToWorld(Node):
         stamp = adapters.stamp_to_ns(item.msg.header.stamp) / SECOND_NS
         self._warn(kind, f'dropped the scan stamped {stamp:.3f} s '
                    f'({self._dropped} dropped so far): {reason}')
-
-    def _warn(self, kind: str, text: str) -> None:
-        """A warning, at most one per ``THROTTLE`` s of each kind (the rest are counted)."""
-        now = time.monotonic()
-        last, skipped = self._warned.get(kind, (-math.inf, 0))
-        if now - last < THROTTLE:
-            self._warned[kind] = (last, skipped + 1)
-            return
-        self._warned[kind] = (now, 0)
-        more = f' ({skipped} more like it since the last one)' if skipped else ''
-        self.get_logger().warning(text + more)
 
 
 def main(args: Sequence[str] | None = None) -> int:
