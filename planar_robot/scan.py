@@ -11,6 +11,7 @@ y left, angles counter-clockwise). A beam is valid iff its range is finite and
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -18,7 +19,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
-    'ScanFileError', 'angle_increment_for', 'beam_angles', 'check_ranges', 'load_scan',
+    'ScanFileError', 'angle_increment_for', 'beam_angles', 'beam_directions',
+    'check_ranges', 'load_scan',
     'save_scan', 'scan_points', 'valid_mask',
 ]
 
@@ -132,9 +134,20 @@ def scan_points(ranges: ArrayLike, angle_min: float, angle_increment: float,
     """
     r = check_ranges(ranges)
     mask = valid_mask(r, range_min, range_max)
-    a = beam_angles(r.size, angle_min, angle_increment)
     rr = np.where(mask, r, np.nan)
-    return np.stack([rr * np.cos(a), rr * np.sin(a)], axis=-1), mask
+    return rr[:, None] * beam_directions(r.size, float(angle_min), float(angle_increment)), mask
+
+
+@functools.lru_cache(maxsize=16)
+def beam_directions(beams: int, angle_min: float, angle_increment: float) -> Array:
+    """``(N, 2)`` unit vectors ``[cos a_i, sin a_i]`` of the beams (read-only, cached).
+
+    A sensor's geometry does not change from scan to scan: the trig is computed once.
+    """
+    a = beam_angles(beams, angle_min, angle_increment)
+    directions = np.stack([np.cos(a), np.sin(a)], axis=-1)
+    directions.setflags(write=False)
+    return directions
 
 
 def _is_float(token: str) -> bool:

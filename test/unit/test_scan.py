@@ -13,6 +13,7 @@ from planar_robot.scan import (
     ScanFileError,
     angle_increment_for,
     beam_angles,
+    beam_directions,
     load_scan,
     save_scan,
     scan_points,
@@ -133,3 +134,12 @@ def test_scan_points_polar_to_cartesian() -> None:
 def test_scan_points_rejects_non_1d() -> None:
     with pytest.raises(ValueError, match='1-D'):
         scan_points(np.zeros((2, 3)), 0.0, 0.1, 0.0, 1.0)
+
+
+def test_beam_directions_cached_read_only_and_exact() -> None:
+    d = beam_directions(361, -np.pi / 2, np.pi / 360)
+    a = beam_angles(361, -np.pi / 2, np.pi / 360)
+    assert_allclose(d, np.stack([np.cos(a), np.sin(a)], axis=1), rtol=0, atol=0)
+    assert beam_directions(361, -np.pi / 2, np.pi / 360) is d
+    assert not d.flags.writeable
+    assert beam_directions(361, -np.pi / 2, np.pi / 180) is not d
