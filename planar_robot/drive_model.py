@@ -46,14 +46,17 @@ from planar_robot.se2 import check_pose, wrap_angle
 
 __all__ = [
     'Command', 'CommandError', 'DriveConfig', 'DriveConfigError', 'DriveModel', 'DriveModelError',
-    'DriveState', 'FutureCommandError', 'NonFiniteCommandError', 'StaleCommandError',
-    'StampOutOfRangeError', 'command_schedule',
+    'DriveState', 'FutureCommandError', 'MAX_SPEED', 'NonFiniteCommandError',
+    'StaleCommandError', 'StampOutOfRangeError', 'TooFastCommandError', 'command_schedule',
 ]
 
 Array = NDArray[np.float64]
 SECOND_NS = 1_000_000_000
 MAX_RAMP_STEPS = 100_000
 """Most staircase steps a full-range ramp (-max to +max wheel speed) may take."""
+MAX_SPEED = 299_792_458.0
+"""m/s, the speed of light: a faster wheel speed is garbage, not a command. Refusing it keeps
+the integration finite (1e308 m/s is a finite float whose ICC arc overflows to inf/NaN)."""
 
 
 class DriveModelError(ValueError):
@@ -75,6 +78,10 @@ class CommandError(DriveModelError):
 
 class NonFiniteCommandError(CommandError):
     """A command with a NaN or infinite wheel speed."""
+
+
+class TooFastCommandError(CommandError):
+    """A command with a wheel speed beyond ``MAX_SPEED`` (its integration would overflow)."""
 
 
 class StaleCommandError(CommandError):
@@ -235,13 +242,16 @@ class DriveModel:
     def command(self, v_left: float, v_right: float, stamp_ns: int, now_ns: int) -> Command:
         """Apply rim speeds ``(v_left, v_right)`` (m/s) from ``stamp_ns`` on (0: ``now_ns``).
 
-        Raises ``NonFiniteCommandError``, ``StaleCommandError`` or ``FutureCommandError``
-        (state unchanged) for a non-finite speed or a stamp outside the windows around
-        ``now_ns``.
+        Raises ``NonFiniteCommandError``, ``TooFastCommandError``, ``StaleCommandError`` or
+        ``FutureCommandError`` (state unchanged) for a non-finite speed, one beyond
+        ``MAX_SPEED``, or a stamp outside the windows around ``now_ns``.
         """
         vl, vr = float(v_left), float(v_right)
         if not (math.isfinite(vl) and math.isfinite(vr)):
             raise NonFiniteCommandError(f'wheel speeds must be finite, got ({vl}, {vr}) m/s')
+        if max(abs(vl), abs(vr)) > MAX_SPEED:
+            raise TooFastCommandError(f'wheel speeds ({vl:g}, {vr:g}) m/s exceed the speed of '
+                                      f'light ({MAX_SPEED:g} m/s)')
         now_ns = int(now_ns)
         stamp_ns = now_ns if int(stamp_ns) == 0 else int(stamp_ns)
         cfg = self._config

@@ -1,0 +1,202 @@
+"""Bad inputs (issue 7): each refused with a clear message naming what is wrong.
+
+A running node logs a warning, drops the input and keeps running; a node given a bad
+configuration refuses to start (exit status 2, the parameter named); the bag tools exit
+non-zero with an ``error:`` line, never with a traceback. Cases already covered elsewhere
+are listed in docs/reliability.md with the test that covers them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import subprocess
+from typing import Any
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from planar_robot import adapters, kinematics
+from planar_robot.drive_model import MAX_SPEED, DriveConfig, DriveModel, TooFastCommandError
+from planar_robot.qos import COMMAND, STATE
+from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
+
+STARTUP = 15.0
+"""Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
+S = 1_000_000_000
+START = (1.0, -2.0, 0.5)
+JOINTS = ['left_wheel_joint', 'right_wheel_joint']
+EXACT = 1e-6
+"""m / rad: the simulator integrates exactly; this bounds float32-free round-off."""
+
+
+# -- helpers ---------------------------------------------------------------------------------
+
+def run_to_exit(env: dict[str, str], name: str, *args: str,
+                timeout: float = STARTUP) -> tuple[int, str]:
+    """Run a package executable to its end; (exit status, stdout + stderr)."""
+    done = subprocess.run([executable(name), *args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    return done.returncode, done.stdout + done.stderr
+
+
+def no_traceback(output: str) -> None:
+    assert 'Traceback' not in output, output
+
+
+def matched(*pubs: Any) -> Callable[[], bool]:
+    return lambda: all(p.get_subscription_count() > 0 for p in pubs)
+
+
+def start_sim(spawn: Any, node: Any, spin: Any, *params: str) -> tuple[Any, list[Odometry]]:
+    odoms = collect(node, Odometry, 'odom', STATE)
+    args = ['--ros-args', '-p', f'initial_pose:=[{START[0]}, {START[1]}, {START[2]}]']
+    for p in params:
+        args += ['-p', p]
+    proc = spawn('diffdrive_sim', *args)
+    wait_for(lambda: odoms, STARTUP, spin=spin)
+    return proc, odoms
+
+
+def poses_of(odoms: list[Odometry]) -> tuple[np.ndarray, np.ndarray]:
+    return (np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms]),
+            np.array([adapters.odometry_to_pose(m)[1] for m in odoms]))
+
+
+def pause(spin: Callable[[float], None], node: Any, seconds: float) -> None:
+    """Spin (processing messages) until ``seconds`` of node time have passed."""
+    until = now_ns(node) + round(seconds * S)
+    wait_for(lambda: now_ns(node) >= until, seconds + 5.0, period=0.005, spin=spin)
+
+
+def twist(v: float, w: float, stamp_ns: int = 0) -> TwistStamped:
+    msg = TwistStamped()
+    msg.header = adapters.header('base_link', stamp_ns)
+    msg.twist.linear.x, msg.twist.angular.z = v, w
+    return msg
+
+
+def wheel_cmd(phi_left: float, phi_right: float, stamp_ns: int = 0) -> JointState:
+    return adapters.joint_state(JOINTS, np.empty(0), np.array([phi_left, phi_right]), stamp_ns)
+
+
+# -- commands --------------------------------------------------------------------------------
+
+def test_model_refuses_faster_than_light_and_stays_finite_at_the_limit() -> None:
+    """1e308 m/s is finite, but integrating it overflows: refused, the state unchanged."""
+    model = DriveModel(DriveConfig(cmd_timeout=0.0), START, 10 * S)
+    for vl, vr in [(1e308, 1e308), (1e308, -1e308), (-1e308, 0.0), (0.0, MAX_SPEED * 1.0001)]:
+        with pytest.raises(TooFastCommandError, match='speed of light'):
+            model.command(vl, vr, 11 * S, 11 * S)
+    assert model.pending == 0
+    # The fastest accepted command, spinning on the spot, held for 290 years of int64 time.
+    model.command(-MAX_SPEED, MAX_SPEED, 11 * S, 11 * S)
+    state = model.state_at(2**63 - 1)
+    assert np.all(np.isfinite(state.pose)) and np.all(np.isfinite(state.wheel_angles))
+    assert_allclose(state.pose[:2], START[:2], rtol=0, atol=1e-6)
+
+
+def test_overflowing_commands_are_dropped_and_the_state_stays_finite(
+        spawn: Any, node: Any, spin: Any) -> None:
+    proc, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0')
+    left = node.create_publisher(Float64, 'wheel_left/velocity', COMMAND)
+    joint = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(left, joint, cmd_vel), STARTUP, spin=spin)
+    left.publish(Float64(data=1e308))
+    joint.publish(wheel_cmd(1e308, 1e308))        # x 0.05 m: 5e306 m/s
+    joint.publish(wheel_cmd(1e308, -1e308))
+    cmd_vel.publish(twist(1e308, 0.0))
+    cmd_vel.publish(twist(0.0, 1e308))            # 0.25 * 1e308 m/s on each wheel
+    cmd_vel.publish(twist(-1e308, 1e308))
+    wait_for(lambda: all(f'{k} dropped' in proc.output
+                         for k in ('wheel_left/velocity', 'wheel_cmd', 'cmd_vel')),
+             STARTUP, spin=spin)
+    assert 'speed of light' in proc.output
+    n = len(odoms)
+    wait_for(lambda: len(odoms) > n + 10, 5.0, spin=spin)  # still publishing
+    _, poses = poses_of(odoms)
+    assert_allclose(poses, np.tile(START, (len(poses), 1)), rtol=0, atol=1e-15)
+    # Still alive and listening: a sane command after the insane ones moves it.
+    left.publish(Float64(data=0.3))
+    wait_for(lambda: odoms[-1].twist.twist.linear.x != 0.0, STARTUP, spin=spin)
+    assert odoms[-1].twist.twist.linear.x == pytest.approx(0.15, abs=1e-15)
+    _, poses = poses_of(odoms)
+    assert np.all(np.isfinite(poses))
+    assert proc.exited() is None
+
+
+def test_negative_zero_is_zero(spawn: Any, node: Any, spin: Any) -> None:
+    proc, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0')
+    left = node.create_publisher(Float64, 'wheel_left/velocity', COMMAND)
+    right = node.create_publisher(Float64, 'wheel_right/velocity', COMMAND)
+    joint = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(left, right, joint, cmd_vel), STARTUP, spin=spin)
+    right.publish(Float64(data=0.2))  # moving, then every input says -0.0
+    wait_for(lambda: odoms[-1].twist.twist.linear.x != 0.0, STARTUP, spin=spin)
+    right.publish(Float64(data=-0.0))
+    left.publish(Float64(data=-0.0))
+    joint.publish(wheel_cmd(-0.0, -0.0))
+    cmd_vel.publish(twist(-0.0, -0.0))
+    wait_for(lambda: odoms[-1].twist.twist.linear.x == 0.0
+             and odoms[-1].twist.twist.angular.z == 0.0, STARTUP, spin=spin)
+    stopped = len(odoms)
+    wait_for(lambda: len(odoms) > stopped + 10, 5.0, spin=spin)
+    _, poses = poses_of(odoms[stopped:])
+    assert np.all(poses == poses[0])  # not a creep: exactly still
+    assert 'dropped' not in proc.output
+    assert abs(poses[0][2] - START[2]) > 0.0  # it had turned (right wheel alone)
+
+
+def test_out_of_order_stamps_give_the_in_order_run(spawn: Any, node: Any, spin: Any) -> None:
+    _, odoms = start_sim(spawn, node, spin, 'publish_rate:=200.0', 'cmd_timeout:=0.0',
+                         'look_ahead:=3.0')
+    joint = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    wait_for(matched(joint), STARTUP, spin=spin)
+    t1 = now_ns(node) + S // 2
+    plan = [(t1, 4.0, 6.0), (t1 + 300_000_000, -2.0, 3.0), (t1 + 700_000_000, 5.0, 5.0),
+            (t1 + 1_000_000_000, 0.0, 0.0)]  # rad/s, radius 0.05 m
+    for stamp, pl, pr in [plan[2], plan[0], plan[3], plan[1]]:  # scrambled, all ahead
+        joint.publish(wheel_cmd(pl, pr, stamp))
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > plan[-1][0] + S // 5,
+             STARTUP, spin=spin)
+    actions = [[0.05 * pl, 0.05 * pr, (nxt - stamp) / S]
+               for (stamp, pl, pr), (nxt, _, _) in zip(plan, plan[1:])]
+    stamps, poses = poses_of(odoms)
+    expected = kinematics.pose_at(START, actions, 0.5, (stamps - t1) / S)
+    d = np.abs(poses - expected)
+    d[:, 2] = np.abs(np.angle(np.exp(1j * (poses[:, 2] - expected[:, 2]))))
+    assert d.max() < EXACT
+    assert ((stamps > t1) & (stamps < plan[-1][0])).sum() > 0.8 * 200 * 1.0
+
+
+@pytest.mark.parametrize(('sec', 'nanosec', 'why'), [
+    (2**31 - 1, 999_999_999, 'look_ahead'),   # 2038: the largest stamp a Time holds
+    (0, 1, 'look_back'),                      # 1 ns after the epoch
+    (-2**31, 0, 'look_back'),                 # 1901
+])
+def test_far_future_and_far_past_stamps_are_dropped(spawn: Any, node: Any, spin: Any,
+                                                    sec: int, nanosec: int, why: str) -> None:
+    proc, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0')
+    joint = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(joint, cmd_vel), STARTUP, spin=spin)
+    stamp = sec * S + nanosec
+    joint.publish(wheel_cmd(5.0, 5.0, stamp))
+    cmd_vel.publish(twist(0.5, 0.0, stamp))
+    wait_for(lambda: 'wheel_cmd dropped' in proc.output and 'cmd_vel dropped' in proc.output,
+             STARTUP, spin=spin)
+    assert why in proc.output
+    # Nothing waits in the timeline for 2038, nothing re-integrates 1970: it never moves.
+    joint.publish(wheel_cmd(2.0, 2.0))  # a good one behind them (same topic, in order)
+    wait_for(lambda: odoms[-1].twist.twist.linear.x != 0.0, STARTUP, spin=spin)
+    assert odoms[-1].twist.twist.linear.x == pytest.approx(0.1, abs=1e-15)
+    first_moving = next(m for m in odoms if m.twist.twist.linear.x != 0.0)
+    before = odoms[:odoms.index(first_moving)]
+    _, poses = poses_of(before)
+    assert_allclose(poses, np.tile(START, (len(poses), 1)), rtol=0, atol=1e-15)
