@@ -72,10 +72,14 @@ def declare(node: Node, name: str, default: Any, description: str, *,
             descriptor.floating_point_range = [
                 FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
     try:
-        return node.declare_parameter(name, default, descriptor).value
+        value = node.declare_parameter(name, default, descriptor).value
     except (InvalidParameterValueException, InvalidParameterTypeException,
             ParameterException) as exc:
         raise ConfigError(f'parameter {name!r}: {exc}') from None
+    if value is None and default is not None:  # `-p name:=[]` overrides with NOT_SET
+        raise ConfigError(f'parameter {name!r}: no value (an empty list has no type); '
+                          f'expected one like {default!r}')
+    return value
 
 
 def require(condition: bool, name: str, message: str) -> None:
@@ -89,9 +93,14 @@ def run(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     """Init, build the node, spin until Ctrl-C or shutdown; return the exit status.
 
     A ``ConfigError`` (or a ``ValueError`` from the core) while building the node prints
-    ``error: ...`` and returns ``EXIT_CONFIG``.
+    ``error: ...`` and returns ``EXIT_CONFIG``; so does a command line rcl refuses (a bad
+    ``-p`` rule, a missing or malformed ``--params-file``).
     """
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:  # rclpy's RCLError
+        print(f'error: bad ROS arguments: {exc}', file=sys.stderr, flush=True)
+        return EXIT_CONFIG
     node: Node | None = None
     try:
         node = make_node()

@@ -76,6 +76,10 @@ class ScanReplayer(Node):
             self, 'time_increment', 0.0,
             'time between beams (s); 0: every beam at the stamp (an instantaneous scan)',
             read_only=True)
+        require(bool(self.frame_id), 'frame_id', 'must be a frame id, got an empty one')
+        require(bool(base_frame) and base_frame != self.frame_id, 'base_frame',
+                f'must be a frame id other than frame_id ({self.frame_id!r}), got '
+                f'{base_frame!r}')
         require(bool(scan_file), 'scan_file',
                 f'no default: {PACKAGE} is not installed (run `make setup`); set it')
         require(self.range_max > self.range_min, 'range_max',

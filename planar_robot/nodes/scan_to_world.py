@@ -22,7 +22,7 @@ from sensor_msgs.msg import LaserScan, PointCloud2
 
 from planar_robot import adapters
 from planar_robot.frames import SECOND_NS, ExtrapolationError, FrameError, FrameGraph
-from planar_robot.nodes.common import ThrottledWarnings, declare, run
+from planar_robot.nodes.common import ThrottledWarnings, declare, require, run
 from planar_robot.projection import beam_stamps, cloud_array, project_scan
 from planar_robot.qos import LATCHED, SENSOR, STATE
 
@@ -59,6 +59,7 @@ class ScanToWorld(Node):
                                   min_value=1, max_value=10000, integer=True, read_only=True)
         history = declare(self, 'buffer_length', 10.0, 'frame history kept (s)',
                           min_value=0.1, max_value=3600.0, read_only=True)
+        require(bool(self.global_frame), 'global_frame', 'must be a frame id, got an empty one')
         self.wait_ns = int(round(wait * SECOND_NS))
         self.graph = FrameGraph(history_ns=int(round(history * SECOND_NS)))
         self._pending: deque[_Pending] = deque()

@@ -9,6 +9,7 @@ are listed in docs/reliability.md with the test that covers them.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 import subprocess
 from typing import Any
 
@@ -17,12 +18,14 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
-from sensor_msgs.msg import JointState
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64
 
 from planar_robot import adapters, kinematics
 from planar_robot.drive_model import MAX_SPEED, DriveConfig, DriveModel, TooFastCommandError
-from planar_robot.qos import COMMAND, STATE
+from planar_robot.qos import COMMAND, SENSOR, STATE
 from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
 
 STARTUP = 15.0
@@ -200,3 +203,116 @@ def test_far_future_and_far_past_stamps_are_dropped(spawn: Any, node: Any, spin:
     before = odoms[:odoms.index(first_moving)]
     _, poses = poses_of(before)
     assert_allclose(poses, np.tile(START, (len(poses), 1)), rtol=0, atol=1e-15)
+
+
+# -- parameters ------------------------------------------------------------------------------
+
+BAD_CONFIGURATIONS = [
+    # each of these started (or died with a traceback) before this suite
+    ('diffdrive_sim', ['-p', 'initial_pose:=[]'], "parameter 'initial_pose'"),
+    ('scan_to_world', ['-p', "global_frame:=''"], "parameter 'global_frame'"),
+    ('scan_replayer', ['-p', "frame_id:=''"], "parameter 'frame_id'"),
+    ('scan_replayer', ['-p', 'base_frame:=laser'], "parameter 'base_frame'"),
+    ('diffdrive_sim', ['-p', 'wheel_separation:='], "'-p wheel_separation:='"),
+    ('scan_to_world', ['--params-file', '/nonexistent/robot.yaml'], '/nonexistent/robot.yaml'),
+    # non-positive geometry and rate (zero and the other signs: test_diffdrive_sim test_4)
+    ('diffdrive_sim', ['-p', 'wheel_radius:=-0.05'], "parameter 'wheel_radius'"),
+    # a wrong type (an integer for a double) and a pose of the wrong length
+    ('diffdrive_sim', ['-p', 'wheel_separation:=1'], "parameter 'wheel_separation'"),
+    ('diffdrive_sim', ['-p', 'initial_pose:=[1.0, 2.0, 3.0, 4.0]'], "parameter 'initial_pose'"),
+]
+"""(executable, ROS arguments, what the error must name): in ``make test``."""
+MORE_BAD_CONFIGURATIONS = [
+    ('scan_replayer', ['-p', 'mount:=[]'], "parameter 'mount'"),
+    ('diffdrive_sim', ['-p', 'publish_rate:=-50.0'], "parameter 'publish_rate'"),
+    ('drive_script', ['-p', 'wheel_radius:=0.0'], "parameter 'wheel_radius'"),
+    ('diffdrive_sim', ['-p', 'publish_rate:=true'], "parameter 'publish_rate'"),
+    ('diffdrive_sim', ['-p', 'initial_pose:=[1, 2, 3]'], "parameter 'initial_pose'"),
+    ('diffdrive_sim', ['-p', 'initial_pose:=[a, b, c]'], "parameter 'initial_pose'"),
+    ('scan_to_world', ['-p', 'queue_size:=2.5'], "parameter 'queue_size'"),
+    ('scan_replayer', ['-p', 'scan_time:=fast'], "parameter 'scan_time'"),
+    ('scan_to_world', ['-p', 'buffer_length:=0.0'], "parameter 'buffer_length'"),
+    ('drive_script', ['-p', 'stream_rate:=0.0'], "parameter 'stream_rate'"),
+]
+"""More of the same kinds (other nodes, other types): in ``make reliability``."""
+
+
+def refuse_all(env: dict[str, str], cases: list[tuple[str, list[str], str]]) -> None:
+    """Start every case at once; each must exit 2 with ``error:`` naming what is wrong."""
+    procs = [(exe, args, named, subprocess.Popen(
+        [executable(exe), '--ros-args', *args], env=env, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)) for exe, args, named in cases]
+    failures = []
+    for exe, args, named, proc in procs:
+        try:
+            output, _ = proc.communicate(timeout=STARTUP)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            output, _ = proc.communicate()
+        if (proc.returncode != 2 or 'error:' not in output or named not in output
+                or 'Traceback' in output):
+            failures.append(f'{exe} {" ".join(args)}: exit {proc.returncode}\n{output}')
+    assert not failures, '\n'.join(failures)
+
+
+def test_bad_configuration_refuses_to_start_naming_it(ros_env: dict[str, str]) -> None:
+    refuse_all(ros_env, BAD_CONFIGURATIONS)
+
+
+@pytest.mark.slow
+def test_more_bad_configurations_refuse_to_start(ros_env: dict[str, str]) -> None:
+    refuse_all(ros_env, MORE_BAD_CONFIGURATIONS)
+
+
+def test_params_file_with_bad_values_refuses_to_start(ros_env: dict[str, str],
+                                                      tmp_path: Path) -> None:
+    params = tmp_path / 'robot.yaml'
+    params.write_text('diffdrive_sim:\n  ros__parameters:\n    wheel_separation: -0.5\n')
+    status, output = run_to_exit(ros_env, 'diffdrive_sim', '--ros-args', '--params-file',
+                                 str(params))
+    assert status == 2 and "error: parameter 'wheel_separation'" in output, output
+    params.write_text('diffdrive_sim:\n  ros__parameters:\n    wheel_separation: [0.5\n')
+    status, output = run_to_exit(ros_env, 'diffdrive_sim', '--ros-args', '--params-file',
+                                 str(params))
+    assert status == 2 and 'error: bad ROS arguments' in output and str(params) in output, output
+    no_traceback(output)
+
+
+def set_parameters(node: Any, spin: Any, target: str, **values: Any) -> list[Any]:
+    """Set parameters on node ``target`` through its service; the results."""
+    client = node.create_client(SetParameters, f'{target}/set_parameters')
+    wait_for(client.service_is_ready, STARTUP, spin=spin)
+    request = SetParameters.Request(
+        parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+    future = client.call_async(request)
+    wait_for(future.done, STARTUP, spin=spin)
+    return list(future.result().results)
+
+
+def test_run_time_changes_to_read_only_values_are_refused(spawn: Any, node: Any, spin: Any,
+                                                          tmp_path: Path) -> None:
+    scans = collect(node, LaserScan, 'scan', SENSOR)
+    sim, odoms = start_sim(spawn, node, spin)
+    replayer = spawn('scan_replayer', '--ros-args', '-p', 'publish_rate:=20.0')
+    world = spawn('scan_to_world')
+    wait_for(lambda: scans, STARTUP, spin=spin)
+    refused = {
+        'diffdrive_sim': {'wheel_radius': 0.1, 'odom_frame': 'map',
+                          'left_wheel_joint': 'wheel', 'cmd_vel_stamped': False,
+                          'publish_rate': 'fast', 'initial_pose': [1.0, 2.0, 3.0, 4.0]},
+        'scan_replayer': {'scan_file': str(tmp_path / 'other.dat'), 'frame_id': 'lidar',
+                          'mount': [0.0, 0.0, 0.0], 'publish_rate': 5.0},
+        'scan_to_world': {'global_frame': 'map', 'wait_timeout': 2.0, 'queue_size': 5},
+    }
+    for target, values in refused.items():
+        for name, value in values.items():  # one by one: each must be refused on its own
+            (result,) = set_parameters(node, spin, target, **{name: value})
+            assert not result.successful, (target, name)
+            assert result.reason, (target, name)
+    # Every node still runs, unchanged: same rate, same frames, same values.
+    n_odom, n_scan = len(odoms), len(scans)
+    wait_for(lambda: len(odoms) > n_odom + 20 and len(scans) > n_scan + 5, 5.0, spin=spin)
+    assert odoms[-1].header.frame_id == 'odom' and scans[-1].header.frame_id == 'laser'
+    for proc in (sim, replayer, world):
+        assert proc.exited() is None, proc.output
+        no_traceback(proc.output)
