@@ -9,14 +9,16 @@ are listed in docs/reliability.md with the test that covers them.
 from __future__ import annotations
 
 from collections.abc import Callable
+import math
 from pathlib import Path
 import subprocess
+import time
 from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
@@ -25,7 +27,10 @@ from std_msgs.msg import Float64
 
 from planar_robot import adapters, kinematics
 from planar_robot.drive_model import MAX_SPEED, DriveConfig, DriveModel, TooFastCommandError
+from planar_robot.frames import FrameGraph
+from planar_robot.projection import beam_stamps, cloud_array, project_scan
 from planar_robot.qos import COMMAND, SENSOR, STATE
+from planar_robot.scan import load_scan
 from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
 
 STARTUP = 15.0
@@ -316,3 +321,100 @@ def test_run_time_changes_to_read_only_values_are_refused(spawn: Any, node: Any,
     for proc in (sim, replayer, world):
         assert proc.exited() is None, proc.output
         no_traceback(proc.output)
+
+
+# -- scan files ------------------------------------------------------------------------------
+
+def scan_file_cases(tmp_path: Path) -> list[tuple[Path, str]]:
+    """(a scan file the replayer must refuse, what its error must say)."""
+    (tmp_path / 'a_file').write_text('1.0 2.0 3.0\n')
+    (tmp_path / 'binary.dat').write_bytes(b'\x89PNG\r\n\x1a\n\x00\x00\xff\xfe')
+    (tmp_path / 'one_beam.dat').write_text('2.5\r\n')
+    return [
+        (tmp_path, 'is a directory'),
+        # unreadable for root too (chmod 0 is not: root reads any file)
+        (tmp_path / 'a_file' / 'scan.dat', 'cannot be read: Not a directory'),
+        (tmp_path / ('x' * 300 + '.dat'), 'cannot be read: File name too long'),
+        (tmp_path / 'binary.dat', 'not a text file'),
+        (tmp_path / 'one_beam.dat', 'need at least 2 beams'),
+    ]
+
+
+def test_unreadable_scan_files_refuse_to_start(ros_env: dict[str, str],
+                                               tmp_path: Path) -> None:
+    cases = [('scan_replayer', ['-p', f'scan_file:={path}'], f'{path}: {what}')
+             for path, what in scan_file_cases(tmp_path)]
+    refuse_all(ros_env, cases)
+
+
+HUGE = 1_000_000
+"""Beams in the huge scan."""
+
+
+def huge_ranges() -> np.ndarray:
+    ranges = np.random.default_rng(7).uniform(0.5, 9.5, HUGE).round(2)
+    ranges[::1000] = np.nan  # a thousand invalid beams
+    return ranges
+
+
+@pytest.mark.parametrize('layout', ['row', pytest.param('column_crlf', marks=pytest.mark.slow)])
+def test_huge_scan_loads_and_projects(tmp_path: Path, layout: str) -> None:
+    """10^6 beams: loaded, and projected per beam through the frame graph, in seconds."""
+    ranges = huge_ranges()
+    path = tmp_path / 'huge.dat'
+    sep = ' ' if layout == 'row' else '\r\n'
+    path.write_text(sep.join('nan' if np.isnan(r) else f'{r:.2f}' for r in ranges) + '\n',
+                    newline='')
+    t0 = time.perf_counter()
+    scans = load_scan(path)
+    loaded = time.perf_counter() - t0
+    assert scans.shape == (1, HUGE)
+    assert_array_equal(scans[0], ranges)
+    graph = FrameGraph()
+    for k in range(3):  # the robot drives 1 m/s along x; the scan spans 1 s, 1 us a beam
+        graph.set_transform('odom', 'base_link', k * S, [float(k), 0.0, 0.0])
+    graph.set_transform('base_link', 'laser', 0, [0.2, 0.0, math.pi], static=True)
+    t0 = time.perf_counter()
+    laser2odom = graph.lookup('odom', 'laser', beam_stamps(0, HUGE, 1e-6))
+    inc = math.pi / (HUGE - 1)
+    points, index = project_scan(ranges, -math.pi / 2, inc, 0.02, 30.0, laser2odom)
+    cloud = cloud_array(points, index)
+    projected = time.perf_counter() - t0
+    assert cloud.size == HUGE - HUGE // 1000
+    i = index[-1]  # the last beam at t = 1 s - 1 us: robot at x ~ 1, laser at x ~ 0.8
+    a = -math.pi / 2 + i * inc
+    expected = [1.0 - 1e-6 + 0.2 - ranges[i] * math.cos(a), -ranges[i] * math.sin(a)]
+    assert_allclose(points[-1], expected, rtol=0, atol=1e-9)
+    print(f'\n{layout}: {HUGE} beams, {path.stat().st_size / 1e6:.1f} MB: load {loaded:.2f} s, '
+          f'per-beam lookup + projection {projected:.2f} s')
+
+
+@pytest.mark.slow
+def test_huge_scan_goes_through_the_live_nodes(spawn: Any, node: Any, spin: Any,
+                                               tmp_path: Path) -> None:
+    """10^6 beams published by scan_replayer, projected by scan_to_world: a 16 MB cloud."""
+    from sensor_msgs.msg import PointCloud2
+
+    ranges = huge_ranges()
+    path = tmp_path / 'huge.dat'
+    path.write_text(' '.join('nan' if np.isnan(r) else f'{r:.2f}' for r in ranges) + '\n')
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    scans = collect(node, LaserScan, 'scan', SENSOR)
+    spawn('diffdrive_sim', '--ros-args', '-p', 'initial_pose:=[5.0, -7.0, -0.785]')
+    started = time.monotonic()
+    replayer = spawn('scan_replayer', '--ros-args', '-p', f'scan_file:={path}',
+                     '-p', 'publish_rate:=2.0')
+    world = spawn('scan_to_world')
+    wait_for(lambda: scans, 60.0, spin=spin)
+    first_scan = time.monotonic() - started
+    wait_for(lambda: clouds, 60.0, spin=spin)
+    first_cloud = time.monotonic() - started
+    wait_for(lambda: len(clouds) >= 2, 90.0, spin=spin)
+    second_cloud = time.monotonic() - started
+    assert len(scans[0].ranges) == HUGE
+    for msg in clouds:
+        assert msg.width == HUGE - HUGE // 1000
+    assert replayer.exited() is None and world.exited() is None
+    print(f'\n{HUGE} beams over DDS at 2 Hz: first scan {first_scan:.1f} s after start, '
+          f'first cloud {first_cloud:.1f} s, second {second_cloud:.1f} s; by then '
+          f'{len(scans)} scans received (4 MB each) and {len(clouds)} clouds (16 MB each)')
