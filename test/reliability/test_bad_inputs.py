@@ -418,3 +418,185 @@ def test_huge_scan_goes_through_the_live_nodes(spawn: Any, node: Any, spin: Any,
     print(f'\n{HUGE} beams over DDS at 2 Hz: first scan {first_scan:.1f} s after start, '
           f'first cloud {first_cloud:.1f} s, second {second_cloud:.1f} s; by then '
           f'{len(scans)} scans received (4 MB each) and {len(clouds)} clouds (16 MB each)')
+
+
+# -- frames ----------------------------------------------------------------------------------
+
+LAB_ROBOT = (5.0, -7.0, -math.pi / 4)
+LAB_MOUNT = (0.2, 0.0, math.pi)
+
+
+def lab_points(ranges: np.ndarray, robot: tuple[float, ...]) -> np.ndarray:
+    """The lab's formula T_robot @ T_mount @ p for every beam of a -pi/2..pi/2 scan."""
+    from planar_robot.se2 import pose_to_matrix
+
+    angles = np.linspace(-math.pi / 2, math.pi / 2, ranges.size)
+    p = np.stack([ranges * np.cos(angles), ranges * np.sin(angles), np.ones(ranges.size)])
+    return (pose_to_matrix(*robot) @ pose_to_matrix(*LAB_MOUNT) @ p)[:2].T
+
+
+def lab_scan(stamp_ns: int, ranges: np.ndarray, frame: str = 'laser') -> LaserScan:
+    return adapters.laser_scan(ranges, frame, stamp_ns, -math.pi / 2,
+                               math.pi / (ranges.size - 1), 0.02, 30.0, 0.1)
+
+
+def cloud_xy(msg: Any) -> np.ndarray:
+    cloud = adapters.point_cloud_array(msg)
+    return np.stack([cloud['x'], cloud['y']], axis=-1).astype(np.float64)
+
+
+def resend_until(pub: Any, msg: Any, done: Callable[[], Any], spin: Any,
+                 timeout: float = STARTUP) -> Any:
+    """Publish ``msg`` (best effort) every 0.2 s until ``done()``; its value."""
+    last = [-math.inf]
+
+    def check() -> Any:
+        value = done()
+        if not value and time.monotonic() - last[0] > 0.2:
+            pub.publish(msg)
+            last[0] = time.monotonic()
+        return value
+
+    return wait_for(check, timeout, spin=spin)
+
+
+def test_bad_links_are_ignored_and_unknown_frames_named(spawn: Any, node: Any,
+                                                        spin: Any) -> None:
+    from geometry_msgs.msg import TransformStamped
+    from sensor_msgs.msg import PointCloud2
+
+    from planar_robot.qos import LATCHED
+
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    proc = spawn('scan_to_world', '--ros-args', '-p', 'wait_timeout:=0.3')
+    scan_pub = node.create_publisher(LaserScan, 'scan', SENSOR)
+    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
+    static_pub = node.create_publisher(TransformStamped, 'frames_static', LATCHED)
+    wait_for(matched(scan_pub, frames_pub, static_pub), STARTUP, spin=spin)
+    t0 = now_ns(node)
+
+    def link(parent: str, child: str, pose: tuple[float, ...], k: int = 0) -> TransformStamped:
+        return adapters.pose_to_transform(np.array(pose), parent, child, t0 + k * S // 10)
+
+    static_pub.publish(link('base_link', 'laser', LAB_MOUNT))
+    for k in range(3):
+        frames_pub.publish(link('odom', 'base_link', LAB_ROBOT, k))
+    # A cycle (laser -> odom closes odom -> base_link -> laser), self links, empty ids,
+    # a non-finite pose; each on both topics. None may change the chain.
+    bad = [link('laser', 'odom', (1.0, 2.0, 0.0)), link('base_link', 'base_link', (0, 0, 0)),
+           link('', 'base_link', (0, 0, 0)), link('odom', '', (0, 0, 0)),
+           link('odom', 'base_link', (math.nan, 0.0, 0.0), 1)]
+    for msg in bad:
+        frames_pub.publish(msg)
+        static_pub.publish(msg)
+    wait_for(lambda: 'ignored link' in proc.output, STARTUP, spin=spin)
+    ranges = np.full(361, 2.0)
+    stamp = t0 + S // 20  # between the samples k = 0 and 1 (k = 1 was sent again as NaN)
+    resend_until(scan_pub, lab_scan(stamp, ranges), lambda: clouds, spin)
+    assert_allclose(cloud_xy(clouds[0]), lab_points(ranges, LAB_ROBOT), rtol=0, atol=1e-5)
+    # A scan in a frame nobody publishes, and one with no frame id: named, dropped.
+    for frame in ('nowhere', ''):
+        resend_until(scan_pub, lab_scan(stamp + S // 10, ranges, frame),
+                     lambda f=frame: f"unknown frame '{f}'" in proc.output, spin)
+    warning = next(line for line in proc.output.splitlines() if "unknown frame 'nowhere'" in line)
+    assert 'dropped the scan' in warning and 'after 0.3 s' in warning
+    assert len(clouds) == 1 and proc.exited() is None
+    no_traceback(proc.output)
+
+
+def test_a_clock_reset_is_survived(spawn: Any, node: Any, spin: Any) -> None:
+    """/clock jumps 100 s back under the whole system: it restarts and projects again."""
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2
+
+    from planar_robot.qos import LATCHED
+
+    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
+    sim_t = [1000 * S]
+
+    def advance() -> None:  # 10 ms of sim time per 10 ms of wall time
+        sim_t[0] += 10_000_000
+        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
+
+    node.create_timer(0.01, advance)
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    sim = spawn('diffdrive_sim', '--ros-args', '-p', 'use_sim_time:=true',
+                '-p', f'initial_pose:={list(LAB_ROBOT)}')
+    replayer = spawn('scan_replayer', '--ros-args', '-p', 'use_sim_time:=true')
+    world = spawn('scan_to_world', '--ros-args', '-p', 'use_sim_time:=true')
+    # A teleop streaming zeros (so the simulator has a timeline to restart); its first
+    # message is stamped far ahead: its rejection shows the stream reaches the simulator.
+    joint = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    resend_until(joint, wheel_cmd(0.0, 0.0, 2**40), lambda: 'wheel_cmd dropped' in sim.output,
+                 spin)
+    node.create_timer(0.1, lambda: joint.publish(wheel_cmd(0.0, 0.0)))
+    pause(spin, node, 0.6)  # the commands outlive look_back: they are the timeline's start
+    wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
+    assert all(adapters.stamp_to_ns(m.header.stamp) > 1000 * S for m in clouds)
+    n = len(clouds)
+    sim_t[0] -= 100 * S  # the reset: about 1003 s -> 903 s
+    wait_for(lambda: len(clouds) > n + 3
+             and adapters.stamp_to_ns(clouds[-1].header.stamp) < 1000 * S, STARTUP, spin=spin)
+    after = [m for m in clouds[n:] if adapters.stamp_to_ns(m.header.stamp) < 1000 * S]
+    assert len(after) >= 3
+    xy = cloud_xy(after[-1])
+    ranges = load_scan(Path(__file__).resolve().parents[2] / 'data' / 'laserscan.dat')[0]
+    assert_allclose(xy, lab_points(ranges, LAB_ROBOT), rtol=0, atol=1e-5)
+    try:
+        wait_for(lambda: 'time went backwards' in world.output
+                 and 'time jumped back' in sim.output, 5.0, spin=spin)
+    except TimeoutError:
+        raise AssertionError(f'{sim.output}\n{world.output}\n{replayer.output}') from None
+    for proc in (sim, replayer, world):
+        assert proc.exited() is None, proc.output
+        no_traceback(proc.output)
+
+
+def write_lab_bag(path: Path, t0: int, seconds: float = 1.0) -> None:
+    """A bag of the lab scene: odom -> base_link at 50 Hz, the mount, scans at 10 Hz."""
+    from rclpy.serialization import serialize_message
+
+    from planar_robot.bag.ros_qos import offered_qos
+    from planar_robot.bag.writer import BagWriter
+    from planar_robot.qos import LATCHED
+
+    messages = [(t0, '/frames_static', adapters.pose_to_transform(
+        np.array(LAB_MOUNT), 'base_link', 'laser', t0))]
+    for k in range(int(seconds * 50) + 1):
+        stamp = t0 + k * 20_000_000
+        messages.append((stamp, '/frames', adapters.pose_to_transform(
+            np.array(LAB_ROBOT), 'odom', 'base_link', stamp)))
+    for i in range(int(seconds * 10)):
+        stamp = t0 + 50_000_000 + i * 100_000_000
+        messages.append((stamp, '/scan', lab_scan(stamp, np.full(361, 2.0))))
+    with BagWriter(path) as bag:
+        bag.add_topic('/frames_static', 'geometry_msgs/msg/TransformStamped',
+                      [offered_qos(LATCHED)])
+        bag.add_topic('/frames', 'geometry_msgs/msg/TransformStamped', [offered_qos(STATE)])
+        bag.add_topic('/scan', 'sensor_msgs/msg/LaserScan', [offered_qos(SENSOR)])
+        for stamp, topic, msg in sorted(messages, key=lambda m: m[0]):
+            bag.write(topic, stamp, serialize_message(msg))
+
+
+def test_a_looping_bag_is_survived(spawn: Any, node: Any, spin: Any, tmp_path: Path) -> None:
+    """bag_play --loop: every second the frames go 1 s back (past a 0.5 s history)."""
+    from sensor_msgs.msg import PointCloud2
+
+    write_lab_bag(tmp_path / 'lab', 1000 * S)
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    world = spawn('scan_to_world', '--ros-args', '-p', 'buffer_length:=0.5')
+    play = spawn('bag_play', str(tmp_path / 'lab'), '--loop', '--wait-for-subscribers',
+                 str(STARTUP))
+    wait_for(lambda: 'time went backwards' in world.output, STARTUP, spin=spin)
+    n = len(clouds)
+    first = time.monotonic()
+    wait_for(lambda: len(clouds) >= n + 15, 10.0, spin=spin)  # 10 scans per loop
+    elapsed = time.monotonic() - first
+    assert elapsed > 1.0  # from more than one loop
+    print(f'\nlooping bag: {len(clouds) - n} clouds in {elapsed:.2f} s after the first '
+          'restart (10 scans/s played)')
+    ranges = np.full(361, 2.0)
+    for msg in clouds:
+        assert_allclose(cloud_xy(msg), lab_points(ranges, LAB_ROBOT), rtol=0, atol=1e-5)
+    assert play.exited() is None and world.exited() is None
+    no_traceback(world.output)
