@@ -121,7 +121,12 @@ def read_metadata(bag_dir: Path) -> dict[str, Any]:
     Raises ``FileNotFoundError`` without one, ``ValueError`` when it is not rosbag2 metadata.
     """
     path = Path(bag_dir) / METADATA_FILE
-    data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except yaml.YAMLError as exc:
+        where = getattr(exc, 'problem_mark', None)
+        line = f' (line {where.line + 1})' if where is not None else ''
+        raise ValueError(f'{path} is not YAML{line}') from None
     if not isinstance(data, dict) or not isinstance(
             data.get('rosbag2_bagfile_information'), dict):
         raise ValueError(f'{path} is not rosbag2 metadata (no rosbag2_bagfile_information)')

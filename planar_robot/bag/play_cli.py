@@ -98,6 +98,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for problem in bag.problems:
             say(f'warning: {problem}')
         player = Player(node, bag, options, log=say, warn=lambda m: say(f'warning: {m}'))
+        if bag.topics and not player.publishers:
+            why = '; '.join(f'{n}: {r}' for n, r in player.skipped.items()) or (
+                'none of the --topics is in the bag')
+            say(f'error: nothing to play in {args.bag}: {why}')
+            return EXIT_DAMAGED
         if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
                 args.wait_for_subscribers, lambda: stop.requested):
             say('warning: not every topic has a subscriber; playing anyway')

@@ -30,6 +30,7 @@ from planar_robot.bag import qos_yaml
 MAGIC = b'\x89MCAP0\r\n'
 FOOTER_TAIL = 8 + 4
 """Bytes after the summary CRC region: the footer's CRC field and the closing magic."""
+EMPTY_FILE = 'empty file (0 B): nothing was written to it (its recorder killed at once?)'
 
 # Everything a damaged file can make the mcap library (or a decompressor) raise.
 READ_ERRORS: tuple[type[BaseException], ...] = (McapError, ValueError, struct.error, EOFError,
@@ -43,6 +44,10 @@ except ImportError:  # pragma: no cover (mcap depends on zstandard)
 
 class BagReadError(RuntimeError):
     """The path is not a readable bag (no MCAP file, not MCAP at all)."""
+
+
+class EmptyFileError(BagReadError):
+    """An ``.mcap`` file of 0 bytes: its recorder was killed before its first write."""
 
 
 @dataclass
@@ -175,6 +180,9 @@ class McapFile:
         except OSError as exc:
             raise BagReadError(f'{self.path}: {exc.strerror}') from exc
         size = self.path.stat().st_size
+        if size == 0:
+            self.close()
+            raise EmptyFileError(f'{self.path}: {EMPTY_FILE}')
         if self._fh.read(len(MAGIC)) != MAGIC:
             self.close()
             raise BagReadError(f'{self.path}: not an MCAP file (bad magic)')
@@ -379,6 +387,11 @@ class BagReader:
             file = McapFile(path, self.validate_crcs)
             try:
                 summary = file.open()
+            except EmptyFileError:
+                if not self.path.is_dir():
+                    raise
+                self.problems.append(f'{path.name}: {EMPTY_FILE}')
+                continue  # the other files of the bag are still readable
             except BagReadError:
                 self.close()
                 raise
@@ -449,5 +462,5 @@ def read_all(path: Path | str, topics: Iterable[str] | None = None) -> list[BagM
         return list(bag.messages(topics))
 
 
-__all__ = ['BagMessage', 'BagReadError', 'BagReader', 'BagTopic', 'FileSummary', 'McapFile',
-           'bag_files', 'read_all']
+__all__ = ['BagMessage', 'BagReadError', 'BagReader', 'BagTopic', 'EmptyFileError',
+           'FileSummary', 'McapFile', 'bag_files', 'read_all']

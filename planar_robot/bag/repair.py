@@ -16,7 +16,7 @@ from mcap.writer import Writer
 
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import qos_yaml
-from planar_robot.bag.reader import BagReadError, McapFile, bag_files
+from planar_robot.bag.reader import EMPTY_FILE, BagReadError, EmptyFileError, McapFile, bag_files
 from planar_robot.bag.writer import COMPRESSIONS, PROFILE
 
 
@@ -54,6 +54,16 @@ def _rewrite(file: McapFile, out_path: Path, compression: str) -> None:
         os.fsync(stream.fileno())
 
 
+def _write_empty(out_path: Path) -> None:
+    """Write a finished MCAP without channels at ``out_path`` (for a 0-byte file)."""
+    with open(out_path, 'xb') as stream:
+        writer = Writer(stream, enable_crcs=True)
+        writer.start(profile=PROFILE, library='planar_robot bag_repair')
+        writer.finish()
+        stream.flush()
+        os.fsync(stream.fileno())
+
+
 def _topics(files: list[McapFile]) -> list[meta.TopicInfo]:
     topics: dict[str, meta.TopicInfo] = {}
     for file in files:
@@ -86,15 +96,22 @@ def repair_bag(path: Path | str, keep_broken: bool = True,
     try:
         for file_path in bag_files(path):
             file = McapFile(file_path)
-            info = file.open()
-            if info.indexed:
+            try:
+                info = file.open()
+            except EmptyFileError:  # nothing to keep: an MCAP file without messages
+                info = None
+            if info is not None and info.indexed:
                 report.kept.append(file_path.name)
                 files.append(file)
             else:
-                report.problems.extend(info.problems)
+                report.problems.extend(info.problems if info is not None
+                                       else [f'{file_path.name}: {EMPTY_FILE}'])
                 tmp = file_path.with_suffix('.mcap.repairing')
                 tmp.unlink(missing_ok=True)
-                _rewrite(file, tmp, compression)
+                if info is None:
+                    _write_empty(tmp)
+                else:
+                    _rewrite(file, tmp, compression)
                 file.close()
                 if keep_broken:
                     os.replace(file_path, file_path.with_suffix('.mcap.broken'))

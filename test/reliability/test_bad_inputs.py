@@ -600,3 +600,188 @@ def test_a_looping_bag_is_survived(spawn: Any, node: Any, spin: Any, tmp_path: P
         assert_allclose(cloud_xy(msg), lab_points(ranges, LAB_ROBOT), rtol=0, atol=1e-5)
     assert play.exited() is None and world.exited() is None
     no_traceback(world.output)
+
+
+# -- bags ------------------------------------------------------------------------------------
+
+BAG_T0 = 1_700_000_000 * S
+
+
+def float_bag(path: Path, n: int = 20, options: Any = None) -> list[float]:
+    """A bag directory of ``n`` Float64 on /value, 1 ms apart; the values."""
+    from rclpy.serialization import serialize_message
+
+    from planar_robot.bag.ros_qos import offered_qos
+    from planar_robot.bag.writer import BagWriter
+
+    with BagWriter(path, options) as bag:
+        bag.add_topic('/value', 'std_msgs/msg/Float64', [offered_qos(STATE)])
+        for i in range(n):
+            bag.write('/value', BAG_T0 + i * 1_000_000, serialize_message(Float64(data=i)))
+    return [float(i) for i in range(n)]
+
+
+def unknown_type_mcap(path: Path, with_known: bool) -> None:
+    """A lone MCAP with a topic of a type no installed package defines (and /value)."""
+    import struct
+
+    from mcap.writer import Writer
+    from rclpy.serialization import serialize_message
+
+    from planar_robot.bag.types import message_definition
+
+    with open(path, 'wb') as fh:
+        writer = Writer(fh)
+        writer.start(profile='ros2', library='test')
+        widget = writer.register_schema('acme_msgs/msg/Widget', 'ros2msg', b'float64 x\n')
+        channels = [writer.register_channel('/widget', 'cdr', widget)]
+        payloads = [b'\x00\x01\x00\x00' + struct.pack('<d', 1.5)]
+        if with_known:
+            value = writer.register_schema(
+                'std_msgs/msg/Float64', 'ros2msg',
+                message_definition('std_msgs/msg/Float64').encode())
+            channels.append(writer.register_channel('/value', 'cdr', value))
+            payloads.append(serialize_message(Float64(data=2.5)))
+        for i in range(10):
+            for channel, data in zip(channels, payloads):
+                writer.add_message(channel, BAG_T0 + i * 1_000_000, data, BAG_T0)
+        writer.finish()
+
+
+def broken_bags(tmp_path: Path) -> dict[str, Path]:
+    """Every kind of broken bag, by name (``float_bag`` contents unless said otherwise)."""
+    import shutil
+
+    bags: dict[str, Path] = {}
+    good = tmp_path / 'good'
+    float_bag(good)
+    mcap_data = (good / 'good_0.mcap').read_bytes()
+
+    def bag_dir(name: str, data: bytes | None = mcap_data, metadata: bool = True) -> Path:
+        d = tmp_path / name
+        d.mkdir()
+        if data is not None:
+            (d / f'{name}_0.mcap').write_bytes(data)
+        if metadata:
+            shutil.copy(good / 'metadata.yaml', d / 'metadata.yaml')
+        bags[name] = d
+        return d
+
+    bags['zero_bytes_file'] = tmp_path / 'zero.mcap'
+    bags['zero_bytes_file'].write_bytes(b'')
+    bags['wrong_magic_file'] = tmp_path / 'magic.mcap'
+    bags['wrong_magic_file'].write_bytes(b'\x89MCAQ0\r\n' + mcap_data[8:])
+    bag_dir('zero_bytes_in_dir', b'', metadata=False)  # a recorder killed at once
+    split = bag_dir('zero_bytes_split')  # ... killed right after opening its second file
+    (split / 'zero_bytes_split_1.mcap').write_bytes(b'')
+    bag_dir('truncated', mcap_data[:int(len(mcap_data) * 0.6)])
+    bag_dir('no_metadata', metadata=False)
+    bad = bag_dir('bad_metadata')
+    (bad / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: [9\n')
+    bag_dir('no_mcap', None)
+    bags['missing'] = tmp_path / 'missing'
+    bags['unknown_type'] = tmp_path / 'widget.mcap'
+    unknown_type_mcap(bags['unknown_type'], with_known=False)
+    bags['unknown_and_known'] = tmp_path / 'mixed.mcap'
+    unknown_type_mcap(bags['unknown_and_known'], with_known=True)
+    return bags
+
+
+BAG_INFO = {
+    # name: (exit status, what the output must say)
+    'zero_bytes_file': (1, 'empty file (0 B)'),
+    'wrong_magic_file': (1, 'not an MCAP file (bad magic)'),
+    'zero_bytes_in_dir': (1, 'zero_bytes_in_dir_0.mcap: empty file (0 B)'),
+    'zero_bytes_split': (1, 'Messages:          20'),
+    'truncated': (1, 'truncated after byte'),
+    'no_metadata': (0, 'no metadata.yaml'),
+    'bad_metadata': (0, 'unreadable metadata.yaml'),
+    'no_mcap': (1, 'no .mcap file in this bag directory'),
+    'missing': (1, 'no such bag'),
+    'unknown_type': (0, 'Type: acme_msgs/msg/Widget | Count: 10'),
+    'unknown_and_known': (0, 'Type: std_msgs/msg/Float64 | Count: 10'),
+}
+
+
+def test_bag_info_on_broken_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from planar_robot.bag.info_cli import main as info_main
+
+    bags = broken_bags(tmp_path)
+    failures = []
+    for name, (status, needle) in BAG_INFO.items():
+        got = info_main([str(bags[name])])  # an exception here is a traceback for the user
+        out = capsys.readouterr()
+        text = out.out + out.err
+        if got != status or needle not in text or (status and 'error:' not in text
+                                                   and 'Problem:' not in text):
+            failures.append(f'{name}: exit {got}, expected {status} and {needle!r}:\n{text}')
+    assert not failures, '\n'.join(failures)
+
+
+BAG_REPAIR = {
+    # name: (exit status, messages readable after it, or None)
+    'zero_bytes_file': (0, 0),
+    'wrong_magic_file': (1, None),
+    'zero_bytes_in_dir': (0, 0),
+    'zero_bytes_split': (0, 20),
+    'truncated': (0, None),  # a prefix: checked in test_bag_files
+    'no_metadata': (0, 20),
+    'bad_metadata': (0, 20),
+    'no_mcap': (1, None),
+    'missing': (1, None),
+    'unknown_type': (0, 10),
+    'unknown_and_known': (0, 20),
+}
+
+
+def test_bag_repair_on_broken_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from planar_robot.bag.info_cli import main as info_main
+    from planar_robot.bag.reader import read_all
+    from planar_robot.bag.repair_cli import main as repair_main
+
+    bags = broken_bags(tmp_path)
+    failures = []
+    for name, (status, count) in BAG_REPAIR.items():
+        got = repair_main([str(bags[name])])
+        out = capsys.readouterr()
+        text = out.out + out.err
+        if got != status or (status and 'error: cannot repair' not in text):
+            failures.append(f'{name}: exit {got}, expected {status}:\n{text}')
+            continue
+        if status == 0:  # repaired: clean for bag_info, every message readable
+            info = info_main([str(bags[name])])
+            described = capsys.readouterr().out
+            if info != 0 or 'Problem:' in described:
+                failures.append(f'{name}: bag_info after repair exits {info}:\n{described}')
+            if count is not None and len(read_all(bags[name])) != count:
+                failures.append(f'{name}: {len(read_all(bags[name]))} messages, not {count}')
+    assert not failures, '\n'.join(failures)
+
+
+BAG_PLAY = {
+    # name: (exit status, what the output must say); the failures to open are checked above
+    'zero_bytes_file': (1, 'error: '),
+    'zero_bytes_split': (1, 'played 20 messages'),
+    'truncated': (1, 'is damaged: played the readable part'),
+    'bad_metadata': (0, 'played 20 messages'),
+    'unknown_type': (1, 'error: nothing to play'),
+    'unknown_and_known': (0, 'skipping /widget: type acme_msgs/msg/Widget cannot be imported'),
+}
+
+
+def test_bag_play_on_broken_bags(ros_env: dict[str, str], tmp_path: Path) -> None:
+    bags = broken_bags(tmp_path)
+    procs = {name: subprocess.Popen([executable('bag_play'), str(bags[name])], env=ros_env,
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for name in BAG_PLAY}
+    failures = []
+    for name, (status, needle) in BAG_PLAY.items():
+        try:
+            text, _ = procs[name].communicate(timeout=STARTUP)
+        except subprocess.TimeoutExpired:
+            procs[name].kill()
+            text, _ = procs[name].communicate()
+        if procs[name].returncode != status or needle not in text or 'Traceback' in text:
+            failures.append(f'{name}: exit {procs[name].returncode}, expected {status} and '
+                            f'{needle!r}:\n{text}')
+    assert not failures, '\n'.join(failures)
