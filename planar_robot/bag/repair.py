@@ -108,10 +108,15 @@ def repair_bag(path: Path | str, keep_broken: bool = True,
                                        else [f'{file_path.name}: {EMPTY_FILE}'])
                 tmp = file_path.with_suffix('.mcap.repairing')
                 tmp.unlink(missing_ok=True)
-                if info is None:
-                    _write_empty(tmp)
-                else:
-                    _rewrite(file, tmp, compression)
+                try:
+                    if info is None:
+                        _write_empty(tmp)
+                    else:
+                        _rewrite(file, tmp, compression)
+                except BaseException:
+                    file.close()
+                    tmp.unlink(missing_ok=True)  # a full disk: give back the space it took
+                    raise
                 file.close()
                 if keep_broken:
                     os.replace(file_path, file_path.with_suffix('.mcap.broken'))
