@@ -460,7 +460,7 @@ def resend_until(pub: Any, msg: Any, done: Callable[[], Any], spin: Any,
     return wait_for(check, timeout, spin=spin)
 
 
-def test_bad_links_are_ignored_and_unknown_frames_named(spawn: Any, node: Any,
+def test_bad_links_and_malformed_scans_are_dropped_unknown_frames_named(spawn: Any, node: Any,
                                                         spin: Any) -> None:
     from geometry_msgs.msg import TransformStamped
     from sensor_msgs.msg import PointCloud2
@@ -501,6 +501,25 @@ def test_bad_links_are_ignored_and_unknown_frames_named(spawn: Any, node: Any,
     warning = next(line for line in proc.output.splitlines() if "unknown frame 'nowhere'" in line)
     assert 'dropped the scan' in warning and 'after 0.3 s' in warning
     assert len(clouds) == 1 and proc.exited() is None
+    # Malformed scans: no beams, a NaN or absurd time_increment, a NaN range_min.
+    malformed = []
+    for k, (field, value) in enumerate([('ranges', []), ('time_increment', math.nan),
+                                        ('time_increment', 1e30), ('range_min', math.nan)]):
+        msg = lab_scan(stamp + (k + 1) * 10_000_000, ranges)
+        setattr(msg, field, value)
+        malformed.append(msg)
+    for _ in range(3):  # best effort: a few copies each
+        for msg in malformed:
+            scan_pub.publish(msg)
+        spin(0.05)
+    good = lab_scan(stamp + 90_000_000, ranges)
+    projected = resend_until(scan_pub, good, lambda: [  # it still projects
+        m for m in clouds if adapters.stamp_to_ns(m.header.stamp) == stamp + 90_000_000], spin)
+    assert projected[0].width == 361
+    bad_stamps = {adapters.stamp_to_ns(m.header.stamp) for m in malformed}
+    assert not [m for m in clouds if adapters.stamp_to_ns(m.header.stamp) in bad_stamps
+                and m.width > 0]
+    assert 'bad scan' in proc.output and proc.exited() is None
     no_traceback(proc.output)
 
 

@@ -126,6 +126,33 @@ def test_sigkill_right_after_a_split_keeps_the_finished_files(
           f'finished file, {len(values)} after repair, of {n} published')
 
 
+@pytest.mark.slow
+def test_sigkill_before_the_first_chunk_leaves_a_repairable_bag(
+        node: Any, spin: Any, ros_env: dict[str, str], tmp_path: Path) -> None:
+    """Killed within its first chunk interval: an empty file, repaired into an empty bag."""
+    bag = tmp_path / 'early'
+    pub = node.create_publisher(Float64, 'counter', DEEP)
+    with open(tmp_path / 'rec.log', 'w') as log:
+        rec = subprocess.Popen([executable('bag_record'), '-o', str(bag), '--topics', 'counter',
+                                '--chunk-interval', '5'], env=ros_env, stdout=log,
+                               stderr=subprocess.STDOUT)
+        try:
+            wait_for(lambda: pub.get_subscription_count() > 0, STARTUP, spin=spin)
+            publish_counter(spin, pub, 0, 20)
+        finally:
+            rec.kill()
+            assert rec.wait(STARTUP) == -signal.SIGKILL
+    size = (bag / 'early_0.mcap').stat().st_size
+    status, output = run_cli(ros_env, 'bag_info', str(bag))
+    assert status == 1 and 'early_0.mcap' in output and 'Traceback' not in output, output
+    status, output = run_cli(ros_env, 'bag_repair', str(bag))
+    assert status == 0, output
+    values = counter_values(bag)  # rosbags opens it: nothing, or what reached the disk
+    assert values == list(range(len(values)))
+    print(f'\nSIGKILL within the first chunk: file of {size} B, {len(values)} messages after '
+          'repair (20 published)')
+
+
 # -- the disk full -----------------------------------------------------------------------------
 
 @pytest.fixture
