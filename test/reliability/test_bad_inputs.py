@@ -416,8 +416,9 @@ def test_huge_scan_goes_through_the_live_nodes(spawn: Any, node: Any, spin: Any,
         assert msg.width == HUGE - HUGE // 1000
     assert replayer.exited() is None and world.exited() is None
     print(f'\n{HUGE} beams over DDS at 2 Hz: first scan {first_scan:.1f} s after start, '
-          f'first cloud {first_cloud:.1f} s, second {second_cloud:.1f} s; by then '
-          f'{len(scans)} scans received (4 MB each) and {len(clouds)} clouds (16 MB each)')
+          f'first cloud {first_cloud:.1f} s, second {second_cloud:.1f} s; by then about '
+          f'{int(2 * (second_cloud - first_scan)) + 1} scans published, {len(scans)} scans '
+          f'(4 MB) and {len(clouds)} clouds (16 MB) received (best effort)')
 
 
 # -- frames ----------------------------------------------------------------------------------
