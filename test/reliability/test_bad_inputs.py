@@ -779,9 +779,14 @@ def test_bag_repair_on_broken_bags(tmp_path: Path, capsys: pytest.CaptureFixture
 
 
 BAG_PLAY = {
-    # name: (exit status, what the output must say); the failures to open are checked above
-    'zero_bytes_file': (1, 'error: '),
+    # name: (exit status, what the output must say)
+    'zero_bytes_file': (1, 'empty file (0 B)'),
+    'wrong_magic_file': (1, 'not an MCAP file (bad magic)'),
+    'zero_bytes_in_dir': (1, 'is damaged: played the readable part (0 messages)'),
     'zero_bytes_split': (1, 'played 20 messages'),
+    'no_metadata': (0, 'played 20 messages'),
+    'no_mcap': (1, 'no .mcap file in this bag directory'),
+    'missing': (1, 'no such bag'),
     'truncated': (1, 'is damaged: played the readable part'),
     'bad_metadata': (0, 'played 20 messages'),
     'unknown_type': (1, 'error: nothing to play'),
