@@ -130,6 +130,56 @@ def rss(proc: psutil.Process) -> int:
     return proc.memory_info().rss
 
 
+def _cpu_s(proc: psutil.Process) -> float:
+    times = proc.cpu_times()
+    return times.user + times.system
+
+
+class Meter:
+    """Once a second: the target's RSS and CPU time, and the machine's CPU time not ours.
+
+    "Others" is the machine's busy CPU time less that of the target, the load publisher and
+    this process: other processes competing for the CPUs (other test runs, builds). The
+    timing goals hold on a machine the load suite has to itself; a failure says how busy it
+    was.
+    """
+
+    def __init__(self, target: psutil.Process, *ours: psutil.Process) -> None:
+        self.target = target
+        self.ours = [target, psutil.Process(), *ours]
+        self.samples: list[tuple[int, int, float, float, float]] = []
+        self._next = 0.0
+
+    def add(self, proc: psutil.Process) -> None:
+        self.ours.append(proc)
+
+    def sample(self, force: bool = False) -> None:
+        if not force and time.monotonic() < self._next:
+            return
+        self._next = time.monotonic() + 1.0
+        machine = psutil.cpu_times()
+        busy = sum(machine) - machine.idle - getattr(machine, 'iowait', 0.0)
+        ours = 0.0
+        for proc in self.ours:
+            with contextlib.suppress(psutil.Error):
+                ours += _cpu_s(proc)
+        self.samples.append((time.time_ns(), rss(self.target), _cpu_s(self.target), ours,
+                             busy))
+
+    def window(self, t0: int, t1: int) -> dict[str, float]:
+        """Figures over the samples taken between wall times ``t0`` and ``t1`` (ns)."""
+        inside = [x for x in self.samples if t0 <= x[0] <= t1]
+        (w0, r0, c0, o0, b0), (w1, r1, c1, o1, b1) = inside[0], inside[-1]
+        wall = (w1 - w0) / S
+        return {'rss_start': r0, 'rss_end': r1, 'rss_peak': max(x[1] for x in inside),
+                'cpu': (c1 - c0) / wall, 'others': max(0.0, (b1 - b0) - (o1 - o0)) / wall}
+
+
+def busy_note(figures: dict[str, float]) -> str:
+    return (f'other processes used {figures["others"]:.2f} of {os.cpu_count()} CPUs '
+            f'(load average {os.getloadavg()[0]:.2f})')
+
+
 # -- 1. 1 kHz wheel commands for 60 s ------------------------------------------------------
 
 COMMAND_RATE = 1000.0
@@ -167,20 +217,13 @@ def test_1khz_wheel_commands_for_60s_keep_odom_rate_and_memory_flat(
     pub = publisher('commands', '--rate', str(COMMAND_RATE), '--duration',
                     str(COMMAND_DURATION), '--kinds', kind, '--left', str(left),
                     '--right', str(right), '--step', str(step), '--segment', '1.0')
-    samples: list[tuple[int, int, float]] = []  # wall ns, rss, cpu s
-    next_sample = [0.0]
-
-    def sample() -> None:
-        if time.monotonic() >= next_sample[0]:
-            next_sample[0] = time.monotonic() + 1.0
-            times = ps.cpu_times()
-            samples.append((time.time_ns(), rss(ps), times.user + times.system))
-
-    events = finished(pub, COMMAND_DURATION + 2 * STARTUP, spin, sample)
-    rss_end = rss(ps)
+    meter = Meter(ps, psutil.Process(pub.popen.pid))
+    events = finished(pub, COMMAND_DURATION + 2 * STARTUP, spin, meter.sample)
     start, done = events['start'], events['done']
-    t0, t1 = start['t0_ns'], done['end_ns']
+    # t1: the last command was sent (the robot stops cmd_timeout later)
+    t0, t1 = start['t0_ns'], start['t0_ns'] + round(done['elapsed_s'] * S)
     assert done['acked'], done
+    fig = meter.window(t0 + S, t1)  # from 1 s into the load: the start RSS includes warm-up
 
     got = np.array([o for o in odoms if t0 <= o[0] <= t1])
     stamps, received = got[:, 0].astype(np.int64), got[:, 1].astype(np.int64)
@@ -189,39 +232,39 @@ def test_1khz_wheel_commands_for_60s_keep_odom_rate_and_memory_flat(
     gaps = np.diff(stamps) / S
     stamp_gap, gap_p99 = gaps.max(), np.percentile(gaps, 99)
     receive_gap = np.diff(received).max() / S
-    during = [s for s in samples if t0 + S <= s[0] <= t1]
-    rss_start = during[0][1]
-    rss_peak = max(s[1] for s in during)
-    cpu = (during[-1][2] - during[0][2]) / ((during[-1][0] - during[0][0]) / S)
     # odom inside every speed segment shows that segment's twist: the commands arrived
     k = (stamps - t0) // S
     phase = (stamps - t0) % S / S
     inside = (phase > SEGMENT_MARGIN) & (phase < 1.0 - SEGMENT_MARGIN) & (
-        stamps + S <= t1)
+        stamps + SEGMENT_MARGIN * S <= t1)
     v, w = segment_twist(k[inside], left, right, step)
-    v_err = np.abs(got[inside, 2] - v).max()
-    w_err = np.abs(got[inside, 3] - w).max()
+    v_errs, w_errs = np.abs(got[inside, 2] - v), np.abs(got[inside, 3] - w)
+    v_err, w_err = v_errs.max(), w_errs.max()
+    wrong = np.flatnonzero((v_errs > EXACT) | (w_errs > EXACT))
+    wrong_at = [(round((stamps[inside][i] - t0) / S, 3), round(got[inside, 2][i], 4),
+                 round(got[inside, 3][i], 4)) for i in wrong[:8]]
     warnings = [line for line in sim.output.splitlines() if 'WARN' in line or 'ERROR' in line]
     what = 'wheel_cmd' if kind == 'wheel_cmd' else 'wheel_left/right Float64 pairs'
+    busy = busy_note(fig)
     show(f'1 kHz {what}: published {done["published"]} in {done["elapsed_s"]:.2f} s '
          f'({done["rate"]:.1f} Hz, publisher max lateness {done["max_late_s"] * 1e3:.1f} ms)\n'
          f'  odom: {len(stamps)} msgs, rate {rate:.3f} Hz (goal {ODOM_RATE:g}), {missed} ticks '
          f'missed, stamp gap p99 {gap_p99 * 1e3:.1f} ms, largest {stamp_gap * 1e3:.1f} ms, '
-         f'largest receive gap {receive_gap * 1e3:.1f} ms (load average '
-         f'{os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs)\n'
+         f'largest receive gap {receive_gap * 1e3:.1f} ms\n'
          f'  diffdrive_sim RSS: idle {idle_rss / MB:.1f} MB, load start (+1 s) '
-         f'{rss_start / MB:.1f} MB, end {rss_end / MB:.1f} MB (growth '
-         f'{(rss_end - rss_start) / MB:+.2f} MB, peak {rss_peak / MB:.1f} MB); CPU share '
-         f'{cpu * 100:.0f} %\n'
+         f'{fig["rss_start"] / MB:.1f} MB, end {fig["rss_end"] / MB:.1f} MB (growth '
+         f'{(fig["rss_end"] - fig["rss_start"]) / MB:+.2f} MB, peak {fig["rss_peak"] / MB:.1f} '
+         f'MB); CPU share {fig["cpu"] * 100:.0f} %\n'
          f'  segment twist check: {int(inside.sum())} odoms, |v err| {v_err:.1e}, '
-         f'|w err| {w_err:.1e}; sim warnings: {len(warnings)}')
+         f'|w err| {w_err:.1e}, {len(wrong)} wrong (t s, v, w): {wrong_at}; sim warnings: '
+         f'{len(warnings)}\n  {busy}')
     assert abs(done['rate'] / COMMAND_RATE - 1.0) < 0.01, done
-    assert rate > (1.0 - RATE_SHORTFALL) * ODOM_RATE
-    assert stamp_gap < MAX_GAP_TICKS / ODOM_RATE
-    assert receive_gap < 1.5 * MAX_GAP_TICKS / ODOM_RATE
-    assert rss_end - rss_start < RSS_GROWTH
+    assert rate > (1.0 - RATE_SHORTFALL) * ODOM_RATE, busy
+    assert stamp_gap < MAX_GAP_TICKS / ODOM_RATE, busy
+    assert receive_gap < 1.5 * MAX_GAP_TICKS / ODOM_RATE, busy
+    assert fig['rss_end'] - fig['rss_start'] < RSS_GROWTH
     assert inside.sum() > 0.7 * COMMAND_DURATION * ODOM_RATE
-    assert v_err < EXACT and w_err < EXACT
+    assert v_err < EXACT and w_err < EXACT, wrong_at
     assert not warnings, '\n'.join(warnings[:10])
 
 
@@ -257,24 +300,21 @@ def test_10k_msgs_per_s_for_30s_recorded_equals_published_per_topic(
     for name, (kind, rate) in STREAMS.items():
         args += ['--topic', f'{name}:{kind}:{rate:g}']
     pub = publisher(*args)
-    samples: list[tuple[int, int, float]] = []
-    next_sample = [0.0]
+    meter = Meter(ps, psutil.Process(pub.popen.pid))
 
     def sample(_: float) -> None:
-        if time.monotonic() >= next_sample[0]:
-            next_sample[0] = time.monotonic() + 1.0
-            samples.append((time.time_ns(), rss(ps), sum(ps.cpu_times()[:2])))
+        meter.sample()
         time.sleep(0.05)
 
     events = finished(pub, RECORD_DURATION + 3 * STARTUP, sample)
+    meter.sample(force=True)
     start, done = events['start'], events['done']
+    fig = meter.window(start['t0_ns'], time.time_ns())
     assert all(done['acked'].values()), done
     assert rec.stop(signal.SIGINT) == 0, rec.output
     values, problems = recorded_values(bag)
     assert not problems, problems
 
-    during = [s for s in samples if s[0] >= start['t0_ns']]
-    cpu = (during[-1][2] - during[0][2]) / ((during[-1][0] - during[0][0]) / S)
     lines = [f'bag_record at {done["rate"]:.0f} msg/s for {done["elapsed_s"]:.1f} s '
              f'(publisher max burst {done["max_burst_s"] * 1e3:.1f} ms), depth {DEPTH}:']
     main = {}
@@ -286,8 +326,9 @@ def test_10k_msgs_per_s_for_30s_recorded_equals_published_per_topic(
                      f'{done["published"][name]}, recorded {len(seq)}, lost '
                      f'{done["published"][name] - len(seq)} (+ {warm} warm-up recorded)')
     size = sum(p.stat().st_size for p in bag.iterdir())
-    lines.append(f'  recorder CPU share {cpu * 100:.0f} %, RSS {during[0][1] / MB:.1f} -> '
-                 f'{during[-1][1] / MB:.1f} MB; bag {size / MB:.1f} MB')
+    lines.append(f'  recorder CPU share {fig["cpu"] * 100:.0f} %, RSS '
+                 f'{fig["rss_start"] / MB:.1f} -> {fig["rss_end"] / MB:.1f} MB; bag '
+                 f'{size / MB:.1f} MB; {busy_note(fig)}')
     show('\n'.join(lines))
     for name, seq in main.items():
         # a recorded warm-up message proves the reader matched before message 0
