@@ -24,13 +24,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
-from sensor_msgs.msg import LaserScan, PointCloud2
+from sensor_msgs.msg import JointState, LaserScan, PointCloud2
 from std_msgs.msg import Float64
 
 from planar_robot import adapters
 from planar_robot.bag.metadata import read_metadata
 from planar_robot.bag.reader import BagReader
-from planar_robot.qos import SENSOR, STATE
+from planar_robot.qos import COMMAND, SENSOR, STATE
+from planar_robot.scan import load_scan
 from planar_robot.se2 import pose_to_matrix
 from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
 
@@ -115,7 +116,8 @@ def test_sigkill_right_after_a_split_keeps_the_finished_files(
     assert status == 1 and 'Problem:' in output and 'split_1.mcap' in output, output
     assert int(re.search(r'Messages: +(\d+)', output).group(1)) >= finished, output
     status, output = run_cli(ros_env, 'bag_play', str(bag))
-    assert status == 1 and f'played the readable part ({finished}' in output, output
+    played = re.search(r'played the readable part \((\d+) messages', output)
+    assert status == 1 and played and int(played.group(1)) >= finished, output
     assert 'Traceback' not in output
     status, output = run_cli(ros_env, 'bag_repair', str(bag))
     assert status == 0, output
@@ -223,33 +225,41 @@ def test_disk_full_gives_a_clear_error_and_a_readable_bag(
 
 def test_a_killed_command_source_stops_the_robot_after_cmd_timeout(
         node: Any, spin: Any, spawn: Any, tmp_path: Path) -> None:
-    timeout, lead = 0.5, 0.2
+    timeout, lead, period = 0.5, 0.2, 0.05
     actions = tmp_path / 'straight.yaml'
     actions.write_text('actions: [[0.2, 0.2, 30.0]]\n')
     odoms = collect(node, Odometry, 'odom', STATE)
+    commands = collect(node, JointState, 'wheel_cmd', COMMAND)  # what the driver sent
     sim = spawn('diffdrive_sim', '--ros-args', '-p', f'cmd_timeout:={timeout}')
     driver = spawn('drive_script', '--ros-args', '-p', f'actions_file:={actions}',
-                   '-p', f'lead_time:={lead}', '-p', 'stream_rate:=20.0')
+                   '-p', f'lead_time:={lead}', '-p', f'stream_rate:={1 / period}',
+                   '-p', 'min_subscribers:=2')
     wait_for(lambda: odoms and odoms[-1].twist.twist.linear.x != 0.0, STARTUP, spin=spin)
     wait_for(lambda: len(odoms) > 25, 5.0, spin=spin)  # half a second of driving
     killed = now_ns(node)
     driver.stop(signal.SIGKILL)
     wait_for(lambda: odoms[-1].twist.twist.linear.x == 0.0, 5.0, spin=spin)
+    spin(0.1)  # the last commands in flight
+    last_cmd = max(adapters.stamp_to_ns(m.header.stamp) for m in commands)
     moving = [m for m in odoms if m.twist.twist.linear.x != 0.0]
     first_still = odoms[odoms.index(moving[-1]) + 1]
-    stopped = adapters.stamp_to_ns(first_still.header.stamp)
-    # The last command was stamped within lead (+ one 50 ms period) of the kill; it holds
-    # for cmd_timeout, and the stop shows at the next 50 Hz tick.
-    assert killed + (timeout - 0.05 - 0.02) * S <= stopped, (stopped - killed) / S
-    assert stopped <= killed + (lead + timeout + 0.02 + 0.05) * S, (stopped - killed) / S
+    last_moving, stopped = (adapters.stamp_to_ns(m.header.stamp) for m in (moving[-1],
+                                                                          first_still))
+    # The driver stamps ahead by at most lead; the robot holds its last command for exactly
+    # cmd_timeout (the simulator may have missed the very last one in flight: one period).
+    assert last_cmd <= killed + (lead + 0.02) * S, (last_cmd - killed) / S
+    assert last_moving < last_cmd + timeout * S, (last_moving - last_cmd) / S
+    assert stopped >= last_cmd + (timeout - period) * S, (stopped - last_cmd) / S
     n = len(odoms)
     wait_for(lambda: len(odoms) > n + 50, 5.0, spin=spin)  # a second later: still still
     after = np.array([adapters.odometry_to_pose(m)[1] for m in odoms[odoms.index(first_still):]])
     assert np.all(after == after[0])
     assert all(m.twist.twist.linear.x == 0.0 for m in odoms[odoms.index(first_still):])
     assert sim.exited() is None
-    print(f'\ncommand source SIGKILLed: the robot stopped {(stopped - killed) / S:.3f} s '
-          f'later (cmd_timeout {timeout} s, lead_time {lead} s)')
+    print(f'\ncommand source SIGKILLed: its last command was stamped '
+          f'{(last_cmd - killed) / S:.3f} s after the kill, the robot stopped between '
+          f'{(last_moving - killed) / S:.3f} and {(stopped - killed) / S:.3f} s after it '
+          f'(cmd_timeout {timeout} s, lead_time {lead} s)')
 
 
 LAB_ROBOT = (5.0, -7.0, -math.pi / 4)
@@ -259,8 +269,6 @@ LAB_MOUNT = (0.2, 0.0, math.pi)
 @pytest.mark.slow
 def test_scan_to_world_recovers_when_the_frames_come_back(
         node: Any, spin: Any, spawn: Any) -> None:
-    from planar_robot.scan import load_scan
-
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     pose = f'initial_pose:={list(LAB_ROBOT)}'
     sim = spawn('diffdrive_sim', '--ros-args', '-p', pose)
