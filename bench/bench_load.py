@@ -7,10 +7,15 @@ A. diffdrive_sim fed 1 kHz ``wheel_cmd`` *and* 1 kHz ``wheel_left/right`` Float6
    share, the publisher's largest lateness (it blocks when the sim's reader stops acking).
 B. bag_record fed 10k msg/s (Float64 5000 + 3000/s, Odometry 2000/s) for 10 s by publishers
    with a history of 100, 1000 and 10000 (reliable keep-last): a recorder stall longer than
-   ``depth / rate`` loses messages, so the losses bound the recorder's stalls.
+   ``depth / rate`` (plus what the socket buffers hold) loses messages, so no loss at a
+   shallow depth bounds the recorder's stalls.
+C. The calibration of B: bag_record stopped (SIGSTOP) for 300 ms in the middle of a 5000
+   msg/s stream, publisher depths 100, 1000, 10000: the losses a stall of known length
+   causes (keep-last drops the oldest unacknowledged samples; the publisher does not
+   block).
 
 The load comes from ``test/reliability/load_publisher.py`` in its own process. Prints
-figures, asserts nothing. About 2 minutes. Run: ``source setup.bash && python
+figures, asserts nothing. About 2.5 minutes. Run: ``source setup.bash && python
 bench/bench_load.py``. DDS stays on loopback, on private domain ids.
 """
 
@@ -107,36 +112,52 @@ def sim_run(executor: str) -> None:
           f'publisher max lateness {ev["done"]["max_late_s"] * 1e3:6.1f} ms')
 
 
-def record_run(depth: int, tmp: Path) -> None:
-    """B: 10k msg/s into bag_record from publishers of history ``depth``; print the losses."""
-    bag = tmp / f'depth{depth}'
+def record_run(depth: int, tmp: Path, streams: dict[str, tuple[str, int]],
+               seconds: float, stall: float = 0.0) -> None:
+    """B, C: ``streams`` into bag_record from publishers of history ``depth``; the losses.
+
+    With ``stall``, the recorder is stopped (SIGSTOP) that long in the middle of the run.
+    """
+    bag = tmp / f'depth{depth}_stall{stall:g}'
     with claim_domain_id() as did:
         env = domain_env(did)
         rec = subprocess.Popen([executable('bag_record'), '-o', str(bag), '--topics',
-                                *STREAMS], env=env, stdout=subprocess.DEVNULL,
+                                *streams], env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
-        args = [sys.executable, str(PUBLISHER), 'counter', '--duration', str(RECORD_SECONDS),
+        args = [sys.executable, str(PUBLISHER), 'counter', '--duration', str(seconds),
                 '--depth', str(depth)]
-        for name, (kind, rate) in STREAMS.items():
+        for name, (kind, rate) in streams.items():
             args += ['--topic', f'{name}:{kind}:{rate}']
+        pub = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, text=True)
         try:
-            out = subprocess.run(args, env=env, capture_output=True, text=True,
-                                 timeout=RECORD_SECONDS + 90).stdout
+            assert pub.stdout is not None
+            out = pub.stdout.readline()
+            while out and '"start"' not in out:
+                out = pub.stdout.readline()
+            if stall:
+                time.sleep(seconds / 2)  # the middle of the stream, then a stall
+                os.kill(rec.pid, signal.SIGSTOP)
+                time.sleep(stall)
+                os.kill(rec.pid, signal.SIGCONT)
+            out += pub.stdout.read()
+            pub.wait(timeout=90)
         finally:
             stop(rec)
     done = events(out)['done']
-    got = {name: 0 for name in STREAMS}
+    got = {name: 0 for name in streams}
     with BagReader(bag) as reader:
-        for msg in reader.messages(list(STREAMS)):
-            if STREAMS[msg.topic][0] == 'Float64':
+        for msg in reader.messages(list(streams)):
+            if streams[msg.topic][0] == 'Float64':
                 value = struct.unpack_from('<d', msg.data, 4)[0]
             else:
                 value = deserialize_message(msg.data, Odometry).pose.pose.position.x
             got[msg.topic] += value >= 0
-    lost = {name: done['published'][name] - got[name] for name in STREAMS}
-    margin = min(depth / rate for _, rate in STREAMS.values())
-    print(f'   depth {depth:5d} (stall margin {margin * 1e3:6.0f} ms): published '
-          f'{sum(done["published"].values())} at {done["rate"]:.0f} msg/s, lost '
+    lost = {name: done['published'][name] - got[name] for name in streams}
+    margin = min(depth / rate for _, rate in streams.values())
+    what = f'stopped {stall * 1e3:.0f} ms, ' if stall else ''
+    print(f'   depth {depth:5d} (margin {margin * 1e3:5.0f} ms): {what}published '
+          f'{sum(done["published"].values())} at {done["rate"]:.0f} msg/s (longest publish '
+          f'burst {done["max_burst_s"] * 1e3:.0f} ms), lost '
           + ', '.join(f'{name} {n}' for name, n in lost.items()))
 
 
@@ -150,7 +171,10 @@ def main() -> int:
           'publishers of history depth N')
     with tempfile.TemporaryDirectory() as tmp:
         for depth in (100, 1000, 10_000):
-            record_run(depth, Path(tmp))
+            record_run(depth, Path(tmp), STREAMS, RECORD_SECONDS)
+        print('C. bag_record stopped for 300 ms in the middle of a 5000 msg/s stream (Float64)')
+        for depth in (100, 1000, 10_000):
+            record_run(depth, Path(tmp), {'/load/s': ('Float64', 5000)}, 6.0, stall=0.3)
     return 0
 
 
