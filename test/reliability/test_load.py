@@ -1,8 +1,10 @@
 """Load (issue 7): 1 kHz wheel commands, 10k msg/s into bag_record, two systems side by side.
 
-Every case is ``slow`` (``make reliability``); the three take about 2 minutes. The load comes
-from ``load_publisher.py`` in a process of its own, so this process is never the bottleneck.
-The figures are printed (shown even without ``-s``) and the goals asserted with stated bounds.
+Every case is ``slow`` (``make reliability``); together they take about 3 minutes. The load
+comes from ``load_publisher.py`` in a process of its own, so this process is never the
+bottleneck. The figures are printed (shown even without ``-s``) and the goals asserted with
+stated bounds. The timing goals (odom rate and gaps) hold on a machine the suite has to
+itself: each case measures the CPU other processes took meanwhile and a failure says it.
 Run: ``source setup.bash && python -m pytest -m slow test/reliability/test_load.py``.
 """
 
@@ -189,7 +191,8 @@ RATE_SHORTFALL = 0.01
 """Odom may run at most this fraction below its rate (ticks skipped by a late timer)."""
 MAX_GAP_TICKS = 10
 """Largest odom stamp gap allowed, in periods (200 ms; the receive gap: 1.5 times that).
-Measured: up to 111 ms on 2 busy cores, when the whole machine stalled (the publisher too)."""
+Measured on 2 otherwise idle CPUs: 27 ms (wheel_cmd), 40 ms (Float64 pairs); with another
+process taking one CPU: up to 170 ms, and ticks missed (see docs/reliability.md)."""
 RSS_GROWTH = 20 * MB
 """Generous bound on the sim's RSS growth over the minute (goal: flat)."""
 SEGMENT_MARGIN = 0.1
