@@ -22,6 +22,7 @@ import sys
 import time
 from typing import Any
 
+from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
 import numpy as np
 import psutil
@@ -280,18 +281,25 @@ DEPTH = 10_000
 """Publisher history (reliable keep-last): 2 s or more of each stream."""
 
 
-def recorded_values(bag: Path) -> tuple[dict[str, list[float]], list[str]]:
-    """Sequence numbers recorded per topic (Float64 ``data``, Odometry ``x``); problems."""
+def recorded_values(bag: Path) -> dict[str, list[float]]:
+    """Sequence numbers recorded per topic (Float64 ``data``, Odometry ``x``), in log order.
+
+    Read with the mcap library (CRCs checked), not the project's reader.
+    """
     values: dict[str, list[float]] = {name: [] for name in STREAMS}
-    with BagReader(bag) as reader:
-        for msg in reader.messages(list(STREAMS)):
-            if STREAMS[msg.topic][0] == 'Float64':  # CDR header, then the double
-                values[msg.topic].append(struct.unpack_from('<d', msg.data, 4)[0])
-            else:
-                values[msg.topic].append(
-                    deserialize_message(msg.data, Odometry).pose.pose.position.x)
-        problems = list(reader.problems)
-    return values, problems
+    files = sorted(bag.glob('*.mcap'))
+    assert files, f'no .mcap file in {bag}'
+    for path in files:
+        with open(path, 'rb') as fh:
+            for _, channel, message in make_reader(fh, validate_crcs=True).iter_messages():
+                if channel.topic not in values:
+                    continue
+                if STREAMS[channel.topic][0] == 'Float64':  # CDR header, then the double
+                    values[channel.topic].append(struct.unpack_from('<d', message.data, 4)[0])
+                else:
+                    values[channel.topic].append(
+                        deserialize_message(message.data, Odometry).pose.pose.position.x)
+    return values
 
 
 def test_10k_msgs_per_s_for_30s_recorded_equals_published_per_topic(
@@ -315,8 +323,11 @@ def test_10k_msgs_per_s_for_30s_recorded_equals_published_per_topic(
     fig = meter.window(start['t0_ns'], time.time_ns())
     assert all(done['acked'].values()), done
     assert rec.stop(signal.SIGINT) == 0, rec.output
-    values, problems = recorded_values(bag)
-    assert not problems, problems
+    values = recorded_values(bag)
+    with BagReader(bag) as reader:  # the summary's counts agree (metadata, bag_info)
+        assert not reader.problems, reader.problems
+        assert {n: reader.topics[n].count for n in STREAMS} == {
+            n: len(v) for n, v in values.items()}
 
     lines = [f'bag_record at {done["rate"]:.0f} msg/s for {done["elapsed_s"]:.1f} s '
              f'(publisher max burst {done["max_burst_s"] * 1e3:.1f} ms), depth {DEPTH}:']
