@@ -1,10 +1,11 @@
 """Load benchmark: diffdrive_sim beyond 1 kHz commands, bag_record's stall margin at 10k msg/s.
 
-A. diffdrive_sim fed 1 kHz ``wheel_cmd`` *and* 1 kHz ``wheel_left/right`` Float64 pairs at
-   once (3000 msg/s, 3x the goal of test_load.py), for each executor of the sim's spin
-   loop (rclpy's EventsExecutor, the default; the SingleThreadedExecutor with
+A. diffdrive_sim fed 1 kHz ``wheel_cmd``, 1 kHz ``wheel_left/right`` Float64 pairs, and
+   both at once (3000 msg/s, beyond the goal of test_load.py), for each executor of the
+   sim's spin loop (rclpy's EventsExecutor, the default; the SingleThreadedExecutor with
    ``PLANAR_ROBOT_EXECUTOR=single``): odom rate, ticks missed, largest stamp gap, sim CPU
-   share, the publisher's largest lateness (it blocks when the sim's reader stops acking).
+   share, the publisher's largest lateness. ``--busy 1`` adds a busy-loop process taking
+   one CPU (contention, as another test run or a build would).
 B. bag_record fed 10k msg/s (Float64 5000 + 3000/s, Odometry 2000/s) for 10 s by publishers
    with a history of 100, 1000 and 10000 (reliable keep-last): a recorder stall longer than
    ``depth / rate`` (plus what the socket buffers hold) loses messages, so no loss at a
@@ -15,12 +16,13 @@ C. The calibration of B: bag_record stopped (SIGSTOP) for 300 ms in the middle o
    block).
 
 The load comes from ``test/reliability/load_publisher.py`` in its own process. Prints
-figures, asserts nothing. About 2.5 minutes. Run: ``source setup.bash && python
-bench/bench_load.py``. DDS stays on loopback, on private domain ids.
+figures, asserts nothing. About 3 minutes. Run: ``source setup.bash && python
+bench/bench_load.py [--busy 1] [--sections A]``. DDS stays on loopback, on private domain ids.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 from pathlib import Path
@@ -50,7 +52,7 @@ from planar_robot.qos import STATE  # noqa: E402
 PUBLISHER = Path(__file__).resolve().parents[1] / 'test' / 'reliability' / 'load_publisher.py'
 S = 1_000_000_000
 ODOM_RATE = 50.0
-SIM_SECONDS = 20.0
+SIM_SECONDS = 15.0
 RECORD_SECONDS = 10.0
 STREAMS = {'/load/a': ('Float64', 5000), '/load/b': ('Float64', 3000),
            '/load/c': ('Odometry', 2000)}
@@ -70,8 +72,8 @@ def stop(proc: subprocess.Popen) -> None:
         proc.wait()
 
 
-def sim_run(executor: str) -> None:
-    """A: the sim under 3000 msg/s of commands with ``executor``; print its figures."""
+def sim_run(executor: str, kinds: str) -> None:
+    """A: the sim under 1 kHz commands of ``kinds`` with ``executor``; print its figures."""
     with claim_domain_id() as did:
         env = domain_env(did)
         ctx = Context()
@@ -90,7 +92,7 @@ def sim_run(executor: str) -> None:
             while len(stamps) < 5 and time.monotonic() < deadline:
                 spinner.spin_once(timeout_sec=0.05)
             pub = subprocess.Popen([sys.executable, str(PUBLISHER), 'commands', '--duration',
-                                    str(SIM_SECONDS), '--kinds', 'wheel_cmd,float64'],
+                                    str(SIM_SECONDS), '--kinds', kinds],
                                    env=env, stdout=subprocess.PIPE, text=True)
             ps = psutil.Process(sim.pid)
             cpu0, wall0 = sum(ps.cpu_times()[:2]), time.monotonic()
@@ -107,8 +109,9 @@ def sim_run(executor: str) -> None:
     st = np.array([s for s in stamps if t0 <= s <= t1])
     span = (st[-1] - st[0]) / S
     missed = round(span * ODOM_RATE) + 1 - len(st)
-    print(f'   {executor:7s} odom {(len(st) - 1) / span:6.2f} Hz, {missed:3d} ticks missed, '
-          f'largest gap {np.diff(st).max() / 1e6:7.1f} ms; sim CPU {cpu * 100:3.0f} %; '
+    print(f'   {kinds:17s} {executor:7s} odom {(len(st) - 1) / span:6.2f} Hz, {missed:3d} '
+          f'ticks missed, largest gap {np.diff(st).max() / 1e6:7.1f} ms; sim CPU '
+          f'{cpu * 100:3.0f} %; '
           f'publisher max lateness {ev["done"]["max_late_s"] * 1e3:6.1f} ms')
 
 
@@ -161,20 +164,39 @@ def record_run(depth: int, tmp: Path, streams: dict[str, tuple[str, int]],
           + ', '.join(f'{name} {n}' for name, n in lost.items()))
 
 
-def main() -> int:
-    print(f'machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}')
-    print(f'A. diffdrive_sim, 1 kHz wheel_cmd + 1 kHz Float64 pairs (3000 msg/s) for '
-          f'{SIM_SECONDS:g} s, odom at {ODOM_RATE:g} Hz')
-    for executor in ('events', 'single'):
-        sim_run(executor)
-    print(f'B. bag_record, 10000 msg/s over 3 topics for {RECORD_SECONDS:g} s, reliable '
-          'publishers of history depth N')
-    with tempfile.TemporaryDirectory() as tmp:
-        for depth in (100, 1000, 10_000):
-            record_run(depth, Path(tmp), STREAMS, RECORD_SECONDS)
-        print('C. bag_record stopped for 300 ms in the middle of a 5000 msg/s stream (Float64)')
-        for depth in (100, 1000, 10_000):
-            record_run(depth, Path(tmp), {'/load/s': ('Float64', 5000)}, 6.0, stall=0.3)
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument('--busy', type=int, default=0, metavar='N',
+                   help='run N busy-loop processes meanwhile (CPU contention)')
+    p.add_argument('--sections', default='ABC', help='which sections to run (default ABC)')
+    args = p.parse_args(argv)
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(args.busy)]
+    try:
+        print(f'machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, '
+              f'{args.busy} busy-loop processes')
+        if 'A' in args.sections:
+            print(f'A. diffdrive_sim, 1 kHz commands for {SIM_SECONDS:g} s, odom at '
+                  f'{ODOM_RATE:g} Hz (wheel_cmd,float64: both at once, 3000 msg/s)')
+            for kinds in ('wheel_cmd', 'float64', 'wheel_cmd,float64'):
+                for executor in ('events', 'single'):
+                    sim_run(executor, kinds)
+        with tempfile.TemporaryDirectory() as tmp:
+            if 'B' in args.sections:
+                print(f'B. bag_record, 10000 msg/s over 3 topics for {RECORD_SECONDS:g} s, '
+                      'reliable publishers of history depth N')
+                for depth in (100, 1000, 10_000):
+                    record_run(depth, Path(tmp), STREAMS, RECORD_SECONDS)
+            if 'C' in args.sections:
+                print('C. bag_record stopped for 300 ms in the middle of a 5000 msg/s stream '
+                      '(Float64)')
+                for depth in (100, 1000, 10_000):
+                    record_run(depth, Path(tmp), {'/load/s': ('Float64', 5000)}, 6.0,
+                               stall=0.3)
+    finally:
+        for proc in busy:
+            proc.kill()
+            proc.wait()
     return 0
 
 
