@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 import math
+from pathlib import Path
 import sys
 import time
 from typing import Any
@@ -24,6 +25,19 @@ EXIT_CONFIG = 2
 
 class ConfigError(ValueError):
     """A configuration a node refuses to start with; the message names the parameter."""
+
+
+PACKAGE = 'planar_robot'
+
+
+def installed_file(relative: str) -> str:
+    """``share/planar_robot/<relative>`` of the installed package, or '' if not installed."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        return str(Path(get_package_share_directory(PACKAGE)) / relative)
+    except PackageNotFoundError:
+        return ''
 
 
 THROTTLE = 2.0

@@ -41,27 +41,20 @@ import yaml
 from planar_robot import adapters
 from planar_robot.drive_model import SECOND_NS, command_schedule
 from planar_robot.kinematics import check_actions
-from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.nodes.common import (
+    PACKAGE,
+    ConfigError,
+    declare,
+    installed_file,
+    require,
+    run,
+)
 from planar_robot.qos import COMMAND
 
-PACKAGE = 'planar_robot'
-DEFAULT_ACTIONS = Path('config') / 'lab_actions.yaml'
+DEFAULT_ACTIONS = 'config/lab_actions.yaml'
 TICK = 0.005
 """Seconds between checks of what is due to be sent."""
 EXIT_NO_SUBSCRIBER = 1
-
-
-def default_actions_file() -> str:
-    """The installed ``share/planar_robot/config/lab_actions.yaml``, or '' if not installed."""
-    from ament_index_python.packages import (
-        PackageNotFoundError,
-        get_package_share_directory,
-    )
-
-    try:
-        return str(Path(get_package_share_directory(PACKAGE)) / DEFAULT_ACTIONS)
-    except PackageNotFoundError:
-        return ''
 
 
 def load_actions(path: str | Path) -> np.ndarray:
@@ -98,7 +91,7 @@ class DriveScript(Node):
 
     def __init__(self) -> None:
         super().__init__('drive_script')
-        actions_file = declare(self, 'actions_file', default_actions_file(),
+        actions_file = declare(self, 'actions_file', installed_file(DEFAULT_ACTIONS),
                                'YAML file with actions: [[v_left m/s, v_right m/s, duration s]]',
                                read_only=True)
         self.radius = declare(self, 'wheel_radius', 0.05,

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
-from pathlib import Path
 
 from geometry_msgs.msg import TransformStamped
 import numpy as np
@@ -22,28 +21,21 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from planar_robot import adapters
-from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.nodes.common import (
+    PACKAGE,
+    ConfigError,
+    declare,
+    installed_file,
+    require,
+    run,
+)
 from planar_robot.qos import LATCHED, SENSOR
 from planar_robot.scan import ScanFileError, angle_increment_for, load_scan
 
-PACKAGE = 'planar_robot'
-DEFAULT_SCAN = Path('data') / 'laserscan.dat'
+DEFAULT_SCAN = 'data/laserscan.dat'
 MAX_RATE = 1000.0
 ONCE_POLL = 0.1
 """Seconds between checks for a first subscriber when publishing once."""
-
-
-def default_scan_file() -> str:
-    """The installed ``share/planar_robot/data/laserscan.dat``, or '' if not installed."""
-    from ament_index_python.packages import (
-        PackageNotFoundError,
-        get_package_share_directory,
-    )
-
-    try:
-        return str(Path(get_package_share_directory(PACKAGE)) / DEFAULT_SCAN)
-    except PackageNotFoundError:
-        return ''
 
 
 class ScanReplayer(Node):
@@ -51,7 +43,7 @@ class ScanReplayer(Node):
 
     def __init__(self) -> None:
         super().__init__('scan_replayer')
-        scan_file = declare(self, 'scan_file', default_scan_file(),
+        scan_file = declare(self, 'scan_file', installed_file(DEFAULT_SCAN),
                             'scan file: ranges in m, one scan per row (laserscan.dat format)',
                             read_only=True)
         rate = declare(self, 'publish_rate', 10.0, 'scans per second (Hz); 0 publishes once',
