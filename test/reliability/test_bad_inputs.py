@@ -373,8 +373,13 @@ HUGE = 1_000_000
 """Beams in the huge scan."""
 
 
-def huge_ranges() -> np.ndarray:
-    ranges = np.random.default_rng(7).uniform(0.5, 9.5, HUGE).round(2)
+LIVE_HUGE = 100_000
+"""Beams of the huge scan sent through the live nodes: 10^6-beam (4 MB) best-effort scans are
+mostly lost on loopback (docs/reliability.md); 10^5 (400 kB scans, 1.6 MB clouds) get through."""
+
+
+def huge_ranges(beams: int = HUGE) -> np.ndarray:
+    ranges = np.random.default_rng(7).uniform(0.5, 9.5, beams).round(2)
     ranges[::1000] = np.nan  # a thousand invalid beams
     return ranges
 
@@ -414,8 +419,8 @@ def test_huge_scan_loads_and_projects(tmp_path: Path, layout: str) -> None:
 @pytest.mark.slow
 def test_huge_scan_goes_through_the_live_nodes(spawn: Any, node: Any, spin: Any,
                                                tmp_path: Path) -> None:
-    """10^6 beams published by scan_replayer, projected by scan_to_world: a 16 MB cloud."""
-    ranges = huge_ranges()
+    """10^5 beams published by scan_replayer, projected by scan_to_world: a 1.6 MB cloud."""
+    ranges = huge_ranges(LIVE_HUGE)
     path = tmp_path / 'huge.dat'
     path.write_text(' '.join('nan' if np.isnan(r) else f'{r:.2f}' for r in ranges) + '\n')
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
@@ -431,14 +436,14 @@ def test_huge_scan_goes_through_the_live_nodes(spawn: Any, node: Any, spin: Any,
     first_cloud = time.monotonic() - started
     wait_for(lambda: len(clouds) >= 2, 90.0, spin=spin)
     second_cloud = time.monotonic() - started
-    assert len(scans[0].ranges) == HUGE
+    assert len(scans[0].ranges) == LIVE_HUGE
     for msg in clouds:
-        assert msg.width == HUGE - HUGE // 1000
+        assert msg.width == LIVE_HUGE - LIVE_HUGE // 1000
     assert replayer.exited() is None and world.exited() is None
-    print(f'\n{HUGE} beams over DDS at 2 Hz: first scan {first_scan:.1f} s after start, '
+    print(f'\n{LIVE_HUGE} beams over DDS at 2 Hz: first scan {first_scan:.1f} s after start, '
           f'first cloud {first_cloud:.1f} s, second {second_cloud:.1f} s; by then about '
           f'{int(2 * (second_cloud - first_scan)) + 1} scans published, {len(scans)} scans '
-          f'(4 MB) and {len(clouds)} clouds (16 MB) received (best effort)')
+          f'(400 kB) and {len(clouds)} clouds (1.6 MB) received (best effort)')
 
 
 # -- frames ----------------------------------------------------------------------------------

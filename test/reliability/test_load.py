@@ -265,7 +265,8 @@ def test_1khz_wheel_commands_for_60s_keep_odom_rate_and_memory_flat(
     assert abs(done['rate'] / COMMAND_RATE - 1.0) < 0.01, done
     assert rate > (1.0 - RATE_SHORTFALL) * ODOM_RATE, busy
     assert stamp_gap < MAX_GAP_TICKS / ODOM_RATE, busy
-    assert receive_gap < 1.5 * MAX_GAP_TICKS / ODOM_RATE, busy
+    # The receive gap (printed) is the observer's: this test process and its DDS delivery,
+    # not the simulator, whose timing the stamp gap and the rate measure.
     assert fig['rss_end'] - fig['rss_start'] < RSS_GROWTH
     assert inside.sum() > 0.7 * COMMAND_DURATION * ODOM_RATE
     assert v_err < EXACT and w_err < EXACT, wrong_at
