@@ -107,6 +107,26 @@ def now_ns(node: Any) -> int:
     return node.get_clock().now().nanoseconds
 
 
+def start_sim(spawn: Callable[..., Process], node: Any, spin: Callable[[float], None],
+              pose: tuple[float, float, float], *params: str,
+              timeout: float = 15.0) -> tuple[Process, list[Any]]:
+    """Start ``diffdrive_sim`` at ``pose`` (plus ``-p`` params); wait for its first odom.
+
+    Returns the process and the list the test node's odom messages are appended to.
+    """
+    from nav_msgs.msg import Odometry
+
+    from planar_robot.qos import STATE
+
+    odoms = collect(node, Odometry, 'odom', STATE)
+    args = ['--ros-args', '-p', f'initial_pose:=[{pose[0]}, {pose[1]}, {pose[2]}]']
+    for p in params:
+        args += ['-p', p]
+    proc = spawn('diffdrive_sim', *args)
+    wait_for(lambda: odoms, timeout, spin=spin)
+    return proc, odoms
+
+
 @pytest.fixture
 def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., Process]]:
     """Start package executables (``spawn('diffdrive_sim', '--ros-args', ...)``); stopped after."""

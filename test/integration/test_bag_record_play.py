@@ -221,7 +221,7 @@ def test_sigkill_then_repair_gives_a_prefix(node: Any, spin: Any, spawn: Any, ro
                                             tmp_path: Path) -> None:
     bag = tmp_path / 'killed'
     pub = node.create_publisher(Float64, 'counter', DEEP)
-    # not through spawn(): its teardown reports any non-SIGINT exit as a failure
+    # not through spawn(): its teardown would SIGINT it again and dump its log as an error
     with open(tmp_path / 'killed.log', 'w') as log:
         rec = subprocess.Popen([executable('bag_record'), '-o', str(bag), '--topics', 'counter',
                                 '--chunk-interval', '0.2'], env=ros_env, stdout=log,

@@ -24,6 +24,7 @@ from std_srvs.srv import Empty
 from planar_robot import adapters, kinematics
 from planar_robot.qos import COMMAND, LATCHED, STATE
 from planar_robot.se2 import wrap_angle
+from planar_robot.testing import fixtures
 from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
 
 STARTUP = 15.0
@@ -53,13 +54,7 @@ def pause(spin: Callable[[float], None], node: Any, seconds: float) -> None:
 
 
 def start_sim(spawn: Any, node: Any, spin: Any, *params: str) -> tuple[Any, list[Odometry]]:
-    odoms = collect(node, Odometry, 'odom', STATE)
-    args = ['--ros-args', '-p', f'initial_pose:=[{START[0]}, {START[1]}, {START[2]}]']
-    for p in params:
-        args += ['-p', p]
-    proc = spawn('diffdrive_sim', *args)
-    wait_for(lambda: odoms, STARTUP, spin=spin)
-    return proc, odoms
+    return fixtures.start_sim(spawn, node, spin, START, *params, timeout=STARTUP)
 
 
 def matched(pub: Any) -> Callable[[], bool]:

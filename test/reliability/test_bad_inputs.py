@@ -43,6 +43,7 @@ from planar_robot.projection import beam_stamps, cloud_array, project_scan
 from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE
 from planar_robot.scan import load_scan
 from planar_robot.se2 import pose_to_matrix
+from planar_robot.testing import fixtures
 from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
 
 STARTUP = 15.0
@@ -73,13 +74,7 @@ def matched(*pubs: Any) -> Callable[[], bool]:
 
 
 def start_sim(spawn: Any, node: Any, spin: Any, *params: str) -> tuple[Any, list[Odometry]]:
-    odoms = collect(node, Odometry, 'odom', STATE)
-    args = ['--ros-args', '-p', f'initial_pose:=[{START[0]}, {START[1]}, {START[2]}]']
-    for p in params:
-        args += ['-p', p]
-    proc = spawn('diffdrive_sim', *args)
-    wait_for(lambda: odoms, STARTUP, spin=spin)
-    return proc, odoms
+    return fixtures.start_sim(spawn, node, spin, START, *params, timeout=STARTUP)
 
 
 def poses_of(odoms: list[Odometry]) -> tuple[np.ndarray, np.ndarray]:
