@@ -10,14 +10,8 @@ from numpy.typing import NDArray
 from sensor_msgs.msg import JointState, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 
+from planar_robot._typing import SECOND_NS, stamp_to_ns
 from planar_robot.se2 import quaternion_to_yaw, yaw_to_quaternion
-
-SECOND_NS = 1_000_000_000
-
-
-def stamp_to_ns(stamp: TimeMsg) -> int:
-    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
-    return int(stamp.sec) * SECOND_NS + int(stamp.nanosec)
 
 
 def ns_to_stamp(ns: int) -> TimeMsg:

@@ -41,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planar_robot._typing import SECOND_NS, Array
 from planar_robot.kinematics import check_actions, diffdrive, wheels_to_body
 from planar_robot.se2 import check_pose, wrap_angle
 
@@ -50,8 +51,6 @@ __all__ = [
     'StaleCommandError', 'StampOutOfRangeError', 'TooFastCommandError', 'command_schedule',
 ]
 
-Array = NDArray[np.float64]
-SECOND_NS = 1_000_000_000
 MAX_RAMP_STEPS = 100_000
 """Most staircase steps a full-range ramp (-max to +max wheel speed) may take."""
 MAX_SPEED = 299_792_458.0

@@ -16,12 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planar_robot._typing import SECOND_NS, Array
 from planar_robot.se2 import check_pose, invert, pose_to_matrix, wrap_angle
 
 __all__ = ['ExtrapolationError', 'FrameError', 'FrameGraph', 'FrameLoopError', 'UnknownFrameError']
-
-Array = NDArray[np.float64]
-SECOND_NS = 1_000_000_000
 
 
 class FrameError(ValueError):

@@ -19,8 +19,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planar_robot._typing import Array
 from planar_robot.se2 import check_pose, wrap_angle
 
 __all__ = [
@@ -28,7 +29,6 @@ __all__ = [
     'simulate', 'wheel_linear_speed', 'wheels_to_body',
 ]
 
-Array = NDArray[np.float64]
 
 SERIES_BELOW = 1e-3
 """|w t / 2| (rad) below which sinc uses its series: the straight-line branch."""

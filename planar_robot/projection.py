@@ -15,13 +15,12 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planar_robot._typing import SECOND_NS, Array
 from planar_robot.scan import scan_points
 from planar_robot.se2 import transform_points
 
 __all__ = ['INDEX_DTYPE', 'beam_stamps', 'cloud_array', 'cloud_dtype', 'project_scan']
 
-Array = NDArray[np.float64]
-SECOND_NS = 1_000_000_000
 INDEX_DTYPE = np.dtype('<u4')
 """Beam index field type in cloud records (uint32)."""
 

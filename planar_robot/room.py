@@ -34,14 +34,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 import yaml
 
+from planar_robot._typing import Array
 from planar_robot.se2 import pose_to_matrix, transform_points
 
 __all__ = ['Room', 'box_segments', 'cast_rays', 'distance_to_segments', 'load_room']
 
-Array = NDArray[np.float64]
 
 _PARALLEL_EPS = 1e-12
 """|c(d, e)| / |e| below this: the ray is parallel to the segment (no hit)."""

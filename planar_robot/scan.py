@@ -18,13 +18,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planar_robot._typing import Array
+
 __all__ = [
     'ScanFileError', 'angle_increment_for', 'beam_angles', 'beam_directions',
     'check_ranges', 'load_scan',
     'save_scan', 'scan_points', 'valid_mask',
 ]
-
-Array = NDArray[np.float64]
 
 
 class ScanFileError(ValueError):

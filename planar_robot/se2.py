@@ -14,14 +14,14 @@ batches: poses ``(..., 3)``, transforms ``(..., 3, 3)``. Units are metres and ra
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from planar_robot._typing import Array
 
 __all__ = [
     'check_pose', 'compose', 'invert', 'matrix_to_pose', 'pose_to_matrix', 'quaternion_to_yaw',
     'relative_pose', 'transform_points', 'wrap_angle', 'yaw_to_quaternion',
 ]
-
-Array = NDArray[np.float64]
 
 
 def wrap_angle(angle: ArrayLike) -> Array:

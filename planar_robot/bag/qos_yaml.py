@@ -12,9 +12,10 @@ from typing import Any
 
 import yaml
 
+from planar_robot._typing import SECOND_NS
+
 QosDict = dict[str, Any]
 
-SECOND_NS = 1_000_000_000
 
 # rosbag2 < 9 stored policies as rmw enum integers; map them to the version 9 names.
 _V8_NAMES = {

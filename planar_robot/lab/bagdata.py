@@ -21,6 +21,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from planar_robot import scan as scan_core
+from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.frames import FrameGraph
 from planar_robot.se2 import quaternion_to_yaw
 
@@ -30,8 +31,6 @@ __all__ = [
     'open_bag', 'pick_topic', 'topic_counts',
 ]
 
-Array = NDArray[np.float64]
-SECOND_NS = 1_000_000_000
 
 ODOMETRY = 'nav_msgs/msg/Odometry'
 SCAN = 'sensor_msgs/msg/LaserScan'
@@ -185,7 +184,7 @@ def topic_counts(path: str | os.PathLike[str]) -> dict[str, int]:
 
 
 def _stamp(header: Any) -> int:
-    return int(header.stamp.sec) * SECOND_NS + int(header.stamp.nanosec)
+    return stamp_to_ns(header.stamp)
 
 
 def _yaw(q: Any) -> float:

@@ -38,10 +38,10 @@ import time
 from typing import IO, Any
 
 import numpy as np
-from numpy.typing import NDArray
 import yaml
 
 from planar_robot import se2
+from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.figures import GIF_MAX_FRAMES
 from planar_robot.processes import (
@@ -55,13 +55,10 @@ __all__ = ['DemoError', 'Scenario', 'main']
 PACKAGE = 'planar_robot'
 SCENARIOS = ('sensing', 'locomotion')
 RECORDER = 'bag_record'
-SECOND_NS = 1_000_000_000
 STARTUP_TIMEOUT = 30.0
 """s for the recorder to subscribe to a scenario's topics (process start + discovery)."""
 DRIVER_SUBSCRIBERS = 2
 """wheel_cmd subscribers drive_script waits for: the simulator and the recorder."""
-
-Array = NDArray[np.float64]
 
 
 class DemoError(RuntimeError):
@@ -176,7 +173,7 @@ class Monitor:
         self.node.create_subscription(PointCloud2, 'cloud', self._on_cloud, SENSOR, raw=True)
 
     def _on_odom(self, msg: Any) -> None:
-        self.last_odom_ns = msg.header.stamp.sec * SECOND_NS + msg.header.stamp.nanosec
+        self.last_odom_ns = stamp_to_ns(msg.header.stamp)
 
     def _on_cloud(self, raw: bytes) -> None:
         self.clouds += 1

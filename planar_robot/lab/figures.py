@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planar_robot._typing import Array
 from planar_robot.se2 import check_pose
 
 __all__ = [
@@ -24,7 +25,6 @@ __all__ = [
     'render_positions', 'render_scan_global', 'render_scan_laser', 'render_trajectory',
 ]
 
-Array = NDArray[np.float64]
 PathLike = str | os.PathLike[str]
 
 ROBOT_COLOR = 'tab:red'

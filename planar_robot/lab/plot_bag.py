@@ -22,17 +22,16 @@ import sys
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 import yaml
 
 from planar_robot import kinematics, se2
+from planar_robot._typing import Array
 from planar_robot.frames import FrameError
 from planar_robot.lab import figures
 from planar_robot.lab.bagdata import BagData, BagReadError, Scan, load
 
 __all__ = ['Motion', 'Rendered', 'load_actions', 'main', 'node_params', 'render_bag']
 
-Array = NDArray[np.float64]
 MOVED_M = 1e-3
 """A recording whose odometry spans less than this (m, and rad) shows no trajectory."""
 

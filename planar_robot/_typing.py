@@ -1,0 +1,20 @@
+"""Types and constants shared by the whole package (numpy only, no ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ['Array', 'IntArray', 'SECOND_NS', 'stamp_to_ns']
+
+Array = NDArray[np.float64]
+"""A float64 array; docstrings give its shape, frame and unit."""
+IntArray = NDArray[np.int64]
+"""An int64 array (stamps in nanoseconds)."""
+SECOND_NS = 1_000_000_000
+"""Nanoseconds in a second: ROS time is integer nanoseconds."""
+
+
+def stamp_to_ns(stamp: object) -> int:
+    """A ``builtin_interfaces/Time`` (rclpy or rosbags message: ``sec``, ``nanosec``) as ns."""
+    return int(stamp.sec) * SECOND_NS + int(stamp.nanosec)  # type: ignore[attr-defined]
