@@ -15,7 +15,7 @@ PYTEST_ARGS ?=
 help:
 	@echo 'make demo    run the lab end to end (bags, figures, report under runs/)'
 	@echo 'make test    set up, lint, run every test'
-	@echo 'make setup   create .venv, install pinned requirements, colcon-build the package'
+	@echo 'make setup   create .venv, install pinned requirements, build tf2_msgs if missing, colcon-build the package'
 	@echo 'make bench   run the benchmarks in bench/ (figures printed, nothing asserted)'
 	@echo 'make reliability  the long reliability suite'
 
@@ -29,6 +29,7 @@ $(STAMP): requirements.txt | $(VPY)
 	touch $@
 
 setup: $(STAMP)
+	@tools/build_tf2_msgs.sh $(VENV)
 	flock $(VENV)/.colcon.lock $(VENV)/bin/colcon --log-base build/log build --symlink-install --paths . \
 	  --build-base build --install-base install --event-handlers console_direct- console_cohesion- \
 	  >/dev/null || { echo 'error: colcon build failed (see build/log)'; exit 1; }
