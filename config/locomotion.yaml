@@ -12,7 +12,7 @@
 lab_scenario:
   ros__parameters:
     description: robot from (0, 0, pi/4) driven by drive_script through the lab's 7 actions
-    topics: [/odom, /frames, /joint_states]  # recorded before it starts
+    topics: [/odom, /tf, /joint_states]  # recorded before it starts
     nodes: [diffdrive_sim]
     driver: drive_script  # started last, once the others (and the recorder) are up
     settle: 0.5           # s of odometry kept after the last action (the robot at rest)
@@ -20,7 +20,7 @@ lab_scenario:
 diffdrive_sim:
   ros__parameters:
     initial_pose: [0.0, 0.0, 0.7853981633974483]     # [x m, y m, theta rad] in odom
-    publish_rate: 50.0                               # Hz: odom, frames, joint_states
+    publish_rate: 50.0                               # Hz: odom, /tf, joint_states
 
 drive_script:
   ros__parameters:

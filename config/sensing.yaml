@@ -9,7 +9,7 @@
 lab_scenario:
   ros__parameters:
     description: robot still at (5, -7, -pi/4), laser on its mount, scan replayed, clouds in odom
-    topics: [/odom, /frames, /frames_static, /scan, /cloud]  # recorded before it starts
+    topics: [/odom, /tf, /tf_static, /scan, /cloud]  # recorded before it starts
     nodes: [diffdrive_sim, scan_replayer, scan_to_world]
     driver: ''            # no driver: nothing moves
     min_clouds: 10        # lab_demo records until this many clouds have been published
@@ -17,7 +17,7 @@ lab_scenario:
 diffdrive_sim:
   ros__parameters:
     initial_pose: [5.0, -7.0, -0.7853981633974483]   # [x m, y m, theta rad] in odom
-    publish_rate: 50.0                               # Hz: odom, frames, joint_states
+    publish_rate: 50.0                               # Hz: odom, /tf, joint_states
 
 scan_replayer:
   ros__parameters:

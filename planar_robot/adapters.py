@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import TransformStamped, Twist
 from nav_msgs.msg import Odometry
@@ -9,9 +11,10 @@ import numpy as np
 from numpy.typing import NDArray
 from sensor_msgs.msg import JointState, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
+from tf2_msgs.msg import TFMessage
 
 from planar_robot._typing import SECOND_NS, stamp_to_ns
-from planar_robot.se2 import quaternion_to_yaw, yaw_to_quaternion
+from planar_robot.se2 import planar_yaw, quaternion_to_yaw, yaw_to_quaternion
 
 
 def ns_to_stamp(ns: int) -> TimeMsg:
@@ -40,11 +43,20 @@ def pose_to_transform(pose: NDArray[np.float64], parent: str, child: str,
 
 
 def transform_to_pose(msg: TransformStamped) -> tuple[str, str, int, NDArray[np.float64]]:
-    """``(parent, child, stamp_ns, pose)`` of a ``TransformStamped`` (z, roll, pitch dropped)."""
+    """``(parent, child, stamp_ns, pose)`` of a planar ``TransformStamped`` (z dropped).
+
+    Raises ``ValueError`` when the rotation is not about z alone (a 3D link such as a wheel
+    on its axle has no planar pose) or not a finite quaternion.
+    """
     t, r = msg.transform.translation, msg.transform.rotation
-    yaw = float(quaternion_to_yaw([r.x, r.y, r.z, r.w]))
+    yaw = planar_yaw([r.x, r.y, r.z, r.w])
     return (msg.header.frame_id, msg.child_frame_id, stamp_to_ns(msg.header.stamp),
             np.array([t.x, t.y, yaw]))
+
+
+def tf_message(transforms: Iterable[TransformStamped]) -> TFMessage:
+    """A ``tf2_msgs/TFMessage`` carrying ``transforms``."""
+    return TFMessage(transforms=list(transforms))
 
 
 def odometry(pose: NDArray[np.float64], v: float, w: float, frame_id: str, child_frame_id: str,

@@ -24,4 +24,19 @@ COMMAND = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      history=HistoryPolicy.KEEP_LAST)
-"""Static frame links (frames_static, /tf_static): transient-local, so late joiners get them."""
+"""Latched state (maps, replayed static topics): transient-local, so late joiners get it."""
+
+TF = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+"""``/tf``: tf2's dynamic broadcaster and listener QoS (reliable, volatile, keep last 100)."""
+
+TF_STATIC = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       history=HistoryPolicy.KEEP_LAST)
+"""``/tf_static`` as tf2's static broadcaster offers it: one message holding all of a node's
+static links, transient-local so a late joiner gets it."""
+
+TF_STATIC_LISTENER = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                history=HistoryPolicy.KEEP_LAST)
+"""``/tf_static`` as tf2's listener subscribes: deep enough for many static broadcasters."""

@@ -19,7 +19,8 @@ from numpy.typing import ArrayLike
 from planar_robot._typing import Array
 
 __all__ = [
-    'check_pose', 'compose', 'invert', 'matrix_to_pose', 'pose_to_matrix', 'quaternion_to_yaw',
+    'NonPlanarRotationError', 'check_pose', 'compose', 'invert', 'matrix_to_pose', 'planar_yaw',
+    'pose_to_matrix', 'quaternion_to_yaw',
     'relative_pose', 'transform_points', 'wrap_angle', 'yaw_to_quaternion',
 ]
 
@@ -136,3 +137,31 @@ def quaternion_to_yaw(q: ArrayLike) -> Array:
     q = np.asarray(q, dtype=np.float64)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return wrap_angle(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+class NonPlanarRotationError(ValueError):
+    """A rotation that also rolls or pitches: it has no planar (yaw-only) form."""
+
+
+PLANAR_TOLERANCE = 1e-6
+"""Largest |x|, |y| of a unit quaternion still taken as a rotation about z alone."""
+
+
+def planar_yaw(q: ArrayLike, tolerance: float = PLANAR_TOLERANCE) -> float:
+    """Yaw (rad, (-pi, pi]) of a quaternion ``[x, y, z, w]`` that rotates about z only.
+
+    Raises ``ValueError`` for a non-finite or zero quaternion, and its subclass
+    ``NonPlanarRotationError`` for one that also rolls or pitches (``|x|`` or ``|y|`` of the
+    normalized quaternion above ``tolerance``): such a 3D link (a wheel turning on its
+    axle) has no planar pose.
+    """
+    v = np.asarray(q, dtype=np.float64)
+    norm = float(np.linalg.norm(v)) if v.shape == (4,) else 0.0
+    if not (np.isfinite(norm) and norm > 0.0):
+        raise ValueError(f'quaternion must be 4 finite numbers, not all 0, got {v.tolist()}')
+    x, y, z, w = v / norm
+    if abs(x) > tolerance or abs(y) > tolerance:
+        raise NonPlanarRotationError(
+            f'rotation [{x:.3g}, {y:.3g}, {z:.3g}, {w:.3g}] is not about z alone '
+            '(it rolls or pitches): not a planar link')
+    return float(wrap_angle(2.0 * np.arctan2(z, w)))

@@ -27,9 +27,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='bag_record',
         description='Record topics (all by default, discovered as they appear) to an MCAP '
-                    'bag directory that ros2 bag and Foxglove open. The frame links on '
-                    'frames/frames_static are also written as /tf and /tf_static. Ctrl-C '
-                    '(SIGINT) or SIGTERM finishes the bag.')
+                    'bag directory that ros2 bag and Foxglove open. Ctrl-C (SIGINT) or '
+                    'SIGTERM finishes the bag.')
     p.add_argument('-o', '--output', help='bag directory to create (default: rosbag2_<time>)')
     p.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
                    help='record these topics (relative names resolve in the root namespace)')
@@ -37,11 +36,6 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('-x', '--exclude', help='do not record topics whose name matches this regex')
     p.add_argument('--include-hidden-topics', action='store_true',
                    help='with no --topics/--regex, also record hidden topics (/_...)')
-    p.add_argument('--no-tf', action='store_true',
-                   help='do not write frames/frames_static as /tf and /tf_static')
-    p.add_argument('--frames-topic', default='frames', help='dynamic frame links topic')
-    p.add_argument('--frames-static-topic', default='frames_static',
-                   help='static frame links topic')
     p.add_argument('--compression', choices=sorted(COMPRESSIONS), default='zstd',
                    help='MCAP chunk compression (default zstd)')
     p.add_argument('--chunk-size', type=int, default=768 * 1024, metavar='BYTES',
@@ -97,9 +91,8 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
                                 args.max_bag_size, args.max_bag_duration)
         rec_options = RecordOptions(
             topics=list(args.topics), regex=args.regex, exclude=args.exclude,
-            include_hidden=args.include_hidden_topics, tf=not args.no_tf,
-            frames_topic=args.frames_topic, frames_static_topic=args.frames_static_topic,
-            depth=args.qos_depth, discovery_period=args.polling_interval)
+            include_hidden=args.include_hidden_topics, depth=args.qos_depth,
+            discovery_period=args.polling_interval)
         for pattern in (args.regex, args.exclude):
             if pattern is not None:
                 re.compile(pattern)

@@ -2,9 +2,8 @@
 
 Messages are never deserialized: each subscription is ``raw=True`` (CDR bytes) and its
 callback drains the subscription's queue, so bursts cost one executor wake-up. Log time is the
-DDS reception time (as rosbag2), publish time the source time. The project's hand-rolled frame
-links (``frames``, ``frames_static``: ``TransformStamped``) are also written as ``/tf`` and
-``/tf_static`` (``tf2_msgs/msg/TFMessage``, re-encoded with rosbags' Jazzy typestore).
+DDS reception time (as rosbag2), publish time the source time. ``/tf`` and ``/tf_static`` are
+recorded as they come, like every other topic.
 """
 
 from __future__ import annotations
@@ -20,13 +19,7 @@ from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from planar_robot.bag import ros_qos
-from planar_robot.bag.types import (
-    TF_TYPE,
-    TRANSFORM_TYPE,
-    UnknownTypeError,
-    import_message_class,
-    transform_to_tf,
-)
+from planar_robot.bag.types import UnknownTypeError, import_message_class
 from planar_robot.bag.writer import BagWriter
 
 Log = Callable[[str], None]
@@ -43,10 +36,6 @@ class RecordOptions:
     exclude: str | None = None
     """Never record topics whose full name matches (``re.search``)."""
     include_hidden: bool = False
-    tf: bool = True
-    """Also write frames/frames_static as /tf and /tf_static."""
-    frames_topic: str = 'frames'
-    frames_static_topic: str = 'frames_static'
     depth: int = 10_000
     """Subscription queue depth (keep-last): the burst the recorder absorbs without loss."""
     discovery_period: float = 0.5
@@ -62,7 +51,6 @@ class _Topic:
     name: str
     type: str
     subscription: Subscription | None = None
-    tf_target: str | None = None
     received: int = 0
 
 
@@ -79,10 +67,6 @@ class Recorder:
         self._regex = re.compile(options.regex) if options.regex is not None else None
         self._exclude = re.compile(options.exclude) if options.exclude else None
         self._explicit = {node.resolve_topic_name(t) for t in options.topics}
-        self._tf_sources = {}
-        if options.tf:
-            self._tf_sources = {node.resolve_topic_name(options.frames_topic): '/tf',
-                                node.resolve_topic_name(options.frames_static_topic): '/tf_static'}
         self.topics: dict[str, _Topic] = {}
         self._skipped: set[str] = set()
         self._next_discovery = 0.0
@@ -112,9 +96,6 @@ class Recorder:
         for name, types in self.node.get_topic_names_and_types():
             if name in self.topics or name in self._skipped or not self.wanted(name):
                 continue
-            if name in self.derived_targets():
-                self._skip(name, f'it is written from {self._source_of(name)} already')
-                continue
             if len(types) != 1:
                 self._skip(name, f'it has several types {types}')
                 continue
@@ -124,13 +105,6 @@ class Recorder:
             if self._subscribe(name, types[0], infos):
                 new += 1
         return new
-
-    def derived_targets(self) -> set[str]:
-        """Topics written from another topic (/tf from frames...)."""
-        return {t.tf_target for t in self.topics.values() if t.tf_target}
-
-    def _source_of(self, target: str) -> str:
-        return next(t.name for t in self.topics.values() if t.tf_target == target)
 
     def _subscribe(self, name: str, msgtype: str, infos: list[Any]) -> bool:
         cls = import_message_class(msgtype)
@@ -148,19 +122,11 @@ class Recorder:
             self._skip(name, f'no message definition: {exc}')
             return False
         topic = _Topic(name, msgtype)
-        target = self._tf_sources.get(name)
-        if target and msgtype == TRANSFORM_TYPE:
-            if target in self.topics:
-                self.warn(f'{target} is recorded live; not writing {name} as {target}')
-            else:
-                self.writer.add_topic(target, TF_TYPE, offered)
-                topic.tf_target = target
         qos = ros_qos.subscription_qos(offers, self.options.depth)
         topic.subscription = self.node.create_subscription(
             cls, name, lambda raw, info, t=topic: self._on_message(t, raw, info), qos, raw=True)
         self.topics[name] = topic
-        extra = f' (and as {topic.tf_target})' if topic.tf_target else ''
-        self.log(f'recording {name} [{msgtype}]{extra}')
+        self.log(f'recording {name} [{msgtype}]')
         return True
 
     # -- messages ----------------------------------------------------------------------------
@@ -168,8 +134,6 @@ class Recorder:
         log_time = info.get('received_timestamp') or time.time_ns()
         publish_time = info.get('source_timestamp') or log_time
         self.writer.write(topic.name, log_time, raw, publish_time)
-        if topic.tf_target:
-            self.writer.write(topic.tf_target, log_time, transform_to_tf(raw), publish_time)
         topic.received += 1
         self.received += 1
 

@@ -15,7 +15,6 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
-TRANSFORM_TYPE = 'geometry_msgs/msg/TransformStamped'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 SCHEMA_ENCODING = 'ros2msg'
@@ -106,14 +105,6 @@ def import_message_class(msgtype: str) -> type | None:
     except (ValueError, ImportError, AttributeError):
         return None
     return cls if isinstance(cls, type) else None
-
-
-def transform_to_tf(cdr: bytes | memoryview) -> bytes:
-    """A ``TransformStamped`` CDR message as a one-link ``tf2_msgs/msg/TFMessage`` CDR message."""
-    store = typestore()
-    link = store.deserialize_cdr(cdr, TRANSFORM_TYPE)
-    tf_message = store.types[TF_TYPE](transforms=[link])
-    return bytes(store.serialize_cdr(tf_message, TF_TYPE))
 
 
 def decode(cdr: bytes | memoryview, msgtype: str) -> Any:

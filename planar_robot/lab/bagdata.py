@@ -23,7 +23,7 @@ from rosbags.typesys import Stores, get_typestore
 from planar_robot import scan as scan_core
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.frames import FrameGraph
-from planar_robot.se2 import quaternion_to_yaw
+from planar_robot.se2 import NonPlanarRotationError, planar_yaw, quaternion_to_yaw
 
 __all__ = [
     'CLOUD', 'JOINT_STATE', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData', 'BagReadError',
@@ -221,10 +221,18 @@ def _cloud(msg: Any) -> Cloud:
     return Cloud(_stamp(msg.header), msg.header.frame_id, xy, index)
 
 
-def _link(msg: Any, static: bool) -> Link:
-    t, r = msg.transform.translation, msg.transform.rotation
-    return Link(_stamp(msg.header), msg.header.frame_id, msg.child_frame_id,
-                np.array([t.x, t.y, _yaw(r)]), static)
+def _links(transforms: list[Any], static: bool) -> list[Link]:
+    """The planar links of ``TransformStamped`` messages; 3D ones (wheels on axles) left out."""
+    out = []
+    for msg in transforms:
+        t, r = msg.transform.translation, msg.transform.rotation
+        try:
+            yaw = planar_yaw([r.x, r.y, r.z, r.w])
+        except NonPlanarRotationError:
+            continue
+        out.append(Link(_stamp(msg.header), msg.header.frame_id, msg.child_frame_id,
+                        np.array([t.x, t.y, yaw]), static))
+    return out
 
 
 def _is_static(topic: str) -> bool:
@@ -234,7 +242,8 @@ def _is_static(topic: str) -> bool:
 def _link_topics(types: dict[str, str]) -> list[str]:
     """The frame-link topics to read: ``frames``/``frames_static`` if any, else ``/tf*``.
 
-    The recorder writes the same links both ways; reading one family avoids duplicates.
+    Bags recorded before the links moved to ``/tf`` carry them both ways (``frames`` as sent,
+    ``/tf`` as the recorder re-encoded them); reading one family avoids duplicates.
     """
     stamped = sorted(t for t, ty in types.items() if ty == TRANSFORM)
     return stamped or sorted(t for t, ty in types.items() if ty == TF)
@@ -288,9 +297,9 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
                 cmd_velocities.append(np.asarray(msg.velocity, dtype=np.float64))
                 cmd_names = list(msg.name)
             elif connection.msgtype == TF:
-                data.links.extend(_link(t, _is_static(topic)) for t in msg.transforms)
+                data.links.extend(_links(msg.transforms, _is_static(topic)))
             else:
-                data.links.append(_link(msg, _is_static(topic)))
+                data.links.extend(_links([msg], _is_static(topic)))
     if poses:
         order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
         data.odom = Poses(np.asarray(stamps, dtype=np.int64)[order], np.vstack(poses)[order],

@@ -490,7 +490,7 @@ def render_report(report: dict[str, Any], run_dir: Path) -> str:
                       for k, p in enumerate(s['boundary_poses'])]
             lines.append('')
         if 'robot_pose' in s:
-            lines += ['| pose in the global frame | measured (bag /frames) | closed form | '
+            lines += ['| pose in the global frame | measured (bag /tf) | closed form | '
                       'position error | heading error |', '|---|---|---|---|---|']
             lines += _pose_rows('robot base_link', s['robot_pose'])
             lines += _pose_rows('laser', s['laser_pose'])

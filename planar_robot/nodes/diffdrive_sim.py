@@ -19,8 +19,10 @@ Non-finite, out-of-window or malformed commands are dropped with a throttled war
 
 Outputs at ``publish_rate`` Hz, all with one stamp (the node clock's now; ``use_sim_time``
 works): ``odom`` (``nav_msgs/Odometry``, pose in ``odom_frame`` *at the stamp*, twist in
-``base_frame``, covariance diagonals from parameters), ``frames`` (``TransformStamped``
-``odom_frame -> base_frame``) and ``joint_states`` (wheel angles and speeds), QoS STATE.
+``base_frame``, covariance diagonals from parameters) and ``joint_states`` (wheel angles and
+speeds), QoS STATE; and ``odom_frame -> base_frame`` on ``/tf`` (``tf2_msgs/TFMessage``,
+tf2's QoS). The wheel links come, as on any ROS robot, from ``joint_states`` through
+robot_state_publisher and the robot's URDF, not from here.
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
@@ -39,7 +41,7 @@ import os
 import signal
 from typing import Any
 
-from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -61,6 +63,7 @@ from planar_robot.drive_model import (
 )
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
 from planar_robot.nodes.common import ConfigError, ThrottledWarnings, declare, require, run
+from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
@@ -113,7 +116,7 @@ class DiffDriveSim(Node):
                                     'wheel radius (m), > 0: converts wheel_cmd rad/s to m/s',
                                     read_only=True, min_value=0.0),
             'publish_rate': declare(self, 'publish_rate', 50.0,
-                                    'odom/frames/joint_states per second (Hz)',
+                                    'odom, /tf and joint_states per second (Hz)',
                                     min_value=0.0, max_value=MAX_RATE),
             'initial_pose': declare(self, 'initial_pose', [0.0, 0.0, 0.0],
                                     'start and reset pose [x m, y m, theta rad] in odom_frame'),
@@ -168,7 +171,7 @@ class DiffDriveSim(Node):
         self._warn = ThrottledWarnings(self.get_logger())
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE)
-        self._frames_pub = self.create_publisher(TransformStamped, 'frames', STATE)
+        self._tf = FrameBroadcaster(self)
         self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE)
         self.create_subscription(Float64, 'wheel_left/velocity',
                                  lambda m: self.on_wheel('left', m), COMMAND)
@@ -248,13 +251,13 @@ class DiffDriveSim(Node):
         self.publish(self._model.state_at(now))
 
     def publish(self, state: DriveState) -> None:
-        """Publish one state on odom, frames and joint_states, all with its stamp."""
+        """Publish one state on odom, /tf and joint_states, all with its stamp."""
         s = self._settings
         self._odom_pub.publish(adapters.odometry(
             state.pose, state.v, state.w, self.odom_frame, self.base_frame, state.stamp_ns,
             s.pose_variance, s.twist_variance))
-        self._frames_pub.publish(adapters.pose_to_transform(
-            state.pose, self.odom_frame, self.base_frame, state.stamp_ns))
+        self._tf.send([adapters.pose_to_transform(state.pose, self.odom_frame, self.base_frame,
+                                                  state.stamp_ns)])
         self._joints_pub.publish(adapters.joint_state(
             self.joints, state.wheel_angles, state.wheel_speeds / s.config.wheel_radius,
             state.stamp_ns))

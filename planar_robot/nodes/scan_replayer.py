@@ -4,7 +4,8 @@ Publishes ``scan`` (QoS SENSOR, frame ``frame_id``) at ``publish_rate`` Hz, cycl
 the rows of a multi-scan file, each stamped with the node clock's now (0 Hz: the first row
 once, as soon as a subscriber is matched, since best-effort messages are not kept); invalid
 beams (NaN, inf, negative) go out as they are. Publishes the laser mount
-``base_frame -> frame_id`` once on ``frames_static`` (QoS LATCHED, so late joiners get it).
+``base_frame -> frame_id`` once on ``/tf_static`` (transient local, as
+``static_transform_publisher`` does, so late joiners get it).
 
 A missing, empty or malformed ``scan_file`` stops the node at start with exit status 2 and a
 message naming the file and the line and column of the problem.
@@ -15,7 +16,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 import math
 
-from geometry_msgs.msg import TransformStamped
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
@@ -29,7 +29,8 @@ from planar_robot.nodes.common import (
     require,
     run,
 )
-from planar_robot.qos import LATCHED, SENSOR
+from planar_robot.nodes.tf import StaticFrameBroadcaster
+from planar_robot.qos import SENSOR
 from planar_robot.scan import ScanFileError, angle_increment_for, load_scan
 
 DEFAULT_SCAN = 'data/laserscan.dat'
@@ -39,7 +40,7 @@ ONCE_POLL = 0.1
 
 
 class ScanReplayer(Node):
-    """Replays a scan file on ``scan`` and latches the laser mount on ``frames_static``."""
+    """Replays a scan file on ``scan`` and latches the laser mount on ``/tf_static``."""
 
     def __init__(self) -> None:
         super().__init__('scan_replayer')
@@ -96,9 +97,9 @@ class ScanReplayer(Node):
                 f'({self.scan_time} s): the beams would overlap the next scan')
 
         self._scan_pub = self.create_publisher(LaserScan, 'scan', SENSOR)
-        self._static_pub = self.create_publisher(TransformStamped, 'frames_static', LATCHED)
-        self._static_pub.publish(adapters.pose_to_transform(
-            mount_pose, base_frame, self.frame_id, self.get_clock().now().nanoseconds))
+        self._static_tf = StaticFrameBroadcaster(self)
+        self._static_tf.send([adapters.pose_to_transform(
+            mount_pose, base_frame, self.frame_id, self.get_clock().now().nanoseconds)])
         self._count = 0
         self.get_logger().info(
             f'{scan_file}: {self.scans.shape[0]} scan(s) of {beams} beams, '

@@ -1,12 +1,13 @@
 """scan_to_world: project each ``LaserScan`` into the global frame as a ``PointCloud2``.
 
-Keeps a frame graph (core ``frames``) fed by ``frames`` (dynamic links) and ``frames_static``
-(the mount); looks up ``global_frame <- laser`` at the scan's stamp, interpolated between
-pose samples, and per beam (``stamp + i * time_increment``) when ``time_increment`` != 0.
-A scan whose chain is not covered yet waits in a bounded queue, retried whenever a frame
-arrives and on a timer, for up to ``wait_timeout`` s (node clock); then it is dropped with a
-throttled warning naming the missing link. The cloud (QoS SENSOR, frame ``global_frame``, the
-scan's stamp) holds the valid beams only: x, y, z float32 [, intensity float32], index uint32.
+Keeps a frame graph (core ``frames``) fed by ``/tf`` (dynamic links) and ``/tf_static`` (the
+mount), as a tf2 listener would; looks up ``global_frame <- laser`` at the scan's stamp,
+interpolated between pose samples, and per beam (``stamp + i * time_increment``) when
+``time_increment`` != 0. A scan whose chain is not covered yet waits in a bounded queue,
+retried whenever a frame arrives and on a timer, for up to ``wait_timeout`` s (node clock);
+then it is dropped with a throttled warning naming the missing link. The cloud (QoS SENSOR,
+frame ``global_frame``, the scan's stamp) holds the valid beams only: x, y, z float32 [,
+intensity float32], index uint32.
 """
 
 from __future__ import annotations
@@ -15,16 +16,17 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from geometry_msgs.msg import TransformStamped
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan, PointCloud2
 
 from planar_robot import adapters
-from planar_robot.frames import SECOND_NS, ExtrapolationError, FrameError, FrameGraph
+from planar_robot._typing import SECOND_NS
+from planar_robot.frames import ExtrapolationError, FrameError, FrameGraph
 from planar_robot.nodes.common import ThrottledWarnings, declare, require, run
+from planar_robot.nodes.tf import FrameListener
 from planar_robot.projection import beam_stamps, cloud_array, project_scan
-from planar_robot.qos import LATCHED, SENSOR, STATE
+from planar_robot.qos import SENSOR
 
 RETRY_PERIOD = 0.05
 """Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
@@ -68,10 +70,7 @@ class ScanToWorld(Node):
 
         self._cloud_pub = self.create_publisher(PointCloud2, 'cloud', SENSOR)
         self.create_subscription(LaserScan, 'scan', self.on_scan, SENSOR)
-        self.create_subscription(TransformStamped, 'frames',
-                                 lambda m: self.on_frame(m, static=False), STATE)
-        self.create_subscription(TransformStamped, 'frames_static',
-                                 lambda m: self.on_frame(m, static=True), LATCHED)
+        self.frames = FrameListener(self, self.graph, on_update=self.process)
         self.create_timer(RETRY_PERIOD, self.process)
         self.get_logger().info(f'projecting scans into {self.global_frame!r}, waiting up to '
                                f'{wait:g} s for transforms ({self.queue_size} scans at most)')
@@ -83,19 +82,6 @@ class ScanToWorld(Node):
             old = self._pending.popleft()
             self._drop(old, 'queue full', f'the queue is full ({self.queue_size} scans waiting); '
                        f'last error: {old.error or "none"}')
-        self.process()
-
-    def on_frame(self, msg: TransformStamped, static: bool) -> None:
-        """Add one link sample to the graph, then retry the pending scans."""
-        parent, child, stamp_ns, pose = adapters.transform_to_pose(msg)
-        try:
-            restarted = self.graph.set_transform(parent, child, stamp_ns, pose, static=static)
-        except (FrameError, ValueError) as exc:
-            self._warn('bad link', f'ignored link {parent!r} -> {child!r}: {exc}')
-            return
-        if restarted:
-            self._warn('restart', f'time went backwards on {parent!r} -> {child!r}: '
-                       'its history restarts')
         self.process()
 
     def process(self) -> None:

@@ -142,3 +142,35 @@ def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., Pro
         proc.stop()
         if proc.popen.returncode not in (0, -signal.SIGINT, None):
             sys.stderr.write(f'--- {proc.name} exited {proc.popen.returncode}:\n{proc.output}\n')
+
+
+def frame_publishers(node: Any) -> tuple[Any, Any]:
+    """Publishers of ``/tf`` and ``/tf_static`` (TFMessage, tf2's QoS) on ``node``."""
+    from tf2_msgs.msg import TFMessage
+
+    from planar_robot.nodes.tf import TF_STATIC_TOPIC, TF_TOPIC
+    from planar_robot.qos import TF, TF_STATIC
+
+    return (node.create_publisher(TFMessage, TF_TOPIC, TF),
+            node.create_publisher(TFMessage, TF_STATIC_TOPIC, TF_STATIC))
+
+
+def tf_of(*transforms: Any) -> Any:
+    """A ``TFMessage`` holding ``transforms`` (``TransformStamped``)."""
+    from planar_robot import adapters
+
+    return adapters.tf_message(transforms)
+
+
+def collect_links(node: Any, static: bool = False) -> list[Any]:
+    """Subscribe ``node`` to ``/tf`` (or ``/tf_static``); the list every link is appended to."""
+    from tf2_msgs.msg import TFMessage
+
+    from planar_robot.nodes.tf import TF_STATIC_TOPIC, TF_TOPIC
+    from planar_robot.qos import TF, TF_STATIC_LISTENER
+
+    links: list[Any] = []
+    node.create_subscription(TFMessage, TF_STATIC_TOPIC if static else TF_TOPIC,
+                             lambda m: links.extend(m.transforms),
+                             TF_STATIC_LISTENER if static else TF)
+    return links

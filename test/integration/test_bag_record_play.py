@@ -22,14 +22,15 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Float64
+from tf2_msgs.msg import TFMessage
 
 from planar_robot import adapters
 from planar_robot.bag import qos_yaml
 from planar_robot.bag.metadata import read_metadata
 from planar_robot.bag.types import decode
 from planar_robot.bag.writer import BagWriter, WriterOptions
-from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE
-from planar_robot.testing.fixtures import executable, wait_for
+from planar_robot.qos import COMMAND, SENSOR, STATE, TF_STATIC_LISTENER
+from planar_robot.testing.fixtures import executable, frame_publishers, tf_of, wait_for
 
 STARTUP = 20.0
 """Seconds allowed for a process to start and discover the graph (discovery alone ~2.5 s)."""
@@ -82,28 +83,28 @@ def raw_collector(node: Any, msg_type: type, topic: str, qos: Any) -> list[bytes
 def test_round_trip_counts_bytes_tf_and_replay(node: Any, spin: Any, spawn: Any,
                                                tmp_path: Path) -> None:
     bag = tmp_path / 'run'
-    static = node.create_publisher(TransformStamped, 'frames_static', LATCHED)
-    mount = link('base_link', 'laser', 0.2, 5)
+    tf_pub, static = frame_publishers(node)
+    mount = tf_of(link('base_link', 'laser', 0.2, 5))
     static.publish(mount)  # before the recorder exists: it must get it as a late joiner
     pubs = {
         '/wheel_left/velocity': node.create_publisher(Float64, 'wheel_left/velocity', STATE),
-        '/frames': node.create_publisher(TransformStamped, 'frames', STATE),
+        '/tf': tf_pub,
         '/scan': node.create_publisher(LaserScan, 'scan', SENSOR),
         '/cmd_vel': node.create_publisher(TwistStamped, 'cmd_vel', COMMAND),
     }
-    types = {'/wheel_left/velocity': Float64, '/frames': TransformStamped, '/scan': LaserScan,
-             '/cmd_vel': TwistStamped, '/frames_static': TransformStamped}
+    types = {'/wheel_left/velocity': Float64, '/tf': TFMessage, '/scan': LaserScan,
+             '/cmd_vel': TwistStamped, '/tf_static': TFMessage}
     # a witness gets the bytes that went over the wire (CDR padding is not deterministic, so
     # serialize_message() of the same message may differ in padding bytes)
-    wire = {name: raw_collector(node, cls, name, LATCHED if name == '/frames_static' else
-                                DEEP_BEST_EFFORT if name == '/scan' else DEEP)
+    wire = {name: raw_collector(node, cls, name, TF_STATIC_LISTENER if name == '/tf_static'
+                                else DEEP_BEST_EFFORT if name == '/scan' else DEEP)
             for name, cls in types.items()}
     rec = spawn('bag_record', '-o', str(bag), '--status-interval', '0.2',
                 '--exclude', '^/(rosout|parameter_events)$')
     wait_for(lambda: all(p.get_subscription_count() > 1 for p in pubs.values())
              and static.get_subscription_count() > 1, STARTUP, spin=spin)
     sent: dict[str, list[Any]] = {name: [] for name in pubs}
-    sent['/frames_static'] = [mount]
+    sent['/tf_static'] = [mount]
     for i in range(40):
         stamp = 10**9 + i * 10**7
         twist = TwistStamped()
@@ -111,7 +112,8 @@ def test_round_trip_counts_bytes_tf_and_replay(node: Any, spin: Any, spawn: Any,
         twist.twist.linear.x = 0.1 * i
         msgs = {
             '/wheel_left/velocity': Float64(data=0.25 * i),
-            '/frames': link('odom', 'base_link', 0.05 * i, stamp),
+            '/tf': tf_of(link('odom', 'base_link', 0.05 * i, stamp),
+                         link('base_link', 'left_wheel', 0.01 * i, stamp)),
             '/scan': adapters.laser_scan(np.linspace(0.5, 4.0, 361) + 0.01 * i, 'laser',
                                          stamp, -np.pi / 2, np.pi / 360, 0.02, 30.0),
             '/cmd_vel': twist,
@@ -124,15 +126,13 @@ def test_round_trip_counts_bytes_tf_and_replay(node: Any, spin: Any, spawn: Any,
         if name != '/scan':
             assert pub.wait_for_all_acked(), name
     wait_for(lambda: all(len(wire[k]) == len(v) for k, v in sent.items()), 10.0, spin=spin)
-    links = sent['/frames']
-    total = sum(len(v) for v in sent.values()) + len(links) + 1  # + /tf, /tf_static
+    total = sum(len(v) for v in sent.values())
     wait_for(lambda: recorded_count(rec) >= total, 10.0, spin=spin)
     assert rec.stop(signal.SIGINT) == 0, rec.output
 
     counts, data = read_rosbags(bag)
-    expected = {**sent, '/tf': sent['/frames'], '/tf_static': sent['/frames_static']}
-    assert counts == {k: len(v) for k, v in expected.items()}
-    assert {k: v for k, v in data.items() if k not in ('/tf', '/tf_static')} == wire
+    assert counts == {k: len(v) for k, v in sent.items()}
+    assert data == wire
     for name, msgs in sent.items():  # the recorded messages are the published ones
         canonical = [deserialize_message(serialize_message(m), types[name]) for m in msgs]
         assert [deserialize_message(raw, types[name]) for raw in data[name]] == canonical, name
@@ -140,7 +140,7 @@ def test_round_trip_counts_bytes_tf_and_replay(node: Any, spin: Any, spawn: Any,
     assert info['message_count'] == total
     mcap_data = read_mcap(bag / info['relative_file_paths'][0])
     assert mcap_data == data
-    # /tf and /tf_static decode (tf2_msgs/TFMessage) to the published links
+    # /tf and /tf_static as rosbags decodes them (tf2_msgs/TFMessage): the published links
     with AnyReader([bag], default_typestore=STORE) as reader:
         conns = {c.topic: c for c in reader.connections}
         offered = {t: c.ext.offered_qos_profiles for t, c in conns.items()}
@@ -148,19 +148,21 @@ def test_round_trip_counts_bytes_tf_and_replay(node: Any, spin: Any, spawn: Any,
                for c, _t, raw in reader.messages(connections=[conns['/tf']])]
         static_tf = [reader.deserialize(raw, c.msgtype).transforms
                      for c, _t, raw in reader.messages(connections=[conns['/tf_static']])]
-    assert [len(t) for t in tfs] == [1] * len(links)
-    for (tf,), sent_link in zip(tfs, links):
-        assert (tf.header.frame_id, tf.child_frame_id) == ('odom', 'base_link')
-        assert adapters.stamp_to_ns(sent_link.header.stamp) == (
-            tf.header.stamp.sec * 10**9 + tf.header.stamp.nanosec)
-        assert tf.transform.translation.x == sent_link.transform.translation.x
-        assert tf.transform.rotation.z == sent_link.transform.rotation.z
+    assert conns['/tf'].msgtype == conns['/tf_static'].msgtype == 'tf2_msgs/msg/TFMessage'
+    assert [len(t) for t in tfs] == [2] * len(sent['/tf'])
+    for recorded, sent_tf in zip(tfs, sent['/tf']):
+        for tf, sent_link in zip(recorded, sent_tf.transforms):
+            assert (tf.header.frame_id, tf.child_frame_id) == (sent_link.header.frame_id,
+                                                               sent_link.child_frame_id)
+            assert adapters.stamp_to_ns(sent_link.header.stamp) == (
+                tf.header.stamp.sec * 10**9 + tf.header.stamp.nanosec)
+            assert tf.transform.translation.x == sent_link.transform.translation.x
+            assert tf.transform.rotation.z == sent_link.transform.rotation.z
     assert static_tf[0][0].child_frame_id == 'laser'
-    assert static_tf[0][0].transform.translation.x == pytest.approx(0.2, abs=1e-12)
-    for topic in ('/frames_static', '/tf_static'):
-        assert [q.durability.name for q in offered[topic]] == ['TRANSIENT_LOCAL'], topic
+    assert static_tf[0][0].transform.translation.x == 0.2
+    assert [q.durability.name for q in offered['/tf_static']] == ['TRANSIENT_LOCAL']
     assert [q.reliability.name for q in offered['/scan']] == ['BEST_EFFORT']
-    assert [q.reliability.name for q in offered['/frames']] == ['RELIABLE']
+    assert [q.reliability.name for q in offered['/tf']] == ['RELIABLE']
 
     # replay: the identical CDR bytes, in order, per topic (publishers gone first; the
     # witness hears the replay: keep what it heard while recording, then listen again)
@@ -179,7 +181,8 @@ def test_round_trip_counts_bytes_tf_and_replay(node: Any, spin: Any, spawn: Any,
         raise AssertionError(f'replay (received, sent): {counts}\n{play.output}') from None
     assert play.wait(STARTUP) == 0, play.output
     assert got == recorded_wire
-    assert 'skipping /tf: type tf2_msgs/msg/TFMessage cannot be imported' in play.output
+    assert 'playing /tf [tf2_msgs/msg/TFMessage]' in play.output
+    assert 'playing /tf_static [tf2_msgs/msg/TFMessage] (transient local)' in play.output
 
 
 def publish_counter(node: Any, spin: Any, pub: Any, start: int, count: int) -> int:

@@ -9,7 +9,7 @@ from pathlib import Path
 import subprocess
 from typing import Any
 
-from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.testing import assert_allclose
@@ -25,7 +25,7 @@ from planar_robot import adapters, kinematics
 from planar_robot.qos import COMMAND, LATCHED, STATE
 from planar_robot.se2 import wrap_angle
 from planar_robot.testing import fixtures
-from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
+from planar_robot.testing.fixtures import collect, collect_links, executable, now_ns, wait_for
 
 STARTUP = 15.0
 """Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
@@ -161,20 +161,22 @@ def test_5_executable_resolved_as_ros2_run_starts_and_publishes(
     path = Path(executable('diffdrive_sim'))
     assert path.parts[-3:] == ('lib', 'planar_robot', 'diffdrive_sim')
     assert os.access(path, os.X_OK)
-    frames = collect(node, TransformStamped, 'frames', STATE)
+    links = collect_links(node)
     joints = collect(node, JointState, 'joint_states', STATE)
     _, odoms = start_sim(spawn, node, spin)
-    wait_for(lambda: len(odoms) >= 20 and len(frames) >= 20 and len(joints) >= 20, 5.0,
+    wait_for(lambda: len(odoms) >= 20 and len(links) >= 20 and len(joints) >= 20, 5.0,
              spin=spin)
     odom = odoms[5]
     assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
     assert_allclose(adapters.odometry_to_pose(odom)[1], START, atol=1e-15)
     assert_allclose(np.diag(np.reshape(odom.pose.covariance, (6, 6))),
                     [0.001, 0.001, 0.001, 0.001, 0.001, 0.01])
-    by_stamp = {adapters.stamp_to_ns(f.header.stamp): f for f in frames}
+    # /tf: odom -> base_link at every odom stamp, with the odom pose.
+    by_stamp = {adapters.stamp_to_ns(f.header.stamp): f for f in links}
+    assert len(by_stamp) == len(links)
     for m in odoms[:20]:
-        link = by_stamp[adapters.stamp_to_ns(m.header.stamp)]
-        parent, child, _, pose = adapters.transform_to_pose(link)
+        parent, child, _, pose = adapters.transform_to_pose(
+            by_stamp[adapters.stamp_to_ns(m.header.stamp)])
         assert (parent, child) == ('odom', 'base_link')
         assert_allclose(pose, adapters.odometry_to_pose(m)[1], atol=0)
     assert list(joints[0].name) == ['left_wheel_joint', 'right_wheel_joint']

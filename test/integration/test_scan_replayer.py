@@ -7,16 +7,15 @@ from pathlib import Path
 import subprocess
 from typing import Any
 
-from geometry_msgs.msg import TransformStamped
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 from sensor_msgs.msg import LaserScan
 
 from planar_robot import adapters
-from planar_robot.qos import LATCHED, SENSOR
+from planar_robot.qos import SENSOR
 from planar_robot.scan import load_scan
-from planar_robot.testing.fixtures import collect, executable, wait_for
+from planar_robot.testing.fixtures import collect, collect_links, executable, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
@@ -57,11 +56,12 @@ def test_mount_is_latched_for_late_subscribers(spawn: Any, node: Any, spin: Any)
           '-p', 'base_frame:=chassis', '-p', 'frame_id:=lidar')
     wait_for(lambda: scans, STARTUP, spin=spin)  # running: the mount went out long ago
     assert scans[0].header.frame_id == 'lidar'
-    frames = collect(node, TransformStamped, 'frames_static', LATCHED)
+    frames = collect_links(node, static=True)  # a late joiner of /tf_static
     wait_for(lambda: frames, STARTUP, spin=spin)
     parent, child, _, pose = adapters.transform_to_pose(frames[0])
     assert (parent, child) == ('chassis', 'lidar')
     assert_allclose(pose, [0.25, -0.1, 3.0], atol=1e-12)
+    spin(0.5)
     assert len(frames) == 1
 
 

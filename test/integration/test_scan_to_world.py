@@ -8,18 +8,24 @@ import subprocess
 import time
 from typing import Any
 
-from geometry_msgs.msg import TransformStamped
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 from sensor_msgs.msg import LaserScan, PointCloud2
 
 from planar_robot import adapters
-from planar_robot.qos import LATCHED, SENSOR, STATE
+from planar_robot.qos import SENSOR
 from planar_robot.room import load_room
 from planar_robot.scan import load_scan, valid_mask
 from planar_robot.se2 import pose_to_matrix
-from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
+from planar_robot.testing.fixtures import (
+    collect,
+    executable,
+    frame_publishers,
+    now_ns,
+    tf_of,
+    wait_for,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
@@ -64,12 +70,29 @@ def test_1_lab_scene_points_on_the_room_walls(spawn: Any, node: Any, spin: Any) 
         assert np.all(cloud['z'] == 0.0)
 
 
+def link(pose: Any, parent: str, child: str, stamp_ns: int) -> Any:
+    """A TFMessage with one planar link: ``child`` at ``pose`` in ``parent``."""
+    return tf_of(adapters.pose_to_transform(np.asarray(pose, dtype=float), parent, child,
+                                            stamp_ns))
+
+
+def send(pub: Any, messages: list[Any], spin: Any, times: int = 5) -> None:
+    """Publish ``messages`` ``times`` times, 0.1 s apart.
+
+    The same samples again change nothing; a reliable volatile reader that had not matched
+    the writer yet (the writer can match first) misses only the first copies.
+    """
+    for _ in range(times):
+        for msg in messages:
+            pub.publish(msg)
+        spin(0.1)
+
+
 def start_world(spawn: Any, node: Any, spin: Any, *args: str) -> tuple[Any, Any, Any, Any]:
     """scan_to_world plus the test's publishers of scans and frames, all matched."""
     proc = spawn('scan_to_world', '--ros-args', *args)
     scan_pub = node.create_publisher(LaserScan, 'scan', SENSOR)
-    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
-    static_pub = node.create_publisher(TransformStamped, 'frames_static', LATCHED)
+    frames_pub, static_pub = frame_publishers(node)
     wait_for(lambda: all(p.get_subscription_count() > 0
                          for p in (scan_pub, frames_pub, static_pub)), STARTUP, spin=spin)
     return proc, scan_pub, frames_pub, static_pub
@@ -107,12 +130,10 @@ def test_2_moving_robot_uses_the_pose_at_the_scan_stamp(spawn: Any, node: Any, s
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     _, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
     t0 = now_ns(node)
-    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
+    static_pub.publish(link(LAB_MOUNT, 'base_link', 'laser', t0))
     # The robot drives along +x at 1 m/s and turns at 0.5 rad/s: samples every 0.1 s, 2 s.
-    for k in range(21):
-        pose = np.array([0.1 * k, 0.0, 0.05 * k])
-        frames_pub.publish(adapters.pose_to_transform(pose, 'odom', 'base_link',
-                                                      t0 + k * 100_000_000))
+    send(frames_pub, [link([0.1 * k, 0.0, 0.05 * k], 'odom', 'base_link', t0 + k * 100_000_000)
+                      for k in range(21)], spin)
     ranges = np.full(361, 3.0)
     stamp = t0 + 550_000_000  # between samples 5 and 6, long before the latest (k = 20)
     msg = publish_until_cloud(scan_pub, lab_scan(stamp, ranges, time_increment), clouds, spin)
@@ -137,10 +158,9 @@ def test_2_a_scan_waits_in_the_queue_for_late_frames(spawn: Any, node: Any,
                                                       '-p', 'sensor_frame:=lidar')
     t0 = now_ns(node)
     # Frame names from parameters: map -> base_link -> lidar (the scans still say 'laser').
-    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'lidar', t0))
-    for k in range(2):  # odometry up to t0 + 0.1 s only
-        frames_pub.publish(adapters.pose_to_transform(np.array([0.1 * k, 0.0, 0.0]), 'map',
-                                                      'base_link', t0 + k * 100_000_000))
+    static_pub.publish(link(LAB_MOUNT, 'base_link', 'lidar', t0))
+    send(frames_pub, [link([0.1 * k, 0.0, 0.0], 'map', 'base_link', t0 + k * 100_000_000)
+                      for k in range(2)], spin)  # odometry up to t0 + 0.1 s only
     ranges = np.full(361, 2.0)
     scan = lab_scan(t0 + 300_000_000, ranges)
     for _ in range(5):  # best effort: send it a few times; every copy must wait
@@ -148,8 +168,7 @@ def test_2_a_scan_waits_in_the_queue_for_late_frames(spawn: Any, node: Any,
         spin(0.1)
     with pytest.raises(TimeoutError):  # no cloud while the chain stops at t0 + 0.1 s
         wait_for(lambda: clouds, 1.0, spin=spin)
-    frames_pub.publish(adapters.pose_to_transform(np.array([0.5, 0.0, 0.0]), 'map',
-                                                  'base_link', t0 + 500_000_000))
+    frames_pub.publish(link([0.5, 0.0, 0.0], 'map', 'base_link', t0 + 500_000_000))
     wait_for(lambda: clouds, STARTUP, spin=spin)  # from the queue: no scan was sent since
     xy, cloud = cloud_xy(clouds[0])
     assert clouds[0].header.frame_id == 'map'
@@ -169,9 +188,9 @@ def test_3_no_frames_drops_with_a_warning_then_recovers(spawn: Any, node: Any,
     assert 'WARN' in warning and 'dropped the scan' in warning and 'after 0.3 s' in warning
     assert not clouds and proc.popen.poll() is None
     # Frames arrive: the node, still running, projects the scans again.
-    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
-    node.create_timer(0.02, lambda: frames_pub.publish(adapters.pose_to_transform(
-        np.array(LAB_ROBOT), 'odom', 'base_link', now_ns(node))))
+    frames_pub, _ = frame_publishers(node)
+    node.create_timer(0.02, lambda: frames_pub.publish(link(
+        LAB_ROBOT, 'odom', 'base_link', now_ns(node))))
     wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
     assert proc.popen.poll() is None
     assert all(m.width == 361 for m in clouds)
@@ -190,10 +209,9 @@ def test_4_invalid_beams_are_excluded_counts_match_the_mask(spawn: Any, node: An
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     proc, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
     t0 = now_ns(node)
-    static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
-    for k in range(3):
-        frames_pub.publish(adapters.pose_to_transform(np.array(LAB_ROBOT), 'odom', 'base_link',
-                                                      t0 + k * 500_000_000))
+    static_pub.publish(link(LAB_MOUNT, 'base_link', 'laser', t0))
+    send(frames_pub, [link(LAB_ROBOT, 'odom', 'base_link', t0 + k * 500_000_000)
+                      for k in range(3)], spin)
     rng = np.random.default_rng(44)
     ranges = rng.uniform(0.5, 9.0, size=361)
     bad = rng.choice(np.arange(2, 361), size=60, replace=False)

@@ -40,11 +40,18 @@ from planar_robot.bag.writer import BagWriter
 from planar_robot.drive_model import MAX_SPEED, DriveConfig, DriveModel, TooFastCommandError
 from planar_robot.frames import FrameGraph
 from planar_robot.projection import beam_stamps, cloud_array, project_scan
-from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE
+from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE, TF, TF_STATIC
 from planar_robot.scan import load_scan
 from planar_robot.se2 import pose_to_matrix
 from planar_robot.testing import fixtures
-from planar_robot.testing.fixtures import collect, executable, now_ns, wait_for
+from planar_robot.testing.fixtures import (
+    collect,
+    executable,
+    frame_publishers,
+    now_ns,
+    tf_of,
+    wait_for,
+)
 
 STARTUP = 15.0
 """Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
@@ -485,26 +492,30 @@ def test_bad_links_and_malformed_scans_are_dropped_unknown_frames_named(spawn: A
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     proc = spawn('scan_to_world', '--ros-args', '-p', 'wait_timeout:=0.3')
     scan_pub = node.create_publisher(LaserScan, 'scan', SENSOR)
-    frames_pub = node.create_publisher(TransformStamped, 'frames', STATE)
-    static_pub = node.create_publisher(TransformStamped, 'frames_static', LATCHED)
+    frames_pub, static_pub = frame_publishers(node)
     wait_for(matched(scan_pub, frames_pub, static_pub), STARTUP, spin=spin)
     t0 = now_ns(node)
 
     def link(parent: str, child: str, pose: tuple[float, ...], k: int = 0) -> TransformStamped:
         return adapters.pose_to_transform(np.array(pose), parent, child, t0 + k * S // 10)
 
-    static_pub.publish(link('base_link', 'laser', LAB_MOUNT))
-    for k in range(3):
-        frames_pub.publish(link('odom', 'base_link', LAB_ROBOT, k))
+    for _ in range(5):  # the same samples again: nothing lost while the reader matches back
+        static_pub.publish(tf_of(link('base_link', 'laser', LAB_MOUNT)))
+        frames_pub.publish(tf_of(*(link('odom', 'base_link', LAB_ROBOT, k) for k in range(3))))
+        spin(0.1)
     # A cycle (laser -> odom closes odom -> base_link -> laser), self links, empty ids,
-    # a non-finite pose; each on both topics. None may change the chain.
+    # a non-finite pose; each on both topics. None may change the chain. A 3D link (it
+    # rolls the laser) is not used either, and said so once.
+    rolled = link('base_link', 'laser', LAB_MOUNT, 2)
+    rolled.transform.rotation.x = 0.5
     bad = [link('laser', 'odom', (1.0, 2.0, 0.0)), link('base_link', 'base_link', (0, 0, 0)),
            link('', 'base_link', (0, 0, 0)), link('odom', '', (0, 0, 0)),
-           link('odom', 'base_link', (math.nan, 0.0, 0.0), 1)]
+           link('odom', 'base_link', (math.nan, 0.0, 0.0), 1), rolled]
     for msg in bad:
-        frames_pub.publish(msg)
-        static_pub.publish(msg)
-    wait_for(lambda: 'ignored link' in proc.output, STARTUP, spin=spin)
+        frames_pub.publish(tf_of(msg))
+        static_pub.publish(tf_of(msg))
+    wait_for(lambda: 'ignored link' in proc.output and "not using 'base_link' -> 'laser'"
+             in proc.output, STARTUP, spin=spin)
     ranges = np.full(361, 2.0)
     stamp = t0 + S // 20  # between the samples k = 0 and 1 (k = 1 was sent again as NaN)
     resend_until(scan_pub, lab_scan(stamp, ranges), lambda: clouds, spin)
@@ -583,19 +594,18 @@ def test_a_clock_reset_is_survived(spawn: Any, node: Any, spin: Any) -> None:
 
 def write_lab_bag(path: Path, t0: int, seconds: float = 1.0) -> None:
     """A bag of the lab scene: odom -> base_link at 50 Hz, the mount, scans at 10 Hz."""
-    messages = [(t0, '/frames_static', adapters.pose_to_transform(
-        np.array(LAB_MOUNT), 'base_link', 'laser', t0))]
+    messages = [(t0, '/tf_static', tf_of(adapters.pose_to_transform(
+        np.array(LAB_MOUNT), 'base_link', 'laser', t0)))]
     for k in range(int(seconds * 50) + 1):
         stamp = t0 + k * 20_000_000
-        messages.append((stamp, '/frames', adapters.pose_to_transform(
-            np.array(LAB_ROBOT), 'odom', 'base_link', stamp)))
+        messages.append((stamp, '/tf', tf_of(adapters.pose_to_transform(
+            np.array(LAB_ROBOT), 'odom', 'base_link', stamp))))
     for i in range(int(seconds * 10)):
         stamp = t0 + 50_000_000 + i * 100_000_000
         messages.append((stamp, '/scan', lab_scan(stamp, np.full(361, 2.0))))
     with BagWriter(path) as bag:
-        bag.add_topic('/frames_static', 'geometry_msgs/msg/TransformStamped',
-                      [offered_qos(LATCHED)])
-        bag.add_topic('/frames', 'geometry_msgs/msg/TransformStamped', [offered_qos(STATE)])
+        bag.add_topic('/tf_static', 'tf2_msgs/msg/TFMessage', [offered_qos(TF_STATIC)])
+        bag.add_topic('/tf', 'tf2_msgs/msg/TFMessage', [offered_qos(TF)])
         bag.add_topic('/scan', 'sensor_msgs/msg/LaserScan', [offered_qos(SENSOR)])
         for stamp, topic, msg in sorted(messages, key=lambda m: m[0]):
             bag.write(topic, stamp, serialize_message(msg))

@@ -410,9 +410,9 @@ class System:
                                                        'scan_to_world')}
         commands = f'load_publisher_{self.pub.popen.pid}'
         return {
-            '/odom': [own['diffdrive_sim']], '/frames': [own['diffdrive_sim']],
+            '/odom': [own['diffdrive_sim']], '/tf': [own['diffdrive_sim']],
             '/wheel_cmd': [commands], '/scan': [own['scan_replayer']],
-            '/frames_static': [own['scan_replayer']], '/cloud': [own['scan_to_world']],
+            '/tf_static': [own['scan_replayer']], '/cloud': [own['scan_to_world']],
             '*': sorted([*own.values(), commands, f'listener_{self.label}']),
         }
 

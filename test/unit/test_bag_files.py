@@ -22,7 +22,7 @@ from planar_robot.bag.metadata import NO_TIME, read_metadata
 from planar_robot.bag.reader import BagReader, McapFile, read_all
 from planar_robot.bag.repair import repair_bag
 from planar_robot.bag.repair_cli import main as repair_main
-from planar_robot.bag.types import TF_TYPE, decode, message_definition, transform_to_tf
+from planar_robot.bag.types import TF_TYPE, decode, message_definition
 from planar_robot.bag.writer import BagWriteError, BagWriter, WriterOptions
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -50,6 +50,12 @@ def link(parent: str, child: str, x: float, stamp_ns: int) -> bytes:
             translation=t['geometry_msgs/msg/Vector3'](x, 0.5, 0.0),
             rotation=t['geometry_msgs/msg/Quaternion'](0.0, 0.0, 0.0, 1.0)))
     return bytes(STORE.serialize_cdr(msg, 'geometry_msgs/msg/TransformStamped'))
+
+
+def transform_to_tf(cdr: bytes) -> bytes:
+    """A TransformStamped CDR message as a one-link TFMessage (rosbags' typestore)."""
+    one = STORE.deserialize_cdr(cdr, 'geometry_msgs/msg/TransformStamped')
+    return bytes(STORE.serialize_cdr(STORE.types[TF_TYPE](transforms=[one]), TF_TYPE))
 
 
 def write_bag(path: Path, n: int = 300, options: WriterOptions | None = None,

@@ -231,18 +231,45 @@ def _write_bag(path: Path, messages: list[tuple[str, str, int, object]]) -> Path
     return path
 
 
-@pytest.fixture
-def lab_bag(tmp_path: Path) -> tuple[Path, kinematics.Trajectory, np.ndarray]:
-    """The lab's motion (odom + frames every 20 ms), the mount, 3 scans with their clouds."""
+def _wheel(child: str, angle: float, ns: int) -> object:
+    """A wheel on its axle: turned about y, a 3D link the planar reader must leave out."""
+    transform = TYPES['geometry_msgs/msg/Transform'](
+        translation=_vec(0.0, 0.25), rotation=TYPES['geometry_msgs/msg/Quaternion'](
+            0.0, np.sin(angle / 2), 0.0, np.cos(angle / 2)))
+    return TYPES['geometry_msgs/msg/TransformStamped'](
+        header=_header('base_link', ns), child_frame_id=child, transform=transform)
+
+
+LINK_TOPICS = {'tf': ('/tf', '/tf_static'), 'frames': ('/frames', '/frames_static')}
+
+
+@pytest.fixture(params=list(LINK_TOPICS))
+def lab_bag(tmp_path: Path, request: pytest.FixtureRequest,
+            ) -> tuple[Path, kinematics.Trajectory, np.ndarray]:
+    """The lab's motion (odom + links every 20 ms), the mount, 3 scans with their clouds.
+
+    Links on /tf and /tf_static (TFMessage, with a 3D wheel link), or as bags recorded
+    before the links moved there have them: TransformStamped on frames, frames_static.
+    """
+    dynamic, static = LINK_TOPICS[request.param]
+    tf = request.param == 'tf'
     traj = kinematics.simulate([0.0, 0.0, np.pi / 4], LAB_ACTIONS, 0.5, dt=0.02)
     stamps = T0_NS + np.round(traj.times * 1e9).astype(np.int64)
     msgs: list[tuple[str, str, int, object]] = []
+
+    def links(topic: str, ns: int, *transforms: object) -> None:
+        if tf:
+            msgs.append((topic, 'tf2_msgs/msg/TFMessage', ns,
+                         TYPES['tf2_msgs/msg/TFMessage'](transforms=list(transforms))))
+        else:
+            msgs.extend((topic, 'geometry_msgs/msg/TransformStamped', ns, t)
+                        for t in transforms if t.child_frame_id != 'left_wheel')
+
     for ns, pose in zip(stamps.tolist(), traj.poses):
         msgs.append(('/odom', 'nav_msgs/msg/Odometry', ns, _odom(pose, ns)))
-        msgs.append(('/frames', 'geometry_msgs/msg/TransformStamped', ns,
-                     _link('odom', 'base_link', pose, ns)))
-    msgs.append(('/frames_static', 'geometry_msgs/msg/TransformStamped', T0_NS,
-                 _link('base_link', 'laser', MOUNT, T0_NS)))
+        links(dynamic, ns, _link('odom', 'base_link', pose, ns),
+              _wheel('left_wheel', 0.3 + 0.01 * (ns - T0_NS) / 1e6, ns))
+    links(static, T0_NS, _link('base_link', 'laser', MOUNT, T0_NS))
     ranges = np.random.default_rng(7).uniform(1.0, 8.0, 181)
     ranges[[3, 50]] = np.nan
     angles = np.linspace(-np.pi / 2, np.pi / 2, ranges.size)
@@ -263,8 +290,8 @@ def test_bagdata_reads_back_what_was_written(lab_bag: tuple) -> None:
     path, traj, last_cloud = lab_bag
     data = bagdata.load(path)
     n = traj.times.size
-    assert data.counts == {'/cloud': 3, '/frames': n, '/frames_static': 1, '/odom': n,
-                           '/scan': 3}
+    dynamic, static = data.link_topics
+    assert data.counts == {'/cloud': 3, dynamic: n, static: 1, '/odom': n, '/scan': 3}
     assert bagdata.topic_counts(path) == data.counts
     assert data.odom is not None and data.odom.frame_id == 'odom'
     assert_allclose(data.odom.times(), traj.times, atol=1e-9)
@@ -279,6 +306,7 @@ def test_bagdata_reads_back_what_was_written(lab_bag: tuple) -> None:
     got = se2.matrix_to_pose(graph.lookup('odom', 'base_link', stamp))
     assert_allclose(got, expected, atol=2e-4)
     assert graph.parent_of('laser') == 'base_link'
+    assert graph.frames == {'odom', 'base_link', 'laser'}  # the 3D wheel link left out
 
 
 def test_plot_bag_renders_every_figure_from_the_bag(lab_bag: tuple, tmp_path: Path,

@@ -1,0 +1,112 @@
+"""Frame links on the ROS standard topics ``/tf`` and ``/tf_static`` (``tf2_msgs/TFMessage``).
+
+The parts tf2_ros gives a C++ or Python node, over the package's own ``FrameGraph`` (no tf2
+library): ``FrameBroadcaster`` (``/tf``, reliable, keep last 100), ``StaticFrameBroadcaster``
+(``/tf_static``: one transient-local message holding every static link the node has sent, as
+tf2's static broadcaster keeps them, so a late joiner gets them all) and ``FrameListener``
+(both topics into a ``FrameGraph``). Topic names are absolute, as tf2 uses them, and
+remappable (``--ros-args -r /tf:=/robot1/tf``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+from geometry_msgs.msg import TransformStamped
+from rclpy.node import Node
+from tf2_msgs.msg import TFMessage
+
+from planar_robot import adapters
+from planar_robot.frames import FrameError, FrameGraph
+from planar_robot.nodes.common import ThrottledWarnings
+from planar_robot.qos import TF, TF_STATIC, TF_STATIC_LISTENER
+from planar_robot.se2 import NonPlanarRotationError
+
+__all__ = ['TF_STATIC_TOPIC', 'TF_TOPIC', 'FrameBroadcaster', 'FrameListener',
+           'StaticFrameBroadcaster']
+
+TF_TOPIC = '/tf'
+TF_STATIC_TOPIC = '/tf_static'
+
+
+class FrameBroadcaster:
+    """Publishes dynamic links on ``/tf``."""
+
+    def __init__(self, node: Node, topic: str = TF_TOPIC) -> None:
+        self._pub = node.create_publisher(TFMessage, topic, TF)
+
+    def send(self, transforms: Iterable[TransformStamped]) -> None:
+        """Publish ``transforms`` in one ``TFMessage``."""
+        self._pub.publish(adapters.tf_message(transforms))
+
+
+class StaticFrameBroadcaster:
+    """Publishes static links on ``/tf_static``: every link sent so far, in one message."""
+
+    def __init__(self, node: Node, topic: str = TF_STATIC_TOPIC) -> None:
+        self._pub = node.create_publisher(TFMessage, topic, TF_STATIC)
+        self._links: dict[str, TransformStamped] = {}
+
+    def send(self, transforms: Iterable[TransformStamped]) -> None:
+        """Add (or replace, by child frame) ``transforms`` and publish all of them."""
+        for t in transforms:
+            self._links[t.child_frame_id] = t
+        self._pub.publish(adapters.tf_message(self._links.values()))
+
+
+class FrameListener:
+    """Feeds ``/tf`` and ``/tf_static`` into ``graph``; ``on_update()`` after each message.
+
+    Links that cannot enter the graph are reported, never fatal: a bad one (NaN, a loop, an
+    empty or self-referencing id) with a throttled warning; a 3D one (a wheel turning on its
+    axle: its rotation is not about z) once per link, at info level, since the graph is planar.
+    A sample older than the link's history restarts it (a looping bag, a /clock reset).
+    """
+
+    def __init__(self, node: Node, graph: FrameGraph, *,
+                 on_update: Callable[[], None] | None = None,
+                 topic: str = TF_TOPIC, static_topic: str = TF_STATIC_TOPIC) -> None:
+        self.graph = graph
+        self._node = node
+        self._on_update = on_update
+        self._warn = ThrottledWarnings(node.get_logger())
+        self._not_planar: set[tuple[str, str]] = set()
+        self._subs = [
+            node.create_subscription(TFMessage, topic, lambda m: self._on_tf(m, False), TF),
+            node.create_subscription(TFMessage, static_topic, lambda m: self._on_tf(m, True),
+                                     TF_STATIC_LISTENER),
+        ]
+
+    def _on_tf(self, msg: TFMessage, static: bool) -> None:
+        for link in msg.transforms:
+            self._add(link, static)
+        if self._on_update is not None:
+            self._on_update()
+
+    def _add(self, msg: TransformStamped, static: bool) -> None:
+        parent, child = msg.header.frame_id, msg.child_frame_id
+        try:
+            parent, child, stamp_ns, pose = adapters.transform_to_pose(msg)
+        except NonPlanarRotationError as exc:
+            if (parent, child) not in self._not_planar:
+                self._not_planar.add((parent, child))
+                self._node.get_logger().info(
+                    f'not using {parent!r} -> {child!r}: {exc} (the frame graph is planar)')
+            return
+        except ValueError as exc:
+            self._warn('bad link', f'ignored link {parent!r} -> {child!r}: {exc}')
+            return
+        try:
+            restarted = self.graph.set_transform(parent, child, stamp_ns, pose, static=static)
+        except (FrameError, ValueError) as exc:
+            self._warn('bad link', f'ignored link {parent!r} -> {child!r}: {exc}')
+            return
+        if restarted:
+            self._warn('restart', f'time went backwards on {parent!r} -> {child!r}: '
+                       'its history restarts')
+
+    def unregister(self) -> None:
+        """Destroy the subscriptions."""
+        for sub in self._subs:
+            self._node.destroy_subscription(sub)
+        self._subs = []
