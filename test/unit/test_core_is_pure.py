@@ -10,8 +10,10 @@ import sys
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
-CORE = ['se2', 'frames', 'kinematics', 'scan']
+CORE = ['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room', 'drive_model']
 ALLOWED = {'numpy', 'planar_robot', '__future__'} | set(sys.stdlib_module_names)
+FILE_FORMATS = {'room': {'yaml'}}
+"""Modules that read a file format: the parser they need, nothing of ROS."""
 
 
 @pytest.mark.parametrize('module', CORE)
@@ -24,12 +26,12 @@ def test_core_imports_only_numpy_and_stdlib(module: str) -> None:
         elif isinstance(node, ast.ImportFrom) and node.level == 0:
             imported.add(node.module.split('.')[0])
     assert imported, 'the scan found no imports at all: it is broken'
-    assert imported <= ALLOWED, f'{module} imports {sorted(imported - ALLOWED)}'
+    allowed = ALLOWED | FILE_FORMATS.get(module, set())
+    assert imported <= allowed, f'{module} imports {sorted(imported - allowed)}'
 
 
 def test_core_loads_without_rclpy_in_a_fresh_interpreter() -> None:
-    code = ('import sys; import planar_robot.se2, planar_robot.frames, '
-            'planar_robot.kinematics, planar_robot.scan; '
+    code = ('import sys; ' + '; '.join(f'import planar_robot.{m}' for m in CORE) + '; '
             "bad = [m for m in sys.modules if m.split('.')[0] in "
             "('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs', 'nav_msgs', "
             "'sensor_msgs', 'builtin_interfaces')]; print(bad); sys.exit(1 if bad else 0)")
