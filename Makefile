@@ -24,7 +24,7 @@ $(VPY):
 	$(PY) -m venv $(VENV)
 	touch $(VENV)/COLCON_IGNORE
 
-$(STAMP): requirements.txt | $(VPY)
+$(STAMP): requirements.txt requirements-workspace.txt | $(VPY)
 	$(VPY) -m pip install --disable-pip-version-check -q -r requirements.txt
 	touch $@
 

@@ -21,9 +21,16 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- mcap, rosbags, zstandard and matplotlib are pip requirements (requirements.txt) -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- mcap, rosbags and zstandard have no apt rosdep key: requirements-workspace.txt
+       (rosbags' python3-rosbags-pip key would pip-install it system-wide; the README's
+       recipe keeps every pip package in one venv instead) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-psutil</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,0 +1,77 @@
+"""Console entry points: a missing Python dependency is one line, not a traceback.
+
+Each tool is imported when it runs, so a missing package is named with the command that
+installs it. In the pip world (``make setup``) every dependency is in the venv. In a ROS 2
+workspace the ROS ones come from the install, numpy/PyYAML/matplotlib/Pillow from rosdep
+(package.xml), and the few with no rosdep key from ``requirements-workspace.txt`` (README, "In
+a ROS 2 Jazzy workspace").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import importlib
+import sys
+
+__all__ = ['EXIT_MISSING', 'MISSING_HINT', 'run_main']
+
+EXIT_MISSING = 2
+"""Exit status of a tool that cannot start: a Python package it needs is missing."""
+
+PIP = 'pip install -r {requirements}'
+ROSDEP = 'rosdep install --from-paths src --ignore-src -y'
+MISSING_HINT = {
+    'mcap': ('mcap', PIP), 'rosbags': ('rosbags', PIP), 'zstandard': ('zstandard', PIP),
+    'lz4': ('lz4', PIP), 'ruamel': ('ruamel.yaml', PIP), 'foxglove': ('foxglove-sdk', PIP),
+    'numpy': ('numpy', ROSDEP), 'yaml': ('PyYAML', ROSDEP),
+    'matplotlib': ('matplotlib', ROSDEP), 'PIL': ('Pillow', ROSDEP),
+    'tf2_msgs': ('tf2_msgs', f'{ROSDEP} (pip world: make setup builds it)'),
+}
+"""Top-level import name -> (package, the command that installs it)."""
+
+
+def run_main(module: str, prog: str, function: str = 'main') -> int:
+    """Import ``module`` and return ``module.function()``; a missing dependency is one line."""
+    try:
+        main: Callable[[], int | None] = getattr(importlib.import_module(module), function)
+    except ModuleNotFoundError as exc:
+        top = (exc.name or '').split('.')[0]
+        if top not in MISSING_HINT:
+            raise
+        package, command = MISSING_HINT[top]
+        command = command.format(requirements=_requirements_file())
+        print(f"{prog}: error: the Python package '{package}' is not installed "
+              f'(needed by {module}); install it with: {command}', file=sys.stderr)
+        return EXIT_MISSING
+    return int(main() or 0)
+
+
+def _requirements_file() -> str:
+    """The installed ``requirements-workspace.txt`` (its source-tree name if not installed)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return f'{get_package_share_directory("planar_robot")}/requirements-workspace.txt'
+    except (ImportError, LookupError):
+        return 'requirements-workspace.txt'
+
+
+def _tool(module: str, prog: str) -> Callable[[], int]:
+    def entry() -> int:
+        return run_main(module, prog)
+
+    entry.__name__ = prog
+    entry.__doc__ = f'``{prog}``: ``{module}.main()``.'
+    return entry
+
+
+diffdrive_sim = _tool('planar_robot.nodes.diffdrive_sim', 'diffdrive_sim')
+drive_script = _tool('planar_robot.nodes.drive_script', 'drive_script')
+scan_replayer = _tool('planar_robot.nodes.scan_replayer', 'scan_replayer')
+scan_to_world = _tool('planar_robot.nodes.scan_to_world', 'scan_to_world')
+bag_record = _tool('planar_robot.bag.record_cli', 'bag_record')
+bag_play = _tool('planar_robot.bag.play_cli', 'bag_play')
+bag_info = _tool('planar_robot.bag.info_cli', 'bag_info')
+bag_repair = _tool('planar_robot.bag.repair_cli', 'bag_repair')
+plot_bag = _tool('planar_robot.lab.plot_bag', 'plot_bag')
+lab_demo = _tool('planar_robot.lab.demo', 'lab_demo')

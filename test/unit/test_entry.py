@@ -1,0 +1,54 @@
+"""Console entry points: a missing Python dependency is one line naming it and its install."""
+
+from __future__ import annotations
+
+from pathlib import Path
+import subprocess
+import sys
+
+from ament_index_python.packages import get_package_share_directory
+import pytest
+
+from planar_robot.entry import EXIT_MISSING
+
+
+def run_without(module: str, entry: str, *argv: str) -> subprocess.CompletedProcess[str]:
+    """Run ``planar_robot.entry.<entry>`` in a fresh interpreter where ``module`` is absent."""
+    code = (f'import sys; sys.modules[{module!r}] = None; sys.argv = [{entry!r}, *{argv!r}]; '
+            f'from planar_robot import entry; sys.exit(entry.{entry}())')
+    return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+
+
+@pytest.mark.parametrize(('module', 'entry', 'package', 'how'), [
+    ('rosbags', 'lab_demo', 'rosbags', 'requirements-workspace.txt'),
+    ('mcap', 'bag_record', 'mcap', 'requirements-workspace.txt'),
+    ('matplotlib', 'plot_bag', 'matplotlib', 'rosdep install'),
+])
+def test_a_missing_dependency_is_one_line(module: str, entry: str, package: str,
+                                          how: str) -> None:
+    done = run_without(module, entry, '--help')
+    assert done.returncode == EXIT_MISSING
+    assert done.stdout == ''
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith(f"{entry}: error: the Python package '{package}' is not "
+                               'installed')
+    assert how in lines[0]
+    if how == 'requirements-workspace.txt':  # the installed copy, a path that exists
+        path = lines[0].split('pip install -r ')[1].strip()
+        assert path == str(Path(get_package_share_directory('planar_robot'))
+                           / 'requirements-workspace.txt')
+        assert Path(path).is_file()
+
+
+def test_an_unexpected_missing_module_is_not_hidden() -> None:
+    done = run_without('planar_robot.bag.writer', 'bag_record', '--help')
+    assert done.returncode == 1
+    assert 'Traceback' in done.stderr and 'planar_robot.bag.writer' in done.stderr
+
+
+def test_with_everything_installed_the_tool_runs() -> None:
+    done = run_without('no_such_module_at_all', 'bag_info', '--help')
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith('usage: bag_info')
