@@ -9,8 +9,8 @@ With both constant over ``t`` the robot follows an arc about the ICC, radius ``R
     th' = th + w t
 
 Written with the half-angle identity this is ``x' = x + v t cos(th + w t / 2) sinc(w t / 2)``
-(and ``sin`` for y), which stays exact as ``w -> 0`` where ``R`` blows up. ``sinc`` uses its
-Taylor series below ``|u| < SERIES_BELOW``: the straight-line branch (``x' = x + v t cos th``
+(and ``sin`` for y), which stays exact as ``w -> 0`` where ``R`` blows up. ``se2.sinc`` uses
+its Taylor series below ``|u| < SERIES_BELOW``: the straight-line branch (``x' = x + v t cos th``
 at ``w = 0``). Both branches agree at the seam to rounding (tested).
 """
 
@@ -22,25 +22,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from planar_robot._typing import Array
-from planar_robot.se2 import check_pose, wrap_angle
+from planar_robot.se2 import SERIES_BELOW, check_pose, wrap_angle
+from planar_robot.se2 import sinc as _sinc
 
 __all__ = [
     'SERIES_BELOW', 'Trajectory', 'body_to_wheels', 'check_actions', 'diffdrive', 'pose_at',
     'simulate', 'wheel_linear_speed', 'wheels_to_body',
 ]
-
-
-SERIES_BELOW = 1e-3
-"""|w t / 2| (rad) below which sinc uses its series: the straight-line branch."""
-
-
-def _sinc(u: Array) -> Array:
-    """``sin(u) / u`` with its series ``1 - u^2/6 + u^4/120`` near 0 (error < u^6/5040)."""
-    u = np.asarray(u, dtype=np.float64)
-    small = np.abs(u) < SERIES_BELOW
-    safe = np.where(small, 1.0, u)
-    u2 = u * u
-    return np.where(small, 1.0 - u2 / 6.0 + u2 * u2 / 120.0, np.sin(safe) / safe)
 
 
 def wheel_linear_speed(phi_dot: ArrayLike, wheel_radius: float) -> Array:

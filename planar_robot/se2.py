@@ -9,9 +9,16 @@ coordinates times ``B2A`` gives its coordinates in A)::
 
 Names say the direction: ``laser2odom = base2odom @ laser2base``. Every function accepts
 batches: poses ``(..., 3)``, transforms ``(..., 3, 3)``. Units are metres and radians.
+
+Motion between two poses: ``exp`` and ``log`` map between a pose and the constant body twist
+``[vx, vy, w]`` that reaches it in unit time (the SE(2) exponential in pose form), and
+``interpolate`` follows that twist (``'arc'``) or the straight chord (``'linear'``).
 """
 
 from __future__ import annotations
+
+import math
+import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -19,20 +26,44 @@ from numpy.typing import ArrayLike
 from planar_robot._typing import Array
 
 __all__ = [
-    'check_pose', 'compose', 'invert', 'matrix_to_pose', 'pose_to_matrix', 'quaternion_to_yaw',
-    'relative_pose', 'transform_points', 'wrap_angle', 'yaw_to_quaternion',
+    'INTERPOLATIONS', 'ORTHONORMAL_TOLERANCE', 'SERIES_BELOW', 'check_pose', 'check_transform',
+    'compose', 'exp', 'interpolate', 'interpolate_one', 'invert', 'log', 'matrix_to_pose',
+    'pose_to_matrix', 'quaternion_to_yaw', 'relative_pose', 'sinc', 'transform_points',
+    'wrap_angle', 'yaw_to_quaternion',
 ]
+
+ORTHONORMAL_TOLERANCE = 1e-6
+"""Largest entry of ``|R^T R - I|`` and ``|det R - 1|`` a transform's rotation may have."""
+SERIES_BELOW = 1e-3
+"""|u| (rad) below which ``sinc`` uses its Taylor series (the straight-line branch)."""
+INTERPOLATIONS = ('arc', 'linear')
+"""The rules of ``interpolate``: constant twist (exact on arcs) or chord plus shortest yaw."""
 
 
 def wrap_angle(angle: ArrayLike) -> Array:
     """Wrap angles (rad) to (-pi, pi], the convention of ROS messages.
 
-    ``pi - ((pi - a) mod 2 pi)``; the lab's ``mod(a, 2 pi)`` gives [0, 2 pi) instead.
+    ``pi - ((pi - a) mod 2 pi)`` outside that range; angles already in it are returned as
+    they are, to the bit. (The lab's ``mod(a, 2 pi)`` gives [0, 2 pi) instead.)
     """
     a = np.asarray(angle, dtype=np.float64)
     wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
     # mod may round up to exactly 2 pi for tiny negative arguments: map -pi back to +pi.
-    return np.where(wrapped <= -np.pi, np.pi, wrapped)
+    wrapped = np.where(wrapped <= -np.pi, np.pi, wrapped)
+    return np.where((a > -np.pi) & (a <= np.pi), a, wrapped)
+
+
+def sinc(u: ArrayLike) -> Array:
+    """``sin(u) / u`` (unnormalized), with its series ``1 - u^2/6 + u^4/120`` for |u| < 1e-3.
+
+    The series' error is below ``u^6 / 5040`` (2e-22 at the seam): both branches agree there
+    to rounding, and ``u = 0`` gives exactly 1.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    small = np.abs(u) < SERIES_BELOW
+    safe = np.where(small, 1.0, u)
+    u2 = u * u
+    return np.where(small, 1.0 - u2 / 6.0 + u2 * u2 / 120.0, np.sin(safe) / safe)
 
 
 def check_pose(pose: ArrayLike, name: str = 'pose') -> Array:
@@ -44,6 +75,54 @@ def check_pose(pose: ArrayLike, name: str = 'pose') -> Array:
     if not np.all(np.isfinite(p)):
         raise ValueError(f'{name} must be finite, got {p.tolist()}')
     return p
+
+
+def check_transform(A2B: ArrayLike, strict: bool = True, name: str = 'transform') -> Array:
+    """Return ``A2B`` as a ``(..., 3, 3)`` float array after checking it is rigid.
+
+    Parameters
+    ----------
+    A2B : array-like, shape (..., 3, 3)
+        Homogeneous transforms from frame A to frame B.
+    strict : bool
+        A rotation part that is not a rotation (``|R^T R - I|`` or ``|det R - 1|`` above
+        ``ORTHONORMAL_TOLERANCE``) raises when True, warns (``UserWarning``) when False.
+    name : str
+        What the error messages call the argument.
+
+    Raises
+    ------
+    ValueError
+        Wrong shape, non-finite entries, a bottom row other than ``[0, 0, 1]``, or (strict)
+        a rotation part that is not orthonormal with determinant +1.
+    """
+    T = np.asarray(A2B, dtype=np.float64)
+    if T.ndim < 2 or T.shape[-2:] != (3, 3):
+        raise ValueError(f'{name} must be a 3x3 homogeneous transform (shape (..., 3, 3)), '
+                         f'got shape {T.shape}')
+    flat = T.reshape(-1, 3, 3)
+    finite = np.isfinite(flat).all(axis=(1, 2))
+    if not finite.all():
+        first = int(np.argmin(finite))
+        raise ValueError(f'{name} must be finite, got {flat[first].tolist()}'
+                         + (f' (transform {first} of {len(flat)})' if T.ndim > 2 else ''))
+    rigid_row = (flat[:, 2] == (0.0, 0.0, 1.0)).all(axis=1)
+    if not rigid_row.all():
+        first = int(np.argmin(rigid_row))
+        raise ValueError(f'{name} must have the bottom row [0, 0, 1], got '
+                         f'{flat[first, 2].tolist()}'
+                         + (f' (transform {first} of {len(flat)})' if T.ndim > 2 else ''))
+    R = flat[:, :2, :2]
+    gram = np.swapaxes(R, -1, -2) @ R - np.eye(2)
+    det = R[:, 0, 0] * R[:, 1, 1] - R[:, 0, 1] * R[:, 1, 0]
+    error = max(float(np.max(np.abs(gram))), float(np.max(np.abs(det - 1.0))))
+    if error > ORTHONORMAL_TOLERANCE:
+        message = (f'{name} must have a rotation as its upper-left 2x2 block (orthonormal, '
+                   f'determinant +1): off by {error:.3g} > {ORTHONORMAL_TOLERANCE:g}')
+        if strict:
+            raise ValueError(message)
+        warnings.warn(message, stacklevel=2)
+    return T
 
 
 def pose_to_matrix(x: ArrayLike, y: ArrayLike, theta: ArrayLike) -> Array:
@@ -61,19 +140,23 @@ def pose_to_matrix(x: ArrayLike, y: ArrayLike, theta: ArrayLike) -> Array:
     return T
 
 
-def matrix_to_pose(T: ArrayLike) -> Array:
-    """Pose ``(..., 3)`` = ``[x, y, theta]`` of a homogeneous transform; theta in (-pi, pi]."""
-    T = np.asarray(T, dtype=np.float64)
+def matrix_to_pose(A2B: ArrayLike, check: bool = True) -> Array:
+    """Pose ``(..., 3)`` = ``[x, y, theta]`` of frame A in B; theta in (-pi, pi].
+
+    ``A2B`` ``(..., 3, 3)`` is checked with ``check_transform`` unless ``check`` is False.
+    """
+    T = check_transform(A2B) if check else np.asarray(A2B, dtype=np.float64)
     theta = wrap_angle(np.arctan2(T[..., 1, 0], T[..., 0, 0]))
     return np.stack([T[..., 0, 2], T[..., 1, 2], theta], axis=-1)
 
 
-def invert(T: ArrayLike) -> Array:
-    """Inverse of rigid transforms in closed form: ``[[R^T, -R^T t], [0 0 1]]``.
+def invert(A2B: ArrayLike, check: bool = True) -> Array:
+    """``B2A``, the inverse of rigid transforms ``A2B`` ``(..., 3, 3)``, in closed form.
 
-    (The lab text prints the bottom row as ``0 1 1``; it is ``0 0 1``.)
+    ``[[R^T, -R^T t], [0 0 1]]`` (the lab text prints the bottom row as ``0 1 1``; it is
+    ``0 0 1``). ``A2B`` is checked with ``check_transform`` unless ``check`` is False.
     """
-    T = np.asarray(T, dtype=np.float64)
+    T = check_transform(A2B) if check else np.asarray(A2B, dtype=np.float64)
     R = T[..., :2, :2]
     t = T[..., :2, 2]
     Rt = np.swapaxes(R, -1, -2)
@@ -85,7 +168,11 @@ def invert(T: ArrayLike) -> Array:
 
 
 def compose(*Ts: ArrayLike) -> Array:
-    """Product ``Ts[0] @ Ts[1] @ ...`` (batches broadcast); ``compose()`` is the identity."""
+    """Product ``Ts[0] @ Ts[1] @ ...`` (batches broadcast); ``compose()`` is the identity.
+
+    Chain the frames outside in: ``compose(B2A, C2B)`` is ``C2A``, and
+    ``compose(B2A, C2B, D2C)`` is ``D2A``.
+    """
     out = np.eye(3)
     for T in Ts:
         out = out @ np.asarray(T, dtype=np.float64)
@@ -110,17 +197,131 @@ def relative_pose(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
                     axis=-1)
 
 
-def transform_points(T: ArrayLike, points: ArrayLike) -> Array:
-    """Apply ``T`` (3, 3) to ``(N, 2)`` points: ``T @ [px, py, 1]^T``, returned as ``(N, 2)``.
+def exp(twist: ArrayLike) -> Array:
+    """Pose ``(..., 3)`` reached from the origin in unit time at the constant body twist.
 
-    ``T`` may also be a batch ``(N, 3, 3)``, one transform per point (per-beam projection).
+    ``twist`` ``(..., 3)`` is ``[vx, vy, w]`` (m, m, rad per unit time) in the moving frame.
+    With ``h = w / 2`` the end pose is ``[x, y] = sinc(h) R(h) [vx, vy]``, ``theta = w``
+    (``R(h)`` the rotation by ``h``): the chord of the arc, of length ``|v| sinc(h)``, points
+    along the mean heading ``h``. At ``w = 0`` it is the straight line ``[vx, vy, 0]``. The
+    heading is not wrapped (``exp`` of a twist turning by 3 pi ends at theta = 3 pi).
     """
-    T = np.asarray(T, dtype=np.float64)
-    pts = np.asarray(points, dtype=np.float64)
+    xi = np.asarray(twist, dtype=np.float64)
+    h = 0.5 * xi[..., 2]
+    k = sinc(h)
+    c, s = np.cos(h), np.sin(h)
+    return np.stack([k * (c * xi[..., 0] - s * xi[..., 1]),
+                     k * (s * xi[..., 0] + c * xi[..., 1]), xi[..., 2]], axis=-1)
+
+
+def log(pose: ArrayLike) -> Array:
+    """The constant body twist ``[vx, vy, w]`` ``(..., 3)`` that reaches ``pose`` in unit time.
+
+    The inverse of ``exp`` for headings in (-pi, pi]: ``w`` is the wrapped heading (the
+    shortest turn) and ``[vx, vy] = R(-h) [x, y] / sinc(h)`` with ``h = w / 2``;
+    ``sinc(h) >= 2 / pi`` there, so no singularity, and ``w = 0`` is the straight line.
+    """
+    p = np.asarray(pose, dtype=np.float64)
+    w = wrap_angle(p[..., 2])
+    h = 0.5 * w
+    k = sinc(h)
+    c, s = np.cos(h), np.sin(h)
+    return np.stack([(c * p[..., 0] + s * p[..., 1]) / k,
+                     (-s * p[..., 0] + c * p[..., 1]) / k, w], axis=-1)
+
+
+def interpolate(pose_a: ArrayLike, pose_b: ArrayLike, fraction: ArrayLike,
+                rule: str = 'arc') -> Array:
+    """Poses ``(..., 3)`` a ``fraction`` of the way from ``pose_a`` to ``pose_b`` (0 -> a, 1 -> b).
+
+    ``pose_a``, ``pose_b`` ``(..., 3)`` are poses in one common frame, ``fraction`` broadcasts
+    against their ``[..., 0]``. Rules:
+
+    ``'arc'``: along the constant body twist from a to b, ``a @ exp(f * log(a^-1 b))``: exact
+    for a differential-drive robot at constant wheel speeds (a circular arc, or a straight
+    line), whatever the heading. Since 2D rotations commute this reduces to::
+
+        [x, y] = a_xy + f sinc(f h) / sinc(h) * R((f - 1) h) (b_xy - a_xy),
+        theta = th_a + f d,     d = wrap(th_b - th_a),  h = d / 2
+
+    ``'linear'``: tf2's rule, the chord ``a_xy + f (b_xy - a_xy)`` and the shortest yaw
+    ``th_a + f d``; on an arc of speed v, turn rate w and duration dt it is off the arc by the
+    sagitta ``v / w (1 - cos(w dt / 2)) ~ v w dt^2 / 8`` at mid-interval.
+
+    Both rules give the same poses when ``d = 0`` (straight motion), exactly. The turn
+    between a and b is taken as the shortest one (|d| <= pi); theta is not wrapped (it stays
+    within pi of ``th_a``), so ``fraction = 0`` gives ``pose_a`` exactly.
+    """
+    if rule not in INTERPOLATIONS:
+        raise ValueError(f'rule must be one of {INTERPOLATIONS}, got {rule!r}')
+    a = np.asarray(pose_a, dtype=np.float64)
+    b = np.asarray(pose_b, dtype=np.float64)
+    f = np.asarray(fraction, dtype=np.float64)
+    dx = b[..., 0] - a[..., 0]
+    dy = b[..., 1] - a[..., 1]
+    d = wrap_angle(b[..., 2] - a[..., 2])
+    theta = a[..., 2] + f * d
+    if rule == 'linear':
+        x, y = a[..., 0] + f * dx, a[..., 1] + f * dy
+    else:
+        h = 0.5 * d
+        k = f * sinc(f * h) / sinc(h)
+        phi = (f - 1.0) * h
+        c, s = np.cos(phi), np.sin(phi)
+        x = a[..., 0] + k * (c * dx - s * dy)
+        y = a[..., 1] + k * (s * dx + c * dy)
+    x, y, theta = np.broadcast_arrays(x, y, theta)
+    return np.stack([x, y, theta], axis=-1)
+
+
+def interpolate_one(pose_a: tuple[float, float, float], pose_b: tuple[float, float, float],
+                    fraction: float, rule: str = 'arc') -> tuple[float, float, float]:
+    """``interpolate`` for one pair of poses as Python floats, with ``math`` (no numpy).
+
+    The same formulas and branches as ``interpolate`` (the frame graph's one-stamp lookup
+    runs this: numpy's per-call overhead is most of the time at one stamp).
+    """
+    xa, ya, tha = pose_a
+    dx, dy = pose_b[0] - xa, pose_b[1] - ya
+    d = pose_b[2] - tha
+    if not -math.pi < d <= math.pi:
+        d = float(wrap_angle(d))
+    theta = tha + fraction * d
+    if rule == 'linear':
+        return xa + fraction * dx, ya + fraction * dy, theta
+    if rule != 'arc':
+        raise ValueError(f'rule must be one of {INTERPOLATIONS}, got {rule!r}')
+    h = 0.5 * d
+    k = fraction * _sinc_one(fraction * h) / _sinc_one(h)
+    phi = (fraction - 1.0) * h
+    c, s = math.cos(phi), math.sin(phi)
+    return xa + k * (c * dx - s * dy), ya + k * (s * dx + c * dy), theta
+
+
+def _sinc_one(u: float) -> float:
+    """``sinc`` of one Python float, same branches."""
+    if abs(u) < SERIES_BELOW:
+        u2 = u * u
+        return 1.0 - u2 / 6.0 + u2 * u2 / 120.0
+    return math.sin(u) / u
+
+
+def transform_points(A2B: ArrayLike, points_A: ArrayLike, check: bool = True) -> Array:
+    """``points_B`` ``(N, 2)``: points ``(N, 2)`` given in frame A, expressed in frame B.
+
+    ``A2B @ [px, py, 1]^T`` per point. ``A2B`` is one ``(3, 3)`` transform or ``(N, 3, 3)``,
+    one per point (per-beam projection); it is checked with ``check_transform`` unless
+    ``check`` is False.
+    """
+    T = check_transform(A2B) if check else np.asarray(A2B, dtype=np.float64)
+    pts = np.asarray(points_A, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise ValueError(f'points must have shape (N, 2), got {pts.shape}')
     if T.ndim == 2:
         return pts @ T[:2, :2].T + T[:2, 2]
+    if T.shape != (pts.shape[0], 3, 3):
+        raise ValueError(f'need one (3, 3) transform or one per point ({pts.shape[0]}, 3, 3), '
+                         f'got shape {T.shape}')
     return np.einsum('nij,nj->ni', T[..., :2, :2], pts) + T[..., :2, 2]
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
-from planar_robot import se2
+from planar_robot import kinematics, se2
 
 coord = st.floats(-100.0, 100.0, allow_nan=False)
 angle = st.floats(-10.0, 10.0, allow_nan=False)
@@ -168,3 +168,153 @@ def test_batches_broadcast() -> None:
 def test_check_pose_rejects(bad: list[float]) -> None:
     with pytest.raises(ValueError, match='pose'):
         se2.check_pose(bad)
+
+
+def test_wrap_angle_keeps_angles_in_range_to_the_bit() -> None:
+    a = np.random.default_rng(4).uniform(-np.pi, np.pi, 1000)
+    assert np.array_equal(se2.wrap_angle(a), a)
+
+
+# check_transform and the functions that call it.
+
+def test_check_transform_accepts_rigid_transforms() -> None:
+    T = se2.pose_to_matrix([1.0, -2.0], [3.0, 0.5], [0.3, -2.9])
+    assert_allclose(se2.check_transform(T), T, rtol=0, atol=0)
+    assert se2.check_transform(T[0].tolist()).shape == (3, 3)
+
+
+@pytest.mark.parametrize(('bad', 'message'), [
+    (np.eye(2), r'shape \(\.\.\., 3, 3\)\), got shape \(2, 2\)'),
+    (np.zeros(9), r'got shape \(9,\)'),
+    (np.array([[1, 0, np.nan], [0, 1, 0], [0, 0, 1]]), 'finite'),
+    (np.array([[1, 0, 0], [0, 1, 0], [0, 1, 1]]), r'bottom row .*got \[0.0, 1.0, 1.0\]'),
+    (np.diag([2.0, 2.0, 1.0]), 'orthonormal'),
+    (np.diag([1.0, -1.0, 1.0]), 'determinant .*off by 2 '),  # a reflection: det -1
+    (np.array([[1, 1e-3, 0], [0, 1, 0], [0, 0, 1]]), r'off by 0\.001'),
+])
+def test_check_transform_rejects(bad: np.ndarray, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        se2.check_transform(bad)
+
+
+def test_check_transform_names_the_bad_one_of_a_batch() -> None:
+    T = se2.pose_to_matrix(np.zeros(4), 0.0, 0.0)
+    T[2, 2, 0] = 0.5
+    with pytest.raises(ValueError, match=r'transform 2 of 4'):
+        se2.check_transform(T)
+
+
+def test_check_transform_not_strict_warns_for_a_non_rotation() -> None:
+    scaled = np.diag([1.01, 1.01, 1.0])
+    with pytest.warns(UserWarning, match='orthonormal'):
+        assert_allclose(se2.check_transform(scaled, strict=False), scaled, rtol=0, atol=0)
+    with pytest.raises(ValueError, match='bottom row'):  # not a matter of tolerance
+        se2.check_transform(np.zeros((3, 3)), strict=False)
+
+
+def test_rotation_tolerance_bound() -> None:
+    # Just inside and just outside ORTHONORMAL_TOLERANCE (the Gram matrix is off by ~2 eps).
+    for eps, ok in ((0.4 * se2.ORTHONORMAL_TOLERANCE, True),
+                    (0.6 * se2.ORTHONORMAL_TOLERANCE, False)):
+        T = np.diag([1.0 + eps, 1.0 + eps, 1.0])
+        if ok:
+            se2.check_transform(T)
+        else:
+            with pytest.raises(ValueError, match='orthonormal'):
+                se2.check_transform(T)
+
+
+@pytest.mark.parametrize('call', [
+    lambda T: se2.invert(T), lambda T: se2.matrix_to_pose(T),
+    lambda T: se2.transform_points(T, np.zeros((1, 2)))])
+def test_checked_callers_refuse_a_non_rigid_transform(call: object) -> None:
+    with pytest.raises(ValueError, match='orthonormal'):
+        call(np.diag([2.0, 2.0, 1.0]))  # type: ignore[operator]
+
+
+def test_check_false_skips_the_check() -> None:
+    # Internal callers pass check=False: the closed forms then apply as they are.
+    S = np.array([[2.0, 0.0, 1.0], [0.0, 2.0, 0.0], [0.0, 0.0, 1.0]])
+    assert_allclose(se2.invert(S, check=False), [[2, 0, -2], [0, 2, 0], [0, 0, 1]], atol=0)
+    assert_allclose(se2.matrix_to_pose(S, check=False), [1.0, 0.0, 0.0], atol=0)
+    assert_allclose(se2.transform_points(S, [[1.0, 1.0]], check=False), [[3.0, 2.0]], atol=0)
+
+
+def test_transform_points_per_point_batch_must_match() -> None:
+    with pytest.raises(ValueError, match=r'\(3, 3, 3\)'):
+        se2.transform_points(np.broadcast_to(np.eye(3), (2, 3, 3)), np.zeros((3, 2)))
+
+
+# The SE(2) exponential in pose form, and interpolation along it.
+
+def test_sinc_branches_agree_at_the_seam() -> None:
+    assert se2.sinc(0.0) == 1.0
+    lo = se2.sinc(se2.SERIES_BELOW * (1 - 1e-12))
+    hi = se2.sinc(se2.SERIES_BELOW * (1 + 1e-12))
+    assert abs(float(lo - hi)) < 1e-15
+    u = np.array([1e-4, 0.3, -2.0, np.pi])
+    assert_allclose(se2.sinc(u), np.sin(u) / u, rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize(('v_left', 'v_right', 't'), [
+    (0.6, 1.4, 0.5), (1.4, 0.6, 2.0), (-1.0, 1.0, 0.7), (0.7, 0.7, 3.0), (-0.3, -0.9, 1.1)])
+def test_exp_is_the_diffdrive_arc(v_left: float, v_right: float, t: float) -> None:
+    # kinematics.diffdrive (ICC arc) from the origin for t seconds is exp([v t, 0, w t]).
+    L = 0.4
+    v, w = (v_right + v_left) / 2, (v_right - v_left) / L
+    expected = kinematics.diffdrive([0.0, 0.0, 0.0], v_left, v_right, t, L)
+    got = se2.exp([v * t, 0.0, w * t])
+    assert_allclose(got[:2], expected[:2], rtol=0, atol=1e-12)
+    assert np.cos(got[2] - expected[2]) == pytest.approx(1.0, abs=1e-15)
+
+
+twists = st.tuples(coord, coord, st.floats(-np.pi + 1e-6, np.pi, allow_nan=False))
+
+
+@given(twists)
+def test_log_inverts_exp(twist: tuple[float, float, float]) -> None:
+    assert_allclose(se2.log(se2.exp(twist)), twist, rtol=0, atol=1e-9)
+
+
+@given(poses)
+def test_exp_inverts_log(pose: tuple[float, float, float]) -> None:
+    back = se2.exp(se2.log(pose))
+    assert_allclose(se2.pose_to_matrix(*back), se2.pose_to_matrix(*pose), rtol=0, atol=1e-9)
+
+
+def test_exp_log_batches() -> None:
+    xi = np.random.default_rng(5).uniform(-3, 3, (4, 7, 3))
+    assert se2.exp(xi).shape == (4, 7, 3)
+    assert_allclose(se2.log(se2.exp(xi)), xi, rtol=0, atol=1e-12)
+
+
+@settings(max_examples=200)
+@given(poses, poses, st.floats(0.0, 1.0), st.sampled_from(['arc', 'linear']))
+def test_interpolate_one_is_interpolate(a: tuple, b: tuple, f: float, rule: str) -> None:
+    # The scalar twin (the frame graph's one-stamp path) against the array formula.
+    got = se2.interpolate_one(tuple(map(float, a)), tuple(map(float, b)), f, rule)
+    assert_allclose(got, se2.interpolate(a, b, f, rule), rtol=1e-15, atol=1e-13)
+
+
+@given(poses, poses, st.sampled_from(['arc', 'linear']))
+def test_interpolate_ends(a: tuple, b: tuple, rule: str) -> None:
+    assert_allclose(se2.interpolate(a, b, 0.0, rule), a, rtol=0, atol=0)
+    end = se2.interpolate(a, b, 1.0, rule)
+    assert_allclose(se2.pose_to_matrix(*end), se2.pose_to_matrix(*b), rtol=0, atol=1e-9)
+
+
+@given(poses, poses, st.floats(0.0, 1.0))
+def test_arc_interpolation_follows_one_twist(a: tuple, b: tuple, f: float) -> None:
+    # The definition: a @ exp(f log(a^-1 b)), by matrices.
+    Ta = se2.pose_to_matrix(*a)
+    twist = se2.log(se2.relative_pose(a, b))
+    expected = Ta @ se2.pose_to_matrix(*se2.exp(f * twist))
+    got = se2.interpolate(a, b, f, 'arc')
+    assert_allclose(se2.pose_to_matrix(*got), expected, rtol=0, atol=1e-9)
+
+
+def test_interpolate_rule_is_checked() -> None:
+    with pytest.raises(ValueError, match='rule must be one of'):
+        se2.interpolate([0, 0, 0], [1, 0, 0], 0.5, 'cubic')
+    with pytest.raises(ValueError, match='rule must be one of'):
+        se2.interpolate_one((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 0.5, 'cubic')
