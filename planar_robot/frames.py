@@ -2,24 +2,43 @@
 
 Each link is ``parent -> child`` and holds ``child2parent`` (the child's pose in the parent).
 Frames form a tree; ``lookup(target, source, stamp)`` returns ``source2target`` composed
-along the chain in either direction. A dynamic link is interpolated between its two samples
-nearest the stamp (linear in x and y, shortest arc in yaw); a static link holds for all time.
+along the chain in either direction. A static link holds for all time. A dynamic link is
+interpolated between its two samples around the stamp (``se2.interpolate``):
 
-Stamps are integer nanoseconds (ROS time), so interpolation at 1.7e9 s loses nothing.
+- ``'arc'`` (default): along the constant body twist between them, ``a @ exp(f log(a^-1 b))``,
+  exact for a differential-drive robot whose wheel speeds are constant over the interval
+  (a circular arc), and the same as the linear rule when it drives straight;
+- ``'linear'``: tf2's rule, the chord in x, y and the shortest arc in yaw, off a true arc by
+  about ``v w dt^2 / 8`` at mid-interval.
+
+Stamps are integer nanoseconds (ROS time), so interpolation at 1.7e9 s loses nothing. A
+lookup at one stamp runs on Python floats (no numpy until the returned matrix); an array of
+stamps (per-beam times) is vectorized over the samples it touches.
 """
 
 from __future__ import annotations
 
-from bisect import bisect_left
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planar_robot._typing import SECOND_NS, Array
-from planar_robot.se2 import check_pose, invert, pose_to_matrix, wrap_angle
+from planar_robot.se2 import (
+    INTERPOLATIONS,
+    check_pose,
+    interpolate,
+    interpolate_one,
+    invert,
+    pose_to_matrix,
+)
 
-__all__ = ['ExtrapolationError', 'FrameError', 'FrameGraph', 'FrameLoopError', 'UnknownFrameError']
+__all__ = [
+    'ConnectivityError', 'ExtrapolationError', 'FrameError', 'FrameGraph', 'FrameLoopError',
+    'UnknownFrameError',
+]
 
 
 class FrameError(ValueError):
@@ -27,7 +46,11 @@ class FrameError(ValueError):
 
 
 class UnknownFrameError(FrameError):
-    """A frame the graph has never heard of, or two frames in different trees."""
+    """A frame the graph has never heard of."""
+
+
+class ConnectivityError(FrameError):
+    """Two known frames in different trees: no chain joins them (tf2's ConnectivityException)."""
 
 
 class FrameLoopError(FrameError):
@@ -43,20 +66,31 @@ class ExtrapolationError(FrameError):
         self.child = child
 
 
+Rigid = tuple[float, float, float, float]
+"""A rigid transform as Python floats ``(cos th, sin th, x, y)``: the one-stamp fast path."""
+
+
 @dataclass
 class _Link:
     parent: str
+    child: str
     static: bool
     stamps: list[int] = field(default_factory=list)
-    poses: list[Array] = field(default_factory=list)
-    _cache: tuple[NDArray[np.int64], Array] | None = None
-    matrix: Array | None = None
-    """A static link's ``child2parent`` (3, 3), computed once."""
+    poses: list[tuple[float, float, float]] = field(default_factory=list)
+    """``child2parent`` as (x, y, theta) at each stamp, in stamp order."""
 
-    def arrays(self) -> tuple[NDArray[np.int64], Array]:
-        if self._cache is None:
-            self._cache = (np.asarray(self.stamps, dtype=np.int64), np.vstack(self.poses))
-        return self._cache
+
+@dataclass
+class _Static:
+    """A run of consecutive static links of a chain, composed once: ``lower2upper``."""
+
+    rigid: Rigid
+    matrix: Array
+
+
+_Step = _Link | _Static
+_Plan = tuple[tuple[_Step, ...], tuple[_Step, ...]]
+"""The steps up from the source and from the target to their common ancestor, bottom first."""
 
 
 class FrameGraph:
@@ -65,20 +99,27 @@ class FrameGraph:
     ``history_ns``: how far back a dynamic link keeps samples (default 10 s).
     ``tolerance_ns``: how far past its first/last sample a link may be looked up, holding
     that sample (default 0: no extrapolation at all).
+    ``interpolation``: ``'arc'`` (constant twist, default) or ``'linear'`` (tf2's rule).
     A sample older than the newest by more than ``history_ns`` means time went backwards
     (a bag looped, /clock was reset): the link's history restarts from it.
     """
 
-    def __init__(self, history_ns: int = 10 * SECOND_NS, tolerance_ns: int = 0) -> None:
+    def __init__(self, history_ns: int = 10 * SECOND_NS, tolerance_ns: int = 0,
+                 interpolation: str = 'arc') -> None:
         if history_ns <= 0:
             raise ValueError(f'history_ns must be > 0, got {history_ns}')
         if tolerance_ns < 0:
             raise ValueError(f'tolerance_ns must be >= 0, got {tolerance_ns}')
+        if interpolation not in INTERPOLATIONS:
+            raise ValueError(f'interpolation must be one of {INTERPOLATIONS}, '
+                             f'got {interpolation!r}')
         self.history_ns = int(history_ns)
         self.tolerance_ns = int(tolerance_ns)
+        self.interpolation = interpolation
         self._links: dict[str, _Link] = {}
-        self._paths: dict[tuple[str, str], tuple[list[str], list[str]]] = {}
-        """(target, source) -> the links (children) up from each to their common ancestor."""
+        self._plans: dict[tuple[str, str], _Plan] = {}
+        """(target, source) -> its chains, static runs composed; cleared when a link changes
+        parent or kind, or a static link its value."""
 
     @property
     def frames(self) -> set[str]:
@@ -105,39 +146,44 @@ class FrameGraph:
         p = check_pose(pose)
         if p.shape != (3,):
             raise ValueError(f'pose must be one [x, y, theta], got shape {p.shape}')
+        sample = (float(p[0]), float(p[1]), float(p[2]))
         link = self._links.get(child)
         if link is None or link.parent != parent or link.static != static:
             self._check_no_loop(parent, child)
-            link = _Link(parent=parent, static=static)
+            link = _Link(parent=parent, child=child, static=static)
             self._links[child] = link
-            self._paths.clear()
-        link._cache = None
+            self._plans.clear()
         if static:
-            link.stamps, link.poses = [int(stamp_ns)], [p]
-            link.matrix = pose_to_matrix(*p)
+            if link.poses != [sample]:
+                self._plans.clear()
+            link.stamps, link.poses = [int(stamp_ns)], [sample]
             return False
-        return self._insert(link, int(stamp_ns), p)
+        return self._insert(link, int(stamp_ns), sample)
 
-    def _insert(self, link: _Link, stamp: int, pose: Array) -> bool:
+    def _insert(self, link: _Link, stamp: int, pose: tuple[float, float, float]) -> bool:
         restarted = False
         if link.stamps and stamp < link.stamps[-1] - self.history_ns:
             link.stamps, link.poses = [], []
             restarted = True
-        i = bisect_left(link.stamps, stamp)
-        if i < len(link.stamps) and link.stamps[i] == stamp:
-            link.poses[i] = pose
+        if not link.stamps or stamp > link.stamps[-1]:  # the usual case: a newer sample
+            link.stamps.append(stamp)
+            link.poses.append(pose)
         else:
-            link.stamps.insert(i, stamp)
-            link.poses.insert(i, pose)
-        cut = bisect_left(link.stamps, link.stamps[-1] - self.history_ns)
-        if cut:
+            i = bisect_left(link.stamps, stamp)
+            if link.stamps[i] == stamp:
+                link.poses[i] = pose
+            else:
+                link.stamps.insert(i, stamp)
+                link.poses.insert(i, pose)
+        if link.stamps[0] < link.stamps[-1] - self.history_ns:
+            cut = bisect_left(link.stamps, link.stamps[-1] - self.history_ns)
             del link.stamps[:cut], link.poses[:cut]
         return restarted
 
     def clear(self) -> None:
         """Forget every link."""
         self._links.clear()
-        self._paths.clear()
+        self._plans.clear()
 
     def _check_no_loop(self, parent: str, child: str) -> None:
         frame: str | None = parent
@@ -162,63 +208,59 @@ class FrameGraph:
             return None
         return link.stamps[0], link.stamps[-1]
 
-    def _link_matrix(self, child: str, stamps: NDArray[np.int64]) -> Array:
-        """``child2parent`` at each stamp: ``(M, 3, 3)``, or ``(3, 3)`` for a static link."""
-        link = self._links[child]
-        if link.matrix is not None:
-            return link.matrix
-        times, poses = link.arrays()
-        lo, hi = int(times[0]), int(times[-1])
-        first, last = int(stamps.min()), int(stamps.max())
-        if first < lo - self.tolerance_ns or last > hi + self.tolerance_ns:
-            bad = first if first < lo - self.tolerance_ns else last
-            side = 'before the first' if bad < lo else 'after the last'
-            raise ExtrapolationError(
-                f'{link.parent!r} -> {child!r} is unknown at {_fmt(bad)}: '
-                f'{_fmt(abs(bad - (lo if bad < lo else hi)))} {side} sample '
-                f'(samples cover {_fmt(lo)} .. {_fmt(hi)})', link.parent, child)
-        if len(times) == 1:
-            pose = np.broadcast_to(poses[0], (stamps.size, 3))
-        else:
-            s = np.minimum(np.maximum(stamps, lo), hi)
-            j = np.searchsorted(times, s, side='right')
-            j = np.minimum(np.maximum(j, 1), len(times) - 1)
-            t0, t1 = times[j - 1], times[j]
-            frac = (s - t0) / (t1 - t0)
-            p0, p1 = poses[j - 1], poses[j]
-            pose = p0 + frac[:, None] * (p1 - p0)
-            pose[:, 2] = p0[:, 2] + frac * wrap_angle(p1[:, 2] - p0[:, 2])
-        return pose_to_matrix(pose[:, 0], pose[:, 1], pose[:, 2])
-
-    def _chains(self, target: str, source: str) -> tuple[list[str], list[str]]:
-        """The links up from ``source`` and from ``target`` to their common ancestor."""
+    def _plan(self, target: str, source: str) -> _Plan:
+        """The chains up from ``source`` and from ``target`` to their common ancestor."""
         key = (target, source)
-        if key not in self._paths:
+        plan = self._plans.get(key)
+        if plan is None:
             up = self._path_to_root(source)
             down = self._path_to_root(target)
             if up[-1] != down[-1]:
-                raise UnknownFrameError(f'{source!r} and {target!r} are not connected '
+                raise ConnectivityError(f'{source!r} and {target!r} are not connected '
                                         f'(roots {up[-1]!r} and {down[-1]!r})')
             common = next(f for f in up if f in set(down))
-            self._paths[key] = (up[:up.index(common)], down[:down.index(common)])
-        return self._paths[key]
+            plan = (self._steps(up[:up.index(common)]), self._steps(down[:down.index(common)]))
+            self._plans[key] = plan
+        return plan
+
+    def _steps(self, children: list[str]) -> tuple[_Step, ...]:
+        """The links of ``children`` (bottom first), each run of static ones composed once."""
+        steps: list[_Step] = []
+        run: Rigid | None = None
+        for child in children:
+            link = self._links[child]
+            if not link.static:
+                if run is not None:
+                    steps.append(_static(run))
+                    run = None
+                steps.append(link)
+                continue
+            link2parent = _rigid(*link.poses[0])
+            run = link2parent if run is None else _compose(link2parent, run)
+        if run is not None:
+            steps.append(_static(run))
+        return tuple(steps)
 
     def lookup(self, target: str, source: str, stamp_ns: ArrayLike) -> Array:
         """``source2target`` at ``stamp_ns``: (3, 3) for one stamp, (M, 3, 3) for an array.
 
-        Raises ``UnknownFrameError`` or ``ExtrapolationError`` (both ``FrameError``).
+        Raises ``UnknownFrameError``, ``ConnectivityError`` or ``ExtrapolationError`` (all
+        ``FrameError``).
         """
-        stamps = np.atleast_1d(np.asarray(stamp_ns, dtype=np.int64))
-        up, down = self._chains(target, source)
-        source2common: Array = np.eye(3)
-        for child in up:
-            source2common = self._link_matrix(child, stamps) @ source2common
-        target2common: Array = np.eye(3)
-        for child in down:
-            target2common = self._link_matrix(child, stamps) @ target2common
-        out = invert(target2common) @ source2common if down else source2common
-        if np.ndim(stamp_ns) == 0:
-            return out if out.ndim == 2 else out[0]
+        up, down = self._plan(target, source)
+        if isinstance(stamp_ns, (int, np.integer)) or np.ndim(stamp_ns) == 0:
+            stamp = int(stamp_ns)  # type: ignore[arg-type]
+            source2common = self._chain_one(up, stamp)
+            c, s, x, y = (_compose(_invert(self._chain_one(down, stamp)), source2common)
+                          if down else source2common)
+            return np.array((c, -s, x, s, c, y, 0.0, 0.0, 1.0)).reshape(3, 3)
+        stamps = np.asarray(stamp_ns, dtype=np.int64)
+        if stamps.ndim != 1 or stamps.size == 0:
+            raise ValueError(f'stamps must be one stamp or a non-empty (M,) array, '
+                             f'got shape {stamps.shape}')
+        source2common = self._chain(up, stamps)
+        out = (invert(self._chain(down, stamps), check=False) @ source2common
+               if down else source2common)
         return np.broadcast_to(out, (stamps.size, 3, 3)).copy() if out.ndim == 2 else out
 
     def can_transform(self, target: str, source: str, stamp_ns: ArrayLike) -> bool:
@@ -228,6 +270,86 @@ class FrameGraph:
         except FrameError:
             return False
         return True
+
+    def _chain_one(self, steps: tuple[_Step, ...], stamp: int) -> Rigid:
+        """``bottom2top`` of a chain at one stamp, on Python floats."""
+        out: Rigid | None = None
+        for step in steps:
+            T = step.rigid if isinstance(step, _Static) else _rigid(*self._pose_one(step, stamp))
+            out = T if out is None else _compose(T, out)
+        return (1.0, 0.0, 0.0, 0.0) if out is None else out
+
+    def _pose_one(self, link: _Link, stamp: int) -> tuple[float, float, float]:
+        """``child2parent`` of a dynamic link at one stamp, as (x, y, theta)."""
+        stamps = link.stamps
+        j = bisect_right(stamps, stamp)
+        if 0 < j < len(stamps):
+            t0 = stamps[j - 1]
+            return interpolate_one(link.poses[j - 1], link.poses[j],
+                                   (stamp - t0) / (stamps[j] - t0), self.interpolation)
+        self._check_covered(link, stamp, stamp)
+        return link.poses[0] if j == 0 else link.poses[-1]
+
+    def _chain(self, steps: tuple[_Step, ...], stamps: NDArray[np.int64]) -> Array:
+        """``bottom2top`` of a chain at each stamp: ``(M, 3, 3)``, or ``(3, 3)`` if static."""
+        out: Array = np.eye(3)
+        for step in steps:
+            out = (step.matrix if isinstance(step, _Static) else self._poses(step, stamps)) @ out
+        return out
+
+    def _poses(self, link: _Link, stamps: NDArray[np.int64]) -> Array:
+        """``child2parent`` ``(M, 3, 3)`` of a dynamic link at each stamp."""
+        first, last = int(stamps.min()), int(stamps.max())
+        self._check_covered(link, first, last)
+        # Only the samples around [first, last]: a scan's beams span a few of them.
+        lo = max(bisect_right(link.stamps, first) - 1, 0)
+        hi = min(bisect_left(link.stamps, last) + 1, len(link.stamps))
+        poses = np.array(link.poses[lo:hi])
+        if hi - lo == 1:
+            pose = np.broadcast_to(poses[0], (stamps.size, 3))
+        else:
+            times = np.array(link.stamps[lo:hi], dtype=np.int64)
+            s = np.clip(stamps, times[0], times[-1])
+            j = np.clip(np.searchsorted(times, s, side='right'), 1, len(times) - 1)
+            t0 = times[j - 1]
+            pose = interpolate(poses[j - 1], poses[j], (s - t0) / (times[j] - t0),
+                               self.interpolation)
+        return pose_to_matrix(pose[:, 0], pose[:, 1], pose[:, 2])
+
+    def _check_covered(self, link: _Link, first: int, last: int) -> None:
+        """Raise ``ExtrapolationError`` if [first, last] leaves the samples + tolerance."""
+        lo, hi = link.stamps[0], link.stamps[-1]
+        if first >= lo - self.tolerance_ns and last <= hi + self.tolerance_ns:
+            return
+        bad = first if first < lo - self.tolerance_ns else last
+        side = 'before the first' if bad < lo else 'after the last'
+        raise ExtrapolationError(
+            f'{link.parent!r} -> {link.child!r} is unknown at {_fmt(bad)}: '
+            f'{_fmt(abs(bad - (lo if bad < lo else hi)))} {side} sample '
+            f'(samples cover {_fmt(lo)} .. {_fmt(hi)})', link.parent, link.child)
+
+
+def _rigid(x: float, y: float, theta: float) -> Rigid:
+    return math.cos(theta), math.sin(theta), x, y
+
+
+def _compose(B2C: Rigid, A2B: Rigid) -> Rigid:
+    """``A2C = B2C @ A2B`` on Python floats."""
+    c1, s1, x1, y1 = B2C
+    c2, s2, x2, y2 = A2B
+    return (c1 * c2 - s1 * s2, s1 * c2 + c1 * s2,
+            c1 * x2 - s1 * y2 + x1, s1 * x2 + c1 * y2 + y1)
+
+
+def _invert(A2B: Rigid) -> Rigid:
+    """``B2A`` on Python floats: ``[R^T, -R^T t]``."""
+    c, s, x, y = A2B
+    return c, -s, -(c * x + s * y), s * x - c * y
+
+
+def _static(rigid: Rigid) -> _Static:
+    c, s, x, y = rigid
+    return _Static(rigid, np.array(((c, -s, x), (s, c, y), (0.0, 0.0, 1.0))))
 
 
 def _fmt(ns: int) -> str:

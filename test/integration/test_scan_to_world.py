@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 from sensor_msgs.msg import LaserScan, PointCloud2
 
-from planar_robot import adapters
+from planar_robot import adapters, kinematics
 from planar_robot.qos import LATCHED, SENSOR, STATE
 from planar_robot.room import load_room
 from planar_robot.scan import load_scan, valid_mask
@@ -30,6 +30,8 @@ POINT_TOL = 1e-5
 """m: float32 ranges, angles and cloud coordinates at 13 m are each good to ~1e-6 m."""
 ROUNDING = 0.005
 """m: the scan file's two decimals put each range within 5 mm of the true one."""
+SEPARATION = 0.4
+"""m: wheel separation of the test's arcs."""
 
 
 def lab_points(ranges: np.ndarray, index: np.ndarray, robot: tuple[float, ...]) -> np.ndarray:
@@ -108,9 +110,10 @@ def test_2_moving_robot_uses_the_pose_at_the_scan_stamp(spawn: Any, node: Any, s
     _, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
     t0 = now_ns(node)
     static_pub.publish(adapters.pose_to_transform(np.array(LAB_MOUNT), 'base_link', 'laser', t0))
-    # The robot drives along +x at 1 m/s and turns at 0.5 rad/s: samples every 0.1 s, 2 s.
+    # The robot drives an arc at 1 m/s, turning at 0.5 rad/s: samples every 0.1 s, 2 s.
+    v_left, v_right = kinematics.body_to_wheels(1.0, 0.5, SEPARATION)
     for k in range(21):
-        pose = np.array([0.1 * k, 0.0, 0.05 * k])
+        pose = kinematics.diffdrive([0.0, 0.0, 0.0], v_left, v_right, 0.1 * k, SEPARATION)
         frames_pub.publish(adapters.pose_to_transform(pose, 'odom', 'base_link',
                                                       t0 + k * 100_000_000))
     ranges = np.full(361, 3.0)
@@ -120,11 +123,14 @@ def test_2_moving_robot_uses_the_pose_at_the_scan_stamp(spawn: Any, node: Any, s
     xy, cloud = cloud_xy(msg)
     index = cloud['index'].astype(np.intp)
     assert_array_equal(index, np.arange(361))
-    beam_t = 0.55 + index * time_increment  # s after t0; the truth is linear in t
-    expected = np.vstack([lab_points(ranges, np.array([i]), (t, 0.0, 0.5 * t))
-                          for i, t in zip(index, beam_t)])
+    beam_t = 0.55 + index * time_increment  # s after t0: the truth is the arc at that time
+    truth = kinematics.diffdrive([0.0, 0.0, 0.0], v_left, v_right, beam_t, SEPARATION)
+    expected = np.vstack([lab_points(ranges, np.array([i]), tuple(pose))
+                          for i, pose in zip(index, truth)])
+    # Exact interpolation (constant twist): the chord would be off by ~v w dt^2 / 8 = 6e-4 m.
     assert_allclose(xy, expected, atol=POINT_TOL, rtol=0)
-    latest = lab_points(ranges, index, (2.0, 0.0, 1.0))
+    latest = lab_points(ranges, index, tuple(kinematics.diffdrive([0.0, 0.0, 0.0], v_left,
+                                                                  v_right, 2.0, SEPARATION)))
     assert np.min(np.linalg.norm(xy - latest, axis=1)) > 0.5
 
 
