@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import array
+import functools
+
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import TransformStamped, Twist
 from nav_msgs.msg import Odometry
@@ -128,10 +131,14 @@ def laser_scan(ranges: NDArray[np.float64], frame_id: str, stamp_ns: int, angle_
 
 
 def scan_arrays(msg: LaserScan) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """``(ranges, intensities or None)`` of a ``LaserScan`` as float64 arrays."""
+    """``(ranges, intensities or None)`` of a ``LaserScan`` as float64 arrays.
+
+    Intensities are None unless there is one per range (REP-117 allows none at all).
+    """
     ranges = np.asarray(msg.ranges, dtype=np.float64)
-    intensities = np.asarray(msg.intensities, dtype=np.float64)
-    return ranges, (intensities if intensities.size == ranges.size else None)
+    if len(msg.intensities) != ranges.size:
+        return ranges, None
+    return ranges, np.asarray(msg.intensities, dtype=np.float64)
 
 
 _NP_TO_FIELD = {
@@ -144,25 +151,38 @@ _FIELD_TO_NP = {v: k for k, v in _NP_TO_FIELD.items()}
 
 
 def point_cloud(points: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud2:
-    """An unorganized ``PointCloud2`` (height 1) from a structured numpy array, one field each."""
-    if points.dtype.names is None:
-        raise ValueError('points must be a structured array (one named field per PointField)')
-    points = np.ascontiguousarray(points)
+    """An unorganized ``PointCloud2`` (height 1) from a structured numpy array, one field each.
+
+    The ``PointField``s are made once per record layout and shared by the clouds of that
+    layout (each cloud gets its own list): treat them as read-only. ``data`` is set as an
+    ``array.array('B')``: the generated setter copies it at C speed in every mode, where it
+    walks ``bytes`` element by element in Python under ``ROS_PYTHON_CHECK_FIELDS=1`` (and a
+    memoryview or a numpy array always): 0.4 us against 350 us for a 361-point cloud.
+    """
+    if points.dtype.names is None or points.ndim != 1:
+        raise ValueError('points must be a 1-D structured array (one named field per '
+                         f'PointField), got dtype {points.dtype} and shape {points.shape}')
     msg = PointCloud2()
-    msg.header = header(frame_id, stamp_ns)
+    stamp = msg.header.stamp  # filled in place: a new Header and Time cost 1.5 us more
+    stamp.sec, stamp.nanosec = divmod(int(stamp_ns), SECOND_NS)
+    msg.header.frame_id = frame_id
     msg.height = 1
-    msg.width = int(points.shape[0])
-    msg.fields = [
-        PointField(name=name, offset=int(points.dtype.fields[name][1]),
-                   datatype=_NP_TO_FIELD[points.dtype.fields[name][0]], count=1)
-        for name in points.dtype.names
-    ]
+    msg.width = width = points.shape[0]
+    msg.fields = list(_point_fields(points.dtype))
     msg.is_bigendian = False
-    msg.point_step = points.dtype.itemsize
-    msg.row_step = msg.point_step * msg.width
+    msg.point_step = step = points.dtype.itemsize
+    msg.row_step = step * width
     msg.is_dense = True
-    msg.data = points.tobytes()
+    msg.data = array.array('B', points.tobytes())
     return msg
+
+
+@functools.lru_cache(maxsize=16)
+def _point_fields(dtype: np.dtype) -> tuple[PointField, ...]:
+    """The ``PointField``s of a record layout (one per named field, count 1)."""
+    return tuple(PointField(name=name, offset=int(dtype.fields[name][1]),
+                            datatype=_NP_TO_FIELD[dtype.fields[name][0]], count=1)
+                 for name in dtype.names)
 
 
 def point_cloud_array(msg: PointCloud2) -> np.ndarray:

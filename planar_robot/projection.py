@@ -10,16 +10,19 @@ each keeps its beam index. No per-beam Python loop anywhere.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planar_robot._typing import SECOND_NS, Array
-from planar_robot.scan import scan_points
-from planar_robot.se2 import transform_points
+from planar_robot.scan import beam_directions, beam_phasors, check_ranges, valid_mask
+from planar_robot.se2 import check_transform, transform_points
 
-__all__ = ['INDEX_DTYPE', 'beam_stamps', 'cloud_array', 'cloud_dtype', 'project_scan']
+__all__ = [
+    'INDEX_DTYPE', 'beam_stamps', 'cloud_array', 'cloud_dtype', 'project_scan', 'scan_cloud',
+]
 
 INDEX_DTYPE = np.dtype('<u4')
 """Beam index field type in cloud records (uint32)."""
@@ -38,30 +41,92 @@ def beam_stamps(stamp_ns: int, beams: int, time_increment: float) -> NDArray[np.
 
 
 def project_scan(ranges: ArrayLike, angle_min: float, angle_increment: float,
-                 range_min: float, range_max: float,
-                 laser2global: ArrayLike) -> tuple[Array, NDArray[np.intp]]:
+                 range_min: float, range_max: float, laser2global: ArrayLike,
+                 check: bool = True) -> tuple[Array, NDArray[np.intp]]:
     """World points of a scan's valid beams.
 
     ``ranges`` ``(N,)`` m; ``laser2global`` one ``(3, 3)`` transform for the scan or
-    ``(N, 3, 3)``, one per beam. Returns ``(M, 2)`` points (m, global frame) and the
-    ``(M,)`` indices of the valid beams they come from, in beam order. Raises ``ValueError``
-    for non-finite angles or transforms of the wrong shape.
+    ``(N, 3, 3)``, one per beam, checked with ``se2.check_transform`` unless ``check`` is
+    False (a frame graph's lookups are rigid by construction). Returns ``(M, 2)`` points
+    (m, global frame) and the ``(M,)`` indices of the valid beams they come from, in beam
+    order. Raises ``ValueError`` for non-finite angles or transforms of the wrong shape.
+
+    One transform: the valid beams' points ``r_i (cos a_i + 1j sin a_i)`` (cached directions)
+    are rotated and shifted as complex numbers, ``(c + 1j s) p + (x + 1j y)``: the products
+    and sums of ``T @ [px, py, 1]`` for a rigid ``T``, in three array operations.
     """
+    r, index, T = _valid_beams(ranges, angle_min, angle_increment, range_min, range_max,
+                               laser2global, check)
+    if T.ndim == 3:
+        return _per_beam(r, index, angle_min, angle_increment, T), index
+    rotated, shift = _rotated(r, index, angle_min, angle_increment, T)
+    rotated += shift
+    return rotated.view(np.float64).reshape(-1, 2), index
+
+
+def scan_cloud(ranges: ArrayLike, angle_min: float, angle_increment: float,
+               range_min: float, range_max: float, laser2global: ArrayLike,
+               intensities: ArrayLike | None = None, z: float = 0.0,
+               check: bool = True) -> np.ndarray:
+    """``cloud_array(*project_scan(...), intensities, z)`` in one pass: the same records.
+
+    The arguments are those of ``project_scan`` and ``cloud_array``. With one transform the
+    shifted points are rounded to float32 straight into the records (the sum is formed in
+    float64 and rounded once, as in ``cloud_array``).
+    """
+    r, index, T = _valid_beams(ranges, angle_min, angle_increment, range_min, range_max,
+                               laser2global, check)
+    if T.ndim == 3:
+        return cloud_array(_per_beam(r, index, angle_min, angle_increment, T), index,
+                           intensities, z)
+    rotated, shift = _rotated(r, index, angle_min, angle_increment, T)
+    if intensities is None:  # 16-byte records: x, y are a complex64, written in place
+        block = np.zeros((index.size, 4), dtype=np.float32)
+        np.add(rotated, shift, out=block.view(np.complex64)[:, 0])
+    else:  # 20-byte records
+        block = np.zeros((index.size, 5), dtype=np.float32)
+        rotated += shift
+        block[:, :2] = rotated.view(np.float64).reshape(-1, 2)
+    return _records(block, index, intensities, z)
+
+
+def _valid_beams(ranges: ArrayLike, angle_min: float, angle_increment: float,
+                 range_min: float, range_max: float, laser2global: ArrayLike,
+                 check: bool) -> tuple[Array, NDArray[np.intp], Array]:
+    """``(ranges (N,), valid beam indices (M,), laser2global)`` after the input checks."""
     if not (math.isfinite(angle_min) and math.isfinite(angle_increment)):
         raise ValueError(f'angle_min and angle_increment must be finite, got {angle_min} '
                          f'and {angle_increment}')
-    points, mask = scan_points(ranges, angle_min, angle_increment, range_min, range_max)
+    r = check_ranges(ranges)
     T = np.asarray(laser2global, dtype=np.float64)
-    index = np.flatnonzero(mask)
-    valid = points.take(index, axis=0)  # take: several times faster than points[index]
-    if T.shape == (3, 3):
-        return transform_points(T, valid), index
-    if T.shape != (mask.size, 3, 3):
-        raise ValueError(f'laser2global must be (3, 3) or ({mask.size}, 3, 3) for '
-                         f'{mask.size} beams, got shape {T.shape}')
-    return transform_points(T.take(index, axis=0), valid), index
+    if T.shape != (3, 3) and T.shape != (r.size, 3, 3):
+        raise ValueError(f'laser2global must be (3, 3) or ({r.size}, 3, 3) for '
+                         f'{r.size} beams, got shape {T.shape}')
+    if check:
+        check_transform(T, name='laser2global')
+    return r, valid_mask(r, range_min, range_max).nonzero()[0], T
 
 
+def _rotated(r: Array, index: NDArray[np.intp], angle_min: float, angle_increment: float,
+             laser2global: Array) -> tuple[NDArray[np.complex128], complex]:
+    """The valid beams' points rotated into the global frame, as complex, and the shift."""
+    (c, _, x), (s, _, y), _ = laser2global.tolist()
+    rotated = r.take(index) * beam_phasors(r.size, float(angle_min),
+                                           float(angle_increment)).take(index)
+    rotated *= complex(c, s)
+    return rotated, complex(x, y)
+
+
+def _per_beam(r: Array, index: NDArray[np.intp], angle_min: float, angle_increment: float,
+              laser2global: Array) -> Array:
+    """``(M, 2)`` points of the valid beams, each through its own ``(3, 3)`` transform."""
+    directions = beam_directions(r.size, float(angle_min), float(angle_increment))
+    # take: several times faster than fancy indexing.
+    points = r.take(index)[:, None] * directions.take(index, axis=0)
+    return transform_points(laser2global.take(index, axis=0), points, check=False)
+
+
+@functools.lru_cache(maxsize=2)
 def cloud_dtype(intensity: bool = False) -> np.dtype:
     """Record of one cloud point: x, y, z float32 (m)[, intensity float32], index uint32.
 
@@ -83,11 +148,22 @@ def cloud_array(points: ArrayLike, index: ArrayLike, intensities: ArrayLike | No
     idx = np.asarray(index)
     if pts.ndim != 2 or pts.shape[1] != 2 or idx.shape != (pts.shape[0],):
         raise ValueError(f'need (M, 2) points and (M,) indices, got {pts.shape} and {idx.shape}')
-    out = np.empty(pts.shape[0], dtype=cloud_dtype(intensities is not None))
-    out['x'] = pts[:, 0]
-    out['y'] = pts[:, 1]
-    out['z'] = z
+    block = np.zeros((pts.shape[0], 5 if intensities is not None else 4), dtype=np.float32)
+    block[:, :2] = pts
+    return _records(block, idx, intensities, z)
+
+
+def _records(block: NDArray[np.float32], index: ArrayLike, intensities: ArrayLike | None,
+             z: float) -> np.ndarray:
+    """Fill z, intensity, index of the ``(M, 4 or 5)`` float32 ``block``; view it as records.
+
+    x and y are set already. Every field of ``cloud_dtype`` is 4 bytes, so a record is a row
+    of the block (the index column is written through a uint32 view).
+    """
+    if z != 0.0:
+        block[:, 2] = z
     if intensities is not None:
-        out['intensity'] = np.asarray(intensities, dtype=np.float64)[idx]
-    out['index'] = idx
-    return out
+        block[:, 3] = np.asarray(intensities, dtype=np.float64).take(index)
+    block.view(INDEX_DTYPE)[:, -1] = index
+    # frombuffer: a view like block.view(dtype), without its Python-level safety check.
+    return np.frombuffer(block, dtype=cloud_dtype(intensities is not None))

@@ -12,6 +12,7 @@ y left, angles counter-clockwise). A beam is valid iff its range is finite and
 from __future__ import annotations
 
 import functools
+import math
 import os
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from planar_robot._typing import Array
 
 __all__ = [
-    'ScanFileError', 'angle_increment_for', 'beam_angles', 'beam_directions',
+    'ScanFileError', 'angle_increment_for', 'beam_angles', 'beam_directions', 'beam_phasors',
     'check_ranges', 'load_scan',
     'save_scan', 'scan_points', 'valid_mask',
 ]
@@ -119,10 +120,18 @@ def beam_angles(beams: int, angle_min: float, angle_increment: float) -> Array:
 
 
 def valid_mask(ranges: ArrayLike, range_min: float, range_max: float) -> NDArray[np.bool_]:
-    """``(N,)`` True where the range is finite and ``range_min <= r <= range_max``."""
+    """``(N,)`` True where the range is finite and ``range_min <= r <= range_max``.
+
+    With both bounds finite the two comparisons alone say it (NaN fails both, +-inf one):
+    ``isfinite`` runs only for an infinite or NaN bound. (NumPy compares with NaN without a
+    floating-point warning, 1.26 as 2.x.)
+    """
     r = np.asarray(ranges, dtype=np.float64)
-    with np.errstate(invalid='ignore'):
-        return np.isfinite(r) & (r >= range_min) & (r <= range_max)
+    mask = r >= range_min
+    mask &= r <= range_max
+    if not (math.isfinite(range_min) and math.isfinite(range_max)):
+        mask &= np.isfinite(r)
+    return mask
 
 
 def scan_points(ranges: ArrayLike, angle_min: float, angle_increment: float,
@@ -148,6 +157,16 @@ def beam_directions(beams: int, angle_min: float, angle_increment: float) -> Arr
     directions = np.stack([np.cos(a), np.sin(a)], axis=-1)
     directions.setflags(write=False)
     return directions
+
+
+@functools.lru_cache(maxsize=16)
+def beam_phasors(beams: int, angle_min: float, angle_increment: float) -> NDArray[np.complex128]:
+    """``(N,)`` the beam directions as complex numbers ``cos a_i + 1j sin a_i`` (cached).
+
+    The same values as ``beam_directions``, viewed as complex (read-only): a rigid
+    transform applied to a scan is then one complex product per beam.
+    """
+    return beam_directions(beams, angle_min, angle_increment).view(np.complex128)[:, 0]
 
 
 def _is_float(token: str) -> bool:

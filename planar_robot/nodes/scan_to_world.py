@@ -23,7 +23,7 @@ from sensor_msgs.msg import LaserScan, PointCloud2
 from planar_robot import adapters
 from planar_robot.frames import SECOND_NS, ExtrapolationError, FrameError, FrameGraph
 from planar_robot.nodes.common import ThrottledWarnings, declare, require, run
-from planar_robot.projection import beam_stamps, cloud_array, project_scan
+from planar_robot.projection import beam_stamps, scan_cloud
 from planar_robot.qos import LATCHED, SENSOR, STATE
 
 RETRY_PERIOD = 0.05
@@ -126,7 +126,7 @@ class ScanToWorld(Node):
         frame = self._frame(msg)
         try:
             stamps = (beam_stamps(stamp_ns, ranges.size, msg.time_increment)
-                      if msg.time_increment != 0.0 else np.int64(stamp_ns))
+                      if msg.time_increment != 0.0 else stamp_ns)
             laser2global = self.graph.lookup(self.global_frame, frame, stamps)
         except ExtrapolationError as exc:
             span = self.graph.time_range(exc.child)
@@ -138,12 +138,12 @@ class ScanToWorld(Node):
         except ValueError as exc:
             raise _Drop(f'bad scan: {exc}') from None
         try:
-            points, index = project_scan(ranges, msg.angle_min, msg.angle_increment,
-                                         msg.range_min, msg.range_max, laser2global)
+            # The graph's transforms are rigid by construction: no re-check per scan.
+            cloud = scan_cloud(ranges, msg.angle_min, msg.angle_increment, msg.range_min,
+                               msg.range_max, laser2global, intensities, check=False)
         except ValueError as exc:
             raise _Drop(f'bad scan: {exc}') from None
-        return adapters.point_cloud(cloud_array(points, index, intensities),
-                                    self.global_frame, stamp_ns)
+        return adapters.point_cloud(cloud, self.global_frame, stamp_ns)
 
     def _frame(self, msg: LaserScan) -> str:
         return self.sensor_frame or msg.header.frame_id

@@ -10,7 +10,13 @@ from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 
 from planar_robot.frames import FrameGraph
-from planar_robot.projection import beam_stamps, cloud_array, cloud_dtype, project_scan
+from planar_robot.projection import (
+    beam_stamps,
+    cloud_array,
+    cloud_dtype,
+    project_scan,
+    scan_cloud,
+)
 from planar_robot.room import load_room
 from planar_robot.scan import angle_increment_for, load_scan
 from planar_robot.se2 import pose_to_matrix
@@ -153,3 +159,40 @@ def test_the_lab_scan_lands_on_the_room_walls_within_the_rounding() -> None:
     assert np.max(distance) <= ROUNDING + 1e-9
     # The mount's yaw matters: without the pi turn the points miss the walls by metres.
     assert np.max(room.distance(lab_points((0.2, 0.0, 0.0)))) > 1.0
+
+
+@pytest.mark.parametrize('per_beam_transforms', [False, True])
+@pytest.mark.parametrize('with_intensities', [False, True])
+@pytest.mark.parametrize('z', [0.0, 0.35])
+def test_scan_cloud_is_cloud_array_of_project_scan(scan: np.ndarray, per_beam_transforms: bool,
+                                                   with_intensities: bool, z: float) -> None:
+    rng = np.random.default_rng(9)
+    if per_beam_transforms:
+        poses = rng.uniform([-5, -5, -math.pi], [5, 5, math.pi], size=(scan.size, 3))
+        laser2global = pose_to_matrix(poses[:, 0], poses[:, 1], poses[:, 2])
+    else:
+        laser2global = pose_to_matrix(40.0, -30.0, 2.5) @ pose_to_matrix(*LAB_MOUNT)
+    intensities = rng.uniform(0, 1000, scan.size) if with_intensities else None
+    cloud = scan_cloud(scan, -1.0, 0.01, 0.05, 15.0, laser2global, intensities, z)
+    points, index = project_scan(scan, -1.0, 0.01, 0.05, 15.0, laser2global)
+    expected = cloud_array(points, index, intensities, z)
+    assert cloud.dtype == expected.dtype
+    assert cloud.tobytes() == expected.tobytes()  # the same records, to the bit
+
+
+def test_scan_cloud_of_no_valid_beam_is_empty() -> None:
+    cloud = scan_cloud(np.full(5, np.inf), -1.0, 0.5, 0.1, 10.0, np.eye(3))
+    assert cloud.shape == (0,) and cloud.dtype == cloud_dtype(False)
+
+
+def test_transforms_are_checked_unless_told_not_to(scan: np.ndarray) -> None:
+    scaled = np.diag([2.0, 2.0, 1.0])
+    for call in (project_scan, scan_cloud):
+        with pytest.raises(ValueError, match='laser2global must have a rotation'):
+            call(scan, -1.0, 0.01, 0.05, 15.0, scaled)
+        with pytest.raises(ValueError, match='laser2global must have a rotation'):
+            call(scan, -1.0, 0.01, 0.05, 15.0, np.broadcast_to(scaled, (scan.size, 3, 3)))
+    # check=False: the caller vouches that the transform is rigid (a frame graph's lookup).
+    rigid = pose_to_matrix(1.0, 2.0, 0.5)
+    assert_array_equal(project_scan(scan, -1.0, 0.01, 0.05, 15.0, rigid, check=False)[0],
+                       project_scan(scan, -1.0, 0.01, 0.05, 15.0, rigid)[0])

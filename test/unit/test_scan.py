@@ -14,6 +14,7 @@ from planar_robot.scan import (
     angle_increment_for,
     beam_angles,
     beam_directions,
+    beam_phasors,
     load_scan,
     save_scan,
     scan_points,
@@ -123,6 +124,20 @@ def test_validity_bounds_are_inclusive() -> None:
                        [False, True, True, True, False, False, False, False, False])
 
 
+@pytest.mark.parametrize(('range_min', 'range_max', 'expected'), [
+    (-np.inf, 10.0, [True, True, True, False, False, False, True]),
+    (-1.0, 10.0, [True, True, True, False, False, False, True]),
+    (0.2, np.inf, [False, True, True, True, False, False, False]),
+    (-np.inf, np.inf, [True, True, True, True, False, False, True]),
+    (np.nan, 10.0, [False] * 7),
+])
+def test_validity_with_infinite_or_nan_bounds(range_min: float, range_max: float,
+                                              expected: list[bool]) -> None:
+    # inf and -inf are never valid, whatever the bounds (REP-117: no return / too close).
+    r = np.array([0.1, 0.2, 5.0, 11.0, np.nan, np.inf, -1.0])
+    assert_array_equal(valid_mask(r, range_min, range_max), expected)
+
+
 def test_scan_points_polar_to_cartesian() -> None:
     inc = np.pi / 2
     pts, mask = scan_points([1.0, 2.0, np.nan], -np.pi / 2, inc, 0.0, 30.0)
@@ -134,6 +149,15 @@ def test_scan_points_polar_to_cartesian() -> None:
 def test_scan_points_rejects_non_1d() -> None:
     with pytest.raises(ValueError, match='1-D'):
         scan_points(np.zeros((2, 3)), 0.0, 0.1, 0.0, 1.0)
+
+
+def test_beam_phasors_are_the_directions_as_complex() -> None:
+    d = beam_directions(181, -1.0, 0.01)
+    p = beam_phasors(181, -1.0, 0.01)
+    assert p.dtype == np.complex128 and not p.flags.writeable
+    assert_array_equal(p.real, d[:, 0])
+    assert_array_equal(p.imag, d[:, 1])
+    assert beam_phasors(181, -1.0, 0.01) is p
 
 
 def test_beam_directions_cached_read_only_and_exact() -> None:
