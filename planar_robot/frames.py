@@ -13,14 +13,18 @@ interpolated between its two samples around the stamp (``se2.interpolate``):
 
 Stamps are integer nanoseconds (ROS time), so interpolation at 1.7e9 s loses nothing. A
 lookup at one stamp runs on Python floats (no numpy until the returned matrix); an array of
-stamps (per-beam times) is vectorized over the samples it touches.
+stamps (per-beam times) is vectorized over the samples it touches. Chains are composed as
+complex numbers (rotation ``e^(i th)``, translation ``x + iy``), static runs once per chain;
+each pair of samples' interpolation constants (``se2.segment_one``) are made on arrival.
 """
 
 from __future__ import annotations
 
 from bisect import bisect_left, bisect_right
+from collections.abc import Callable
 from dataclasses import dataclass, field
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,11 +32,11 @@ from numpy.typing import ArrayLike, NDArray
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.se2 import (
     INTERPOLATIONS,
+    Segment,
+    along_one,
+    along_segments,
     check_pose,
-    interpolate,
-    interpolate_one,
-    invert,
-    pose_to_matrix,
+    segment_one,
 )
 
 __all__ = [
@@ -66,8 +70,10 @@ class ExtrapolationError(FrameError):
         self.child = child
 
 
-Rigid = tuple[float, float, float, float]
-"""A rigid transform as Python floats ``(cos th, sin th, x, y)``: the one-stamp fast path."""
+Rigid = tuple[Any, Any]
+"""A rigid transform ``A2B`` as complex numbers ``(q, t)``: ``q = cos th + 1j sin th``,
+``t = x + 1j y``; a point ``p`` (complex) maps to ``q p + t``. Python complex for one stamp,
+``(M,)`` complex arrays for M stamps: one composition code for both."""
 
 
 @dataclass
@@ -78,6 +84,8 @@ class _Link:
     stamps: list[int] = field(default_factory=list)
     poses: list[tuple[float, float, float]] = field(default_factory=list)
     """``child2parent`` as (x, y, theta) at each stamp, in stamp order."""
+    segments: list[Segment] = field(default_factory=list)
+    """``se2.segment_one`` of samples i and i + 1, made once when either arrives."""
 
 
 @dataclass
@@ -85,7 +93,6 @@ class _Static:
     """A run of consecutive static links of a chain, composed once: ``lower2upper``."""
 
     rigid: Rigid
-    matrix: Array
 
 
 _Step = _Link | _Static
@@ -163,11 +170,13 @@ class FrameGraph:
     def _insert(self, link: _Link, stamp: int, pose: tuple[float, float, float]) -> bool:
         restarted = False
         if link.stamps and stamp < link.stamps[-1] - self.history_ns:
-            link.stamps, link.poses = [], []
+            link.stamps, link.poses, link.segments = [], [], []
             restarted = True
         if not link.stamps or stamp > link.stamps[-1]:  # the usual case: a newer sample
             link.stamps.append(stamp)
             link.poses.append(pose)
+            if len(link.poses) > 1:
+                link.segments.append(segment_one(link.poses[-2], pose))
         else:
             i = bisect_left(link.stamps, stamp)
             if link.stamps[i] == stamp:
@@ -175,9 +184,13 @@ class FrameGraph:
             else:
                 link.stamps.insert(i, stamp)
                 link.poses.insert(i, pose)
+                link.segments.insert(i, segment_one(pose, pose))  # made just below
+            for k in (i - 1, i):  # the segments on either side of sample i
+                if 0 <= k < len(link.poses) - 1:
+                    link.segments[k] = segment_one(link.poses[k], link.poses[k + 1])
         if link.stamps[0] < link.stamps[-1] - self.history_ns:
             cut = bisect_left(link.stamps, link.stamps[-1] - self.history_ns)
-            del link.stamps[:cut], link.poses[:cut]
+            del link.stamps[:cut], link.poses[:cut], link.segments[:cut]
         return restarted
 
     def clear(self) -> None:
@@ -231,14 +244,14 @@ class FrameGraph:
             link = self._links[child]
             if not link.static:
                 if run is not None:
-                    steps.append(_static(run))
+                    steps.append(_Static(run))
                     run = None
                 steps.append(link)
                 continue
             link2parent = _rigid(*link.poses[0])
             run = link2parent if run is None else _compose(link2parent, run)
         if run is not None:
-            steps.append(_static(run))
+            steps.append(_Static(run))
         return tuple(steps)
 
     def lookup(self, target: str, source: str, stamp_ns: ArrayLike) -> Array:
@@ -250,18 +263,22 @@ class FrameGraph:
         up, down = self._plan(target, source)
         if isinstance(stamp_ns, (int, np.integer)) or np.ndim(stamp_ns) == 0:
             stamp = int(stamp_ns)  # type: ignore[arg-type]
-            source2common = self._chain_one(up, stamp)
-            c, s, x, y = (_compose(_invert(self._chain_one(down, stamp)), source2common)
-                          if down else source2common)
-            return np.array((c, -s, x, s, c, y, 0.0, 0.0, 1.0)).reshape(3, 3)
+            q, t = self._relative(up, down, self._rigid_one, stamp)
+            c, s = q.real, q.imag
+            return np.array((c, -s, t.real, s, c, t.imag, 0.0, 0.0, 1.0)).reshape(3, 3)
         stamps = np.asarray(stamp_ns, dtype=np.int64)
         if stamps.ndim != 1 or stamps.size == 0:
             raise ValueError(f'stamps must be one stamp or a non-empty (M,) array, '
                              f'got shape {stamps.shape}')
-        source2common = self._chain(up, stamps)
-        out = (invert(self._chain(down, stamps), check=False) @ source2common
-               if down else source2common)
-        return np.broadcast_to(out, (stamps.size, 3, 3)).copy() if out.ndim == 2 else out
+        q, t = self._relative(up, down, self._rigids, stamps)
+        out = np.zeros((stamps.size, 3, 3))
+        out[:, 0, 0] = out[:, 1, 1] = np.real(q)
+        out[:, 1, 0] = np.imag(q)
+        out[:, 0, 1] = -out[:, 1, 0]
+        out[:, 0, 2] = np.real(t)
+        out[:, 1, 2] = np.imag(t)
+        out[:, 2, 2] = 1.0
+        return out
 
     def can_transform(self, target: str, source: str, stamp_ns: ArrayLike) -> bool:
         """True when ``lookup`` would succeed."""
@@ -271,13 +288,17 @@ class FrameGraph:
             return False
         return True
 
-    def _chain_one(self, steps: tuple[_Step, ...], stamp: int) -> Rigid:
-        """``bottom2top`` of a chain at one stamp, on Python floats."""
-        out: Rigid | None = None
-        for step in steps:
-            T = step.rigid if isinstance(step, _Static) else _rigid(*self._pose_one(step, stamp))
-            out = T if out is None else _compose(T, out)
-        return (1.0, 0.0, 0.0, 0.0) if out is None else out
+    def _relative(self, up: tuple[_Step, ...], down: tuple[_Step, ...],
+                  at: Callable[[_Link, Any], Rigid], stamps: Any) -> Rigid:
+        """``source2target = target2common^-1 source2common``: dynamic links ``at(stamps)``."""
+        source2common = _chain(up, at, stamps)
+        if not down:
+            return source2common
+        return _compose(_invert(_chain(down, at, stamps)), source2common)
+
+    def _rigid_one(self, link: _Link, stamp: int) -> Rigid:
+        """``child2parent`` of a dynamic link at one stamp, as Python complex numbers."""
+        return _rigid(*self._pose_one(link, stamp))
 
     def _pose_one(self, link: _Link, stamp: int) -> tuple[float, float, float]:
         """``child2parent`` of a dynamic link at one stamp, as (x, y, theta)."""
@@ -285,36 +306,36 @@ class FrameGraph:
         j = bisect_right(stamps, stamp)
         if 0 < j < len(stamps):
             t0 = stamps[j - 1]
-            return interpolate_one(link.poses[j - 1], link.poses[j],
-                                   (stamp - t0) / (stamps[j] - t0), self.interpolation)
+            return along_one(link.segments[j - 1], (stamp - t0) / (stamps[j] - t0),
+                             self.interpolation)
         self._check_covered(link, stamp, stamp)
         return link.poses[0] if j == 0 else link.poses[-1]
 
-    def _chain(self, steps: tuple[_Step, ...], stamps: NDArray[np.int64]) -> Array:
-        """``bottom2top`` of a chain at each stamp: ``(M, 3, 3)``, or ``(3, 3)`` if static."""
-        out: Array = np.eye(3)
-        for step in steps:
-            out = (step.matrix if isinstance(step, _Static) else self._poses(step, stamps)) @ out
-        return out
-
-    def _poses(self, link: _Link, stamps: NDArray[np.int64]) -> Array:
-        """``child2parent`` ``(M, 3, 3)`` of a dynamic link at each stamp."""
+    def _rigids(self, link: _Link, stamps: NDArray[np.int64]) -> Rigid:
+        """``child2parent`` of a dynamic link at each stamp, as ``(M,)`` complex arrays."""
         first, last = int(stamps.min()), int(stamps.max())
         self._check_covered(link, first, last)
         # Only the samples around [first, last]: a scan's beams span a few of them.
         lo = max(bisect_right(link.stamps, first) - 1, 0)
         hi = min(bisect_left(link.stamps, last) + 1, len(link.stamps))
-        poses = np.array(link.poses[lo:hi])
         if hi - lo == 1:
-            pose = np.broadcast_to(poses[0], (stamps.size, 3))
+            pose = np.broadcast_to(np.array(link.poses[lo]), (stamps.size, 3))
         else:
             times = np.array(link.stamps[lo:hi], dtype=np.int64)
-            s = np.clip(stamps, times[0], times[-1])
-            j = np.clip(np.searchsorted(times, s, side='right'), 1, len(times) - 1)
-            t0 = times[j - 1]
-            pose = interpolate(poses[j - 1], poses[j], (s - t0) / (times[j] - t0),
-                               self.interpolation)
-        return pose_to_matrix(pose[:, 0], pose[:, 1], pose[:, 2])
+            s = np.minimum(np.maximum(stamps, times[0]), times[-1])
+            # s >= times[0]: j (the segment of each stamp) is in 0 .. W - 2.
+            j = np.minimum(np.searchsorted(times, s, side='right'), hi - lo - 1) - 1
+            t0 = times.take(j)
+            table = np.array(link.segments[lo:hi - 1])
+            pose = along_segments(table.take(j, axis=0), (s - t0) / (times.take(j + 1) - t0),
+                                  self.interpolation)
+        q = np.empty(stamps.size, dtype=np.complex128)
+        q.real = np.cos(pose[:, 2])
+        q.imag = np.sin(pose[:, 2])
+        t = np.empty(stamps.size, dtype=np.complex128)
+        t.real = pose[:, 0]
+        t.imag = pose[:, 1]
+        return q, t
 
     def _check_covered(self, link: _Link, first: int, last: int) -> None:
         """Raise ``ExtrapolationError`` if [first, last] leaves the samples + tolerance."""
@@ -329,27 +350,30 @@ class FrameGraph:
             f'(samples cover {_fmt(lo)} .. {_fmt(hi)})', link.parent, link.child)
 
 
+def _chain(steps: tuple[_Step, ...], at: Callable[[_Link, Any], Rigid], stamps: Any) -> Rigid:
+    """``bottom2top`` of a chain (steps bottom first), dynamic links ``at(link, stamps)``."""
+    out: Rigid = (1.0 + 0.0j, 0.0j)
+    for step in steps:
+        out = _compose(step.rigid if isinstance(step, _Static) else at(step, stamps), out)
+    return out
+
+
 def _rigid(x: float, y: float, theta: float) -> Rigid:
-    return math.cos(theta), math.sin(theta), x, y
+    return complex(math.cos(theta), math.sin(theta)), complex(x, y)
 
 
 def _compose(B2C: Rigid, A2B: Rigid) -> Rigid:
-    """``A2C = B2C @ A2B`` on Python floats."""
-    c1, s1, x1, y1 = B2C
-    c2, s2, x2, y2 = A2B
-    return (c1 * c2 - s1 * s2, s1 * c2 + c1 * s2,
-            c1 * x2 - s1 * y2 + x1, s1 * x2 + c1 * y2 + y1)
+    """``A2C = B2C @ A2B``: ``(q1 q2, q1 t2 + t1)``."""
+    q1, t1 = B2C
+    q2, t2 = A2B
+    return q1 * q2, q1 * t2 + t1
 
 
 def _invert(A2B: Rigid) -> Rigid:
-    """``B2A`` on Python floats: ``[R^T, -R^T t]``."""
-    c, s, x, y = A2B
-    return c, -s, -(c * x + s * y), s * x - c * y
-
-
-def _static(rigid: Rigid) -> _Static:
-    c, s, x, y = rigid
-    return _Static(rigid, np.array(((c, -s, x), (s, c, y), (0.0, 0.0, 1.0))))
+    """``B2A``: ``(conj q, -conj(q) t)``, the complex form of ``[R^T, -R^T t]``."""
+    q, t = A2B
+    qi = q.conjugate()
+    return qi, -(qi * t)
 
 
 def _fmt(ns: int) -> str:

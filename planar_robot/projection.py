@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planar_robot._typing import SECOND_NS, Array
-from planar_robot.scan import beam_directions, beam_phasors, check_ranges, valid_mask
-from planar_robot.se2 import check_transform, transform_points
+from planar_robot.scan import beam_phasors, check_ranges, valid_mask
+from planar_robot.se2 import check_transform
 
 __all__ = [
     'INDEX_DTYPE', 'beam_stamps', 'cloud_array', 'cloud_dtype', 'project_scan', 'scan_cloud',
@@ -45,20 +46,19 @@ def project_scan(ranges: ArrayLike, angle_min: float, angle_increment: float,
                  check: bool = True) -> tuple[Array, NDArray[np.intp]]:
     """World points of a scan's valid beams.
 
-    ``ranges`` ``(N,)`` m; ``laser2global`` one ``(3, 3)`` transform for the scan or
+    ``ranges`` ``(N,)`` m; ``laser2global`` one rigid ``(3, 3)`` transform for the scan or
     ``(N, 3, 3)``, one per beam, checked with ``se2.check_transform`` unless ``check`` is
     False (a frame graph's lookups are rigid by construction). Returns ``(M, 2)`` points
     (m, global frame) and the ``(M,)`` indices of the valid beams they come from, in beam
     order. Raises ``ValueError`` for non-finite angles or transforms of the wrong shape.
 
-    One transform: the valid beams' points ``r_i (cos a_i + 1j sin a_i)`` (cached directions)
-    are rotated and shifted as complex numbers, ``(c + 1j s) p + (x + 1j y)``: the products
-    and sums of ``T @ [px, py, 1]`` for a rigid ``T``, in three array operations.
+    The valid beams' points ``p_i = r_i (cos a_i + 1j sin a_i)`` (cached directions) are
+    rotated and shifted as complex numbers, ``(c + 1j s) p_i + (x + 1j y)`` with ``c, s, x,
+    y`` the transform's ``[0, 0], [1, 0], [0, 2], [1, 2]``: the products and sums of
+    ``T @ [px, py, 1]`` for a rigid ``T``, in three array operations.
     """
     r, index, T = _valid_beams(ranges, angle_min, angle_increment, range_min, range_max,
                                laser2global, check)
-    if T.ndim == 3:
-        return _per_beam(r, index, angle_min, angle_increment, T), index
     rotated, shift = _rotated(r, index, angle_min, angle_increment, T)
     rotated += shift
     return rotated.view(np.float64).reshape(-1, 2), index
@@ -70,15 +70,12 @@ def scan_cloud(ranges: ArrayLike, angle_min: float, angle_increment: float,
                check: bool = True) -> np.ndarray:
     """``cloud_array(*project_scan(...), intensities, z)`` in one pass: the same records.
 
-    The arguments are those of ``project_scan`` and ``cloud_array``. With one transform the
-    shifted points are rounded to float32 straight into the records (the sum is formed in
-    float64 and rounded once, as in ``cloud_array``).
+    The arguments are those of ``project_scan`` and ``cloud_array``. The shifted points are
+    rounded to float32 straight into the records (the sum is formed in float64 and rounded
+    once, as in ``cloud_array``).
     """
     r, index, T = _valid_beams(ranges, angle_min, angle_increment, range_min, range_max,
                                laser2global, check)
-    if T.ndim == 3:
-        return cloud_array(_per_beam(r, index, angle_min, angle_increment, T), index,
-                           intensities, z)
     rotated, shift = _rotated(r, index, angle_min, angle_increment, T)
     if intensities is None:  # 16-byte records: x, y are a complex64, written in place
         block = np.zeros((index.size, 4), dtype=np.float32)
@@ -108,22 +105,24 @@ def _valid_beams(ranges: ArrayLike, angle_min: float, angle_increment: float,
 
 
 def _rotated(r: Array, index: NDArray[np.intp], angle_min: float, angle_increment: float,
-             laser2global: Array) -> tuple[NDArray[np.complex128], complex]:
-    """The valid beams' points rotated into the global frame, as complex, and the shift."""
-    (c, _, x), (s, _, y), _ = laser2global.tolist()
+             laser2global: Array) -> tuple[NDArray[np.complex128], Any]:
+    """The valid beams' points rotated into the global frame, as complex, and the shift.
+
+    The shift is one complex number for one transform, ``(M,)`` for one per beam.
+    """
     rotated = r.take(index) * beam_phasors(r.size, float(angle_min),
                                            float(angle_increment)).take(index)
-    rotated *= complex(c, s)
-    return rotated, complex(x, y)
-
-
-def _per_beam(r: Array, index: NDArray[np.intp], angle_min: float, angle_increment: float,
-              laser2global: Array) -> Array:
-    """``(M, 2)`` points of the valid beams, each through its own ``(3, 3)`` transform."""
-    directions = beam_directions(r.size, float(angle_min), float(angle_increment))
-    # take: several times faster than fancy indexing.
-    points = r.take(index)[:, None] * directions.take(index, axis=0)
-    return transform_points(laser2global.take(index, axis=0), points, check=False)
+    if laser2global.ndim == 2:
+        (c, _, x), (s, _, y), _ = laser2global.tolist()
+        rotated *= complex(c, s)
+        return rotated, complex(x, y)
+    T = laser2global.take(index, axis=0)
+    q = np.empty(index.size, dtype=np.complex128)
+    q.real, q.imag = T[:, 0, 0], T[:, 1, 0]
+    shift = np.empty(index.size, dtype=np.complex128)
+    shift.real, shift.imag = T[:, 0, 2], T[:, 1, 2]
+    rotated *= q
+    return rotated, shift
 
 
 @functools.lru_cache(maxsize=2)

@@ -18,6 +18,7 @@ Motion between two poses: ``exp`` and ``log`` map between a pose and the constan
 from __future__ import annotations
 
 import math
+from typing import Any
 import warnings
 
 import numpy as np
@@ -26,10 +27,11 @@ from numpy.typing import ArrayLike
 from planar_robot._typing import Array
 
 __all__ = [
-    'INTERPOLATIONS', 'ORTHONORMAL_TOLERANCE', 'SERIES_BELOW', 'check_pose', 'check_transform',
-    'compose', 'exp', 'interpolate', 'interpolate_one', 'invert', 'log', 'matrix_to_pose',
-    'pose_to_matrix', 'quaternion_to_yaw', 'relative_pose', 'sinc', 'transform_points',
-    'wrap_angle', 'yaw_to_quaternion',
+    'INTERPOLATIONS', 'ORTHONORMAL_TOLERANCE', 'SERIES_BELOW', 'Segment', 'along_one',
+    'along_segments', 'check_pose', 'check_transform', 'compose', 'exp', 'interpolate',
+    'interpolate_one', 'invert', 'log', 'matrix_to_pose', 'pose_to_matrix',
+    'quaternion_to_yaw', 'relative_pose', 'segment_one', 'segment_table', 'sinc',
+    'transform_points', 'wrap_angle', 'yaw_to_quaternion',
 ]
 
 ORTHONORMAL_TOLERANCE = 1e-6
@@ -100,22 +102,25 @@ def check_transform(A2B: ArrayLike, strict: bool = True, name: str = 'transform'
     if T.ndim < 2 or T.shape[-2:] != (3, 3):
         raise ValueError(f'{name} must be a 3x3 homogeneous transform (shape (..., 3, 3)), '
                          f'got shape {T.shape}')
-    flat = T.reshape(-1, 3, 3)
-    finite = np.isfinite(flat).all(axis=(1, 2))
-    if not finite.all():
-        first = int(np.argmin(finite))
-        raise ValueError(f'{name} must be finite, got {flat[first].tolist()}'
-                         + (f' (transform {first} of {len(flat)})' if T.ndim > 2 else ''))
-    rigid_row = (flat[:, 2] == (0.0, 0.0, 1.0)).all(axis=1)
-    if not rigid_row.all():
-        first = int(np.argmin(rigid_row))
-        raise ValueError(f'{name} must have the bottom row [0, 0, 1], got '
-                         f'{flat[first, 2].tolist()}'
-                         + (f' (transform {first} of {len(flat)})' if T.ndim > 2 else ''))
-    R = flat[:, :2, :2]
-    gram = np.swapaxes(R, -1, -2) @ R - np.eye(2)
-    det = R[:, 0, 0] * R[:, 1, 1] - R[:, 0, 1] * R[:, 1, 0]
-    error = max(float(np.max(np.abs(gram))), float(np.max(np.abs(det - 1.0))))
+    if T.ndim == 2:  # one transform: the same checks on Python floats (15 us -> 1.5 us)
+        rows = T.tolist()
+        if not all(math.isfinite(v) for row in rows for v in row):
+            raise ValueError(f'{name} must be finite, got {rows}')
+        if rows[2] != [0.0, 0.0, 1.0]:
+            raise ValueError(f'{name} must have the bottom row [0, 0, 1], got {rows[2]}')
+        error = max(_rotation_errors(rows[0][0], rows[0][1], rows[1][0], rows[1][1]))
+    else:
+        flat = T.reshape(-1, 3, 3)
+        for bad, what in ((~np.isfinite(flat).all(axis=(1, 2)), 'be finite, got {}'),
+                          ((flat[:, 2] != (0.0, 0.0, 1.0)).any(axis=1),
+                           'have the bottom row [0, 0, 1], got {}')):
+            if bad.any():
+                first = int(np.argmax(bad))
+                shown = flat[first, 2] if 'bottom' in what else flat[first]
+                raise ValueError(f'{name} must {what.format(shown.tolist())} '
+                                 f'(transform {first} of {len(flat)})')
+        error = max(float(np.max(e)) for e in _rotation_errors(
+            flat[:, 0, 0], flat[:, 0, 1], flat[:, 1, 0], flat[:, 1, 1]))
     if error > ORTHONORMAL_TOLERANCE:
         message = (f'{name} must have a rotation as its upper-left 2x2 block (orthonormal, '
                    f'determinant +1): off by {error:.3g} > {ORTHONORMAL_TOLERANCE:g}')
@@ -123,6 +128,15 @@ def check_transform(A2B: ArrayLike, strict: bool = True, name: str = 'transform'
             raise ValueError(message)
         warnings.warn(message, stacklevel=2)
     return T
+
+
+def _rotation_errors(a: Any, b: Any, c: Any, d: Any) -> tuple[Any, ...]:
+    """How far ``R = [[a, b], [c, d]]`` is from a rotation: ``|R^T R - I|`` entries, ``|det - 1|``.
+
+    Python floats or arrays (one value per transform) alike.
+    """
+    return (abs(a * a + c * c - 1.0), abs(b * b + d * d - 1.0), abs(a * b + c * d),
+            abs(a * d - b * c - 1.0))
 
 
 def pose_to_matrix(x: ArrayLike, y: ArrayLike, theta: ArrayLike) -> Array:
@@ -251,49 +265,89 @@ def interpolate(pose_a: ArrayLike, pose_b: ArrayLike, fraction: ArrayLike,
     Both rules give the same poses when ``d = 0`` (straight motion), exactly. The turn
     between a and b is taken as the shortest one (|d| <= pi); theta is not wrapped (it stays
     within pi of ``th_a``), so ``fraction = 0`` gives ``pose_a`` exactly.
+    ``interpolate(a, b, f, rule) == along_segments(segment_table(a, b), f, rule)``.
+    """
+    return along_segments(segment_table(pose_a, pose_b), fraction, rule)
+
+
+def segment_table(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
+    """``(..., 7)`` what ``interpolate`` needs of each pair of poses, whatever the fraction.
+
+    Rows ``[x_a, y_a, th_a, dx, dy, d, sinc(d / 2)]`` with ``[dx, dy] = b_xy - a_xy`` (m) and
+    ``d = wrap(th_b - th_a)`` (rad). Many stamps between few samples (a scan's beams) then
+    pay for the pairs once: ``along_segments(table.take(segment, axis=0), fraction)``.
+    """
+    a = np.asarray(pose_a, dtype=np.float64)
+    b = np.asarray(pose_b, dtype=np.float64)
+    d = wrap_angle(b[..., 2] - a[..., 2])
+    x, y, th = np.broadcast_arrays(a[..., 0], a[..., 1], a[..., 2])
+    return np.stack([x, y, th, b[..., 0] - a[..., 0], b[..., 1] - a[..., 1], d,
+                     sinc(0.5 * d)], axis=-1)
+
+
+def along_segments(table: ArrayLike, fraction: ArrayLike, rule: str = 'arc') -> Array:
+    """Poses ``(..., 3)`` at ``fraction`` along the pairs of ``segment_table`` ``(..., 7)``.
+
+    The formulas of ``interpolate``; ``fraction`` broadcasts against ``table[..., 0]``.
     """
     if rule not in INTERPOLATIONS:
         raise ValueError(f'rule must be one of {INTERPOLATIONS}, got {rule!r}')
-    a = np.asarray(pose_a, dtype=np.float64)
-    b = np.asarray(pose_b, dtype=np.float64)
+    t = np.asarray(table, dtype=np.float64)
     f = np.asarray(fraction, dtype=np.float64)
-    dx = b[..., 0] - a[..., 0]
-    dy = b[..., 1] - a[..., 1]
-    d = wrap_angle(b[..., 2] - a[..., 2])
-    theta = a[..., 2] + f * d
+    xa, ya, tha, dx, dy, d = (t[..., i] for i in range(6))
+    theta = tha + f * d
     if rule == 'linear':
-        x, y = a[..., 0] + f * dx, a[..., 1] + f * dy
+        x, y = xa + f * dx, ya + f * dy
     else:
         h = 0.5 * d
-        k = f * sinc(f * h) / sinc(h)
-        phi = (f - 1.0) * h
+        fh = f * h
+        k = f * sinc(fh) / t[..., 6]
+        phi = fh - h
         c, s = np.cos(phi), np.sin(phi)
-        x = a[..., 0] + k * (c * dx - s * dy)
-        y = a[..., 1] + k * (s * dx + c * dy)
+        x = xa + k * (c * dx - s * dy)
+        y = ya + k * (s * dx + c * dy)
     x, y, theta = np.broadcast_arrays(x, y, theta)
     return np.stack([x, y, theta], axis=-1)
+
+
+Segment = tuple[float, float, float, float, float, float, float]
+"""One row of ``segment_table`` as Python floats: ``(x_a, y_a, th_a, dx, dy, d, sinc(d/2))``."""
 
 
 def interpolate_one(pose_a: tuple[float, float, float], pose_b: tuple[float, float, float],
                     fraction: float, rule: str = 'arc') -> tuple[float, float, float]:
     """``interpolate`` for one pair of poses as Python floats, with ``math`` (no numpy).
 
-    The same formulas and branches as ``interpolate`` (the frame graph's one-stamp lookup
-    runs this: numpy's per-call overhead is most of the time at one stamp).
+    ``along_one(segment_one(pose_a, pose_b), fraction, rule)``: the same formulas and
+    branches as ``interpolate`` (the frame graph's one-stamp lookup runs these: numpy's
+    per-call overhead is most of the time at one stamp).
     """
+    return along_one(segment_one(pose_a, pose_b), fraction, rule)
+
+
+def segment_one(pose_a: tuple[float, float, float],
+                pose_b: tuple[float, float, float]) -> Segment:
+    """``segment_table`` of one pair of poses, on Python floats."""
     xa, ya, tha = pose_a
-    dx, dy = pose_b[0] - xa, pose_b[1] - ya
     d = pose_b[2] - tha
     if not -math.pi < d <= math.pi:
         d = float(wrap_angle(d))
+    return xa, ya, tha, pose_b[0] - xa, pose_b[1] - ya, d, _sinc_one(0.5 * d)
+
+
+def along_one(segment: Segment, fraction: float,
+              rule: str = 'arc') -> tuple[float, float, float]:
+    """``along_segments`` of one ``segment_one`` row, on Python floats."""
+    xa, ya, tha, dx, dy, d, sinc_h = segment
     theta = tha + fraction * d
     if rule == 'linear':
         return xa + fraction * dx, ya + fraction * dy, theta
     if rule != 'arc':
         raise ValueError(f'rule must be one of {INTERPOLATIONS}, got {rule!r}')
     h = 0.5 * d
-    k = fraction * _sinc_one(fraction * h) / _sinc_one(h)
-    phi = (fraction - 1.0) * h
+    fh = fraction * h
+    k = fraction * _sinc_one(fh) / sinc_h
+    phi = fh - h
     c, s = math.cos(phi), math.sin(phi)
     return xa + k * (c * dx - s * dy), ya + k * (s * dx + c * dy), theta
 

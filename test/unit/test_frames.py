@@ -302,3 +302,39 @@ def test_headings_wrap_across_pi_on_an_arc(rule: str) -> None:
         assert position_error < 1e-12
     else:
         assert position_error == pytest.approx(1.0 * (1 - np.cos(0.05)), rel=1e-3)
+
+
+@given(st.permutations(list(range(12))), st.sampled_from(RULES))
+def test_samples_in_any_order_give_the_same_lookups(order: list[int], rule: str) -> None:
+    # Each pair of samples' interpolation constants are made as samples arrive: out of
+    # order, replaced or inserted in between, they must end up as if sent in order.
+    poses = kinematics.simulate([1.0, 2.0, 3.0], [[0.3, 0.9, 0.6], [-0.5, 0.5, 0.5]],
+                                SEPARATION, dt=0.1).poses[:12]
+    in_order, shuffled = FrameGraph(interpolation=rule), FrameGraph(interpolation=rule)
+    for k, pose in enumerate(poses):
+        in_order.set_transform('odom', 'base_link', k * S // 10, pose)
+    for k in order:
+        shuffled.set_transform('odom', 'base_link', k * S // 10, poses[(k + 5) % 12])
+    for k in order[:4]:  # replaced by the right value
+        shuffled.set_transform('odom', 'base_link', k * S // 10, poses[k])
+    for k in order[4:]:
+        shuffled.set_transform('odom', 'base_link', k * S // 10, poses[k])
+    stamps = np.linspace(0, 11 * S // 10, 50).astype(np.int64)
+    assert_allclose(shuffled.lookup('odom', 'base_link', stamps),
+                    in_order.lookup('odom', 'base_link', stamps), rtol=0, atol=0)
+    for s in stamps[::7]:
+        assert_allclose(shuffled.lookup('odom', 'base_link', int(s)),
+                        in_order.lookup('odom', 'base_link', int(s)), rtol=0, atol=0)
+
+
+def test_history_cut_keeps_segments_aligned() -> None:
+    g = FrameGraph(history_ns=5 * S)
+    reference = FrameGraph(history_ns=100 * S)
+    poses = kinematics.simulate([0.0, 0.0, 0.0], [[0.2, 0.8, 20.0]], SEPARATION, dt=1.0).poses
+    for k, pose in enumerate(poses):
+        g.set_transform('odom', 'base_link', k * S, pose)
+        reference.set_transform('odom', 'base_link', k * S, pose)
+    assert g.time_range('base_link') == (15 * S, 20 * S)
+    stamps = np.linspace(15 * S, 20 * S, 23).astype(np.int64)
+    assert_allclose(g.lookup('odom', 'base_link', stamps),
+                    reference.lookup('odom', 'base_link', stamps), rtol=0, atol=0)

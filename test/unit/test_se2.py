@@ -195,6 +195,9 @@ def test_check_transform_accepts_rigid_transforms() -> None:
 def test_check_transform_rejects(bad: np.ndarray, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         se2.check_transform(bad)
+    if bad.shape == (3, 3):  # one transform is checked on floats, a batch with numpy
+        with pytest.raises(ValueError, match=message):
+            se2.check_transform(np.stack([np.eye(3), bad, np.eye(3)]))
 
 
 def test_check_transform_names_the_bad_one_of_a_batch() -> None:
