@@ -8,7 +8,8 @@ coordinates times ``B2A`` gives its coordinates in A)::
            [0,       0,      1]]
 
 Names say the direction: ``laser2odom = base2odom @ laser2base``. Every function accepts
-batches: poses ``(..., 3)``, transforms ``(..., 3, 3)``. Units are metres and radians.
+batches: poses ``(..., 3)``, transforms ``(..., 3, 3)``; the ``*_one`` twins of the
+interpolation take one pair of poses as Python floats. Units are metres and radians.
 
 Motion between two poses: ``exp`` and ``log`` map between a pose and the constant body twist
 ``[vx, vy, w]`` that reaches it in unit time (the SE(2) exponential in pose form), and
@@ -214,7 +215,8 @@ def relative_pose(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
 def exp(twist: ArrayLike) -> Array:
     """Pose ``(..., 3)`` reached from the origin in unit time at the constant body twist.
 
-    ``twist`` ``(..., 3)`` is ``[vx, vy, w]`` (m, m, rad per unit time) in the moving frame.
+    ``twist`` ``(..., 3)`` is ``[vx, vy, w]`` in the moving frame, times the unit time
+    (m, m, rad): ``[v t, 0, w t]`` for a differential drive at ``(v, w)`` for ``t`` s.
     With ``h = w / 2`` the end pose is ``[x, y] = sinc(h) R(h) [vx, vy]``, ``theta = w``
     (``R(h)`` the rotation by ``h``): the chord of the arc, of length ``|v| sinc(h)``, points
     along the mean heading ``h``. At ``w = 0`` it is the straight line ``[vx, vy, 0]``. The
