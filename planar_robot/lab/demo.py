@@ -38,12 +38,13 @@ import time
 from typing import IO, Any
 
 import numpy as np
-import yaml
 
 from planar_robot import se2
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
+from planar_robot.actions import load_actions, speed_up, write_actions
 from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.figures import GIF_MAX_FRAMES
+from planar_robot.params_file import node_params
 from planar_robot.processes import (
     Process,
     claim_domain_ids,
@@ -102,8 +103,8 @@ class Scenario:
             if not path.is_file():
                 raise DemoError(f'{path}: no such file (run `make setup`)')
         try:
-            p = plot_bag.node_params(params_file, 'lab_scenario')
-        except (OSError, yaml.YAMLError, ValueError) as exc:
+            p = node_params(params_file, 'lab_scenario')
+        except ValueError as exc:
             raise DemoError(f'{params_file}: {exc}') from None
         if not p.get('nodes'):
             raise DemoError(f'{params_file}: lab_scenario.ros__parameters.nodes is missing')
@@ -114,32 +115,14 @@ class Scenario:
 
     def node_params(self, node: str) -> dict[str, Any]:
         """Parameters of ``node`` from robot.yaml then this file (later entries win)."""
-        params = plot_bag.node_params(self.robot_file, node)
-        params.update(plot_bag.node_params(self.params_file, node))
+        params = node_params(self.robot_file, node)
+        params.update(node_params(self.params_file, node))
         return params
 
     def ros_args(self) -> list[str]:
         """``--ros-args --params-file robot.yaml --params-file <scenario>.yaml``."""
         return ['--ros-args', '--params-file', str(self.robot_file),
                 '--params-file', str(self.params_file)]
-
-
-def speed_up(actions: Array, factor: float) -> Array:
-    """Each action ``factor`` times faster for ``1/factor`` of its time: the same arcs."""
-    out = np.array(actions, dtype=np.float64)
-    out[:, :2] *= factor
-    out[:, 2] /= factor
-    return out
-
-
-def write_actions(path: Path, actions: Array, note: str) -> Path:
-    """An actions file drive_script reads (``drive_script: ros__parameters: actions:``)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rows = [[float(v) for v in row] for row in actions]
-    text = f'# {note}\n' + yaml.safe_dump(
-        {'drive_script': {'ros__parameters': {'actions': rows}}}, default_flow_style=None)
-    path.write_text(text, encoding='utf-8')
-    return path
 
 
 # -- domains and processes ----------------------------------------------------------------
@@ -294,7 +277,7 @@ def _drive(scenario: Scenario, run: Run, monitor: Monitor, children: list[Proces
     """Start the driver with the (sped-up) actions; wait for it and ``settle`` s of odom."""
     source = Path(str(scenario.node_params('drive_script').get(
         'actions_file', share_dir() / 'config' / 'lab_actions.yaml')))
-    actions = plot_bag.load_actions(source)
+    actions = load_actions(source)
     if speedup != 1.0:
         actions = speed_up(actions, speedup)
     run.actions = actions

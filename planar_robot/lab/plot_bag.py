@@ -22,15 +22,15 @@ import sys
 from typing import Any
 
 import numpy as np
-import yaml
 
 from planar_robot import kinematics, se2
 from planar_robot._typing import Array
+from planar_robot.actions import load_actions
 from planar_robot.frames import FrameError
 from planar_robot.lab import figures
 from planar_robot.lab.bagdata import BagData, BagReadError, Scan, load
 
-__all__ = ['Motion', 'Rendered', 'load_actions', 'main', 'node_params', 'render_bag']
+__all__ = ['Motion', 'Rendered', 'main', 'render_bag']
 
 MOVED_M = 1e-3
 """A recording whose odometry spans less than this (m, and rad) shows no trajectory."""
@@ -67,32 +67,6 @@ class Rendered:
 
     files: dict[str, Path] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
-
-
-def node_params(path: str | os.PathLike[str], node: str) -> dict[str, Any]:
-    """The ``ros__parameters`` for ``node`` in a ROS params file (``/**`` entries first)."""
-    with open(path, encoding='utf-8') as fh:
-        doc = yaml.safe_load(fh) or {}
-    if not isinstance(doc, dict):
-        raise ValueError(f'{path}: not a ROS parameters file (top level is not a mapping)')
-    params: dict[str, Any] = {}
-    for key in ('/**', node, '/' + node):
-        entry = doc.get(key)
-        if isinstance(entry, dict):
-            params.update(entry.get('ros__parameters') or {})
-    return params
-
-
-def load_actions(path: str | os.PathLike[str], node: str = 'drive_script') -> Array:
-    """(K, 3) actions from a params file: ``actions`` as rows or flat (v_l, v_r, t) triples."""
-    params = node_params(path, node)
-    if 'actions' not in params:
-        raise ValueError(f'{path}: no {node}.ros__parameters.actions')
-    flat = np.asarray(params['actions'], dtype=np.float64).ravel()
-    if flat.size == 0 or flat.size % 3:
-        raise ValueError(f'{path}: actions must be (v_left, v_right, duration) triples, '
-                         f'got {flat.size} numbers')
-    return kinematics.check_actions(flat.reshape(-1, 3))
 
 
 def _chosen_scan(data: BagData) -> Scan:
@@ -213,7 +187,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('bag', type=Path, help='rosbag2 directory (metadata.yaml + .mcap)')
     p.add_argument('-o', '--out', type=Path, required=True, help='folder for the figures')
     p.add_argument('--actions', type=Path,
-                   help='params file with drive_script actions: overlay the closed form')
+                   help='actions file (as drive_script reads it): overlay the closed form')
     p.add_argument('--initial-pose', type=float, nargs=3, metavar=('X', 'Y', 'THETA'),
                    help='start pose of the closed form (default: the first recorded pose)')
     p.add_argument('--wheel-separation', type=float, default=0.5, help='m (default 0.5)')

@@ -26,9 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
-from pathlib import Path
 import time
-from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import ParameterType
@@ -36,11 +34,10 @@ from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-import yaml
 
 from planar_robot import adapters
+from planar_robot.actions import load_actions
 from planar_robot.drive_model import SECOND_NS, command_schedule
-from planar_robot.kinematics import check_actions
 from planar_robot.nodes.common import (
     PACKAGE,
     ConfigError,
@@ -55,35 +52,6 @@ DEFAULT_ACTIONS = 'config/lab_actions.yaml'
 TICK = 0.005
 """Seconds between checks of what is due to be sent."""
 EXIT_NO_SUBSCRIBER = 1
-
-
-def load_actions(path: str | Path) -> np.ndarray:
-    """The ``(K, 3)`` actions of a YAML file; ``ValueError`` naming the file on any problem."""
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f'{path}: cannot read actions: {exc}') from None
-    actions = _find_actions(doc)
-    if actions is None:
-        raise ValueError(f"{path}: no 'actions' list (top level or under "
-                         "'<node>: ros__parameters:')")
-    try:
-        return check_actions(actions)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f'{path}: {exc}') from None
-
-
-def _find_actions(doc: Any) -> Any:
-    if not isinstance(doc, dict):
-        return None
-    if 'actions' in doc:
-        return doc['actions']
-    for section in doc.values():
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            found = section['ros__parameters'].get('actions')
-            if found is not None:
-                return found
-    return None
 
 
 class DriveScript(Node):

@@ -309,11 +309,18 @@ def test_bagdata_reads_back_what_was_written(lab_bag: tuple) -> None:
     assert graph.frames == {'odom', 'base_link', 'laser'}  # the 3D wheel link left out
 
 
+TOP_LEVEL_ACTIONS_YAML = 'actions:\n' + ''.join(f'  - {row}\n' for row in LAB_ACTIONS)
+"""The layout drive_script reads too (plot_bag once rejected it)."""
+
+
+@pytest.mark.parametrize('actions_yaml', [ACTIONS_YAML, TOP_LEVEL_ACTIONS_YAML],
+                         ids=['section-flat', 'top-level-rows'])
 def test_plot_bag_renders_every_figure_from_the_bag(lab_bag: tuple, tmp_path: Path,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+                                                    capsys: pytest.CaptureFixture[str],
+                                                    actions_yaml: str) -> None:
     path, _, _ = lab_bag
     actions = tmp_path / 'actions.yaml'
-    actions.write_text(ACTIONS_YAML)
+    actions.write_text(actions_yaml)
     out = tmp_path / 'figs'
     assert plot_bag.main([str(path), '-o', str(out), '--actions', str(actions),
                           '--max-frames', '8']) == 0
@@ -343,16 +350,3 @@ def test_plot_bag_names_a_missing_bag(tmp_path: Path,
                                       capsys: pytest.CaptureFixture[str]) -> None:
     assert plot_bag.main([str(tmp_path / 'nope'), '-o', str(tmp_path / 'figs')]) == 1
     assert 'nope: no such bag' in capsys.readouterr().err
-
-
-def test_actions_file_rows_or_flat(tmp_path: Path) -> None:
-    flat = tmp_path / 'flat.yaml'
-    flat.write_text(ACTIONS_YAML)
-    rows = tmp_path / 'rows.yaml'
-    rows.write_text('/**:\n  ros__parameters:\n    actions: [[0.1, 0.5, 2.0], [1.0, 0.0, 4.0]]\n')
-    assert_allclose(plot_bag.load_actions(flat), LAB_ACTIONS, atol=0)
-    assert_allclose(plot_bag.load_actions(rows), [[0.1, 0.5, 2.0], [1.0, 0.0, 4.0]], atol=0)
-    bad = tmp_path / 'bad.yaml'
-    bad.write_text('drive_script:\n  ros__parameters:\n    actions: [0.1, 0.5]\n')
-    with pytest.raises(ValueError, match='triples'):
-        plot_bag.load_actions(bad)
