@@ -6,16 +6,20 @@
 # ROS 2 parameters file. Each node started by the scenario gets, in this order:
 #   --params-file config/robot.yaml --params-file config/locomotion.yaml
 # Both lab_demo (python -m planar_robot.lab.demo) and launch/lab.launch.py read this file:
-# `lab_scenario` (no such node runs) says which executables make the scenario. Parameters
-# the runner sets on the command line (drive_script's actions_file, min_subscribers) are
-# deliberately absent here: a node's own section would override them.
+# `lab_scenario` (no such node runs) says which executables make the scenario; its keys are
+# described in planar_robot/lab/scenario.py. Parameters the runner sets on the command line
+# (drive_script's actions_file, from lab_scenario's, and min_subscribers) are deliberately
+# absent from drive_script's section.
 lab_scenario:
   ros__parameters:
     description: robot from (0, 0, pi/4) driven by drive_script through the lab's 7 actions
+    order: 2              # lab_demo runs the scenarios in this order
     topics: [/odom, /tf, /joint_states]  # recorded before it starts
     nodes: [diffdrive_sim]
     driver: drive_script  # started last, once the others (and the recorder) are up
+    actions_file: lab_actions.yaml  # the driver's actions (relative to this folder)
     settle: 0.5           # s of odometry kept after the last action (the robot at rest)
+    analyses: [locomotion]  # lab_demo: final pose and trajectory vs the closed form
 
 diffdrive_sim:
   ros__parameters:

@@ -5,14 +5,17 @@
 # ROS 2 parameters file. Each node started by the scenario gets, in this order:
 #   --params-file config/robot.yaml --params-file config/sensing.yaml
 # Both lab_demo (python -m planar_robot.lab.demo) and launch/lab.launch.py read this file:
-# `lab_scenario` (no such node runs) says which executables make the scenario.
+# `lab_scenario` (no such node runs) says which executables make the scenario; its keys are
+# described in planar_robot/lab/scenario.py.
 lab_scenario:
   ros__parameters:
     description: robot still at (5, -7, -pi/4), laser on its mount, scan replayed, clouds in odom
+    order: 1              # lab_demo runs the scenarios in this order
     topics: [/odom, /tf, /tf_static, /scan, /cloud]  # recorded before it starts
     nodes: [diffdrive_sim, scan_replayer, scan_to_world]
     driver: ''            # no driver: nothing moves
     min_clouds: 10        # lab_demo records until this many clouds have been published
+    analyses: [sensing]   # lab_demo: robot, laser and cloud vs the configured pose and mount
 
 diffdrive_sim:
   ros__parameters:

@@ -5,14 +5,17 @@
     ros2 launch planar_robot lab.launch.py scenario:=sensing
     ros2 launch planar_robot lab.launch.py scenario:=locomotion record:=true bag:=lab_bag
 
-Reads the same files as ``lab_demo``: ``share/planar_robot/config/<scenario>.yaml`` (its
-``lab_scenario`` section lists the nodes and the driver) and ``config/robot.yaml``; every
-node gets ``[robot.yaml, <scenario>.yaml]`` as parameter files. ``record:=true`` also runs
-``bag_record -o <bag>``; the driver (drive_script) then waits for two ``wheel_cmd``
-subscribers (the simulator and the recorder) so the bag has every command.
+Reads the same files as ``lab_demo``, through the same ``planar_robot.lab.scenario``:
+``share/planar_robot/config/<scenario>.yaml`` (its ``lab_scenario`` section lists the nodes,
+the driver and its actions file) and ``config/robot.yaml``; every node gets
+``[robot.yaml, <scenario>.yaml]`` as parameter files; the scenarios are the config files
+that have a ``lab_scenario`` section. ``record:=true`` also runs ``bag_record -o <bag>``; the
+driver (drive_script) then waits for two ``wheel_cmd`` subscribers (the simulator and the
+recorder) so the bag has every command.
 
 Written for real ROS installs (``launch`` and ``launch_ros`` are not in the pip world; use
-``lab_demo`` there). The plan itself (``plan``) needs neither and is importable anywhere.
+``lab_demo`` there). The plan itself (``plan``) needs neither (only ``planar_robot``, for
+the scenario files) and is importable anywhere.
 """
 
 from __future__ import annotations
@@ -20,45 +23,35 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
+from planar_robot.lab.scenario import Scenario, available
 
 PACKAGE = 'planar_robot'
-SCENARIOS = ('sensing', 'locomotion')
 RECORDER = 'bag_record'
-
-
-def _section(path: Path, node: str) -> dict[str, Any]:
-    doc = yaml.safe_load(path.read_text(encoding='utf-8')) or {}
-    return (doc.get(node) or {}).get('ros__parameters') or {}
 
 
 def plan(share: Path, scenario: str, record: bool = False, bag: str = '',
          actions_file: str = '') -> list[dict[str, Any]]:
     """The processes of ``scenario``: dicts with executable, parameters and arguments.
 
-    Order: the recorder (if any), the scenario's nodes, then its driver.
+    Order: the recorder (if any), the scenario's nodes, then its driver (with its actions
+    file, or ``actions_file``, and the subscribers to wait for).
     """
-    if scenario not in SCENARIOS:
-        raise ValueError(f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}")
     config = share / 'config'
-    params_files = [str(config / 'robot.yaml'), str(config / f'{scenario}.yaml')]
-    for path in params_files:
-        if not Path(path).is_file():
-            raise FileNotFoundError(f'{path}: no such file (build and install {PACKAGE})')
-    section = _section(Path(params_files[1]), 'lab_scenario')
+    names = available(config)
+    if scenario not in names:
+        raise ValueError(f"scenario must be one of {', '.join(names)}, got {scenario!r}")
+    s = Scenario.load(config, scenario)
+    params_files = [str(path) for path in s.params_files]
     processes: list[dict[str, Any]] = []
     if record:
         processes.append({'executable': RECORDER, 'parameters': [],
                           'arguments': ['-o', bag or f'lab_{scenario}']})
-    for name in section.get('nodes') or []:
-        processes.append({'executable': str(name), 'parameters': list(params_files),
+    for name in s.nodes:
+        processes.append({'executable': name, 'parameters': list(params_files),
                           'arguments': []})
-    driver = str(section.get('driver') or '')
-    if driver:
-        overrides: dict[str, Any] = {'min_subscribers': 2 if record else 1}
-        if actions_file:
-            overrides['actions_file'] = actions_file
-        processes.append({'executable': driver, 'parameters': [*params_files, overrides],
+    if s.driver:
+        overrides = s.driver_overrides(recorded=record, actions_file=actions_file or None)
+        processes.append({'executable': s.driver, 'parameters': [*params_files, overrides],
                           'arguments': []})
     return processes
 
@@ -82,17 +75,19 @@ def _launch_processes(context: Any) -> list[Any]:
 
 def generate_launch_description() -> Any:
     """Launch arguments ``scenario``, ``record``, ``bag``, ``actions_file``; the processes."""
+    from ament_index_python.packages import get_package_share_directory
     from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument, OpaqueFunction
 
+    names = available(Path(get_package_share_directory(PACKAGE)) / 'config')
     return LaunchDescription([
-        DeclareLaunchArgument('scenario', default_value='sensing', choices=list(SCENARIOS),
+        DeclareLaunchArgument('scenario', default_value=names[0], choices=list(names),
                               description='which lab scenario to run'),
         DeclareLaunchArgument('record', default_value='false', choices=['true', 'false'],
                               description='also record everything with bag_record'),
         DeclareLaunchArgument('bag', default_value='',
                               description='bag directory to create (default lab_<scenario>)'),
         DeclareLaunchArgument('actions_file', default_value='',
-                              description="drive_script's actions YAML (default: the lab's)"),
+                              description="the driver's actions YAML (default: the scenario's)"),
         OpaqueFunction(function=_launch_processes),
     ])

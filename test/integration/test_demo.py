@@ -202,33 +202,3 @@ def test_plot_bag_renders_a_demo_bag_again(lab_run: dict[str, Any], tmp_path: Pa
 def test_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert demo.main(argv) == 2
     assert 'lab_demo: error:' in capsys.readouterr().err
-
-
-def _launch_module() -> Any:
-    import importlib.util
-
-    path = CONFIG.parent / 'launch' / 'lab.launch.py'
-    spec = importlib.util.spec_from_file_location('lab_launch', path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)  # launch/launch_ros are imported only when launching
-    return module
-
-
-@pytest.mark.parametrize('name', ['sensing', 'locomotion'])
-def test_launch_file_runs_what_the_demo_runs(name: str) -> None:
-    launch = _launch_module()
-    scenario = demo.Scenario.load(CONFIG, name)
-    steps = launch.plan(CONFIG.parent, name, record=True, bag='/tmp/b')
-    assert steps[0]['executable'] == 'bag_record' and steps[0]['arguments'] == ['-o', '/tmp/b']
-    names = [s['executable'] for s in steps[1:]]
-    assert names == scenario.nodes + ([scenario.driver] if scenario.driver else [])
-    files = [str(scenario.robot_file), str(scenario.params_file)]
-    for step in steps[1:]:
-        assert step['parameters'][:2] == files
-    if scenario.driver:
-        assert steps[-1]['parameters'][2] == {'min_subscribers': 2}
-        alone = launch.plan(CONFIG.parent, name)
-        assert alone[-1]['parameters'][2] == {'min_subscribers': 1}
-    with pytest.raises(ValueError, match='scenario'):
-        launch.plan(CONFIG.parent, 'nope')

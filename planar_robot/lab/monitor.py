@@ -1,0 +1,104 @@
+"""A small rclpy node in a scenario's domain: graph queries, odometry stamps, cloud count.
+
+``with Monitor(domain_id) as monitor:`` gives a node in a private ``Context`` on that domain
+(no signal handlers: the demo handles Ctrl-C), shut down when the block ends.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from types import TracebackType
+from typing import Any
+
+from planar_robot._typing import stamp_to_ns
+
+__all__ = ['Monitor']
+
+NODE_NAME = 'lab_demo_monitor'
+
+
+class Monitor:
+    """The demo's eyes on a scenario's graph; a context manager (``open`` / ``close``)."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.domain_id = domain_id
+        self.clouds = 0
+        """Clouds received since ``open``."""
+        self.last_odom_ns: int | None = None
+        """Stamp of the latest odometry received, ns (None before the first)."""
+        self._context: Any = None
+        self._node: Any = None
+        self._executor: Any = None
+
+    def open(self) -> Monitor:
+        """Start the node and its subscriptions (``odom``, ``cloud``); ``self``."""
+        from nav_msgs.msg import Odometry
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import PointCloud2
+
+        from planar_robot.qos import SENSOR, STATE
+
+        self._context = Context()
+        rclpy.init(context=self._context, domain_id=self.domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self._node = rclpy.create_node(NODE_NAME, context=self._context,
+                                           enable_rosout=False, start_parameter_services=False)
+            self._executor = SingleThreadedExecutor(context=self._context)
+            self._executor.add_node(self._node)
+            self._node.create_subscription(Odometry, 'odom', self._on_odom, STATE)
+            self._node.create_subscription(PointCloud2, 'cloud', self._on_cloud, SENSOR,
+                                           raw=True)
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def close(self) -> None:
+        """Destroy the node and shut its context down (safe to call twice)."""
+        if self._executor is not None:
+            self._executor.shutdown(timeout_sec=0)
+            self._executor = None
+        if self._node is not None:
+            self._node.destroy_node()
+            self._node = None
+        if self._context is not None:
+            self._context.try_shutdown()
+            self._context = None
+
+    def __enter__(self) -> Monitor:
+        """``open()``."""
+        return self.open()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        """``close()``, whatever ended the block."""
+        self.close()
+
+    def _check_open(self) -> Any:
+        if self._node is None:
+            raise RuntimeError('Monitor is not open: use it in a with block')
+        return self._node
+
+    def _on_odom(self, msg: Any) -> None:
+        self.last_odom_ns = stamp_to_ns(msg.header.stamp)
+
+    def _on_cloud(self, raw: bytes) -> None:
+        self.clouds += 1
+
+    def now_ns(self) -> int:
+        """The node clock's now, ns (the nodes' clock too: system time)."""
+        return int(self._check_open().get_clock().now().nanoseconds)
+
+    def subscribed_topics(self, node_name: str, topics: Sequence[str]) -> set[str]:
+        """Which of ``topics`` (absolute names) ``node_name`` is subscribed to now."""
+        info = self._check_open().get_subscriptions_info_by_topic
+        return {t for t in topics if any(i.node_name == node_name for i in info(t))}
+
+    def spin(self, seconds: float) -> None:
+        """Process callbacks for up to ``seconds``."""
+        self._check_open()
+        self._executor.spin_once(timeout_sec=seconds)

@@ -1,0 +1,145 @@
+"""The demo's report: ``report.json`` (every number) and ``report.md`` (the same, readable).
+
+The report is a dictionary: ``created``, ``run_dir`` and ``scenarios`` (name -> the entry
+``analysis.analyse`` made). Each analysis has a markdown section (``SECTIONS``) and summary
+lines for the end of the run (``SUMMARIES``); an analysis without them is in the JSON only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import json
+from pathlib import Path
+from typing import Any
+
+__all__ = ['SECTIONS', 'SUMMARIES', 'fmt_pose', 'render_markdown', 'summary', 'write']
+
+Entry = dict[str, Any]
+"""One scenario's entry of the report."""
+
+
+def fmt_pose(p: Sequence[float]) -> str:
+    """``(x m, y m, theta rad)`` with 6 decimals."""
+    return f'({p[0]:.6f} m, {p[1]:.6f} m, {p[2]:.6f} rad)'
+
+
+def _pose_rows(name: str, entry: dict[str, Any]) -> list[str]:
+    e = entry['error']
+    return [f'| {name} | {fmt_pose(entry["measured"])} | {fmt_pose(entry["closed_form"])} | '
+            f'{e["distance"]:.3e} m | {e["dtheta"]:.3e} rad |']
+
+
+def _rel(path: str, root: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(root.resolve()))
+    except ValueError:
+        return path
+
+
+def _locomotion_section(s: Entry) -> list[str]:
+    tr = s['trajectory']
+    lines = ['| pose | measured (bag) | closed form | position error | heading error |',
+             '|---|---|---|---|---|']
+    lines += _pose_rows('final (last /odom)', s['final_pose'])
+    lines += ['', f'Trajectory: {tr["poses"]} /odom poses against `kinematics.pose_at` '
+              f'(t = stamp - first /wheel_cmd stamp, {tr["t0_ns"]} ns): max position '
+              f'error {tr["max_position_error_m"]:.3e} m, max heading error '
+              f'{tr["max_heading_error_rad"]:.3e} rad; {s["at_rest_poses"]} poses '
+              'after the last action.', '',
+              'Closed-form poses at the action boundaries (`kinematics.simulate`):', '',
+              '| k | x [m] | y [m] | theta [rad] |', '|---|---|---|---|']
+    lines += [f'| {k} | {p[0]:.6f} | {p[1]:.6f} | {p[2]:.6f} |'
+              for k, p in enumerate(s['boundary_poses'])]
+    lines.append('')
+    return lines
+
+
+def _sensing_section(s: Entry) -> list[str]:
+    lines = ['| pose in the global frame | measured (bag /tf) | closed form | '
+             'position error | heading error |', '|---|---|---|---|---|']
+    lines += _pose_rows('robot base_link', s['robot_pose'])
+    lines += _pose_rows('laser', s['laser_pose'])
+    lines.append('')
+    c = s.get('cloud')
+    if c:
+        lines += [f'Cloud (frame `{c["frame_id"]}`): {c["points"]} points of '
+                  f'{s["valid_beams"]} valid beams ({s["beams"]} in the scan); max '
+                  f'|cloud - T_closed_form * scan| = {c["max_error_m"]:.3e} m.', '']
+    return lines
+
+
+def _locomotion_summary(name: str, s: Entry) -> list[str]:
+    e = s['final_pose']['error']
+    return [f'{name}: final pose {fmt_pose(s["final_pose"]["measured"])}, closed form '
+            f'{fmt_pose(s["final_pose"]["closed_form"])}: error {e["distance"]:.2e} m, '
+            f'{e["dtheta"]:.2e} rad']
+
+
+def _sensing_summary(name: str, s: Entry) -> list[str]:
+    if not s.get('cloud'):
+        return []
+    return [f'{name}: cloud of {s["cloud"]["points"]} points, max error vs closed form '
+            f'{s["cloud"]["max_error_m"]:.2e} m']
+
+
+SECTIONS: dict[str, Callable[[Entry], list[str]]] = {
+    'locomotion': _locomotion_section,
+    'sensing': _sensing_section,
+}
+"""Markdown lines of each analysis's results, by analysis name."""
+SUMMARIES: dict[str, Callable[[str, Entry], list[str]]] = {
+    'locomotion': _locomotion_summary,
+    'sensing': _sensing_summary,
+}
+"""The lines the demo prints at the end for each analysis (scenario name, entry)."""
+
+
+def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
+    """``report.md`` from the report dictionary (every number from the bags)."""
+    lines = [f'# planar_robot lab run {report["created"]}', '',
+             f'Run folder: `{run_dir}`. Every number below was read back from the bags '
+             '(rosbags AnyReader, Jazzy types), not taken from the running nodes.', '']
+    for name, s in report['scenarios'].items():
+        lines += [f'## {name}', '', s['description'] + '.', '',
+                  f'- bag: `{_rel(s["bag"], run_dir)}` ({sum(s["counts"].values())} messages, '
+                  f'{s["duration_s"]:.2f} s; ROS_DOMAIN_ID {s["domain_id"]}; '
+                  f'ran in {s["wall_s"]:.1f} s wall time)',
+                  f'- logs: `{_rel(s["logs"], run_dir)}`']
+        if 'actions_file' in s:
+            lines.append(f'- actions: `{_rel(s["actions_file"], run_dir)}` '
+                         f'(speedup {s["speedup"]:g}x)')
+        lines.append('')
+        for analysis in s.get('analyses', ()):
+            if analysis in SECTIONS:
+                lines += SECTIONS[analysis](s)
+        lines += ['| topic | type | messages |', '|---|---|---:|']
+        lines += [f'| `{t}` | `{s["types"][t]}` | {n} |' for t, n in s['counts'].items()]
+        lines += ['', 'Figures:', '']
+        lines += [f'- {fig}: `{_rel(p, run_dir)}`' for fig, p in s['figures'].items()]
+        lines.append('')
+    bag = next(iter(report['scenarios'].values()))['bag']
+    lines += ['## Look at the bags', '',
+              f'- `bag_info {bag}` (after `source setup.bash`), or `ros2 bag info {bag}` on a '
+              'ROS install; `bag_play` / `ros2 bag play` publish it again',
+              f'- `plot_bag {bag} -o <folder>` renders these figures again',
+              '- Foxglove: open the `.mcap` file inside a bag folder', '']
+    return '\n'.join(lines)
+
+
+def summary(report: dict[str, Any]) -> list[str]:
+    """The lines the demo prints at the end: each analysis's figures, then the bag."""
+    lines: list[str] = []
+    for name, s in report['scenarios'].items():
+        for analysis in s.get('analyses', ()):
+            if analysis in SUMMARIES:
+                lines += SUMMARIES[analysis](name, s)
+        lines.append(f'{name}: bag {s["bag"]}')
+    return lines
+
+
+def write(report: dict[str, Any], run_dir: Path) -> tuple[Path, Path]:
+    """Write ``report.json`` and ``report.md`` into ``run_dir``; their paths."""
+    json_path, md_path = run_dir / 'report.json', run_dir / 'report.md'
+    json_path.write_text(json.dumps(report, indent=2) + '\n', encoding='utf-8')
+    md_path.write_text(render_markdown(report, run_dir), encoding='utf-8')
+    return json_path, md_path

@@ -1,0 +1,210 @@
+"""Scenario files: what lab_demo and launch/lab.launch.py read, and a third scenario added."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+from pathlib import Path
+import shutil
+from typing import Any
+
+import pytest
+import yaml
+
+from planar_robot.lab import analysis, report
+from planar_robot.lab.errors import ScenarioError
+from planar_robot.lab.scenario import Scenario, available
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / 'config'
+SURVEY = """lab_scenario:
+  ros__parameters:
+    description: the robot drives a route through the room, the live laser scans
+    order: 3
+    topics: [/odom, /tf, /tf_static, /scan, /cloud, /map]
+    nodes: [diffdrive_sim, laser_sim, scan_to_world, scan_to_map]
+    driver: drive_script
+    actions_file: survey_actions.yaml
+    settle: 0.5
+    analyses: [locomotion]
+diffdrive_sim:
+  ros__parameters:
+    initial_pose: [1.0, 2.0, 0.0]
+"""
+
+
+def _section(name: str) -> dict[str, Any]:
+    doc = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
+    return doc['lab_scenario']['ros__parameters']
+
+
+def _launch_module() -> Any:
+    path = ROOT / 'launch' / 'lab.launch.py'
+    spec = importlib.util.spec_from_file_location('lab_launch', path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # launch/launch_ros are imported only when launching
+    return module
+
+
+def _config_with_survey(tmp_path: Path) -> Path:
+    config = tmp_path / 'share' / 'config'
+    shutil.copytree(CONFIG, config)
+    (config / 'survey.yaml').write_text(SURVEY)
+    (config / 'survey_actions.yaml').write_text('actions: [[0.3, 0.3, 2.0], [0.2, -0.2, 1.0]]\n')
+    return config
+
+
+def test_the_shipped_scenarios_in_their_order() -> None:
+    assert available(CONFIG) == ('sensing', 'locomotion')
+
+
+@pytest.mark.parametrize('name', ['sensing', 'locomotion'])
+def test_a_scenario_is_its_lab_scenario_section(name: str) -> None:
+    raw = _section(name)
+    s = Scenario.load(CONFIG, name)
+    assert s.name == name and s.description == raw['description']
+    assert s.nodes == tuple(raw['nodes']) and s.topics == tuple(raw['topics'])
+    assert s.driver == raw['driver'] and s.analyses == tuple(raw['analyses'])
+    assert s.min_clouds == raw.get('min_clouds', 0) and s.settle == raw.get('settle', 0.0)
+    assert s.params_files == (CONFIG / 'robot.yaml', CONFIG / f'{name}.yaml')
+    assert s.actions_file == (CONFIG / raw['actions_file'] if raw['driver'] else None)
+    assert s.ros_args() == ['--ros-args', '--params-file', str(CONFIG / 'robot.yaml'),
+                            '--params-file', str(CONFIG / f'{name}.yaml')]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.nodes = ()  # type: ignore[misc]
+    analysis.check(s)
+
+
+def test_node_params_robot_file_then_the_scenario() -> None:
+    s = Scenario.load(CONFIG, 'locomotion')
+    params = s.node_params('diffdrive_sim')
+    assert params['wheel_separation'] == 0.5  # robot.yaml's /**
+    assert params['initial_pose'] == [0.0, 0.0, 0.7853981633974483]  # locomotion.yaml
+    assert s.node_params('drive_script')['wheel_radius'] == 0.05
+    assert s.driver_overrides(recorded=True) == {
+        'actions_file': str(CONFIG / 'lab_actions.yaml'), 'min_subscribers': 2}
+    assert s.driver_overrides(recorded=False, actions_file='/x.yaml') == {
+        'actions_file': '/x.yaml', 'min_subscribers': 1}
+    with pytest.raises(ScenarioError, match="scenario 'sensing' has no driver"):
+        Scenario.load(CONFIG, 'sensing').driver_overrides(recorded=True)
+
+
+@pytest.mark.parametrize('name', ['sensing', 'locomotion'])
+def test_launch_file_runs_what_the_config_says(name: str) -> None:
+    launch, raw = _launch_module(), _section(name)
+    steps = launch.plan(ROOT, name, record=True, bag='/tmp/b')
+    assert steps[0] == {'executable': 'bag_record', 'parameters': [],
+                        'arguments': ['-o', '/tmp/b']}
+    names = [s['executable'] for s in steps[1:]]
+    assert names == raw['nodes'] + ([raw['driver']] if raw['driver'] else [])
+    files = [str(CONFIG / 'robot.yaml'), str(CONFIG / f'{name}.yaml')]
+    for step in steps[1:]:
+        assert step['parameters'][:2] == files and step['arguments'] == []
+    assert [len(s['parameters']) for s in steps[1:]] == (
+        [2] * len(raw['nodes']) + ([3] if raw['driver'] else []))
+    if raw['driver']:
+        actions = str(CONFIG / raw['actions_file'])
+        assert steps[-1]['parameters'][2] == {'actions_file': actions, 'min_subscribers': 2}
+        alone = launch.plan(ROOT, name)
+        assert alone[0]['executable'] == raw['nodes'][0]
+        assert alone[-1]['parameters'][2] == {'actions_file': actions, 'min_subscribers': 1}
+        mine = launch.plan(ROOT, name, actions_file='/my/actions.yaml')
+        assert mine[-1]['parameters'][2]['actions_file'] == '/my/actions.yaml'
+    with pytest.raises(ValueError, match="scenario must be one of sensing, locomotion, got 'x'"):
+        launch.plan(ROOT, 'x')
+
+
+def test_a_third_scenario_is_a_config_file(tmp_path: Path) -> None:
+    config = _config_with_survey(tmp_path)
+    assert available(config) == ('sensing', 'locomotion', 'survey')
+    survey = Scenario.load(config, 'survey')
+    assert survey.nodes == ('diffdrive_sim', 'laser_sim', 'scan_to_world', 'scan_to_map')
+    assert survey.actions_file == config / 'survey_actions.yaml'
+    assert survey.node_params('diffdrive_sim')['initial_pose'] == [1.0, 2.0, 0.0]
+    analysis.check(survey)
+    steps = _launch_module().plan(config.parent, 'survey', record=True)
+    assert [s['executable'] for s in steps] == [
+        'bag_record', 'diffdrive_sim', 'laser_sim', 'scan_to_world', 'scan_to_map',
+        'drive_script']
+    assert steps[0]['arguments'] == ['-o', 'lab_survey']
+    assert steps[-1]['parameters'][2] == {
+        'actions_file': str(config / 'survey_actions.yaml'), 'min_subscribers': 2}
+
+
+def test_an_analysis_the_demo_does_not_know_is_refused(tmp_path: Path) -> None:
+    config = _config_with_survey(tmp_path)
+    path = config / 'survey.yaml'
+    path.write_text(SURVEY.replace('analyses: [locomotion]', 'analyses: [locomotion, map]'))
+    with pytest.raises(ScenarioError, match=r"analyses: unknown 'map' \(known: locomotion, "
+                                            r'sensing\)'):
+        analysis.check(Scenario.load(config, 'survey'))
+    path.write_text(SURVEY.replace('driver: drive_script', "driver: ''")
+                    .replace('    actions_file: survey_actions.yaml\n', '')
+                    .replace('    settle: 0.5\n', '    min_clouds: 5\n'))
+    with pytest.raises(ScenarioError, match="'locomotion' needs a driver"):
+        analysis.check(Scenario.load(config, 'survey'))
+
+
+@pytest.mark.parametrize(('change', 'needle'), [
+    (('min_clouds: 10', 'min_cloud: 10'), 'unknown key(s) min_cloud'),
+    (('nodes: [diffdrive_sim, scan_replayer, scan_to_world]', 'nodes: []'),
+     'nodes: missing or empty'),
+    (('nodes: [diffdrive_sim, scan_replayer, scan_to_world]', 'nodes: diffdrive_sim'),
+     "nodes: a list of names, got 'diffdrive_sim'"),
+    (('topics: [/odom,', 'topics: [odom,'), "names must be absolute (/odom), got ['odom']"),
+    (("driver: ''", 'driver: drive_script'), 'actions_file: missing'),
+    (("driver: ''", 'driver: 5'), "driver: an executable name or '', got 5"),
+    (("driver: ''", "driver: ''\n    actions_file: lab_actions.yaml"),
+     'actions_file: given without a driver'),
+    (("driver: ''", 'driver: drive_script\n    actions_file: nope.yaml'),
+     'nope.yaml: no such file'),
+    (('min_clouds: 10', 'min_clouds: 0'), 'nothing says when it ends'),
+    (('min_clouds: 10', 'min_clouds: 2.5'), 'min_clouds: an integer >= 0, got 2.5'),
+    (('min_clouds: 10', 'min_clouds: true'), 'min_clouds: an integer >= 0, got True'),
+    (('min_clouds: 10', 'min_clouds: 10\n    settle: -1.0'), 'settle: a number >= 0, got -1.0'),
+    (('min_clouds: 10', 'min_clouds: 10\n    settle: .nan'), 'settle: a number >= 0, got nan'),
+    (('lab_scenario:', 'lab_scenari:'), 'no lab_scenario.ros__parameters section'),
+    (('lab_scenario:', 'lab_scenario: [\n'), 'cannot read parameters'),
+])
+def test_a_bad_scenario_file_names_itself_and_the_key(tmp_path: Path,
+                                                      change: tuple[str, str],
+                                                      needle: str) -> None:
+    config = tmp_path / 'config'
+    shutil.copytree(CONFIG, config)
+    path = config / 'sensing.yaml'
+    text = path.read_text()
+    assert change[0] in text
+    path.write_text(text.replace(change[0], change[1], 1))
+    with pytest.raises(ScenarioError) as err:
+        Scenario.load(config, 'sensing')
+    assert str(err.value).startswith(str(path))
+    assert needle in str(err.value)
+
+
+def test_missing_files_are_named(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match='sensing.yaml: no such file'):
+        Scenario.load(tmp_path, 'sensing')
+    (tmp_path / 'sensing.yaml').write_text((CONFIG / 'sensing.yaml').read_text())
+    with pytest.raises(ScenarioError, match='robot.yaml: no such file'):
+        Scenario.load(tmp_path, 'sensing')
+    with pytest.raises(ScenarioError, match='no scenario files'):
+        available(tmp_path / 'empty')
+
+
+def test_report_renders_known_analyses_and_keeps_the_rest_in_json(tmp_path: Path) -> None:
+    pose = {'measured': [1.0, 2.0, 0.5], 'closed_form': [1.0, 2.0, 0.5],
+            'error': {'dx': 0.0, 'dy': 0.0, 'distance': 1.5e-15, 'dtheta': -2.5e-15}}
+    entry = {'description': 'x', 'bag': str(tmp_path / 'bags' / 'x'), 'domain_id': 7,
+             'wall_s': 1.0, 'logs': str(tmp_path / 'logs' / 'x'), 'duration_s': 2.0,
+             'counts': {'/odom': 3}, 'types': {'/odom': 'nav_msgs/msg/Odometry'},
+             'analyses': ['sensing', 'future'], 'robot_pose': pose, 'laser_pose': pose,
+             'beams': 3, 'valid_beams': 2, 'cloud': None, 'figures': {}}
+    doc = {'created': 'now', 'run_dir': str(tmp_path), 'scenarios': {'x': entry}}
+    md = report.render_markdown(doc, tmp_path)
+    assert '| robot base_link | (1.000000 m, 2.000000 m, 0.500000 rad) |' in md
+    assert '1.500e-15 m | -2.500e-15 rad |' in md
+    assert 'Cloud' not in md and '- bag: `bags/x` (3 messages, 2.00 s; ROS_DOMAIN_ID 7;' in md
+    assert report.summary(doc) == [f'x: bag {tmp_path / "bags" / "x"}']
+    json_path, md_path = report.write(doc, tmp_path)
+    assert md_path.read_text() == md and '"future"' in json_path.read_text()
