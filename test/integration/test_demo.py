@@ -3,13 +3,17 @@
 One demo run (both scenarios, locomotion sped up 4x: the same arcs in 4 s) is shared by the
 tests of this module. Every expectation is computed here, independently of the demo: the
 bags are read with the mcap library and rosbags' CDR deserializer (not ``bagdata``), the
-closed form with ``kinematics`` from the config files' numbers.
+closed form with the lab's own formulas (the R = v / w step, the mount composed by hand, each
+beam at ``angle_min + i * angle_increment``) from the config files' numbers. Each figure of
+the report is recomputed from the bag and must match it (both ways: a report saying 0.0
+fails).
 """
 
 from __future__ import annotations
 
 from collections import Counter
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -18,28 +22,35 @@ from typing import Any
 
 from mcap.reader import make_reader
 import numpy as np
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 from PIL import Image
 import pytest
 from rosbags.typesys import Stores, get_typestore
 import yaml
 
-from planar_robot import kinematics, scan, se2
+from planar_robot import kinematics, se2
 from planar_robot.lab import demo, plot_bag
 
 SPEEDUP = 4.0
 MAX_FRAMES = 12
 DEMO_TIMEOUT = 150.0
-# drive_script stamps every command on the schedule and diffdrive_sim integrates exact arcs
-# between command stamps: the recorded odometry is the closed form up to float rounding and
-# the integer-nanosecond stamps (< 1e-8 m here). 1e-6 m / 1e-6 rad still fails for any
-# timing slip: one 20 ms odom tick of misalignment is > 1e-2 m at these speeds.
-EXACT_M = 1e-6
-EXACT_RAD = 1e-6
+"""s: a hang guard for the subprocess, not a timing claim."""
+# drive_script stamps every command on the schedule (the sped-up durations are whole
+# nanoseconds) and diffdrive_sim integrates exact arcs between command stamps: the recorded
+# odometry is the closed form up to float rounding (~1e-15 m). One 20 ms odom tick of
+# misalignment would be > 1e-2 m at these speeds.
+EXACT = 1e-9
 # Cloud points travel as float32 (x, y up to ~10 m): 10 m * 2^-24 ~ 6e-7 m per coordinate.
 FLOAT32_M = 2e-6
+# The report's figures recomputed here from the same bag with the same float64 formula agree
+# to the last bits; through a different but equivalent formula (the lab's trig instead of
+# 3x3 matrices), to a few ulps of ~10 m.
+SAME = 1e-12
 STORE = get_typestore(Stores.ROS2_JAZZY)
-CONFIG = Path(__file__).resolve().parents[2] / 'config'
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / 'config'
+# sensor_msgs/PointField datatypes as numpy types (FLOAT32 = 7, UINT32 = 6).
+FIELD_TYPES = {6: 'u4', 7: 'f4', 8: 'f8'}
 
 
 @pytest.fixture(scope='module')
@@ -54,6 +65,9 @@ def lab_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     report = json.loads((run_dir / 'report.json').read_text())
     return {'dir': run_dir, 'stdout': proc.stdout, 'report': report,
             'markdown': (run_dir / 'report.md').read_text()}
+
+
+# -- the bag and the lab's formulas, written here -----------------------------------------
 
 
 def _messages(bag: Path) -> list[tuple[str, str, Any]]:
@@ -72,13 +86,98 @@ def _stamp(msg: Any) -> int:
 
 
 def _yaw(q: Any) -> float:
-    return float(se2.quaternion_to_yaw([q.x, q.y, q.z, q.w]))
+    """Yaw of a planar quaternion (roll = pitch = 0), the textbook formula."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _wrap(a: Any) -> Any:
+    return np.arctan2(np.sin(a), np.cos(a))
 
 
 def _params(name: str, node: str) -> dict[str, Any]:
     doc = yaml.safe_load((CONFIG / name).read_text())
     return {**doc.get('/**', {}).get('ros__parameters', {}),
             **doc.get(node, {}).get('ros__parameters', {})}
+
+
+def _lab_actions() -> np.ndarray:
+    doc = yaml.safe_load((CONFIG / 'lab_actions.yaml').read_text())
+    return np.array(doc['drive_script']['ros__parameters']['actions'], dtype=float)
+
+
+def _lab_step(pose: tuple[float, float, float], vl: float, vr: float, t: float,
+              sep: float) -> tuple[float, float, float]:
+    """The lab's differential drive step written literally (R = v / w form)."""
+    x, y, th = pose
+    v, w = (vr + vl) / 2, (vr - vl) / sep
+    if w == 0.0:
+        return x + v * math.cos(th) * t, y + v * math.sin(th) * t, th
+    r = v / w
+    return (x - r * math.sin(th) + r * math.sin(th + w * t),
+            y + r * math.cos(th) - r * math.cos(th + w * t), th + w * t)
+
+
+def _lab_boundaries(pose0: list[float], actions: np.ndarray, sep: float) -> np.ndarray:
+    poses = [tuple(pose0)]
+    for vl, vr, dt in actions:
+        poses.append(_lab_step(poses[-1], vl, vr, dt, sep))
+    out = np.array(poses, dtype=float)
+    out[:, 2] = _wrap(out[:, 2])
+    return out
+
+
+def _lab_pose_at(pose0: list[float], actions: np.ndarray, sep: float,
+                 t: np.ndarray) -> np.ndarray:
+    """Pose at each ``t`` s from the start of the first action (still before and after)."""
+    starts = np.concatenate([[0.0], np.cumsum(actions[:, 2])])
+    bounds = [tuple(pose0)]
+    for vl, vr, dt in actions:
+        bounds.append(_lab_step(bounds[-1], vl, vr, dt, sep))
+    out = []
+    for ti in t:
+        if ti <= 0.0:
+            out.append(bounds[0])
+        elif ti >= starts[-1]:
+            out.append(bounds[-1])
+        else:
+            k = int(np.searchsorted(starts, ti, side='right')) - 1
+            vl, vr, _ = actions[k]
+            out.append(_lab_step(bounds[k], vl, vr, ti - starts[k], sep))
+    poses = np.array(out, dtype=float)
+    poses[:, 2] = _wrap(poses[:, 2])
+    return poses
+
+
+def _compose(a2b: Any, c2a: Any) -> np.ndarray:
+    """Pose of frame c in b from c in a and a in b, by hand: [x, y, theta]."""
+    x, y, th = a2b
+    cx, cy, cth = c2a
+    return np.array([x + math.cos(th) * cx - math.sin(th) * cy,
+                     y + math.sin(th) * cx + math.cos(th) * cy, float(_wrap(th + cth))])
+
+
+def _cloud_xy_index(cloud: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) float64 x, y and (N,) beam index of a PointCloud2, from its declared fields."""
+    fields = {f.name: f for f in cloud.fields}
+    assert {'x', 'y', 'index'} <= set(fields) and not cloud.is_bigendian
+    dtype = np.dtype({'names': ['x', 'y', 'index'],
+                      'formats': ['<' + FIELD_TYPES[fields[n].datatype] for n in ('x', 'y',
+                                                                                  'index')],
+                      'offsets': [fields[n].offset for n in ('x', 'y', 'index')],
+                      'itemsize': cloud.point_step})
+    arr = np.frombuffer(bytes(cloud.data), dtype=dtype, count=cloud.width * cloud.height)
+    return np.stack([arr['x'], arr['y']], axis=-1).astype(float), arr['index'].astype(int)
+
+
+def _beams(ranges: np.ndarray, angle_min: float, angle_increment: float, range_min: float,
+           range_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Valid beam indices (finite, range_min <= r <= range_max) and every beam's angle."""
+    with np.errstate(invalid='ignore'):
+        valid = np.isfinite(ranges) & (ranges >= range_min) & (ranges <= range_max)
+    return np.flatnonzero(valid), angle_min + np.arange(ranges.size) * angle_increment
+
+
+# -- the run --------------------------------------------------------------------------------
 
 
 def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
@@ -90,8 +189,16 @@ def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
         assert f'{name}: reading {bag} back' in out
     assert f'report: {run_dir / "report.md"}' in out
     assert 'ROS_DOMAIN_ID=' in out
-    ids = {s['domain_id'] for s in lab_run['report']['scenarios'].values()}
+    report = lab_run['report']['scenarios']
+    assert list(report) == ['sensing', 'locomotion']
+    ids = {s['domain_id'] for s in report.values()}
     assert len(ids) == 2 and ids <= set(range(1, 101))
+    cloud = report['sensing']['cloud']
+    assert (f'sensing: cloud of {cloud["points"]} points, max error vs closed form '
+            f'{cloud["max_error_m"]:.2e} m') in out
+    final = report['locomotion']['final_pose']
+    assert (f'error {final["error"]["distance"]:.2e} m, {final["error"]["dtheta"]:.2e} rad'
+            in out)
 
 
 def test_figures_are_rendered_and_not_empty(lab_run: dict[str, Any]) -> None:
@@ -111,84 +218,194 @@ def test_figures_are_rendered_and_not_empty(lab_run: dict[str, Any]) -> None:
         assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 20, f'{name} looks blank'
 
 
-def test_trajectory_in_the_bag_is_the_closed_form(lab_run: dict[str, Any]) -> None:
-    msgs = _messages(lab_run['dir'] / 'bags' / 'locomotion')
-    odom = [m for t, _, m in msgs if t == '/odom']
-    cmds = [m for t, _, m in msgs if t == '/wheel_cmd']
-    assert len(odom) > 100 and cmds
-    stamps = np.array([_stamp(m) for m in odom])
-    order = np.argsort(stamps)
-    poses = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
-                       _yaw(m.pose.pose.orientation)] for m in odom])[order]
-    t0 = min(_stamp(m) for m in cmds)
-    t = (stamps[order] - t0) / 1e9
-    lab = np.array(yaml.safe_load((CONFIG / 'lab_actions.yaml').read_text())
-                   ['drive_script']['ros__parameters']['actions'], dtype=float)
-    fast = lab * [SPEEDUP, SPEEDUP, 1.0 / SPEEDUP]
-    pose0 = _params('locomotion.yaml', 'diffdrive_sim')['initial_pose']
-    sep = _params('robot.yaml', 'diffdrive_sim')['wheel_separation']
-    expected = kinematics.pose_at(pose0, fast, sep, t)
-    assert t[0] < 0.0 < fast[:, 2].sum() < t[-1], 'the bag must cover rest, motion, rest'
-    assert_allclose(poses[:, :2], expected[:, :2], atol=EXACT_M, rtol=0)
-    assert np.max(np.abs(se2.wrap_angle(poses[:, 2] - expected[:, 2]))) < EXACT_RAD
-    # Sped up or not, the arcs are the lab's: the end pose is the lab table's last row.
-    final = kinematics.simulate(pose0, lab, sep).poses[-1]
-    assert_allclose(poses[-1], final, atol=EXACT_M, rtol=0)
-    assert_allclose(final, [0.30234, 0.11618, -2.53142], atol=1e-5)
-
-
-def test_report_numbers_come_from_the_bags(lab_run: dict[str, Any]) -> None:
+def test_report_counts_are_the_bags(lab_run: dict[str, Any]) -> None:
     report, md = lab_run['report'], lab_run['markdown']
     for name, s in report['scenarios'].items():
         msgs = _messages(lab_run['dir'] / 'bags' / name)
         counts = Counter(t for t, _, _ in msgs)
+        types = {t: ty for t, ty, _ in msgs}
         assert s['counts'] == dict(counts)
+        assert s['types'] == types
+        assert f'({len(msgs)} messages, ' in md
         for topic, n in counts.items():
-            assert f'| `{topic}` | `{s["types"][topic]}` | {n} |' in md
-    loco = report['scenarios']['locomotion']
-    odom = [m for t, _, m in _messages(lab_run['dir'] / 'bags' / 'locomotion') if t == '/odom']
-    last = max(odom, key=_stamp)
-    measured = [last.pose.pose.position.x, last.pose.pose.position.y,
-                _yaw(last.pose.pose.orientation)]
-    assert loco['final_pose']['measured'] == measured
-    err = loco['final_pose']['error']
-    assert err['distance'] == pytest.approx(
-        np.hypot(*(np.array(measured[:2]) - loco['final_pose']['closed_form'][:2])), abs=1e-15)
-    assert f'{err["distance"]:.3e} m' in md
-    assert loco['trajectory']['poses'] == len(odom)
-    assert loco['trajectory']['max_position_error_m'] < EXACT_M
-    assert loco['speedup'] == SPEEDUP
+            assert f'| `{topic}` | `{types[topic]}` | {n} |' in md
 
 
-def test_sensing_cloud_is_the_closed_form_projection(lab_run: dict[str, Any]) -> None:
+# -- locomotion -----------------------------------------------------------------------------
+
+
+def _locomotion(lab_run: dict[str, Any]) -> dict[str, Any]:
+    msgs = _messages(lab_run['dir'] / 'bags' / 'locomotion')
+    odom = sorted((m for t, _, m in msgs if t == '/odom'), key=_stamp)
+    cmds = [m for t, _, m in msgs if t == '/wheel_cmd']
+    assert len(odom) > 100 and cmds
+    stamps = np.array([_stamp(m) for m in odom])
+    t0 = min(_stamp(m) for m in cmds)
+    return {
+        'odom': odom, 'cmds': cmds, 't0': t0, 't': (stamps - t0) / 1e9,
+        'xy': np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom]),
+        'quats': [m.pose.pose.orientation for m in odom],
+        'fast': _lab_actions() * [SPEEDUP, SPEEDUP, 1.0 / SPEEDUP],
+        'pose0': _params('locomotion.yaml', 'diffdrive_sim')['initial_pose'],
+        'sep': _params('robot.yaml', 'diffdrive_sim')['wheel_separation'],
+    }
+
+
+def test_trajectory_in_the_bag_is_the_lab_closed_form(lab_run: dict[str, Any]) -> None:
+    loco = _locomotion(lab_run)
+    t, fast = loco['t'], loco['fast']
+    yaw = np.array([_yaw(q) for q in loco['quats']])
+    expected = _lab_pose_at(loco['pose0'], fast, loco['sep'], t)
+    assert t[0] < 0.0 < fast[:, 2].sum() < t[-1], 'the bag must cover rest, motion, rest'
+    assert_allclose(loco['xy'], expected[:, :2], atol=EXACT, rtol=0)
+    assert_allclose(_wrap(yaw - expected[:, 2]), 0.0, atol=EXACT, rtol=0)
+    # Sped up or not, the arcs are the lab's: the end pose is the lab table's last row.
+    final = _lab_boundaries(loco['pose0'], _lab_actions(), loco['sep'])[-1]
+    assert_allclose([*loco['xy'][-1], yaw[-1]], final, atol=EXACT, rtol=0)
+    assert_allclose(final, [0.30234, 0.11618, -2.53142], atol=1e-5)
+
+
+def test_locomotion_report_is_recomputed_from_the_bag(lab_run: dict[str, Any]) -> None:
+    loco, s = _locomotion(lab_run), lab_run['report']['scenarios']['locomotion']
+    t, fast, odom = loco['t'], loco['fast'], loco['odom']
+    md = lab_run['markdown']
+    assert s['speedup'] == SPEEDUP
+    assert_allclose(s['actions'], fast, rtol=0, atol=0)
+    assert s['initial_pose'] == loco['pose0'] and s['wheel_separation'] == loco['sep']
+    assert_allclose(s['boundary_poses'], _lab_boundaries(loco['pose0'], fast, loco['sep']),
+                    rtol=0, atol=SAME)
+    # The last pose, as recorded, against the lab's end pose.
+    last = odom[-1].pose.pose
+    entry = s['final_pose']
+    assert entry['measured'][:2] == [last.position.x, last.position.y]
+    assert_allclose(entry['measured'][2], _yaw(last.orientation), rtol=0, atol=1e-15)
+    assert_allclose(entry['closed_form'], _lab_boundaries(loco['pose0'], fast, loco['sep'])[-1],
+                    rtol=0, atol=SAME)
+    d = np.subtract(entry['measured'], entry['closed_form'])
+    e = entry['error']
+    assert_allclose([e['dx'], e['dy'], e['distance'], e['dtheta']],
+                    [d[0], d[1], math.hypot(d[0], d[1]), _wrap(d[2])], rtol=1e-12, atol=0)
+    assert f'{entry["error"]["distance"]:.3e} m | {entry["error"]["dtheta"]:.3e} rad |' in md
+    # The trajectory figures: the same alignment and reference (kinematics.pose_at, as the
+    # report says) on the poses read here; yaw decoded as the report's reader decodes it.
+    tr = s['trajectory']
+    assert tr['t0_ns'] == loco['t0'] and tr['poses'] == len(odom)
+    assert tr['commands'] == len(loco['cmds'])
+    assert s['final_pose_stamp_s'] == t[-1]
+    assert s['at_rest_poses'] == int(np.sum(t >= fast[:, 2].sum()))
+    yaw = np.array([se2.quaternion_to_yaw([q.x, q.y, q.z, q.w]) for q in loco['quats']])
+    ref = kinematics.pose_at(loco['pose0'], fast, loco['sep'], t)
+    position = np.hypot(*(loco['xy'] - ref[:, :2]).T).max()
+    heading = np.abs(se2.wrap_angle(yaw - ref[:, 2])).max()
+    assert_allclose([tr['max_position_error_m'], tr['max_heading_error_rad']],
+                    [position, heading], rtol=1e-9, atol=0)
+    assert (f'max position error {position:.3e} m, max heading error {heading:.3e} rad; '
+            f'{s["at_rest_poses"]} poses after the last action') in md
+
+
+# -- sensing --------------------------------------------------------------------------------
+
+
+def _sensing(lab_run: dict[str, Any]) -> dict[str, Any]:
     msgs = _messages(lab_run['dir'] / 'bags' / 'sensing')
-    scans = {_stamp(m): m for t, _, m in msgs if t == '/scan'}
-    clouds = [m for t, _, m in msgs if t == '/cloud' and _stamp(m) in scans]
-    # A cloud without its scan in the bag is one of a scan sent before the recorder listened.
-    orphans = [_stamp(m) for t, _, m in msgs if t == '/cloud' and _stamp(m) not in scans]
-    assert all(stamp < min(scans) for stamp in orphans)
-    assert len(clouds) >= _params('sensing.yaml', 'lab_scenario')['min_clouds'] // 2
     sim = _params('sensing.yaml', 'diffdrive_sim')
     rep = _params('sensing.yaml', 'scan_replayer')
-    laser2odom = se2.pose_to_matrix(*sim['initial_pose']) @ se2.pose_to_matrix(*rep['mount'])
-    worst = 0.0
+    laser2odom = _compose(sim['initial_pose'], rep['mount'])
+    return {
+        'scans': {_stamp(m): m for t, _, m in msgs if t == '/scan'},
+        'clouds': [m for t, _, m in msgs if t == '/cloud'],
+        'tf': [tr for t, _, m in msgs if t == '/tf' for tr in m.transforms],
+        'tf_static': [tr for t, _, m in msgs if t == '/tf_static' for tr in m.transforms],
+        'sim': sim, 'rep': rep, 'laser2odom': laser2odom,
+    }
+
+
+def _expected_cloud(laser2odom: np.ndarray, ranges: np.ndarray, angles: np.ndarray,
+                    index: np.ndarray) -> np.ndarray:
+    """Beam i at range r: (x_l + r cos(theta_l + a_i), y_l + r sin(theta_l + a_i)) in odom."""
+    x, y, th = laser2odom
+    r, a = ranges[index], angles[index]
+    return np.stack([x + r * np.cos(th + a), y + r * np.sin(th + a)], axis=-1)
+
+
+def test_every_cloud_is_the_lab_projection_of_its_scan(lab_run: dict[str, Any]) -> None:
+    sens = _sensing(lab_run)
+    scans, clouds, rep = sens['scans'], sens['clouds'], sens['rep']
+    # The replayer's one row (float32 on the wire) at the configured beam angles; a cloud
+    # whose scan went out before the recorder listened is checked against it.
+    row = np.loadtxt(ROOT / 'data' / 'laserscan.dat', ndmin=2)
+    assert row.shape[0] == 1
+    row = row[0].astype(np.float32).astype(float)
+    increment = (rep['angle_max'] - rep['angle_min']) / (row.size - 1)
+    for s in scans.values():
+        assert_array_equal(np.asarray(s.ranges, float), row)
+        assert s.header.frame_id == rep['frame_id']
+        assert_allclose([s.angle_min, s.angle_increment, s.range_min, s.range_max],
+                        [rep['angle_min'], increment, rep['range_min'], rep['range_max']],
+                        rtol=0, atol=1e-7)  # float32 fields
+    index, angles = _beams(row, rep['angle_min'], increment, rep['range_min'], rep['range_max'])
+    assert index.size > 300
+    with_scan = 0
     for cloud in clouds:
-        s = scans[_stamp(cloud)]
-        arr = np.frombuffer(bytes(cloud.data), dtype=[('x', '<f4'), ('y', '<f4'), ('z', '<f4'),
-                                                      ('index', '<u4')])
-        pts, mask = scan.scan_points(np.asarray(s.ranges, float), s.angle_min,
-                                     s.angle_increment, s.range_min, s.range_max)
-        assert_allclose(arr['index'], np.flatnonzero(mask), atol=0)
-        expected = se2.transform_points(laser2odom, pts[arr['index']])
-        got = np.stack([arr['x'], arr['y']], axis=-1).astype(float)
+        stamp = _stamp(cloud)
+        s = scans.get(stamp)
+        if s is None:
+            assert stamp < min(scans), 'only a cloud older than every recorded scan has none'
+            ranges, own_index, own_angles = row, index, angles
+        else:
+            with_scan += 1
+            ranges = np.asarray(s.ranges, float)
+            own_index, own_angles = _beams(ranges, s.angle_min, s.angle_increment,
+                                           s.range_min, s.range_max)
+        xy, cloud_index = _cloud_xy_index(cloud)
         assert cloud.header.frame_id == 'odom'
-        assert_allclose(got, expected, atol=FLOAT32_M, rtol=0)
-        worst = max(worst, float(np.max(np.abs(got - expected))))
-    sensing = lab_run['report']['scenarios']['sensing']
-    assert sensing['cloud']['max_error_m'] <= worst + 1e-12
-    assert_allclose(sensing['robot_pose']['measured'], sim['initial_pose'], atol=1e-12)
-    assert_allclose(sensing['laser_pose']['measured'], se2.matrix_to_pose(laser2odom),
-                    atol=1e-12)
+        assert_array_equal(cloud_index, own_index)
+        assert_allclose(xy, _expected_cloud(sens['laser2odom'], ranges, own_angles, own_index),
+                        atol=FLOAT32_M, rtol=0)
+    # The demo counted min_clouds clouds once the recorder listened to /scan and /cloud.
+    assert with_scan >= _params('sensing.yaml', 'lab_scenario')['min_clouds']
+
+
+def test_sensing_report_is_recomputed_from_the_bag(lab_run: dict[str, Any]) -> None:
+    sens, s = _sensing(lab_run), lab_run['report']['scenarios']['sensing']
+    md = lab_run['markdown']
+    scans, sim, rep = sens['scans'], sens['sim'], sens['rep']
+    # The scan the report looked at: the latest one that has its cloud in the bag.
+    stamp = max(st for st in scans if any(_stamp(c) == st for c in sens['clouds']))
+    scan = scans[stamp]
+    cloud = next(c for c in reversed(sens['clouds']) if _stamp(c) == stamp)
+    ranges = np.asarray(scan.ranges, float)
+    index, angles = _beams(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
+                           scan.range_max)
+    xy, _ = _cloud_xy_index(cloud)
+    expected = _expected_cloud(sens['laser2odom'], ranges, angles, index)
+    assert s['scan_stamp_ns'] == stamp
+    assert s['beams'] == ranges.size and s['valid_beams'] == index.size
+    assert s['cloud']['points'] == xy.shape[0] == index.size
+    assert s['cloud']['frame_id'] == 'odom'
+    max_error = float(np.max(np.abs(xy - expected)))
+    assert max_error > 0.0  # float32 on the wire: not a single point is exact
+    assert_allclose(s['cloud']['max_error_m'], max_error, rtol=0, atol=SAME)
+    assert f'= {s["cloud"]["max_error_m"]:.3e} m.' in md
+    # The robot and the laser as the bag's frames put them: the robot stands still, so every
+    # odom -> base_link sample is one pose; the mount comes from /tf_static.
+    base = [tr.transform for tr in sens['tf']
+            if (tr.header.frame_id, tr.child_frame_id) == ('odom', rep['base_frame'])]
+    mount = [tr.transform for tr in sens['tf_static']
+             if (tr.header.frame_id, tr.child_frame_id) == (rep['base_frame'], rep['frame_id'])]
+    assert len(base) > 10 and len(mount) == 1
+    base_poses = np.array([[b.translation.x, b.translation.y, _yaw(b.rotation)] for b in base])
+    assert_array_equal(base_poses, np.repeat(base_poses[:1], len(base_poses), axis=0))
+    mount_pose = [mount[0].translation.x, mount[0].translation.y, _yaw(mount[0].rotation)]
+    cases = [(s['robot_pose'], base_poses[0], sim['initial_pose']),
+             (s['laser_pose'], _compose(base_poses[0], mount_pose), sens['laser2odom'])]
+    for entry, measured, closed_form in cases:
+        assert_allclose(entry['measured'], measured, rtol=0, atol=SAME)
+        assert_allclose(entry['closed_form'], closed_form, rtol=0, atol=SAME)
+        d = np.subtract(entry['measured'], entry['closed_form'])
+        assert_allclose([entry['error']['distance'], entry['error']['dtheta']],
+                        [math.hypot(d[0], d[1]), _wrap(d[2])], rtol=0, atol=1e-15)
+        assert_allclose(measured, closed_form, rtol=0, atol=SAME)
 
 
 def test_plot_bag_renders_a_demo_bag_again(lab_run: dict[str, Any], tmp_path: Path) -> None:
@@ -198,7 +415,14 @@ def test_plot_bag_renders_a_demo_bag_again(lab_run: dict[str, Any], tmp_path: Pa
                                                      'scan_global.png'}
 
 
-@pytest.mark.parametrize('argv', [['--locomotion-speedup', '0'], ['--max-frames', '1']])
-def test_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
-    assert demo.main(argv) == 2
-    assert 'lab_demo: error:' in capsys.readouterr().err
+@pytest.mark.parametrize(('argv', 'needle'), [
+    (['--locomotion-speedup', '0'], '--locomotion-speedup must be in (0, 16]'),
+    (['--locomotion-speedup', 'nan'], '--locomotion-speedup must be in (0, 16]'),
+    (['--max-frames', '1'], '--max-frames must be >= 2'),
+    (['--scenario', 'nope'], "--scenario must be one of sensing, locomotion, all, got 'nope'"),
+])
+def test_bad_options_exit_2(argv: list[str], needle: str, tmp_path: Path,
+                            capsys: pytest.CaptureFixture[str]) -> None:
+    assert demo.main([*argv, '--out', str(tmp_path / 'run')]) == 2
+    assert f'lab_demo: error: {needle}' in capsys.readouterr().err
+    assert not (tmp_path / 'run').exists()
