@@ -30,6 +30,8 @@ import yaml
 
 from planar_robot import kinematics, se2
 from planar_robot.lab import demo, plot_bag
+from planar_robot.lab.monitor import Monitor
+from planar_robot.processes import claim_domain_id
 
 SPEEDUP = 4.0
 MAX_FRAMES = 12
@@ -426,3 +428,17 @@ def test_bad_options_exit_2(argv: list[str], needle: str, tmp_path: Path,
     assert demo.main([*argv, '--out', str(tmp_path / 'run')]) == 2
     assert f'lab_demo: error: {needle}' in capsys.readouterr().err
     assert not (tmp_path / 'run').exists()
+
+
+def test_monitor_is_a_context_manager() -> None:
+    with claim_domain_id() as did:
+        monitor = Monitor(did)
+        with pytest.raises(RuntimeError, match='not open'):
+            monitor.now_ns()
+        with monitor as m:
+            assert m is monitor and m.now_ns() > 0
+            m.spin(0.0)
+            assert m.subscribed_topics('bag_record', ['/odom']) == set()
+        with pytest.raises(RuntimeError, match='not open'):
+            monitor.spin(0.0)
+        monitor.close()  # a second close does nothing
