@@ -10,7 +10,7 @@ import sys
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
-CORE = ['se2', 'frames', 'kinematics', 'scan']
+CORE = ['se2', 'frames', 'kinematics', 'scan', 'projection', 'occupancy']
 ALLOWED = {'numpy', 'planar_robot', '__future__'} | set(sys.stdlib_module_names)
 
 
@@ -29,7 +29,7 @@ def test_core_imports_only_numpy_and_stdlib(module: str) -> None:
 
 def test_core_loads_without_rclpy_in_a_fresh_interpreter() -> None:
     code = ('import sys; import planar_robot.se2, planar_robot.frames, '
-            'planar_robot.kinematics, planar_robot.scan; '
+            'planar_robot.kinematics, planar_robot.scan, planar_robot.occupancy; '
             "bad = [m for m in sys.modules if m.split('.')[0] in "
             "('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs', 'nav_msgs', "
             "'sensor_msgs', 'builtin_interfaces')]; print(bad); sys.exit(1 if bad else 0)")

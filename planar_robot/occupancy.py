@@ -1,0 +1,535 @@
+"""Occupancy grid mapping: log-odds cells and vectorized ray tracing (numpy only, no ROS).
+
+The map is a grid of square cells of side ``resolution`` (m) in the global frame (``odom``).
+Cells sit on a fixed lattice: lattice cell ``(I, J)`` covers ``[x0 + I res, x0 + (I + 1) res)
+x [y0 + J res, y0 + (J + 1) res)`` where ``(x0, y0)`` is ``MapConfig.origin``; a point
+belongs to the cell ``floor((p - (x0, y0)) / res)``. The map holds a window of that lattice:
+grid cell ``(i, j)`` (``i`` along x, ``j`` along y) is lattice cell ``(i0 + i, j0 + j)``, and
+arrays are ``(height, width)``, indexed ``[j, i]``, row-major with x fastest: exactly the
+layout of ``nav_msgs/OccupancyGrid.data``, whose ``info.origin`` is the lower-left corner of
+grid cell (0, 0) (``OccupancyMap.origin``). A fixed map (``size`` given) is one window; a
+growing map (no ``size``) enlarges its window by whole ``block`` x ``block`` lattice blocks
+so that every scan fits, and a cell keeps its world position (its lattice cell) for ever.
+
+Each cell keeps a log-odds ``l = log(p / (1 - p))`` of being occupied, 0 (p = 0.5) before
+any observation, and whether it was ever observed. One call of ``integrate`` is one scan:
+a set of beams, each from its own sensor origin to its endpoint (world m), so a moving laser
+with per-beam transforms is just per-beam origins. The rules (each one tested):
+
+1. A beam's cells are its *chain*: the 4-connected chain of lattice cells the segment from
+   origin to endpoint passes through (Amanatides-Woo), from the origin's cell to the
+   endpoint's cell, ``|dI| + |dJ| + 1`` cells, each once. Where the segment passes exactly
+   through a lattice corner, the chain steps through the side cell whose index along the
+   beam's minor axis (the axis along which it moves less) is the corner's.
+2. A beam with a return (``hit`` True) marks its endpoint's cell a *hit* and the rest of its
+   chain a *miss*; a beam without one (``hit`` False: free space up to ``range_max``) marks
+   its whole chain, endpoint cell included, a miss.
+3. Within one scan, every beam adds ``MapConfig.hit`` to its hit cell and ``MapConfig.miss``
+   to each of its miss cells (so a cell gets at most one miss per beam, and as many hits as
+   beams end in it), except that a cell that is some beam's hit cell in this scan gets no
+   miss from this scan. The scan's updates are summed, then every cell is clamped to
+   ``[min_logodds, max_logodds]``.
+4. A cell is observed from the first scan that gives it a hit or a miss on.
+
+Conversion to ``nav_msgs/OccupancyGrid`` values: ``-1`` for a never observed cell, else
+``floor(100 p + 0.5)`` with ``p = 1 / (1 + exp(-l))`` (0..100, int8).
+
+Map quality against a known room (``score_map``): *precision* is the share of occupied
+cells (value > 50) whose centre is within one cell (``resolution``) of a room segment.
+The room's *boundary cells* are the cells of the segments' chains (rule 1 applied to each
+segment); a boundary cell is *seen* when it was observed (value != -1). *Recall* is the
+share of seen boundary cells that are occupied; ``recall_one_cell`` the share that have an
+occupied cell in their 3 x 3 neighbourhood (the one-cell tolerance precision has: a wall
+oblique to the grid crosses two cells per column, and the thin side of such a cell is
+crossed by beams that end on the wall in the next cell, so it may rightly end up free).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planar_robot._typing import Array
+from planar_robot.projection import project_scan
+
+__all__ = [
+    'MapConfig', 'MapConfigError', 'MapScore', 'OccupancyMap', 'RoomLike', 'chain_cells',
+    'logodds_to_occupancy', 'scan_rays', 'score_map',
+]
+
+OCCUPIED_ABOVE = 50
+"""``score_map``: a cell whose value exceeds this (p > 0.505) counts as occupied."""
+
+
+class MapConfigError(ValueError):
+    """An invalid map configuration; the message names the field."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f'{field}: {message}')
+        self.field = field
+        self.detail = message
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """Occupancy map parameters (m, log-odds). Defaults: OctoMap's sensor model."""
+
+    resolution: float = 0.05
+    """Cell side, m (> 0)."""
+    hit: float = 0.85
+    """Log-odds added to a beam's hit cell (> 0; 0.85 ~ p = 0.7)."""
+    miss: float = -0.4
+    """Log-odds added to each cell a beam passes through (< 0; -0.4 ~ p = 0.4)."""
+    min_logodds: float = -2.0
+    """Lower clamp of a cell's log-odds (< 0; -2 ~ p = 0.12)."""
+    max_logodds: float = 3.5
+    """Upper clamp of a cell's log-odds (> 0; 3.5 ~ p = 0.97)."""
+    size: tuple[float, float] | None = None
+    """Fixed map's (width, height), m, covered by ``ceil(size / resolution)`` cells; ``None``:
+    the map grows as the beams reach new cells."""
+    origin: tuple[float, float] = (0.0, 0.0)
+    """Corner of lattice cell (0, 0), m: a fixed map's lower-left corner, or a lattice point of
+    a growing map."""
+    block: int = 64
+    """A growing map grows by whole blocks of ``block`` x ``block`` cells (>= 1)."""
+    max_cells: int = 25_000_000
+    """Largest map, cells (>= 1): a scan that would grow the map beyond it is refused."""
+    max_beam_cells: int = 20_000
+    """Longest beam chain, cells (>= 1): a scan with a longer beam is refused."""
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ``MapConfigError`` naming the first bad one."""
+        _positive_finite('resolution', self.resolution)
+        _positive_finite('hit', self.hit)
+        _positive_finite('miss', -_number('miss', self.miss), 'must be negative')
+        _positive_finite('min_logodds', -_number('min_logodds', self.min_logodds),
+                         'must be negative (cells start at 0, p = 0.5)')
+        _positive_finite('max_logodds', self.max_logodds,
+                         'must be positive (cells start at 0, p = 0.5)')
+        _pair('origin', self.origin)
+        if self.size is not None:
+            size = _pair('size', self.size)
+            if np.any(size <= 0.0):
+                raise MapConfigError('size', f'must be positive, got {size.tolist()}')
+            cells = np.ceil(size / self.resolution - 1e-9)
+            if cells[0] * cells[1] > self.max_cells:
+                raise MapConfigError('size', f'{size.tolist()} m at {self.resolution} m is '
+                                     f'{int(cells[0])} x {int(cells[1])} cells, more than '
+                                     f'max_cells = {self.max_cells}')
+        for name in ('block', 'max_cells', 'max_beam_cells'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise MapConfigError(name, f'must be an integer >= 1, got {value!r}')
+
+
+def _number(field: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise MapConfigError(field, f'must be a number, got {value!r}')
+    return float(value)
+
+
+def _positive_finite(field: str, value: object, message: str = 'must be positive') -> None:
+    v = _number(field, value)
+    if not math.isfinite(v):
+        raise MapConfigError(field, f'must be finite, got {value!r}')
+    if v <= 0.0:
+        raise MapConfigError(field, f'{message}, got {value!r}')
+
+
+def _pair(field: str, value: object) -> Array:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise MapConfigError(field, f'expected two finite numbers, got {value!r}')
+    return arr
+
+
+def logodds_to_occupancy(logodds: ArrayLike, observed: ArrayLike) -> NDArray[np.int8]:
+    """``nav_msgs/OccupancyGrid`` values (int8, same shape) of log-odds cells.
+
+    ``-1`` where ``observed`` is False, else ``floor(100 p + 0.5)``, ``p = 1 / (1 + e^-l)``.
+    """
+    lo = np.asarray(logodds, dtype=np.float64)
+    seen = np.asarray(observed, dtype=bool)
+    if lo.shape != seen.shape:
+        raise ValueError(f'logodds {lo.shape} and observed {seen.shape} differ in shape')
+    percent = np.floor(100.0 / (1.0 + np.exp(-lo)) + 0.5)
+    return np.where(seen, percent, -1.0).astype(np.int8)
+
+
+def _column_chains(q0: Array, q1: Array) -> tuple[NDArray[np.bool_], NDArray[np.intp],
+                                                  Array, Array, Array]:
+    """Chains of segments ``q0 -> q1`` (``(N, 2)``, lattice cell units), column by column.
+
+    Along each segment's major axis (``steep``: y, else x) the chain crosses ``n`` lattice
+    lines, so it spans ``n + 1`` columns ``floor(a0) + s k`` (``s = +-1``, ``k = 0..n``).
+    Column ``k`` holds the rows (minor-axis indices) from ``r_in`` to ``r_out``: the row where
+    the segment enters the column and the row where it leaves it, the floor of the minor
+    coordinate at the lattice line between two columns, computed once per line, so that
+    consecutive columns share a row and the chain is 4-connected. Since ``|slope| <= 1`` a
+    column has one or two rows (three only if rounding puts the two lines' minor coordinates
+    just past integers, at a corner). All columns of all segments are laid end to end (no
+    padding): returns ``steep`` ``(N,)``, and per column ``beam`` (int), ``cols``, ``r_in``,
+    ``r_out`` ``(C,)`` float (integral values), ``C = sum(n + 1)``.
+    """
+    steep = np.abs(q1[:, 1] - q0[:, 1]) > np.abs(q1[:, 0] - q0[:, 0])
+    a0 = np.where(steep, q0[:, 1], q0[:, 0])
+    b0 = np.where(steep, q0[:, 0], q0[:, 1])
+    a1 = np.where(steep, q1[:, 1], q1[:, 0])
+    b1 = np.where(steep, q1[:, 0], q1[:, 1])
+    ca0 = np.floor(a0)
+    ca1 = np.floor(a1)
+    counts = (np.abs(ca1 - ca0) + 1.0).astype(np.intp)
+    sign = np.where(ca1 < ca0, -1.0, 1.0)
+    da = a1 - a0
+    slope = np.divide(b1 - b0, da, out=np.zeros_like(da), where=da != 0.0)
+    last = np.cumsum(counts) - 1
+    first = last - counts + 1
+    beam = np.repeat(np.arange(q0.shape[0]), counts)
+    k = np.arange(beam.size, dtype=np.float64) - first[beam]
+    s = sign[beam]
+    cols = ca0[beam] + s * k
+    # the line a column is entered through: its own index going up, the next one going down
+    lines = cols + (s < 0.0)
+    r_in = np.floor(b0[beam] + (lines - a0[beam]) * slope[beam])
+    r_in[first] = np.floor(b0)
+    r_out = np.empty_like(r_in)
+    r_out[:-1] = r_in[1:]
+    r_out[last] = np.floor(b1)
+    return steep, beam, cols, r_in, r_out
+
+
+def chain_cells(starts: ArrayLike, ends: ArrayLike) -> tuple[NDArray[np.intp], ...]:
+    """The chains (rule 1 of the module docstring) of segments ``starts -> ends``.
+
+    ``starts``, ``ends``: ``(N, 2)`` points in lattice cell units (``(p - origin) / res``).
+    Returns ``(beam, I, J)``, ``(M,)`` int arrays: segment index and lattice cell of each
+    chain cell, segment by segment, each chain in order from start to end.
+    """
+    q0 = np.asarray(starts, dtype=np.float64)
+    q1 = np.asarray(ends, dtype=np.float64)
+    if q0.ndim != 2 or q0.shape[1] != 2 or q1.shape != q0.shape:
+        raise ValueError(f'starts and ends must both be (N, 2), got {q0.shape} and {q1.shape}')
+    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(q1))):
+        raise ValueError('starts and ends must be finite')
+    steep, beam, cols, r_in, r_out = _column_chains(q0, q1)
+    step = np.sign(r_out - r_in)
+    rows = np.stack([r_in, r_in + step, r_out], axis=-1)                 # (C, 3)
+    keep = np.stack([np.ones_like(step, dtype=bool), step != 0.0,
+                     np.abs(r_out - r_in) > 1.0], axis=-1)
+    beams = np.broadcast_to(beam[:, None], rows.shape)[keep]
+    major = np.broadcast_to(cols[:, None], rows.shape)[keep].astype(np.intp)
+    minor = rows[keep].astype(np.intp)
+    steep_cell = steep[beams]
+    return (beams, np.where(steep_cell, minor, major), np.where(steep_cell, major, minor))
+
+
+class OccupancyMap:
+    """A log-odds occupancy grid in the global frame (module docstring: layout and rules)."""
+
+    def __init__(self, config: MapConfig | None = None) -> None:
+        self.config = config if config is not None else MapConfig()
+        c = self.config
+        self._anchor = np.array(c.origin, dtype=np.float64)
+        self._fixed = c.size is not None
+        if c.size is not None:
+            width, height = (int(v) for v in
+                             np.ceil(np.asarray(c.size, dtype=np.float64) / c.resolution - 1e-9))
+        else:
+            width = height = 0
+        self._i0 = 0
+        self._j0 = 0
+        self._logodds = np.zeros((height, width), dtype=np.float64)
+        self._observed = np.zeros((height, width), dtype=bool)
+        self._hits = np.zeros((height, width), dtype=np.int64)
+
+    @property
+    def resolution(self) -> float:
+        """Cell side, m."""
+        return float(self.config.resolution)
+
+    @property
+    def width(self) -> int:
+        """Cells along x."""
+        return int(self._logodds.shape[1])
+
+    @property
+    def height(self) -> int:
+        """Cells along y."""
+        return int(self._logodds.shape[0])
+
+    @property
+    def origin(self) -> Array:
+        """``(2,)`` world position (m) of grid cell (0, 0)'s lower-left corner."""
+        return self._anchor + np.array([self._i0, self._j0], dtype=np.float64) * self.resolution
+
+    @property
+    def lattice_offset(self) -> tuple[int, int]:
+        """Lattice cell ``(i0, j0)`` of grid cell (0, 0)."""
+        return self._i0, self._j0
+
+    @property
+    def logodds(self) -> Array:
+        """``(height, width)`` log-odds, read-only view (0 where never observed)."""
+        view = self._logodds.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def observed(self) -> NDArray[np.bool_]:
+        """``(height, width)`` True where a scan gave the cell a hit or a miss (read-only)."""
+        view = self._observed.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def hits(self) -> NDArray[np.int64]:
+        """``(height, width)`` number of beams that ended in each cell so far (read-only)."""
+        view = self._hits.view()
+        view.setflags(write=False)
+        return view
+
+    def occupancy(self) -> NDArray[np.int8]:
+        """``(height, width)`` int8 ``nav_msgs/OccupancyGrid`` values (``.ravel()`` = data)."""
+        return logodds_to_occupancy(self._logodds, self._observed)
+
+    def lattice_coordinates(self, points: ArrayLike) -> Array:
+        """``(M, 2)`` world points (m) in lattice cell units ``(p - origin_of_lattice) / res``."""
+        return (np.asarray(points, dtype=np.float64) - self._anchor) / self.resolution
+
+    def cell_of(self, points: ArrayLike) -> NDArray[np.intp]:
+        """``(M, 2)`` grid cells ``(i, j)`` of ``(M, 2)`` world points (may be outside)."""
+        q = np.floor(self.lattice_coordinates(points)).astype(np.intp)
+        return q - np.array([self._i0, self._j0])
+
+    def integrate(self, origins: ArrayLike, endpoints: ArrayLike,
+                  hit: ArrayLike | None = None) -> None:
+        """Add one scan of beams (rules in the module docstring).
+
+        ``origins``: sensor position (m, global frame), ``(2,)`` for the whole scan or
+        ``(N, 2)``, one per beam; ``endpoints``: ``(N, 2)`` beam ends (m, global frame);
+        ``hit``: ``(N,)`` bool, True where the endpoint is a return (default: all). Raises
+        ``ValueError`` for a non-finite value, a bad shape, a beam longer than
+        ``max_beam_cells`` or a map that would exceed ``max_cells``; the map is unchanged then.
+        """
+        ends = np.asarray(endpoints, dtype=np.float64)
+        if ends.ndim != 2 or ends.shape[1] != 2:
+            raise ValueError(f'endpoints must have shape (N, 2), got {ends.shape}')
+        count = ends.shape[0]
+        starts = np.asarray(origins, dtype=np.float64)
+        if starts.shape == (2,):
+            starts = np.broadcast_to(starts, (count, 2))
+        elif starts.shape != (count, 2):
+            raise ValueError(f'origins must have shape (2,) or ({count}, 2) for {count} '
+                             f'endpoints, got {starts.shape}')
+        if hit is None:
+            returns = np.ones(count, dtype=bool)
+        else:
+            returns = np.asarray(hit)
+            if returns.dtype != np.bool_ or returns.shape != (count,):
+                raise ValueError(f'hit must be a ({count},) bool array, got {returns.dtype} '
+                                 f'{returns.shape}')
+        bad = ~(np.isfinite(ends).all(axis=1) & np.isfinite(starts).all(axis=1))
+        if np.any(bad):
+            first = int(np.flatnonzero(bad)[0])
+            raise ValueError(f'{int(bad.sum())} beams with a non-finite origin or endpoint '
+                             f'(first: beam {first}, {starts[first].tolist()} -> '
+                             f'{ends[first].tolist()}); drop invalid beams before integrating')
+        if count == 0:
+            return
+        q0 = self.lattice_coordinates(starts)
+        q1 = self.lattice_coordinates(ends)
+        span = np.abs(np.floor(q1) - np.floor(q0)).sum(axis=1) + 1.0
+        longest = int(np.argmax(span))
+        if span[longest] > self.config.max_beam_cells:
+            raise ValueError(f'beam {longest} is {int(span[longest])} cells long, more than '
+                             f'max_beam_cells = {self.config.max_beam_cells}')
+        lo = np.floor(np.minimum(q0.min(axis=0), q1.min(axis=0))) - 1.0   # +-1: rounding
+        hi = np.floor(np.maximum(q0.max(axis=0), q1.max(axis=0))) + 2.0
+        if not self._fixed:
+            self._grow_to(lo, hi)
+        self._apply(q0, q1, returns, lo, hi)
+
+    def _grow_to(self, lo: Array, hi: Array) -> None:
+        """Enlarge the window, by whole blocks, to hold lattice cells ``lo`` .. ``hi - 1``."""
+        b = self.config.block
+        if self.width:
+            lo = np.minimum(lo, [self._i0, self._j0])
+            hi = np.maximum(hi, [self._i0 + self.width, self._j0 + self.height])
+        new_lo = (np.floor(lo / b) * b).astype(np.int64)
+        new_hi = (np.ceil(hi / b) * b).astype(np.int64)
+        width, height = (int(v) for v in new_hi - new_lo)
+        if width == self.width and height == self.height:
+            return
+        if width * height > self.config.max_cells:
+            raise ValueError(f'the scan would grow the map to {width} x {height} cells, more '
+                             f'than max_cells = {self.config.max_cells}')
+        di, dj = int(self._i0 - new_lo[0]), int(self._j0 - new_lo[1])
+        for name, dtype in (('_logodds', np.float64), ('_observed', bool), ('_hits', np.int64)):
+            old = getattr(self, name)
+            new = np.zeros((height, width), dtype=dtype)
+            new[dj:dj + old.shape[0], di:di + old.shape[1]] = old
+            setattr(self, name, new)
+        self._i0, self._j0 = int(new_lo[0]), int(new_lo[1])
+
+    def _apply(self, q0: Array, q1: Array, returns: NDArray[np.bool_], lo: Array,
+               hi: Array) -> None:
+        """Trace all beams at once and add the scan to the window ``lo`` .. ``hi`` it touches."""
+        grid_lo = np.array([self._i0, self._j0], dtype=np.float64)
+        grid_hi = grid_lo + [self.width, self.height]
+        w_lo = np.maximum(lo, grid_lo)
+        w_hi = np.minimum(hi, grid_hi)
+        if np.any(w_hi <= w_lo):
+            return  # a fixed map the scan does not reach
+        w_width, w_height = (int(v) for v in w_hi - w_lo)
+        cells = w_width * w_height
+        steep, beam, cols, r_in, r_out = _column_chains(q0, q1)
+        # window-local flat index (J - wj) * w_width + (I - wi), from (major, minor) per beam
+        stride_major = np.where(steep, float(w_width), 1.0)[beam]
+        stride_minor = np.where(steep, 1.0, float(w_width))[beam]
+        step = np.sign(r_out - r_in)
+        col_part = cols * stride_major - (w_lo[1] * w_width + w_lo[0])
+        flat0 = col_part + r_in * stride_minor
+        flat1 = flat0 + step * stride_minor
+        keep1 = step != 0.0
+        extra = np.abs(r_out - r_in) > 1.0
+        trash = float(cells)  # an extra bin: a column's unused second row, cells off the map
+        if self._fixed:
+            a_lo = np.where(steep, w_lo[1], w_lo[0])[beam]
+            a_hi = np.where(steep, w_hi[1], w_hi[0])[beam]
+            b_lo = np.where(steep, w_lo[0], w_lo[1])[beam]
+            b_hi = np.where(steep, w_hi[0], w_hi[1])[beam]
+            inside = (cols >= a_lo) & (cols < a_hi)
+            keep0 = inside & (r_in >= b_lo) & (r_in < b_hi)
+            r1 = r_in + step
+            keep1 &= inside & (r1 >= b_lo) & (r1 < b_hi)
+            extra &= inside & (r_out >= b_lo) & (r_out < b_hi)
+            flat0 = np.where(keep0, flat0, trash)
+        passes = [flat0, np.where(keep1, flat1, trash)]
+        if np.any(extra):
+            passes.append((col_part + r_out * stride_minor)[extra])
+        misses = np.bincount(np.concatenate(passes).astype(np.intp), minlength=cells + 1)
+        end_cells = np.floor(q1[returns]) - w_lo
+        on_map = np.all((end_cells >= 0.0) & (end_cells < [w_width, w_height]), axis=1)
+        end_flat = (end_cells[on_map, 1] * w_width + end_cells[on_map, 0]).astype(np.intp)
+        misses[end_flat] = 0  # rule 3: a hit cell of this scan gets no miss from it
+        delta = misses[:cells] * self.config.miss
+        np.add.at(delta, end_flat, self.config.hit)
+        wi, wj = int(w_lo[0] - self._i0), int(w_lo[1] - self._j0)
+        window = (slice(wj, wj + w_height), slice(wi, wi + w_width))
+        logodds = self._logodds[window]
+        update = delta.reshape(w_height, w_width)
+        logodds += update
+        np.clip(logodds, self.config.min_logodds, self.config.max_logodds, out=logodds)
+        self._observed[window] |= update != 0.0  # hit > 0 > miss: nonzero iff touched
+        np.add.at(self._hits[window], (end_flat // w_width, end_flat % w_width), 1)
+
+def scan_rays(ranges: ArrayLike, angle_min: float, angle_increment: float, range_min: float,
+              range_max: float, laser2global: ArrayLike,
+              free_no_return: bool = False) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """A laser scan's beams as ``integrate`` arguments ``(origins, endpoints, hit)``.
+
+    Valid beams (``scan.valid_mask``: finite, ``range_min <= r <= range_max``) are returns.
+    With ``free_no_return``, beams with no return (``r = +inf``, REP-117) become free-space
+    beams ending at ``range_max`` (needs a finite ``range_max``); other beams (NaN, -inf,
+    finite but out of bounds) give nothing. ``laser2global``: ``(3, 3)`` or ``(N, 3, 3)``
+    (per beam, as ``projection.project_scan``). Returns ``(2,)`` or ``(M, 2)`` origins (m),
+    ``(M, 2)`` endpoints (m, global frame) and ``(M,)`` hit flags, in beam order.
+    """
+    r = np.asarray(ranges, dtype=np.float64)
+    no_return = np.isposinf(r) if free_no_return else np.zeros(r.shape, dtype=bool)
+    if np.any(no_return):
+        r = np.where(no_return, float(range_max), r)
+    endpoints, index = project_scan(r, angle_min, angle_increment, range_min, range_max,
+                                    laser2global)
+    T = np.asarray(laser2global, dtype=np.float64)
+    origins = T[:2, 2] if T.ndim == 2 else T[index, :2, 2]
+    return origins, endpoints, ~no_return[index]
+
+
+class RoomLike(Protocol):
+    """What ``score_map`` needs of a room (``planar_robot.room.Room``)."""
+
+    @property
+    def segments(self) -> Array:
+        """``(K, 2, 2)`` wall segments, m, global frame."""
+        ...
+
+    def distance(self, points: ArrayLike) -> Array:
+        """``(M,)`` distance (m) of ``(M, 2)`` points to the nearest segment."""
+        ...
+
+
+@dataclass(frozen=True)
+class MapScore:
+    """A map scored against a room (definitions in the module docstring)."""
+
+    precision: float
+    """Occupied cells within one cell of a segment / occupied cells (nan: none occupied)."""
+    recall: float
+    """Occupied seen boundary cells / seen boundary cells (nan: none seen)."""
+    recall_one_cell: float
+    """Seen boundary cells with an occupied cell in their 3 x 3 neighbourhood / seen boundary
+    cells (nan: none seen): recall with the one-cell tolerance precision has."""
+    occupied: int
+    """Cells with a value above ``OCCUPIED_ABOVE``."""
+    occupied_on_walls: int
+    """Of those, cells whose centre is within ``resolution`` of a segment."""
+    boundary: int
+    """Grid cells on the chains of the room's segments."""
+    boundary_seen: int
+    """Of those, cells observed (value != -1)."""
+    boundary_seen_occupied: int
+    """Of those, cells occupied."""
+    boundary_seen_near_occupied: int
+    """Seen boundary cells with an occupied cell in their 3 x 3 neighbourhood."""
+
+
+def score_map(values: ArrayLike, resolution: float, origin: ArrayLike,
+              room: RoomLike) -> MapScore:
+    """Precision and recall of an occupancy grid against the room's segments.
+
+    ``values``: ``(height, width)`` int8 ``nav_msgs/OccupancyGrid`` values (row-major, x
+    fastest); ``resolution`` m; ``origin`` ``(2,)`` lower-left corner (m) of cell (0, 0) in the
+    room's frame. Works on a map read back from a bag as well as on ``OccupancyMap``.
+    """
+    grid = np.asarray(values)
+    if grid.ndim != 2:
+        raise ValueError(f'values must be a (height, width) array, got shape {grid.shape}')
+    if not (math.isfinite(resolution) and resolution > 0.0):
+        raise ValueError(f'resolution must be positive and finite, got {resolution}')
+    corner = np.asarray(origin, dtype=np.float64)
+    if corner.shape != (2,) or not np.all(np.isfinite(corner)):
+        raise ValueError(f'origin must be two finite numbers, got {origin!r}')
+    height, width = grid.shape
+    occupied = grid > OCCUPIED_ABOVE
+    j, i = np.nonzero(occupied)
+    centres = corner + (np.stack([i, j], axis=1) + 0.5) * resolution
+    near = room.distance(centres) <= resolution if i.size else np.zeros(0, dtype=bool)
+    seg = np.asarray(room.segments, dtype=np.float64).reshape(-1, 2, 2)
+    _, ci, cj = chain_cells((seg[:, 0] - corner) / resolution, (seg[:, 1] - corner) / resolution)
+    inside = (ci >= 0) & (ci < width) & (cj >= 0) & (cj < height)
+    flat = np.unique(cj[inside] * width + ci[inside])
+    seen = grid.ravel()[flat] != -1
+    seen_occupied = occupied.ravel()[flat] & seen
+    padded = np.pad(occupied, 1)
+    neighbourhood = np.zeros_like(occupied)
+    for dj in range(3):
+        for di in range(3):
+            neighbourhood |= padded[dj:dj + height, di:di + width]
+    seen_near = neighbourhood.ravel()[flat] & seen
+    n_seen = int(seen.sum())
+    return MapScore(
+        precision=float(near.mean()) if near.size else math.nan,
+        recall=float(seen_occupied.sum() / n_seen) if n_seen else math.nan,
+        recall_one_cell=float(seen_near.sum() / n_seen) if n_seen else math.nan,
+        occupied=int(occupied.sum()), occupied_on_walls=int(near.sum()),
+        boundary=int(flat.size), boundary_seen=n_seen,
+        boundary_seen_occupied=int(seen_occupied.sum()),
+        boundary_seen_near_occupied=int(seen_near.sum()))
