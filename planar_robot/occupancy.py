@@ -48,7 +48,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -163,46 +163,71 @@ def logodds_to_occupancy(logodds: ArrayLike, observed: ArrayLike) -> NDArray[np.
     return np.where(seen, percent, -1.0).astype(np.int8)
 
 
-def _column_chains(q0: Array, q1: Array) -> tuple[NDArray[np.bool_], NDArray[np.intp],
-                                                  Array, Array, Array]:
-    """Chains of segments ``q0 -> q1`` (``(N, 2)``, lattice cell units), column by column.
+class _Chains(NamedTuple):
+    """The chains of N segments as flat cell indices of a window of the lattice."""
 
-    Along each segment's major axis (``steep``: y, else x) the chain crosses ``n`` lattice
-    lines, so it spans ``n + 1`` columns ``floor(a0) + s k`` (``s = +-1``, ``k = 0..n``).
-    Column ``k`` holds the rows (minor-axis indices) from ``r_in`` to ``r_out``: the row where
-    the segment enters the column and the row where it leaves it, the floor of the minor
-    coordinate at the lattice line between two columns, computed once per line, so that
-    consecutive columns share a row and the chain is 4-connected. Since ``|slope| <= 1`` a
-    column has one or two rows (three only if rounding puts the two lines' minor coordinates
-    just past integers, at a corner). All columns of all segments are laid end to end (no
-    padding): returns ``steep`` ``(N,)``, and per column ``beam`` (int), ``cols``, ``r_in``,
-    ``r_out`` ``(C,)`` float (integral values), ``C = sum(n + 1)``.
+    flat: NDArray[np.int64]
+    """``(T,)`` window-local flat index ``(J - lo_J) * width + (I - lo_I)`` of every chain
+    cell, segment by segment, each chain in order; ``T = sum(length)``."""
+    length: NDArray[np.int64]
+    """``(N,)`` cells per chain, ``|dI| + |dJ| + 1``."""
+    end: NDArray[np.int64]
+    """``(N,)`` flat index of each segment's end cell (its chain's last)."""
+
+
+def _trace(q: Array, c: Array, lo: NDArray[np.int64], width: int) -> _Chains:
+    """Chains of segments ``q[0] -> q[1]`` (``(2, N, 2)``, lattice cell units) in a window.
+
+    ``c = floor(q)``, the start and end cells.
+    The window's lattice cell ``lo`` has flat index 0, rows are ``width`` long; every chain
+    cell must lie in it. A chain is ``n`` steps along the segment's major axis (the one it
+    moves more along; x on a tie) and ``r`` along its minor axis, from the start cell to the
+    end cell, so its flat indices are the cumulative sum of steps of ``+-1`` or ``+-width``.
+    Only where the ``r`` minor steps go is computed: the segment crosses the minor lattice
+    line ``m`` (``m = 1..r``) at major coordinate ``A_m``; the number ``k_m`` of major lines
+    it crossed before is ``ceil(u_m) - 1`` moving up the minor axis and ``floor(u_m)``
+    moving down, with ``u_m`` the distance from the start column's entry side to ``A_m`` in
+    cells (so a corner, ``u_m`` integral, goes minor-first up and major-first down: the side
+    cell with the corner's minor index); minor step ``m`` is step ``k_m + m`` of the chain.
+    Each step is decided once, so every chain is 4-connected with each cell once, and ends
+    exactly in the end cell, whatever the rounding.
     """
-    steep = np.abs(q1[:, 1] - q0[:, 1]) > np.abs(q1[:, 0] - q0[:, 0])
-    a0 = np.where(steep, q0[:, 1], q0[:, 0])
-    b0 = np.where(steep, q0[:, 0], q0[:, 1])
-    a1 = np.where(steep, q1[:, 1], q1[:, 0])
-    b1 = np.where(steep, q1[:, 0], q1[:, 1])
-    ca0 = np.floor(a0)
-    ca1 = np.floor(a1)
-    counts = (np.abs(ca1 - ca0) + 1.0).astype(np.intp)
-    sign = np.where(ca1 < ca0, -1.0, 1.0)
-    da = a1 - a0
-    slope = np.divide(b1 - b0, da, out=np.zeros_like(da), where=da != 0.0)
-    last = np.cumsum(counts) - 1
-    first = last - counts + 1
-    beam = np.repeat(np.arange(q0.shape[0]), counts)
-    k = np.arange(beam.size, dtype=np.float64) - first[beam]
-    s = sign[beam]
-    cols = ca0[beam] + s * k
-    # the line a column is entered through: its own index going up, the next one going down
-    lines = cols + (s < 0.0)
-    r_in = np.floor(b0[beam] + (lines - a0[beam]) * slope[beam])
-    r_in[first] = np.floor(b0)
-    r_out = np.empty_like(r_in)
-    r_out[:-1] = r_in[1:]
-    r_out[last] = np.floor(b1)
-    return steep, beam, cols, r_in, r_out
+    d = q[1] - q[0]
+    steep = np.abs(d[:, 1]) > np.abs(d[:, 0])
+    swap = steep[None, :, None]
+    qs = np.where(swap, q[..., ::-1], q)                # (2, N, [major, minor])
+    cs = np.where(swap, c[..., ::-1], c)
+    dq = qs[1] - qs[0]
+    dc = cs[1] - cs[0]
+    n, r = np.abs(dc).astype(np.int64).T
+    sa, sb = np.where(dc < 0.0, -1.0, 1.0).T
+    frac = qs[0] - cs[0]                                # start point within its cell, [0, 1)
+    # minor line m (0-based) is crossed u_m = h + g m major cells past the start column's
+    # entry side, g = |da / db| >= 1. With v = s_b u, k_m = s_b ceil(v_m) - (s_b > 0): that
+    # is ceil(u) - 1 going up, floor(u) going down; clipping v to [1, n + 1] (up) or [-n, 0]
+    # (down) keeps 0 <= k_m <= n despite rounding
+    ratio = np.divide(dq[:, 0], dq[:, 1], out=np.zeros(n.size), where=r > 0)
+    up = sb > 0.0
+    h = sa * frac[:, 0] + (sa < 0.0) + sa * ratio * (up - frac[:, 1])
+    length = n + r + 1
+    start = np.cumsum(length) - length
+    before = np.cumsum(r) - r                           # crossings of the beams before
+    per_crossing = np.repeat(np.stack([
+        sb * h, np.abs(ratio) * sb, np.where(up, 1.0, -n), np.where(up, n + 1.0, 0.0), sb,
+        start + 1.0 - up - before, before], axis=1), r, axis=0)
+    index = np.arange(per_crossing.shape[0], dtype=np.float64)
+    m = index - per_crossing[:, 6]                      # crossing number in its beam
+    v = per_crossing[:, 0] + per_crossing[:, 1] * m
+    np.clip(v, per_crossing[:, 2], per_crossing[:, 3], out=v)
+    np.ceil(v, out=v)
+    # minor step m is step k_m + m + 1 of its chain: start + 1 - up + s_b ceil(v) + m
+    where = (per_crossing[:, 4] * v + index + per_crossing[:, 5]).astype(np.int64)
+    strides = np.where(steep[:, None], [width, 1], [1, width]).astype(np.int64)
+    steps = np.repeat(sa.astype(np.int64) * strides[:, 0], length)
+    steps[where] = np.repeat(sb.astype(np.int64) * strides[:, 1], r)
+    flat = ((c - lo) @ np.array([1.0, width])).astype(np.int64)  # (2, N): first, end cells
+    steps[start] = flat[0] - np.concatenate([[0], flat[1, :-1]])
+    return _Chains(np.cumsum(steps), length, flat[1])
 
 
 def chain_cells(starts: ArrayLike, ends: ArrayLike) -> tuple[NDArray[np.intp], ...]:
@@ -218,16 +243,17 @@ def chain_cells(starts: ArrayLike, ends: ArrayLike) -> tuple[NDArray[np.intp], .
         raise ValueError(f'starts and ends must both be (N, 2), got {q0.shape} and {q1.shape}')
     if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(q1))):
         raise ValueError('starts and ends must be finite')
-    steep, beam, cols, r_in, r_out = _column_chains(q0, q1)
-    step = np.sign(r_out - r_in)
-    rows = np.stack([r_in, r_in + step, r_out], axis=-1)                 # (C, 3)
-    keep = np.stack([np.ones_like(step, dtype=bool), step != 0.0,
-                     np.abs(r_out - r_in) > 1.0], axis=-1)
-    beams = np.broadcast_to(beam[:, None], rows.shape)[keep]
-    major = np.broadcast_to(cols[:, None], rows.shape)[keep].astype(np.intp)
-    minor = rows[keep].astype(np.intp)
-    steep_cell = steep[beams]
-    return (beams, np.where(steep_cell, minor, major), np.where(steep_cell, major, minor))
+    if q0.shape[0] == 0:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty, empty
+    q = np.stack([q0, q1])
+    c = np.floor(q)
+    lo = c.min(axis=(0, 1)).astype(np.int64)
+    width = int(c[..., 0].max()) + 1 - int(lo[0])
+    chains = _trace(q, c, lo, width)
+    j, i = np.divmod(chains.flat, width)
+    beam = np.repeat(np.arange(q0.shape[0]), chains.length)
+    return beam.astype(np.intp), (i + lo[0]).astype(np.intp), (j + lo[1]).astype(np.intp)
 
 
 class OccupancyMap:
@@ -300,7 +326,7 @@ class OccupancyMap:
         return logodds_to_occupancy(self._logodds, self._observed)
 
     def lattice_coordinates(self, points: ArrayLike) -> Array:
-        """``(M, 2)`` world points (m) in lattice cell units ``(p - origin_of_lattice) / res``."""
+        """``(..., 2)`` world points (m) in lattice cell units ``(p - origin) / res``."""
         return (np.asarray(points, dtype=np.float64) - self._anchor) / self.resolution
 
     def cell_of(self, points: ArrayLike) -> NDArray[np.intp]:
@@ -335,28 +361,29 @@ class OccupancyMap:
             if returns.dtype != np.bool_ or returns.shape != (count,):
                 raise ValueError(f'hit must be a ({count},) bool array, got {returns.dtype} '
                                  f'{returns.shape}')
-        bad = ~(np.isfinite(ends).all(axis=1) & np.isfinite(starts).all(axis=1))
-        if np.any(bad):
+        points = np.stack([starts, ends])                            # (2, N, 2)
+        if not np.isfinite(points).all():
+            bad = ~np.isfinite(points).all(axis=(0, 2))
             first = int(np.flatnonzero(bad)[0])
             raise ValueError(f'{int(bad.sum())} beams with a non-finite origin or endpoint '
                              f'(first: beam {first}, {starts[first].tolist()} -> '
                              f'{ends[first].tolist()}); drop invalid beams before integrating')
         if count == 0:
             return
-        q0 = self.lattice_coordinates(starts)
-        q1 = self.lattice_coordinates(ends)
-        span = np.abs(np.floor(q1) - np.floor(q0)).sum(axis=1) + 1.0
+        q = self.lattice_coordinates(points)
+        c = np.floor(q)
+        span = np.abs(c[1] - c[0]).sum(axis=1) + 1.0
         longest = int(np.argmax(span))
         if span[longest] > self.config.max_beam_cells:
             raise ValueError(f'beam {longest} is {int(span[longest])} cells long, more than '
                              f'max_beam_cells = {self.config.max_beam_cells}')
-        lo = np.floor(np.minimum(q0.min(axis=0), q1.min(axis=0))) - 1.0   # +-1: rounding
-        hi = np.floor(np.maximum(q0.max(axis=0), q1.max(axis=0))) + 2.0
+        lo = np.array([c[..., 0].min(), c[..., 1].min()], dtype=np.int64)
+        hi = np.array([c[..., 0].max(), c[..., 1].max()], dtype=np.int64) + 1
         if not self._fixed:
             self._grow_to(lo, hi)
-        self._apply(q0, q1, returns, lo, hi)
+        self._apply(q, c, returns, lo, hi)
 
-    def _grow_to(self, lo: Array, hi: Array) -> None:
+    def _grow_to(self, lo: NDArray[np.int64], hi: NDArray[np.int64]) -> None:
         """Enlarge the window, by whole blocks, to hold lattice cells ``lo`` .. ``hi - 1``."""
         b = self.config.block
         if self.width:
@@ -378,57 +405,54 @@ class OccupancyMap:
             setattr(self, name, new)
         self._i0, self._j0 = int(new_lo[0]), int(new_lo[1])
 
-    def _apply(self, q0: Array, q1: Array, returns: NDArray[np.bool_], lo: Array,
-               hi: Array) -> None:
-        """Trace all beams at once and add the scan to the window ``lo`` .. ``hi`` it touches."""
-        grid_lo = np.array([self._i0, self._j0], dtype=np.float64)
-        grid_hi = grid_lo + [self.width, self.height]
+    def _apply(self, q: Array, c: Array, returns: NDArray[np.bool_], lo: NDArray[np.int64],
+               hi: NDArray[np.int64]) -> None:
+        """Trace all beams at once; add the scan to the map where it overlaps ``lo .. hi``."""
+        grid_lo = np.array([self._i0, self._j0], dtype=np.int64)
         w_lo = np.maximum(lo, grid_lo)
-        w_hi = np.minimum(hi, grid_hi)
+        w_hi = np.minimum(hi, grid_lo + [self.width, self.height])
         if np.any(w_hi <= w_lo):
             return  # a fixed map the scan does not reach
+        width = int(hi[0] - lo[0])
+        chains = _trace(q, c, lo, width)
+        flat, end = chains.flat, chains.end[returns]
         w_width, w_height = (int(v) for v in w_hi - w_lo)
         cells = w_width * w_height
-        steep, beam, cols, r_in, r_out = _column_chains(q0, q1)
-        # window-local flat index (J - wj) * w_width + (I - wi), from (major, minor) per beam
-        stride_major = np.where(steep, float(w_width), 1.0)[beam]
-        stride_minor = np.where(steep, 1.0, float(w_width))[beam]
-        step = np.sign(r_out - r_in)
-        col_part = cols * stride_major - (w_lo[1] * w_width + w_lo[0])
-        flat0 = col_part + r_in * stride_minor
-        flat1 = flat0 + step * stride_minor
-        keep1 = step != 0.0
-        extra = np.abs(r_out - r_in) > 1.0
-        trash = float(cells)  # an extra bin: a column's unused second row, cells off the map
-        if self._fixed:
-            a_lo = np.where(steep, w_lo[1], w_lo[0])[beam]
-            a_hi = np.where(steep, w_hi[1], w_hi[0])[beam]
-            b_lo = np.where(steep, w_lo[0], w_lo[1])[beam]
-            b_hi = np.where(steep, w_hi[0], w_hi[1])[beam]
-            inside = (cols >= a_lo) & (cols < a_hi)
-            keep0 = inside & (r_in >= b_lo) & (r_in < b_hi)
-            r1 = r_in + step
-            keep1 &= inside & (r1 >= b_lo) & (r1 < b_hi)
-            extra &= inside & (r_out >= b_lo) & (r_out < b_hi)
-            flat0 = np.where(keep0, flat0, trash)
-        passes = [flat0, np.where(keep1, flat1, trash)]
-        if np.any(extra):
-            passes.append((col_part + r_out * stride_minor)[extra])
-        misses = np.bincount(np.concatenate(passes).astype(np.intp), minlength=cells + 1)
-        end_cells = np.floor(q1[returns]) - w_lo
-        on_map = np.all((end_cells >= 0.0) & (end_cells < [w_width, w_height]), axis=1)
-        end_flat = (end_cells[on_map, 1] * w_width + end_cells[on_map, 0]).astype(np.intp)
-        misses[end_flat] = 0  # rule 3: a hit cell of this scan gets no miss from it
-        delta = misses[:cells] * self.config.miss
-        np.add.at(delta, end_flat, self.config.hit)
+        if np.any(w_lo != lo) or np.any(w_hi != hi):        # a fixed map crops the scan
+            flat = _crop(flat, lo, width, w_lo, w_hi)
+            end = _crop(end, lo, width, w_lo, w_hi)
+            end = end[end < cells]
+        counts = np.bincount(flat, minlength=cells + 1)[:cells]   # chains through each cell
         wi, wj = int(w_lo[0] - self._i0), int(w_lo[1] - self._j0)
         window = (slice(wj, wj + w_height), slice(wi, wi + w_width))
+        observed = self._observed[window]
+        np.logical_or(observed, counts.reshape(w_height, w_width), out=observed)
+        counts[end] = 0            # rule 3: the scan's hit cells get no miss from it
+        delta = counts.astype(np.float64)
+        delta *= self.config.miss
+        np.add.at(delta, end, self.config.hit)
         logodds = self._logodds[window]
-        update = delta.reshape(w_height, w_width)
-        logodds += update
-        np.clip(logodds, self.config.min_logodds, self.config.max_logodds, out=logodds)
-        self._observed[window] |= update != 0.0  # hit > 0 > miss: nonzero iff touched
-        np.add.at(self._hits[window], (end_flat // w_width, end_flat % w_width), 1)
+        logodds += delta.reshape(w_height, w_width)
+        # clamp: misses only lower a cell, hits (this scan's end cells) only raise it
+        np.maximum(logodds, self.config.min_logodds, out=logodds)
+        end_cell = np.divmod(end, w_width)
+        logodds[end_cell] = np.minimum(logodds[end_cell], self.config.max_logodds)
+        np.add.at(self._hits[window], end_cell, 1)
+
+def _crop(flat: NDArray[np.int64], lo: NDArray[np.int64], width: int, w_lo: NDArray[np.int64],
+          w_hi: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Flat indices of the window at lattice ``lo`` (rows ``width`` long) in a window within.
+
+    The inner window spans lattice cells ``w_lo .. w_hi - 1``; cells outside it get its size
+    (the index one past its last cell).
+    """
+    j, i = np.divmod(flat, width)
+    i += lo[0] - w_lo[0]
+    j += lo[1] - w_lo[1]
+    w_width, w_height = (int(v) for v in w_hi - w_lo)
+    inside = (i >= 0) & (i < w_width) & (j >= 0) & (j < w_height)
+    return np.where(inside, j * w_width + i, w_width * w_height)
+
 
 def scan_rays(ranges: ArrayLike, angle_min: float, angle_increment: float, range_min: float,
               range_max: float, laser2global: ArrayLike,

@@ -160,8 +160,7 @@ def test_a_chain_through_a_lattice_corner_takes_the_documented_side_cell(
 @pytest.mark.parametrize('direction', [(1, 1), (1, -1), (-1, 1), (-1, -1)])
 def test_chains_through_near_corners_stay_4_connected_and_complete(
         direction: tuple[int, int]) -> None:
-    # 45-degree segments on (rounded) corner diagonals: the floors at consecutive lattice
-    # lines may round to either side, so a column may get three rows
+    # 45-degree segments on (rounded) corner diagonals: rounding decides each corner
     rng = np.random.default_rng(3)
     a0 = rng.uniform(-50.0, 50.0, 2000).round(3)
     starts = np.stack([a0, a0 + rng.integers(-5, 5, a0.size)], axis=1)
@@ -183,8 +182,8 @@ def test_chains_through_near_corners_stay_4_connected_and_complete(
 @pytest.mark.parametrize('size', [None, (20.0, 20.0)])
 def test_a_map_of_near_corner_beams_counts_one_miss_per_chain_cell(
         size: tuple[float, float] | None) -> None:
-    # 45-degree beams on (rounded) corner diagonals, some with three-row columns, crossing
-    # the left and bottom edges of the fixed map [0, 20) x [0, 20) (lattice = world here)
+    # 45-degree beams on (rounded) corner diagonals, crossing the left and bottom edges of
+    # the fixed map [0, 20) x [0, 20) (lattice = world here)
     rng = np.random.default_rng(6)
     a0 = rng.uniform(-6.0, 2.0, 20000).round(3)
     starts = np.stack([a0, -a0 + rng.integers(0, 6, a0.size)], axis=1)
@@ -192,14 +191,12 @@ def test_a_map_of_near_corner_beams_counts_one_miss_per_chain_cell(
     m = OccupancyMap(MapConfig(resolution=1.0, miss=-0.01, min_logodds=-1000.0, block=4,
                                size=size))
     m.integrate(starts, ends, np.zeros(a0.size, dtype=bool))
-    beam, i, j = chain_cells(starts, ends)
-    three = np.flatnonzero((beam[2:] == beam[:-2]) & (i[2:] == i[:-2])
-                           & (np.abs(j[2:] - j[:-2]) == 2))
-    assert np.count_nonzero(i[three] == -1) > 10                     # left of the fixed map
-    assert np.count_nonzero((j[three + 2] == -1) & (i[three] >= 0)) > 10   # below it
+    _, i, j = chain_cells(starts, ends)
     i0, j0 = m.lattice_offset
     gi, gj = i - i0, j - j0
     on_map = (gi >= 0) & (gi < m.width) & (gj >= 0) & (gj < m.height)
+    if size is not None:
+        assert np.count_nonzero(i < 0) > 1000 and np.count_nonzero(j < 0) > 1000
     expected = np.zeros((m.height, m.width))
     np.add.at(expected, (gj[on_map], gi[on_map]), -0.01)
     assert_allclose(m.logodds, expected, atol=1e-9)
