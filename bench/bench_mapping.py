@@ -1,8 +1,8 @@
-"""Benchmark: occupancy mapping of laser scans, vectorized chains vs a per-beam Bresenham loop.
+"""Benchmark: occupancy mapping of laser scans, vectorized chains vs per-beam Bresenham loops.
 
 The lab room (``data/room.yaml``) ray-cast from the lab pose (5, -7, -pi/4) in ``odom`` with
 the laser on its mount (0.2, 0, pi): ``laser2odom = base2odom @ laser2base``, 361 beams over
--pi/2..pi/2, at 0.05 m cells, and from a few other poses inside the room.
+-pi/2..pi/2, at 0.05 m cells, and from five other poses inside the room.
 
 A. Scans per second integrated into the map:
 
@@ -11,16 +11,21 @@ A. Scans per second integrated into the map:
      with ``scan_rays`` (scan ranges + laser2odom -> beams) in front of it;
    - a per-beam Bresenham loop in pure Python making the same updates (per scan: one miss
      per beam per cell, hits counted, no miss on a cell hit in the scan, summed, clamped,
-     observed flags) into a preallocated flat list of the map's final size (no growth, no
-     bounds checks: the loop's best case). Bresenham's 8-connected line visits
-     ``max(|di|, |dj|) + 1`` cells, fewer than the exact chain's ``|di| + |dj| + 1``.
+     observed flags) into preallocated flat lists of the map's final size (no growth, no
+     bounds checks: the loop's best case);
+   - the same loop writing a numpy grid cell by cell (``grid[j, i] += miss``), the way
+     Python mapping code is commonly written.
+
+   Bresenham's 8-connected line visits ``max(|di|, |dj|) + 1`` cells per beam, fewer than
+   the exact chain's ``|di| + |dj| + 1``: the loops do less work than the vectorized map.
+   Times are process CPU time, in rounds that run all three back to back (the machine is
+   shared: the ratio is the median over rounds, the rates the best round; preliminary).
 
 B. The maps' precision and recall against the room (``score_map``) for scans from several
    poses, with range noise off and with 0.01 m (Gaussian, seeded), for the vectorized map
-   and for the Bresenham loop's map.
+   and for the Bresenham loop's map; then the survey's scores for lighter miss increments.
 
-Prints figures and ratios (goal: >= 200 scans/s and >= 20x the loop); asserts nothing. The
-machine is shared: figures are noisy, best of 5 repeats. Run:
+Prints figures and ratios (goal: >= 200 scans/s and >= 20x the loop); asserts nothing. Run:
 ``source setup.bash && python bench/bench_mapping.py``.
 """
 
@@ -251,6 +256,20 @@ def main() -> None:
     (full,) = rounds([vec_scan], [60], 1)
     print(f'{"lab pose":<13} {_rate(full)}   (scan_rays + integrate: ranges + laser2odom -> map)')
     print('goal: >= 200 scans/s and >= 20x the loop')
+    fresh, _ = build(config, room, ROOM_POSES, 0.0, 0)
+    checks = [BresenhamLoop(config, fresh.origin, fresh.width, fresh.height),
+              NumpyIndexedLoop(config, fresh.origin, fresh.width, fresh.height)]
+    for pose in ROOM_POSES:
+        for loop in checks:
+            loop.integrate(*build(config, room, [pose], 0.0, 0)[1][0])
+    exact, bresenham = fresh.occupancy(), checks[0].occupancy()
+    seen = (exact != -1) | (bresenham != -1)
+    kind = [np.sign(np.where(v == -1, 0, v - 50))[seen] + 2 * (v[seen] == -1) for v in
+            (exact, bresenham)]                     # occupied 1, free -1, even 0, unknown 2
+    print(f'check, one scan from each pose: both loops made the same map: '
+          f'{np.array_equal(bresenham, checks[1].occupancy())}; it and the exact map differ '
+          f'in {np.mean(kind[0] != kind[1]):.1%} of the cells either saw (occupied / free / '
+          f'unknown; the exact chains also clear the cells Bresenham cuts corners past)')
 
     print('\nB. maps vs the room (score_map: precision = occupied cells within one cell of a '
           'wall;\n   recall = seen wall-chain cells occupied; recall_1 = ... with an occupied '
@@ -271,6 +290,12 @@ def main() -> None:
                       f'{s.recall:>7.3f} {s.recall_one_cell:>8.3f} {s.occupied:>8} '
                       f'{s.boundary_seen:>5}')
     print('goal (issue 12, for the survey): precision >= 0.98 and recall >= 0.95, noise off')
+    print('\nsurvey, 60 poses, noise off, exact map, lighter misses:')
+    for miss in (-0.4, -0.2, -0.1):
+        m, _ = build(MapConfig(resolution=0.05, miss=miss), room, survey_poses(60), 0.0, 1)
+        s = score_map(m.occupancy(), m.resolution, m.origin, room)
+        print(f'  hit {m.config.hit:+.2f} miss {miss:+.2f}: precision {s.precision:.3f} '
+              f'recall {s.recall:.3f} recall_1 {s.recall_one_cell:.3f}')
 
 
 if __name__ == '__main__':

@@ -178,19 +178,18 @@ class _Chains(NamedTuple):
 def _trace(q: Array, c: Array, lo: NDArray[np.int64], width: int) -> _Chains:
     """Chains of segments ``q[0] -> q[1]`` (``(2, N, 2)``, lattice cell units) in a window.
 
-    ``c = floor(q)``, the start and end cells.
-    The window's lattice cell ``lo`` has flat index 0, rows are ``width`` long; every chain
-    cell must lie in it. A chain is ``n`` steps along the segment's major axis (the one it
-    moves more along; x on a tie) and ``r`` along its minor axis, from the start cell to the
-    end cell, so its flat indices are the cumulative sum of steps of ``+-1`` or ``+-width``.
-    Only where the ``r`` minor steps go is computed: the segment crosses the minor lattice
-    line ``m`` (``m = 1..r``) at major coordinate ``A_m``; the number ``k_m`` of major lines
-    it crossed before is ``ceil(u_m) - 1`` moving up the minor axis and ``floor(u_m)``
-    moving down, with ``u_m`` the distance from the start column's entry side to ``A_m`` in
-    cells (so a corner, ``u_m`` integral, goes minor-first up and major-first down: the side
-    cell with the corner's minor index); minor step ``m`` is step ``k_m + m`` of the chain.
-    Each step is decided once, so every chain is 4-connected with each cell once, and ends
-    exactly in the end cell, whatever the rounding.
+    ``c = floor(q)`` are the start and end cells. The window's lattice cell ``lo`` has flat
+    index 0 and rows ``width`` long; every chain cell must lie in it. A chain is ``n`` steps
+    along the segment's major axis (the one it moves more along; x on a tie) and ``r`` along
+    its minor axis, from the start cell to the end cell, so its flat indices are the
+    cumulative sum of steps of ``+-1`` or ``+-width``. Only where the minor steps go is
+    computed: the segment crosses minor lattice line ``m`` (``m = 1..r``) ``u_m`` major cells
+    past the start column's entry side; the number of major lines it crossed before is
+    ``k_m = ceil(u_m) - 1`` moving up the minor axis, ``floor(u_m)`` moving down (so at a
+    corner, ``u_m`` integral, the chain goes minor-first up and major-first down: through the
+    side cell with the corner's minor index), and minor step ``m`` is step ``k_m + m`` of the
+    chain. Each step is decided once, from one number, so a chain is 4-connected, has each
+    cell once, and ends exactly in the end cell, whatever the rounding.
     """
     d = q[1] - q[0]
     steep = np.abs(d[:, 1]) > np.abs(d[:, 0])
@@ -212,16 +211,16 @@ def _trace(q: Array, c: Array, lo: NDArray[np.int64], width: int) -> _Chains:
     length = n + r + 1
     start = np.cumsum(length) - length
     before = np.cumsum(r) - r                           # crossings of the beams before
-    per_crossing = np.repeat(np.stack([
+    per_crossing = np.repeat(np.stack([                  # (7, R), one column per crossing
         sb * h, np.abs(ratio) * sb, np.where(up, 1.0, -n), np.where(up, n + 1.0, 0.0), sb,
-        start + 1.0 - up - before, before], axis=1), r, axis=0)
-    index = np.arange(per_crossing.shape[0], dtype=np.float64)
-    m = index - per_crossing[:, 6]                      # crossing number in its beam
-    v = per_crossing[:, 0] + per_crossing[:, 1] * m
-    np.clip(v, per_crossing[:, 2], per_crossing[:, 3], out=v)
+        start + 1.0 - up - before, before]), r, axis=1)
+    index = np.arange(per_crossing.shape[1], dtype=np.float64)
+    m = index - per_crossing[6]                         # crossing number in its beam
+    v = per_crossing[0] + per_crossing[1] * m
+    np.clip(v, per_crossing[2], per_crossing[3], out=v)
     np.ceil(v, out=v)
     # minor step m is step k_m + m + 1 of its chain: start + 1 - up + s_b ceil(v) + m
-    where = (per_crossing[:, 4] * v + index + per_crossing[:, 5]).astype(np.int64)
+    where = (per_crossing[4] * v + index + per_crossing[5]).astype(np.int64)
     strides = np.where(steep[:, None], [width, 1], [1, width]).astype(np.int64)
     steps = np.repeat(sa.astype(np.int64) * strides[:, 0], length)
     steps[where] = np.repeat(sb.astype(np.int64) * strides[:, 1], r)
@@ -438,6 +437,7 @@ class OccupancyMap:
         end_cell = np.divmod(end, w_width)
         logodds[end_cell] = np.minimum(logodds[end_cell], self.config.max_logodds)
         np.add.at(self._hits[window], end_cell, 1)
+
 
 def _crop(flat: NDArray[np.int64], lo: NDArray[np.int64], width: int, w_lo: NDArray[np.int64],
           w_hi: NDArray[np.int64]) -> NDArray[np.int64]:
