@@ -157,16 +157,10 @@ def test_a_chain_through_a_lattice_corner_takes_the_documented_side_cell(
     assert_array_equal(beam, np.zeros(len(cells)))
 
 
-@pytest.mark.parametrize('direction', [(1, 1), (1, -1), (-1, 1), (-1, -1)])
-def test_chains_through_near_corners_stay_4_connected_and_complete(
-        direction: tuple[int, int]) -> None:
-    # 45-degree segments on (rounded) corner diagonals: rounding decides each corner
-    rng = np.random.default_rng(3)
-    a0 = rng.uniform(-50.0, 50.0, 2000).round(3)
-    starts = np.stack([a0, a0 + rng.integers(-5, 5, a0.size)], axis=1)
-    ends = starts + rng.integers(5, 40, a0.size)[:, None] * np.array(direction)
+def _check_chains(starts: np.ndarray, ends: np.ndarray) -> None:
+    """Every chain starts and ends in the right cells, is 4-connected, has each cell once."""
     beam, i, j = chain_cells(starts, ends)
-    first = np.searchsorted(beam, np.arange(a0.size))
+    first = np.searchsorted(beam, np.arange(starts.shape[0]))
     last = np.append(first[1:], beam.size) - 1
     assert_array_equal(np.stack([i[first], j[first]], axis=1), np.floor(starts))
     assert_array_equal(np.stack([i[last], j[last]], axis=1), np.floor(ends))
@@ -177,6 +171,28 @@ def test_chains_through_near_corners_stay_4_connected_and_complete(
     assert np.all(steps[same_beam] == 1)          # 4-connected, so no cell twice in a row
     cells = beam.astype(np.int64) * 10**8 + (i + 1000) * 10**4 + (j + 1000)
     assert np.unique(cells).size == cells.size    # no cell twice in a chain
+
+
+@pytest.mark.parametrize('direction', [(1, 1), (1, -1), (-1, 1), (-1, -1)])
+def test_chains_through_near_corners_stay_4_connected_and_complete(
+        direction: tuple[int, int]) -> None:
+    # 45-degree segments on (rounded) corner diagonals: rounding decides each corner
+    rng = np.random.default_rng(3)
+    a0 = rng.uniform(-50.0, 50.0, 2000).round(3)
+    starts = np.stack([a0, a0 + rng.integers(-5, 5, a0.size)], axis=1)
+    ends = starts + rng.integers(5, 40, a0.size)[:, None] * np.array(direction)
+    _check_chains(starts, ends)
+
+
+@pytest.mark.parametrize('scale', [1, 2, 4, 10])
+def test_chains_between_points_on_lattice_lines_stay_4_connected_and_complete(
+        scale: int) -> None:
+    # ends on lattice lines and corners (multiples of 1 / scale): the last minor crossing
+    # can round past the last column there
+    rng = np.random.default_rng(scale)
+    starts = np.round(rng.uniform(-20.0, 20.0, (20000, 2)) * scale) / scale
+    ends = np.round(rng.uniform(-20.0, 20.0, (20000, 2)) * scale) / scale
+    _check_chains(starts, ends)
 
 
 @pytest.mark.parametrize('size', [None, (20.0, 20.0)])
@@ -247,12 +263,24 @@ def test_a_growing_map_of_several_scans_matches_the_reference_in_block_aligned_b
     for scan in scans:
         m.integrate(*scan)
     lo, hi = lattice_bounds(scans, config)
-    i0, j0 = (np.floor((lo - 1) / 16) * 16).astype(int)
-    i1, j1 = (np.ceil((hi + 2) / 16) * 16).astype(int)
+    i0, j0 = (np.floor(lo / 16) * 16).astype(int)
+    i1, j1 = (np.ceil((hi + 1) / 16) * 16).astype(int)
     assert m.lattice_offset == (i0, j0)
     assert (m.width, m.height) == (i1 - i0, j1 - j0)
     assert_allclose(m.origin, np.array([0.0125, -0.02]) + np.array([i0, j0]) * RES, atol=1e-12)
     assert_array_equal(m.occupancy(), reference_map(scans, config, (i0, j0), (m.height, m.width)))
+
+
+def test_a_growing_map_grows_by_whole_blocks_just_enough() -> None:
+    m = OccupancyMap(MapConfig(resolution=0.05, block=16))
+    m.integrate([0.01, 0.01], [[0.79, 0.01]])               # lattice cells 0..15 of row 0
+    assert (m.lattice_offset, m.width, m.height) == ((0, 0), 16, 16)
+    m.integrate([0.01, 0.01], [[0.81, 0.01]])               # cell 16: one more block
+    assert (m.lattice_offset, m.width, m.height) == ((0, 0), 32, 16)
+    m.integrate([0.01, 0.01], [[0.01, -0.01]])              # cell (0, -1): one block down
+    assert (m.lattice_offset, m.width, m.height) == ((0, -16), 32, 32)
+    assert_allclose(m.origin, [0.0, -0.8], atol=1e-15)
+    assert m.occupancy()[16, 16] > 50 and m.occupancy()[15, 0] > 50
 
 
 def test_per_beam_origins_of_a_moving_laser_match_the_reference() -> None:
