@@ -96,8 +96,9 @@ class MapConfig:
     a growing map."""
     block: int = 64
     """A growing map grows by whole blocks of ``block`` x ``block`` cells (>= 1)."""
-    max_cells: int = 25_000_000
-    """Largest map, cells (>= 1): a scan that would grow the map beyond it is refused."""
+    max_cells: int = 10_000_000
+    """Largest map, cells (>= 1; 13 bytes each): a scan that would grow the map beyond it is
+    refused (10^7 cells: 158 m x 158 m at 0.05 m, 130 MB)."""
     max_beam_cells: int = 20_000
     """Longest beam chain, cells (>= 1): a scan with a longer beam is refused."""
 
@@ -272,7 +273,7 @@ class OccupancyMap:
         self._j0 = 0
         self._logodds = np.zeros((height, width), dtype=np.float64)
         self._observed = np.zeros((height, width), dtype=bool)
-        self._hits = np.zeros((height, width), dtype=np.int64)
+        self._hits = np.zeros((height, width), dtype=np.int32)
 
     @property
     def resolution(self) -> float:
@@ -314,7 +315,7 @@ class OccupancyMap:
         return view
 
     @property
-    def hits(self) -> NDArray[np.int64]:
+    def hits(self) -> NDArray[np.int32]:
         """``(height, width)`` number of beams that ended in each cell so far (read-only)."""
         view = self._hits.view()
         view.setflags(write=False)
@@ -397,7 +398,7 @@ class OccupancyMap:
             raise ValueError(f'the scan would grow the map to {width} x {height} cells, more '
                              f'than max_cells = {self.config.max_cells}')
         di, dj = int(self._i0 - new_lo[0]), int(self._j0 - new_lo[1])
-        for name, dtype in (('_logodds', np.float64), ('_observed', bool), ('_hits', np.int64)):
+        for name, dtype in (('_logodds', np.float64), ('_observed', bool), ('_hits', np.int32)):
             old = getattr(self, name)
             new = np.zeros((height, width), dtype=dtype)
             new[dj:dj + old.shape[0], di:di + old.shape[1]] = old
