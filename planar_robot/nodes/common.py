@@ -1,13 +1,15 @@
-"""What every node shares: parameter declaration with descriptors, and the Jazzy ``main()``."""
+"""What every node shares: parameter declaration with descriptors, the Jazzy ``main()``, spin."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 import math
 from pathlib import Path
+import signal
 import sys
+import threading
 import time
-from typing import Any
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
@@ -16,8 +18,9 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterException,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 EXIT_CONFIG = 2
 """Exit status of a node refused to start for a bad configuration."""
@@ -102,32 +105,108 @@ def require(condition: bool, name: str, message: str) -> None:
         raise ConfigError(f'parameter {name!r}: {message}')
 
 
-def run(make_node: Callable[[], Node], args: Sequence[str] | None = None,
-        spin: Callable[[Node], None] = rclpy.spin) -> int:
-    """Init, build the node, spin until Ctrl-C or shutdown; return the exit status.
+SPIN_PERIOD = 0.05
+"""Seconds a spin loop blocks at most: how soon a signal or a finished node is noticed."""
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+N = TypeVar('N', bound=Node)
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM as a flag: the first asks the spin loop to end, the rest are ignored.
+
+    Nothing is raised from a handler, so a second Ctrl-C (``ros2 launch`` forwards one more
+    after the terminal's) cannot interrupt ``destroy_node`` half way, and after a signal
+    SIGINT/SIGTERM stay ignored through the interpreter's exit (which would otherwise restore
+    the default action: death by signal, exit -2). rclpy's own handlers are not installed
+    (``SignalHandlerOptions.NO``): they shut the context down from another thread, racing a
+    callback that is publishing ("publisher's context is invalid"); the spin loop notices the
+    flag within ``SPIN_PERIOD`` instead, and the context is shut down after it.
+    """
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def install(self) -> None:
+        """Handle SIGINT/SIGTERM from now on (main thread only; elsewhere: nothing)."""
+        if threading.current_thread() is not threading.main_thread():
+            return
+        self.received = None
+        self._previous = {sig: signal.signal(sig, self._on_signal) for sig in SIGNALS}
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        if self.received is None:
+            self.received = signum
+
+    def finish(self) -> None:
+        """After a signal: ignore further ones until the process exits; else restore."""
+        for sig, previous in self._previous.items():
+            signal.signal(sig, signal.SIG_IGN if self.received is not None else previous)
+        self._previous = {}
+
+
+_STOP = _StopSignals()
+
+
+def stop_requested() -> bool:
+    """Whether SIGINT or SIGTERM arrived since ``run`` started."""
+    return _STOP.received is not None
+
+
+def spin(node: Node, *, executor: Executor | None = None,
+         done: Callable[[], int | None] | None = None) -> int:
+    """Spin ``node`` until SIGINT/SIGTERM, shutdown, or ``done()`` gives a status; return it.
+
+    A signal or a shutdown returns 0. ``executor`` (default: a ``SingleThreadedExecutor``
+    in the node's context) is shut down on return.
+    """
+    if executor is None:
+        executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop_requested() and node.context.ok():
+            status = None if done is None else done()
+            if status is not None:
+                return status
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+    except ExternalShutdownException:
+        pass
+    finally:
+        executor.shutdown()
+    return 0
+
+
+def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
+        spin: Callable[[N], int] = spin) -> int:
+    """Init, build the node, ``spin`` it; return its status (0 after Ctrl-C or SIGTERM).
 
     A ``ConfigError`` (or a ``ValueError`` from the core) while building the node prints
     ``error: ...`` and returns ``EXIT_CONFIG``; so does a command line rcl refuses (a bad
-    ``-p`` rule, a missing or malformed ``--params-file``).
+    ``-p`` rule, a missing or malformed ``--params-file``). Signals never raise (see
+    ``_StopSignals``): a second SIGINT during shutdown is ignored, and the process exits 0.
     """
+    _STOP.install()
     try:
-        rclpy.init(args=args)
-    except RuntimeError as exc:  # rclpy's RCLError
-        print(f'error: bad ROS arguments: {exc}', file=sys.stderr, flush=True)
-        return EXIT_CONFIG
-    node: Node | None = None
-    try:
-        node = make_node()
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        if node is not None:
-            raise
-        print(f'error: {exc}', file=sys.stderr, flush=True)
-        return EXIT_CONFIG
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except RuntimeError as exc:  # rclpy's RCLError
+            print(f'error: bad ROS arguments: {exc}', file=sys.stderr, flush=True)
+            return EXIT_CONFIG
+        node: N | None = None
+        try:
+            node = make_node()
+            return spin(node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return 0
+        except ValueError as exc:
+            if node is not None:
+                raise
+            print(f'error: {exc}', file=sys.stderr, flush=True)
+            return EXIT_CONFIG
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        _STOP.finish()

@@ -38,15 +38,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 import math
 import os
-import signal
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -62,13 +59,12 @@ from planar_robot.drive_model import (
     DriveState,
 )
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
+from planar_robot.nodes import common
 from planar_robot.nodes.common import ConfigError, ThrottledWarnings, declare, require, run
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
-SPIN_PERIOD = 0.05
-"""Seconds the spin loop may block: how soon a signal is noticed."""
 DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 DEFAULT_TWIST_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 MODEL_PARAMETERS = ('wheel_separation', 'wheel_radius', 'cmd_timeout', 'max_wheel_speed',
@@ -301,34 +297,20 @@ class DiffDriveSim(Node):
         return self.get_clock().now().nanoseconds
 
 
-def spin(node: Node) -> None:
-    """Spin ``node`` until SIGINT/SIGTERM or shutdown, with rclpy's EventsExecutor if present.
+def spin(node: Node) -> int:
+    """Spin ``node`` (``common.spin``) with rclpy's EventsExecutor if present; the status.
 
     The events executor takes about a third less CPU than the default one at 1 kHz (see
-    bench/bench_diffdrive.py); ``PLANAR_ROBOT_EXECUTOR=single`` picks the default one. The
-    signals only set a flag checked between callbacks: a KeyboardInterrupt raised inside a
-    timer callback run by the events executor would be logged as a fatal error.
+    bench/bench_diffdrive.py); ``PLANAR_ROBOT_EXECUTOR=single`` picks the default one.
+    (``spin_once`` in a loop: this build's ``EventsExecutor.spin()`` never runs the timers.)
     """
     try:
         from rclpy.experimental.events_executor import EventsExecutor
     except ImportError:
         EventsExecutor = None  # noqa: N806
     if EventsExecutor is None or os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'single':
-        executor = SingleThreadedExecutor(context=node.context)
-    else:
-        executor = EventsExecutor(context=node.context)
-    stop: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, _: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    executor.add_node(node)
-    try:
-        # spin_once in a loop: this build's EventsExecutor.spin() never runs the timers.
-        while not stop and rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=SPIN_PERIOD)
-    finally:
-        executor.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        return common.spin(node)
+    return common.spin(node, executor=EventsExecutor(context=node.context))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -33,7 +33,6 @@ from typing import Any
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
-import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 import yaml
@@ -48,6 +47,7 @@ from planar_robot.nodes.common import (
     installed_file,
     require,
     run,
+    spin,
 )
 from planar_robot.qos import COMMAND
 
@@ -216,17 +216,14 @@ class DriveScript(Node):
         return True
 
 
-def spin_until_done(node: DriveScript) -> None:
-    """Spin ``node`` until it finishes; a failure exits with its status."""
-    while node.exit_status is None:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    if node.exit_status:
-        raise SystemExit(node.exit_status)
+def spin_until_done(node: DriveScript) -> int:
+    """Spin ``node`` until it finishes (its exit status) or a signal ends it (0)."""
+    return spin(node, done=lambda: node.exit_status)
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``drive_script --ros-args -p actions_file:=...``."""
-    return run(DriveScript, args, spin=spin_until_done)  # type: ignore[arg-type]
+    return run(DriveScript, args, spin=spin_until_done)
 
 
 if __name__ == '__main__':
