@@ -27,8 +27,11 @@ Besides the commands the timeline holds
   it defines (0 disables; it needs a speed limit so every ramp is finite).
 
 Everything is a function of the set of commands (ties at one stamp: the later arrival wins),
-not of their arrival order: the timeline restarts from a stored context at every command
-and timeout stamp, and regenerates only from the last such point before a new command.
+not of their arrival order. The timeline is one list of segments (constant-speed pieces:
+start stamp, pose and wheel angles there, the speeds, target and latest command held); a
+segment that starts at a command or timeout stamp is a restart point, and a new command
+regenerates the segments from the last restart point at or before its stamp, from the hold
+entering it.
 """
 
 from __future__ import annotations
@@ -180,19 +183,47 @@ class Command(NamedTuple):
     """Whether the speed limit scaled it down."""
 
 
-class _Context(NamedTuple):
-    """What the timeline needs to restart at a stamp (after that stamp's commands)."""
+Speeds = tuple[float, float]
+"""(left, right) rim speeds, m/s."""
+_ZERO: Speeds = (0.0, 0.0)
 
-    speed_in: tuple[float, float]
-    target: tuple[float, float]
+
+class _Hold(NamedTuple):
+    """What the timeline holds through a piece (and what a restart continues from)."""
+
+    speeds: Speeds
+    """Rim speeds in effect: the command, or the acceleration staircase's current step, m/s."""
+    target: Speeds
+    """Commanded rim speeds after the speed limit (zero after a timeout), m/s."""
     last_cmd_ns: int | None
+    """Stamp of the latest command applied (None: none since the origin), ns."""
 
 
-_ZERO = (0.0, 0.0)
+_AT_REST = _Hold(_ZERO, _ZERO, None)
+
+
+class _Segment(NamedTuple):
+    """One piece of the timeline: constant wheel speeds from ``start_ns`` to the next start."""
+
+    start_ns: int
+    """Where the piece starts, ns."""
+    pose: Array
+    """(3,) [x, y, theta] of the base at ``start_ns`` in the odometry frame, m, m, rad."""
+    wheel_angles: Array
+    """(2,) [left, right] joint angles at ``start_ns``, rad."""
+    hold: _Hold
+    """Speeds, target and latest command through the piece."""
+    restart: bool
+    """Whether it starts at a command or timeout stamp (or the origin): the schedule can be
+    regenerated from here, from the hold entering it and the commands stamped here or later."""
+
+
+def _start(segment: _Segment) -> int:
+    return segment.start_ns
 
 
 class DriveModel:
-    """The command timeline of one differential-drive base.
+    """The command timeline of one differential-drive base: one list of ``_Segment``.
 
     ``pose0`` [x, y, theta] (m, m, rad) at ``stamp_ns`` with the wheels at rest; queries and
     commands use integer-nanosecond ROS time.
@@ -214,7 +245,7 @@ class DriveModel:
     @property
     def start_ns(self) -> int:
         """The oldest stamp the timeline can answer for."""
-        return self._starts[0]
+        return self._segments[0].start_ns
 
     @property
     def pending(self) -> int:
@@ -224,17 +255,18 @@ class DriveModel:
     def state_at(self, stamp_ns: int) -> DriveState:
         """The base at ``stamp_ns`` (>= ``start_ns``): the exact arc within its piece."""
         stamp_ns = int(stamp_ns)
-        k = self._piece(stamp_ns)
-        dt = (stamp_ns - self._starts[k]) / SECOND_NS
-        vl, vr = self._speeds[k]
-        pose = diffdrive(self._poses[k], vl, vr, dt, self._config.wheel_separation)
-        angles = self._angles[k] + self._speeds[k] * (dt / self._config.wheel_radius)
+        seg = self._segments[self._find(stamp_ns)]
+        dt = (stamp_ns - seg.start_ns) / SECOND_NS
+        vl, vr = seg.hold.speeds
+        pose = diffdrive(seg.pose, vl, vr, dt, self._config.wheel_separation)
+        speeds = np.array(seg.hold.speeds)
+        angles = seg.wheel_angles + speeds * (dt / self._config.wheel_radius)
         v, w = wheels_to_body(vl, vr, self._config.wheel_separation)
-        return DriveState(stamp_ns, pose, angles, self._speeds[k].copy(), float(v), float(w))
+        return DriveState(stamp_ns, pose, angles, speeds, float(v), float(w))
 
-    def target_at(self, stamp_ns: int) -> tuple[float, float]:
+    def target_at(self, stamp_ns: int) -> Speeds:
         """Commanded (limited) rim speeds in effect at ``stamp_ns``, m/s (0 after a timeout)."""
-        return self._context_at(self._piece(int(stamp_ns))).target
+        return self._segments[self._find(int(stamp_ns))].hold.target
 
     # -- commands ------------------------------------------------------------------------
 
@@ -255,7 +287,7 @@ class DriveModel:
         stamp_ns = now_ns if int(stamp_ns) == 0 else int(stamp_ns)
         cfg = self._config
         oldest = now_ns - round(cfg.look_back * SECOND_NS)
-        if stamp_ns < oldest or stamp_ns <= self._starts[0]:
+        if stamp_ns < oldest or stamp_ns <= self.start_ns:
             raise StaleCommandError(
                 f'command stamped {(now_ns - stamp_ns) / SECOND_NS:.6f} s ago: older than '
                 f'look_back ({cfg.look_back} s) or the kept history')
@@ -266,14 +298,14 @@ class DriveModel:
         limited_l, limited_r = self._limit((vl, vr))
         self._seq += 1
         insort(self._events, (stamp_ns, self._seq, vl, vr))
-        self._regenerate(self._restart_before(stamp_ns))
+        self._regenerate(self._find(stamp_ns, restart=True))
         return Command(stamp_ns, limited_l, limited_r, (limited_l, limited_r) != (vl, vr))
 
     def command_wheel(self, side: str, speed: float, now_ns: int) -> Command:
         """Set one wheel's rim speed (m/s) at ``now_ns``; the other keeps its current target."""
         if side not in ('left', 'right'):
             raise ValueError(f"side must be 'left' or 'right', got {side!r}")
-        vl, vr = self.target_at(max(int(now_ns), self._starts[0]))
+        vl, vr = self.target_at(max(int(now_ns), self.start_ns))
         if side == 'left':
             vl = speed
         else:
@@ -285,16 +317,14 @@ class DriveModel:
     def forget(self, now_ns: int) -> None:
         """Drop history older than the look-back window before ``now_ns`` (keeps memory flat)."""
         cutoff = int(now_ns) - round(self._config.look_back * SECOND_NS)
-        r = self._restart_at_or_before(cutoff)
-        if r <= 0:
+        if cutoff < self.start_ns:
             return
-        base = self._starts[r]
-        del self._events[:bisect_right(self._events, (base, math.inf))]
-        self._starts = self._starts[r:]
-        self._contexts = self._contexts[r:]
-        self._poses = self._poses[r:]
-        self._angles = self._angles[r:]
-        self._speeds = self._speeds[r:]
+        r = self._find(cutoff, restart=True)
+        if r == 0:
+            return
+        self._origin = self._segments[r - 1].hold
+        del self._events[:bisect_left(self._events, (self._segments[r].start_ns,))]
+        del self._segments[:r]
 
     def reset(self, pose: ArrayLike, stamp_ns: int, wheel_angles: ArrayLike = (0.0, 0.0)) -> None:
         """Start over at ``pose`` at ``stamp_ns`` with the wheels at rest; drop all commands."""
@@ -305,62 +335,41 @@ class DriveModel:
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f'wheel_angles must be 2 finite angles, got {a.tolist()}')
         self._events: list[tuple[int, int, float, float]] = []
-        self._starts: list[int] = [int(stamp_ns)]
-        self._contexts: list[_Context | None] = [_Context(_ZERO, _ZERO, None)]
-        self._poses = np.array([[p[0], p[1], float(wrap_angle(p[2]))]])
-        self._angles = a[None, :].copy()
-        self._speeds = np.zeros((1, 2))
+        self._origin = _AT_REST  # the hold entering the first segment
+        pose0 = np.array([p[0], p[1], float(wrap_angle(p[2]))])
+        self._segments = [_Segment(int(stamp_ns), pose0, a.copy(), _AT_REST, True)]
 
     def reconfigure(self, config: DriveConfig, now_ns: int) -> None:
-        """Use ``config`` from ``now_ns`` on; commands stamped after ``now_ns`` are kept.
+        """Use ``config`` from ``now_ns`` on; commands stamped at ``now_ns`` or later are kept.
 
         The state at ``now_ns`` becomes the oldest kept one (no look-back across a change).
         """
-        now_ns = max(int(now_ns), self._starts[0])
-        k = self._piece(now_ns)
+        now_ns = max(int(now_ns), self.start_ns)
         state = self.state_at(now_ns)
-        ctx = self._context_at(k)
+        entering = self._hold_entering(now_ns)
         self._config = config
-        restart = _Context(tuple(float(s) for s in self._speeds[k]), self._limit(ctx.target),
-                           ctx.last_cmd_ns)
-        del self._events[:bisect_right(self._events, (now_ns, math.inf))]
-        self._starts = [now_ns]
-        self._contexts = [restart]
-        self._poses = state.pose[None, :].copy()
-        self._angles = state.wheel_angles[None, :].copy()
-        self._speeds = np.zeros((1, 2))
+        self._origin = _Hold(entering.speeds, self._limit(entering.target), entering.last_cmd_ns)
+        del self._events[:bisect_left(self._events, (now_ns,))]
+        self._segments = [_Segment(now_ns, state.pose, state.wheel_angles, self._origin, True)]
         self._regenerate(0)
 
     # -- internals -----------------------------------------------------------------------
 
-    def _piece(self, stamp_ns: int) -> int:
-        if stamp_ns < self._starts[0]:
+    def _find(self, stamp_ns: int, restart: bool = False) -> int:
+        """Index of the segment holding ``stamp_ns`` (``restart``: the last restart at or before).
+
+        Raises ``StampOutOfRangeError`` before the oldest kept segment.
+        """
+        if stamp_ns < self._segments[0].start_ns:
             raise StampOutOfRangeError(
-                f'stamp {stamp_ns} ns is {(self._starts[0] - stamp_ns) / SECOND_NS:.6f} s '
+                f'stamp {stamp_ns} ns is {(self.start_ns - stamp_ns) / SECOND_NS:.6f} s '
                 'before the oldest kept state')
-        return bisect_right(self._starts, stamp_ns) - 1
-
-    def _context_at(self, k: int) -> _Context:
-        while self._contexts[k] is None:
-            k -= 1
-        ctx = self._contexts[k]
-        assert ctx is not None
-        return ctx
-
-    def _restart_before(self, stamp_ns: int) -> int:
-        """Index of the last restart piece starting strictly before ``stamp_ns``."""
-        k = bisect_left(self._starts, stamp_ns) - 1
-        while self._contexts[k] is None:
+        k = bisect_right(self._segments, stamp_ns, key=_start) - 1
+        while restart and not self._segments[k].restart:
             k -= 1
         return k
 
-    def _restart_at_or_before(self, stamp_ns: int) -> int:
-        k = bisect_right(self._starts, stamp_ns) - 1
-        while k > 0 and self._contexts[k] is None:
-            k -= 1
-        return k
-
-    def _limit(self, speeds: tuple[float, float]) -> tuple[float, float]:
+    def _limit(self, speeds: Speeds) -> Speeds:
         vmax = self._config.max_wheel_speed
         peak = max(abs(speeds[0]), abs(speeds[1]))
         if vmax <= 0.0 or peak <= vmax:
@@ -368,34 +377,49 @@ class DriveModel:
         scale = vmax / peak
         return (speeds[0] * scale, speeds[1] * scale)
 
-    def _regenerate(self, r: int) -> None:
-        """Rebuild every piece from restart piece ``r`` on, from its stored context."""
-        ctx = self._contexts[r]
-        assert ctx is not None
-        events = self._events[bisect_right(self._events, (self._starts[r], math.inf)):]
-        starts, speeds, contexts = self._schedule(self._starts[r], ctx, events)
-        poses, angles = self._integrate(self._poses[r], self._angles[r], starts, speeds)
-        self._starts = self._starts[:r] + starts
-        self._contexts = self._contexts[:r] + contexts
-        self._poses = np.concatenate([self._poses[:r], poses])
-        self._angles = np.concatenate([self._angles[:r], angles])
-        self._speeds = np.concatenate([self._speeds[:r], speeds])
+    def _hold_entering(self, stamp_ns: int) -> _Hold:
+        """The hold just before ``stamp_ns`` (before the commands stamped there)."""
+        k = self._find(stamp_ns)
+        if self._segments[k].start_ns < stamp_ns:
+            return self._segments[k].hold
+        return self._segments[k - 1].hold if k else self._origin
 
-    def _schedule(self, t: int, ctx: _Context, events: list[tuple[int, int, float, float]],
-                  ) -> tuple[list[int], Array, list[_Context | None]]:
-        """Piece starts, (M, 2) piece speeds and restart contexts from ``t`` on."""
+    def _regenerate(self, r: int) -> None:
+        """Rebuild every segment from restart segment ``r`` on.
+
+        From the hold entering it and the commands stamped at its start or later.
+        """
+        seg = self._segments[r]
+        entering = self._segments[r - 1].hold if r else self._origin
+        events = self._events[bisect_left(self._events, (seg.start_ns,)):]
+        starts, holds, restarts = self._schedule(seg.start_ns, entering, events)
+        speeds = np.array([h.speeds for h in holds], dtype=np.float64).reshape(-1, 2)
+        poses, angles = self._integrate(seg.pose, seg.wheel_angles, starts, speeds)
+        self._segments[r:] = [_Segment(t, pose, ang, hold, rs) for t, pose, ang, hold, rs
+                              in zip(starts, poses, angles, holds, restarts)]
+
+    def _schedule(self, t: int, entering: _Hold, events: list[tuple[int, int, float, float]],
+                  ) -> tuple[list[int], list[_Hold], list[bool]]:
+        """Segment starts, holds and restart flags from ``t`` on (``events`` stamped >= t).
+
+        At each command or timeout stamp: the commands stamped there (the later arrival wins),
+        then the timeout; then constant speed, or the staircase toward the target.
+        """
         cfg = self._config
         timeout_ns, step_ns = cfg.timeout_ns, cfg.step_ns
         dv = cfg.max_wheel_acceleration * cfg.acceleration_step
-        speed, target, last = ctx.speed_in, ctx.target, ctx.last_cmd_ns
+        speed, target, last = entering
         starts: list[int] = []
-        speeds: list[tuple[float, float]] = []
-        contexts: list[_Context | None] = []
+        holds: list[_Hold] = []
+        restarts: list[bool] = []
         i, n = 0, len(events)
         while True:
+            while i < n and events[i][0] == t:
+                target = self._limit((events[i][2], events[i][3]))
+                last = t
+                i += 1
             if timeout_ns and last is not None and last + timeout_ns <= t:
                 target = _ZERO
-            contexts.append(_Context(speed, target, last))
             t_event = events[i][0] if i < n else None
             t_timeout = (last + timeout_ns if timeout_ns and last is not None and target != _ZERO
                          else None)
@@ -404,22 +428,15 @@ class DriveModel:
             while True:
                 speed = target if dv <= 0.0 else _step(speed, target, dv)
                 starts.append(t + k * step_ns)
-                speeds.append(speed)
+                holds.append(_Hold(speed, target, last))
+                restarts.append(k == 0)
                 k += 1
                 if speed == target or (t_next is not None and t + k * step_ns >= t_next):
                     break
-                contexts.append(None)
             if t_next is None:
                 break
             t = t_next
-            if t_next == t_event:
-                while i < n and events[i][0] == t:
-                    target = self._limit((events[i][2], events[i][3]))
-                    last = t
-                    i += 1
-            else:
-                target = _ZERO
-        return starts, np.array(speeds, dtype=np.float64).reshape(-1, 2), contexts
+        return starts, holds, restarts
 
     def _integrate(self, pose0: Array, angles0: Array, starts: list[int],
                    speeds: Array) -> tuple[Array, Array]:

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 import math
 from pathlib import Path
 import signal
 import sys
 import threading
 import time
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
@@ -97,6 +97,25 @@ def declare(node: Node, name: str, default: Any, description: str, *,
         raise ConfigError(f'parameter {name!r}: no value (an empty list has no type); '
                           f'expected one like {default!r}')
     return value
+
+
+class Param(NamedTuple):
+    """One row of a node's parameter table: ``declare``'s arguments."""
+
+    name: str
+    default: Any
+    description: str
+    read_only: bool = False
+    min_value: float | None = None
+    max_value: float | None = None
+    integer: bool = False
+
+
+def declare_all(node: Node, table: Iterable[Param]) -> dict[str, Any]:
+    """``declare`` every row of ``table``; the values by name."""
+    return {p.name: declare(node, p.name, p.default, p.description, read_only=p.read_only,
+                            min_value=p.min_value, max_value=p.max_value, integer=p.integer)
+            for p in table}
 
 
 def require(condition: bool, name: str, message: str) -> None:

@@ -36,6 +36,7 @@ status 2 and a message naming the parameter.
 from __future__ import annotations
 
 from collections.abc import Sequence
+import dataclasses
 import math
 import os
 from typing import Any
@@ -60,15 +61,58 @@ from planar_robot.drive_model import (
 )
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
 from planar_robot.nodes import common
-from planar_robot.nodes.common import ConfigError, ThrottledWarnings, declare, require, run
+from planar_robot.nodes.common import (
+    ConfigError,
+    Param,
+    ThrottledWarnings,
+    declare_all,
+    require,
+    run,
+)
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
 DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 DEFAULT_TWIST_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
-MODEL_PARAMETERS = ('wheel_separation', 'wheel_radius', 'cmd_timeout', 'max_wheel_speed',
-                    'max_wheel_acceleration', 'acceleration_step', 'look_ahead', 'look_back')
+PARAMETERS = (
+    Param('wheel_separation', 0.5, 'distance between the wheels (m), > 0', read_only=True,
+          min_value=0.0),
+    Param('wheel_radius', 0.05, 'wheel radius (m), > 0: converts wheel_cmd rad/s to m/s',
+          read_only=True, min_value=0.0),
+    Param('publish_rate', 50.0, 'odom, /tf and joint_states per second (Hz)', min_value=0.0,
+          max_value=MAX_RATE),
+    Param('initial_pose', [0.0, 0.0, 0.0],
+          'start and reset pose [x m, y m, theta rad] in odom_frame'),
+    Param('cmd_timeout', 0.5, 'stop the wheels this long after the latest command (s); '
+          '0 disables', min_value=0.0, max_value=3600.0),
+    Param('max_wheel_speed', 0.0, 'largest wheel rim speed (m/s), 0 = no limit; faster '
+          'commands are scaled down', min_value=0.0),
+    Param('max_wheel_acceleration', 0.0,
+          'largest wheel rim acceleration (m/s^2), 0 = no limit; needs max_wheel_speed',
+          min_value=0.0),
+    Param('acceleration_step', 0.001, 'step of the acceleration-limited staircase (s)',
+          min_value=0.0, max_value=1.0),
+    Param('look_ahead', 1.0, 'how far ahead a wheel_cmd/cmd_vel may be stamped (s)',
+          min_value=0.0, max_value=60.0),
+    Param('look_back', 0.25, 'how late a wheel_cmd/cmd_vel may be stamped (s); it is '
+          'integrated from its stamp', min_value=0.0, max_value=10.0),
+    Param('pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
+          'odom pose variances (x y z roll pitch yaw)'),
+    Param('twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
+          'odom twist variances (vx vy vz wx wy wz)'),
+)
+"""The run-time settings (validated together by ``_Settings``; all but geometry changeable)."""
+FIXED = (
+    Param('odom_frame', 'odom', 'odometry (global) frame id', read_only=True),
+    Param('base_frame', 'base_link', 'robot frame id', read_only=True),
+    Param('left_wheel_joint', 'left_wheel_joint', 'left wheel joint name', read_only=True),
+    Param('right_wheel_joint', 'right_wheel_joint', 'right wheel joint name', read_only=True),
+    Param('cmd_vel_stamped', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)',
+          read_only=True),
+)
+"""Frame ids, joint names and the cmd_vel type: read-only."""
+MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
 """Parameters that are fields of ``DriveConfig`` under the same names."""
 
 
@@ -104,63 +148,7 @@ class DiffDriveSim(Node):
 
     def __init__(self) -> None:
         super().__init__('diffdrive_sim')
-        values = {
-            'wheel_separation': declare(self, 'wheel_separation', 0.5,
-                                        'distance between the wheels (m), > 0', read_only=True,
-                                        min_value=0.0),
-            'wheel_radius': declare(self, 'wheel_radius', 0.05,
-                                    'wheel radius (m), > 0: converts wheel_cmd rad/s to m/s',
-                                    read_only=True, min_value=0.0),
-            'publish_rate': declare(self, 'publish_rate', 50.0,
-                                    'odom, /tf and joint_states per second (Hz)',
-                                    min_value=0.0, max_value=MAX_RATE),
-            'initial_pose': declare(self, 'initial_pose', [0.0, 0.0, 0.0],
-                                    'start and reset pose [x m, y m, theta rad] in odom_frame'),
-            'cmd_timeout': declare(self, 'cmd_timeout', 0.5,
-                                   'stop the wheels this long after the latest command (s); '
-                                   '0 disables', min_value=0.0, max_value=3600.0),
-            'max_wheel_speed': declare(self, 'max_wheel_speed', 0.0,
-                                       'largest wheel rim speed (m/s), 0 = no limit; faster '
-                                       'commands are scaled down', min_value=0.0),
-            'max_wheel_acceleration': declare(
-                self, 'max_wheel_acceleration', 0.0,
-                'largest wheel rim acceleration (m/s^2), 0 = no limit; needs max_wheel_speed',
-                min_value=0.0),
-            'acceleration_step': declare(self, 'acceleration_step', 0.001,
-                                         'step of the acceleration-limited staircase (s)',
-                                         min_value=0.0, max_value=1.0),
-            'look_ahead': declare(self, 'look_ahead', 1.0,
-                                  'how far ahead a wheel_cmd/cmd_vel may be stamped (s)',
-                                  min_value=0.0, max_value=60.0),
-            'look_back': declare(self, 'look_back', 0.25,
-                                 'how late a wheel_cmd/cmd_vel may be stamped (s); it is '
-                                 'integrated from its stamp', min_value=0.0, max_value=10.0),
-            'pose_covariance_diagonal': declare(
-                self, 'pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
-                'odom pose variances (x y z roll pitch yaw)'),
-            'twist_covariance_diagonal': declare(
-                self, 'twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
-                'odom twist variances (vx vy vz wx wy wz)'),
-        }
-        self.odom_frame = declare(self, 'odom_frame', 'odom', 'odometry (global) frame id',
-                                  read_only=True)
-        self.base_frame = declare(self, 'base_frame', 'base_link', 'robot frame id',
-                                  read_only=True)
-        self.joints = [
-            declare(self, 'left_wheel_joint', 'left_wheel_joint', 'left wheel joint name',
-                    read_only=True),
-            declare(self, 'right_wheel_joint', 'right_wheel_joint', 'right wheel joint name',
-                    read_only=True),
-        ]
-        stamped = declare(self, 'cmd_vel_stamped', True,
-                          'cmd_vel is TwistStamped (true) or plain Twist (false)',
-                          read_only=True)
-        require(bool(self.odom_frame) and bool(self.base_frame)
-                and self.odom_frame != self.base_frame, 'base_frame',
-                f'odom_frame and base_frame must be distinct non-empty ids, got '
-                f'{self.odom_frame!r}, {self.base_frame!r}')
-        require(self.joints[0] != self.joints[1], 'right_wheel_joint',
-                f'must differ from left_wheel_joint ({self.joints[0]!r})')
+        values, stamped = self._declare_parameters()
         self._settings = _Settings(values)
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
@@ -187,6 +175,20 @@ class DiffDriveSim(Node):
             f'l={cfg.wheel_separation:g} m r={cfg.wheel_radius:g} m, {self._settings.rate:g} Hz, '
             f'{self.odom_frame} -> {self.base_frame} from {self._settings.initial_pose.tolist()}, '
             f'cmd_timeout {cfg.cmd_timeout:g} s, windows -{cfg.look_back:g}/+{cfg.look_ahead:g} s')
+
+    def _declare_parameters(self) -> tuple[dict[str, Any], bool]:
+        """Declare ``PARAMETERS`` and ``FIXED``; the settings' values and ``cmd_vel_stamped``."""
+        values = declare_all(self, PARAMETERS)
+        fixed = declare_all(self, FIXED)
+        self.odom_frame, self.base_frame = fixed['odom_frame'], fixed['base_frame']
+        self.joints = [fixed['left_wheel_joint'], fixed['right_wheel_joint']]
+        require(bool(self.odom_frame) and bool(self.base_frame)
+                and self.odom_frame != self.base_frame, 'base_frame',
+                f'odom_frame and base_frame must be distinct non-empty ids, got '
+                f'{self.odom_frame!r}, {self.base_frame!r}')
+        require(self.joints[0] != self.joints[1], 'right_wheel_joint',
+                f'must differ from left_wheel_joint ({self.joints[0]!r})')
+        return values, bool(fixed['cmd_vel_stamped'])
 
     # -- commands ------------------------------------------------------------------------
 
@@ -267,9 +269,7 @@ class DiffDriveSim(Node):
     # -- parameters ----------------------------------------------------------------------
 
     def _candidate(self, params: list[Parameter]) -> _Settings:
-        names = (*MODEL_PARAMETERS, 'publish_rate', 'initial_pose', 'pose_covariance_diagonal',
-                 'twist_covariance_diagonal')
-        values = {name: self.get_parameter(name).value for name in names}
+        values = {p.name: self.get_parameter(p.name).value for p in PARAMETERS}
         values.update({p.name: p.value for p in params if p.name in values})
         return _Settings(values)
 
