@@ -10,6 +10,7 @@ import pytest
 
 from planar_robot import kinematics as k
 from planar_robot.se2 import wrap_angle
+from planar_robot.testing.reference import lab_pose_at, lab_step
 
 LAB_ACTIONS = np.array([
     [0.1, 0.5, 2.0], [0.5, 0.1, 2.0], [0.2, 0.2, 2.0], [1.0, 0.0, 4.0],
@@ -17,18 +18,6 @@ LAB_ACTIONS = np.array([
 ])
 LAB_START = np.array([0.0, 0.0, np.pi / 4])
 L = 0.5
-
-
-def lab_step(x: float, y: float, th: float, vl: float, vr: float, t: float,
-             sep: float) -> tuple:
-    """The lab's `diffdrive` written literally (R = v / w form), theta to (-pi, pi]."""
-    v = (vr + vl) / 2
-    w = (vr - vl) / sep
-    if w == 0.0:
-        return x + v * np.cos(th) * t, y + v * np.sin(th) * t, wrap_angle(th)
-    R = v / w
-    return (x - R * np.sin(th) + R * np.sin(th + w * t),
-            y + R * np.cos(th) - R * np.cos(th + w * t), wrap_angle(th + w * t))
 
 
 def test_lab_table_against_closed_form() -> None:
@@ -40,6 +29,17 @@ def test_lab_table_against_closed_form() -> None:
         pose = lab_step(*pose, vl, vr, t, L)
         expected.append(pose)
     assert_allclose(boundary, np.array(expected, dtype=float), rtol=0, atol=1e-9)
+
+
+def test_pose_at_matches_the_lab_reference_at_any_time() -> None:
+    """pose_at (the sinc form) against the R form chained action by action (testing.reference)."""
+    times = np.linspace(-1.0, 18.0, 2001)
+    got = k.pose_at(LAB_START, LAB_ACTIONS, L, times)
+    want = lab_pose_at(LAB_START, LAB_ACTIONS, L, times)
+    d = np.abs(got - want)
+    d[:, 2] = np.abs(wrap_angle(got[:, 2] - want[:, 2]))
+    assert d.max() < 1e-12
+    assert_allclose(want[times <= 0.0], np.tile(LAB_START, ((times <= 0.0).sum(), 1)), atol=0)
 
 
 def test_lab_table_hand_values() -> None:
