@@ -19,7 +19,8 @@
     max_wheel_acceleration: 0.0  # m/s^2, 0 = no limit (needs max_wheel_speed)
     acceleration_step: 0.001     # s, staircase step of an acceleration-limited ramp
     look_ahead: 1.0              # s a stamped command may come early (held until its stamp)
-    look_back: 0.25              # s a stamped command may come late (re-integrated)
+    look_back: 0.0               # s; 0: a late command applies on arrival (causal odometry);
+                                 # > 0: one up to this late is re-integrated from its stamp
     cmd_vel_stamped: true        # cmd_vel is TwistStamped; false: plain Twist (teleop)
     pose_covariance_diagonal: [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
     twist_covariance_diagonal: [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]

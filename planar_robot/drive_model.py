@@ -9,11 +9,16 @@ the pose at any stamp is an exact chain of ICC arcs (``kinematics.diffdrive`` pe
     state_at(t) = diffdrive(state at the start of t's piece, piece speeds, t - start)
 
 The timeline answers ``state_at(stamp)`` for any stamp from its oldest kept state on, so a
-node can publish the pose *at a message's stamp*. Commands may come out of order:
+node can publish the pose *at a message's stamp*. Commands may come early or late:
 
 - one stamped in the future (up to ``look_ahead``) waits in the timeline until its stamp;
-- one stamped in the past (up to ``look_back``) is inserted at its stamp and everything after
-  it is re-integrated from the last state before it (older ones: ``StaleCommandError``).
+- one stamped in the past is applied when it arrives (at ``now``): the timeline is causal,
+  a state it gave for a stamp before ``now`` never changes. One stamped ``cmd_timeout`` or
+  more before ``now`` (it would have expired) or before the timeline's start (creation,
+  ``reset``, ``reconfigure``, ``continue_from``) is refused (``StaleCommandError``);
+- opt-in, ``look_back > 0``: one stamped up to ``look_back`` in the past is instead inserted
+  at its stamp and everything after it re-integrated from the last state before it, so
+  states already given for later stamps change (older ones: ``StaleCommandError``).
 
 Besides the commands the timeline holds
 
@@ -116,8 +121,9 @@ class DriveConfig:
     """Duration of one staircase step of an acceleration-limited ramp, s (> 0)."""
     look_ahead: float = 1.0
     """How far in the future a command may be stamped, s (>= 0)."""
-    look_back: float = 0.25
-    """How far in the past a command may be stamped (re-integration window), s (>= 0)."""
+    look_back: float = 0.0
+    """Re-integration window, s (>= 0): a command stamped up to this late is integrated from its
+    stamp (rewriting states already given); 0 (default, causal): late commands apply on arrival."""
 
     def __post_init__(self) -> None:
         """Validate every field; raise ``DriveConfigError`` naming the first bad one."""
@@ -181,6 +187,8 @@ class Command(NamedTuple):
     """Right rim speed after the speed limit, m/s."""
     limited: bool
     """Whether the speed limit scaled it down."""
+    late_ns: int = 0
+    """How long after its stamp it was applied (on arrival; 0: at its stamp), ns."""
 
 
 Speeds = tuple[float, float]
@@ -286,20 +294,33 @@ class DriveModel:
         now_ns = int(now_ns)
         stamp_ns = now_ns if int(stamp_ns) == 0 else int(stamp_ns)
         cfg = self._config
-        oldest = now_ns - round(cfg.look_back * SECOND_NS)
-        if stamp_ns < oldest or stamp_ns <= self.start_ns:
-            raise StaleCommandError(
-                f'command stamped {(now_ns - stamp_ns) / SECOND_NS:.6f} s ago: older than '
-                f'look_back ({cfg.look_back} s) or the kept history')
         if stamp_ns > now_ns + round(cfg.look_ahead * SECOND_NS):
             raise FutureCommandError(
                 f'command stamped {(stamp_ns - now_ns) / SECOND_NS:.6f} s ahead: beyond '
                 f'look_ahead ({cfg.look_ahead} s)')
+        age = (now_ns - stamp_ns) / SECOND_NS
+        look_back_ns = round(cfg.look_back * SECOND_NS)
+        if look_back_ns:  # opt-in: integrated from its stamp
+            if stamp_ns < now_ns - look_back_ns or stamp_ns < self.start_ns:
+                raise StaleCommandError(f'command stamped {age:.6f} s ago: older than look_back '
+                                        f'({cfg.look_back} s) or the kept history')
+            at_ns = stamp_ns
+        else:  # causal: a late one applies on arrival
+            at_ns = max(stamp_ns, now_ns)
+            if stamp_ns < self._origin_ns or at_ns < self.start_ns:
+                raise StaleCommandError(
+                    f"command stamped {age:.6f} s ago: before the timeline's start "
+                    f'{(now_ns - self._origin_ns) / SECOND_NS:.6f} s ago (the start, a reset, '
+                    'a reconfiguration or a clock jump)')
+            if cfg.timeout_ns and now_ns - stamp_ns >= cfg.timeout_ns:
+                raise StaleCommandError(f'command stamped {age:.6f} s ago: older than '
+                                        f'cmd_timeout ({cfg.cmd_timeout} s), it has expired')
         limited_l, limited_r = self._limit((vl, vr))
         self._seq += 1
-        insort(self._events, (stamp_ns, self._seq, vl, vr))
-        self._regenerate(self._find(stamp_ns, restart=True))
-        return Command(stamp_ns, limited_l, limited_r, (limited_l, limited_r) != (vl, vr))
+        insort(self._events, (at_ns, self._seq, vl, vr))
+        self._regenerate(self._find(at_ns, restart=True))
+        return Command(at_ns, limited_l, limited_r, (limited_l, limited_r) != (vl, vr),
+                       at_ns - stamp_ns)
 
     def command_wheel(self, side: str, speed: float, now_ns: int) -> Command:
         """Set one wheel's rim speed (m/s) at ``now_ns``; the other keeps its current target."""
@@ -336,6 +357,7 @@ class DriveModel:
             raise ValueError(f'wheel_angles must be 2 finite angles, got {a.tolist()}')
         self._events: list[tuple[int, int, float, float]] = []
         self._origin = _AT_REST  # the hold entering the first segment
+        self._origin_ns = int(stamp_ns)  # the timeline's start (forget keeps it)
         pose0 = np.array([p[0], p[1], float(wrap_angle(p[2]))])
         self._segments = [_Segment(int(stamp_ns), pose0, a.copy(), _AT_REST, True)]
 
@@ -350,6 +372,7 @@ class DriveModel:
         self._config = config
         self._origin = _Hold(entering.speeds, self._limit(entering.target), entering.last_cmd_ns)
         del self._events[:bisect_left(self._events, (now_ns,))]
+        self._origin_ns = now_ns
         self._segments = [_Segment(now_ns, state.pose, state.wheel_angles, self._origin, True)]
         self._regenerate(0)
 

@@ -6,11 +6,14 @@ Inputs (relative names, remappable; QoS COMMAND):
   applied on arrival; the other wheel keeps its current command.
 - ``wheel_cmd`` (``sensor_msgs/JointState``, rad/s for ``left_wheel_joint`` and
   ``right_wheel_joint``, times ``wheel_radius``): applied **at its header stamp** (zero stamp:
-  now). A command stamped up to ``look_ahead`` s ahead waits for its stamp; one up to
-  ``look_back`` s late is integrated from its stamp (re-integrated from the last state
-  before it); anything else is dropped with a warning. A driver that stamps its commands
-  and sends them a little ahead (``drive_script``) thus gets an exact run whatever the DDS
-  latency.
+  now). A command stamped up to ``look_ahead`` s ahead waits for its stamp. A late one takes
+  effect on arrival, so odometry and ``/tf`` are causal (nothing published is contradicted
+  later); one more than a tick late gets a throttled warning saying how late, one
+  ``cmd_timeout`` or more late (it has expired) is dropped. Opt-in, ``look_back`` > 0: a
+  command up to ``look_back`` s late is integrated from its stamp instead, re-integrating
+  from the last state before it (odometry already published for later stamps is then
+  rewritten); older ones are dropped. A driver that stamps its commands and sends them a
+  little ahead (``drive_script``) gets an exact run whatever the DDS latency.
 - ``cmd_vel`` (``geometry_msgs/TwistStamped``, as Jazzy's diff_drive_controller; plain
   ``Twist`` with ``cmd_vel_stamped:=false``, applied on arrival): inverse kinematics.
 
@@ -52,7 +55,9 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Empty
 
 from planar_robot import adapters
+from planar_robot._typing import SECOND_NS
 from planar_robot.drive_model import (
+    Command,
     CommandError,
     DriveConfig,
     DriveConfigError,
@@ -95,8 +100,9 @@ PARAMETERS = (
           min_value=0.0, max_value=1.0),
     Param('look_ahead', 1.0, 'how far ahead a wheel_cmd/cmd_vel may be stamped (s)',
           min_value=0.0, max_value=60.0),
-    Param('look_back', 0.25, 'how late a wheel_cmd/cmd_vel may be stamped (s); it is '
-          'integrated from its stamp', min_value=0.0, max_value=10.0),
+    Param('look_back', 0.0, 're-integration window (s): a wheel_cmd/cmd_vel stamped up to this '
+          'late is integrated from its stamp, rewriting published odometry; 0: a late one '
+          'takes effect on arrival (causal)', min_value=0.0, max_value=10.0),
     Param('pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
           'odom pose variances (x y z roll pitch yaw)'),
     Param('twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
@@ -230,7 +236,10 @@ class DiffDriveSim(Node):
             return
         self._accepted(cmd, 'cmd_vel')
 
-    def _accepted(self, cmd: Any, kind: str) -> None:
+    def _accepted(self, cmd: Command, kind: str) -> None:
+        if cmd.late_ns > SECOND_NS / self._settings.rate:
+            self._warn(f'{kind}_late', f'{kind} applied on arrival, {cmd.late_ns / SECOND_NS:.6f} '
+                       f's after its stamp (more than one tick, {1 / self._settings.rate:g} s)')
         if cmd.limited:
             self._warn(f'{kind}_limit', f'{kind} scaled down to max_wheel_speed '
                        f'({self._settings.config.max_wheel_speed:g} m/s): '

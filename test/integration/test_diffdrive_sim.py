@@ -26,14 +26,17 @@ from planar_robot.qos import COMMAND, LATCHED, STATE
 from planar_robot.se2 import wrap_angle
 from planar_robot.testing import fixtures
 from planar_robot.testing.fixtures import collect, collect_links, executable, now_ns, wait_for
+from planar_robot.testing.reference import lab_pose_at
 
 STARTUP = 15.0
 """Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
 LATENCY = 0.1
 """Seconds: a generous bound on loopback delivery plus one 50 Hz tick on a loaded machine."""
-EXACT = 1e-6
+EXACT = 1e-9
+"""m and rad: exact integration against the lab's R form (testing.reference)."""
 S = 1_000_000_000
 START = (1.0, -2.0, 0.5)
+JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 
 
 def stamps_poses(odoms: list[Odometry]) -> tuple[np.ndarray, np.ndarray]:
@@ -341,3 +344,34 @@ def test_late_wheel_cmd_is_integrated_from_its_stamp_and_a_stale_one_dropped(
     assert later.sum() > 20
     assert pose_error(poses[later], expected) < EXACT
     assert odoms[-1].twist.twist.linear.x == pytest.approx(0.25, abs=1e-15)
+
+
+def test_late_wheel_cmd_takes_effect_on_arrival_and_odometry_stays_causal(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """look_back 0 (the default): nothing published is rewritten; a warning says how late."""
+    proc, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0', 'wheel_radius:=0.1',
+                            'publish_rate:=100.0')
+    wheel_cmd = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    wait_for(matched(wheel_cmd), STARTUP, spin=spin)
+    pause(spin, node, 0.3)  # the stamp must follow the sim's start (older ones are garbage)
+    sent = now_ns(node)
+    stamp = sent - S // 10  # 0.1 s late: ten ticks
+    wheel_cmd.publish(adapters.joint_state(JOINTS, np.empty(0), np.array([2.0, 3.0]), stamp))
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > sent + S // 2, STARTUP,
+             spin=spin)
+    assert 'wheel_cmd applied on arrival' in proc.output and 'dropped' not in proc.output
+    stamps, poses = stamps_poses(odoms)
+    moving = np.flatnonzero(np.any(poses != START, axis=1))
+    assert moving.size > 20 and np.all(np.diff(moving) == 1)
+    still = stamps[:moving[0]]
+    assert still[-1] > stamp  # published after the command's stamp, and never rewritten
+    assert_allclose(poses[:moving[0]], np.tile(START, (moving[0], 1)), rtol=0, atol=0)
+    # (0.2, 0.3) m/s: v = 0.25 m/s, w = 0.2 rad/s from the arrival on; when it arrived, from
+    # the last heading (s before the last stamp; differences of int ns first: 1.8e18 ns as a
+    # float is off by up to 128 ns).
+    since = wrap_angle(poses[-1, 2] - START[2]) / 0.2
+    elapsed = (stamps - stamps[-1]) / S + since  # s since the arrival
+    assert elapsed[moving[0] - 1] < 0.0 < elapsed[moving[0]]  # it took effect on arrival
+    assert (sent - stamps[-1]) / S + since < 0.0  # ... after it was sent
+    expected = lab_pose_at(START, [[0.2, 0.3, 100.0]], 0.5, elapsed[moving])
+    assert pose_error(poses[moving], expected) < EXACT

@@ -207,8 +207,8 @@ def test_out_of_order_stamps_give_the_in_order_run(spawn: Any, node: Any, spin: 
 
 @pytest.mark.parametrize(('sec', 'nanosec', 'why'), [
     (2**31 - 1, 999_999_999, 'look_ahead'),   # 2038: the largest stamp a Time holds
-    (0, 1, 'look_back'),                      # 1 ns after the epoch
-    (-2**31, 0, 'look_back'),                 # 1901
+    (0, 1, "before the timeline's start"),    # 1 ns after the epoch
+    (-2**31, 0, "before the timeline's start"),  # 1901
 ])
 def test_far_future_and_far_past_stamps_are_dropped(spawn: Any, node: Any, spin: Any,
                                                     sec: int, nanosec: int, why: str) -> None:

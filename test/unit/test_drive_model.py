@@ -146,6 +146,40 @@ def test_late_command_is_integrated_from_its_stamp() -> None:
     assert pose_error(seen.pose, model.state_at(seen.stamp_ns).pose).max() > 1e-4
 
 
+def test_late_command_applies_on_arrival_by_default_and_changes_no_given_state() -> None:
+    """look_back 0 (the default): causal; the late command takes effect when it arrives."""
+    model = DriveModel(DriveConfig(wheel_separation=L, wheel_radius=R), LAB_START, T0)
+    model.command(0.3, 0.3, T0 + S, T0 + S)
+    given = [model.state_at(T0 + S + d) for d in (0, 50_000_000, 100_000_000, 150_000_000)]
+    # Stamped 0.05 s after the first, it arrives 0.1 s after its stamp.
+    cmd = model.command(0.1, 0.5, T0 + S + 50_000_000, T0 + S + 150_000_000)
+    assert (cmd.stamp_ns, cmd.late_ns) == (T0 + S + 150_000_000, 100_000_000)
+    for state in given:  # what was given for stamps up to the arrival stands
+        assert_allclose(model.state_at(state.stamp_ns).pose, state.pose, rtol=0, atol=0)
+    actions = [[0.0, 0.0, 1.0], [0.3, 0.3, 0.15], [0.1, 0.5, 0.3]]
+    for dt in (0.15, 0.2, 0.45):
+        want = k.pose_at(LAB_START, actions, L, 1.0 + dt)
+        assert pose_error(model.state_at(T0 + S + round(dt * S)).pose, want).max() < 1e-12
+    assert model.command(0.2, 0.2, T0 + 2 * S, T0 + 2 * S).late_ns == 0
+
+
+def test_late_command_older_than_cmd_timeout_or_the_start_is_stale() -> None:
+    model = DriveModel(DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.5),
+                       LAB_START, T0)
+    model.command(0.3, 0.3, T0 + S, T0 + S)
+    before = model.state_at(T0 + 3 * S).pose
+    with pytest.raises(StaleCommandError, match='cmd_timeout'):  # it would have expired
+        model.command(1.0, 0.0, T0 + 2 * S - S // 2, T0 + 2 * S)
+    model.command(0.2, 0.2, T0 + 2 * S - S // 2 + 1, T0 + 2 * S)  # 1 ns younger: applied
+    untimed = DriveModel(DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.0),
+                         LAB_START, T0)
+    with pytest.raises(StaleCommandError, match="before the timeline's start"):
+        untimed.command(1.0, 1.0, T0 - 1, T0 + S)  # 1970 is not late, it is garbage
+    assert untimed.pending == 0
+    assert pose_error(before, model.state_at(T0 + 3 * S).pose).max() > 0.0
+    assert model.pending == 2
+
+
 def test_command_older_than_look_back_is_rejected_and_changes_nothing() -> None:
     cfg = DriveConfig(wheel_separation=L, wheel_radius=R, look_back=0.25)
     model = DriveModel(cfg, LAB_START, T0)
