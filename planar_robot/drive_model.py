@@ -376,6 +376,28 @@ class DriveModel:
         self._segments = [_Segment(now_ns, state.pose, state.wheel_angles, self._origin, True)]
         self._regenerate(0)
 
+    def continue_from(self, state: DriveState, stamp_ns: int) -> None:
+        """Go on at ``stamp_ns`` from ``state`` as if no time had passed; drop pending commands.
+
+        For a clock that jumped (back, or to another source): ``state`` is the last one given
+        out before the jump, ``stamp_ns`` the time after it. The base keeps its pose, wheel
+        angles and speeds, and the command in effect at ``state.stamp_ns`` (what is left of
+        its ``cmd_timeout`` too: the command's stamp moves with the clock). Commands stamped
+        before ``stamp_ns`` are refused from now on (``StaleCommandError``).
+        """
+        stamp_ns = int(stamp_ns)
+        hold = self._segments[self._find(max(int(state.stamp_ns), self.start_ns))].hold
+        shift = stamp_ns - int(state.stamp_ns)
+        self._origin = _Hold((float(state.wheel_speeds[0]), float(state.wheel_speeds[1])),
+                             hold.target,
+                             None if hold.last_cmd_ns is None else hold.last_cmd_ns + shift)
+        self._origin_ns = stamp_ns
+        self._events = []
+        self._segments = [_Segment(stamp_ns, np.array(state.pose, dtype=np.float64),
+                                   np.array(state.wheel_angles, dtype=np.float64),
+                                   self._origin, True)]
+        self._regenerate(0)
+
     # -- internals -----------------------------------------------------------------------
 
     def _find(self, stamp_ns: int, restart: bool = False) -> int:

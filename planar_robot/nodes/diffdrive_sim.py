@@ -29,6 +29,12 @@ robot_state_publisher and the robot's URDF, not from here.
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
+A clock that jumps back or changes source (a /clock reset, a looping bag's clock), reported
+by the clock's jump callback as tf2_ros' Buffer gets it: the base goes on from the last state
+it published (pose, wheel angles and speeds, the command in effect), as if no time had
+passed; commands pending in the old time are dropped, and a sample is published at the new
+time at once. Stamps only increase (one sample per stamp).
+
 The motion model is ``planar_robot.drive_model`` (exact ICC arcs between command stamps,
 zero-order hold, ``cmd_timeout``, optional speed and acceleration limits). Geometry, frame
 ids, joint names and the cmd_vel type are read-only; the other parameters can be changed at
@@ -48,6 +54,8 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import ClockChange, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -159,6 +167,13 @@ class DiffDriveSim(Node):
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
         self._warn = ThrottledWarnings(self.get_logger())
+        self._last: DriveState | None = None
+        """The last state published (stamps only increase)."""
+        # As tf2_ros' Buffer does: a clock jumping back (or changing source) is reported by the
+        # clock itself (a /clock reset, a looping bag); the base goes on from its last state.
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=True), post_callback=self._on_time_jump)
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE)
         self._tf = FrameBroadcaster(self)
@@ -250,15 +265,35 @@ class DiffDriveSim(Node):
     def publish_state(self) -> None:
         """Publish odom, the odom -> base link and the joint states at now."""
         now = self._now_ns()
-        if now < self._model.start_ns:
-            self._warn('time', f'time jumped back {(self._model.start_ns - now) / 1e9:.3f} s: '
-                       'restarting the timeline from the last pose')
-            self._model.reset(self._model.state_at(self._model.start_ns).pose, now)
-        self._model.forget(now)
+        if self._last is not None and now <= self._last.stamp_ns:
+            if now < self._last.stamp_ns:  # the system clock stepped back: rcl reports no jump
+                self._continue_after_jump(now)
+            return  # a paused or repeated clock: no second sample at one stamp
         self.publish(self._model.state_at(now))
+        self._model.forget(now)
+
+    def _on_time_jump(self, jump: TimeJump) -> None:
+        """The clock jumped back or changed source: go on from the last published state."""
+        now = self._now_ns()
+        switched = jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED,
+                                         ClockChange.ROS_TIME_DEACTIVATED)
+        if switched or now < (self._model.start_ns if self._last is None
+                              else self._last.stamp_ns):
+            self._continue_after_jump(now, 'the clock changed source' if switched else '')
+
+    def _continue_after_jump(self, now: int, why: str = '') -> None:
+        last = self._last if self._last is not None else self._model.state_at(
+            self._model.start_ns)
+        self._model.continue_from(last, now)
+        why = why or f'time jumped back {(last.stamp_ns - now) / SECOND_NS:.3f} s'
+        self._warn('time', f'{why}: going on from the last published pose '
+                   f'{last.pose.tolist()} at {now / SECOND_NS:.3f} s, pending commands dropped')
+        if now != last.stamp_ns:  # one sample per stamp
+            self.publish(self._model.state_at(now))
 
     def publish(self, state: DriveState) -> None:
         """Publish one state on odom, /tf and joint_states, all with its stamp."""
+        self._last = state
         s = self._settings
         self._odom_pub.publish(adapters.odometry(
             state.pose, state.v, state.w, self.odom_frame, self.base_frame, state.stamp_ns,

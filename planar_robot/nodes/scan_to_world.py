@@ -5,7 +5,9 @@ mount), as a tf2 listener would; looks up ``global_frame <- laser`` at the scan'
 interpolated between pose samples, and per beam (``stamp + i * time_increment``) when
 ``time_increment`` != 0. A scan whose chain is not covered yet waits in a bounded queue,
 retried whenever a frame arrives and on a timer, for up to ``wait_timeout`` s (node clock);
-then it is dropped with a throttled warning naming the missing link. The cloud (QoS SENSOR,
+then it is dropped with a throttled warning naming the missing link. A clock jumping back (a
+/clock reset, a looping bag's clock) clears the dynamic links and the waiting scans, as
+tf2_ros' Buffer does (the static mount is kept). The cloud (QoS SENSOR,
 frame ``global_frame``, the scan's stamp) holds the valid beams only: x, y, z float32 [,
 intensity float32], index uint32.
 """
@@ -17,6 +19,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from rclpy.clock import ClockChange, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan, PointCloud2
 
@@ -72,8 +76,22 @@ class ScanToWorld(Node):
         self.create_subscription(LaserScan, 'scan', self.on_scan, SENSOR)
         self.frames = FrameListener(self, self.graph, on_update=self.process)
         self.create_timer(RETRY_PERIOD, self.process)
+        # As tf2_ros' Buffer does: after a jump back the frames are from another time line.
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=True), post_callback=self.on_time_jump)
         self.get_logger().info(f'projecting scans into {self.global_frame!r}, waiting up to '
                                f'{wait:g} s for transforms ({self.queue_size} scans at most)')
+
+    def on_time_jump(self, jump: TimeJump) -> None:
+        """The clock jumped back or changed source: clear the dynamic frames and the queue."""
+        dropped = len(self._pending)
+        self.frames.clear()
+        self._pending.clear()
+        what = ('the clock changed source' if jump.clock_change in (
+            ClockChange.ROS_TIME_ACTIVATED, ClockChange.ROS_TIME_DEACTIVATED)
+            else f'time jumped back {-jump.delta.nanoseconds / SECOND_NS:.3f} s')
+        self._warn('time', f'{what}: dynamic frames cleared, {dropped} waiting scan(s) dropped')
 
     def on_scan(self, msg: LaserScan) -> None:
         """Queue the scan and try to project what is pending."""

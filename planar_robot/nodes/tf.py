@@ -71,14 +71,27 @@ class FrameListener:
         self._on_update = on_update
         self._warn = ThrottledWarnings(node.get_logger())
         self._not_planar: set[tuple[str, str]] = set()
+        self._static: dict[str, TransformStamped] = {}
+        """The latest static link per child frame (re-added by ``clear``)."""
         self._subs = [
             node.create_subscription(TFMessage, topic, lambda m: self._on_tf(m, False), TF),
             node.create_subscription(TFMessage, static_topic, lambda m: self._on_tf(m, True),
                                      TF_STATIC_LISTENER),
         ]
 
+    def clear(self) -> None:
+        """Forget the dynamic links; keep the static ones (tf2's static cache survives a clear).
+
+        For a clock that jumped back: the history is from another time line.
+        """
+        self.graph.clear()
+        for link in self._static.values():
+            self._add(link, True)
+
     def _on_tf(self, msg: TFMessage, static: bool) -> None:
         for link in msg.transforms:
+            if static:
+                self._static[link.child_frame_id] = link
             self._add(link, static)
         if self._on_update is not None:
             self._on_update()

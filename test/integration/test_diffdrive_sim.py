@@ -375,3 +375,54 @@ def test_late_wheel_cmd_takes_effect_on_arrival_and_odometry_stays_causal(
     assert (sent - stamps[-1]) / S + since < 0.0  # ... after it was sent
     expected = lab_pose_at(START, [[0.2, 0.3, 100.0]], 0.5, elapsed[moving])
     assert pose_error(poses[moving], expected) < EXACT
+
+
+def test_clock_jumping_back_keeps_the_moving_robot_where_it_was(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """/clock goes 100 s back under a robot driving at 1 m/s: it goes on from its last pose."""
+    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
+    sim_t = [1000 * S]
+
+    def advance() -> None:  # 10 ms of sim time per 5 ms of wall time
+        sim_t[0] += 10_000_000
+        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
+
+    node.create_timer(0.005, advance)
+    joints = collect(node, JointState, 'joint_states', STATE)
+    proc, odoms = start_sim(spawn, node, spin, 'use_sim_time:=true', 'cmd_timeout:=0.0')
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(cmd_vel), STARTUP, spin=spin)
+    t1 = sim_t[0] + S // 2
+    msg = TwistStamped()
+    msg.header = adapters.header('base_link', t1)
+    msg.twist.linear.x = 1.0
+    cmd_vel.publish(msg)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + S, STARTUP, spin=spin)
+    sim_t[0] -= 100 * S  # the next /clock is 100 s back
+    jumped = sim_t[0] + 10_000_000
+    wait_for(lambda: sum(adapters.stamp_to_ns(m.header.stamp) < 1000 * S for m in odoms) > 20,
+             STARTUP, spin=spin)
+    stamps, poses = stamps_poses(odoms)
+    first = int(np.argmax(stamps < 1000 * S))  # the first sample after the jump
+    before, after = slice(first), slice(first, None)
+    assert np.all(stamps[before] >= 1000 * S) and np.all(stamps[after] < 1000 * S)
+    assert np.all(np.diff(stamps[before]) > 0) and np.all(np.diff(stamps[after]) > 0)
+    assert stamps[first] == jumped  # a sample at the jump itself...
+    assert_allclose(poses[first], poses[first - 1], rtol=0, atol=1e-9)  # ... where it was
+    # Moving before: 1 m/s from t1 on, along theta = 0.5.
+    moved = lab_pose_at(START, [[1.0, 1.0, 100.0]], 0.5, (stamps[before] - t1) / S)
+    assert pose_error(poses[before], moved) < EXACT
+    assert poses[first - 1, 0] - START[0] > 0.9 * math.cos(START[2])  # it had driven > 0.9 m
+    # ... and after, at 1 m/s from the last pose: no teleport to the oldest pose kept.
+    going_on = lab_pose_at(poses[first - 1], [[1.0, 1.0, 100.0]], 0.5,
+                           (stamps[after] - jumped) / S)
+    assert pose_error(poses[after], going_on) < EXACT
+    assert all(m.twist.twist.linear.x == 1.0 for m in odoms[first:])
+    # The wheels too: the joint angles go on from where they were (radius 0.05 m).
+    by_stamp = {adapters.stamp_to_ns(m.header.stamp): np.array(m.position) for m in joints}
+    assert_allclose(by_stamp[jumped], by_stamp[stamps[first - 1]], rtol=0, atol=1e-9)
+    later = max(k for k in by_stamp if k < 1000 * S)  # (joint_states may trail odom a little)
+    assert later > jumped + S // 10
+    assert_allclose(by_stamp[later] - by_stamp[jumped], [(later - jumped) / S / 0.05] * 2,
+                    rtol=0, atol=1e-9)
+    assert 'time jumped back' in proc.output

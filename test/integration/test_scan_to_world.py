@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan, PointCloud2
 
 from planar_robot import adapters
-from planar_robot.qos import SENSOR
+from planar_robot.qos import LATCHED, SENSOR
 from planar_robot.room import load_room
 from planar_robot.scan import load_scan, valid_mask
 from planar_robot.se2 import pose_to_matrix
@@ -255,6 +256,41 @@ def test_4_invalid_beams_are_excluded_counts_match_the_mask(spawn: Any, node: An
     publish_until_cloud(scan_pub, lab_scan(t0 + 5 * 10**8, ranges), clouds, spin)
     assert not [m for m in clouds if adapters.stamp_to_ns(m.header.stamp) == t0 + 4 * 10**8]
     assert proc.popen.poll() is None
+
+
+def test_6_a_clock_jump_back_clears_the_dynamic_frames_and_keeps_the_mount(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """/clock goes 1 s back (less than the 10 s history): the old time line must not mix in."""
+    s = 1_000_000_000
+    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
+    clock = [1000 * s]  # held, sent every 10 ms (the node's /clock reader is volatile)
+    node.create_timer(0.01, lambda: clock_pub.publish(Clock(clock=adapters.ns_to_stamp(
+        clock[0]))))
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    proc, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin, '-p',
+                                                         'use_sim_time:=true')
+    static_pub.publish(link(LAB_MOUNT, 'base_link', 'laser', 998 * s))  # latched, sent once
+    before = (0.0, 0.0, 0.0)  # standing here from 998 s to 1000 s, a sample every 0.1 s
+    send(frames_pub, [link(before, 'odom', 'base_link', 998 * s + k * 100_000_000)
+                      for k in range(21)], spin, times=2)
+    ranges = np.full(361, 2.0)
+    index = np.arange(361)
+    msg = publish_until_cloud(scan_pub, lab_scan(999 * s + s // 2, ranges), clouds, spin)
+    assert_allclose(cloud_xy(msg)[0], lab_points(ranges, index, before), atol=POINT_TOL, rtol=0)
+    clock[0] = 999 * s
+    try:
+        wait_for(lambda: 'time jumped back 1.000 s' in proc.output, STARTUP, spin=spin)
+    except TimeoutError:
+        raise AssertionError(proc.output) from None
+    assert 'dynamic frames cleared' in proc.output
+    # The new time line: the robot at LAB_ROBOT, two samples around 999.05 s; in the old one
+    # it stood at the origin at 999.0 and 999.1 s, which must be gone.
+    send(frames_pub, [link(LAB_ROBOT, 'odom', 'base_link', stamp)
+                      for stamp in (998 * s + 900_000_000, 999 * s + 200_000_000)], spin)
+    msg = publish_until_cloud(scan_pub, lab_scan(999 * s + 50_000_000, ranges), clouds, spin)
+    assert_allclose(cloud_xy(msg)[0], lab_points(ranges, index, LAB_ROBOT), atol=POINT_TOL,
+                    rtol=0)
+    assert proc.exited() is None
 
 
 def test_5_bad_configuration_exits_naming_the_parameter(ros_env: dict[str, str]) -> None:

@@ -570,7 +570,7 @@ def test_a_clock_reset_is_survived(spawn: Any, node: Any, spin: Any) -> None:
     resend_until(joint, wheel_cmd(0.0, 0.0, 2**40), lambda: 'wheel_cmd dropped' in sim.output,
                  spin)
     node.create_timer(0.1, lambda: joint.publish(wheel_cmd(0.0, 0.0)))
-    pause(spin, node, 0.6)  # the commands outlive look_back: they are the timeline's start
+    pause(spin, node, 0.6)  # a timeline with commands to go on from
     wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
     assert all(adapters.stamp_to_ns(m.header.stamp) > 1000 * S for m in clouds)
     n = len(clouds)
@@ -583,7 +583,7 @@ def test_a_clock_reset_is_survived(spawn: Any, node: Any, spin: Any) -> None:
     ranges = load_scan(Path(__file__).resolve().parents[2] / 'data' / 'laserscan.dat')[0]
     assert_allclose(xy, lab_points(ranges, LAB_ROBOT), rtol=0, atol=1e-5)
     try:
-        wait_for(lambda: 'time went backwards' in world.output
+        wait_for(lambda: 'time jumped back' in world.output
                  and 'time jumped back' in sim.output, 5.0, spin=spin)
     except TimeoutError:
         raise AssertionError(f'{sim.output}\n{world.output}\n{replayer.output}') from None

@@ -20,6 +20,7 @@ from planar_robot.drive_model import (
     command_schedule,
 )
 from planar_robot.se2 import wrap_angle
+from planar_robot.testing.reference import lab_step
 
 LAB_ACTIONS = np.array([
     [0.1, 0.5, 2.0], [0.5, 0.1, 2.0], [0.2, 0.2, 2.0], [1.0, 0.0, 4.0],
@@ -408,3 +409,42 @@ def test_command_schedule_drives_the_lab_exactly() -> None:
 def test_command_schedule_needs_a_positive_period(period: int) -> None:
     with pytest.raises(ValueError, match='period_ns'):
         command_schedule(LAB_ACTIONS, T0, period)
+
+
+def test_continue_from_the_last_state_after_a_clock_jump_keeps_moving() -> None:
+    """A held 1 m/s for 3.98 s, then the clock jumps 100 s back: on from (3.98, 0, 0)."""
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.0)
+    model = DriveModel(cfg, [0.0, 0.0, 0.0], T0)
+    model.command(1.0, 1.0, T0, T0)
+    for stamp in range(T0, T0 + 3_980_000_001, 20_000_000):  # published every 20 ms
+        last = model.state_at(stamp)
+        model.forget(stamp)
+    model.command(0.0, 0.0, T0 + 4 * S, last.stamp_ns)  # pending in the old time: dropped
+    assert_allclose(last.pose, [3.98, 0.0, 0.0], rtol=0, atol=1e-12)
+    jumped = T0 - 100 * S
+    model.continue_from(last, jumped)
+    after = model.state_at(jumped)
+    assert_allclose(after.pose, last.pose, rtol=0, atol=1e-9)
+    assert_allclose(after.wheel_angles, last.wheel_angles, rtol=0, atol=1e-9)
+    assert_allclose(after.wheel_speeds, [1.0, 1.0], atol=0)
+    assert model.pending == 0 and model.start_ns == jumped
+    for dt in (0.001, 0.5, 2.0):  # still driving at 1 m/s, wheels turning on
+        state = model.state_at(jumped + round(dt * S))
+        assert_allclose(state.pose, lab_step(*last.pose, 1.0, 1.0, dt, L), rtol=0, atol=1e-9)
+        assert_allclose(state.wheel_angles, last.wheel_angles + dt / R, rtol=0, atol=1e-9)
+    with pytest.raises(StaleCommandError):  # stamped in the old time, before the jump
+        model.command(0.0, 0.0, jumped - 1, jumped + 1)
+
+
+def test_continue_from_keeps_what_is_left_of_the_cmd_timeout() -> None:
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.5)
+    model = DriveModel(cfg, LAB_START, T0)
+    model.command(0.2, 0.4, T0 + S, T0 + S)
+    last = model.state_at(T0 + S + 300_000_000)  # 0.2 s of the timeout left
+    jumped = T0 - 10 * S
+    model.continue_from(last, jumped)
+    stop = jumped + 200_000_000
+    assert_allclose(model.state_at(stop - 1).wheel_speeds, [0.2, 0.4], atol=0)
+    assert_allclose(model.state_at(stop).wheel_speeds, [0.0, 0.0], atol=0)
+    want = lab_step(*last.pose, 0.2, 0.4, 0.2, L)
+    assert_allclose(model.state_at(stop + S).pose, want, rtol=0, atol=1e-9)
