@@ -276,6 +276,23 @@ class DriveModel:
         """Commanded (limited) rim speeds in effect at ``stamp_ns``, m/s (0 after a timeout)."""
         return self._segments[self._find(int(stamp_ns))].hold.target
 
+    def speed_changes(self, after_ns: int, before_ns: int) -> list[int]:
+        """Stamps in ``(after_ns, before_ns)`` where the wheel speeds change, increasing, ns.
+
+        Between two consecutive ones (and the ends) the speeds are constant: the motion is one
+        arc. Commands that leave the speeds as they were (a steady stream) are not changes.
+        """
+        k = 0 if after_ns < self.start_ns else self._find(int(after_ns)) + 1
+        previous = self._segments[k - 1].hold.speeds if k else self._origin.speeds
+        changes = []
+        for seg in self._segments[k:]:
+            if seg.start_ns >= before_ns:
+                break
+            if seg.hold.speeds != previous:
+                changes.append(seg.start_ns)
+            previous = seg.hold.speeds
+        return changes
+
     # -- commands ------------------------------------------------------------------------
 
     def command(self, v_left: float, v_right: float, stamp_ns: int, now_ns: int) -> Command:

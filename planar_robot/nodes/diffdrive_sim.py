@@ -20,12 +20,15 @@ Inputs (relative names, remappable; QoS COMMAND):
 Non-finite, out-of-window or malformed commands are dropped with a throttled warning; with
 ``max_wheel_speed`` a too-fast command is scaled down (both wheels, same factor).
 
-Outputs at ``publish_rate`` Hz, all with one stamp (the node clock's now; ``use_sim_time``
-works): ``odom`` (``nav_msgs/Odometry``, pose in ``odom_frame`` *at the stamp*, twist in
-``base_frame``, covariance diagonals from parameters) and ``joint_states`` (wheel angles and
-speeds), QoS STATE; and ``odom_frame -> base_frame`` on ``/tf`` (``tf2_msgs/TFMessage``,
-tf2's QoS). The wheel links come, as on any ROS robot, from ``joint_states`` through
-robot_state_publisher and the robot's URDF, not from here.
+Outputs at ``publish_rate`` Hz, and at each stamp where the wheel speeds change (a command's
+stamp, a timeout, a staircase step; published at the next tick, in stamp order), so that
+between two consecutive samples the motion is one arc (a constant twist, exact to
+interpolate); each sample on all three topics with one stamp (the node clock's now, or the
+change's stamp; ``use_sim_time`` works): ``odom`` (``nav_msgs/Odometry``, pose in
+``odom_frame`` *at the stamp*, twist in ``base_frame``, covariance diagonals from parameters)
+and ``joint_states`` (wheel angles and speeds), QoS STATE; and ``odom_frame -> base_frame``
+on ``/tf`` (``tf2_msgs/TFMessage``, tf2's QoS). The wheel links come, as on any ROS robot,
+from ``joint_states`` through robot_state_publisher and the robot's URDF, not from here.
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
@@ -263,12 +266,17 @@ class DiffDriveSim(Node):
     # -- outputs -------------------------------------------------------------------------
 
     def publish_state(self) -> None:
-        """Publish odom, the odom -> base link and the joint states at now."""
+        """Publish odom, the odom -> base link and the joint states at now (and speed changes)."""
         now = self._now_ns()
         if self._last is not None and now <= self._last.stamp_ns:
             if now < self._last.stamp_ns:  # the system clock stepped back: rcl reports no jump
                 self._continue_after_jump(now)
             return  # a paused or repeated clock: no second sample at one stamp
+        # A sample at each stamp since the last one where the wheel speeds changed: every
+        # interval between two samples is one arc (a constant twist), exact to interpolate.
+        after = self._model.start_ns - 1 if self._last is None else self._last.stamp_ns
+        for stamp in self._model.speed_changes(after, now):
+            self.publish(self._model.state_at(stamp))
         self.publish(self._model.state_at(now))
         self._model.forget(now)
 

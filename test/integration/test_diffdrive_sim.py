@@ -26,7 +26,7 @@ from planar_robot.qos import COMMAND, LATCHED, STATE
 from planar_robot.se2 import wrap_angle
 from planar_robot.testing import fixtures
 from planar_robot.testing.fixtures import collect, collect_links, executable, now_ns, wait_for
-from planar_robot.testing.reference import lab_pose_at
+from planar_robot.testing.reference import lab_pose_at, lab_step
 
 STARTUP = 15.0
 """Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
@@ -426,3 +426,62 @@ def test_clock_jumping_back_keeps_the_moving_robot_where_it_was(
     assert_allclose(by_stamp[later] - by_stamp[jumped], [(later - jumped) / S / 0.05] * 2,
                     rtol=0, atol=1e-9)
     assert 'time jumped back' in proc.output
+
+
+def one_arc_pose(a: np.ndarray, b: np.ndarray, dt: float, t: float) -> np.ndarray:
+    """The pose ``t`` s after ``a`` if the motion to ``b``, ``dt`` s after it, is one arc.
+
+    The arc's (v, w) from its ends: w = dtheta / dt; the chord, seen from ``a``, points at
+    dtheta / 2 and has length 2 R sin(dtheta / 2), so v dt = (chord . heading) h / sin h with
+    h = dtheta / 2. Then the lab's step from ``a`` for ``t``.
+    """
+    dth = float(wrap_angle(b[2] - a[2]))
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = c * (b[0] - a[0]) + s * (b[1] - a[1]), -s * (b[0] - a[0]) + c * (b[1] - a[1])
+    if abs(dth) < 1e-12:  # straight (a float heading difference, not a turn)
+        v, w = dx / dt, 0.0
+    else:
+        h = dth / 2
+        v, w = (dx * math.cos(h) + dy * math.sin(h)) * h / math.sin(h) / dt, dth / dt
+    return np.array(lab_step(*a, v - w * 0.25, v + w * 0.25, t, 0.5))
+
+
+def test_a_sample_at_each_speed_change_makes_every_interval_one_arc(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """Speeds change between the 10 Hz ticks: /tf gets a sample at each change (issue 11)."""
+    links = collect_links(node)
+    _, odoms = start_sim(spawn, node, spin, 'publish_rate:=10.0', 'cmd_timeout:=0.0')
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(cmd_vel), STARTUP, spin=spin)
+    t1 = now_ns(node) + 400_000_000
+    plan = [(0, 0.3, 0.5), (37_000_000, 0.5, -0.8), (151_000_000, 0.2, 0.0),
+            (230_000_000, -0.3, 1.2), (391_123_457, 0.4, 0.3), (500_000_000, 0.0, 0.0)]
+    for offset, v, w in plan:  # all sent now, stamped up to 0.9 s ahead
+        msg = TwistStamped()
+        msg.header = adapters.header('base_link', t1 + offset)
+        msg.twist.linear.x, msg.twist.angular.z = v, w
+        cmd_vel.publish(msg)
+    end = t1 + plan[-1][0]
+    wait_for(lambda: sum(adapters.stamp_to_ns(f.header.stamp) > end for f in links) > 3
+             and adapters.stamp_to_ns(odoms[-1].header.stamp) > end, STARTUP, spin=spin)
+    samples = [adapters.transform_to_pose(f)[2:] for f in links
+               if (f.header.frame_id, f.child_frame_id) == ('odom', 'base_link')]
+    stamps = np.array([stamp for stamp, _ in samples])
+    poses = np.array([pose for _, pose in samples])
+    assert np.all(np.diff(stamps) > 0)  # in stamp order, one sample per stamp
+    changes = {t1 + offset for offset, _, _ in plan}
+    assert changes <= set(stamps.tolist())  # a sample at each change, between the ticks
+    odom_stamps = {adapters.stamp_to_ns(m.header.stamp) for m in odoms}
+    assert set(stamps[stamps <= max(odom_stamps)].tolist()) <= odom_stamps  # odom too
+    # Every interval is one arc: its midpoint from the ends matches the truth (the lab's R form
+    # over the plan), before, during and after the commands.
+    actions = [[v - w * 0.25, v + w * 0.25, (nxt - offset) / S]
+               for (offset, v, w), (nxt, _, _) in zip(plan, plan[1:])]
+    checked = 0
+    for a, b, sa, sb in zip(poses, poses[1:], stamps, stamps[1:]):
+        m = (sa + sb) // 2
+        mid = lab_pose_at(START, actions, 0.5, (m - t1) / S)
+        got = one_arc_pose(a, b, (sb - sa) / S, (m - sa) / S)
+        assert pose_error(got, mid) < EXACT, (sa - t1, sb - t1)
+        checked += int(t1 <= sa < end)
+    assert checked >= len(plan) - 1 + 4  # the changes and the 10 Hz ticks within 0.5 s

@@ -448,3 +448,29 @@ def test_continue_from_keeps_what_is_left_of_the_cmd_timeout() -> None:
     assert_allclose(model.state_at(stop).wheel_speeds, [0.0, 0.0], atol=0)
     want = lab_step(*last.pose, 0.2, 0.4, 0.2, L)
     assert_allclose(model.state_at(stop + S).pose, want, rtol=0, atol=1e-9)
+
+
+def test_speed_changes_are_the_stamps_between_arcs() -> None:
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.5, look_ahead=5.0)
+    model = DriveModel(cfg, LAB_START, T0)
+    for stamp in range(T0 + S, T0 + S + 300_000_000, 50_000_000):  # a steady 20 Hz stream
+        model.command(0.2, 0.4, stamp, T0)
+    model.command(0.1, 0.1, T0 + S + 312_345_678, T0)  # a change between the stream's stamps
+    # ... then silence: the timeout stops the wheels 0.5 s after the last command.
+    stop = T0 + S + 812_345_678
+    assert model.speed_changes(T0, T0 + 2 * S) == [T0 + S, T0 + S + 312_345_678, stop]
+    assert model.speed_changes(T0 + S, stop) == [T0 + S + 312_345_678]  # open interval
+    assert model.speed_changes(T0 + S, stop + 1) == [T0 + S + 312_345_678, stop]
+    # Between two changes the motion is one arc: the state there is one step from the first.
+    a, b = T0 + S + 312_345_678, stop
+    mid = model.state_at((a + b) // 2).pose
+    want = lab_step(*model.state_at(a).pose, 0.1, 0.1, ((a + b) // 2 - a) / S, L)
+    assert_allclose(mid, want, rtol=0, atol=1e-12)
+
+
+def test_speed_changes_include_each_step_of_a_ramp() -> None:
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.0, max_wheel_speed=1.0,
+                      max_wheel_acceleration=2.0, acceleration_step=0.01)
+    model = DriveModel(cfg, LAB_START, T0)
+    model.command(0.1, 0.1, T0 + S, T0)  # 5 steps of 0.02 m/s, 10 ms apart
+    assert model.speed_changes(T0, T0 + 2 * S) == [T0 + S + i * 10_000_000 for i in range(5)]
