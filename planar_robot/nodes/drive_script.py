@@ -13,7 +13,8 @@ from ``t0 + sum of earlier durations`` and streamed every ``1 / stream_rate`` s 
 interval (keep that shorter than the simulator's ``cmd_timeout``), then one zero command is
 stamped at the end. Each message is sent ``lead_time`` s before its stamp (keep it below the
 simulator's ``look_ahead``), so it is waiting in the simulator when its stamp comes: the run
-is exact whatever the latency. The first message is stamped exactly ``t0``. The node exits
+is exact for any latency below ``lead_time`` (the simulator applies a later one on arrival,
+and warns). The first message is stamped exactly ``t0``. The node exits
 0 once the last stamp is due, 1 if nobody subscribed within ``wait_timeout`` s.
 
 Joint speeds are rim speeds over ``wheel_radius``, which must equal the simulator's: pass
@@ -109,7 +110,7 @@ class DriveScript(Node):
         self.start_delay = declare(self, 'start_delay', 0.5,
                                    'from ready to the first action (s)', read_only=True,
                                    min_value=0.0, max_value=3600.0)
-        self.lead = declare(self, 'lead_time', 0.2,
+        self.lead = declare(self, 'lead_time', 0.5,
                             "send each command this long before its stamp (s); below the "
                             "simulator's look_ahead", read_only=True, min_value=0.0,
                             max_value=60.0)

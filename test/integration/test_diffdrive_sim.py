@@ -64,45 +64,68 @@ def matched(pub: Any) -> Callable[[], bool]:
     return lambda: pub.get_subscription_count() > 0
 
 
-def test_2_float64_wheels_move_the_robot_and_silence_stops_it(
-        spawn: Any, node: Any, spin: Any) -> None:
-    timeout = 0.3
+def stream_float64_wheels(spawn: Any, node: Any, spin: Any,
+                          timeout: float) -> tuple[list[Odometry], int, int]:
+    """Both wheels at 0.2 m/s on the Float64 topics at 20 Hz for 1 s, then silence.
+
+    Returns the odometry until well after the stop, and the test node's clock just before
+    the first and the last commands were sent, ns.
+    """
     _, odoms = start_sim(spawn, node, spin, f'cmd_timeout:={timeout}')
     left = node.create_publisher(Float64, 'wheel_left/velocity', COMMAND)
     right = node.create_publisher(Float64, 'wheel_right/velocity', COMMAND)
     wait_for(lambda: matched(left)() and matched(right)(), STARTUP, spin=spin)
-    # Stream equal speeds at 20 Hz for 1 s: nearly straight along theta = 0.5 (the right
-    # wheel's first message comes a little after the left's: a slight turn till then).
     first_sent = now_ns(node)
     for _ in range(20):
+        last_sent = now_ns(node)  # before publishing: delivery can beat publish()'s return
         left.publish(Float64(data=0.2))
         right.publish(Float64(data=0.2))
-        last_sent = now_ns(node)
         pause(spin, node, 0.05)
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp)
              > last_sent + round((timeout + 3 * LATENCY) * S), 5.0, spin=spin)
+    return odoms, first_sent, last_sent
+
+
+def test_2_float64_wheels_move_the_robot_and_silence_stops_it(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """On arrival, one wheel's first message a little before the other's: three arcs, exactly.
+
+    The samples at the speed changes give their stamps: the first wheel's arrival, the
+    second's, and the stop cmd_timeout after the last arrival.
+    """
+    timeout = 0.3
+    odoms, first_sent, last_sent = stream_float64_wheels(spawn, node, spin, timeout)
     stamps, poses = stamps_poses(odoms)
-    speeds = np.array([m.twist.twist.linear.x for m in odoms])
-    moving = np.flatnonzero(speeds != 0.0)
-    assert moving.size > 0.8 * 50 * 1.0  # it moved for about the second of streaming
-    # (The first tick may fall between the left and the right wheel's first message.)
-    assert speeds[moving[0]] == pytest.approx(0.1, rel=1e-12) or speeds[moving[0]] == 0.2
-    assert_allclose(speeds[moving[1:]], 0.2, rtol=1e-12)
+    twists = [(m.twist.twist.linear.x, m.twist.twist.angular.z) for m in odoms]
+    phases = [twists[0]] + [b for a, b in zip(twists, twists[1:]) if b != a]
+    one = 0.2 / 0.5  # rad/s while one wheel runs alone (0.1 m/s forward)
+    assert phases in ([(0.0, 0.0), (0.1, -one), (0.2, 0.0), (0.0, 0.0)],
+                      [(0.0, 0.0), (0.1, one), (0.2, 0.0), (0.0, 0.0)]), phases
+    t_one = stamps[twists.index(phases[1])]
+    t_both = stamps[twists.index(phases[2])]
+    t_stop = stamps[len(twists) - twists[::-1].index(phases[2])]  # after the last (0.2, 0)
+    assert first_sent <= t_one < t_both < t_stop  # causal: not before it was sent
+    assert t_stop >= last_sent + round(timeout * S)  # cmd_timeout after the last arrival
+    first = (0.2, 0.0) if phases[1][1] < 0 else (0.0, 0.2)
+    actions = [[*first, (t_both - t_one) / S], [0.2, 0.2, (t_stop - t_both) / S]]
+    expected = lab_pose_at(START, actions, 0.5, (stamps - t_one) / S)
+    assert pose_error(poses, expected) < EXACT
+    after = poses[stamps >= t_stop]
+    assert len(after) > 5 and np.all(after == after[0])  # not a creep: exactly still
+    assert (t_stop - t_both) / S > 0.9 + timeout  # it drove for about the second of streaming
+
+
+@pytest.mark.slow
+def test_2_float64_wheels_act_within_a_tick_of_sending_and_stop_on_time(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """Wall-clock bounds (delivery within LATENCY), so in the slow suite."""
+    timeout = 0.3
+    odoms, first_sent, last_sent = stream_float64_wheels(spawn, node, spin, timeout)
+    stamps, _ = stamps_poses(odoms)
+    moving = np.flatnonzero([m.twist.twist.linear.x != 0.0 for m in odoms])
     started, stopped = stamps[moving[0]], stamps[moving[-1] + 1]
-    assert first_sent - LATENCY * S < started < first_sent + LATENCY * S
-    # It stops cmd_timeout after the last command arrived, not before, not much after.
-    assert last_sent + timeout * S <= stopped
-    assert stopped < last_sent + (timeout + LATENCY) * S + S // 50
-    after = poses[moving[-1] + 1:]
-    assert len(after) > 5 and np.all(after == after[0])
-    assert np.all(speeds[moving[-1] + 1:] == 0.0)
-    # 0.2 m/s from start to stop (to a 50 Hz tick), turning only while one wheel ran alone.
-    travelled = np.hypot(*(after[0, :2] - START[:2]))
-    assert travelled == pytest.approx(0.2 * (stopped - started) / S, abs=0.2 / 50 * 2)
-    turn = abs(after[0, 2] - START[2])
-    assert turn < 0.2 / 0.5 * LATENCY
-    direction = (after[0, :2] - START[:2]) / travelled
-    assert_allclose(direction, [math.cos(START[2]), math.sin(START[2])], atol=2 * turn + 1e-12)
+    assert first_sent <= started < first_sent + LATENCY * S
+    assert last_sent + timeout * S <= stopped < last_sent + (timeout + LATENCY) * S
 
 
 def test_3_nan_and_inf_commands_are_rejected(spawn: Any, node: Any, spin: Any) -> None:
@@ -185,8 +208,8 @@ def test_5_executable_resolved_as_ros2_run_starts_and_publishes(
     assert list(joints[0].name) == ['left_wheel_joint', 'right_wheel_joint']
     assert list(joints[0].velocity) == [0.0, 0.0]
     stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms])
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
-    assert 40.0 < rate < 60.0  # publish_rate 50 Hz, the default
+    # publish_rate 50 Hz, the default: ticks 20 ms apart (each stamped when its callback runs)
+    assert np.median(np.diff(stamps)) == pytest.approx(S // 50, rel=0.25)
 
 
 def test_stamped_cmd_vel_in_the_future_is_applied_at_its_stamp(
@@ -204,13 +227,13 @@ def test_stamped_cmd_vel_in_the_future_is_applied_at_its_stamp(
         cmd_vel.publish(msg)
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > plan[-1][0] + S // 5,
              STARTUP, spin=spin)
-    actions = []
-    for (stamp, v, w), (nxt, _, _) in zip(plan, plan[1:]):
-        vl, vr = kinematics.body_to_wheels(v, w, 0.5)
-        actions.append([float(vl), float(vr), (nxt - stamp) / S])
+    actions = [[v - w * 0.25, v + w * 0.25, (nxt - stamp) / S]  # l = 0.5 m
+               for (stamp, v, w), (nxt, _, _) in zip(plan, plan[1:])]
     stamps, poses = stamps_poses(odoms)
-    expected = kinematics.pose_at(START, actions, 0.5, (stamps - t1) / S)
+    expected = lab_pose_at(START, actions, 0.5, (stamps - t1) / S)
     assert pose_error(poses, expected) < EXACT
+    # (Plumbing: the package's own closed form agrees.)
+    assert pose_error(poses, kinematics.pose_at(START, actions, 0.5, (stamps - t1) / S)) < EXACT
     assert ((stamps > t1) & (stamps < plan[-1][0])).sum() > 0.8 * 200 * 1.1
 
 
@@ -277,8 +300,7 @@ def test_runtime_parameter_changes_are_validated_or_refused(
     n = len(odoms)
     wait_for(lambda: len(odoms) > n + 100, 5.0, spin=spin)
     stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms[n + 10:]])
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
-    assert 150.0 < rate < 220.0
+    assert np.median(np.diff(stamps)) == pytest.approx(S // 200, rel=0.25)  # 5 ms ticks
     # A limit set at run time applies to the next command.
     (result,) = set_parameters(node, spin, max_wheel_speed=0.1)
     assert result.successful, result.reason
@@ -314,7 +336,7 @@ def test_use_sim_time_follows_clock(spawn: Any, node: Any, spin: Any) -> None:
              spin=spin)
     stamps, poses = stamps_poses(odoms[n:])
     assert stamps.min() > 1000 * S and stamps.max() <= sim_t[0]
-    expected = kinematics.pose_at(START, [[0.3, 0.3, 2.0]], 0.5, (stamps - t1) / S)
+    expected = lab_pose_at(START, [[0.3, 0.3, 2.0]], 0.5, (stamps - t1) / S)
     assert pose_error(poses, expected) < EXACT
     assert_allclose(poses[-1, :2], np.array(START[:2]) + 0.6 * np.array(
         [math.cos(START[2]), math.sin(START[2])]), atol=1e-12)
@@ -339,9 +361,9 @@ def test_late_wheel_cmd_is_integrated_from_its_stamp_and_a_stale_one_dropped(
              spin=spin)
     assert 'wheel_cmd dropped' in proc.output and 'look_back' in proc.output
     stamps, poses = stamps_poses(odoms)
-    later = stamps > sent + round(LATENCY * S)  # published after the command arrived
-    expected = kinematics.pose_at(START, [[0.2, 0.3, 100.0]], 0.5, (stamps[later] - stamp) / S)
-    assert later.sum() > 20
+    later = np.any(poses != START, axis=1)  # published after it arrived: from its stamp on
+    expected = lab_pose_at(START, [[0.2, 0.3, 100.0]], 0.5, (stamps[later] - stamp) / S)
+    assert later.sum() > 20 and np.all(stamps[later] > sent)
     assert pose_error(poses[later], expected) < EXACT
     assert odoms[-1].twist.twist.linear.x == pytest.approx(0.25, abs=1e-15)
 
@@ -371,7 +393,9 @@ def test_late_wheel_cmd_takes_effect_on_arrival_and_odometry_stays_causal(
     # float is off by up to 128 ns).
     since = wrap_angle(poses[-1, 2] - START[2]) / 0.2
     elapsed = (stamps - stamps[-1]) / S + since  # s since the arrival
-    assert elapsed[moving[0] - 1] < 0.0 < elapsed[moving[0]]  # it took effect on arrival
+    # It took effect on arrival: the last still sample is the one at the change (s, float).
+    assert abs(elapsed[moving[0] - 1]) < 1e-9 and elapsed[moving[0]] > 0.0
+    assert odoms[moving[0] - 1].twist.twist.linear.x == 0.25
     assert (sent - stamps[-1]) / S + since < 0.0  # ... after it was sent
     expected = lab_pose_at(START, [[0.2, 0.3, 100.0]], 0.5, elapsed[moving])
     assert pose_error(poses[moving], expected) < EXACT

@@ -19,14 +19,15 @@ from planar_robot.nodes.drive_script import load_actions
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.se2 import wrap_angle
 from planar_robot.testing.fixtures import collect, executable, wait_for
+from planar_robot.testing.reference import lab_pose_at
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
 """Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
 LAB_START = (0.0, 0.0, math.pi / 4)
 L = 0.5
-EXACT = 1e-6
-"""m and rad: the issue's bound; exact integration gives ~1e-12 (float sums of ~300 pieces)."""
+EXACT = 1e-9
+"""m and rad, against the lab's R form (testing.reference); exact integration gives ~1e-12."""
 LAB_FINAL = (0.30233557, 0.11617531, -2.53141653)
 """The lab's final pose, to the 8 decimals printed (checked against the core below)."""
 S = 1_000_000_000
@@ -83,18 +84,19 @@ def test_1_every_odom_pose_is_the_closed_form_pose_at_its_stamp(
 
     stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms])
     poses = np.array([adapters.odometry_to_pose(m)[1] for m in odoms])
-    expected = kinematics.pose_at(LAB_START, actions, L, (stamps - t0) / S)
+    expected = lab_pose_at(LAB_START, actions, L, (stamps - t0) / S)
     assert np.abs(poses[:, :2] - expected[:, :2]).max() < EXACT
     assert np.abs(wrap_angle(poses[:, 2] - expected[:, 2])).max() < EXACT
+    # (Plumbing: the package's own closed form agrees.)
+    assert_allclose(poses[-1], kinematics.simulate(LAB_START, actions, L).poses[-1],
+                    atol=EXACT)
     # ... through the whole sequence, from before t0 to after the end, at ~50 Hz (a loaded
     # 2-core machine delays the sim's timer by 0.1 s now and then: allow gaps up to 0.5 s).
     during = stamps[(stamps >= t0) & (stamps <= end)]
     assert stamps[0] < t0 and stamps[-1] > end
     assert np.diff(stamps).max() < S // 2
     assert during.size > 0.8 * 50 * total
-    assert_allclose(poses[-1], LAB_FINAL, atol=5e-8)
-    assert_allclose(poses[-1], kinematics.simulate(LAB_START, actions, L).poses[-1],
-                    atol=EXACT)
+    assert_allclose(poses[-1], LAB_FINAL, atol=5e-9)
     # The twist is the active action's (v, w) in base_link, away from the boundaries.
     bounds = t0 + np.round(np.concatenate([[0], np.cumsum(actions[:, 2])]) * S).astype(int)
     for (vl, vr, _), start, stop in zip(actions, bounds[:-1], bounds[1:]):
@@ -139,7 +141,7 @@ def test_short_actions_file_with_a_fractional_duration(spawn: Any, node: Any, sp
              spin=spin)
     stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms])
     poses = np.array([adapters.odometry_to_pose(m)[1] for m in odoms])
-    expected = kinematics.pose_at(LAB_START, actions, L, (stamps - t0) / S)
+    expected = lab_pose_at(LAB_START, actions, L, (stamps - t0) / S)
     assert np.abs(poses[:, :2] - expected[:, :2]).max() < EXACT
     assert np.abs(wrap_angle(poses[:, 2] - expected[:, 2])).max() < EXACT
     assert ((stamps > t0) & (stamps < end)).sum() > 0.8 * 200 * 1.37
