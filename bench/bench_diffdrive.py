@@ -7,9 +7,10 @@ A. Achieved vs requested ``publish_rate`` at 50, 200 and 1000 Hz: odom messages 
    (``PLANAR_ROBOT_EXECUTOR=single``) for comparison.
 B. Command -> odom latency at 1000 Hz and 50 Hz: a ``wheel_left/velocity`` command with a
    unique speed is published at a random phase of the sim's tick, and the time until the
-   first odom carrying it is received here. Split at that odom's stamp (same system clock):
-   command -> tick (DDS hop plus the wait for the next tick, up to one period) and
-   tick -> received (DDS hop and both processes' executors).
+   first odom carrying it is received here. That odom is the sample the sim publishes at the
+   speed change, stamped when the command was applied; it goes out at the next tick. Split at
+   its stamp (same system clock): command -> applied (the DDS hop and the sim's executor) and
+   applied -> received (the wait for the next tick, up to one period, and the hop back).
 C. The model alone (no DDS): ``DriveModel.state_at`` and ``command`` + ``forget`` per call.
 
 Prints figures and ratios (goals: holds 1 kHz; p99 latency < 2 ms on loopback); asserts
@@ -98,7 +99,7 @@ class Bench:
         return rate, float(np.diff(stamps).max()) / S, (cpu1 - cpu0) / (wall1 - wall0)
 
     def latencies(self, samples: int, rate: float) -> np.ndarray:
-        """(N, 3) s: command -> odom received, command -> tick, tick -> received."""
+        """(N, 3) s: command -> odom received, command -> applied, applied -> received."""
         out = []
         for i in range(samples):
             # A random phase of the tick: wait 2 ms plus up to one period after the last odom.
@@ -176,9 +177,9 @@ def main() -> None:
                 (t50, c50, d50), (t99, c99, d99) = np.percentile(lat, [50, 99], axis=0) * 1e3
                 print(f'   at {rate:4.0f} Hz (n={len(lat)}): total p50 {t50:.3f} ms, p99 '
                       f'{t99:.3f} ms, max {lat[:, 0].max() * 1e3:.3f} ms')
-                print(f'      command -> tick p50 {c50:.3f} / p99 {c99:.3f} ms (the tick wait '
-                      f'alone is up to {1e3 / rate:.0f} ms); tick -> received p50 {d50:.3f} / '
-                      f'p99 {d99:.3f} ms')
+                print(f'      command -> applied p50 {c50:.3f} / p99 {c99:.3f} ms; applied -> '
+                      f'received p50 {d50:.3f} / p99 {d99:.3f} ms (the tick wait alone is up '
+                      f'to {1e3 / rate:.0f} ms)')
         finally:
             bench.close()
     state_us, command_us = model_costs()

@@ -131,7 +131,7 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 N = TypeVar('N', bound=Node)
 
 
-class _StopSignals:
+class StopSignals:
     """SIGINT and SIGTERM as a flag: the first asks the spin loop to end, the rest are ignored.
 
     Nothing is raised from a handler, so a second Ctrl-C (``ros2 launch`` forwards one more
@@ -165,12 +165,14 @@ class _StopSignals:
         self._previous = {}
 
 
-_STOP = _StopSignals()
+STOP = StopSignals()
+"""The process's one instance (signals are per process): ``run`` installs and finishes it;
+another main (a CLI) may do the same around its own loop."""
 
 
 def stop_requested() -> bool:
     """Whether SIGINT or SIGTERM arrived since ``run`` started."""
-    return _STOP.received is not None
+    return STOP.received is not None
 
 
 def spin(node: Node, *, executor: Executor | None = None,
@@ -203,9 +205,9 @@ def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
     A ``ConfigError`` (or a ``ValueError`` from the core) while building the node prints
     ``error: ...`` and returns ``EXIT_CONFIG``; so does a command line rcl refuses (a bad
     ``-p`` rule, a missing or malformed ``--params-file``). Signals never raise (see
-    ``_StopSignals``): a second SIGINT during shutdown is ignored, and the process exits 0.
+    ``StopSignals``): a second SIGINT during shutdown is ignored, and the process exits 0.
     """
-    _STOP.install()
+    STOP.install()
     try:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -228,4 +230,4 @@ def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
                 node.destroy_node()
             rclpy.try_shutdown()
     finally:
-        _STOP.finish()
+        STOP.finish()
