@@ -198,7 +198,9 @@ class DiffDriveSim(Node):
         self.get_logger().info(
             f'l={cfg.wheel_separation:g} m r={cfg.wheel_radius:g} m, {self._settings.rate:g} Hz, '
             f'{self.odom_frame} -> {self.base_frame} from {self._settings.initial_pose.tolist()}, '
-            f'cmd_timeout {cfg.cmd_timeout:g} s, windows -{cfg.look_back:g}/+{cfg.look_ahead:g} s')
+            f'cmd_timeout {cfg.cmd_timeout:g} s, look_ahead {cfg.look_ahead:g} s, late commands '
+            + ('on arrival' if cfg.look_back == 0.0 else
+               f're-integrated up to look_back {cfg.look_back:g} s'))
 
     def _declare_parameters(self) -> tuple[dict[str, Any], bool]:
         """Declare ``PARAMETERS`` and ``FIXED``; the settings' values and ``cmd_vel_stamped``."""

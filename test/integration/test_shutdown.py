@@ -26,7 +26,7 @@ GAPS = (0.0, 0.005, 0.02, 0.05, 0.1)
 """Seconds between the two SIGINTs, one run each: the second lands in each shutdown phase."""
 NODES = {
     # executable: (ROS arguments, what its log says once it is up and about to spin)
-    'diffdrive_sim': ([], 'windows -'),
+    'diffdrive_sim': ([], 'late commands'),
     'scan_replayer': ([], 'mount base_link -> laser'),
     'scan_to_world': ([], 'projecting scans'),
     'drive_script': (['-p', 'start_delay:=0.0'], 't0_ns='),  # streaming to the test node
