@@ -9,11 +9,16 @@ the pose at any stamp is an exact chain of ICC arcs (``kinematics.diffdrive`` pe
     state_at(t) = diffdrive(state at the start of t's piece, piece speeds, t - start)
 
 The timeline answers ``state_at(stamp)`` for any stamp from its oldest kept state on, so a
-node can publish the pose *at a message's stamp*. Commands may come out of order:
+node can publish the pose *at a message's stamp*. Commands may come early or late:
 
 - one stamped in the future (up to ``look_ahead``) waits in the timeline until its stamp;
-- one stamped in the past (up to ``look_back``) is inserted at its stamp and everything after
-  it is re-integrated from the last state before it (older ones: ``StaleCommandError``).
+- one stamped in the past is applied when it arrives (at ``now``): the timeline is causal,
+  a state it gave for a stamp before ``now`` never changes. One stamped ``cmd_timeout`` or
+  more before ``now`` (it would have expired) or before the timeline's start (creation,
+  ``reset``, ``reconfigure``, ``continue_from``) is refused (``StaleCommandError``);
+- opt-in, ``look_back > 0``: one stamped up to ``look_back`` in the past is instead inserted
+  at its stamp and everything after it re-integrated from the last state before it, so
+  states already given for later stamps change (older ones: ``StaleCommandError``).
 
 Besides the commands the timeline holds
 
@@ -27,8 +32,11 @@ Besides the commands the timeline holds
   it defines (0 disables; it needs a speed limit so every ramp is finite).
 
 Everything is a function of the set of commands (ties at one stamp: the later arrival wins),
-not of their arrival order: the timeline restarts from a stored context at every command
-and timeout stamp, and regenerates only from the last such point before a new command.
+not of their arrival order. The timeline is one list of segments (constant-speed pieces:
+start stamp, pose and wheel angles there, the speeds, target and latest command held); a
+segment that starts at a command or timeout stamp is a restart point, and a new command
+regenerates the segments from the last restart point at or before its stamp, from the hold
+entering it.
 """
 
 from __future__ import annotations
@@ -113,8 +121,9 @@ class DriveConfig:
     """Duration of one staircase step of an acceleration-limited ramp, s (> 0)."""
     look_ahead: float = 1.0
     """How far in the future a command may be stamped, s (>= 0)."""
-    look_back: float = 0.25
-    """How far in the past a command may be stamped (re-integration window), s (>= 0)."""
+    look_back: float = 0.0
+    """Re-integration window, s (>= 0): a command stamped up to this late is integrated from its
+    stamp (rewriting states already given); 0 (default, causal): late commands apply on arrival."""
 
     def __post_init__(self) -> None:
         """Validate every field; raise ``DriveConfigError`` naming the first bad one."""
@@ -178,21 +187,51 @@ class Command(NamedTuple):
     """Right rim speed after the speed limit, m/s."""
     limited: bool
     """Whether the speed limit scaled it down."""
+    late_ns: int = 0
+    """How long after its stamp it was applied (on arrival; 0: at its stamp), ns."""
 
 
-class _Context(NamedTuple):
-    """What the timeline needs to restart at a stamp (after that stamp's commands)."""
+Speeds = tuple[float, float]
+"""(left, right) rim speeds, m/s."""
+_ZERO: Speeds = (0.0, 0.0)
 
-    speed_in: tuple[float, float]
-    target: tuple[float, float]
+
+class _Hold(NamedTuple):
+    """What the timeline holds through a piece (and what a restart continues from)."""
+
+    speeds: Speeds
+    """Rim speeds in effect: the command, or the acceleration staircase's current step, m/s."""
+    target: Speeds
+    """Commanded rim speeds after the speed limit (zero after a timeout), m/s."""
     last_cmd_ns: int | None
+    """Stamp of the latest command applied (None: none since the origin), ns."""
 
 
-_ZERO = (0.0, 0.0)
+_AT_REST = _Hold(_ZERO, _ZERO, None)
+
+
+class _Segment(NamedTuple):
+    """One piece of the timeline: constant wheel speeds from ``start_ns`` to the next start."""
+
+    start_ns: int
+    """Where the piece starts, ns."""
+    pose: Array
+    """(3,) [x, y, theta] of the base at ``start_ns`` in the odometry frame, m, m, rad."""
+    wheel_angles: Array
+    """(2,) [left, right] joint angles at ``start_ns``, rad."""
+    hold: _Hold
+    """Speeds, target and latest command through the piece."""
+    restart: bool
+    """Whether it starts at a command or timeout stamp (or the origin): the schedule can be
+    regenerated from here, from the hold entering it and the commands stamped here or later."""
+
+
+def _start(segment: _Segment) -> int:
+    return segment.start_ns
 
 
 class DriveModel:
-    """The command timeline of one differential-drive base.
+    """The command timeline of one differential-drive base: one list of ``_Segment``.
 
     ``pose0`` [x, y, theta] (m, m, rad) at ``stamp_ns`` with the wheels at rest; queries and
     commands use integer-nanosecond ROS time.
@@ -214,7 +253,7 @@ class DriveModel:
     @property
     def start_ns(self) -> int:
         """The oldest stamp the timeline can answer for."""
-        return self._starts[0]
+        return self._segments[0].start_ns
 
     @property
     def pending(self) -> int:
@@ -224,17 +263,35 @@ class DriveModel:
     def state_at(self, stamp_ns: int) -> DriveState:
         """The base at ``stamp_ns`` (>= ``start_ns``): the exact arc within its piece."""
         stamp_ns = int(stamp_ns)
-        k = self._piece(stamp_ns)
-        dt = (stamp_ns - self._starts[k]) / SECOND_NS
-        vl, vr = self._speeds[k]
-        pose = diffdrive(self._poses[k], vl, vr, dt, self._config.wheel_separation)
-        angles = self._angles[k] + self._speeds[k] * (dt / self._config.wheel_radius)
+        seg = self._segments[self._find(stamp_ns)]
+        dt = (stamp_ns - seg.start_ns) / SECOND_NS
+        vl, vr = seg.hold.speeds
+        pose = diffdrive(seg.pose, vl, vr, dt, self._config.wheel_separation)
+        speeds = np.array(seg.hold.speeds)
+        angles = seg.wheel_angles + speeds * (dt / self._config.wheel_radius)
         v, w = wheels_to_body(vl, vr, self._config.wheel_separation)
-        return DriveState(stamp_ns, pose, angles, self._speeds[k].copy(), float(v), float(w))
+        return DriveState(stamp_ns, pose, angles, speeds, float(v), float(w))
 
-    def target_at(self, stamp_ns: int) -> tuple[float, float]:
+    def target_at(self, stamp_ns: int) -> Speeds:
         """Commanded (limited) rim speeds in effect at ``stamp_ns``, m/s (0 after a timeout)."""
-        return self._context_at(self._piece(int(stamp_ns))).target
+        return self._segments[self._find(int(stamp_ns))].hold.target
+
+    def speed_changes(self, after_ns: int, before_ns: int) -> list[int]:
+        """Stamps in ``(after_ns, before_ns)`` where the wheel speeds change, increasing, ns.
+
+        Between two consecutive ones (and the ends) the speeds are constant: the motion is one
+        arc. Commands that leave the speeds as they were (a steady stream) are not changes.
+        """
+        k = 0 if after_ns < self.start_ns else self._find(int(after_ns)) + 1
+        previous = self._segments[k - 1].hold.speeds if k else self._origin.speeds
+        changes = []
+        for seg in self._segments[k:]:
+            if seg.start_ns >= before_ns:
+                break
+            if seg.hold.speeds != previous:
+                changes.append(seg.start_ns)
+            previous = seg.hold.speeds
+        return changes
 
     # -- commands ------------------------------------------------------------------------
 
@@ -254,26 +311,39 @@ class DriveModel:
         now_ns = int(now_ns)
         stamp_ns = now_ns if int(stamp_ns) == 0 else int(stamp_ns)
         cfg = self._config
-        oldest = now_ns - round(cfg.look_back * SECOND_NS)
-        if stamp_ns < oldest or stamp_ns <= self._starts[0]:
-            raise StaleCommandError(
-                f'command stamped {(now_ns - stamp_ns) / SECOND_NS:.6f} s ago: older than '
-                f'look_back ({cfg.look_back} s) or the kept history')
         if stamp_ns > now_ns + round(cfg.look_ahead * SECOND_NS):
             raise FutureCommandError(
                 f'command stamped {(stamp_ns - now_ns) / SECOND_NS:.6f} s ahead: beyond '
                 f'look_ahead ({cfg.look_ahead} s)')
+        age = (now_ns - stamp_ns) / SECOND_NS
+        look_back_ns = round(cfg.look_back * SECOND_NS)
+        if look_back_ns:  # opt-in: integrated from its stamp
+            if stamp_ns < now_ns - look_back_ns or stamp_ns < self.start_ns:
+                raise StaleCommandError(f'command stamped {age:.6f} s ago: older than look_back '
+                                        f'({cfg.look_back} s) or the kept history')
+            at_ns = stamp_ns
+        else:  # causal: a late one applies on arrival
+            at_ns = max(stamp_ns, now_ns)
+            if stamp_ns < self._origin_ns or at_ns < self.start_ns:
+                raise StaleCommandError(
+                    f"command stamped {age:.6f} s ago: before the timeline's start "
+                    f'{(now_ns - self._origin_ns) / SECOND_NS:.6f} s ago (the start, a reset, '
+                    'a reconfiguration or a clock jump)')
+            if cfg.timeout_ns and now_ns - stamp_ns >= cfg.timeout_ns:
+                raise StaleCommandError(f'command stamped {age:.6f} s ago: older than '
+                                        f'cmd_timeout ({cfg.cmd_timeout} s), it has expired')
         limited_l, limited_r = self._limit((vl, vr))
         self._seq += 1
-        insort(self._events, (stamp_ns, self._seq, vl, vr))
-        self._regenerate(self._restart_before(stamp_ns))
-        return Command(stamp_ns, limited_l, limited_r, (limited_l, limited_r) != (vl, vr))
+        insort(self._events, (at_ns, self._seq, vl, vr))
+        self._regenerate(self._find(at_ns, restart=True))
+        return Command(at_ns, limited_l, limited_r, (limited_l, limited_r) != (vl, vr),
+                       at_ns - stamp_ns)
 
     def command_wheel(self, side: str, speed: float, now_ns: int) -> Command:
         """Set one wheel's rim speed (m/s) at ``now_ns``; the other keeps its current target."""
         if side not in ('left', 'right'):
             raise ValueError(f"side must be 'left' or 'right', got {side!r}")
-        vl, vr = self.target_at(max(int(now_ns), self._starts[0]))
+        vl, vr = self.target_at(max(int(now_ns), self.start_ns))
         if side == 'left':
             vl = speed
         else:
@@ -285,16 +355,14 @@ class DriveModel:
     def forget(self, now_ns: int) -> None:
         """Drop history older than the look-back window before ``now_ns`` (keeps memory flat)."""
         cutoff = int(now_ns) - round(self._config.look_back * SECOND_NS)
-        r = self._restart_at_or_before(cutoff)
-        if r <= 0:
+        if cutoff < self.start_ns:
             return
-        base = self._starts[r]
-        del self._events[:bisect_right(self._events, (base, math.inf))]
-        self._starts = self._starts[r:]
-        self._contexts = self._contexts[r:]
-        self._poses = self._poses[r:]
-        self._angles = self._angles[r:]
-        self._speeds = self._speeds[r:]
+        r = self._find(cutoff, restart=True)
+        if r == 0:
+            return
+        self._origin = self._segments[r - 1].hold
+        del self._events[:bisect_left(self._events, (self._segments[r].start_ns,))]
+        del self._segments[:r]
 
     def reset(self, pose: ArrayLike, stamp_ns: int, wheel_angles: ArrayLike = (0.0, 0.0)) -> None:
         """Start over at ``pose`` at ``stamp_ns`` with the wheels at rest; drop all commands."""
@@ -305,62 +373,65 @@ class DriveModel:
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f'wheel_angles must be 2 finite angles, got {a.tolist()}')
         self._events: list[tuple[int, int, float, float]] = []
-        self._starts: list[int] = [int(stamp_ns)]
-        self._contexts: list[_Context | None] = [_Context(_ZERO, _ZERO, None)]
-        self._poses = np.array([[p[0], p[1], float(wrap_angle(p[2]))]])
-        self._angles = a[None, :].copy()
-        self._speeds = np.zeros((1, 2))
+        self._origin = _AT_REST  # the hold entering the first segment
+        self._origin_ns = int(stamp_ns)  # the timeline's start (forget keeps it)
+        pose0 = np.array([p[0], p[1], float(wrap_angle(p[2]))])
+        self._segments = [_Segment(int(stamp_ns), pose0, a.copy(), _AT_REST, True)]
 
     def reconfigure(self, config: DriveConfig, now_ns: int) -> None:
-        """Use ``config`` from ``now_ns`` on; commands stamped after ``now_ns`` are kept.
+        """Use ``config`` from ``now_ns`` on; commands stamped at ``now_ns`` or later are kept.
 
         The state at ``now_ns`` becomes the oldest kept one (no look-back across a change).
         """
-        now_ns = max(int(now_ns), self._starts[0])
-        k = self._piece(now_ns)
+        now_ns = max(int(now_ns), self.start_ns)
         state = self.state_at(now_ns)
-        ctx = self._context_at(k)
+        entering = self._hold_entering(now_ns)
         self._config = config
-        restart = _Context(tuple(float(s) for s in self._speeds[k]), self._limit(ctx.target),
-                           ctx.last_cmd_ns)
-        del self._events[:bisect_right(self._events, (now_ns, math.inf))]
-        self._starts = [now_ns]
-        self._contexts = [restart]
-        self._poses = state.pose[None, :].copy()
-        self._angles = state.wheel_angles[None, :].copy()
-        self._speeds = np.zeros((1, 2))
+        self._origin = _Hold(entering.speeds, self._limit(entering.target), entering.last_cmd_ns)
+        del self._events[:bisect_left(self._events, (now_ns,))]
+        self._origin_ns = now_ns
+        self._segments = [_Segment(now_ns, state.pose, state.wheel_angles, self._origin, True)]
+        self._regenerate(0)
+
+    def continue_from(self, state: DriveState, stamp_ns: int) -> None:
+        """Go on at ``stamp_ns`` from ``state`` as if no time had passed; drop pending commands.
+
+        For a clock that jumped (back, or to another source): ``state`` is the last one given
+        out before the jump, ``stamp_ns`` the time after it. The base keeps its pose, wheel
+        angles and speeds, and the command in effect at ``state.stamp_ns`` (what is left of
+        its ``cmd_timeout`` too: the command's stamp moves with the clock). Commands stamped
+        before ``stamp_ns`` are refused from now on (``StaleCommandError``).
+        """
+        stamp_ns = int(stamp_ns)
+        hold = self._segments[self._find(max(int(state.stamp_ns), self.start_ns))].hold
+        shift = stamp_ns - int(state.stamp_ns)
+        self._origin = _Hold((float(state.wheel_speeds[0]), float(state.wheel_speeds[1])),
+                             hold.target,
+                             None if hold.last_cmd_ns is None else hold.last_cmd_ns + shift)
+        self._origin_ns = stamp_ns
+        self._events = []
+        self._segments = [_Segment(stamp_ns, np.array(state.pose, dtype=np.float64),
+                                   np.array(state.wheel_angles, dtype=np.float64),
+                                   self._origin, True)]
         self._regenerate(0)
 
     # -- internals -----------------------------------------------------------------------
 
-    def _piece(self, stamp_ns: int) -> int:
-        if stamp_ns < self._starts[0]:
+    def _find(self, stamp_ns: int, restart: bool = False) -> int:
+        """Index of the segment holding ``stamp_ns`` (``restart``: the last restart at or before).
+
+        Raises ``StampOutOfRangeError`` before the oldest kept segment.
+        """
+        if stamp_ns < self._segments[0].start_ns:
             raise StampOutOfRangeError(
-                f'stamp {stamp_ns} ns is {(self._starts[0] - stamp_ns) / SECOND_NS:.6f} s '
+                f'stamp {stamp_ns} ns is {(self.start_ns - stamp_ns) / SECOND_NS:.6f} s '
                 'before the oldest kept state')
-        return bisect_right(self._starts, stamp_ns) - 1
-
-    def _context_at(self, k: int) -> _Context:
-        while self._contexts[k] is None:
-            k -= 1
-        ctx = self._contexts[k]
-        assert ctx is not None
-        return ctx
-
-    def _restart_before(self, stamp_ns: int) -> int:
-        """Index of the last restart piece starting strictly before ``stamp_ns``."""
-        k = bisect_left(self._starts, stamp_ns) - 1
-        while self._contexts[k] is None:
+        k = bisect_right(self._segments, stamp_ns, key=_start) - 1
+        while restart and not self._segments[k].restart:
             k -= 1
         return k
 
-    def _restart_at_or_before(self, stamp_ns: int) -> int:
-        k = bisect_right(self._starts, stamp_ns) - 1
-        while k > 0 and self._contexts[k] is None:
-            k -= 1
-        return k
-
-    def _limit(self, speeds: tuple[float, float]) -> tuple[float, float]:
+    def _limit(self, speeds: Speeds) -> Speeds:
         vmax = self._config.max_wheel_speed
         peak = max(abs(speeds[0]), abs(speeds[1]))
         if vmax <= 0.0 or peak <= vmax:
@@ -368,34 +439,49 @@ class DriveModel:
         scale = vmax / peak
         return (speeds[0] * scale, speeds[1] * scale)
 
-    def _regenerate(self, r: int) -> None:
-        """Rebuild every piece from restart piece ``r`` on, from its stored context."""
-        ctx = self._contexts[r]
-        assert ctx is not None
-        events = self._events[bisect_right(self._events, (self._starts[r], math.inf)):]
-        starts, speeds, contexts = self._schedule(self._starts[r], ctx, events)
-        poses, angles = self._integrate(self._poses[r], self._angles[r], starts, speeds)
-        self._starts = self._starts[:r] + starts
-        self._contexts = self._contexts[:r] + contexts
-        self._poses = np.concatenate([self._poses[:r], poses])
-        self._angles = np.concatenate([self._angles[:r], angles])
-        self._speeds = np.concatenate([self._speeds[:r], speeds])
+    def _hold_entering(self, stamp_ns: int) -> _Hold:
+        """The hold just before ``stamp_ns`` (before the commands stamped there)."""
+        k = self._find(stamp_ns)
+        if self._segments[k].start_ns < stamp_ns:
+            return self._segments[k].hold
+        return self._segments[k - 1].hold if k else self._origin
 
-    def _schedule(self, t: int, ctx: _Context, events: list[tuple[int, int, float, float]],
-                  ) -> tuple[list[int], Array, list[_Context | None]]:
-        """Piece starts, (M, 2) piece speeds and restart contexts from ``t`` on."""
+    def _regenerate(self, r: int) -> None:
+        """Rebuild every segment from restart segment ``r`` on.
+
+        From the hold entering it and the commands stamped at its start or later.
+        """
+        seg = self._segments[r]
+        entering = self._segments[r - 1].hold if r else self._origin
+        events = self._events[bisect_left(self._events, (seg.start_ns,)):]
+        starts, holds, restarts = self._schedule(seg.start_ns, entering, events)
+        speeds = np.array([h.speeds for h in holds], dtype=np.float64).reshape(-1, 2)
+        poses, angles = self._integrate(seg.pose, seg.wheel_angles, starts, speeds)
+        self._segments[r:] = [_Segment(t, pose, ang, hold, rs) for t, pose, ang, hold, rs
+                              in zip(starts, poses, angles, holds, restarts)]
+
+    def _schedule(self, t: int, entering: _Hold, events: list[tuple[int, int, float, float]],
+                  ) -> tuple[list[int], list[_Hold], list[bool]]:
+        """Segment starts, holds and restart flags from ``t`` on (``events`` stamped >= t).
+
+        At each command or timeout stamp: the commands stamped there (the later arrival wins),
+        then the timeout; then constant speed, or the staircase toward the target.
+        """
         cfg = self._config
         timeout_ns, step_ns = cfg.timeout_ns, cfg.step_ns
         dv = cfg.max_wheel_acceleration * cfg.acceleration_step
-        speed, target, last = ctx.speed_in, ctx.target, ctx.last_cmd_ns
+        speed, target, last = entering
         starts: list[int] = []
-        speeds: list[tuple[float, float]] = []
-        contexts: list[_Context | None] = []
+        holds: list[_Hold] = []
+        restarts: list[bool] = []
         i, n = 0, len(events)
         while True:
+            while i < n and events[i][0] == t:
+                target = self._limit((events[i][2], events[i][3]))
+                last = t
+                i += 1
             if timeout_ns and last is not None and last + timeout_ns <= t:
                 target = _ZERO
-            contexts.append(_Context(speed, target, last))
             t_event = events[i][0] if i < n else None
             t_timeout = (last + timeout_ns if timeout_ns and last is not None and target != _ZERO
                          else None)
@@ -404,22 +490,15 @@ class DriveModel:
             while True:
                 speed = target if dv <= 0.0 else _step(speed, target, dv)
                 starts.append(t + k * step_ns)
-                speeds.append(speed)
+                holds.append(_Hold(speed, target, last))
+                restarts.append(k == 0)
                 k += 1
                 if speed == target or (t_next is not None and t + k * step_ns >= t_next):
                     break
-                contexts.append(None)
             if t_next is None:
                 break
             t = t_next
-            if t_next == t_event:
-                while i < n and events[i][0] == t:
-                    target = self._limit((events[i][2], events[i][3]))
-                    last = t
-                    i += 1
-            else:
-                target = _ZERO
-        return starts, np.array(speeds, dtype=np.float64).reshape(-1, 2), contexts
+        return starts, holds, restarts
 
     def _integrate(self, pose0: Array, angles0: Array, starts: list[int],
                    speeds: Array) -> tuple[Array, Array]:

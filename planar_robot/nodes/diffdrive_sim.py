@@ -6,25 +6,37 @@ Inputs (relative names, remappable; QoS COMMAND):
   applied on arrival; the other wheel keeps its current command.
 - ``wheel_cmd`` (``sensor_msgs/JointState``, rad/s for ``left_wheel_joint`` and
   ``right_wheel_joint``, times ``wheel_radius``): applied **at its header stamp** (zero stamp:
-  now). A command stamped up to ``look_ahead`` s ahead waits for its stamp; one up to
-  ``look_back`` s late is integrated from its stamp (re-integrated from the last state
-  before it); anything else is dropped with a warning. A driver that stamps its commands
-  and sends them a little ahead (``drive_script``) thus gets an exact run whatever the DDS
-  latency.
+  now). A command stamped up to ``look_ahead`` s ahead waits for its stamp. A late one takes
+  effect on arrival, so odometry and ``/tf`` are causal (nothing published is contradicted
+  later); one more than a tick late gets a throttled warning saying how late, one
+  ``cmd_timeout`` or more late (it has expired) is dropped. Opt-in, ``look_back`` > 0: a
+  command up to ``look_back`` s late is integrated from its stamp instead, re-integrating
+  from the last state before it (odometry already published for later stamps is then
+  rewritten); older ones are dropped. A driver that stamps its commands and sends them a
+  little ahead (``drive_script``) gets an exact run whatever the DDS latency.
 - ``cmd_vel`` (``geometry_msgs/TwistStamped``, as Jazzy's diff_drive_controller; plain
   ``Twist`` with ``cmd_vel_stamped:=false``, applied on arrival): inverse kinematics.
 
 Non-finite, out-of-window or malformed commands are dropped with a throttled warning; with
 ``max_wheel_speed`` a too-fast command is scaled down (both wheels, same factor).
 
-Outputs at ``publish_rate`` Hz, all with one stamp (the node clock's now; ``use_sim_time``
-works): ``odom`` (``nav_msgs/Odometry``, pose in ``odom_frame`` *at the stamp*, twist in
-``base_frame``, covariance diagonals from parameters) and ``joint_states`` (wheel angles and
-speeds), QoS STATE; and ``odom_frame -> base_frame`` on ``/tf`` (``tf2_msgs/TFMessage``,
-tf2's QoS). The wheel links come, as on any ROS robot, from ``joint_states`` through
-robot_state_publisher and the robot's URDF, not from here.
+Outputs at ``publish_rate`` Hz, and at each stamp where the wheel speeds change (a command's
+stamp, a timeout, a staircase step; published at the next tick, in stamp order), so that
+between two consecutive samples the motion is one arc (a constant twist, exact to
+interpolate); each sample on all three topics with one stamp (the node clock's now, or the
+change's stamp; ``use_sim_time`` works): ``odom`` (``nav_msgs/Odometry``, pose in
+``odom_frame`` *at the stamp*, twist in ``base_frame``, covariance diagonals from parameters)
+and ``joint_states`` (wheel angles and speeds), QoS STATE; and ``odom_frame -> base_frame``
+on ``/tf`` (``tf2_msgs/TFMessage``, tf2's QoS). The wheel links come, as on any ROS robot,
+from ``joint_states`` through robot_state_publisher and the robot's URDF, not from here.
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
+
+A clock that jumps back or changes source (a /clock reset, a looping bag's clock), reported
+by the clock's jump callback as tf2_ros' Buffer gets it: the base goes on from the last state
+it published (pose, wheel angles and speeds, the command in effect), as if no time had
+passed; commands pending in the old time are dropped, and a sample is published at the new
+time at once. Stamps only increase (one sample per stamp).
 
 The motion model is ``planar_robot.drive_model`` (exact ICC arcs between command stamps,
 zero-order hold, ``cmd_timeout``, optional speed and acceleration limits). Geometry, frame
@@ -36,17 +48,17 @@ status 2 and a message naming the parameter.
 from __future__ import annotations
 
 from collections.abc import Sequence
+import dataclasses
 import math
 import os
-import signal
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.clock import ClockChange, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -54,7 +66,9 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Empty
 
 from planar_robot import adapters
+from planar_robot._typing import SECOND_NS
 from planar_robot.drive_model import (
+    Command,
     CommandError,
     DriveConfig,
     DriveConfigError,
@@ -62,17 +76,60 @@ from planar_robot.drive_model import (
     DriveState,
 )
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
-from planar_robot.nodes.common import ConfigError, ThrottledWarnings, declare, require, run
+from planar_robot.nodes import common
+from planar_robot.nodes.common import (
+    ConfigError,
+    Param,
+    ThrottledWarnings,
+    declare_all,
+    require,
+    run,
+)
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
-SPIN_PERIOD = 0.05
-"""Seconds the spin loop may block: how soon a signal is noticed."""
 DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 DEFAULT_TWIST_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
-MODEL_PARAMETERS = ('wheel_separation', 'wheel_radius', 'cmd_timeout', 'max_wheel_speed',
-                    'max_wheel_acceleration', 'acceleration_step', 'look_ahead', 'look_back')
+PARAMETERS = (
+    Param('wheel_separation', 0.5, 'distance between the wheels (m), > 0', read_only=True,
+          min_value=0.0),
+    Param('wheel_radius', 0.05, 'wheel radius (m), > 0: converts wheel_cmd rad/s to m/s',
+          read_only=True, min_value=0.0),
+    Param('publish_rate', 50.0, 'odom, /tf and joint_states per second (Hz)', min_value=0.0,
+          max_value=MAX_RATE),
+    Param('initial_pose', [0.0, 0.0, 0.0],
+          'start and reset pose [x m, y m, theta rad] in odom_frame'),
+    Param('cmd_timeout', 0.5, 'stop the wheels this long after the latest command (s); '
+          '0 disables', min_value=0.0, max_value=3600.0),
+    Param('max_wheel_speed', 0.0, 'largest wheel rim speed (m/s), 0 = no limit; faster '
+          'commands are scaled down', min_value=0.0),
+    Param('max_wheel_acceleration', 0.0,
+          'largest wheel rim acceleration (m/s^2), 0 = no limit; needs max_wheel_speed',
+          min_value=0.0),
+    Param('acceleration_step', 0.001, 'step of the acceleration-limited staircase (s)',
+          min_value=0.0, max_value=1.0),
+    Param('look_ahead', 1.0, 'how far ahead a wheel_cmd/cmd_vel may be stamped (s)',
+          min_value=0.0, max_value=60.0),
+    Param('look_back', 0.0, 're-integration window (s): a wheel_cmd/cmd_vel stamped up to this '
+          'late is integrated from its stamp, rewriting published odometry; 0: a late one '
+          'takes effect on arrival (causal)', min_value=0.0, max_value=10.0),
+    Param('pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
+          'odom pose variances (x y z roll pitch yaw)'),
+    Param('twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
+          'odom twist variances (vx vy vz wx wy wz)'),
+)
+"""The run-time settings (validated together by ``_Settings``; all but geometry changeable)."""
+FIXED = (
+    Param('odom_frame', 'odom', 'odometry (global) frame id', read_only=True),
+    Param('base_frame', 'base_link', 'robot frame id', read_only=True),
+    Param('left_wheel_joint', 'left_wheel_joint', 'left wheel joint name', read_only=True),
+    Param('right_wheel_joint', 'right_wheel_joint', 'right wheel joint name', read_only=True),
+    Param('cmd_vel_stamped', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)',
+          read_only=True),
+)
+"""Frame ids, joint names and the cmd_vel type: read-only."""
+MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
 """Parameters that are fields of ``DriveConfig`` under the same names."""
 
 
@@ -108,67 +165,18 @@ class DiffDriveSim(Node):
 
     def __init__(self) -> None:
         super().__init__('diffdrive_sim')
-        values = {
-            'wheel_separation': declare(self, 'wheel_separation', 0.5,
-                                        'distance between the wheels (m), > 0', read_only=True,
-                                        min_value=0.0),
-            'wheel_radius': declare(self, 'wheel_radius', 0.05,
-                                    'wheel radius (m), > 0: converts wheel_cmd rad/s to m/s',
-                                    read_only=True, min_value=0.0),
-            'publish_rate': declare(self, 'publish_rate', 50.0,
-                                    'odom, /tf and joint_states per second (Hz)',
-                                    min_value=0.0, max_value=MAX_RATE),
-            'initial_pose': declare(self, 'initial_pose', [0.0, 0.0, 0.0],
-                                    'start and reset pose [x m, y m, theta rad] in odom_frame'),
-            'cmd_timeout': declare(self, 'cmd_timeout', 0.5,
-                                   'stop the wheels this long after the latest command (s); '
-                                   '0 disables', min_value=0.0, max_value=3600.0),
-            'max_wheel_speed': declare(self, 'max_wheel_speed', 0.0,
-                                       'largest wheel rim speed (m/s), 0 = no limit; faster '
-                                       'commands are scaled down', min_value=0.0),
-            'max_wheel_acceleration': declare(
-                self, 'max_wheel_acceleration', 0.0,
-                'largest wheel rim acceleration (m/s^2), 0 = no limit; needs max_wheel_speed',
-                min_value=0.0),
-            'acceleration_step': declare(self, 'acceleration_step', 0.001,
-                                         'step of the acceleration-limited staircase (s)',
-                                         min_value=0.0, max_value=1.0),
-            'look_ahead': declare(self, 'look_ahead', 1.0,
-                                  'how far ahead a wheel_cmd/cmd_vel may be stamped (s)',
-                                  min_value=0.0, max_value=60.0),
-            'look_back': declare(self, 'look_back', 0.25,
-                                 'how late a wheel_cmd/cmd_vel may be stamped (s); it is '
-                                 'integrated from its stamp', min_value=0.0, max_value=10.0),
-            'pose_covariance_diagonal': declare(
-                self, 'pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
-                'odom pose variances (x y z roll pitch yaw)'),
-            'twist_covariance_diagonal': declare(
-                self, 'twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
-                'odom twist variances (vx vy vz wx wy wz)'),
-        }
-        self.odom_frame = declare(self, 'odom_frame', 'odom', 'odometry (global) frame id',
-                                  read_only=True)
-        self.base_frame = declare(self, 'base_frame', 'base_link', 'robot frame id',
-                                  read_only=True)
-        self.joints = [
-            declare(self, 'left_wheel_joint', 'left_wheel_joint', 'left wheel joint name',
-                    read_only=True),
-            declare(self, 'right_wheel_joint', 'right_wheel_joint', 'right wheel joint name',
-                    read_only=True),
-        ]
-        stamped = declare(self, 'cmd_vel_stamped', True,
-                          'cmd_vel is TwistStamped (true) or plain Twist (false)',
-                          read_only=True)
-        require(bool(self.odom_frame) and bool(self.base_frame)
-                and self.odom_frame != self.base_frame, 'base_frame',
-                f'odom_frame and base_frame must be distinct non-empty ids, got '
-                f'{self.odom_frame!r}, {self.base_frame!r}')
-        require(self.joints[0] != self.joints[1], 'right_wheel_joint',
-                f'must differ from left_wheel_joint ({self.joints[0]!r})')
+        values, stamped = self._declare_parameters()
         self._settings = _Settings(values)
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
         self._warn = ThrottledWarnings(self.get_logger())
+        self._last: DriveState | None = None
+        """The last state published (stamps only increase)."""
+        # As tf2_ros' Buffer does: a clock jumping back (or changing source) is reported by the
+        # clock itself (a /clock reset, a looping bag); the base goes on from its last state.
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=True), post_callback=self._on_time_jump)
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE)
         self._tf = FrameBroadcaster(self)
@@ -190,7 +198,23 @@ class DiffDriveSim(Node):
         self.get_logger().info(
             f'l={cfg.wheel_separation:g} m r={cfg.wheel_radius:g} m, {self._settings.rate:g} Hz, '
             f'{self.odom_frame} -> {self.base_frame} from {self._settings.initial_pose.tolist()}, '
-            f'cmd_timeout {cfg.cmd_timeout:g} s, windows -{cfg.look_back:g}/+{cfg.look_ahead:g} s')
+            f'cmd_timeout {cfg.cmd_timeout:g} s, look_ahead {cfg.look_ahead:g} s, late commands '
+            + ('on arrival' if cfg.look_back == 0.0 else
+               f're-integrated up to look_back {cfg.look_back:g} s'))
+
+    def _declare_parameters(self) -> tuple[dict[str, Any], bool]:
+        """Declare ``PARAMETERS`` and ``FIXED``; the settings' values and ``cmd_vel_stamped``."""
+        values = declare_all(self, PARAMETERS)
+        fixed = declare_all(self, FIXED)
+        self.odom_frame, self.base_frame = fixed['odom_frame'], fixed['base_frame']
+        self.joints = [fixed['left_wheel_joint'], fixed['right_wheel_joint']]
+        require(bool(self.odom_frame) and bool(self.base_frame)
+                and self.odom_frame != self.base_frame, 'base_frame',
+                f'odom_frame and base_frame must be distinct non-empty ids, got '
+                f'{self.odom_frame!r}, {self.base_frame!r}')
+        require(self.joints[0] != self.joints[1], 'right_wheel_joint',
+                f'must differ from left_wheel_joint ({self.joints[0]!r})')
+        return values, bool(fixed['cmd_vel_stamped'])
 
     # -- commands ------------------------------------------------------------------------
 
@@ -232,7 +256,10 @@ class DiffDriveSim(Node):
             return
         self._accepted(cmd, 'cmd_vel')
 
-    def _accepted(self, cmd: Any, kind: str) -> None:
+    def _accepted(self, cmd: Command, kind: str) -> None:
+        if cmd.late_ns > SECOND_NS / self._settings.rate:
+            self._warn(f'{kind}_late', f'{kind} applied on arrival, {cmd.late_ns / SECOND_NS:.6f} '
+                       f's after its stamp (more than one tick, {1 / self._settings.rate:g} s)')
         if cmd.limited:
             self._warn(f'{kind}_limit', f'{kind} scaled down to max_wheel_speed '
                        f'({self._settings.config.max_wheel_speed:g} m/s): '
@@ -241,17 +268,42 @@ class DiffDriveSim(Node):
     # -- outputs -------------------------------------------------------------------------
 
     def publish_state(self) -> None:
-        """Publish odom, the odom -> base link and the joint states at now."""
+        """Publish odom, the odom -> base link and the joint states at now (and speed changes)."""
         now = self._now_ns()
-        if now < self._model.start_ns:
-            self._warn('time', f'time jumped back {(self._model.start_ns - now) / 1e9:.3f} s: '
-                       'restarting the timeline from the last pose')
-            self._model.reset(self._model.state_at(self._model.start_ns).pose, now)
-        self._model.forget(now)
+        if self._last is not None and now <= self._last.stamp_ns:
+            if now < self._last.stamp_ns:  # the system clock stepped back: rcl reports no jump
+                self._continue_after_jump(now)
+            return  # a paused or repeated clock: no second sample at one stamp
+        # A sample at each stamp since the last one where the wheel speeds changed: every
+        # interval between two samples is one arc (a constant twist), exact to interpolate.
+        after = self._model.start_ns - 1 if self._last is None else self._last.stamp_ns
+        for stamp in self._model.speed_changes(after, now):
+            self.publish(self._model.state_at(stamp))
         self.publish(self._model.state_at(now))
+        self._model.forget(now)
+
+    def _on_time_jump(self, jump: TimeJump) -> None:
+        """The clock jumped back or changed source: go on from the last published state."""
+        now = self._now_ns()
+        switched = jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED,
+                                         ClockChange.ROS_TIME_DEACTIVATED)
+        if switched or now < (self._model.start_ns if self._last is None
+                              else self._last.stamp_ns):
+            self._continue_after_jump(now, 'the clock changed source' if switched else '')
+
+    def _continue_after_jump(self, now: int, why: str = '') -> None:
+        last = self._last if self._last is not None else self._model.state_at(
+            self._model.start_ns)
+        self._model.continue_from(last, now)
+        why = why or f'time jumped back {(last.stamp_ns - now) / SECOND_NS:.3f} s'
+        self._warn('time', f'{why}: going on from the last published pose '
+                   f'{last.pose.tolist()} at {now / SECOND_NS:.3f} s, pending commands dropped')
+        if now != last.stamp_ns:  # one sample per stamp
+            self.publish(self._model.state_at(now))
 
     def publish(self, state: DriveState) -> None:
         """Publish one state on odom, /tf and joint_states, all with its stamp."""
+        self._last = state
         s = self._settings
         self._odom_pub.publish(adapters.odometry(
             state.pose, state.v, state.w, self.odom_frame, self.base_frame, state.stamp_ns,
@@ -271,9 +323,7 @@ class DiffDriveSim(Node):
     # -- parameters ----------------------------------------------------------------------
 
     def _candidate(self, params: list[Parameter]) -> _Settings:
-        names = (*MODEL_PARAMETERS, 'publish_rate', 'initial_pose', 'pose_covariance_diagonal',
-                 'twist_covariance_diagonal')
-        values = {name: self.get_parameter(name).value for name in names}
+        values = {p.name: self.get_parameter(p.name).value for p in PARAMETERS}
         values.update({p.name: p.value for p in params if p.name in values})
         return _Settings(values)
 
@@ -301,34 +351,20 @@ class DiffDriveSim(Node):
         return self.get_clock().now().nanoseconds
 
 
-def spin(node: Node) -> None:
-    """Spin ``node`` until SIGINT/SIGTERM or shutdown, with rclpy's EventsExecutor if present.
+def spin(node: Node) -> int:
+    """Spin ``node`` (``common.spin``) with rclpy's EventsExecutor if present; the status.
 
     The events executor takes about a third less CPU than the default one at 1 kHz (see
-    bench/bench_diffdrive.py); ``PLANAR_ROBOT_EXECUTOR=single`` picks the default one. The
-    signals only set a flag checked between callbacks: a KeyboardInterrupt raised inside a
-    timer callback run by the events executor would be logged as a fatal error.
+    bench/bench_diffdrive.py); ``PLANAR_ROBOT_EXECUTOR=single`` picks the default one.
+    (``spin_once`` in a loop: this build's ``EventsExecutor.spin()`` never runs the timers.)
     """
     try:
         from rclpy.experimental.events_executor import EventsExecutor
     except ImportError:
         EventsExecutor = None  # noqa: N806
     if EventsExecutor is None or os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'single':
-        executor = SingleThreadedExecutor(context=node.context)
-    else:
-        executor = EventsExecutor(context=node.context)
-    stop: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, _: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    executor.add_node(node)
-    try:
-        # spin_once in a loop: this build's EventsExecutor.spin() never runs the timers.
-        while not stop and rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=SPIN_PERIOD)
-    finally:
-        executor.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        return common.spin(node)
+    return common.spin(node, executor=EventsExecutor(context=node.context))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -13,7 +13,8 @@ from ``t0 + sum of earlier durations`` and streamed every ``1 / stream_rate`` s 
 interval (keep that shorter than the simulator's ``cmd_timeout``), then one zero command is
 stamped at the end. Each message is sent ``lead_time`` s before its stamp (keep it below the
 simulator's ``look_ahead``), so it is waiting in the simulator when its stamp comes: the run
-is exact whatever the latency. The first message is stamped exactly ``t0``. The node exits
+is exact for any latency below ``lead_time`` (the simulator applies a later one on arrival,
+and warns). The first message is stamped exactly ``t0``. The node exits
 0 once the last stamp is due, 1 if nobody subscribed within ``wait_timeout`` s.
 
 Joint speeds are rim speeds over ``wheel_radius``, which must equal the simulator's: pass
@@ -31,7 +32,6 @@ import time
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
-import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -45,6 +45,7 @@ from planar_robot.nodes.common import (
     installed_file,
     require,
     run,
+    spin,
 )
 from planar_robot.qos import COMMAND
 
@@ -77,7 +78,7 @@ class DriveScript(Node):
         self.start_delay = declare(self, 'start_delay', 0.5,
                                    'from ready to the first action (s)', read_only=True,
                                    min_value=0.0, max_value=3600.0)
-        self.lead = declare(self, 'lead_time', 0.2,
+        self.lead = declare(self, 'lead_time', 0.5,
                             "send each command this long before its stamp (s); below the "
                             "simulator's look_ahead", read_only=True, min_value=0.0,
                             max_value=60.0)
@@ -184,17 +185,14 @@ class DriveScript(Node):
         return True
 
 
-def spin_until_done(node: DriveScript) -> None:
-    """Spin ``node`` until it finishes; a failure exits with its status."""
-    while node.exit_status is None:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    if node.exit_status:
-        raise SystemExit(node.exit_status)
+def spin_until_done(node: DriveScript) -> int:
+    """Spin ``node`` until it finishes (its exit status) or a signal ends it (0)."""
+    return spin(node, done=lambda: node.exit_status)
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``drive_script --ros-args -p actions_file:=...``."""
-    return run(DriveScript, args, spin=spin_until_done)  # type: ignore[arg-type]
+    return run(DriveScript, args, spin=spin_until_done)
 
 
 if __name__ == '__main__':

@@ -26,14 +26,17 @@ from planar_robot.qos import COMMAND, LATCHED, STATE
 from planar_robot.se2 import wrap_angle
 from planar_robot.testing import fixtures
 from planar_robot.testing.fixtures import collect, collect_links, executable, now_ns, wait_for
+from planar_robot.testing.reference import lab_pose_at, lab_step
 
 STARTUP = 15.0
 """Seconds allowed for processes to start and discover each other (discovery: up to 2.5 s)."""
 LATENCY = 0.1
 """Seconds: a generous bound on loopback delivery plus one 50 Hz tick on a loaded machine."""
-EXACT = 1e-6
+EXACT = 1e-9
+"""m and rad: exact integration against the lab's R form (testing.reference)."""
 S = 1_000_000_000
 START = (1.0, -2.0, 0.5)
+JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 
 
 def stamps_poses(odoms: list[Odometry]) -> tuple[np.ndarray, np.ndarray]:
@@ -61,45 +64,68 @@ def matched(pub: Any) -> Callable[[], bool]:
     return lambda: pub.get_subscription_count() > 0
 
 
-def test_2_float64_wheels_move_the_robot_and_silence_stops_it(
-        spawn: Any, node: Any, spin: Any) -> None:
-    timeout = 0.3
+def stream_float64_wheels(spawn: Any, node: Any, spin: Any,
+                          timeout: float) -> tuple[list[Odometry], int, int]:
+    """Both wheels at 0.2 m/s on the Float64 topics at 20 Hz for 1 s, then silence.
+
+    Returns the odometry until well after the stop, and the test node's clock just before
+    the first and the last commands were sent, ns.
+    """
     _, odoms = start_sim(spawn, node, spin, f'cmd_timeout:={timeout}')
     left = node.create_publisher(Float64, 'wheel_left/velocity', COMMAND)
     right = node.create_publisher(Float64, 'wheel_right/velocity', COMMAND)
     wait_for(lambda: matched(left)() and matched(right)(), STARTUP, spin=spin)
-    # Stream equal speeds at 20 Hz for 1 s: nearly straight along theta = 0.5 (the right
-    # wheel's first message comes a little after the left's: a slight turn till then).
     first_sent = now_ns(node)
     for _ in range(20):
+        last_sent = now_ns(node)  # before publishing: delivery can beat publish()'s return
         left.publish(Float64(data=0.2))
         right.publish(Float64(data=0.2))
-        last_sent = now_ns(node)
         pause(spin, node, 0.05)
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp)
              > last_sent + round((timeout + 3 * LATENCY) * S), 5.0, spin=spin)
+    return odoms, first_sent, last_sent
+
+
+def test_2_float64_wheels_move_the_robot_and_silence_stops_it(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """On arrival, one wheel's first message a little before the other's: three arcs, exactly.
+
+    The samples at the speed changes give their stamps: the first wheel's arrival, the
+    second's, and the stop cmd_timeout after the last arrival.
+    """
+    timeout = 0.3
+    odoms, first_sent, last_sent = stream_float64_wheels(spawn, node, spin, timeout)
     stamps, poses = stamps_poses(odoms)
-    speeds = np.array([m.twist.twist.linear.x for m in odoms])
-    moving = np.flatnonzero(speeds != 0.0)
-    assert moving.size > 0.8 * 50 * 1.0  # it moved for about the second of streaming
-    # (The first tick may fall between the left and the right wheel's first message.)
-    assert speeds[moving[0]] == pytest.approx(0.1, rel=1e-12) or speeds[moving[0]] == 0.2
-    assert_allclose(speeds[moving[1:]], 0.2, rtol=1e-12)
+    twists = [(m.twist.twist.linear.x, m.twist.twist.angular.z) for m in odoms]
+    phases = [twists[0]] + [b for a, b in zip(twists, twists[1:]) if b != a]
+    one = 0.2 / 0.5  # rad/s while one wheel runs alone (0.1 m/s forward)
+    assert phases in ([(0.0, 0.0), (0.1, -one), (0.2, 0.0), (0.0, 0.0)],
+                      [(0.0, 0.0), (0.1, one), (0.2, 0.0), (0.0, 0.0)]), phases
+    t_one = stamps[twists.index(phases[1])]
+    t_both = stamps[twists.index(phases[2])]
+    t_stop = stamps[len(twists) - twists[::-1].index(phases[2])]  # after the last (0.2, 0)
+    assert first_sent <= t_one < t_both < t_stop  # causal: not before it was sent
+    assert t_stop >= last_sent + round(timeout * S)  # cmd_timeout after the last arrival
+    first = (0.2, 0.0) if phases[1][1] < 0 else (0.0, 0.2)
+    actions = [[*first, (t_both - t_one) / S], [0.2, 0.2, (t_stop - t_both) / S]]
+    expected = lab_pose_at(START, actions, 0.5, (stamps - t_one) / S)
+    assert pose_error(poses, expected) < EXACT
+    after = poses[stamps >= t_stop]
+    assert len(after) > 5 and np.all(after == after[0])  # not a creep: exactly still
+    assert (t_stop - t_both) / S > 0.9 + timeout  # it drove for about the second of streaming
+
+
+@pytest.mark.slow
+def test_2_float64_wheels_act_within_a_tick_of_sending_and_stop_on_time(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """Wall-clock bounds (delivery within LATENCY), so in the slow suite."""
+    timeout = 0.3
+    odoms, first_sent, last_sent = stream_float64_wheels(spawn, node, spin, timeout)
+    stamps, _ = stamps_poses(odoms)
+    moving = np.flatnonzero([m.twist.twist.linear.x != 0.0 for m in odoms])
     started, stopped = stamps[moving[0]], stamps[moving[-1] + 1]
-    assert first_sent - LATENCY * S < started < first_sent + LATENCY * S
-    # It stops cmd_timeout after the last command arrived, not before, not much after.
-    assert last_sent + timeout * S <= stopped
-    assert stopped < last_sent + (timeout + LATENCY) * S + S // 50
-    after = poses[moving[-1] + 1:]
-    assert len(after) > 5 and np.all(after == after[0])
-    assert np.all(speeds[moving[-1] + 1:] == 0.0)
-    # 0.2 m/s from start to stop (to a 50 Hz tick), turning only while one wheel ran alone.
-    travelled = np.hypot(*(after[0, :2] - START[:2]))
-    assert travelled == pytest.approx(0.2 * (stopped - started) / S, abs=0.2 / 50 * 2)
-    turn = abs(after[0, 2] - START[2])
-    assert turn < 0.2 / 0.5 * LATENCY
-    direction = (after[0, :2] - START[:2]) / travelled
-    assert_allclose(direction, [math.cos(START[2]), math.sin(START[2])], atol=2 * turn + 1e-12)
+    assert first_sent <= started < first_sent + LATENCY * S
+    assert last_sent + timeout * S <= stopped < last_sent + (timeout + LATENCY) * S
 
 
 def test_3_nan_and_inf_commands_are_rejected(spawn: Any, node: Any, spin: Any) -> None:
@@ -182,8 +208,8 @@ def test_5_executable_resolved_as_ros2_run_starts_and_publishes(
     assert list(joints[0].name) == ['left_wheel_joint', 'right_wheel_joint']
     assert list(joints[0].velocity) == [0.0, 0.0]
     stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms])
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
-    assert 40.0 < rate < 60.0  # publish_rate 50 Hz, the default
+    # publish_rate 50 Hz, the default: ticks 20 ms apart (each stamped when its callback runs)
+    assert np.median(np.diff(stamps)) == pytest.approx(S // 50, rel=0.25)
 
 
 def test_stamped_cmd_vel_in_the_future_is_applied_at_its_stamp(
@@ -201,13 +227,13 @@ def test_stamped_cmd_vel_in_the_future_is_applied_at_its_stamp(
         cmd_vel.publish(msg)
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > plan[-1][0] + S // 5,
              STARTUP, spin=spin)
-    actions = []
-    for (stamp, v, w), (nxt, _, _) in zip(plan, plan[1:]):
-        vl, vr = kinematics.body_to_wheels(v, w, 0.5)
-        actions.append([float(vl), float(vr), (nxt - stamp) / S])
+    actions = [[v - w * 0.25, v + w * 0.25, (nxt - stamp) / S]  # l = 0.5 m
+               for (stamp, v, w), (nxt, _, _) in zip(plan, plan[1:])]
     stamps, poses = stamps_poses(odoms)
-    expected = kinematics.pose_at(START, actions, 0.5, (stamps - t1) / S)
+    expected = lab_pose_at(START, actions, 0.5, (stamps - t1) / S)
     assert pose_error(poses, expected) < EXACT
+    # (Plumbing: the package's own closed form agrees.)
+    assert pose_error(poses, kinematics.pose_at(START, actions, 0.5, (stamps - t1) / S)) < EXACT
     assert ((stamps > t1) & (stamps < plan[-1][0])).sum() > 0.8 * 200 * 1.1
 
 
@@ -274,8 +300,7 @@ def test_runtime_parameter_changes_are_validated_or_refused(
     n = len(odoms)
     wait_for(lambda: len(odoms) > n + 100, 5.0, spin=spin)
     stamps = np.array([adapters.stamp_to_ns(m.header.stamp) for m in odoms[n + 10:]])
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
-    assert 150.0 < rate < 220.0
+    assert np.median(np.diff(stamps)) == pytest.approx(S // 200, rel=0.25)  # 5 ms ticks
     # A limit set at run time applies to the next command.
     (result,) = set_parameters(node, spin, max_wheel_speed=0.1)
     assert result.successful, result.reason
@@ -311,7 +336,7 @@ def test_use_sim_time_follows_clock(spawn: Any, node: Any, spin: Any) -> None:
              spin=spin)
     stamps, poses = stamps_poses(odoms[n:])
     assert stamps.min() > 1000 * S and stamps.max() <= sim_t[0]
-    expected = kinematics.pose_at(START, [[0.3, 0.3, 2.0]], 0.5, (stamps - t1) / S)
+    expected = lab_pose_at(START, [[0.3, 0.3, 2.0]], 0.5, (stamps - t1) / S)
     assert pose_error(poses, expected) < EXACT
     assert_allclose(poses[-1, :2], np.array(START[:2]) + 0.6 * np.array(
         [math.cos(START[2]), math.sin(START[2])]), atol=1e-12)
@@ -336,8 +361,151 @@ def test_late_wheel_cmd_is_integrated_from_its_stamp_and_a_stale_one_dropped(
              spin=spin)
     assert 'wheel_cmd dropped' in proc.output and 'look_back' in proc.output
     stamps, poses = stamps_poses(odoms)
-    later = stamps > sent + round(LATENCY * S)  # published after the command arrived
-    expected = kinematics.pose_at(START, [[0.2, 0.3, 100.0]], 0.5, (stamps[later] - stamp) / S)
-    assert later.sum() > 20
+    later = np.any(poses != START, axis=1)  # published after it arrived: from its stamp on
+    expected = lab_pose_at(START, [[0.2, 0.3, 100.0]], 0.5, (stamps[later] - stamp) / S)
+    assert later.sum() > 20 and np.all(stamps[later] > sent)
     assert pose_error(poses[later], expected) < EXACT
     assert odoms[-1].twist.twist.linear.x == pytest.approx(0.25, abs=1e-15)
+
+
+def test_late_wheel_cmd_takes_effect_on_arrival_and_odometry_stays_causal(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """look_back 0 (the default): nothing published is rewritten; a warning says how late."""
+    proc, odoms = start_sim(spawn, node, spin, 'cmd_timeout:=0.0', 'wheel_radius:=0.1',
+                            'publish_rate:=100.0')
+    wheel_cmd = node.create_publisher(JointState, 'wheel_cmd', COMMAND)
+    wait_for(matched(wheel_cmd), STARTUP, spin=spin)
+    pause(spin, node, 0.3)  # the stamp must follow the sim's start (older ones are garbage)
+    sent = now_ns(node)
+    stamp = sent - S // 10  # 0.1 s late: ten ticks
+    wheel_cmd.publish(adapters.joint_state(JOINTS, np.empty(0), np.array([2.0, 3.0]), stamp))
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > sent + S // 2, STARTUP,
+             spin=spin)
+    assert 'wheel_cmd applied on arrival' in proc.output and 'dropped' not in proc.output
+    stamps, poses = stamps_poses(odoms)
+    moving = np.flatnonzero(np.any(poses != START, axis=1))
+    assert moving.size > 20 and np.all(np.diff(moving) == 1)
+    still = stamps[:moving[0]]
+    assert still[-1] > stamp  # published after the command's stamp, and never rewritten
+    assert_allclose(poses[:moving[0]], np.tile(START, (moving[0], 1)), rtol=0, atol=0)
+    # (0.2, 0.3) m/s: v = 0.25 m/s, w = 0.2 rad/s from the arrival on; when it arrived, from
+    # the last heading (s before the last stamp; differences of int ns first: 1.8e18 ns as a
+    # float is off by up to 128 ns).
+    since = wrap_angle(poses[-1, 2] - START[2]) / 0.2
+    elapsed = (stamps - stamps[-1]) / S + since  # s since the arrival
+    # It took effect on arrival: the last still sample is the one at the change (s, float).
+    assert abs(elapsed[moving[0] - 1]) < 1e-9 and elapsed[moving[0]] > 0.0
+    assert odoms[moving[0] - 1].twist.twist.linear.x == 0.25
+    assert (sent - stamps[-1]) / S + since < 0.0  # ... after it was sent
+    expected = lab_pose_at(START, [[0.2, 0.3, 100.0]], 0.5, elapsed[moving])
+    assert pose_error(poses[moving], expected) < EXACT
+
+
+def test_clock_jumping_back_keeps_the_moving_robot_where_it_was(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """/clock goes 100 s back under a robot driving at 1 m/s: it goes on from its last pose."""
+    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
+    sim_t = [1000 * S]
+
+    def advance() -> None:  # 10 ms of sim time per 5 ms of wall time
+        sim_t[0] += 10_000_000
+        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
+
+    node.create_timer(0.005, advance)
+    joints = collect(node, JointState, 'joint_states', STATE)
+    proc, odoms = start_sim(spawn, node, spin, 'use_sim_time:=true', 'cmd_timeout:=0.0')
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(cmd_vel), STARTUP, spin=spin)
+    t1 = sim_t[0] + S // 2
+    msg = TwistStamped()
+    msg.header = adapters.header('base_link', t1)
+    msg.twist.linear.x = 1.0
+    cmd_vel.publish(msg)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + S, STARTUP, spin=spin)
+    sim_t[0] -= 100 * S  # the next /clock is 100 s back
+    jumped = sim_t[0] + 10_000_000
+    wait_for(lambda: sum(adapters.stamp_to_ns(m.header.stamp) < 1000 * S for m in odoms) > 20,
+             STARTUP, spin=spin)
+    stamps, poses = stamps_poses(odoms)
+    first = int(np.argmax(stamps < 1000 * S))  # the first sample after the jump
+    before, after = slice(first), slice(first, None)
+    assert np.all(stamps[before] >= 1000 * S) and np.all(stamps[after] < 1000 * S)
+    assert np.all(np.diff(stamps[before]) > 0) and np.all(np.diff(stamps[after]) > 0)
+    assert stamps[first] == jumped  # a sample at the jump itself...
+    assert_allclose(poses[first], poses[first - 1], rtol=0, atol=1e-9)  # ... where it was
+    # Moving before: 1 m/s from t1 on, along theta = 0.5.
+    moved = lab_pose_at(START, [[1.0, 1.0, 100.0]], 0.5, (stamps[before] - t1) / S)
+    assert pose_error(poses[before], moved) < EXACT
+    assert poses[first - 1, 0] - START[0] > 0.9 * math.cos(START[2])  # it had driven > 0.9 m
+    # ... and after, at 1 m/s from the last pose: no teleport to the oldest pose kept.
+    going_on = lab_pose_at(poses[first - 1], [[1.0, 1.0, 100.0]], 0.5,
+                           (stamps[after] - jumped) / S)
+    assert pose_error(poses[after], going_on) < EXACT
+    assert all(m.twist.twist.linear.x == 1.0 for m in odoms[first:])
+    # The wheels too: the joint angles go on from where they were (radius 0.05 m).
+    by_stamp = {adapters.stamp_to_ns(m.header.stamp): np.array(m.position) for m in joints}
+    assert_allclose(by_stamp[jumped], by_stamp[stamps[first - 1]], rtol=0, atol=1e-9)
+    later = max(k for k in by_stamp if k < 1000 * S)  # (joint_states may trail odom a little)
+    assert later > jumped + S // 10
+    assert_allclose(by_stamp[later] - by_stamp[jumped], [(later - jumped) / S / 0.05] * 2,
+                    rtol=0, atol=1e-9)
+    assert 'time jumped back' in proc.output
+
+
+def one_arc_pose(a: np.ndarray, b: np.ndarray, dt: float, t: float) -> np.ndarray:
+    """The pose ``t`` s after ``a`` if the motion to ``b``, ``dt`` s after it, is one arc.
+
+    The arc's (v, w) from its ends: w = dtheta / dt; the chord, seen from ``a``, points at
+    dtheta / 2 and has length 2 R sin(dtheta / 2), so v dt = (chord . heading) h / sin h with
+    h = dtheta / 2. Then the lab's step from ``a`` for ``t``.
+    """
+    dth = float(wrap_angle(b[2] - a[2]))
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = c * (b[0] - a[0]) + s * (b[1] - a[1]), -s * (b[0] - a[0]) + c * (b[1] - a[1])
+    if abs(dth) < 1e-12:  # straight (a float heading difference, not a turn)
+        v, w = dx / dt, 0.0
+    else:
+        h = dth / 2
+        v, w = (dx * math.cos(h) + dy * math.sin(h)) * h / math.sin(h) / dt, dth / dt
+    return np.array(lab_step(*a, v - w * 0.25, v + w * 0.25, t, 0.5))
+
+
+def test_a_sample_at_each_speed_change_makes_every_interval_one_arc(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """Speeds change between the 10 Hz ticks: /tf gets a sample at each change (issue 11)."""
+    links = collect_links(node)
+    _, odoms = start_sim(spawn, node, spin, 'publish_rate:=10.0', 'cmd_timeout:=0.0')
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(matched(cmd_vel), STARTUP, spin=spin)
+    t1 = now_ns(node) + 400_000_000
+    plan = [(0, 0.3, 0.5), (37_000_000, 0.5, -0.8), (151_000_000, 0.2, 0.0),
+            (230_000_000, -0.3, 1.2), (391_123_457, 0.4, 0.3), (500_000_000, 0.0, 0.0)]
+    for offset, v, w in plan:  # all sent now, stamped up to 0.9 s ahead
+        msg = TwistStamped()
+        msg.header = adapters.header('base_link', t1 + offset)
+        msg.twist.linear.x, msg.twist.angular.z = v, w
+        cmd_vel.publish(msg)
+    end = t1 + plan[-1][0]
+    wait_for(lambda: sum(adapters.stamp_to_ns(f.header.stamp) > end for f in links) > 3
+             and adapters.stamp_to_ns(odoms[-1].header.stamp) > end, STARTUP, spin=spin)
+    samples = [adapters.transform_to_pose(f)[2:] for f in links
+               if (f.header.frame_id, f.child_frame_id) == ('odom', 'base_link')]
+    stamps = np.array([stamp for stamp, _ in samples])
+    poses = np.array([pose for _, pose in samples])
+    assert np.all(np.diff(stamps) > 0)  # in stamp order, one sample per stamp
+    changes = {t1 + offset for offset, _, _ in plan}
+    assert changes <= set(stamps.tolist())  # a sample at each change, between the ticks
+    odom_stamps = {adapters.stamp_to_ns(m.header.stamp) for m in odoms}
+    assert set(stamps[stamps <= max(odom_stamps)].tolist()) <= odom_stamps  # odom too
+    # Every interval is one arc: its midpoint from the ends matches the truth (the lab's R form
+    # over the plan), before, during and after the commands.
+    actions = [[v - w * 0.25, v + w * 0.25, (nxt - offset) / S]
+               for (offset, v, w), (nxt, _, _) in zip(plan, plan[1:])]
+    checked = 0
+    for a, b, sa, sb in zip(poses, poses[1:], stamps, stamps[1:]):
+        m = (sa + sb) // 2
+        mid = lab_pose_at(START, actions, 0.5, (m - t1) / S)
+        got = one_arc_pose(a, b, (sb - sa) / S, (m - sa) / S)
+        assert pose_error(got, mid) < EXACT, (sa - t1, sb - t1)
+        checked += int(t1 <= sa < end)
+    assert checked >= len(plan) - 1 + 4  # the changes and the 10 Hz ticks within 0.5 s

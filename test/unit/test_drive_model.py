@@ -20,6 +20,7 @@ from planar_robot.drive_model import (
     command_schedule,
 )
 from planar_robot.se2 import wrap_angle
+from planar_robot.testing.reference import lab_step
 
 LAB_ACTIONS = np.array([
     [0.1, 0.5, 2.0], [0.5, 0.1, 2.0], [0.2, 0.2, 2.0], [1.0, 0.0, 4.0],
@@ -144,6 +145,40 @@ def test_late_command_is_integrated_from_its_stamp() -> None:
         want = k.pose_at(LAB_START, actions, L, 1.0 + dt)
         assert pose_error(model.state_at(stamp).pose, want).max() < 1e-12
     assert pose_error(seen.pose, model.state_at(seen.stamp_ns).pose).max() > 1e-4
+
+
+def test_late_command_applies_on_arrival_by_default_and_changes_no_given_state() -> None:
+    """look_back 0 (the default): causal; the late command takes effect when it arrives."""
+    model = DriveModel(DriveConfig(wheel_separation=L, wheel_radius=R), LAB_START, T0)
+    model.command(0.3, 0.3, T0 + S, T0 + S)
+    given = [model.state_at(T0 + S + d) for d in (0, 50_000_000, 100_000_000, 150_000_000)]
+    # Stamped 0.05 s after the first, it arrives 0.1 s after its stamp.
+    cmd = model.command(0.1, 0.5, T0 + S + 50_000_000, T0 + S + 150_000_000)
+    assert (cmd.stamp_ns, cmd.late_ns) == (T0 + S + 150_000_000, 100_000_000)
+    for state in given:  # what was given for stamps up to the arrival stands
+        assert_allclose(model.state_at(state.stamp_ns).pose, state.pose, rtol=0, atol=0)
+    actions = [[0.0, 0.0, 1.0], [0.3, 0.3, 0.15], [0.1, 0.5, 0.3]]
+    for dt in (0.15, 0.2, 0.45):
+        want = k.pose_at(LAB_START, actions, L, 1.0 + dt)
+        assert pose_error(model.state_at(T0 + S + round(dt * S)).pose, want).max() < 1e-12
+    assert model.command(0.2, 0.2, T0 + 2 * S, T0 + 2 * S).late_ns == 0
+
+
+def test_late_command_older_than_cmd_timeout_or_the_start_is_stale() -> None:
+    model = DriveModel(DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.5),
+                       LAB_START, T0)
+    model.command(0.3, 0.3, T0 + S, T0 + S)
+    before = model.state_at(T0 + 3 * S).pose
+    with pytest.raises(StaleCommandError, match='cmd_timeout'):  # it would have expired
+        model.command(1.0, 0.0, T0 + 2 * S - S // 2, T0 + 2 * S)
+    model.command(0.2, 0.2, T0 + 2 * S - S // 2 + 1, T0 + 2 * S)  # 1 ns younger: applied
+    untimed = DriveModel(DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.0),
+                         LAB_START, T0)
+    with pytest.raises(StaleCommandError, match="before the timeline's start"):
+        untimed.command(1.0, 1.0, T0 - 1, T0 + S)  # 1970 is not late, it is garbage
+    assert untimed.pending == 0
+    assert pose_error(before, model.state_at(T0 + 3 * S).pose).max() > 0.0
+    assert model.pending == 2
 
 
 def test_command_older_than_look_back_is_rejected_and_changes_nothing() -> None:
@@ -374,3 +409,68 @@ def test_command_schedule_drives_the_lab_exactly() -> None:
 def test_command_schedule_needs_a_positive_period(period: int) -> None:
     with pytest.raises(ValueError, match='period_ns'):
         command_schedule(LAB_ACTIONS, T0, period)
+
+
+def test_continue_from_the_last_state_after_a_clock_jump_keeps_moving() -> None:
+    """A held 1 m/s for 3.98 s, then the clock jumps 100 s back: on from (3.98, 0, 0)."""
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.0)
+    model = DriveModel(cfg, [0.0, 0.0, 0.0], T0)
+    model.command(1.0, 1.0, T0, T0)
+    for stamp in range(T0, T0 + 3_980_000_001, 20_000_000):  # published every 20 ms
+        last = model.state_at(stamp)
+        model.forget(stamp)
+    model.command(0.0, 0.0, T0 + 4 * S, last.stamp_ns)  # pending in the old time: dropped
+    assert_allclose(last.pose, [3.98, 0.0, 0.0], rtol=0, atol=1e-12)
+    jumped = T0 - 100 * S
+    model.continue_from(last, jumped)
+    after = model.state_at(jumped)
+    assert_allclose(after.pose, last.pose, rtol=0, atol=1e-9)
+    assert_allclose(after.wheel_angles, last.wheel_angles, rtol=0, atol=1e-9)
+    assert_allclose(after.wheel_speeds, [1.0, 1.0], atol=0)
+    assert model.pending == 0 and model.start_ns == jumped
+    for dt in (0.001, 0.5, 2.0):  # still driving at 1 m/s, wheels turning on
+        state = model.state_at(jumped + round(dt * S))
+        assert_allclose(state.pose, lab_step(*last.pose, 1.0, 1.0, dt, L), rtol=0, atol=1e-9)
+        assert_allclose(state.wheel_angles, last.wheel_angles + dt / R, rtol=0, atol=1e-9)
+    with pytest.raises(StaleCommandError):  # stamped in the old time, before the jump
+        model.command(0.0, 0.0, jumped - 1, jumped + 1)
+
+
+def test_continue_from_keeps_what_is_left_of_the_cmd_timeout() -> None:
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.5)
+    model = DriveModel(cfg, LAB_START, T0)
+    model.command(0.2, 0.4, T0 + S, T0 + S)
+    last = model.state_at(T0 + S + 300_000_000)  # 0.2 s of the timeout left
+    jumped = T0 - 10 * S
+    model.continue_from(last, jumped)
+    stop = jumped + 200_000_000
+    assert_allclose(model.state_at(stop - 1).wheel_speeds, [0.2, 0.4], atol=0)
+    assert_allclose(model.state_at(stop).wheel_speeds, [0.0, 0.0], atol=0)
+    want = lab_step(*last.pose, 0.2, 0.4, 0.2, L)
+    assert_allclose(model.state_at(stop + S).pose, want, rtol=0, atol=1e-9)
+
+
+def test_speed_changes_are_the_stamps_between_arcs() -> None:
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.5, look_ahead=5.0)
+    model = DriveModel(cfg, LAB_START, T0)
+    for stamp in range(T0 + S, T0 + S + 300_000_000, 50_000_000):  # a steady 20 Hz stream
+        model.command(0.2, 0.4, stamp, T0)
+    model.command(0.1, 0.1, T0 + S + 312_345_678, T0)  # a change between the stream's stamps
+    # ... then silence: the timeout stops the wheels 0.5 s after the last command.
+    stop = T0 + S + 812_345_678
+    assert model.speed_changes(T0, T0 + 2 * S) == [T0 + S, T0 + S + 312_345_678, stop]
+    assert model.speed_changes(T0 + S, stop) == [T0 + S + 312_345_678]  # open interval
+    assert model.speed_changes(T0 + S, stop + 1) == [T0 + S + 312_345_678, stop]
+    # Between two changes the motion is one arc: the state there is one step from the first.
+    a, b = T0 + S + 312_345_678, stop
+    mid = model.state_at((a + b) // 2).pose
+    want = lab_step(*model.state_at(a).pose, 0.1, 0.1, ((a + b) // 2 - a) / S, L)
+    assert_allclose(mid, want, rtol=0, atol=1e-12)
+
+
+def test_speed_changes_include_each_step_of_a_ramp() -> None:
+    cfg = DriveConfig(wheel_separation=L, wheel_radius=R, cmd_timeout=0.0, max_wheel_speed=1.0,
+                      max_wheel_acceleration=2.0, acceleration_step=0.01)
+    model = DriveModel(cfg, LAB_START, T0)
+    model.command(0.1, 0.1, T0 + S, T0)  # 5 steps of 0.02 m/s, 10 ms apart
+    assert model.speed_changes(T0, T0 + 2 * S) == [T0 + S + i * 10_000_000 for i in range(5)]
