@@ -17,7 +17,6 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.subscription import Subscription
-from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from planar_robot.bag import ros_qos
 from planar_robot.bag.types import (
@@ -28,6 +27,7 @@ from planar_robot.bag.types import (
     transform_to_tf,
 )
 from planar_robot.bag.writer import BagWriter
+from planar_robot.graph import TopicDiscovery, TopicFilter
 
 Log = Callable[[str], None]
 
@@ -76,52 +76,36 @@ class Recorder:
         self.options = options
         self.log = log or (lambda msg: node.get_logger().info(msg))
         self.warn = warn or (lambda msg: node.get_logger().warning(msg))
-        self._regex = re.compile(options.regex) if options.regex is not None else None
-        self._exclude = re.compile(options.exclude) if options.exclude else None
-        self._explicit = {node.resolve_topic_name(t) for t in options.topics}
+        self.discovery = TopicDiscovery(node, TopicFilter(
+            names=frozenset(node.resolve_topic_name(t) for t in options.topics),
+            regex=re.compile(options.regex) if options.regex is not None else None,
+            exclude=re.compile(options.exclude) if options.exclude else None,
+            include_hidden=options.include_hidden),
+            skip=lambda name, reason: self.warn(f'not recording {name}: {reason}'))
         self._tf_sources = {}
         if options.tf:
             self._tf_sources = {node.resolve_topic_name(options.frames_topic): '/tf',
                                 node.resolve_topic_name(options.frames_static_topic): '/tf_static'}
         self.topics: dict[str, _Topic] = {}
-        self._skipped: set[str] = set()
         self._next_discovery = 0.0
         self.received = 0
 
     # -- discovery ---------------------------------------------------------------------------
     def wanted(self, name: str) -> bool:
         """True iff topic ``name`` (full name) is to be recorded under the options."""
-        if self._exclude is not None and self._exclude.search(name):
-            return False
-        if name in self._explicit:
-            return True
-        if self._regex is not None:
-            return bool(self._regex.search(name))
-        if not self.options.record_all:
-            return False
-        return self.options.include_hidden or not topic_or_service_is_hidden(name)
+        return self.discovery.filter.wanted(name)
 
     def _skip(self, name: str, reason: str) -> None:
-        if name not in self._skipped:
-            self._skipped.add(name)
-            self.warn(f'not recording {name}: {reason}')
+        self.discovery.skip(name, reason)
 
     def discover(self) -> int:
         """Subscribe to every wanted topic that has a publisher now; return how many were new."""
         new = 0
-        for name, types in self.node.get_topic_names_and_types():
-            if name in self.topics or name in self._skipped or not self.wanted(name):
+        for offer in self.discovery.poll(self.topics):
+            if offer.name in self.derived_targets():
+                self._skip(offer.name, f'it is written from {self._source_of(offer.name)} already')
                 continue
-            if name in self.derived_targets():
-                self._skip(name, f'it is written from {self._source_of(name)} already')
-                continue
-            if len(types) != 1:
-                self._skip(name, f'it has several types {types}')
-                continue
-            infos = self.node.get_publishers_info_by_topic(name)
-            if not infos:
-                continue  # only subscribers so far: its QoS is unknown; try again later
-            if self._subscribe(name, types[0], infos):
+            if self._subscribe(offer.name, offer.type, list(offer.publishers)):
                 new += 1
         return new
 
