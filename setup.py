@@ -13,7 +13,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
         ('share/' + package_name + '/data', glob('data/*.dat') + glob('data/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
@@ -29,6 +29,7 @@ setup(
             'drive_script = planar_robot.nodes.drive_script:main',
             'scan_replayer = planar_robot.nodes.scan_replayer:main',
             'scan_to_world = planar_robot.nodes.scan_to_world:main',
+            'foxglove_server = planar_robot.nodes.foxglove_server:main',
             'bag_record = planar_robot.bag.record_cli:main',
             'bag_play = planar_robot.bag.play_cli:main',
             'bag_info = planar_robot.bag.info_cli:main',

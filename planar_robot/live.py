@@ -1,0 +1,341 @@
+"""A Foxglove WebSocket server for live topics: raw CDR in, one ``ros2msg`` channel per topic.
+
+No rclpy here: the ``foxglove_server`` node feeds ``LiveServer.forward`` with the CDR bytes it
+takes off DDS and implements ``RosSide`` for the topics a client may publish. Built on the
+Foxglove SDK (``foxglove-sdk``), whose server speaks the ``foxglove.sdk.v1`` WebSocket
+subprotocol of the Foxglove WebSocket protocol (a client must offer it).
+
+Late joiners of transient-local topics: per such topic the server keeps the newest messages
+(``LatchedStore``) and logs them again when a client subscribes. Two limits of the Python APIs
+shape this, both stated where they apply: rclpy 7.1 does not say which publisher sent a message
+(``LatchedStore``), and foxglove-sdk 0.30's Python ``Client`` carries no sink id, so the
+replay cannot be logged to the new client alone (``LiveServer.on_subscribe``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+import logging
+import threading
+from typing import Any, Protocol
+
+import foxglove
+from foxglove.websocket import Capability, ChannelView, Client, ClientChannel, StatusLevel
+
+from planar_robot.bag.types import MESSAGE_ENCODING, SCHEMA_ENCODING
+
+SUBPROTOCOL = 'foxglove.sdk.v1'
+"""The WebSocket subprotocol the SDK's server accepts (``foxglove.websocket.v1`` is refused)."""
+MAX_KEEP = 100
+"""Most messages kept per transient-local topic for late joiners."""
+SERVER_NAME = 'planar_robot foxglove_server'
+
+
+class LiveServerError(RuntimeError):
+    """The server could not start (port in use, address not on this computer...)."""
+
+
+class ClientPublishRefused(ValueError):
+    """A client's advertised channel is not published on the ROS side; the text says why."""
+
+
+def url(address: str, port: int) -> str:
+    """The WebSocket URL to open in Foxglove (``ws://127.0.0.1:8765``)."""
+    host = f'[{address}]' if ':' in address else address
+    return f'ws://{host}:{port}'
+
+
+class LatchedStore:
+    """The newest messages of each transient-local topic, for clients that subscribe late.
+
+    A late ROS subscriber gets each publisher's last message; rclpy 7.1 gives no publisher id
+    with a message (no ``publisher_gid`` in the message info), so per topic the store keeps the
+    newest ``keep`` messages, ``keep`` = its number of publishers. That is each publisher's last
+    message when each publishes once (tf2 static broadcasters, a map server); a publisher that
+    republishes pushes out the oldest message, which may be another publisher's.
+    Thread-safe: ``lock`` also orders a replay against live messages (see ``LiveServer``).
+    """
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self._kept: dict[str, deque[tuple[bytes, int]]] = {}
+
+    def track(self, topic: str, keep: int) -> None:
+        """Keep the newest ``keep`` (1..MAX_KEEP) messages of ``topic`` from now on."""
+        keep = max(1, min(MAX_KEEP, keep))
+        with self.lock:
+            old = self._kept.get(topic)
+            if old is None or old.maxlen != keep:
+                self._kept[topic] = deque(old or (), maxlen=keep)
+
+    def tracks(self, topic: str) -> bool:
+        """True iff ``topic`` is kept for late joiners."""
+        return topic in self._kept
+
+    def keep(self, topic: str, data: bytes, log_time: int) -> None:
+        """Remember one message; call with ``lock`` held."""
+        self._kept[topic].append((data, log_time))
+
+    def messages(self, topic: str) -> list[tuple[bytes, int]]:
+        """The kept ``(cdr, log_time_ns)`` of ``topic``, oldest first; call with ``lock`` held."""
+        return list(self._kept.get(topic, ()))
+
+
+class Log(Protocol):
+    """A logger with ``info`` and ``warning`` (rclpy's node logger, ``logging.Logger``)."""
+
+    def info(self, message: str) -> Any:
+        """Log ``message`` at INFO."""
+
+    def warning(self, message: str) -> Any:
+        """Log ``message`` at WARNING."""
+
+
+class RosSide(Protocol):
+    """What the server needs from the ROS graph to let clients publish."""
+
+    def resolve(self, topic: str) -> str:
+        """The full name of a client's topic name (relative ones in the node's namespace)."""
+
+    def open_publisher(self, topic: str, msgtype: str) -> None:
+        """Be ready to publish ``msgtype`` CDR on ``topic``; raise ``ClientPublishRefused``."""
+
+    def publish(self, topic: str, data: bytes) -> None:
+        """Publish one CDR message on ``topic``."""
+
+    def close_publisher(self, topic: str) -> None:
+        """No client publishes on ``topic`` any more."""
+
+
+@dataclass
+class _ClientTopic:
+    topic: str
+    msgtype: str
+    messages: int = 0
+
+
+@dataclass
+class ServerOptions:
+    """How the server listens and what clients may do."""
+
+    address: str = '127.0.0.1'
+    port: int = 8765
+    """0: a free port, chosen by the system (``LiveServer.port``)."""
+    client_topics: frozenset[str] | None = None
+    """Full topic names a client may publish on; None: client publishing is off."""
+
+
+class LiveServer:
+    """The SDK's WebSocket server with one channel per ROS topic; its ``ServerListener`` too.
+
+    ``forward`` runs on the ROS executor's thread, the listener methods on the SDK's threads.
+    """
+
+    def __init__(self, options: ServerOptions, ros: RosSide | None = None,
+                 log: Log | None = None) -> None:
+        self.options = options
+        self.ros = ros
+        self.log: Log = log or logging.getLogger(__name__)
+        self.latched = LatchedStore()
+        self._context = foxglove.Context()
+        self._channels: dict[str, foxglove.Channel] = {}
+        self._topic_of_channel: dict[int, str] = {}
+        self._client_channels: dict[tuple[int, int], _ClientTopic] = {}
+        self._client_lock = threading.Lock()
+        self._refused: set[tuple[int, int]] = set()
+        self.forwarded = 0
+        publish = options.client_topics is not None
+        if publish and ros is None:
+            raise ValueError('client publishing needs a RosSide')
+        try:
+            self._server = foxglove.start_server(
+                name=SERVER_NAME, host=options.address, port=options.port,
+                capabilities=[Capability.ClientPublish] if publish else [],
+                server_listener=self, supported_encodings=[MESSAGE_ENCODING],
+                context=self._context)
+        except RuntimeError as exc:
+            raise LiveServerError(_start_error(options, str(exc))) from None
+        self.port = self._server.port
+        self.url = url(options.address, self.port)
+
+    # -- topics ------------------------------------------------------------------------------
+    def add_topic(self, topic: str, msgtype: str, definition: str, *,
+                  latched_keep: int = 0) -> None:
+        """Advertise ``topic`` (``pkg/msg/Type``, its ``ros2msg`` text with dependencies).
+
+        ``latched_keep`` > 0: a transient-local topic, its newest messages kept for late joiners.
+        """
+        if topic in self._channels:
+            raise ValueError(f'{topic} is advertised already')
+        if latched_keep > 0:
+            self.latched.track(topic, latched_keep)
+        schema = foxglove.Schema(name=msgtype, encoding=SCHEMA_ENCODING,
+                                 data=definition.encode())
+        channel = foxglove.Channel(topic, schema=schema, message_encoding=MESSAGE_ENCODING,
+                                   context=self._context)
+        self._topic_of_channel[channel.id()] = topic
+        self._channels[topic] = channel
+
+    @property
+    def topics(self) -> list[str]:
+        """The advertised topics."""
+        return list(self._channels)
+
+    def forward(self, topic: str, data: bytes, log_time: int) -> None:
+        """Send one CDR message of ``topic`` (received at ``log_time`` ns) to its subscribers."""
+        channel = self._channels[topic]
+        if self.latched.tracks(topic):
+            with self.latched.lock:
+                self.latched.keep(topic, data, log_time)
+                channel.log(data, log_time=log_time)
+        else:
+            channel.log(data, log_time=log_time)
+        self.forwarded += 1
+
+    def close(self) -> None:
+        """Stop the server (clients are disconnected) and close the channels."""
+        self._server.stop()
+        for channel in self._channels.values():
+            channel.close()
+        self._channels.clear()
+
+    # -- ServerListener ----------------------------------------------------------------------
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        """A client subscribed: replay a transient-local topic's kept messages.
+
+        The SDK registers the subscription before this call, so the replay reaches the new
+        client. ``Channel.log`` can target one sink, but the Python ``Client`` has no sink id,
+        so the replay is logged to every subscriber of the channel: clients subscribed before
+        get those messages again (harmless for static frames and maps; a repeated line in a
+        log view). Under the store's lock, no live message of the topic overtakes the replay.
+        """
+        topic = self._topic_of_channel.get(channel.id)
+        if topic is None or not self.latched.tracks(topic):
+            return
+        with self.latched.lock:
+            kept = self.latched.messages(topic)
+            for data, log_time in kept:
+                self._channels[topic].log(data, log_time=log_time)
+        self.log.info(f'client {client.id} subscribed to {topic}: {len(kept)} kept message'
+                      f'{"s" if len(kept) != 1 else ""} sent (transient local)')
+
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
+        """Nothing to do: the SDK stops sending."""
+
+    def on_client_advertise(self, client: Client, channel: ClientChannel) -> None:
+        """A client wants to publish: allowed only on ``client_topics``, as CDR of a ROS type."""
+        key = (client.id, channel.id)
+        try:
+            topic = self._accept(channel)
+        except ClientPublishRefused as exc:
+            self._refused.add(key)
+            text = f'refused client {client.id} publishing on {channel.topic!r}: {exc}'
+            self.log.warning(text)
+            self._server.publish_status(text, StatusLevel.Warning)
+            return
+        self.log.info(f'client {client.id} publishes {topic} [{channel.schema_name}]')
+        with self._client_lock:
+            self._client_channels[key] = _ClientTopic(topic, channel.schema_name)
+
+    def _accept(self, channel: ClientChannel) -> str:
+        assert self.ros is not None and self.options.client_topics is not None
+        allowed = self.options.client_topics
+        try:
+            topic = self.ros.resolve(channel.topic)
+        except ValueError as exc:
+            raise ClientPublishRefused(f'not a valid topic name ({exc})') from None
+        if topic not in allowed:
+            raise ClientPublishRefused(f'{topic} is not in client_topics {sorted(allowed)}')
+        if channel.encoding != MESSAGE_ENCODING:
+            raise ClientPublishRefused(f'encoding {channel.encoding!r}: only '
+                                       f'{MESSAGE_ENCODING!r} is published')
+        with self._client_lock:
+            users = [c for c in self._client_channels.values() if c.topic == topic]
+            if users and users[0].msgtype != channel.schema_name:
+                raise ClientPublishRefused(f'a client publishes {topic} as {users[0].msgtype}')
+            if not users:
+                self.ros.open_publisher(topic, channel.schema_name)
+        return topic
+
+    def on_client_unadvertise(self, client: Client, client_channel_id: int) -> None:
+        """A client stopped publishing on one of its channels."""
+        key = (client.id, client_channel_id)
+        self._refused.discard(key)
+        with self._client_lock:
+            gone = self._client_channels.pop(key, None)
+            if gone is None:
+                return
+            last = not any(c.topic == gone.topic for c in self._client_channels.values())
+            if last and self.ros is not None:
+                self.ros.close_publisher(gone.topic)
+        self.log.info(f'client {client.id} stopped publishing {gone.topic} '
+                      f'({gone.messages} messages)')
+
+    def on_message_data(self, client: Client, client_channel_id: int, data: bytes) -> None:
+        """A client's message: published on ROS if its channel was accepted."""
+        target = self._client_channels.get((client.id, client_channel_id))
+        if target is None or self.ros is None:
+            return  # a refused channel: its advertise got the reason, once
+        self.ros.publish(target.topic, data)
+        target.messages += 1
+
+    def clients_publishing(self) -> list[str]:
+        """Topics clients publish on now."""
+        with self._client_lock:
+            return sorted({c.topic for c in self._client_channels.values()})
+
+
+def _start_error(options: ServerOptions, sdk_text: str) -> str:
+    where = f'{options.address}:{options.port}'
+    if 'os error 98' in sdk_text or 'Address already in use' in sdk_text:
+        return (f'cannot listen on {where}: port {options.port} is in use (another '
+                'foxglove_server or foxglove_bridge?); choose another with -p port:=N')
+    if 'os error 99' in sdk_text:
+        return f'cannot listen on {where}: {options.address} is not an address of this computer'
+    return f'cannot listen on {where}: {sdk_text}'
+
+
+SDK_LOGGERS = {'foxglove': logging.INFO, 'tungstenite': logging.WARNING}
+"""The SDK's Python loggers (Rust ``log`` records) and the lowest level forwarded of each."""
+
+
+class SdkLogs:
+    """The SDK's log records sent to a ROS logger instead of stderr, until ``close``."""
+
+    def __init__(self, logger: Any) -> None:
+        self.handler = _RosLogHandler(logger)
+        for name, level in SDK_LOGGERS.items():
+            sdk = logging.getLogger(name)
+            sdk.setLevel(level)
+            sdk.addHandler(self.handler)
+            sdk.propagate = False
+
+    def close(self) -> None:
+        """Stop forwarding (before the ROS context goes: rosout would refuse the records)."""
+        for name in SDK_LOGGERS:
+            sdk = logging.getLogger(name)
+            sdk.removeHandler(self.handler)
+            sdk.setLevel(logging.WARNING)
+            sdk.propagate = True
+
+
+class _RosLogHandler(logging.Handler):
+    """A ``logging`` handler writing to a ROS logger (rclpy's ``RcutilsLogger``)."""
+
+    HINT = f' (a client must offer the WebSocket subprotocol {SUBPROTOCOL})'
+
+    def __init__(self, logger: Any) -> None:
+        super().__init__(logging.DEBUG)
+        self.logger = logger
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = record.getMessage()
+        if 'handshake failed' in text:
+            text += self.HINT
+        if record.levelno >= logging.ERROR:
+            self.logger.error(text)
+        elif record.levelno >= logging.WARNING:
+            self.logger.warning(text)
+        else:
+            self.logger.info(text)

@@ -1,0 +1,248 @@
+"""foxglove_server: the live ROS graph on a Foxglove WebSocket server (no ROS on the viewer).
+
+Open ``ws://127.0.0.1:8765`` in Foxglove (desktop or web: Open connection > Foxglove
+WebSocket). Every topic (``topics`` / ``exclude`` regexes) is discovered as it appears and
+advertised as one channel with its ``ros2msg`` schema (the full definition, dependencies
+included, as rosbag2 writes it); the CDR bytes go from DDS to the clients untouched. Each
+subscription's QoS matches the topic's publishers (reliable / transient local iff all of them
+are) and follows them when they change. Transient-local topics (``/tf_static``,
+``frames_static``, ``/map``) reach clients that connect late: their newest messages are kept
+and sent again when a client subscribes.
+
+With ``client_publish:=true`` a client may publish (Foxglove's Teleop panel) on the topics in
+``client_topics`` only; an advertise of any other topic is refused with a log line naming it.
+
+``address`` defaults to loopback: nothing outside this computer gets in unless you say so
+(``-p address:=0.0.0.0``). A port in use (or an address not of this computer) stops the node
+at start with one line naming it and exit status 2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+import ipaddress
+import re
+import signal
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.subscription import Subscription
+
+from planar_robot.bag.ros_qos import subscription_qos
+from planar_robot.bag.types import UnknownTypeError, import_message_class, message_definition
+from planar_robot.graph import TopicDiscovery, TopicFilter, TopicOffer
+from planar_robot.live import (
+    ClientPublishRefused,
+    LiveServer,
+    LiveServerError,
+    ServerOptions,
+    SdkLogs,
+)
+from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.qos import COMMAND
+
+NODE_NAME = 'foxglove_server'
+DEPTH = 100
+"""Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
+READY = 'open {url} in Foxglove'
+"""The start line's text (``{url}`` filled in): what a launcher waits for and shows."""
+
+
+@dataclass
+class _Bridged:
+    """One ROS topic on its channel."""
+
+    name: str
+    type: str
+    qos: QoSProfile
+    subscription: Subscription | None = None
+
+
+def _compile(name: str, pattern: str) -> re.Pattern[str] | None:
+    if not pattern:
+        return None
+    try:
+        return re.compile(pattern)
+    except re.error as exc:
+        raise ConfigError(f'parameter {name!r}: not a regex ({exc}): {pattern!r}') from None
+
+
+def _check_address(address: str) -> None:
+    if address == 'localhost':
+        return
+    try:
+        ipaddress.ip_address(address)
+    except ValueError:
+        raise ConfigError(f"parameter 'address': {address!r} is not an IP address "
+                          '(e.g. 127.0.0.1, or 0.0.0.0 for every interface)') from None
+
+
+class FoxgloveServer(Node):
+    """Bridges discovered topics (raw CDR) to a ``LiveServer``; publishes clients' messages."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        address = declare(self, 'address', '127.0.0.1',
+                          'IP address to listen on (127.0.0.1: this computer only; 0.0.0.0: '
+                          'every interface)', read_only=True)
+        port = declare(self, 'port', 8765, 'TCP port to listen on (0: any free port)',
+                       read_only=True, min_value=0, max_value=65535, integer=True)
+        topics = declare(self, 'topics', '',
+                         'regex (re.search) of the topics to serve; empty: every visible topic',
+                         read_only=True)
+        exclude = declare(self, 'exclude', '', 'regex of topics never to serve; empty: none',
+                          read_only=True)
+        client_publish = declare(self, 'client_publish', False,
+                                 'let clients publish, on client_topics only', read_only=True)
+        client_topics = declare(self, 'client_topics', ['cmd_vel'],
+                                'the topics a client may publish on (with client_publish)',
+                                read_only=True)
+        period = declare(self, 'discovery_period', 0.5, 'seconds between graph polls',
+                         read_only=True, min_value=0.05, max_value=60.0)
+        _check_address(address)
+        topic_filter = TopicFilter(regex=_compile('topics', topics),
+                                   exclude=_compile('exclude', exclude))
+        allowed = None
+        if client_publish:
+            require(all(isinstance(t, str) and t for t in client_topics), 'client_topics',
+                    f'must be topic names, got {client_topics!r}')
+            try:
+                allowed = frozenset(self.resolve(t) for t in client_topics)
+            except ValueError as exc:
+                raise ConfigError(f"parameter 'client_topics': {exc}") from None
+        self._client_publishers: dict[str, Publisher] = {}
+        self.bridged: dict[str, _Bridged] = {}
+        self.discovery = TopicDiscovery(
+            self, topic_filter,
+            skip=lambda name, reason: self.get_logger().warning(f'not serving {name}: {reason}'))
+        self._sdk_logs = SdkLogs(self.get_logger())
+        try:
+            self.live = LiveServer(ServerOptions(address, port, allowed), ros=self,
+                                   log=self.get_logger())
+        except LiveServerError as exc:
+            self._sdk_logs.close()
+            raise ConfigError(str(exc)) from None
+        if address != 'localhost' and not ipaddress.ip_address(address).is_loopback:
+            self.get_logger().warning(f'listening on {address}: other computers can connect')
+        self.get_logger().info(READY.format(url=self.live.url) + (
+            f'; clients may publish on {sorted(allowed)}' if allowed else ''))
+        self.discover()
+        self.create_timer(period, self.discover)
+
+    # -- discovery and forwarding ------------------------------------------------------------
+    def discover(self) -> None:
+        """Serve every new wanted topic; follow the publishers of the served ones."""
+        for offer in self.discovery.poll(self.bridged):
+            self._serve(offer)
+        for topic in self.bridged.values():
+            self._follow(topic, self.discovery.publishers(topic.name))
+
+    def _serve(self, offer: TopicOffer) -> None:
+        cls = import_message_class(offer.type)
+        if cls is None:
+            self.discovery.skip(offer.name, f'type {offer.type} cannot be imported in this '
+                                            'Python')
+            return
+        try:
+            definition = message_definition(offer.type)
+        except UnknownTypeError as exc:
+            self.discovery.skip(offer.name, f'no message definition: {exc}')
+            return
+        qos = subscription_qos(offer.offered_qos, DEPTH)
+        latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        self.live.add_topic(offer.name, offer.type, definition,
+                            latched_keep=len(offer.publishers) if latched else 0)
+        topic = _Bridged(offer.name, offer.type, qos)
+        self._subscribe(topic, cls)
+        self.bridged[offer.name] = topic
+        self.get_logger().info(f'serving {offer.name} [{offer.type}]'
+                               + (' (transient local)' if latched else ''))
+
+    def _subscribe(self, topic: _Bridged, cls: type) -> None:
+        forward = self.live.forward
+
+        def on_message(raw: bytes, info: dict[str, Any]) -> None:
+            forward(topic.name, raw, info['received_timestamp'])
+
+        topic.subscription = self.create_subscription(cls, topic.name, on_message, topic.qos,
+                                                      raw=True)
+
+    def _follow(self, topic: _Bridged, publishers: Sequence[Any]) -> None:
+        """Resubscribe when the publishers' QoS asks for another match; resize the store."""
+        if not publishers:
+            return
+        qos = subscription_qos([p.qos_profile for p in publishers], DEPTH)
+        if self.live.latched.tracks(topic.name):
+            self.live.latched.track(topic.name, len(publishers))
+        if (qos.reliability, qos.durability) == (topic.qos.reliability, topic.qos.durability):
+            return
+        cls = import_message_class(topic.type)
+        assert cls is not None  # it was imported when the topic was first served
+        if topic.subscription is not None:
+            self.destroy_subscription(topic.subscription)
+        topic.qos = qos
+        self._subscribe(topic, cls)
+        self.get_logger().info(f'{topic.name}: publishers changed, now subscribed '
+                               f'{qos.reliability.name.lower()} / '
+                               f'{qos.durability.name.lower()}')
+
+    # -- RosSide: what clients publish ---------------------------------------------------------
+    def resolve(self, topic: str) -> str:
+        """The full name of ``topic`` in this node's namespace (ValueError if invalid)."""
+        try:
+            return self.resolve_topic_name(topic)
+        except rclpy.exceptions.InvalidTopicNameException as exc:
+            raise ValueError(str(exc).splitlines()[0]) from None
+
+    def open_publisher(self, topic: str, msgtype: str) -> None:
+        """Create the publisher of a client's topic; refuse a type the graph disagrees with."""
+        cls = import_message_class(msgtype)
+        if cls is None:
+            raise ClientPublishRefused(f'type {msgtype!r} cannot be imported in this Python')
+        graph = dict(self.get_topic_names_and_types()).get(topic, [])
+        other = [t for t in graph if t != msgtype]
+        if other:
+            raise ClientPublishRefused(f'{topic} is {", ".join(other)} on the ROS graph, '
+                                       f'not {msgtype}')
+        self._client_publishers[topic] = self.create_publisher(cls, topic, COMMAND)
+
+    def publish(self, topic: str, data: bytes) -> None:
+        """Publish a client's CDR message as it came."""
+        self._client_publishers[topic].publish(data)
+
+    def close_publisher(self, topic: str) -> None:
+        """Destroy the publisher of a topic no client publishes on any more."""
+        publisher = self._client_publishers.pop(topic, None)
+        if publisher is not None:
+            self.destroy_publisher(publisher)
+
+    def destroy_node(self) -> None:
+        """Stop the WebSocket server first (clients see it close), then the node."""
+        self._sdk_logs.close()
+        live = getattr(self, 'live', None)
+        if live is not None:
+            live.close()
+        super().destroy_node()
+
+
+def _spin(node: Node) -> None:
+    try:
+        rclpy.spin(node)
+    finally:
+        # Shutting down: a second Ctrl-C must not interrupt closing the server.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``foxglove_server``; returns the exit status."""
+    code = run(FoxgloveServer, args, spin=_spin)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # rclpy's shutdown restored the default
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

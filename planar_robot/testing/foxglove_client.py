@@ -1,0 +1,173 @@
+"""A client of the Foxglove WebSocket protocol, written from its published spec (tests, bench).
+
+The spec (foxglove/ws-protocol ``docs/spec.md``): after the handshake the server sends a JSON
+``serverInfo`` and ``advertise`` messages (channels: ``id``, ``topic``, ``encoding``,
+``schemaName``, ``schema``, ``schemaEncoding``); the client sends ``subscribe``
+(``subscriptions``: ``id``, ``channelId``) and gets binary Message Data frames: opcode ``0x01``,
+uint32 subscription id, uint64 log time (ns), payload (all little-endian). With the
+``clientPublish`` capability a client ``advertise``-s channels and sends binary frames of
+opcode ``0x01``, uint32 client channel id, payload.
+
+A reader thread takes every frame as it arrives and stamps it (``time.time_ns``), so latency
+figures do not depend on when the test looks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import json
+import struct
+import threading
+import time
+from typing import Any, TypeVar
+
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import ClientConnection, connect
+
+from planar_robot.live import SUBPROTOCOL
+
+MESSAGE_DATA = 0x01
+TIME = 0x02
+_DATA_HEADER = struct.Struct('<BIQ')
+_CLIENT_DATA_HEADER = struct.Struct('<BI')
+T = TypeVar('T')
+
+
+@dataclass(frozen=True)
+class Received:
+    """One Message Data frame."""
+
+    topic: str
+    subscription: int
+    log_time: int
+    """ns, as the server logged it."""
+    data: bytes
+    received_ns: int
+    """``time.time_ns()`` when the reader thread got the frame."""
+
+
+class FoxgloveClient:
+    """Connects to ``url`` offering ``subprotocols``; records what the server sends."""
+
+    def __init__(self, url: str, subprotocols: tuple[str, ...] = (SUBPROTOCOL,),
+                 timeout: float = 10.0) -> None:
+        self.ws: ClientConnection = connect(url, subprotocols=list(subprotocols),
+                                            open_timeout=timeout, max_size=None, legacy=True)
+        self.server_info: dict[str, Any] | None = None
+        self.channels: dict[int, dict[str, Any]] = {}
+        """Advertised channels by id (removed when unadvertised)."""
+        self.statuses: list[dict[str, Any]] = []
+        self.messages: list[Received] = []
+        self._topics: dict[int, str] = {}
+        self._next_subscription = 1
+        self._next_client_channel = 1
+        self._changed = threading.Condition()
+        self.closed = False
+        self._reader = threading.Thread(target=self._read, name='foxglove-client', daemon=True)
+        self._reader.start()
+
+    # -- reading -----------------------------------------------------------------------------
+    def _read(self) -> None:
+        try:
+            for frame in self.ws:
+                received_ns = time.time_ns()
+                with self._changed:
+                    if isinstance(frame, bytes):
+                        self._on_binary(frame, received_ns)
+                    else:
+                        self._on_json(json.loads(frame))
+                    self._changed.notify_all()
+        except ConnectionClosed:
+            pass
+        finally:
+            with self._changed:
+                self.closed = True
+                self._changed.notify_all()
+
+    def _on_binary(self, frame: bytes, received_ns: int) -> None:
+        if frame[0] == MESSAGE_DATA:
+            _, sub, log_time = _DATA_HEADER.unpack_from(frame)
+            self.messages.append(Received(self._topics.get(sub, ''), sub, log_time,
+                                          frame[_DATA_HEADER.size:], received_ns))
+
+    def _on_json(self, msg: dict[str, Any]) -> None:
+        op = msg.get('op')
+        if op == 'serverInfo':
+            self.server_info = msg
+        elif op == 'advertise':
+            for channel in msg['channels']:
+                self.channels[channel['id']] = channel
+        elif op == 'unadvertise':
+            for cid in msg['channelIds']:
+                self.channels.pop(cid, None)
+        elif op == 'status':
+            self.statuses.append(msg)
+
+    def wait(self, predicate: Callable[[], T], timeout: float = 10.0) -> T:
+        """Wait until ``predicate()`` (called under the client's lock) is truthy; return it."""
+        deadline = time.monotonic() + timeout
+        with self._changed:
+            while True:
+                value = predicate()
+                if value:
+                    return value
+                left = deadline - time.monotonic()
+                if left <= 0 or self.closed:
+                    why = 'the connection closed' if self.closed else f'{timeout} s passed'
+                    raise TimeoutError(f'condition not met: {why}')
+                self._changed.wait(left)
+
+    def channel(self, topic: str, timeout: float = 10.0) -> dict[str, Any]:
+        """The channel advertised for ``topic`` (waits for it)."""
+        return self.wait(lambda: next((c for c in self.channels.values()
+                                       if c['topic'] == topic), None), timeout)
+
+    def received(self, topic: str) -> list[Received]:
+        """Messages received so far on ``topic``."""
+        with self._changed:
+            return [m for m in self.messages if m.topic == topic]
+
+    # -- sending -----------------------------------------------------------------------------
+    def subscribe(self, *channel_ids: int) -> list[int]:
+        """Subscribe to channels; their subscription ids."""
+        subs = []
+        with self._changed:
+            for cid in channel_ids:
+                sid = self._next_subscription
+                self._next_subscription += 1
+                self._topics[sid] = self.channels[cid]['topic']
+                subs.append({'id': sid, 'channelId': cid})
+        self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
+        return [s['id'] for s in subs]
+
+    def unsubscribe(self, *subscription_ids: int) -> None:
+        """End subscriptions."""
+        self.ws.send(json.dumps({'op': 'unsubscribe', 'subscriptionIds': list(subscription_ids)}))
+
+    def advertise(self, topic: str, schema_name: str, encoding: str = 'cdr') -> int:
+        """Advertise a client channel (clientPublish); its id."""
+        cid = self._next_client_channel
+        self._next_client_channel += 1
+        self.ws.send(json.dumps({'op': 'advertise', 'channels': [
+            {'id': cid, 'topic': topic, 'encoding': encoding, 'schemaName': schema_name}]}))
+        return cid
+
+    def unadvertise(self, *channel_ids: int) -> None:
+        """Withdraw client channels."""
+        self.ws.send(json.dumps({'op': 'unadvertise', 'channelIds': list(channel_ids)}))
+
+    def publish(self, channel_id: int, data: bytes) -> None:
+        """Send one message on a client channel."""
+        self.ws.send(_CLIENT_DATA_HEADER.pack(MESSAGE_DATA, channel_id) + data)
+
+    def close(self) -> None:
+        """Close the connection and wait for the reader."""
+        self.ws.close()
+        self._reader.join(timeout=5.0)
+
+    def __enter__(self) -> FoxgloveClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
