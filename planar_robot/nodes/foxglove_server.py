@@ -39,8 +39,8 @@ from planar_robot.live import (
     ClientPublishRefused,
     LiveServer,
     LiveServerError,
-    ServerOptions,
     SdkLogs,
+    ServerOptions,
 )
 from planar_robot.nodes.common import ConfigError, declare, require, run
 from planar_robot.qos import COMMAND

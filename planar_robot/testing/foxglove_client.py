@@ -16,12 +16,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 import json
 import struct
 import threading
 import time
 from typing import Any, TypeVar
 
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection, connect
 
@@ -31,6 +34,8 @@ MESSAGE_DATA = 0x01
 TIME = 0x02
 _DATA_HEADER = struct.Struct('<BIQ')
 _CLIENT_DATA_HEADER = struct.Struct('<BI')
+POLL = 0.01
+"""Seconds between two checks of a ``wait`` predicate when no frame comes."""
 T = TypeVar('T')
 
 
@@ -105,7 +110,11 @@ class FoxgloveClient:
             self.statuses.append(msg)
 
     def wait(self, predicate: Callable[[], T], timeout: float = 10.0) -> T:
-        """Wait until ``predicate()`` (called under the client's lock) is truthy; return it."""
+        """Wait until ``predicate()`` is truthy; return it.
+
+        Called under the client's lock at each frame received and every ``POLL`` s (for
+        predicates on other state, such as the server's).
+        """
         deadline = time.monotonic() + timeout
         with self._changed:
             while True:
@@ -116,7 +125,7 @@ class FoxgloveClient:
                 if left <= 0 or self.closed:
                     why = 'the connection closed' if self.closed else f'{timeout} s passed'
                     raise TimeoutError(f'condition not met: {why}')
-                self._changed.wait(left)
+                self._changed.wait(min(left, POLL))
 
     def channel(self, topic: str, timeout: float = 10.0) -> dict[str, Any]:
         """The channel advertised for ``topic`` (waits for it)."""
@@ -167,7 +176,28 @@ class FoxgloveClient:
         self._reader.join(timeout=5.0)
 
     def __enter__(self) -> FoxgloveClient:
+        """The client; closed at the end of the block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Close the connection."""
         self.close()
+
+
+@lru_cache(maxsize=64)
+def _schema_store(schema_name: str, schema: str) -> Typestore:
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(schema, schema_name))
+    return store
+
+
+def decode_with_schema(channel: dict[str, Any], data: bytes) -> Any:
+    """Decode CDR ``data`` with only what ``channel`` advertised (as a viewer does).
+
+    A typestore is built from the channel's ``ros2msg`` schema text alone, so a definition
+    missing a dependency fails here.
+    """
+    if channel['schemaEncoding'] != 'ros2msg' or channel['encoding'] != 'cdr':
+        raise ValueError(f'not a ros2msg/cdr channel: {channel}')
+    store = _schema_store(channel['schemaName'], channel['schema'])
+    return store.deserialize_cdr(data, channel['schemaName'])
