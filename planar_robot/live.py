@@ -15,6 +15,7 @@ replay cannot be logged to the new client alone (``LiveServer.on_subscribe``).
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 import logging
 import threading
@@ -301,10 +302,14 @@ SDK_LOGGERS = {'foxglove': logging.INFO, 'tungstenite': logging.WARNING}
 
 
 class SdkLogs:
-    """The SDK's log records sent to a ROS logger instead of stderr, until ``close``."""
+    """The SDK's log records sent to a ROS logger instead of stderr, until ``close``.
 
-    def __init__(self, logger: Any) -> None:
-        self.handler = _RosLogHandler(logger)
+    ``active()`` false (the ROS context shut down by Ctrl-C): warnings go to stderr, the rest
+    is dropped.
+    """
+
+    def __init__(self, logger: Any, active: Callable[[], bool] = lambda: True) -> None:
+        self.handler = _RosLogHandler(logger, active)
         for name, level in SDK_LOGGERS.items():
             sdk = logging.getLogger(name)
             sdk.setLevel(level)
@@ -325,11 +330,16 @@ class _RosLogHandler(logging.Handler):
 
     HINT = f' (a client must offer the WebSocket subprotocol {SUBPROTOCOL})'
 
-    def __init__(self, logger: Any) -> None:
+    def __init__(self, logger: Any, active: Callable[[], bool]) -> None:
         super().__init__(logging.DEBUG)
         self.logger = logger
+        self.active = active
 
     def emit(self, record: logging.LogRecord) -> None:
+        if not self.active():  # the ROS context is gone (Ctrl-C): its logger would complain
+            if record.levelno >= logging.WARNING:
+                logging.lastResort.handle(record)
+            return
         text = record.getMessage()
         if 'handshake failed' in text:
             text += self.HINT

@@ -119,7 +119,7 @@ class FoxgloveServer(Node):
         self.discovery = TopicDiscovery(
             self, topic_filter,
             skip=lambda name, reason: self.get_logger().warning(f'not serving {name}: {reason}'))
-        self._sdk_logs = SdkLogs(self.get_logger())
+        self._sdk_logs = SdkLogs(self.get_logger(), active=self.context.ok)
         try:
             self.live = LiveServer(ServerOptions(address, port, allowed), ros=self,
                                    log=self.get_logger())
@@ -128,10 +128,10 @@ class FoxgloveServer(Node):
             raise ConfigError(str(exc)) from None
         if address != 'localhost' and not ipaddress.ip_address(address).is_loopback:
             self.get_logger().warning(f'listening on {address}: other computers can connect')
-        self.get_logger().info(READY.format(url=self.live.url) + (
-            f'; clients may publish on {sorted(allowed)}' if allowed else ''))
         self.discover()
         self.create_timer(period, self.discover)
+        self.get_logger().info(READY.format(url=self.live.url) + (
+            f'; clients may publish on {sorted(allowed)}' if allowed else ''))
 
     # -- discovery and forwarding ------------------------------------------------------------
     def discover(self) -> None:
