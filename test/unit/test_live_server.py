@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+import os
+from pathlib import Path
 import socket
 import threading
 
@@ -21,6 +23,7 @@ from planar_robot.live import (
     LiveServer,
     LiveServerError,
     ServerOptions,
+    listening_sockets,
     url,
 )
 from planar_robot.testing.fixtures import wait_for
@@ -259,3 +262,36 @@ def test_latched_store_keeps_the_newest_and_resizes() -> None:
     assert store.tracks('/t')
     assert not store.tracks('/other')
     assert store.messages('/other') == []
+
+
+def accepted_socket_nodelay(client_address: tuple[str, int]) -> int | None:
+    """TCP_NODELAY of this process's socket connected to ``client_address`` (the server side)."""
+    for entry in Path('/proc/self/fd').iterdir():
+        try:
+            dup = socket.socket(fileno=os.dup(int(entry.name)))
+        except OSError:
+            continue
+        with dup:
+            try:
+                if dup.type == socket.SOCK_STREAM and dup.getpeername() == client_address:
+                    return dup.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)
+            except OSError:
+                continue
+    return None
+
+
+def test_connections_have_nagle_off(server: LiveServer) -> None:
+    """Else a small message waits for the client's delayed ACK (~40 ms) behind the last one."""
+    assert server.nodelay
+    with FoxgloveClient(server.url) as client:
+        client.wait(lambda: client.server_info)
+        assert accepted_socket_nodelay(client.ws.socket.getsockname()) == 1
+    plain = LiveServer(ServerOptions(port=0))  # the check can fail: a listener left alone
+    try:
+        for listener in listening_sockets(plain.port):
+            listener.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 0)
+        with FoxgloveClient(plain.url) as client:
+            client.wait(lambda: client.server_info)
+            assert accepted_socket_nodelay(client.ws.socket.getsockname()) == 0
+    finally:
+        plain.close()

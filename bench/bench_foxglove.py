@@ -1,0 +1,212 @@
+"""Benchmark: foxglove_server's overhead for the lab's live load, publish -> client receipt.
+
+The lab's topics at the lab's rates come from a publisher process (this file with
+``--publish``): ``/odom`` (Odometry) and the dynamic frame link at 50 Hz (reliable), ``/scan``
+(361-beam LaserScan) and ``/cloud`` (361-point PointCloud2) at 10 Hz (best effort), the static
+mount once (transient local). Each message is serialized once; every publish writes the wall
+time (``time.time_ns``) into its header stamp, so a client's receipt time minus the stamp is
+the latency from the publish to the client's receipt: DDS, the server (rclpy callback, SDK
+channel, WebSocket), loopback TCP and the client's parsing (a Python reader thread stamping
+each frame on arrival; it shares this process's GIL with nothing else).
+
+Figures: latency p50 / p99 / max per topic and over all; the server's CPU (user + system,
+psutil) idle, under the load with no client, and with one client subscribed to everything:
+per message forwarded and in % of one core. Goal: p99 < 5 ms, < 5 % of a core. Asserts
+nothing. About 50 s. The machine is shared: the figures are preliminary, and the CPU other
+processes took during the run is printed beside them. Run: ``source setup.bash && python
+bench/bench_foxglove.py [--seconds 20]``. DDS stays on loopback, on a private domain id.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+import re
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import numpy as np  # noqa: E402
+import psutil  # noqa: E402
+
+from planar_robot.processes import Process, claim_domain_id, domain_env  # noqa: E402
+from planar_robot.testing.foxglove_client import FoxgloveClient  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# The frame links' topics, named once (the move to /tf, /tf_static changes these lines).
+FRAMES = '/frames'
+FRAMES_STATIC = '/frames_static'
+RATES = {'/odom': 50.0, FRAMES: 50.0, '/scan': 10.0, '/cloud': 10.0}
+TICK = 1.0 / 50.0
+STAMP = struct.Struct('<iI')
+"""A header's stamp (sec, nanosec) right after the 4-byte CDR encapsulation header."""
+SETTLE = 2.0
+"""Seconds of load before a measurement starts (discovery, first messages)."""
+
+
+# -- the load ---------------------------------------------------------------------------------
+def publish(seconds: float) -> None:
+    """The publisher process: the lab's topics at the lab's rates for ``seconds``."""
+    import rclpy
+    from rclpy.serialization import serialize_message
+
+    from planar_robot import adapters
+    from planar_robot.projection import cloud_array, project_scan
+    from planar_robot.qos import LATCHED, SENSOR, STATE
+    from planar_robot.scan import angle_increment_for, load_scan
+    from planar_robot.se2 import pose_to_matrix
+
+    rclpy.init()
+    node = rclpy.create_node('bench_lab_load')
+    ranges = load_scan(ROOT / 'data' / 'laserscan.dat')[0]
+    inc = angle_increment_for(ranges.size, -math.pi / 2, math.pi / 2)
+    robot, mount = np.array([5.0, -7.0, -math.pi / 4]), np.array([0.2, 0.0, math.pi])
+    laser2odom = pose_to_matrix(*robot) @ pose_to_matrix(*mount)
+    points, index = project_scan(ranges, -math.pi / 2, inc, 0.02, 30.0, laser2odom)
+    zeros = np.zeros(6)
+    messages = {
+        '/odom': adapters.odometry(robot, 0.0, 0.0, 'odom', 'base_link', 0, zeros, zeros),
+        FRAMES: adapters.pose_to_transform(robot, 'odom', 'base_link', 0),
+        '/scan': adapters.laser_scan(ranges, 'laser', 0, -math.pi / 2, inc, 0.02, 30.0),
+        '/cloud': adapters.point_cloud(cloud_array(points, index), 'odom', 0),
+    }
+    qos = {'/odom': STATE, FRAMES: STATE, '/scan': SENSOR, '/cloud': SENSOR}
+    pubs = {t: node.create_publisher(type(m), t, qos[t]) for t, m in messages.items()}
+    raw = {t: bytearray(serialize_message(m)) for t, m in messages.items()}
+    static = node.create_publisher(type(messages[FRAMES]), FRAMES_STATIC, LATCHED)
+    static.publish(adapters.pose_to_transform(mount, 'base_link', 'laser', time.time_ns()))
+    every = {t: round(1.0 / (rate * TICK)) for t, rate in RATES.items()}
+    start = time.monotonic()
+    k = 0
+    try:
+        while time.monotonic() - start < seconds:
+            for topic, pub in pubs.items():
+                if k % every[topic] == 0:
+                    STAMP.pack_into(raw[topic], 4, *divmod(time.time_ns(), 1_000_000_000))
+                    pub.publish(bytes(raw[topic]))
+            k += 1
+            time.sleep(max(0.0, start + k * TICK - time.monotonic()))
+    except KeyboardInterrupt:
+        pass  # the benchmark is done with the load
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+# -- measuring --------------------------------------------------------------------------------
+def cpu_seconds(proc: psutil.Process) -> float:
+    times = proc.cpu_times()
+    return times.user + times.system
+
+
+def others_busy(before: psutil._common.scputimes, after: psutil._common.scputimes,
+                ours: float) -> float:
+    """Cores other processes kept busy between two ``psutil.cpu_times()`` samples."""
+    busy = sum(getattr(after, f) - getattr(before, f) for f in before._fields
+               if f not in ('idle', 'iowait', 'guest', 'guest_nice'))
+    wall = sum(getattr(after, f) - getattr(before, f) for f in before._fields
+               if f not in ('guest', 'guest_nice')) / psutil.cpu_count()
+    return max(0.0, busy - ours) / max(wall, 1e-9)
+
+
+def measure(server: psutil.Process, seconds: float) -> tuple[float, float, float]:
+    """Server CPU seconds, wall seconds, and other processes' cores over ``seconds``."""
+    cpu0, all0, t0 = cpu_seconds(server), psutil.cpu_times(), time.monotonic()
+    me0 = cpu_seconds(psutil.Process())
+    time.sleep(seconds)
+    cpu1, all1, t1 = cpu_seconds(server), psutil.cpu_times(), time.monotonic()
+    me1 = cpu_seconds(psutil.Process())
+    return cpu1 - cpu0, t1 - t0, others_busy(all0, all1, (cpu1 - cpu0) + (me1 - me0))
+
+
+def percentiles(values: list[float]) -> str:
+    a = np.asarray(values) * 1e3
+    return (f'{np.percentile(a, 50):7.3f} {np.percentile(a, 99):7.3f} {a.max():7.3f} ms'
+            if a.size else '   no messages')
+
+
+def main() -> None:
+    """Start the server and the load, measure, print."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=20.0, help='each measurement (s)')
+    parser.add_argument('--publish', type=float, metavar='S', help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.publish is not None:
+        publish(args.publish)
+        return
+    logs = Path(tempfile.mkdtemp(prefix='bench_foxglove_'))
+    with claim_domain_id() as did:
+        env = domain_env(did)
+        server = Process('foxglove_server', ['--ros-args', '-p', 'port:=0'], env, logs)
+        load: subprocess.Popen[str] | None = None
+        try:
+            deadline = time.monotonic() + 20
+            while not (found := re.search(r'open (ws://\S+) in Foxglove', server.output)):
+                if time.monotonic() > deadline or server.exited() is not None:
+                    raise SystemExit(f'foxglove_server did not start:\n{server.tail()}')
+                time.sleep(0.05)
+            url = found.group(1)
+            ps = psutil.Process(server.popen.pid)
+            idle = measure(ps, min(5.0, args.seconds))
+            total = SETTLE + 2 * args.seconds + SETTLE + 10
+            load = subprocess.Popen([sys.executable, __file__, '--publish', str(total)],
+                                    env=env, stdout=subprocess.DEVNULL)
+            while not all(f'serving {t} ' in server.output for t in [*RATES, FRAMES_STATIC]):
+                if time.monotonic() > deadline + 20:
+                    raise SystemExit(f'the topics were not served:\n{server.tail()}')
+                time.sleep(0.05)
+            time.sleep(SETTLE)
+            no_client = measure(ps, args.seconds)
+            with FoxgloveClient(url) as client:
+                topics = [*RATES, FRAMES_STATIC]
+                client.subscribe(*[client.channel(t)['id'] for t in topics])
+                time.sleep(SETTLE)
+                start_ns = time.time_ns()
+                n0 = len(client.messages)
+                with_client = measure(ps, args.seconds)
+                got = [m for m in client.messages[n0:] if m.received_ns >= start_ns]
+        finally:
+            if load is not None:
+                load.send_signal(signal.SIGINT)
+                load.wait(timeout=15)
+            server.stop()
+    report(got, idle, no_client, with_client, args.seconds)
+
+
+def report(got: list, idle: tuple[float, float, float], no_client: tuple[float, float, float],
+           with_client: tuple[float, float, float], seconds: float) -> None:
+    """Print the latency table and the CPU figures."""
+    print(f'foxglove_server, lab load: {", ".join(f"{t} {r:.0f} Hz" for t, r in RATES.items())}'
+          f', {FRAMES_STATIC} once; one client, {seconds:.0f} s per measurement')
+    print(f'\n{"latency publish -> client":<27} {"msgs":>6} {"expected":>8}   '
+          f'{"p50":>7} {"p99":>7} {"max":>7}')
+    every: list[float] = []
+    for topic, rate in RATES.items():
+        lat = [(m.received_ns - (lambda s: s[0] * 1_000_000_000 + s[1])(
+            STAMP.unpack_from(m.data, 4))) / 1e9 for m in got if m.topic == topic]
+        every += lat
+        print(f'{topic:<27} {len(lat):>6} {rate * seconds:>8.0f}   {percentiles(lat)}')
+    print(f'{"all":<27} {len(every):>6} {sum(RATES.values()) * seconds:>8.0f}   '
+          f'{percentiles(every)}')
+    p99 = float(np.percentile(np.asarray(every), 99)) * 1e3 if every else math.nan
+    print(f'goal: p99 < 5 ms: {"met" if p99 < 5 else "NOT met"} ({p99:.2f} ms)')
+
+    print(f'\n{"server CPU":<27} {"% core":>7} {"us/msg":>8}   other processes (cores)')
+    rows = [('idle (no topics, no client)', idle, 0), ('load, no client', no_client, 0),
+            ('load, one client', with_client, len(every))]
+    for name, (cpu, wall, others), msgs in rows:
+        per = f'{cpu / msgs * 1e6:8.0f}' if msgs else f'{"":>8}'
+        print(f'{name:<27} {100 * cpu / wall:7.2f} {per}   {others:.2f}')
+    share = 100 * with_client[0] / with_client[1]
+    print(f'goal: < 5 % of a core with a client: {"met" if share < 5 else "NOT met"} '
+          f'({share:.2f} %); preliminary: shared 2-core machine')
+
+
+if __name__ == '__main__':
+    main()
