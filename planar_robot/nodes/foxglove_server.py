@@ -27,6 +27,7 @@ import signal
 from typing import Any
 
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -163,13 +164,21 @@ class FoxgloveServer(Node):
                                + (' (transient local)' if latched else ''))
 
     def _subscribe(self, topic: _Bridged, cls: type) -> None:
+        """A raw subscription forwarding to the channel.
+
+        No QoS event handlers: rclpy's default ones (incompatible QoS or type) are two more
+        waitables per topic in every executor wait, a quarter of the server's CPU under the lab
+        load, and cannot fire: the QoS asked is what every publisher offers or less, and a topic
+        of several types is not served.
+        """
         forward = self.live.forward
 
         def on_message(raw: bytes, info: dict[str, Any]) -> None:
             forward(topic.name, raw, info['received_timestamp'])
 
-        topic.subscription = self.create_subscription(cls, topic.name, on_message, topic.qos,
-                                                      raw=True)
+        topic.subscription = self.create_subscription(
+            cls, topic.name, on_message, topic.qos, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
     def _follow(self, topic: _Bridged, publishers: Sequence[Any]) -> None:
         """Resubscribe when the publishers' QoS asks for another match; resize the store."""
