@@ -1,0 +1,66 @@
+"""config/foxglove_layout.json: a Foxglove layout whose panels show the lab's topics."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from ament_index_python.packages import get_package_share_directory
+
+from planar_robot.bag.types import typestore
+
+ROOT = Path(__file__).resolve().parents[2]
+LAYOUT = json.loads((ROOT / 'config' / 'foxglove_layout.json').read_text())
+
+
+def panels(node: Any) -> list[str]:
+    """Panel ids in a layout tree (a mosaic of first/second splits)."""
+    if isinstance(node, str):
+        return [node]
+    return panels(node['first']) + panels(node['second'])
+
+
+def field_type(msgtype: str, path: list[str]) -> str:
+    """The type at ``path`` (field names) inside ``msgtype``, from rosbags' Jazzy typestore."""
+    store = typestore()
+    current: Any = msgtype
+    for name in path:
+        _, detail = dict(store.fielddefs[current][1])[name]  # KeyError: no such field
+        current = detail  # a nested type name, or (base type, size)
+    return current[0] if isinstance(current, tuple) else current
+
+
+def test_every_panel_in_the_layout_is_configured() -> None:
+    placed = panels(LAYOUT['layout'])
+    assert sorted(placed) == sorted(LAYOUT['configById'])
+    assert {p.split('!')[0] for p in placed} == {'3D', 'Plot', 'RosOut'}
+
+
+def test_the_3d_panel_is_fixed_in_odom_with_cloud_and_scan() -> None:
+    three_d = next(v for k, v in LAYOUT['configById'].items() if k.startswith('3D!'))
+    assert three_d['followTf'] == 'odom'
+    assert three_d['followMode'] == 'follow-none'
+    assert all(three_d['topics'][t]['visible'] for t in ('/cloud', '/scan'))
+    assert all(three_d['transforms'][f'frame:{f}']['visible']
+               for f in ('odom', 'base_link', 'laser'))
+
+
+def test_the_plot_paths_are_odometry_fields() -> None:
+    plot = next(v for k, v in LAYOUT['configById'].items() if k.startswith('Plot!'))
+    values = [p['value'] for p in plot['paths']]
+    assert values == ['/odom.pose.pose.position.x', '/odom.pose.pose.position.y']
+    for value in values:
+        topic, *path = value.split('.')
+        assert topic == '/odom'
+        assert field_type('nav_msgs/msg/Odometry', path) == 'float64'
+
+
+def test_the_log_panel_shows_rosout() -> None:
+    log = next(v for k, v in LAYOUT['configById'].items() if k.startswith('RosOut!'))
+    assert log['topicToRender'] == '/rosout'
+
+
+def test_the_layout_is_installed() -> None:
+    share = Path(get_package_share_directory('planar_robot'))
+    assert json.loads((share / 'config' / 'foxglove_layout.json').read_text()) == LAYOUT
