@@ -21,7 +21,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- mcap, rosbags, zstandard and matplotlib are pip requirements (requirements.txt) -->
+  <!-- mcap, rosbags, zstandard, matplotlib and foxglove-sdk are pip requirements (requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -23,7 +23,6 @@ import argparse
 import math
 import os
 from pathlib import Path
-import re
 import signal
 import struct
 import subprocess
@@ -36,6 +35,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
+from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args  # noqa: E402
 from planar_robot.processes import Process, claim_domain_id, domain_env  # noqa: E402
 from planar_robot.testing.foxglove_client import FoxgloveClient  # noqa: E402
 
@@ -143,11 +143,11 @@ def main() -> None:
     logs = Path(tempfile.mkdtemp(prefix='bench_foxglove_'))
     with claim_domain_id() as did:
         env = domain_env(did)
-        server = Process('foxglove_server', ['--ros-args', '-p', 'port:=0'], env, logs)
+        server = Process('foxglove_server', server_args(0), env, logs)
         load: subprocess.Popen[str] | None = None
         try:
             deadline = time.monotonic() + 20
-            while not (found := re.search(r'open (ws://\S+) in Foxglove', server.output)):
+            while not (found := READY_PATTERN.search(server.output)):
                 if time.monotonic() > deadline or server.exited() is not None:
                     raise SystemExit(f'foxglove_server did not start:\n{server.tail()}')
                 time.sleep(0.05)

@@ -50,7 +50,22 @@ NODE_NAME = 'foxglove_server'
 DEPTH = 100
 """Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
 READY = 'open {url} in Foxglove'
-"""The start line's text (``{url}`` filled in): what a launcher waits for and shows."""
+"""The start line's text (``{url}`` filled in), logged once the server listens."""
+READY_PATTERN = re.compile(r'open (ws://\S+) in Foxglove')
+"""Finds the URL in the server's output (group 1): what a launcher waits for and shows."""
+
+
+def server_args(port: int = 8765, address: str = '127.0.0.1', *params: str) -> list[str]:
+    """The arguments of ``foxglove_server`` (after the executable) for ``port``, ``address``.
+
+    ``params`` are more ``name:=value`` parameters. For launchers (``lab_demo --live``): run
+    the executable with these in the graph's domain, wait for ``READY_PATTERN`` in its output,
+    show the URL.
+    """
+    args = ['--ros-args', '-p', f'port:={port}', '-p', f'address:={address}']
+    for param in params:
+        args += ['-p', param]
+    return args
 
 
 @dataclass

@@ -27,6 +27,7 @@ from std_msgs.msg import String
 from planar_robot import adapters
 from planar_robot.bag.types import TF_TYPE, message_definition
 from planar_robot.graph import TopicFilter
+from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args
 from planar_robot.qos import LATCHED, SENSOR
 from planar_robot.room import load_room
 from planar_robot.scan import load_scan
@@ -69,15 +70,12 @@ def yaw_diff(a: float, b: float) -> float:
 
 def start_server(spawn: Any, *params: str) -> tuple[Any, str]:
     """foxglove_server on a free port (``port:=0``); the process and the URL it prints."""
-    args = ['--ros-args', '-p', 'port:=0']
-    for p in params:
-        args += ['-p', p]
-    proc = spawn('foxglove_server', *args)
+    proc = spawn('foxglove_server', *server_args(0, '127.0.0.1', *params))
 
     def ready() -> str | None:
         if proc.exited() is not None:
             raise AssertionError(f'foxglove_server exited {proc.exited()}:\n{proc.tail()}')
-        found = re.search(r'open (ws://\S+) in Foxglove', proc.output)
+        found = READY_PATTERN.search(proc.output)
         return found.group(1) if found else None
 
     return proc, wait_for(ready, STARTUP)
