@@ -96,6 +96,9 @@ def test_a_late_client_sees_the_lab_scene(spawn: Any, node: Any, spin: Any) -> N
     spawn('scan_to_world')
     _, url = start_server(spawn)
     wait_for(lambda: mount_seen, STARTUP, spin=spin)  # the mount was published (once)
+    with FoxgloveClient(url) as witness:  # once it has the mount, so has the server
+        witness.subscribe(witness.channel(FRAMES_STATIC, STARTUP)['id'])
+        first(witness, FRAMES_STATIC)
     topics = ['/odom', FRAMES, FRAMES_STATIC, '/scan', '/cloud']
     with FoxgloveClient(url) as client:
         connected_ns = time.time_ns()
