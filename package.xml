@@ -24,7 +24,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pil</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
-  <!-- mcap, rosbags and zstandard have no apt rosdep key: requirements-workspace.txt
+  <!-- mcap, rosbags, zstandard and foxglove-sdk have no apt rosdep key: requirements-workspace.txt
        (rosbags' python3-rosbags-pip key would pip-install it system-wide; the README's
        recipe keeps every pip package in one venv instead) -->
 

@@ -13,7 +13,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml', 'requirements-workspace.txt']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
         ('share/' + package_name + '/data', glob('data/*.dat') + glob('data/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
@@ -29,6 +29,7 @@ setup(
             'drive_script = planar_robot.entry:drive_script',
             'scan_replayer = planar_robot.entry:scan_replayer',
             'scan_to_world = planar_robot.entry:scan_to_world',
+            'foxglove_server = planar_robot.entry:foxglove_server',
             'bag_record = planar_robot.entry:bag_record',
             'bag_play = planar_robot.entry:bag_play',
             'bag_info = planar_robot.entry:bag_info',
