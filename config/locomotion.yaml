@@ -29,5 +29,5 @@ diffdrive_sim:
 drive_script:
   ros__parameters:
     start_delay: 0.5     # s from "wheel_cmd has its subscribers" to the first action
-    lead_time: 0.2       # s each stamped command is sent ahead (< the sim's look_ahead)
+    lead_time: 0.5       # s each stamped command is sent ahead (< the sim's look_ahead)
     stream_rate: 20.0    # Hz within an action (> 1 / the sim's cmd_timeout)
