@@ -1,0 +1,215 @@
+"""The frame chain for laser scans, shared by ``scan_to_world`` and ``scan_to_map``.
+
+``ScanLookup`` keeps a frame graph (core ``frames``) fed by ``/tf`` (dynamic links) and
+``/tf_static`` (the mount), as a tf2 listener would, and looks up ``global_frame <- laser``
+at each scan's stamp, interpolated between pose samples, and per beam (``stamp + i *
+time_increment``) when ``time_increment`` != 0. A scan whose chain is not covered yet waits in
+a bounded queue, retried whenever a frame arrives and on a timer, for up to ``wait_timeout``
+s (node clock); then it is dropped with a throttled warning naming the missing link. A scan
+that can never be looked up (bad fields, older than every sample of the chain) is dropped at
+once. Every scan looked up goes to the node's handler with its transforms (``ScanFrames``);
+a handler refusing it raises ``BadScan`` (dropped the same way, with its reason).
+
+The parameters (``declare_lookup_parameters``): ``global_frame`` (odom), ``sensor_frame``
+('' = each scan's frame), ``wait_timeout`` (0.5 s), ``queue_size`` (20), ``buffer_length``
+(10 s), all read-only.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import LaserScan
+
+from planar_robot import adapters
+from planar_robot._typing import SECOND_NS, Array
+from planar_robot.frames import ExtrapolationError, FrameError, FrameGraph
+from planar_robot.nodes.common import ThrottledWarnings, declare, require
+from planar_robot.nodes.tf import FrameListener
+from planar_robot.projection import beam_stamps
+
+__all__ = ['RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames', 'ScanLookup',
+           'declare_lookup_parameters']
+
+RETRY_PERIOD = 0.05
+"""Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
+
+
+class BadScan(ValueError):
+    """A scan that can never be used; the message says why (it ends the log line)."""
+
+
+@dataclass(frozen=True)
+class LookupParameters:
+    """The lookup's parameters, as declared on the node."""
+
+    global_frame: str
+    """Frame the scans are looked up in (the chain must reach it)."""
+    sensor_frame: str
+    """The scans' frame; '' uses each scan's ``header.frame_id``."""
+    wait_timeout: float
+    """How long a scan may wait for its transforms, s."""
+    queue_size: int
+    """Scans waiting for transforms, at most."""
+    buffer_length: float
+    """Frame history kept, s."""
+
+    @property
+    def wait_ns(self) -> int:
+        """``wait_timeout`` in ns."""
+        return int(round(self.wait_timeout * SECOND_NS))
+
+    @property
+    def history_ns(self) -> int:
+        """``buffer_length`` in ns."""
+        return int(round(self.buffer_length * SECOND_NS))
+
+
+def declare_lookup_parameters(node: Node) -> LookupParameters:
+    """Declare the lookup's parameters on ``node`` (descriptors, ranges, read-only)."""
+    global_frame = declare(node, 'global_frame', 'odom',
+                           'frame the scans are looked up in (the chain must reach it)',
+                           read_only=True)
+    sensor_frame = declare(node, 'sensor_frame', '',
+                           "the scans' frame; '' uses each scan's header.frame_id",
+                           read_only=True)
+    wait = declare(node, 'wait_timeout', 0.5,
+                   'how long a scan may wait for its transforms (s) before it is dropped',
+                   min_value=0.0, max_value=60.0, read_only=True)
+    queue_size = declare(node, 'queue_size', 20, 'scans waiting for transforms, at most',
+                         min_value=1, max_value=10000, integer=True, read_only=True)
+    history = declare(node, 'buffer_length', 10.0, 'frame history kept (s)',
+                      min_value=0.1, max_value=3600.0, read_only=True)
+    require(bool(global_frame), 'global_frame', 'must be a frame id, got an empty one')
+    return LookupParameters(global_frame, sensor_frame, float(wait), int(queue_size),
+                            float(history))
+
+
+class ScanFrames(NamedTuple):
+    """A scan's arrays and its transforms into the global frame."""
+
+    stamp_ns: int
+    """The scan's header stamp (beam 0's time), ns."""
+    ranges: Array
+    """``(N,)`` ranges, m (float64 of the message's float32)."""
+    intensities: Array | None
+    """``(N,)`` intensities, or None unless there is one per range."""
+    laser2global: Array
+    """``(3, 3)`` for the whole scan (``time_increment == 0``) or ``(N, 3, 3)``, one per beam;
+    rigid by construction (the frame graph's)."""
+
+
+@dataclass
+class _Pending:
+    msg: LaserScan
+    received_ns: int
+    error: str = ''
+
+
+class ScanLookup:
+    """Scans in (``add``), each handed with its transforms to ``handle`` once they are known.
+
+    ``handle(msg, frames)`` runs in the executor's thread, in arrival order of the scans that
+    became ready together; it may raise ``BadScan`` to drop the scan with a warning.
+    """
+
+    def __init__(self, node: Node, params: LookupParameters,
+                 handle: Callable[[LaserScan, ScanFrames], None]) -> None:
+        self.params = params
+        self.graph = FrameGraph(history_ns=params.history_ns)
+        self._node = node
+        self._handle = handle
+        self._pending: deque[_Pending] = deque()
+        self._dropped = 0
+        self._warn = ThrottledWarnings(node.get_logger())
+        self.frames = FrameListener(node, self.graph, on_update=self.process)
+        self._timer = node.create_timer(RETRY_PERIOD, self.process)
+
+    @property
+    def dropped(self) -> int:
+        """Scans dropped so far (bad, expired or pushed out of the queue)."""
+        return self._dropped
+
+    @property
+    def pending(self) -> int:
+        """Scans waiting for their transforms."""
+        return len(self._pending)
+
+    def add(self, msg: LaserScan) -> None:
+        """Queue the scan and try everything pending (the ``scan`` subscription's callback)."""
+        self._pending.append(_Pending(msg, self._node.get_clock().now().nanoseconds))
+        if len(self._pending) > self.params.queue_size:
+            old = self._pending.popleft()
+            self._drop(old, 'queue full', f'the queue is full ({self.params.queue_size} scans '
+                       f'waiting); last error: {old.error or "none"}')
+        self.process()
+
+    def process(self) -> None:
+        """Hand on every pending scan whose chain is covered; drop the expired ones."""
+        now = self._node.get_clock().now().nanoseconds
+        waiting: deque[_Pending] = deque()
+        wait_ns = self.params.wait_ns
+        for item in self._pending:
+            try:
+                frames = self.lookup(item.msg)
+            except BadScan as exc:
+                self._drop(item, 'bad', str(exc))
+                continue
+            except FrameError as exc:
+                item.error = str(exc)
+                if now - item.received_ns >= wait_ns:
+                    self._drop(item, 'no transform', f'no transform '
+                               f'{self.params.global_frame!r} <- {self.frame_of(item.msg)!r} '
+                               f'after {wait_ns / SECOND_NS:g} s: {exc}')
+                else:
+                    waiting.append(item)
+                continue
+            try:
+                self._handle(item.msg, frames)
+            except BadScan as exc:
+                self._drop(item, 'bad', str(exc))
+        self._pending = waiting
+
+    def lookup(self, msg: LaserScan) -> ScanFrames:
+        """The scan's arrays and transforms; ``FrameError`` while the chain does not cover it.
+
+        Raises ``BadScan`` for a scan that never can be looked up: bad fields, or older than
+        every sample of the chain.
+        """
+        ranges, intensities = adapters.scan_arrays(msg)
+        stamp_ns = adapters.stamp_to_ns(msg.header.stamp)
+        try:
+            stamps = (beam_stamps(stamp_ns, ranges.size, msg.time_increment)
+                      if msg.time_increment != 0.0 else stamp_ns)
+            laser2global = self.graph.lookup(self.params.global_frame, self.frame_of(msg),
+                                             stamps)
+        except ExtrapolationError as exc:
+            span = self.graph.time_range(exc.child)
+            if span is not None and int(np.min(stamps)) < span[0]:
+                raise BadScan(f'older than every sample of the chain: {exc}') from None
+            raise
+        except FrameError:
+            raise
+        except ValueError as exc:
+            raise BadScan(f'bad scan: {exc}') from None
+        return ScanFrames(stamp_ns, ranges, intensities, laser2global)
+
+    def frame_of(self, msg: LaserScan) -> str:
+        """The scan's frame: ``sensor_frame`` if set, else its header's."""
+        return self.params.sensor_frame or msg.header.frame_id
+
+    def clear(self) -> None:
+        """Forget every link and every pending scan (a clock jump: the old times are void)."""
+        self.graph.clear()
+        self._pending.clear()
+
+    def _drop(self, item: _Pending, kind: str, reason: str) -> None:
+        self._dropped += 1
+        stamp = adapters.stamp_to_ns(item.msg.header.stamp) / SECOND_NS
+        self._warn(kind, f'dropped the scan stamped {stamp:.3f} s '
+                   f'({self._dropped} dropped so far): {reason}')
