@@ -8,14 +8,14 @@ import functools
 
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import TransformStamped, Twist
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
 import numpy as np
 from numpy.typing import NDArray
 from sensor_msgs.msg import JointState, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
-from planar_robot._typing import SECOND_NS, stamp_to_ns
+from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.se2 import planar_yaw, quaternion_to_yaw, yaw_to_quaternion
 
 
@@ -206,3 +206,67 @@ def point_cloud_array(msg: PointCloud2) -> np.ndarray:
         'itemsize': msg.point_step,
     })
     return np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)
+
+
+def map_metadata(resolution: float, width: int, height: int, origin: NDArray[np.float64],
+                 stamp_ns: int) -> MapMetaData:
+    """``nav_msgs/MapMetaData`` of a ``width`` x ``height`` grid of ``resolution`` m cells.
+
+    ``origin``: ``(2,)`` world position (m) of cell (0, 0)'s lower-left corner (the grid is
+    not rotated: identity orientation); ``map_load_time``: ``stamp_ns``.
+    """
+    info = MapMetaData()
+    info.map_load_time.sec, info.map_load_time.nanosec = divmod(int(stamp_ns), SECOND_NS)
+    info.resolution = float(resolution)
+    info.width = int(width)
+    info.height = int(height)
+    info.origin.position.x = float(origin[0])
+    info.origin.position.y = float(origin[1])
+    return info
+
+
+def occupancy_grid(values: NDArray[np.int8], resolution: float, origin: NDArray[np.float64],
+                   frame_id: str, stamp_ns: int) -> OccupancyGrid:
+    """A ``nav_msgs/OccupancyGrid`` of ``(height, width)`` int8 values (-1, 0..100).
+
+    ``values[j, i]`` is cell ``(i, j)`` (row-major, x fastest, as the message's ``data``);
+    ``origin`` and the stamp as in ``map_metadata`` (the header and ``map_load_time`` both get
+    ``stamp_ns``). ``data`` is set as an ``array.array('b')`` filled from the array's buffer:
+    the generated setter takes it as it is when ``ROS_PYTHON_CHECK_FIELDS=1`` and copies it
+    at C speed otherwise, where it walks a numpy array element by element in Python (and
+    refuses it, and ``bytes``, under the checks): 5 us against 6 ms for 10^5 cells.
+    """
+    grid = np.asarray(values)
+    if grid.dtype != np.int8 or grid.ndim != 2:
+        raise ValueError(f'values must be a (height, width) int8 array, got {grid.dtype} '
+                         f'{grid.shape}')
+    height, width = grid.shape
+    msg = OccupancyGrid()
+    stamp = msg.header.stamp
+    stamp.sec, stamp.nanosec = divmod(int(stamp_ns), SECOND_NS)
+    msg.header.frame_id = frame_id
+    msg.info = map_metadata(resolution, width, height, origin, stamp_ns)
+    data = array.array('b')
+    data.frombytes(np.ascontiguousarray(grid))
+    msg.data = data
+    return msg
+
+
+def occupancy_grid_arrays(msg: OccupancyGrid) -> tuple[NDArray[np.int8], float, Array]:
+    """``(values (height, width) int8, resolution m, origin (2,) m)`` of an ``OccupancyGrid``.
+
+    Raises ``ValueError`` when ``data`` does not hold ``width * height`` cells or the grid's
+    origin is rotated (the project's grids never are).
+    """
+    info = msg.info
+    width, height = int(info.width), int(info.height)
+    values = np.frombuffer(msg.data, dtype=np.int8) if isinstance(msg.data, array.array) \
+        else np.asarray(msg.data, dtype=np.int8)
+    if values.size != width * height:
+        raise ValueError(f'OccupancyGrid data holds {values.size} cells, not width x height = '
+                         f'{width} x {height}')
+    q = info.origin.orientation
+    if (q.x, q.y, q.z) != (0.0, 0.0, 0.0):
+        raise ValueError(f'OccupancyGrid origin is rotated ({q.x}, {q.y}, {q.z}, {q.w})')
+    origin = np.array([info.origin.position.x, info.origin.position.y])
+    return values.reshape(height, width).copy(), float(info.resolution), origin

@@ -42,6 +42,11 @@ share of seen boundary cells that are occupied; ``recall_one_cell`` the share th
 occupied cell in their 3 x 3 neighbourhood (the one-cell tolerance precision has: a wall
 oblique to the grid crosses two cells per column, and the thin side of such a cell is
 crossed by beams that end on the wall in the next cell, so it may rightly end up free).
+Given the *true hit points* (``seen_points``: where the beams really met the walls, e.g.
+``Room.hit_points`` ray-cast from the laser's true pose at each beam's time, independent of
+the map and of the measured ranges), ``recall_hits`` is the share of the cells holding at
+least one true hit point that are occupied: the cells the laser saw of the walls, however
+thin the sliver of wall they hold (a cell outside the grid counts as not occupied).
 """
 
 from __future__ import annotations
@@ -456,23 +461,24 @@ def _crop(flat: NDArray[np.int64], lo: NDArray[np.int64], width: int, w_lo: NDAr
 
 
 def scan_rays(ranges: ArrayLike, angle_min: float, angle_increment: float, range_min: float,
-              range_max: float, laser2global: ArrayLike,
-              free_no_return: bool = False) -> tuple[Array, Array, NDArray[np.bool_]]:
+              range_max: float, laser2global: ArrayLike, free_no_return: bool = False,
+              check: bool = True) -> tuple[Array, Array, NDArray[np.bool_]]:
     """A laser scan's beams as ``integrate`` arguments ``(origins, endpoints, hit)``.
 
     Valid beams (``scan.valid_mask``: finite, ``range_min <= r <= range_max``) are returns.
     With ``free_no_return``, beams with no return (``r = +inf``, REP-117) become free-space
     beams ending at ``range_max`` (needs a finite ``range_max``); other beams (NaN, -inf,
     finite but out of bounds) give nothing. ``laser2global``: ``(3, 3)`` or ``(N, 3, 3)``
-    (per beam, as ``projection.project_scan``). Returns ``(2,)`` or ``(M, 2)`` origins (m),
-    ``(M, 2)`` endpoints (m, global frame) and ``(M,)`` hit flags, in beam order.
+    (per beam, as ``projection.project_scan``; ``check=False`` skips its rigidity check, for
+    a frame graph's lookups). Returns ``(2,)`` or ``(M, 2)`` origins (m), ``(M, 2)``
+    endpoints (m, global frame) and ``(M,)`` hit flags, in beam order.
     """
     r = np.asarray(ranges, dtype=np.float64)
     no_return = np.isposinf(r) if free_no_return else np.zeros(r.shape, dtype=bool)
     if np.any(no_return):
         r = np.where(no_return, float(range_max), r)
     endpoints, index = project_scan(r, angle_min, angle_increment, range_min, range_max,
-                                    laser2global)
+                                    laser2global, check=check)
     T = np.asarray(laser2global, dtype=np.float64)
     origins = T[:2, 2] if T.ndim == 2 else T[index, :2, 2]
     return origins, endpoints, ~no_return[index]
@@ -514,15 +520,24 @@ class MapScore:
     """Of those, cells occupied."""
     boundary_seen_near_occupied: int
     """Seen boundary cells with an occupied cell in their 3 x 3 neighbourhood."""
+    recall_hits: float = math.nan
+    """Occupied hit cells / hit cells (the cells holding a true hit point; nan: no
+    ``seen_points`` given, or none)."""
+    hit_cells: int = 0
+    """Distinct cells holding at least one true hit point (inside the grid or not)."""
+    hit_cells_occupied: int = 0
+    """Of those, cells occupied."""
 
 
-def score_map(values: ArrayLike, resolution: float, origin: ArrayLike,
-              room: RoomLike) -> MapScore:
+def score_map(values: ArrayLike, resolution: float, origin: ArrayLike, room: RoomLike,
+              seen_points: ArrayLike | None = None) -> MapScore:
     """Precision and recall of an occupancy grid against the room's segments.
 
     ``values``: ``(height, width)`` int8 ``nav_msgs/OccupancyGrid`` values (row-major, x
     fastest); ``resolution`` m; ``origin`` ``(2,)`` lower-left corner (m) of cell (0, 0) in the
     room's frame. Works on a map read back from a bag as well as on ``OccupancyMap``.
+    ``seen_points``: ``(M, 2)`` true hit points (m, room's frame; rows with NaN are beams
+    that saw no wall and are left out) for ``recall_hits``.
     """
     grid = np.asarray(values)
     if grid.ndim != 2:
@@ -550,6 +565,8 @@ def score_map(values: ArrayLike, resolution: float, origin: ArrayLike,
             neighbourhood |= padded[dj:dj + height, di:di + width]
     seen_near = neighbourhood.ravel()[flat] & seen
     n_seen = int(seen.sum())
+    recall_hits, hit_cells, hit_cells_occupied = _hit_cells(occupied, resolution, corner,
+                                                            seen_points)
     return MapScore(
         precision=float(near.mean()) if near.size else math.nan,
         recall=float(seen_occupied.sum() / n_seen) if n_seen else math.nan,
@@ -557,4 +574,23 @@ def score_map(values: ArrayLike, resolution: float, origin: ArrayLike,
         occupied=int(occupied.sum()), occupied_on_walls=int(near.sum()),
         boundary=int(flat.size), boundary_seen=n_seen,
         boundary_seen_occupied=int(seen_occupied.sum()),
-        boundary_seen_near_occupied=int(seen_near.sum()))
+        boundary_seen_near_occupied=int(seen_near.sum()),
+        recall_hits=recall_hits, hit_cells=hit_cells, hit_cells_occupied=hit_cells_occupied)
+
+
+def _hit_cells(occupied: NDArray[np.bool_], resolution: float, corner: Array,
+               seen_points: ArrayLike | None) -> tuple[float, int, int]:
+    """``(recall_hits, hit cells, occupied hit cells)`` of the true hit points (or nan, 0, 0)."""
+    if seen_points is None:
+        return math.nan, 0, 0
+    points = np.asarray(seen_points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 2:
+        raise ValueError(f'seen_points must have shape (M, 2), got {points.shape}')
+    points = points[np.all(np.isfinite(points), axis=1)]
+    cells = np.unique(np.floor((points - corner) / resolution).astype(np.int64), axis=0)
+    height, width = occupied.shape
+    i, j = cells[:, 0], cells[:, 1]
+    inside = (i >= 0) & (i < width) & (j >= 0) & (j < height)
+    hit = int(np.count_nonzero(occupied[j[inside], i[inside]]))
+    count = int(cells.shape[0])
+    return (hit / count if count else math.nan), count, hit

@@ -26,6 +26,11 @@ LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
 """Latched state (maps, replayed static topics): transient-local, so late joiners get it."""
 
+MAP = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+"""Maps (``map``, ``map_metadata``) as map_server offers them: reliable, transient-local, the
+last one only, so a late RViz or Foxglove gets the current map."""
+
 TF = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 """``/tf``: tf2's dynamic broadcaster and listener QoS (reliable, volatile, keep last 100)."""

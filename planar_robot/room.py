@@ -29,6 +29,7 @@ placed at ``pose`` in the world frame (default: the identity)::
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -70,6 +71,26 @@ class Room:
     def distance(self, points: ArrayLike) -> Array:
         """``(M,)`` distance (m) of ``(M, 2)`` world points to the nearest segment."""
         return distance_to_segments(self.segments, points)
+
+    def hit_points(self, laser2world: ArrayLike, angles: ArrayLike, range_min: float = 0.0,
+                   range_max: float = math.inf) -> Array:
+        """``(N, 2)`` exact points (m, world frame) where beams at ``angles`` meet the walls.
+
+        ``laser2world``: the laser's pose, ``(3, 3)`` for all beams or ``(N, 3, 3)``, one per
+        beam (a moving laser: its pose at each beam's time); ``angles`` ``(N,)`` rad, laser
+        frame. A beam that hits nothing, or whose true range is outside ``[range_min,
+        range_max]`` (the laser does not see that far), gets a row of NaN.
+        """
+        T = np.asarray(laser2world, dtype=np.float64)
+        a = np.atleast_1d(np.asarray(angles, dtype=np.float64))
+        if T.shape != (3, 3) and T.shape != (a.size, 3, 3):
+            raise ValueError(f'laser2world must be (3, 3) or ({a.size}, 3, 3) for {a.size} '
+                             f'angles, got shape {T.shape}')
+        origins = T[..., :2, 2]
+        heading = np.arctan2(T[..., 1, 0], T[..., 0, 0]) + a
+        r = cast_rays(self.segments, origins, heading)
+        r = np.where(np.isfinite(r) & (r >= range_min) & (r <= range_max), r, np.nan)
+        return origins + r[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
 
 
 def box_segments(center: ArrayLike, size: ArrayLike, yaw: float = 0.0) -> Array:

@@ -537,3 +537,40 @@ def test_score_of_an_empty_map_is_nan_and_bad_grids_raise() -> None:
         score_map(np.zeros((2, 2), dtype=np.int8), 0.0, [0.0, 0.0], ROOM)
     with pytest.raises(ValueError, match='origin'):
         score_map(np.zeros((2, 2), dtype=np.int8), 0.1, [0.0], ROOM)
+
+
+def test_recall_hits_counts_the_cells_holding_a_true_hit_point() -> None:
+    room = Room(segments=np.array([[[0.01, 0.26], [0.49, 0.26]]]))
+    values = np.full((6, 6), -1, dtype=np.int8)
+    values[2, 0:4] = [100, 80, 0, 50]        # (0, 2), (1, 2) occupied; (2, 2), (3, 2) not
+    seen = np.array([
+        [0.05, 0.26], [0.07, 0.29],           # two points in cell (0, 2): one cell
+        [0.15, 0.26],                         # (1, 2), occupied
+        [0.25, 0.26], [0.35, 0.26],           # (2, 2) free, (3, 2) at 50: not occupied
+        [np.nan, np.nan],                     # a beam that saw no wall: left out
+        [0.75, 0.26],                         # outside the 6 x 6 grid: seen, not occupied
+    ])
+    score = score_map(values, 0.1, [0.0, 0.0], room, seen_points=seen)
+    assert (score.hit_cells, score.hit_cells_occupied) == (5, 2)
+    assert score.recall_hits == 2 / 5
+    assert score.recall == 2 / 4               # the chain-cell figures are unchanged
+    without = score_map(values, 0.1, [0.0, 0.0], room)
+    assert math.isnan(without.recall_hits) and without.hit_cells == 0
+    assert without.recall == score.recall and without.precision == score.precision
+    with pytest.raises(ValueError, match=r'seen_points must have shape \(M, 2\)'):
+        score_map(values, 0.1, [0.0, 0.0], room, seen_points=np.zeros(4))
+
+
+def test_one_noise_free_scan_occupies_exactly_the_cells_of_its_true_hit_points() -> None:
+    m = OccupancyMap(MapConfig(resolution=RES))
+    m.integrate(*room_scan(POSES[0]))
+    truth = ROOM.hit_points(pose_to_matrix(*POSES[0]), beam_angles(BEAMS, ANGLE_MIN, INC),
+                            RANGE_MIN, RANGE_MAX)
+    values = m.occupancy()
+    score = score_map(values, m.resolution, m.origin, ROOM, seen_points=truth)
+    # rule 3: a cell some beam ends in gets no miss from that scan, so each is occupied
+    assert score.recall_hits == 1.0
+    cells = {tuple(c) for c in m.cell_of(truth[np.isfinite(truth[:, 0])]).tolist()}
+    j, i = np.nonzero(values > 50)
+    assert cells == set(zip(i.tolist(), j.tolist()))
+    assert score.hit_cells == score.occupied == len(cells)

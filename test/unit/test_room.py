@@ -162,3 +162,33 @@ def test_generator_refuses_a_laser_outside_the_room(tmp_path: Path) -> None:
     assert done.returncode == 2
     assert 'hit nothing' in done.stderr
     assert not (tmp_path / 'x.dat').exists()
+
+
+def test_hit_points_are_where_the_beams_meet_the_walls() -> None:
+    room = Room(segments=SQUARE)
+    laser2world = pose_to_matrix(1.0, 1.5, math.pi / 2)   # looking along +y
+    angles = np.array([0.0, math.pi / 2, -math.pi / 2, math.pi, math.atan2(-3.0, 0.25)])
+    points = room.hit_points(laser2world, angles)
+    # +y -> (1, 2); left (-x) -> (0, 1.5); right (+x) -> (4, 1.5); back -> (1, 0);
+    # the last beam (3 right, 0.25 ahead in the laser frame: (3, 0.25) in the world)
+    # -> the wall x = 4, 3 m right of the laser, at y = 1.5 + 0.25
+    assert_allclose(points, [[1.0, 2.0], [0.0, 1.5], [4.0, 1.5], [1.0, 0.0],
+                             [4.0, 1.75]], atol=1e-12)
+
+
+def test_hit_points_per_beam_poses_and_range_limits() -> None:
+    room = Room(segments=SQUARE)
+    # a laser moving along x, one pose per beam, each looking along -y (the wall y = 0)
+    laser2world = np.stack([pose_to_matrix(0.5 + k, 1.8, -math.pi / 2) for k in range(3)])
+    points = room.hit_points(laser2world, np.zeros(3))
+    assert_allclose(points, [[0.5, 0.0], [1.5, 0.0], [2.5, 0.0]], atol=1e-12)
+    # ranges 1.8 m: outside [0, 1.5] -> NaN rows; inside [1.8, 2] kept
+    assert np.all(np.isnan(room.hit_points(laser2world, np.zeros(3), 0.0, 1.5)))
+    assert_allclose(room.hit_points(laser2world, np.zeros(3), 1.8, 2.0), points, atol=1e-12)
+    # a beam out of an open room (one wall only) hits nothing: NaN
+    wall = Room(segments=SQUARE[:1])
+    got = wall.hit_points(pose_to_matrix(1.0, 1.0, 0.0), np.array([-math.pi / 2, math.pi / 2]))
+    assert_allclose(got[0], [1.0, 0.0], atol=1e-12)
+    assert np.all(np.isnan(got[1]))
+    with pytest.raises(ValueError, match=r'\(3, 3\) or \(2, 3, 3\)'):
+        room.hit_points(laser2world, np.zeros(2))
