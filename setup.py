@@ -29,6 +29,7 @@ setup(
             'drive_script = planar_robot.entry:drive_script',
             'scan_replayer = planar_robot.entry:scan_replayer',
             'scan_to_world = planar_robot.entry:scan_to_world',
+            'scan_to_map = planar_robot.entry:scan_to_map',
             'bag_record = planar_robot.entry:bag_record',
             'bag_play = planar_robot.entry:bag_play',
             'bag_info = planar_robot.entry:bag_info',

@@ -1,0 +1,163 @@
+"""scan_to_map: integrate each ``LaserScan`` into a log-odds occupancy grid (``OccupancyGrid``).
+
+The frame chain is ``scan_lookup.ScanLookup``, shared with ``scan_to_world``: a frame graph
+fed by ``/tf`` and ``/tf_static``, ``global_frame <- laser`` looked up at the scan's stamp
+(per beam when ``time_increment`` != 0), a bounded queue of scans waiting for their
+transforms (``wait_timeout``), drops with throttled warnings. Each scan looked up becomes
+beams (``occupancy.scan_rays``: valid beams are returns; with ``free_no_return`` a beam with
+no return, ``+inf``, clears the cells up to ``range_max``) integrated at once into the map
+(``occupancy.OccupancyMap``: the rules, the clamps, fixed or growing, in its docstring).
+
+Publishes ``map`` (``nav_msgs/OccupancyGrid``) and ``map_metadata`` (``nav_msgs/MapMetaData``),
+both QoS MAP (reliable, transient local, depth 1, as map_server offers them: a late RViz or
+Foxglove gets the last map), at ``publish_rate`` whenever a scan was integrated since the last
+one (a fixed map is also sent, all unknown, at the first tick); frame ``global_frame``, header
+stamp and ``map_load_time`` the latest stamp among the integrated scans. The service ``~/map``
+(``nav_msgs/srv/GetMap``; ``/scan_to_map/map`` for the default node name, as map_server's
+``/map_server/map``) returns the current map at any time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from nav_msgs.msg import MapMetaData, OccupancyGrid
+from nav_msgs.srv import GetMap
+from rclpy.node import Node
+from sensor_msgs.msg import LaserScan
+
+from planar_robot import adapters
+from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.nodes.scan_lookup import (
+    BadScan,
+    ScanFrames,
+    ScanLookup,
+    declare_lookup_parameters,
+)
+from planar_robot.occupancy import MapConfig, MapConfigError, OccupancyMap, scan_rays
+from planar_robot.qos import MAP, SENSOR
+
+MAX_RATE = 100.0
+"""Hz: the highest ``publish_rate``."""
+
+
+def declare_map_config(node: Node) -> MapConfig:
+    """Declare the map's parameters on ``node`` and return them checked as a ``MapConfig``.
+
+    The parameters are named as ``MapConfig``'s fields; ``size`` [0, 0] (the default) is a
+    growing map. Raises ``ConfigError`` naming the first bad parameter.
+    """
+    d = MapConfig()
+    resolution = declare(node, 'resolution', d.resolution, 'cell side (m)', read_only=True,
+                         min_value=1e-4, max_value=100.0)
+    hit = declare(node, 'hit', d.hit, "log-odds added to a beam's hit cell (> 0)",
+                  read_only=True, min_value=0.0, max_value=100.0)
+    miss = declare(node, 'miss', d.miss, 'log-odds added to each cell a beam passes (< 0)',
+                   read_only=True, min_value=-100.0, max_value=0.0)
+    min_logodds = declare(node, 'min_logodds', d.min_logodds,
+                          "lower clamp of a cell's log-odds (< 0)", read_only=True,
+                          min_value=-1000.0, max_value=0.0)
+    max_logodds = declare(node, 'max_logodds', d.max_logodds,
+                          "upper clamp of a cell's log-odds (> 0)", read_only=True,
+                          min_value=0.0, max_value=1000.0)
+    size = declare(node, 'size', [0.0, 0.0],
+                   'fixed map [width m, height m] from origin; [0, 0]: the map grows',
+                   read_only=True)
+    origin = declare(node, 'origin', [0.0, 0.0],
+                     "[x m, y m] in global_frame: a fixed map's lower-left corner, or a "
+                     "lattice point of a growing map", read_only=True)
+    max_cells = declare(node, 'max_cells', d.max_cells,
+                        'largest map (cells, 13 bytes each); a scan growing it beyond is dropped',
+                        read_only=True, min_value=1, max_value=10**9, integer=True)
+    require(len(size) == 2, 'size', f'expected [width, height] in m, got {list(size)}')
+    require(len(origin) == 2, 'origin', f'expected [x, y] in m, got {list(origin)}')
+    growing = all(v == 0.0 for v in size)
+    try:
+        return MapConfig(resolution=resolution, hit=hit, miss=miss, min_logodds=min_logodds,
+                         max_logodds=max_logodds,
+                         size=None if growing else (float(size[0]), float(size[1])),
+                         origin=(float(origin[0]), float(origin[1])), max_cells=max_cells)
+    except MapConfigError as exc:
+        hint = ' ([0, 0] for a growing map)' if exc.field == 'size' else ''
+        raise ConfigError(f'parameter {exc.field!r}: {exc.detail}{hint}') from None
+
+
+class ScanToMap(Node):
+    """LaserScan in, OccupancyGrid in the global frame out (latched, at a rate, on demand)."""
+
+    def __init__(self) -> None:
+        super().__init__('scan_to_map')
+        params = declare_lookup_parameters(self)
+        self.global_frame = params.global_frame
+        self.config = declare_map_config(self)
+        self.free_no_return = declare(self, 'free_no_return', False,
+                                      'beams with no return (+inf) clear the cells up to '
+                                      'range_max', read_only=True)
+        rate = declare(self, 'publish_rate', 1.0, 'map publications per second at most (Hz)',
+                       read_only=True, min_value=0.0, max_value=MAX_RATE)
+        require(rate > 0.0, 'publish_rate', f'must be positive (the map is also on the '
+                f'~/map service), got {rate}')
+        self.map = OccupancyMap(self.config)
+        self.stamp_ns = 0
+        """The latest stamp among the integrated scans (ns; 0 before the first)."""
+        self.integrated = 0
+        self._changed = self.config.size is not None
+        self._map_pub = self.create_publisher(OccupancyGrid, 'map', MAP)
+        self._meta_pub = self.create_publisher(MapMetaData, 'map_metadata', MAP)
+        self.create_service(GetMap, '~/map', self.on_get_map)
+        # The frame chain, the wait queue and its drops: shared with scan_to_world.
+        self.lookup = ScanLookup(self, params, self.integrate)
+        self.graph = self.lookup.graph
+        self.create_subscription(LaserScan, 'scan', self.lookup.add, SENSOR)
+        self.create_timer(1.0 / rate, self.publish_map)
+        c = self.config
+        extent = ('growing' if c.size is None else
+                  f'fixed {c.size[0]:g} x {c.size[1]:g} m from {list(c.origin)}')
+        self.get_logger().info(f'mapping scans into {self.global_frame!r} at {c.resolution:g} m '
+                               f'({extent}), publishing at most {rate:g} Hz')
+
+    def integrate(self, msg: LaserScan, frames: ScanFrames) -> None:
+        """Add a scan whose transforms are known to the map; ``BadScan`` if it cannot be."""
+        try:
+            # The graph's transforms are rigid by construction: no re-check per scan.
+            rays = scan_rays(frames.ranges, msg.angle_min, msg.angle_increment, msg.range_min,
+                             msg.range_max, frames.laser2global, self.free_no_return,
+                             check=False)
+        except ValueError as exc:
+            raise BadScan(f'bad scan: {exc}') from None
+        try:
+            self.map.integrate(*rays)
+        except ValueError as exc:
+            raise BadScan(f'not integrated: {exc}') from None
+        self.stamp_ns = max(self.stamp_ns, frames.stamp_ns)
+        self.integrated += 1
+        self._changed = True
+
+    def grid(self) -> OccupancyGrid:
+        """The current map as a message."""
+        m = self.map
+        return adapters.occupancy_grid(m.occupancy(), m.resolution, m.origin, self.global_frame,
+                                       self.stamp_ns)
+
+    def publish_map(self) -> None:
+        """Publish the map and its metadata if a scan was integrated since the last time."""
+        if not self._changed:
+            return
+        grid = self.grid()
+        self._map_pub.publish(grid)
+        self._meta_pub.publish(grid.info)
+        self._changed = False
+
+    def on_get_map(self, request: GetMap.Request, response: GetMap.Response) -> GetMap.Response:
+        """``~/map``: the current map (0 x 0 for a growing map before the first scan)."""
+        response.map = self.grid()
+        return response
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``scan_to_map --ros-args -p resolution:=0.05``."""
+    return run(ScanToMap, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
