@@ -24,6 +24,21 @@ A. Scans per second integrated into the map:
 B. The maps' precision and recall against the room (``score_map``) for scans from several
    poses, with range noise off and with 0.01 m (Gaussian, seeded), for the vectorized map
    and for the Bresenham loop's map; then the survey's scores for lighter miss increments.
+   Two recalls: ``recall`` (of the room's segment-chain cells observed, the share occupied)
+   and ``recall_hits`` (of the cells holding a true hit point, ``Room.hit_points`` from the
+   laser's true pose, the share occupied: the issue's "boundary cells the laser saw").
+
+C. The node's whole per-scan path on a real ``ScanToMap`` node (a private domain id, DDS on
+   loopback; no message goes through DDS): the ``LaserScan`` message -> its arrays and the
+   ``odom <- laser`` lookup (``ScanLookup.lookup``, the part shared with scan_to_world) ->
+   ``scan_rays`` + ``OccupancyMap.integrate`` (``ScanToMap.integrate``), for a scan at one
+   stamp and with per-beam stamps (``time_increment`` 1e-4 s, the robot driving), against
+   the integration alone and the Bresenham loop.
+
+D. The map message: ``ScanToMap.grid()`` (``occupancy()`` + ``adapters.occupancy_grid``) for
+   the lab map and a 10^6-cell map, and how the generated ``OccupancyGrid.data`` setter takes
+   each kind of value (int8 numpy array, ``array.array('b')``, ``bytes``, a list) with the
+   field checks off and on (``ROS_PYTHON_CHECK_FIELDS``, per message ``check_fields``).
 
 Prints figures and ratios (goal: >= 200 scans/s and >= 20x the loop); asserts nothing. Run:
 ``source setup.bash && python bench/bench_mapping.py``.
@@ -31,24 +46,34 @@ Prints figures and ratios (goal: >= 200 scans/s and >= 20x the loop); asserts no
 
 from __future__ import annotations
 
+import array
 from collections.abc import Callable, Sequence
 import math
+import os
 from pathlib import Path
 import time
 import timeit
 
-import numpy as np
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-from planar_robot.occupancy import (
+from nav_msgs.msg import OccupancyGrid  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+
+from planar_robot import adapters  # noqa: E402
+from planar_robot.frames import FrameGraph  # noqa: E402
+from planar_robot.nodes.scan_to_map import ScanToMap  # noqa: E402
+from planar_robot.occupancy import (  # noqa: E402
     MapConfig,
     OccupancyMap,
     logodds_to_occupancy,
     scan_rays,
     score_map,
 )
-from planar_robot.room import Room, load_room
-from planar_robot.scan import angle_increment_for, beam_angles
-from planar_robot.se2 import pose_to_matrix
+from planar_robot.room import Room, load_room  # noqa: E402
+from planar_robot.scan import angle_increment_for, beam_angles  # noqa: E402
+from planar_robot.se2 import pose_to_matrix  # noqa: E402
+from planar_robot.testing.fixtures import claim_domain_id  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BEAMS = 361
@@ -207,6 +232,13 @@ def _ratio(loop: np.ndarray, vec: np.ndarray) -> str:
     return f'{float(np.median(loop / vec)):5.1f}x'
 
 
+def true_hits(room: Room, poses: Sequence[Sequence[float]]) -> np.ndarray:
+    """``(M, 2)`` true hit points (m, odom) of one scan from each pose (NaN: no wall seen)."""
+    angles = beam_angles(BEAMS, ANGLE_MIN, INC)
+    return np.concatenate([room.hit_points(base2odom_of(pose) @ LASER2BASE, angles, RANGE_MIN,
+                                           RANGE_MAX) for pose in poses])
+
+
 def build(config: MapConfig, room: Room, poses: Sequence[Sequence[float]], noise: float,
           seed: int) -> tuple[OccupancyMap, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
     """A map of one scan from each pose, and the scans' beams."""
@@ -275,27 +307,156 @@ def main() -> None:
           'wall;\n   recall = seen wall-chain cells occupied; recall_1 = ... with an occupied '
           'cell within one cell)')
     print(f'{"poses":<26} {"noise":>6}  {"map":<10} {"precision":>9} {"recall":>7} '
-          f'{"recall_1":>8} {"occupied":>8} {"seen":>5}')
+          f'{"recall_1":>8} {"recall_hits":>11} {"occupied":>8} {"seen":>5} {"hit cells":>9}')
     cases = [('lab pose, 1 scan', ROOM_POSES[:1]), ('6 poses, 1 scan each', ROOM_POSES),
              ('survey, 60 poses', survey_poses(60))]
     for name, poses in cases:
+        truth = true_hits(room, poses)
         for noise in (0.0, 0.01):
             m, scans = build(config, room, poses, noise, seed=1)
             ref = BresenhamLoop(config, m.origin, m.width, m.height)
             for scan in scans:
                 ref.integrate(*scan)
             for label, values in (('exact', m.occupancy()), ('bresenham', ref.occupancy())):
-                s = score_map(values, m.resolution, m.origin, room)
+                s = score_map(values, m.resolution, m.origin, room, seen_points=truth)
                 print(f'{name:<26} {noise:>6.2f}  {label:<10} {s.precision:>9.3f} '
-                      f'{s.recall:>7.3f} {s.recall_one_cell:>8.3f} {s.occupied:>8} '
-                      f'{s.boundary_seen:>5}')
+                      f'{s.recall:>7.3f} {s.recall_one_cell:>8.3f} {s.recall_hits:>11.3f} '
+                      f'{s.occupied:>8} {s.boundary_seen:>5} {s.hit_cells:>9}')
     print('goal (issue 12, for the survey): precision >= 0.98 and recall >= 0.95, noise off')
-    print('\nsurvey, 60 poses, noise off, exact map, lighter misses:')
-    for miss in (-0.4, -0.2, -0.1):
-        m, _ = build(MapConfig(resolution=0.05, miss=miss), room, survey_poses(60), 0.0, 1)
-        s = score_map(m.occupancy(), m.resolution, m.origin, room)
-        print(f'  hit {m.config.hit:+.2f} miss {miss:+.2f}: precision {s.precision:.3f} '
-              f'recall {s.recall:.3f} recall_1 {s.recall_one_cell:.3f}')
+    print('\nsurvey, 60 poses, exact map, lighter misses:')
+    truth = true_hits(room, survey_poses(60))
+    for noise in (0.0, 0.01):
+        for miss in (-0.4, -0.2, -0.1):
+            m, _ = build(MapConfig(resolution=0.05, miss=miss), room, survey_poses(60), noise, 1)
+            s = score_map(m.occupancy(), m.resolution, m.origin, room, seen_points=truth)
+            print(f'  noise {noise:.2f} hit {m.config.hit:+.2f} miss {miss:+.2f}: precision '
+                  f'{s.precision:.3f} recall {s.recall:.3f} recall_1 {s.recall_one_cell:.3f} '
+                  f'recall_hits {s.recall_hits:.3f}')
+    node_path(room, ranges, loops['lists'], loops['numpy'])
+
+
+T0 = 1_700_000_000 * 10**9
+TIME_INCREMENT = 1e-4
+
+
+def feed(graph: FrameGraph) -> None:
+    """Two robots' chains, 2 s of odometry at 50 Hz: one still at the lab pose, one driving.
+
+    ``odom -> base_link -> laser`` (still) and ``odom -> mover -> mover_laser`` (1 m/s
+    along its heading, turning at 0.25 rad/s), each laser on the lab's mount.
+    """
+    for base, laser in (('base_link', 'laser'), ('mover', 'mover_laser')):
+        graph.set_transform(base, laser, 0, [0.2, 0.0, math.pi], static=True)
+    for k in range(101):
+        stamp = T0 + k * 20_000_000
+        graph.set_transform('odom', 'base_link', stamp, list(LAB_POSE))
+        graph.set_transform('odom', 'mover', stamp, [LAB_POSE[0] + 0.02 * k, LAB_POSE[1],
+                                                     LAB_POSE[2] + 0.005 * k])
+
+
+def node_path(room: Room, ranges: np.ndarray, loop: BresenhamLoop,
+              numpy_loop: NumpyIndexedLoop) -> None:
+    """C and D: the real node's scan path and map message."""
+    stamp = T0 + 1_234_567_890
+    still = adapters.laser_scan(ranges, 'laser', stamp, ANGLE_MIN, INC, RANGE_MIN, RANGE_MAX)
+    timed = adapters.laser_scan(ranges, 'mover_laser', stamp, ANGLE_MIN, INC, RANGE_MIN,
+                                RANGE_MAX, time_increment=TIME_INCREMENT)
+    laser2odom = base2odom_of(ROOM_POSES[0]) @ LASER2BASE
+    with claim_domain_id() as did:
+        rclpy.init(domain_id=did)
+        try:
+            node = ScanToMap()
+            feed(node.graph)
+            _node_tables(node, still, timed, laser2odom, loop, numpy_loop)
+            _message_tables(node, room)
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+
+
+def _node_tables(node: ScanToMap, still: object, timed: object, laser2odom: np.ndarray,
+                 loop: BresenhamLoop, numpy_loop: NumpyIndexedLoop) -> None:
+    frames = node.lookup.lookup(still)
+    print(f"\nC. the node's scan path (ScanToMap on a real node; process CPU time, best of 7 "
+          f'rounds;\n   ratio: median over rounds; preliminary). Check: the lookup gives the '
+          f'lab transform to {np.max(np.abs(frames.laser2global - laser2odom)):.1e}')
+    beams = scan_rays(frames.ranges, ANGLE_MIN, INC, RANGE_MIN, RANGE_MAX, laser2odom)
+
+    def whole(msg: object = still) -> None:
+        node.integrate(msg, node.lookup.lookup(msg))
+
+    def lookup_only(msg: object = still) -> None:
+        node.lookup.lookup(msg)
+
+    whole()
+    whole(timed)   # the map has grown: the rounds integrate into a map of its final size
+    rows = rounds([whole, lambda: whole(timed), lookup_only, lambda: lookup_only(timed),
+                   lambda: node.map.integrate(*beams), lambda: loop.integrate(*beams),
+                   lambda: numpy_loop.integrate(*beams)], [60, 60, 200, 200, 60, 2, 1], 1)
+    path, path_timed, look, look_timed, alone, bresenham, numpy_cells = rows
+    print(f'{"LaserScan -> lookup -> integrate, one stamp":<52} {_rate(path)}')
+    print(f'{"  of which the lookup (msg -> arrays + odom <- laser)":<52} '
+          f'{float(look.min()) * 1e6:7.1f} us')
+    print(f'{"LaserScan -> lookup -> integrate, per-beam stamps":<52} {_rate(path_timed)}')
+    print(f'{"  of which the lookup (361 stamps)":<52} {float(look_timed.min()) * 1e6:7.1f} us')
+    print(f'{"integrate alone (the beams made once)":<52} {_rate(alone)}')
+    print(f'{"Bresenham loop, Python lists":<52} {_rate(bresenham)}')
+    print(f'{"Bresenham loop, numpy cell indexing":<52} {_rate(numpy_cells)}')
+    print(f'node path / integrate alone: {float(np.median(path / alone)):.2f} (one stamp), '
+          f'{float(np.median(path_timed / alone)):.2f} (per beam)')
+    print(f'loop / node path: lists {_ratio(bresenham, path)} (one stamp), '
+          f'{_ratio(bresenham, path_timed)} (per beam); numpy cell indexing '
+          f'{_ratio(numpy_cells, path)} (one stamp), {_ratio(numpy_cells, path_timed)} '
+          f'(per beam)')
+    print('goal: >= 200 scans/s and >= 20x the loop')
+
+
+def _setter_time(kind: str, values: np.ndarray, check: bool) -> str:
+    flat = values.ravel()
+    make = {
+        'int8 numpy array': lambda: flat,
+        "array('b') from the buffer": lambda: _from_buffer(flat),
+        'bytes': flat.tobytes,
+        'list of int': flat.tolist,
+    }[kind]
+    msg = OccupancyGrid(check_fields=check)
+    try:
+        msg.data = make()
+    except AssertionError:
+        return 'refused'
+    if not np.array_equal(np.frombuffer(msg.data, dtype=np.int8), flat):
+        return 'WRONG'
+
+    def setter() -> None:
+        msg.data = make()
+
+    slow = kind == 'list of int' or (kind == 'int8 numpy array') or (check and kind == 'bytes')
+    number = 2 if slow else 200
+    best = min(timeit.repeat(setter, number=number, repeat=5)) / number
+    return f'{best * 1e6:9.1f} us'
+
+
+def _from_buffer(flat: np.ndarray) -> array.array:
+    data = array.array('b')
+    data.frombytes(flat)
+    return data
+
+
+def _message_tables(node: ScanToMap, room: Room) -> None:
+    m = node.map
+    big = np.where(np.random.default_rng(2).random((1000, 1000)) < 0.5, -1, 0).astype(np.int8)
+    grid_s = min(timeit.repeat(node.grid, number=20, repeat=5)) / 20
+    build_big = min(timeit.repeat(lambda: adapters.occupancy_grid(
+        big, 0.05, np.zeros(2), 'odom', T0), number=20, repeat=5)) / 20
+    occ_s = min(timeit.repeat(m.occupancy, number=20, repeat=5)) / 20
+    print(f'\nD. the map message ({m.width} x {m.height} = {m.width * m.height} cells):')
+    print(f'   ScanToMap.grid() {grid_s * 1e3:.3f} ms, of which occupancy() {occ_s * 1e3:.3f} ms; '
+          f'adapters.occupancy_grid of 10^6 cells (values given) {build_big * 1e3:.3f} ms')
+    print('   OccupancyGrid.data setter, 10^6 cells:')
+    print(f'   {"value":<28} {"checks off":>12} {"checks on":>12}')
+    for kind in ('int8 numpy array', "array('b') from the buffer", 'bytes', 'list of int'):
+        print(f'   {kind:<28} {_setter_time(kind, big, False):>12} '
+              f'{_setter_time(kind, big, True):>12}')
 
 
 if __name__ == '__main__':
