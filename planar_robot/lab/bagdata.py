@@ -1,8 +1,8 @@
-"""Read a project bag back (rosbags ``AnyReader``, Jazzy typestore): poses, scans, clouds, links.
+"""Read a project bag back (rosbags ``AnyReader``, Jazzy typestore): poses, scans, clouds, maps.
 
 An independent reader: no rclpy, no project writer code, only the bag on disk. Topics are
 found by message type (so remapped or namespaced recordings work); when several topics
-carry one type the conventional name wins (``/odom``, ``/scan``, ``/cloud``).
+carry one type the conventional name wins (``/odom``, ``/scan``, ``/cloud``, ``/map``).
 Stamps are int nanoseconds from the message headers; poses are ``[x, y, theta]``.
 """
 
@@ -26,9 +26,9 @@ from planar_robot.frames import FrameGraph
 from planar_robot.se2 import NonPlanarRotationError, planar_yaw, quaternion_to_yaw
 
 __all__ = [
-    'CLOUD', 'JOINT_STATE', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData', 'BagReadError',
-    'Cloud', 'Commands', 'Link', 'Poses', 'Scan', 'cloud_fields', 'frame_graph', 'load',
-    'open_bag', 'pick_topic', 'topic_counts',
+    'CLOUD', 'JOINT_STATE', 'MAP', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData',
+    'BagReadError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'cloud_fields',
+    'frame_graph', 'load', 'open_bag', 'pick_topic', 'topic_counts',
 ]
 
 
@@ -38,7 +38,8 @@ CLOUD = 'sensor_msgs/msg/PointCloud2'
 TRANSFORM = 'geometry_msgs/msg/TransformStamped'
 TF = 'tf2_msgs/msg/TFMessage'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
-PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud'}
+MAP = 'nav_msgs/msg/OccupancyGrid'
+PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud', MAP: '/map'}
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # sensor_msgs/PointField datatypes (INT8 = 1 .. FLOAT64 = 8) as numpy scalar types.
@@ -92,6 +93,22 @@ class Cloud(NamedTuple):
     index: NDArray[np.int64] | None = None
 
 
+class GridMap(NamedTuple):
+    """One ``OccupancyGrid``: ``values`` (height, width) int8 (-1 unknown, 0..100), row-major.
+
+    Cell ``(i, j)`` is ``values[j, i]``; it covers ``[i, i + 1) x [j, j + 1)`` times
+    ``resolution`` m in the grid's frame, whose origin is at ``origin`` (m) turned by ``yaw``
+    (rad) in ``frame_id``.
+    """
+
+    stamp_ns: int
+    frame_id: str
+    values: NDArray[np.int8]
+    resolution: float
+    origin: Array
+    yaw: float = 0.0
+
+
 class Commands(NamedTuple):
     """Stamped wheel commands (``JointState`` on ``wheel_cmd``): (M,) stamps, (M, J) rad/s."""
 
@@ -122,6 +139,8 @@ class BagData:
     odom: Poses | None = None
     scans: list[Scan] = field(default_factory=list)
     clouds: list[Cloud] = field(default_factory=list)
+    maps: list[GridMap] = field(default_factory=list)
+    """Every map, in bag order."""
     links: list[Link] = field(default_factory=list)
     link_topics: list[str] = field(default_factory=list)
     commands: Commands | None = None
@@ -221,6 +240,20 @@ def _cloud(msg: Any) -> Cloud:
     return Cloud(_stamp(msg.header), msg.header.frame_id, xy, index)
 
 
+def _grid_map(msg: Any) -> GridMap:
+    info = msg.info
+    width, height = int(info.width), int(info.height)
+    values = np.asarray(msg.data, dtype=np.int8)
+    if values.size != width * height:
+        raise BagReadError(f'OccupancyGrid stamped {_stamp(msg.header)} ns holds {values.size} '
+                           f'cells, not width x height = {width} x {height}')
+    q = info.origin.orientation
+    return GridMap(_stamp(msg.header), msg.header.frame_id, values.reshape(height, width),
+                   float(info.resolution),
+                   np.array([info.origin.position.x, info.origin.position.y]),
+                   _yaw(q) if (q.x, q.y, q.z) != (0.0, 0.0, 0.0) else 0.0)
+
+
 def _links(transforms: list[Any], static: bool) -> list[Link]:
     """The planar links of ``TransformStamped`` messages; 3D ones (wheels on axles) left out."""
     out = []
@@ -251,7 +284,7 @@ def _link_topics(types: dict[str, str]) -> list[str]:
 
 def load(path: str | os.PathLike[str], odom_topic: str | None = None,
          scan_topic: str | None = None, cloud_topic: str | None = None,
-         command_topic: str = '/wheel_cmd') -> BagData:
+         command_topic: str = '/wheel_cmd', map_topic: str | None = None) -> BagData:
     """Read the whole bag once: counts, types, odometry, scans, clouds, links, commands.
 
     ``command_topic``: the stamped wheel commands (``JointState``), by name (``joint_states``
@@ -263,6 +296,7 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             'odom': pick_topic(types, ODOMETRY, odom_topic),
             'scan': pick_topic(types, SCAN, scan_topic),
             'cloud': pick_topic(types, CLOUD, cloud_topic),
+            'map': pick_topic(types, MAP, map_topic),
         }
         link_topics = _link_topics(types)
         if types.get(command_topic) == JOINT_STATE:
@@ -292,6 +326,8 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
                 data.scans.append(_scan(msg))
             elif topic == topics['cloud']:
                 data.clouds.append(_cloud(msg))
+            elif topic == topics['map']:
+                data.maps.append(_grid_map(msg))
             elif topic == topics.get('commands'):
                 cmd_stamps.append(_stamp(msg.header))
                 cmd_velocities.append(np.asarray(msg.velocity, dtype=np.float64))

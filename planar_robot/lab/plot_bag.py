@@ -8,7 +8,11 @@
   recorded links when there is no cloud);
 - odometry that moves: ``trajectory.png`` and ``motion.gif``; with ``--actions`` the
   closed-form poses at the action boundaries are overlaid (from ``--initial-pose``, default
-  the first recorded pose).
+  the first recorded pose);
+- occupancy grids (``nav_msgs/OccupancyGrid``, ``/map`` preferred): ``map.png`` (the last
+  map) and, with maps of two stamps or more, ``map_growth.gif``; the room's segments are
+  drawn over them with ``--room FILE``, or by default (``--room auto``) the installed
+  ``data/room.yaml`` when its frame is the map's (``odom``); ``--room none`` draws none.
 """
 
 from __future__ import annotations
@@ -24,16 +28,21 @@ from typing import Any
 import numpy as np
 
 from planar_robot import kinematics, se2
-from planar_robot._typing import Array
+from planar_robot._typing import SECOND_NS, Array
 from planar_robot.actions import load_actions
 from planar_robot.frames import FrameError
 from planar_robot.lab import figures
-from planar_robot.lab.bagdata import BagData, BagReadError, Scan, load
+from planar_robot.lab.bagdata import BagData, BagReadError, GridMap, Scan, load
+from planar_robot.room import Room, load_room
 
-__all__ = ['Motion', 'Rendered', 'main', 'render_bag']
+__all__ = ['ROOM_AUTO', 'ROOM_NONE', 'Motion', 'Rendered', 'installed_room', 'main',
+           'render_bag', 'render_mapping', 'room_for']
 
 MOVED_M = 1e-3
 """A recording whose odometry spans less than this (m, and rad) shows no trajectory."""
+ROOM_AUTO = 'auto'
+ROOM_NONE = 'none'
+INSTALLED_ROOM = 'data/room.yaml'
 
 
 @dataclass(frozen=True)
@@ -67,6 +76,8 @@ class Rendered:
 
     files: dict[str, Path] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+    """What a figure drawn shows besides the bag's data (the room it was drawn with)."""
 
 
 def _chosen_scan(data: BagData) -> Scan:
@@ -170,14 +181,75 @@ def moving_span(poses: Array, times: Array, pad: float = 0.5) -> slice:
     return slice(lo, hi)
 
 
+def _image(grid: GridMap) -> figures.MapImage:
+    return figures.MapImage(grid.values, grid.resolution, grid.origin, grid.yaw,
+                            grid.stamp_ns / SECOND_NS)
+
+
+def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room | None = None,
+                   room_source: str = '', max_frames: int = figures.GIF_MAX_FRAMES) -> None:
+    """The last map (with the room's segments) and, from maps of 2 stamps or more, its growth."""
+    if not data.maps:
+        rendered.skipped['map'] = rendered.skipped['map_growth'] = 'no OccupancyGrid in the bag'
+        return
+    last = data.maps[-1]
+    segments = None if room is None else room.segments
+    label = 'room walls' if room is None else f'room walls ({room.name})'
+    rendered.files['map'] = figures.render_map(
+        _image(last), out_dir / 'map.png', segments=segments, global_frame=last.frame_id,
+        room_label=label)
+    if room is not None:
+        rendered.notes['map'] = f'room: {room_source or room.name}'
+    if len({m.stamp_ns for m in data.maps}) < 2:
+        rendered.skipped['map_growth'] = 'maps of a single stamp'
+        return
+    rendered.files['map_growth'] = figures.render_map_growth(
+        [_image(m) for m in data.maps], out_dir / 'map_growth.gif', segments=segments,
+        global_frame=last.frame_id, room_label=label, max_frames=max_frames)
+
+
+def installed_room() -> Path | None:
+    """The installed ``share/planar_robot/data/room.yaml``, or None if not installed."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:
+        return None
+    try:
+        path = Path(get_package_share_directory('planar_robot')) / INSTALLED_ROOM
+    except PackageNotFoundError:
+        return None
+    return path if path.is_file() else None
+
+
+def room_for(choice: str, data: BagData) -> tuple[Room | None, str]:
+    """The room ``--room`` asks for, and where it came from ('' for none).
+
+    ``none``: no room; ``auto``: the installed ``data/room.yaml`` if the bag has a map in
+    that room's frame (else none); anything else is a room file (``ValueError`` if bad).
+    """
+    if choice == ROOM_NONE:
+        return None, ''
+    if choice != ROOM_AUTO:
+        return load_room(choice), choice
+    path = installed_room()
+    if path is None or not data.maps:
+        return None, ''
+    room = load_room(path)
+    if room.frame != data.maps[-1].frame_id:
+        return None, ''
+    return room, str(path)
+
+
 def render_bag(data: BagData, out_dir: str | os.PathLike[str], motion: Motion | None = None,
-               max_frames: int = figures.GIF_MAX_FRAMES) -> Rendered:
-    """Every figure ``data`` allows, written under ``out_dir``."""
+               max_frames: int = figures.GIF_MAX_FRAMES, room: Room | None = None,
+               room_source: str = '') -> Rendered:
+    """Every figure ``data`` allows, written under ``out_dir`` (``room`` over the maps)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rendered = Rendered()
     render_sensing(data, out, rendered)
     render_motion(data, out, rendered, motion, max_frames)
+    render_mapping(data, out, rendered, room, room_source, max_frames)
     return rendered
 
 
@@ -193,6 +265,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--wheel-separation', type=float, default=0.5, help='m (default 0.5)')
     p.add_argument('--max-frames', type=int, default=figures.GIF_MAX_FRAMES,
                    help=f'animation frames at most (default {figures.GIF_MAX_FRAMES})')
+    p.add_argument('--room', default=ROOM_AUTO, metavar='FILE|auto|none',
+                   help='room YAML whose segments are drawn over the maps; auto (default): the '
+                        "installed data/room.yaml when its frame is the map's; none: no room")
     return p
 
 
@@ -213,14 +288,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                             load_actions(args.actions), args.wheel_separation)
         if args.max_frames < 2:
             raise ValueError(f'--max-frames must be >= 2, got {args.max_frames}')
-        rendered = render_bag(data, args.out, motion, args.max_frames)
+        room, room_source = room_for(args.room, data)
+        rendered = render_bag(data, args.out, motion, args.max_frames, room, room_source)
     except (BagReadError, OSError, ValueError) as exc:
         print(f'plot_bag: error: {exc}', file=sys.stderr)
         return 1
     print(f'{args.bag}: {sum(data.counts.values())} messages on {len(data.counts)} topics, '
           f'{data.duration_s:.2f} s')
     for name, path in rendered.files.items():
-        print(f'  {name:12s} {path}')
+        note = rendered.notes.get(name)
+        print(f'  {name:12s} {path}' + (f' ({note})' if note else ''))
     for name, why in rendered.skipped.items():
         print(f'  {name:12s} skipped: {why}')
     return 0 if rendered.files else 1

@@ -204,8 +204,12 @@ class ScanLookup:
         return self.params.sensor_frame or msg.header.frame_id
 
     def clear(self) -> None:
-        """Forget every link and every pending scan (a clock jump: the old times are void)."""
-        self.graph.clear()
+        """Forget the dynamic links and every pending scan (a clock jump: old times are void).
+
+        The static links stay, as tf2's ``Buffer.clear()`` keeps them: their latched
+        messages are not sent again.
+        """
+        self.graph.clear(keep_static=True)
         self._pending.clear()
 
     def _drop(self, item: _Pending, kind: str, reason: str) -> None:
