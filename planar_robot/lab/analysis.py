@@ -9,7 +9,13 @@ go into the scenario's entry of ``report.json`` (``report.py`` renders the known
   recorded ``/tf`` / ``/tf_static`` and ``/cloud``, against the configured pose and mount;
 - ``locomotion``: every ``/odom`` pose against ``kinematics.pose_at`` (the actions the driver
   was given, from the configured start pose; aligned on the first ``/wheel_cmd`` stamp) and
-  the final pose against ``kinematics.simulate``.
+  the final pose against ``kinematics.simulate``;
+- ``map``: the last recorded ``/map`` against the room the laser saw (``laser_sim``'s
+  ``room_file``, default the installed ``data/room.yaml``): ``occupancy.score_map``'s
+  precision and recalls, ``recall_hits`` over the true hit points of every scan the map
+  holds (``true_hit_points``: each beam ray-cast in the room from the laser's pose at its
+  time, from the recorded frame links: the simulator's exact pose). Independent of the map
+  and of the recorded ranges and clouds.
 """
 
 from __future__ import annotations
@@ -27,9 +33,14 @@ from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.errors import DemoError, ScenarioError
 from planar_robot.lab.runner import Run
 from planar_robot.lab.scenario import Scenario
+from planar_robot.occupancy import score_map
+from planar_robot.projection import beam_stamps
+from planar_robot.room import Room, load_room
+from planar_robot.scan import beam_angles
 
-__all__ = ['ANALYSES', 'Analysis', 'analyse', 'analyse_locomotion', 'analyse_sensing', 'check',
-           'motion_of', 'pose_error']
+__all__ = ['ANALYSES', 'MAP_GOALS', 'Analysis', 'analyse', 'analyse_locomotion', 'analyse_map',
+           'analyse_sensing', 'check', 'map_room', 'motion_of', 'pose_error', 'score_final_map',
+           'true_hit_points']
 
 Analysis = Callable[[bagdata.BagData, Run], dict[str, Any]]
 """An analysis: the bag read back and the run -> its entries of the scenario's report."""
@@ -137,8 +148,90 @@ def analyse_locomotion(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     }
 
 
+MAP_GOALS = {'precision': 0.98, 'recall_hits': 0.95}
+"""Issue 12's goals for the survey's final map, noise off."""
+
+
+def true_hit_points(data: bagdata.BagData, room: Room, global_frame: str,
+                    until_ns: int | None = None) -> tuple[Array, int, int]:
+    """Where the beams of the bag's scans really met the room's walls (m, ``global_frame``).
+
+    Every scan stamped at or before ``until_ns`` (default: all): its beams' angles
+    (``angle_min + i * angle_increment``) and times (``stamp + i * time_increment``), the
+    laser's pose at each from the recorded links, ray-cast in ``room`` (``Room.hit_points``,
+    within the scan's range limits). Returns ``(M, 2)`` points (NaN rows: no wall in range),
+    the scans used and the scans left out for want of frames.
+    """
+    graph = data.frame_graph(tolerance_ns=0)   # the true pose: no holding past the samples
+    points: list[Array] = []
+    used = skipped = 0
+    for scan in data.scans:
+        if until_ns is not None and scan.stamp_ns > until_ns:
+            continue
+        n = scan.ranges.size
+        stamps = (beam_stamps(scan.stamp_ns, n, scan.time_increment)
+                  if scan.time_increment != 0.0 else scan.stamp_ns)
+        try:
+            laser2global = graph.lookup(global_frame, scan.frame_id, stamps)
+        except FrameError:
+            skipped += 1
+            continue
+        angles = beam_angles(n, scan.angle_min, scan.angle_increment)
+        points.append(room.hit_points(laser2global, angles, scan.range_min, scan.range_max))
+        used += 1
+    return (np.concatenate(points) if points else np.zeros((0, 2))), used, skipped
+
+
+def score_final_map(data: bagdata.BagData, room: Room) -> dict[str, Any]:
+    """The bag's last map scored against ``room`` (the ``map`` entry of the report)."""
+    if not data.maps:
+        raise DemoError(f'{data.path}: no OccupancyGrid recorded')
+    final = data.maps[-1]
+    if final.yaw != 0.0:
+        raise DemoError(f'{data.path}: the last map is rotated ({final.yaw} rad): '
+                        'score_map needs a grid aligned with its frame')
+    seen, used, skipped = true_hit_points(data, room, final.frame_id, final.stamp_ns)
+    s = score_map(final.values, final.resolution, final.origin, room, seen_points=seen)
+    height, width = final.values.shape
+    return {'map': {
+        'stamp_ns': final.stamp_ns, 'frame_id': final.frame_id, 'maps': len(data.maps),
+        'width': width, 'height': height, 'resolution': final.resolution,
+        'origin': [float(v) for v in final.origin],
+        'room': room.name, 'scans_scored': used, 'scans_without_frames': skipped,
+        'precision': s.precision, 'recall_hits': s.recall_hits, 'recall': s.recall,
+        'recall_one_cell': s.recall_one_cell, 'occupied': s.occupied,
+        'occupied_on_walls': s.occupied_on_walls, 'hit_cells': s.hit_cells,
+        'hit_cells_occupied': s.hit_cells_occupied, 'boundary': s.boundary,
+        'boundary_seen': s.boundary_seen, 'boundary_seen_occupied': s.boundary_seen_occupied,
+        'goals': dict(MAP_GOALS),
+        'goals_met': bool(s.precision >= MAP_GOALS['precision']
+                          and s.recall_hits >= MAP_GOALS['recall_hits']),
+    }}
+
+
+def map_room(run: Run) -> tuple[Room, str]:
+    """The room the run's laser saw (``laser_sim``'s ``room_file``) and its path."""
+    path = run.scenario.node_params('laser_sim').get('room_file') or plot_bag.installed_room()
+    if not path:
+        raise DemoError(f'{run.scenario.name}: no room file (laser_sim room_file unset and '
+                        'no installed data/room.yaml)')
+    try:
+        return load_room(path), str(path)
+    except ValueError as exc:
+        raise DemoError(f'{run.scenario.name}: {exc}') from None
+
+
+def analyse_map(data: bagdata.BagData, run: Run) -> dict[str, Any]:
+    """The last ``/map`` against the room the laser saw."""
+    room, path = map_room(run)
+    out = score_final_map(data, room)
+    out['map']['room_file'] = path
+    return out
+
+
 ANALYSES: dict[str, Analysis] = {
     'locomotion': analyse_locomotion,
+    'map': analyse_map,
     'sensing': analyse_sensing,
 }
 """The analyses a scenario's ``lab_scenario.analyses`` may name."""
@@ -176,6 +269,8 @@ def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
         result['actions_file'] = str(run.actions_file)
     for name in run.scenario.analyses:
         result.update(ANALYSES[name](data, run))
-    rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames)
+    room, room_file = map_room(run) if 'map' in run.scenario.analyses else (None, '')
+    rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames, room,
+                                   room_file)
     result['figures'] = {name: str(path) for name, path in rendered.files.items()}
     return result

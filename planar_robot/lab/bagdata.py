@@ -73,6 +73,8 @@ class Scan(NamedTuple):
     angle_increment: float
     range_min: float
     range_max: float
+    time_increment: float = 0.0
+    """s between beams (beam i at ``stamp + i * time_increment``); 0: all at the stamp."""
 
     def points(self) -> Array:
         """(N, 2) points in the laser frame, m; NaN rows for invalid beams."""
@@ -213,7 +215,8 @@ def _yaw(q: Any) -> float:
 def _scan(msg: Any) -> Scan:
     return Scan(_stamp(msg.header), msg.header.frame_id,
                 np.asarray(msg.ranges, dtype=np.float64), float(msg.angle_min),
-                float(msg.angle_increment), float(msg.range_min), float(msg.range_max))
+                float(msg.angle_increment), float(msg.range_min), float(msg.range_max),
+                float(msg.time_increment))
 
 
 def cloud_fields(msg: Any, wanted: tuple[str, ...] = ('x', 'y', 'index')) -> np.ndarray:

@@ -135,9 +135,9 @@ def test_a_third_scenario_is_a_config_file(tmp_path: Path) -> None:
 def test_an_analysis_the_demo_does_not_know_is_refused(tmp_path: Path) -> None:
     config = _config_with_survey(tmp_path)
     path = config / 'survey.yaml'
-    path.write_text(SURVEY.replace('analyses: [locomotion]', 'analyses: [locomotion, map]'))
-    with pytest.raises(ScenarioError, match=r"analyses: unknown 'map' \(known: locomotion, "
-                                            r'sensing\)'):
+    path.write_text(SURVEY.replace('analyses: [locomotion]', 'analyses: [locomotion, nope]'))
+    with pytest.raises(ScenarioError, match=r"analyses: unknown 'nope' \(known: locomotion, "
+                                            r'map, sensing\)'):
         analysis.check(Scenario.load(config, 'survey'))
     path.write_text(SURVEY.replace('driver: drive_script', "driver: ''")
                     .replace('    actions_file: survey_actions.yaml\n', '')
