@@ -15,6 +15,7 @@ import pytest
 from sensor_msgs.msg import LaserScan
 
 from planar_robot import adapters, kinematics
+from planar_robot.nodes.scan_lookup import LookupParameters, ScanLookup
 from planar_robot.occupancy import MapConfig, OccupancyMap, scan_rays
 from planar_robot.qos import MAP, SENSOR
 from planar_robot.room import cast_rays, load_room
@@ -296,3 +297,24 @@ def test_3_bad_parameters_exit_2_naming_them(ros_env: dict[str, str]) -> None:
                 or 'Traceback' in output):
             failures.append(f'{" ".join(args)}: exit {proc.returncode}\n{output}')
     assert not failures, '\n'.join(failures)
+
+
+def test_4_clear_forgets_the_dynamic_links_and_the_queue_not_the_mount(node: Any) -> None:
+    """What a clock-jump callback calls: ScanLookup.clear() on a real node (no DDS traffic)."""
+    handled: list[int] = []
+    lookup = ScanLookup(node, LookupParameters('odom', '', 30.0, 5, 10.0),
+                        lambda msg, frames: handled.append(frames.stamp_ns))
+    t0 = now_ns(node)
+    lookup.graph.set_transform('base_link', 'laser', t0, LAB_MOUNT, static=True)
+    for k in range(3):
+        lookup.graph.set_transform('odom', 'base_link', t0 + k * 10**8, LAB_ROBOT)
+    lookup.add(scan_msg(t0 + 10**8, np.full(BEAMS, 2.0)))       # covered: handled at once
+    lookup.add(scan_msg(t0 + 5 * 10**8, np.full(BEAMS, 2.0)))   # past the samples: waits
+    assert handled == [t0 + 10**8] and lookup.pending == 1
+    lookup.clear()
+    assert lookup.pending == 0 and lookup.dropped == 0
+    assert lookup.graph.parent_of('laser') == 'base_link'      # the mount stays
+    assert lookup.graph.parent_of('base_link') is None          # odometry is gone
+    lookup.graph.set_transform('odom', 'base_link', t0 + 6 * 10**8, LAB_ROBOT)
+    lookup.add(scan_msg(t0 + 6 * 10**8, np.full(BEAMS, 2.0)))
+    assert handled == [t0 + 10**8, t0 + 6 * 10**8]
