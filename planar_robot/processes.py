@@ -7,7 +7,7 @@ Executables are resolved as ``ros2 run planar_robot NAME`` resolves them (ament 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 import contextlib
 import fcntl
 import os
@@ -87,13 +87,24 @@ def executable(name: str) -> str:
     return str(path)
 
 
+def netns_exec(netns: str) -> list[str]:
+    """The command prefix that runs a command in network namespace ``netns`` (as root)."""
+    if not netns or '/' in netns or netns in ('.', '..'):
+        raise ValueError(f'not a network namespace name: {netns!r}')
+    return ['ip', 'netns', 'exec', netns]
+
+
 class Process:
-    """A package executable started in its own session; stdout and stderr go to a log file."""
+    """A package executable started in its own session; stdout and stderr go to a log file.
+
+    ``prefix`` is prepended to the command line (e.g. ``netns_exec('hostA')``); the prefix
+    must exec the executable (``ip netns exec`` does), so signals reach it.
+    """
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log_dir: Path,
-                 log_name: str | None = None) -> None:
+                 log_name: str | None = None, prefix: Sequence[str] = ()) -> None:
         self.name = name
-        self.argv = [executable(name), *args]
+        self.argv = [*prefix, executable(name), *args]
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / (log_name or f'{name}-{time.monotonic_ns()}.log')
         self._log: IO[str] = open(self.log_path, 'w', encoding='utf-8')  # noqa: SIM115

@@ -1,11 +1,22 @@
-"""Domain id claims are exclusive across processes; children stay on loopback."""
+"""Domain id claims are exclusive across processes; children stay on loopback; prefixes."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 import subprocess
 import sys
 
-from planar_robot.processes import claim_domain_id, claim_domain_ids, domain_env
+import pytest
+
+from planar_robot.processes import (
+    Process,
+    claim_domain_id,
+    claim_domain_ids,
+    domain_env,
+    executable,
+    netns_exec,
+)
 
 HOLD = """
 import sys, time
@@ -35,3 +46,37 @@ def test_nested_claims_differ_and_env_is_loopback() -> None:
         env = domain_env(a, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'})
         assert env['ROS_DOMAIN_ID'] == str(a)
         assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+
+
+SHOW_ARGV = 'import json, os, sys; print(json.dumps([os.getpid(), sys.argv[1:]]), flush=True)'
+"""A prefix that prints its pid and the command line it was given, then exits."""
+
+
+def test_prefix_comes_first_then_the_executable_and_its_args(tmp_path: Path) -> None:
+    proc = Process('bag_info', ['--help', 'x y'], dict(domain_env(1)), tmp_path,
+                   prefix=[sys.executable, '-c', SHOW_ARGV])
+    assert proc.wait(timeout=30) == 0, proc.output
+    pid, argv = json.loads(proc.output.splitlines()[-1])
+    assert pid == proc.popen.pid
+    assert argv == [executable('bag_info'), '--help', 'x y']
+    assert proc.argv == [sys.executable, '-c', SHOW_ARGV, executable('bag_info'), '--help',
+                         'x y']
+    assert proc.stop() == 0
+
+
+def test_without_prefix_the_executable_is_the_command(tmp_path: Path) -> None:
+    proc = Process('bag_info', ['--help'], dict(domain_env(1)), tmp_path)
+    assert proc.argv == [executable('bag_info'), '--help']
+    assert proc.wait(timeout=30) == 0, proc.output
+    assert proc.output.startswith('usage: bag_info'), proc.output
+    assert proc.stop() == 0
+
+
+@pytest.mark.parametrize('name', ['', 'a/b', '.', '..'])
+def test_netns_exec_refuses_names_that_are_not_namespaces(name: str) -> None:
+    with pytest.raises(ValueError, match='not a network namespace name'):
+        netns_exec(name)
+
+
+def test_netns_exec_is_ip_netns_exec() -> None:
+    assert netns_exec('host_a') == ['ip', 'netns', 'exec', 'host_a']
