@@ -106,8 +106,9 @@ def _finite_array(values: dict[str, Any], name: str, size: int, what: str,
 class DiffDriveSim(Node):
     """Wheel commands in; odometry, the odom -> base link and wheel joint states out."""
 
-    def __init__(self) -> None:
-        super().__init__('diffdrive_sim')
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to ``Node`` (``namespace``, ``context``, ``parameter_overrides``...)."""
+        super().__init__('diffdrive_sim', **kwargs)
         values = {
             'wheel_separation': declare(self, 'wheel_separation', 0.5,
                                         'distance between the wheels (m), > 0', read_only=True,
