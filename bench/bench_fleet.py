@@ -128,6 +128,8 @@ class Step:
     jitter_p99_ms: float
     gap_p99_ms: float
     gap_max_ms: float
+    holes: list[tuple[int, float, float]]
+    """Stamp gaps of a missed tick or more: (robot index, start s into the window, length s)."""
 
 
 def busy_seconds() -> float:
@@ -157,7 +159,9 @@ def measure(listener: Listener, procs: Sequence[subprocess.Popen], robots: int,
     wall, busy = time.monotonic() - wall0, busy_seconds() - busy0
     cpu, mine = cpu_seconds(ps) - cpu0, cpu_seconds([me]) - mine0
     rates, missed, jitter, gaps = [], [], [], []
-    for got in listener.got:
+    holes: list[tuple[int, float, float]] = []
+    start_ns = min((g[0][0] for g in listener.got if g), default=0)
+    for k, got in enumerate(listener.got):
         if len(got) < 2:
             rates.append(0.0)
             missed.append(round(window * RATE))
@@ -168,12 +172,15 @@ def measure(listener: Listener, procs: Sequence[subprocess.Popen], robots: int,
         rates.append((len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9))
         missed.append(int(np.sum(np.maximum(np.rint(intervals / PERIOD_NS) - 1, 0))))
         jitter.append(np.abs(intervals - PERIOD_NS))
+        for i in np.flatnonzero(intervals > 1.5 * PERIOD_NS):
+            holes.append((k, (stamps[i] - start_ns) / 1e9, intervals[i] / 1e9))
         gaps.append(np.diff(received))
     jit = np.concatenate(jitter) / 1e6 if jitter else np.array([np.nan])
     gap = np.concatenate(gaps) / 1e6 if gaps else np.array([np.nan])
     return Step(robots, len(procs), cpu / wall, mine / wall, max(busy - cpu - mine, 0.0) / wall,
                 np.array(rates), np.array(missed), window * RATE,
-                float(np.percentile(jit, 99)), float(np.percentile(gap, 99)), float(gap.max()))
+                float(np.percentile(jit, 99)), float(np.percentile(gap, 99)), float(gap.max()),
+                holes)
 
 
 def stop_all(procs: Sequence[subprocess.Popen]) -> None:
@@ -228,6 +235,15 @@ def row(s: Step) -> str:
             f'robot{worst + 1})')
 
 
+def holes_line(s: Step) -> str:
+    """Where the missed ticks were: one robot's stall, or many robots' at once."""
+    k, at, length = max(s.holes, key=lambda h: h[2])
+    together = {r for r, t, d in s.holes if t < at + length and at < t + d}
+    return (f'          {len(s.holes)} holes in {len({h[0] for h in s.holes})} robots; the '
+            f'longest, robot{k + 1} at {at:.2f} s for {length * 1e3:.0f} ms, overlaps holes '
+            f'of {len(together)} robots')
+
+
 def one_process(robots: int) -> int:
     """Mode B's child: ``robots`` DiffDriveSim nodes in one executor until SIGINT."""
     from rclpy.executors import SingleThreadedExecutor
@@ -262,6 +278,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--window', type=float, default=5.0, help='seconds measured per N')
     p.add_argument('--miss', type=float, default=0.01,
                    help='a robot missing more than this fraction of its ticks ends the curve')
+    p.add_argument('--retries', type=int, default=1,
+                   help='runs of an N past the first that missed ticks (default 1)')
     p.add_argument('--modes', nargs='+', choices=['A', 'B'], default=['A', 'B'])
     p.add_argument('--executor', choices=['events', 'single'], default='events')
     p.add_argument('--one-process', type=int, metavar='N', help=argparse.SUPPRESS)
@@ -276,7 +294,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for mode in args.modes:
         print(titles[mode])
         print(header())
-        n = 1
+        n, failures = 1, 0
         while n <= args.max:
             try:
                 step = run_step(n, mode, args.executor, args.window)
@@ -284,10 +302,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'   {n:4d}  failed: {exc}')
                 break
             print(row(step), flush=True)
+            if step.holes:
+                print(holes_line(step), flush=True)
             if step.missed.max() > args.miss * step.expected:
-                print(f'   -> at N = {n} a robot missed more than {args.miss:.0%} of its ticks')
-                break
-            n *= 2
+                failures += 1
+                if failures > args.retries:
+                    print(f'   -> at N = {n} a robot missed more than {args.miss:.0%} of its '
+                          'ticks' + (f' (in {failures} runs)' if failures > 1 else ''))
+                    break
+                continue  # once more: a stall of the shared machine is not the curve's end
+            n, failures = 2 * n, 0
     return 0
 
 

@@ -276,7 +276,10 @@ class Sniffer:
         deadline = time.monotonic() + timeout
         while 'listening' not in self.log_path.read_text():
             if self.popen.poll() is not None or time.monotonic() > deadline:
-                self.stop()
+                if self.popen.poll() is None:
+                    self.popen.kill()
+                self.popen.wait()
+                self._log.close()
                 raise NetnsError(f'the sniffer on {host.link} did not start: '
                                  f'{self.log_path.read_text()}')
             time.sleep(0.01)
