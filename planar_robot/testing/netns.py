@@ -360,7 +360,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _: stop.append(signum))
-    print(json.dumps(count_frames(args.link, stop), sort_keys=True), flush=True)
+    try:
+        counts = count_frames(args.link, stop)
+    except OSError as exc:
+        print(f'error: cannot listen on {args.link}: {exc}', flush=True)
+        return 1
+    print(json.dumps(counts, sort_keys=True), flush=True)
     return 0
 
 

@@ -68,12 +68,20 @@ CASES = {
 }
 
 
-@pytest.fixture
-def hosts() -> Iterator[netns.HostPair]:
-    """Two hosts joined by a veth pair, removed after the test (also when it fails)."""
+class _Failed(Exception):
+    """Raised inside a host pair's block by the test of its teardown."""
+
+
+def skip_unless_namespaces() -> None:
     reason = netns.unavailable()
     if reason:
         pytest.skip(reason)
+
+
+@pytest.fixture
+def hosts() -> Iterator[netns.HostPair]:
+    """Two hosts joined by a veth pair, removed after the test (also when it fails)."""
+    skip_unless_namespaces()
     with netns.host_pair() as pair:
         yield pair
     left = netns.namespaces() & {pair.a.netns, pair.b.netns}
@@ -248,3 +256,21 @@ def test_graph_over_two_hosts(case: str, hosts: netns.HostPair, start: Callable[
         assert_array_equal(index, np.arange(ranges.size))  # every beam of the file is valid
         xy = np.stack([cloud['x'], cloud['y']], axis=-1).astype(np.float64)
         assert_allclose(xy, lab_points(ranges, index), rtol=0, atol=POINT_TOL)
+
+
+def test_a_failing_block_still_removes_both_hosts_and_the_link() -> None:
+    skip_unless_namespaces()
+    with pytest.raises(_Failed), netns.host_pair() as pair:
+        assert {pair.a.netns, pair.b.netns} <= netns.namespaces()
+        assert netns.links(pair.b.netns) == ['lo', pair.b.link]
+        raise _Failed
+    assert not netns.namespaces() & {pair.a.netns, pair.b.netns}
+    machine = netns.ip('-o', 'link').split()
+    assert not {f'{pair.a.link}:', f'{pair.b.link}:'} & set(machine)  # never in the root one
+
+
+def test_a_sniffer_on_a_missing_link_says_why(hosts: netns.HostPair, tmp_path: Path) -> None:
+    missing = netns.Host(hosts.b.netns, 'nosuchlink0', hosts.b.address)
+    with pytest.raises(netns.NetnsError,
+                       match='did not start: error: cannot listen on nosuchlink0: .*No such'):
+        netns.Sniffer(missing, tmp_path)
