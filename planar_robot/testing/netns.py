@@ -90,8 +90,9 @@ def unavailable() -> str:
     """Why network namespaces cannot be made here ('' if they can: a probe was made)."""
     if not sys.platform.startswith('linux'):
         return f'network namespaces are Linux only (this is {sys.platform})'
-    if shutil.which('ip') is None:
-        return 'no `ip` command (iproute2) to make network namespaces'
+    for tool in ('ip', 'ss', 'sysctl'):
+        if shutil.which(tool) is None:
+            return f'no `{tool}` command (iproute2, procps) to make and inspect network hosts'
     caps = _effective_capabilities()
     missing = [name for name, bit in (('CAP_SYS_ADMIN', CAP_SYS_ADMIN),
                                       ('CAP_NET_ADMIN', CAP_NET_ADMIN)) if not caps >> bit & 1]

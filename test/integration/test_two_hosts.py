@@ -49,6 +49,9 @@ RATES = {'/tf': 50.0, '/scan': 10.0}
 RATE_TOL = 0.05
 """Relative: a publisher's timer skips a tick when its process is held off the CPU for a whole
 period (a shared 2-core machine); losses on the link are caught exactly, by the reference."""
+EDGE_TOL = 2.0
+"""Messages: periodic stamps in a window of length D number D * rate +- 1, and a stamp's
+jitter can move it across either edge: +-2 in all (the count's floor when RATE_TOL is less)."""
 LAB_ROBOT = (5.0, -7.0, -math.pi / 4)
 LAB_MOUNT = (0.2, 0.0, math.pi)
 POINT_TOL = 1e-5
@@ -233,7 +236,7 @@ def test_graph_over_two_hosts(case: str, hosts: netns.HostPair, start: Callable[
     for topic, rate in RATES.items():
         on_b = in_window(b_stamps[topic], t0, t1)
         assert_array_equal(on_b, in_window(a_stamps[topic], t0, t1), err_msg=topic)
-        assert len(on_b) == pytest.approx(rate * duration, rel=RATE_TOL, abs=1.0), topic
+        assert len(on_b) == pytest.approx(rate * duration, rel=RATE_TOL, abs=EDGE_TOL), topic
         assert np.all(np.diff(b_stamps[topic]) > 0), topic  # each once, in order
     # every scan of the window came back as a cloud, with its stamp
     assert_array_equal(in_window(b_stamps['/cloud'], t0, t1), in_window(b_stamps['/scan'], t0,
