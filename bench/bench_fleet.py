@@ -52,6 +52,8 @@ SETTLE = 1.0
 """Seconds between every robot's first odom and the window."""
 STARTUP = 30.0
 """Seconds for the first odom of every robot, plus 1 s per robot."""
+SPIN = 0.05
+"""Seconds mode B's child may block in the executor: how soon it notices SIGINT."""
 
 
 def namespace(k: int) -> str:
@@ -248,7 +250,7 @@ def one_process(robots: int) -> int:
     """Mode B's child: ``robots`` DiffDriveSim nodes in one executor until SIGINT."""
     from rclpy.executors import SingleThreadedExecutor
 
-    from planar_robot.nodes.diffdrive_sim import SPIN_PERIOD, DiffDriveSim
+    from planar_robot.nodes.diffdrive_sim import DiffDriveSim
 
     rclpy.init(args=['bench_fleet', '--ros-args', '--log-level', 'warn'])
     stop: list[int] = []
@@ -263,7 +265,7 @@ def one_process(robots: int) -> int:
         executor.add_node(node)
     try:
         while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_PERIOD)
+            executor.spin_once(timeout_sec=SPIN)
     finally:
         executor.shutdown()
         for node in nodes:
