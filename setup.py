@@ -28,6 +28,7 @@ setup(
             'diffdrive_sim = planar_robot.entry:diffdrive_sim',
             'drive_script = planar_robot.entry:drive_script',
             'scan_replayer = planar_robot.entry:scan_replayer',
+            'laser_sim = planar_robot.entry:laser_sim',
             'scan_to_world = planar_robot.entry:scan_to_world',
             'bag_record = planar_robot.entry:bag_record',
             'bag_play = planar_robot.entry:bag_play',

@@ -68,6 +68,7 @@ def _tool(module: str, prog: str) -> Callable[[], int]:
 diffdrive_sim = _tool('planar_robot.nodes.diffdrive_sim', 'diffdrive_sim')
 drive_script = _tool('planar_robot.nodes.drive_script', 'drive_script')
 scan_replayer = _tool('planar_robot.nodes.scan_replayer', 'scan_replayer')
+laser_sim = _tool('planar_robot.nodes.laser_sim', 'laser_sim')
 scan_to_world = _tool('planar_robot.nodes.scan_to_world', 'scan_to_world')
 bag_record = _tool('planar_robot.bag.record_cli', 'bag_record')
 bag_play = _tool('planar_robot.bag.play_cli', 'bag_play')

@@ -193,9 +193,13 @@ class FrameGraph:
             del link.stamps[:cut], link.poses[:cut], link.segments[:cut]
         return restarted
 
-    def clear(self) -> None:
-        """Forget every link."""
-        self._links.clear()
+    def clear(self, keep_static: bool = False) -> None:
+        """Forget every link (``keep_static``: the dynamic ones only, as after a time jump)."""
+        if keep_static:
+            for child in [c for c, link in self._links.items() if not link.static]:
+                del self._links[child]
+        else:
+            self._links.clear()
         self._plans.clear()
 
     def _check_no_loop(self, parent: str, child: str) -> None:

@@ -13,6 +13,9 @@ Ray casting, for a ray ``o + t d`` (``|d| = 1``, ``t >= 0``) and a segment ``a +
 A ray hits the segment iff ``c(d, e) != 0``, ``t > 0`` and ``0 <= s <= 1``; its range is the
 smallest such ``t`` over all segments (``inf`` when it hits nothing). Rays parallel to a
 segment never hit it (a grazing ray sees the segment's end through the adjoining side).
+``RayCaster`` evaluates this for N rays and K segments as ``(K, N)`` arrays, the per-segment
+terms made once: ``c(d, e)`` and ``c(a, d)`` are products of the ``(N, 2)`` directions with
+``(K, 2)`` constants, and ``c(w, e) = c(a, e) - c(o, e)``.
 
 YAML layout (see ``data/room.yaml``); walls and boxes are given in the room's own frame,
 placed at ``pose`` in the world frame (default: the identity)::
@@ -29,22 +32,29 @@ placed at ``pose`` in the world frame (default: the identity)::
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
+import math
 import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 import yaml
 
 from planar_robot._typing import Array
 from planar_robot.se2 import pose_to_matrix, transform_points
 
-__all__ = ['Room', 'box_segments', 'cast_rays', 'distance_to_segments', 'load_room']
+__all__ = ['RayCaster', 'Room', 'box_segments', 'cast_rays', 'distance_to_segments',
+           'load_room', 'segment_distances']
 
 
 _PARALLEL_EPS = 1e-12
 """|c(d, e)| / |e| below this: the ray is parallel to the segment (no hit)."""
+CHUNK = 1 << 15
+"""Elements (rays x segments) a ``RayCaster`` works on at once: its temporaries stay in cache."""
+CULL_ABOVE = 64
+"""Segments above which ``RayCaster.cast`` with a finite ``max_range`` culls the far ones."""
 
 
 @dataclass(frozen=True)
@@ -63,9 +73,13 @@ class Room:
         T = np.asarray(laser2world, dtype=np.float64)
         if T.shape != (3, 3):
             raise ValueError(f'laser2world must be a (3, 3) transform, got shape {T.shape}')
-        a = np.asarray(angles, dtype=np.float64)
-        yaw = np.arctan2(T[1, 0], T[0, 0])
-        return cast_rays(self.segments, T[:2, 2], yaw + a)
+        a = np.asarray(angles, dtype=np.float64).reshape(-1) + np.arctan2(T[1, 0], T[0, 0])
+        return self.caster.cast(T[:2, 2], np.stack([np.cos(a), np.sin(a)], axis=-1))
+
+    @functools.cached_property
+    def caster(self) -> RayCaster:
+        """A ``RayCaster`` over the room's segments (made once)."""
+        return RayCaster(self.segments)
 
     def distance(self, points: ArrayLike) -> Array:
         """``(M,)`` distance (m) of ``(M, 2)`` world points to the nearest segment."""
@@ -82,34 +96,115 @@ def box_segments(center: ArrayLike, size: ArrayLike, yaw: float = 0.0) -> Array:
     return np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)
 
 
-def _cross(u: Array, v: Array) -> Array:
-    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+class RayCaster:
+    """Casts rays against fixed segments ``(K, 2, 2)`` (one frame, m); per-segment terms once.
+
+    ``cast(origins, directions)`` is the module's ray-segment formula for N rays at a time,
+    vectorized over ``(K, N)`` in chunks of ``CHUNK`` elements.
+    """
+
+    def __init__(self, segments: ArrayLike) -> None:
+        seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
+        if seg.shape[0] == 0 or not np.all(np.isfinite(seg)):
+            raise ValueError(f'segments must be a non-empty finite (K, 2, 2) array, '
+                             f'got shape {seg.shape}')
+        self.segments = seg
+        a = seg[:, 0, :]
+        e = seg[:, 1, :] - a
+        self._e_perp = np.stack([e[:, 1], -e[:, 0]], axis=-1)
+        """(K, 2): ``d @ e_perp = c(d, e)``."""
+        self._a_perp = np.stack([-a[:, 1], a[:, 0]], axis=-1)
+        """(K, 2): ``d @ a_perp = c(a, d)``."""
+        self._c_ae = (a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0])[:, None]
+        self._parallel = (_PARALLEL_EPS * np.linalg.norm(e, axis=-1))[:, None]
+
+    def cast(self, origins: ArrayLike, directions: ArrayLike,
+             max_range: float = math.inf) -> Array:
+        """``(N,)`` distance (m) along each ray to the first segment it hits (``inf``: none).
+
+        ``origins`` ``(2,)`` or ``(N, 2)`` m and ``directions`` ``(N, 2)`` unit vectors, in the
+        segments' frame. With a finite ``max_range`` (m) and more than ``CULL_ABOVE``
+        segments, segments farther than ``max_range`` from every origin are skipped: a ray
+        whose first hit is beyond ``max_range`` may then report ``inf`` instead.
+        """
+        d = np.asarray(directions, dtype=np.float64)
+        if d.ndim != 2 or d.shape[1] != 2:
+            raise ValueError(f'directions must have shape (N, 2), got {d.shape}')
+        o = np.asarray(origins, dtype=np.float64)
+        if o.shape != (2,) and o.shape != d.shape:
+            raise ValueError(f'origins must be (2,) or {d.shape}, got {o.shape}')
+        keep = self._near(o, max_range)
+        if keep is not None and keep.size == 0:
+            return np.full(d.shape[0], np.inf)
+        out = np.empty(d.shape[0])
+        k = self._c_ae.shape[0] if keep is None else keep.size
+        step = max(CHUNK // k, 1)
+        for lo in range(0, d.shape[0], step):
+            hi = min(lo + step, d.shape[0])
+            out[lo:hi] = self._cast(o if o.ndim == 1 else o[lo:hi], d[lo:hi], keep)
+        return out
+
+    def _near(self, o: Array, max_range: float) -> NDArray[np.intp] | None:
+        """Indices of the segments within ``max_range`` of some origin; None: all of them."""
+        if not math.isfinite(max_range) or self.segments.shape[0] <= CULL_ABOVE:
+            return None
+        points = o.reshape(-1, 2)
+        centre = points.mean(axis=0)
+        spread = float(np.max(np.linalg.norm(points - centre, axis=1)))
+        near = segment_distances(self.segments, centre[None])[0]
+        return np.flatnonzero(near <= max_range + spread)
+
+    def _cast(self, o: Array, d: Array, keep: NDArray[np.intp] | None) -> Array:
+        """The formula for one chunk: ``(K, n)`` arrays, min over the segments."""
+        e_perp, a_perp, c_ae, parallel = self._e_perp, self._a_perp, self._c_ae, self._parallel
+        if keep is not None:
+            e_perp, a_perp, c_ae, parallel = (e_perp[keep], a_perp[keep], c_ae[keep],
+                                              parallel[keep])
+        c_od = o[..., 0] * d[:, 1] - o[..., 1] * d[:, 0]           # c(o, d): (n,) or ()
+        denom = e_perp @ d.T                                        # c(d, e): (K, n)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            if o.ndim == 2:
+                t = e_perp @ o.T
+                np.subtract(c_ae, t, out=t)                         # c(w, e)
+                t /= denom
+            else:
+                t = (c_ae - (e_perp @ o)[:, None]) / denom
+            s = a_perp @ d.T                                        # c(a, d)
+            s -= c_od                                               # c(w, d)
+            s /= denom
+        s -= 0.5
+        np.abs(s, out=s)
+        miss = s > 0.5                                              # outside 0 <= s <= 1
+        miss |= t <= 0.0
+        np.abs(denom, out=denom)
+        miss |= denom <= parallel
+        t[miss] = np.inf                                            # t is NaN only on a miss
+        return t.min(axis=0)
 
 
 def cast_rays(segments: ArrayLike, origins: ArrayLike, angles: ArrayLike) -> Array:
     """``(N,)`` distance (m) along each ray to the first segment it hits (``inf``: none).
 
     ``segments`` ``(K, 2, 2)``; ``origins`` ``(2,)`` or ``(N, 2)``; ``angles`` ``(N,)`` rad,
-    all in one frame. Vectorized over rays x segments (an ``(N, K)`` problem).
+    all in one frame (``RayCaster(segments).cast`` with the directions of ``angles``).
     """
-    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
     ang = np.atleast_1d(np.asarray(angles, dtype=np.float64))
-    o = np.broadcast_to(np.asarray(origins, dtype=np.float64), (ang.size, 2))
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=-1)[:, None, :]       # (N, 1, 2)
-    a = seg[None, :, 0, :]                                               # (1, K, 2)
-    e = seg[None, :, 1, :] - a                                           # (1, K, 2)
-    w = a - o[:, None, :]                                                # (N, K, 2)
-    denom = _cross(d, e)                                                 # (N, K)
-    hit_possible = np.abs(denom) > _PARALLEL_EPS * np.linalg.norm(e, axis=-1)
-    safe = np.where(hit_possible, denom, 1.0)
-    t = _cross(w, e) / safe
-    s = _cross(w, d) / safe
-    hit = hit_possible & (t > 0.0) & (s >= 0.0) & (s <= 1.0)
-    return np.min(np.where(hit, t, np.inf), axis=1, initial=np.inf)
+    o = np.asarray(origins, dtype=np.float64)
+    if o.shape != (2,):
+        o = np.broadcast_to(o, (ang.size, 2))
+    return RayCaster(segments).cast(o, np.stack([np.cos(ang), np.sin(ang)], axis=-1))
 
 
 def distance_to_segments(segments: ArrayLike, points: ArrayLike) -> Array:
     """``(M,)`` Euclidean distance (m) of ``(M, 2)`` points to the nearest of ``(K, 2, 2)``."""
+    return np.min(segment_distances(segments, points), axis=1)
+
+
+def segment_distances(segments: ArrayLike, points: ArrayLike) -> Array:
+    """``(M, K)`` Euclidean distance (m) of each of ``(M, 2)`` points to each of ``(K, 2, 2)``.
+
+    The foot of point p on segment a + s e is at ``s = clip((p - a) . e / |e|^2, 0, 1)``.
+    """
     seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2:
@@ -119,7 +214,7 @@ def distance_to_segments(segments: ArrayLike, points: ArrayLike) -> Array:
     length2 = np.maximum(np.sum(e * e, axis=-1), np.finfo(np.float64).tiny)
     s = np.clip(np.sum((p[:, None, :] - a) * e, axis=-1) / length2, 0.0, 1.0)
     nearest = a + s[..., None] * e
-    return np.min(np.linalg.norm(p[:, None, :] - nearest, axis=-1), axis=1)
+    return np.linalg.norm(p[:, None, :] - nearest, axis=-1)
 
 
 def _pair(value: Any, where: str) -> Array:

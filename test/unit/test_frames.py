@@ -338,3 +338,18 @@ def test_history_cut_keeps_segments_aligned() -> None:
     stamps = np.linspace(15 * S, 20 * S, 23).astype(np.int64)
     assert_allclose(g.lookup('odom', 'base_link', stamps),
                     reference.lookup('odom', 'base_link', stamps), rtol=0, atol=0)
+
+
+def test_clear_keep_static_forgets_only_the_dynamic_links() -> None:
+    g = lab_graph()
+    mount = g.lookup('base_link', 'laser', 5 * S)  # static: any stamp
+    g.clear(keep_static=True)
+    assert g.frames == {'base_link', 'laser'}
+    assert_allclose(g.lookup('base_link', 'laser', 0), mount, atol=0)
+    with pytest.raises(UnknownFrameError, match="'odom'"):
+        g.lookup('odom', 'laser', S)
+    g.set_transform('odom', 'base_link', 3 * S, [1.0, 2.0, 0.0])  # a new history
+    assert_allclose(g.lookup('odom', 'laser', 3 * S), pose_to_matrix(1.0, 2.0, 0.0) @ mount,
+                    atol=1e-15)
+    g.clear()
+    assert g.frames == set()

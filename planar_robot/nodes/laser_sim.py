@@ -1,0 +1,325 @@
+"""laser_sim: a simulated laser scanner in a known room, each beam cast from its own time's pose.
+
+Ray-casts the room of ``room_file`` (walls and boxes, ``planar_robot.room``) from the laser's
+pose at each beam's time, ``stamp + i * time_increment``, looked up in a frame graph fed by
+``/tf`` and ``/tf_static`` (``global_frame <- frame_id``; the laser's own mount
+``base_frame -> frame_id`` is in it from the start), and publishes ``sensor_msgs/LaserScan``
+on ``scan`` (QoS SENSOR, frame ``frame_id``). The mount goes out once on ``/tf_static``
+(transient local, so late joiners get it), as scan_replayer sends it. What a beam reports
+follows REP-117 (``planar_robot.laser``): its range, ``+inf`` when nothing is within
+``range_max``, ``-inf`` for a hit closer than ``range_min``, ``NaN`` for a dropped beam.
+
+Scheduling, all on the node clock (``use_sim_time`` works):
+
+- A timer at ``scan_rate`` issues scans stamped on a grid of ``1 / scan_rate`` from the first
+  (``laser.ScanGrid``): the stamps do not follow the timer's jitter. The grid starts at the
+  first tick at which the chain ``global_frame <- frame_id`` exists (until then, a throttled
+  warning names what is missing once ``wait_timeout`` has passed).
+- A scan stamped T can only be cast once the chain covers its last beam,
+  ``T + (beams - 1) * time_increment``: it waits in a queue (``queue_size`` at most), tried
+  again whenever frame links arrive and at each tick, and is published as soon as it can be
+  cast (as a real laser publishes after its sweep). One not castable ``wait_timeout`` s after
+  its sweep ended, or older than the chain's samples, is dropped with a throttled warning
+  naming the missing link.
+- Time going backwards (a bag looping, ``/clock`` reset) restarts the grid, empties the queue
+  and forgets the dynamic links.
+
+``range_noise_stddev`` and ``dropout_probability`` may change at run time (scan k's noise is
+drawn from ``default_rng([seed, k])``, k counted from the grid's start); every other
+parameter is read-only. A bad value at start exits with status 2 naming the parameter.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import LaserScan
+
+from planar_robot import adapters
+from planar_robot._typing import SECOND_NS
+from planar_robot.frames import ExtrapolationError, FrameError, FrameGraph
+from planar_robot.laser import (
+    MAX_BEAMS,
+    LaserSpec,
+    LaserSpecError,
+    ScanGrid,
+    cast_scan,
+    measure,
+    scan_intensities,
+    scan_rng,
+)
+from planar_robot.nodes.common import (
+    PACKAGE,
+    ConfigError,
+    ThrottledWarnings,
+    declare,
+    installed_file,
+    require,
+    run,
+)
+from planar_robot.nodes.tf import FrameListener, StaticFrameBroadcaster
+from planar_robot.qos import SENSOR
+from planar_robot.room import load_room
+
+DEFAULT_ROOM = 'data/room.yaml'
+MAX_RATE = 1000.0
+RUNTIME = ('range_noise_stddev', 'dropout_probability')
+"""The parameters that may change while the node runs."""
+
+
+@dataclass
+class _Pending:
+    index: int
+    """k: the scan's number on the grid (its noise stream)."""
+    stamp_ns: int
+    first_ns: int
+    """The earliest beam time (ns)."""
+    end_ns: int
+    """The latest beam time (ns): the chain must cover it."""
+
+
+class LaserSim(Node):
+    """Scans of a room from the laser's pose in the frame chain; the mount on /tf_static."""
+
+    def __init__(self) -> None:
+        super().__init__('laser_sim')
+        room_file = declare(self, 'room_file', installed_file(DEFAULT_ROOM),
+                            'room YAML (walls and boxes) the laser sees', read_only=True)
+        global_frame = declare(self, 'global_frame', '',
+                               "frame the room is placed in; '' = the room file's frame",
+                               read_only=True)
+        self.frame_id = declare(self, 'frame_id', 'laser', 'frame of the scans (the laser)',
+                                read_only=True)
+        base_frame = declare(self, 'base_frame', 'base_link', 'frame the laser is mounted on',
+                             read_only=True)
+        mount = declare(self, 'mount', [0.2, 0.0, math.pi],
+                        'laser pose [x m, y m, yaw rad] in base_frame', read_only=True)
+        rate = declare(self, 'scan_rate', 10.0, 'scans per second (Hz)', read_only=True,
+                       min_value=0.0, max_value=MAX_RATE)
+        beams = declare(self, 'beams', 361, 'beams per scan', read_only=True, min_value=2,
+                        max_value=MAX_BEAMS, integer=True)
+        angle_min = declare(self, 'angle_min', -math.pi / 2,
+                            'angle of the first beam (rad, laser frame)', read_only=True)
+        angle_max = declare(self, 'angle_max', math.pi / 2,
+                            'angle of the last beam (rad, laser frame)', read_only=True)
+        range_min = declare(self, 'range_min', 0.02,
+                            'shortest range (m): a closer hit reports -inf', read_only=True,
+                            min_value=0.0)
+        range_max = declare(self, 'range_max', 30.0,
+                            'longest range (m): nothing within it reports +inf',
+                            read_only=True, min_value=0.0)
+        require(rate > 0.0, 'scan_rate', f'must be > 0 Hz, got {rate}')
+        time_increment = declare(
+            self, 'time_increment', 1.0 / (rate * beams),
+            's between beams (default 1 / (scan_rate * beams), a rotating mirror); 0: every '
+            'beam at the stamp; negative: beam N-1 first', read_only=True)
+        scan_time = declare(self, 'scan_time', 1.0 / rate,
+                            'time between scans (s), as sent (default 1 / scan_rate)',
+                            read_only=True, min_value=0.0)
+        noise = declare(self, 'range_noise_stddev', 0.0,
+                        'Gaussian range noise (m, standard deviation) on every hit',
+                        min_value=0.0, max_value=10.0)
+        dropout = declare(self, 'dropout_probability', 0.0,
+                          'chance of each beam to be dropped (reported NaN)',
+                          min_value=0.0, max_value=1.0)
+        self.seed = declare(self, 'seed', 0, 'seed of the noise: scan k draws from '
+                            'default_rng([seed, k])', read_only=True, min_value=0,
+                            max_value=2**62, integer=True)
+        intensities = declare(self, 'intensities', False,
+                              'send intensities (hit_intensity per return, 0 elsewhere)',
+                              read_only=True)
+        hit_intensity = declare(self, 'hit_intensity', 1.0, 'intensity of every return',
+                                read_only=True)
+        wait = declare(self, 'wait_timeout', 0.5,
+                       's a scan may wait for its frames after its sweep before it is dropped',
+                       read_only=True, min_value=0.0, max_value=60.0)
+        self.queue_size = declare(self, 'queue_size', 20, 'scans waiting for frames, at most',
+                                  read_only=True, min_value=1, max_value=10000, integer=True)
+        history = declare(self, 'buffer_length', 10.0, 'frame history kept (s)',
+                          read_only=True, min_value=0.1, max_value=3600.0)
+
+        require(bool(self.frame_id), 'frame_id', 'must be a frame id, got an empty one')
+        require(bool(base_frame) and base_frame != self.frame_id, 'base_frame',
+                f'must be a frame id other than frame_id ({self.frame_id!r}), got '
+                f'{base_frame!r}')
+        mount_pose = np.asarray(mount, dtype=np.float64)
+        require(mount_pose.shape == (3,) and bool(np.all(np.isfinite(mount_pose))), 'mount',
+                f'expected [x, y, yaw], three finite numbers, got {list(mount)}')
+        require(math.isfinite(time_increment), 'time_increment', 'must be finite')
+        sweep = (beams - 1) * abs(time_increment)
+        require(sweep <= 1.0 / rate + 1e-12, 'time_increment',
+                f'{beams - 1} x {abs(time_increment):g} s = {sweep:g} s exceeds the scan '
+                f'period 1 / scan_rate = {1.0 / rate:g} s: the sweeps would overlap')
+        try:
+            spec = LaserSpec.spanning(
+                beams, angle_min, angle_max, range_min=range_min, range_max=range_max,
+                time_increment=time_increment, scan_time=scan_time, range_noise_stddev=noise,
+                dropout_probability=dropout,
+                hit_intensity=hit_intensity if intensities else None)
+        except LaserSpecError as exc:
+            raise ConfigError(f'parameter {exc.field!r}: {exc.detail}') from None
+        require(bool(room_file), 'room_file',
+                f'no default: {PACKAGE} is not installed (run `make setup`); set it')
+        try:
+            room = load_room(room_file)
+        except ValueError as exc:
+            raise ConfigError(f"parameter 'room_file': {exc}") from None
+        self.global_frame = global_frame or room.frame
+        require(self.global_frame not in (self.frame_id, base_frame), 'global_frame',
+                f'must differ from frame_id and base_frame, got {self.global_frame!r}')
+
+        self.spec = spec.as_sent()
+        """What goes on the wire (float32 fields), so the beams cast are the beams sent."""
+        self.caster = room.caster
+        self._sweep = self.spec.sweep_ns()
+        self.wait_ns = int(round(wait * SECOND_NS))
+        self.graph = FrameGraph(history_ns=int(round(history * SECOND_NS)))
+        self._mount = (base_frame, mount_pose)
+        self.graph.set_transform(base_frame, self.frame_id, 0, mount_pose, static=True)
+        self.grid = ScanGrid(rate)
+        self._pending: deque[_Pending] = deque()
+        self._dropped = 0
+        self._warn = ThrottledWarnings(self.get_logger())
+        self._started_ns = self._now_ns()
+
+        self._scan_pub = self.create_publisher(LaserScan, 'scan', SENSOR)
+        self._static_tf = StaticFrameBroadcaster(self)
+        self._static_tf.send([adapters.pose_to_transform(mount_pose, base_frame, self.frame_id,
+                                                         self._started_ns)])
+        self.frames = FrameListener(self, self.graph, on_update=self.process)
+        self._timer = self.create_timer(1.0 / rate, self.tick)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        s = self.spec
+        self.get_logger().info(
+            f'{room_file}: {room.segments.shape[0]} segments in {self.global_frame!r}; '
+            f'{s.beams} beams {s.angle_min:.4f} .. {s.angle_max:.4f} rad, '
+            f'{s.range_min:g} .. {s.range_max:g} m, {rate:g} Hz, time_increment '
+            f'{s.time_increment:.6g} s; mount {base_frame} -> {self.frame_id} = '
+            f'{mount_pose.tolist()}; noise {s.range_noise_stddev:g} m, dropout '
+            f'{s.dropout_probability:g} (seed {self.seed})')
+
+    # -- scheduling ----------------------------------------------------------------------
+
+    def tick(self) -> None:
+        """Issue the scans due on the grid (starting it once the chain exists); cast them."""
+        now = self._now_ns()
+        if now <= 0:
+            return  # use_sim_time and no /clock yet
+        last = self.grid.last_ns
+        if last is not None and now < last:
+            self._warn('time', f'time jumped back {(last - now) / SECOND_NS:.3f} s: the scan '
+                       'grid restarts, waiting scans and dynamic links are dropped')
+            self.grid.reset()
+            self._pending.clear()
+            self.graph.clear(keep_static=True)
+            self.graph.set_transform(self._mount[0], self.frame_id, 0, self._mount[1],
+                                     static=True)
+        if not self.grid.started:
+            if not self._connected(now):
+                return
+            self.grid.start(now)
+        due, skipped = self.grid.due(now, self.queue_size)
+        if skipped:
+            self._warn('skipped', f'the clock leapt {skipped} scan periods ahead: those '
+                       'scans are skipped')
+        lo, hi = self._sweep
+        for index, stamp in due:
+            self._pending.append(_Pending(index, stamp, stamp + lo, stamp + hi))
+        while len(self._pending) > self.queue_size:
+            old = self._pending.popleft()
+            self._drop(old, 'queue full', f'the queue is full ({self.queue_size} scans '
+                       'waiting for frames)')
+        self.process()
+
+    def _connected(self, now: int) -> bool:
+        """Whether the chain ``global_frame <- frame_id`` exists (at some time)."""
+        try:
+            self.graph.lookup(self.global_frame, self.frame_id, now)
+        except ExtrapolationError:
+            return True
+        except FrameError as exc:
+            if now - self._started_ns >= self.wait_ns:
+                self._warn('no chain', f'no scans yet: no transform {self.global_frame!r} <- '
+                           f'{self.frame_id!r}: {exc}')
+            return False
+        return True
+
+    def process(self) -> None:
+        """Publish the waiting scans the chain covers, oldest first; drop the expired ones."""
+        now = self._now_ns()
+        while self._pending:
+            item = self._pending[0]
+            try:
+                msg = self.scan(item)
+            except FrameError as exc:
+                if isinstance(exc, ExtrapolationError):
+                    span = self.graph.time_range(exc.child)
+                    if span is not None and item.first_ns < span[0]:
+                        self._pending.popleft()
+                        self._drop(item, 'too old', f'older than every sample: {exc}')
+                        continue
+                if now - item.end_ns < self.wait_ns:
+                    return  # the later scans end later: none of them can be cast either
+                self._pending.popleft()
+                self._drop(item, 'no transform', f'no transform {self.global_frame!r} <- '
+                           f'{self.frame_id!r} {self.wait_ns / SECOND_NS:g} s after its sweep: '
+                           f'{exc}')
+                continue
+            self._pending.popleft()
+            self._scan_pub.publish(msg)
+
+    def scan(self, item: _Pending) -> LaserScan:
+        """The scan ``item``: each beam cast from its time's pose; ``FrameError`` until then."""
+        s = self.spec
+        stamps = s.beam_stamps(item.stamp_ns) if s.time_increment != 0.0 else item.stamp_ns
+        laser2world = self.graph.lookup(self.global_frame, self.frame_id, stamps)
+        rng = (scan_rng(self.seed, item.index)
+               if s.range_noise_stddev > 0.0 or s.dropout_probability > 0.0 else None)
+        ranges = measure(cast_scan(self.caster, laser2world, s), s, rng)
+        return adapters.laser_scan(ranges, self.frame_id, item.stamp_ns, s.angle_min,
+                                   s.angle_increment, s.range_min, s.range_max, s.scan_time,
+                                   s.time_increment, scan_intensities(ranges, s))
+
+    def _drop(self, item: _Pending, kind: str, reason: str) -> None:
+        self._dropped += 1
+        self._warn(kind, f'dropped the scan stamped {item.stamp_ns / SECOND_NS:.3f} s '
+                   f'({self._dropped} dropped so far): {reason}')
+
+    # -- parameters ----------------------------------------------------------------------
+
+    def _candidate(self, params: list[Parameter]) -> LaserSpec:
+        values = {name: self.get_parameter(name).value for name in RUNTIME}
+        values.update({p.name: p.value for p in params if p.name in RUNTIME})
+        return replace(self.spec, **{k: float(v) for k, v in values.items()})
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            self._candidate(params)
+        except (LaserSpecError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list[Parameter]) -> None:
+        self.spec = self._candidate(params)
+        self.get_logger().info('parameters set: ' + ', '.join(
+            f'{p.name}={p.value}' for p in params))
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``laser_sim --ros-args -p room_file:=... -p beams:=361``."""
+    return run(LaserSim, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
