@@ -9,7 +9,12 @@ go into the scenario's entry of ``report.json`` (``report.py`` renders the known
   recorded ``/tf`` / ``/tf_static`` and ``/cloud``, against the configured pose and mount;
 - ``locomotion``: every ``/odom`` pose against ``kinematics.pose_at`` (the actions the driver
   was given, from the configured start pose; aligned on the first ``/wheel_cmd`` stamp) and
-  the final pose against ``kinematics.simulate``.
+  the final pose against ``kinematics.simulate``;
+- ``survey``: every cloud point's distance to the nearest segment of the room laser_sim
+  scanned, as recorded (scan_to_world, arc interpolation) and with the bag's scans
+  re-projected through the bag's links under both rules (arc, tf2's linear); each scan
+  against the closed-form robot (its beams cast from the true pose at their times); the
+  trajectory's clearance to the room.
 """
 
 from __future__ import annotations
@@ -26,10 +31,19 @@ from planar_robot.frames import FrameError
 from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.errors import DemoError, ScenarioError
 from planar_robot.lab.runner import Run
-from planar_robot.lab.scenario import Scenario
+from planar_robot.lab.scenario import Scenario, share_dir
+from planar_robot.laser import LaserSpec, cast_scan, measure
+from planar_robot.projection import beam_stamps, project_scan
+from planar_robot.room import Room, load_room
 
-__all__ = ['ANALYSES', 'Analysis', 'analyse', 'analyse_locomotion', 'analyse_sensing', 'check',
-           'motion_of', 'pose_error']
+__all__ = ['ANALYSES', 'Analysis', 'ON_A_WALL_M', 'analyse', 'analyse_locomotion',
+           'analyse_sensing', 'analyse_survey', 'check', 'distance_stats', 'motion_of',
+           'pose_error', 'reproject', 'room_of']
+
+ON_A_WALL_M = 1e-5
+"""The survey's goal: every cloud point (noise off) within this of a room segment (m)."""
+LASER = 'laser_sim'
+DEFAULT_MOUNT = (0.2, 0.0, float(np.pi))
 
 Analysis = Callable[[bagdata.BagData, Run], dict[str, Any]]
 """An analysis: the bag read back and the run -> its entries of the scenario's report."""
@@ -137,13 +151,171 @@ def analyse_locomotion(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     }
 
 
+def room_of(scenario: Scenario) -> Room | None:
+    """The room laser_sim scans in ``scenario`` (its ``room_file``, or the installed one).
+
+    None when the scenario runs no laser_sim.
+    """
+    if LASER not in scenario.nodes:
+        return None
+    path = scenario.node_params(LASER).get('room_file') or share_dir() / 'data' / 'room.yaml'
+    try:
+        return load_room(path)
+    except ValueError as exc:
+        raise DemoError(f'{scenario.params_file}: {LASER} room_file: {exc}') from None
+
+
+def distance_stats(room: Room, points: Array) -> dict[str, float | int]:
+    """Max, 99th percentile and mean distance (m) of ``(M, 2)`` points to the room's walls."""
+    if points.shape[0] == 0:
+        return {'points': 0, 'max_m': 0.0, 'p99_m': 0.0, 'mean_m': 0.0}
+    d = room.distance(points)
+    return {'points': int(d.size), 'max_m': float(d.max()),
+            'p99_m': float(np.percentile(d, 99.0)), 'mean_m': float(d.mean())}
+
+
+def reproject(data: bagdata.BagData, scans: list[bagdata.Scan], world: str,
+              rule: str) -> tuple[Array, int]:
+    """The ``scans`` projected into ``world`` through the bag's links under ``rule``.
+
+    Each beam through the chain at its own time (``stamp + i * time_increment``), in
+    float64; returns the ``(M, 2)`` points and how many scans the links do not cover.
+    """
+    graph = data.frame_graph(tolerance_ns=0, interpolation=rule)
+    points: list[Array] = []
+    missed = 0
+    for scan in scans:
+        stamps = (beam_stamps(scan.stamp_ns, scan.ranges.size, scan.time_increment)
+                  if scan.time_increment != 0.0 else scan.stamp_ns)
+        try:
+            laser2world = graph.lookup(world, scan.frame_id, stamps)
+        except FrameError:
+            missed += 1
+            continue
+        pts, _ = project_scan(scan.ranges, scan.angle_min, scan.angle_increment,
+                              scan.range_min, scan.range_max, laser2world, check=False)
+        points.append(pts)
+    return (np.concatenate(points) if points else np.zeros((0, 2))), missed
+
+
+def _truth(data: bagdata.BagData, run: Run, room: Room, mount: Array) -> dict[str, Any]:
+    """Each scan against the closed-form robot: its beams cast from the true laser poses."""
+    motion = motion_of(run)
+    assert motion is not None and data.commands is not None
+    t0 = int(data.commands.stamps_ns[0])
+    changes = t0 + np.rint(np.concatenate([[0.0], np.cumsum(motion.actions[:, 2])])
+                           * SECOND_NS).astype(np.int64)
+    tick = _tick_ns(data)
+    laser2base = se2.pose_to_matrix(*mount)
+    worst: list[float] = []
+    across: list[bool] = []
+    unlike = 0
+    for scan in data.scans:
+        spec = LaserSpec(beams=int(scan.ranges.size), angle_min=scan.angle_min,
+                         angle_increment=scan.angle_increment, range_min=scan.range_min,
+                         range_max=scan.range_max, time_increment=scan.time_increment)
+        stamps = spec.beam_stamps(scan.stamp_ns)
+        base = motion.pose_at((stamps - t0).astype(np.float64) / SECOND_NS)
+        want = measure(cast_scan(room.caster, se2.pose_to_matrix(
+            base[:, 0], base[:, 1], base[:, 2]) @ laser2base, spec), spec)
+        both = np.isfinite(want) & np.isfinite(scan.ranges)
+        unlike += int(np.sum(np.isfinite(want) != np.isfinite(scan.ranges)))
+        worst.append(float(np.max(np.abs(scan.ranges[both] - want[both]), initial=0.0)))
+        lo, hi = int(stamps.min()), int(stamps.max())
+        across.append(bool(np.any((changes > lo - tick) & (changes < hi + tick))))
+    err, crossing = np.array(worst), np.array(across)
+    off = err > ON_A_WALL_M
+    return {
+        't0_ns': t0, 'scans': int(err.size), 'max_range_error_m': float(err.max()),
+        'scans_off': int(off.sum()), 'scans_across_a_change': int(crossing.sum()),
+        'scans_off_across_a_change': int((off & crossing).sum()),
+        'max_range_error_elsewhere_m': float(err[~crossing].max(initial=0.0)),
+        'beams_unlike': unlike, 'pose_sample_ns': tick,
+    }
+
+
+def _tick_ns(data: bagdata.BagData) -> int:
+    """The median time between the recorded odometry samples (ns)."""
+    assert data.odom is not None
+    return int(np.median(np.diff(data.odom.stamps_ns)))
+
+
+def _clearance(room: Room, poses: Array, mount: Array) -> dict[str, Any]:
+    """How close the base and the laser came to the room, and whether they stayed in it.
+
+    Inside: rays in four directions from every base position hit the room (it is closed
+    around the robot).
+    """
+    laser = se2.pose_to_matrix(poses[:, 0], poses[:, 1], poses[:, 2]) @ se2.pose_to_matrix(
+        *mount)
+    step = max(poses.shape[0] // 500, 1)
+    origins = np.repeat(poses[::step, :2], 4, axis=0)
+    ways = np.tile([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]],
+                   (origins.shape[0] // 4, 1))
+    return {'poses': int(poses.shape[0]),
+            'min_clearance_base_m': float(room.distance(poses[:, :2]).min()),
+            'min_clearance_laser_m': float(room.distance(laser[:, :2, 2]).min()),
+            'inside': bool(np.all(np.isfinite(room.caster.cast(origins, ways))))}
+
+
+def analyse_survey(data: bagdata.BagData, run: Run) -> dict[str, Any]:
+    """The survey's figures: ``{'survey': {...}}``.
+
+    The clouds against the room's walls (as recorded; re-projected, arc and linear), the
+    scans against the closed-form robot (noise off, with a driver), the trajectory's
+    clearance to the room.
+    """
+    scenario = run.scenario
+    room = room_of(scenario)
+    if room is None:
+        raise DemoError(f'{scenario.name}: the survey analysis needs {LASER}')
+    if not data.clouds or not data.scans:
+        raise DemoError(f'{data.path}: no PointCloud2 or no LaserScan recorded')
+    if data.odom is None:
+        raise DemoError(f'{data.path}: no Odometry recorded')
+    laser = scenario.node_params(LASER)
+    world = str(scenario.node_params('scan_to_world').get('global_frame', 'odom'))
+    mount = np.asarray(laser.get('mount', DEFAULT_MOUNT), dtype=np.float64)
+    noise = {'range_noise_stddev': float(laser.get('range_noise_stddev', 0.0)),
+             'dropout_probability': float(laser.get('dropout_probability', 0.0))}
+    clouds = {c.stamp_ns for c in data.clouds}
+    projected = [s for s in data.scans if s.stamp_ns in clouds]
+    recorded = np.concatenate([c.points for c in data.clouds])
+    distance = {'recorded': distance_stats(room, recorded)}
+    missed = {}
+    for rule in se2.INTERPOLATIONS:
+        points, missed[rule] = reproject(data, projected, world, rule)
+        distance[rule] = distance_stats(room, points)
+    rec = distance['recorded']
+    out: dict[str, Any] = {
+        'room': {'name': room.name, 'segments': int(room.segments.shape[0])},
+        'noise': noise, 'goal_m': ON_A_WALL_M,
+        'scans': len(data.scans), 'clouds': len(data.clouds),
+        'reprojected_scans': len(projected), 'not_covered': missed,
+        'distance': distance,
+        'ratio_linear_to_recorded': {
+            k: (distance['linear'][k] / rec[k] if rec[k] > 0.0 else None)
+            for k in ('max_m', 'p99_m')},
+        'goal_met': bool(rec['max_m'] <= ON_A_WALL_M),
+        'trajectory': _clearance(room, data.odom.poses, mount),
+        'truth': None,
+    }
+    if noise['range_noise_stddev'] == 0.0 and run.actions is not None \
+            and data.commands is not None:
+        out['truth'] = _truth(data, run, room, mount)
+    return {'survey': out}
+
+
 ANALYSES: dict[str, Analysis] = {
     'locomotion': analyse_locomotion,
     'sensing': analyse_sensing,
+    'survey': analyse_survey,
 }
 """The analyses a scenario's ``lab_scenario.analyses`` may name."""
 NEEDS_DRIVER = frozenset({'locomotion'})
 """Analyses that compare what a driver drove."""
+NEEDS_NODE = {'survey': LASER}
+"""Analyses that need a node in the scenario."""
 
 
 def check(scenario: Scenario) -> None:
@@ -155,6 +327,9 @@ def check(scenario: Scenario) -> None:
         if name in NEEDS_DRIVER and not scenario.driver:
             raise ScenarioError(f'{scenario.params_file}: lab_scenario.analyses: {name!r} '
                                 'needs a driver')
+        if name in NEEDS_NODE and NEEDS_NODE[name] not in scenario.nodes:
+            raise ScenarioError(f'{scenario.params_file}: lab_scenario.analyses: {name!r} '
+                                f'needs {NEEDS_NODE[name]} among the nodes')
 
 
 def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
@@ -176,6 +351,9 @@ def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
         result['actions_file'] = str(run.actions_file)
     for name in run.scenario.analyses:
         result.update(ANALYSES[name](data, run))
-    rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames)
+    room = room_of(run.scenario)
+    rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames,
+                                   None if room is None else room.segments,
+                                   run.scenario.figure_prefix)
     result['figures'] = {name: str(path) for name, path in rendered.files.items()}
     return result

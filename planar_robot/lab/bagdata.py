@@ -72,6 +72,8 @@ class Scan(NamedTuple):
     angle_increment: float
     range_min: float
     range_max: float
+    time_increment: float = 0.0
+    """s between beams: beam i was measured at ``stamp + i * time_increment``."""
 
     def points(self) -> Array:
         """(N, 2) points in the laser frame, m; NaN rows for invalid beams."""
@@ -131,9 +133,10 @@ class BagData:
         """Time between the first and the last message (bag receive times), s."""
         return (self.end_ns - self.start_ns) / SECOND_NS
 
-    def frame_graph(self, tolerance_ns: int = SECOND_NS // 10) -> FrameGraph:
-        """The bag's links in a ``FrameGraph`` holding the whole recording."""
-        return frame_graph(self.links, tolerance_ns=tolerance_ns)
+    def frame_graph(self, tolerance_ns: int = SECOND_NS // 10,
+                    interpolation: str = 'arc') -> FrameGraph:
+        """The bag's links in a ``FrameGraph`` holding the whole recording (``frame_graph``)."""
+        return frame_graph(self.links, tolerance_ns=tolerance_ns, interpolation=interpolation)
 
 
 @contextlib.contextmanager
@@ -194,7 +197,8 @@ def _yaw(q: Any) -> float:
 def _scan(msg: Any) -> Scan:
     return Scan(_stamp(msg.header), msg.header.frame_id,
                 np.asarray(msg.ranges, dtype=np.float64), float(msg.angle_min),
-                float(msg.angle_increment), float(msg.range_min), float(msg.range_max))
+                float(msg.angle_increment), float(msg.range_min), float(msg.range_max),
+                float(msg.time_increment))
 
 
 def cloud_fields(msg: Any, wanted: tuple[str, ...] = ('x', 'y', 'index')) -> np.ndarray:
@@ -313,15 +317,18 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
     return data
 
 
-def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10) -> FrameGraph:
+def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10,
+                interpolation: str = 'arc') -> FrameGraph:
     """A ``FrameGraph`` with every link (history spanning all of them).
 
     ``tolerance_ns``: lookups up to that far outside a dynamic link's samples hold the
     nearest one (a scan stamped just before the first pose of a robot standing still).
+    ``interpolation``: the graph's rule between samples, ``'arc'`` (constant twist) or
+    ``'linear'`` (tf2's chord), to re-project a recording either way.
     """
     stamps = [link.stamp_ns for link in links] or [0]
     graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
-                       tolerance_ns=tolerance_ns)
+                       tolerance_ns=tolerance_ns, interpolation=interpolation)
     for link in sorted(links, key=lambda k: k.stamp_ns):
         graph.set_transform(link.parent, link.child, link.stamp_ns, link.pose, static=link.static)
     return graph

@@ -22,7 +22,8 @@ from planar_robot.se2 import check_pose
 
 __all__ = [
     'ARROW_COUNT', 'GIF_MAX_FRAMES', 'animation_frames', 'motion_length', 'render_animation',
-    'render_positions', 'render_scan_global', 'render_scan_laser', 'render_trajectory',
+    'render_clouds', 'render_positions', 'render_scan_global', 'render_scan_laser',
+    'render_trajectory',
 ]
 
 PathLike = str | os.PathLike[str]
@@ -31,6 +32,12 @@ ROBOT_COLOR = 'tab:red'
 LASER_COLOR = 'tab:green'
 POINT_COLOR = 'tab:blue'
 CLOSED_FORM_COLOR = 'tab:orange'
+ROOM_COLOR = 'tab:brown'
+TRAIL_COLOR = '0.75'
+"""The points of the scans already swept, in the animation."""
+SCAN_COLOR = 'tab:purple'
+"""The latest scan, in the animation."""
+TIME_MAP = 'viridis'
 ARROW_COUNT = 16
 """Heading arrows drawn along a measured trajectory (evenly spaced along the motion)."""
 GIF_MAX_FRAMES = 60
@@ -229,15 +236,71 @@ def animation_frames(times: ArrayLike, max_frames: int = GIF_MAX_FRAMES) -> NDAr
     return _evenly(t, max_frames)
 
 
+def _segments(segments: ArrayLike, name: str = 'segments') -> Array:
+    seg = np.asarray(segments, dtype=np.float64)
+    if seg.ndim != 3 or seg.shape[1:] != (2, 2) or seg.shape[0] == 0:
+        raise ValueError(f'{name} must have shape (K, 2, 2) with K >= 1, got {seg.shape}')
+    return seg
+
+
+def _draw_room(ax: Axes, segments: Array, lw: float = 1.0) -> None:
+    """The room's segments as lines under everything else, one legend entry."""
+    xs = np.column_stack([segments[:, :, 0], np.full(segments.shape[0], np.nan)]).ravel()
+    ys = np.column_stack([segments[:, :, 1], np.full(segments.shape[0], np.nan)]).ravel()
+    ax.plot(xs, ys, '-', color=ROOM_COLOR, lw=lw, zorder=1.0,
+            label=f'room ({segments.shape[0]} segments)')
+
+
+def _scans(scans: list[tuple[float, ArrayLike]], name: str = 'scans') -> tuple[Array, list[Array]]:
+    """``(K,)`` times (s, non-decreasing) and the ``(M_k, 2)`` points of each scan."""
+    times = np.array([float(ts) for ts, _ in scans], dtype=np.float64)
+    if times.size and np.any(np.diff(times) < 0):
+        raise ValueError(f'{name} must be in time order')
+    return times, [_points(pts, f'{name}[{k}]') for k, (_, pts) in enumerate(scans)]
+
+
+def render_clouds(scans: list[tuple[float, ArrayLike]], poses: ArrayLike, path: PathLike, *,
+                  segments: ArrayLike | None = None, global_frame: str = 'odom',
+                  title: str = 'Clouds over the room, coloured by time') -> Path:
+    """Every cloud's points over the room plan, coloured by their time, with the trajectory.
+
+    ``scans``: ``(t s, (M, 2) points)`` in time order (global frame); ``poses`` ``(P, 3)``
+    the trajectory (global frame); ``segments`` ``(K, 2, 2)`` the room (global frame, m).
+    """
+    times, clouds = _scans(scans)
+    p = _poses(poses, 'poses')
+    fig, ax = _figure((7.0, 6.0))
+    if segments is not None:
+        _draw_room(ax, _segments(segments))
+    if clouds:
+        pts = np.concatenate(clouds)
+        when = np.repeat(times, [c.shape[0] for c in clouds])
+        dots = ax.scatter(pts[:, 0], pts[:, 1], c=when, s=4.0, cmap=TIME_MAP, lw=0,
+                          rasterized=True, zorder=2.0,
+                          label=f'{len(clouds)} clouds ({pts.shape[0]} points)')
+        fig.colorbar(dots, ax=ax, label='time [s]', shrink=0.8)
+    ax.plot(p[:, 0], p[:, 1], '-', color=ROBOT_COLOR, lw=1.5, label='trajectory (base_link)')
+    ax.plot(p[0, 0], p[0, 1], 'o', ms=8.0, mfc='tab:green', mec='k', label='start')
+    ax.plot(p[-1, 0], p[-1, 1], 'o', ms=8.0, mfc=ROBOT_COLOR, mec='k', label='end')
+    _labels(ax, global_frame, title)
+    ax.legend(loc='best', fontsize='small')
+    return _save(fig, path)
+
+
 def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
                      boundary_poses: ArrayLike | None = None, global_frame: str = 'odom',
                      max_frames: int = GIF_MAX_FRAMES, fps: float = 10.0,
                      arrow_length: float = 0.4, size: float = 4.5,
-                     title: str = 'Robot motion') -> Path:
+                     title: str = 'Robot motion',
+                     scans: list[tuple[float, ArrayLike]] | None = None,
+                     segments: ArrayLike | None = None) -> Path:
     """Animated GIF of the motion: the path so far, the robot and its heading, time in the title.
 
     ``times`` ``(M,)`` s and ``poses`` ``(M, 3)`` (global frame); at most ``max_frames``
-    frames, evenly spaced in time (Pillow writer, ``fps`` frames per second).
+    frames, evenly spaced in time (Pillow writer, ``fps`` frames per second). With ``scans``
+    (``(t s, (M, 2) points)`` in time order, on the clock of ``times``, global frame) each
+    frame shows the latest scan at its time and, in grey, the scans swept before it; with
+    ``segments`` ``(K, 2, 2)`` the room is drawn.
     """
     from matplotlib.animation import PillowWriter
 
@@ -245,15 +308,30 @@ def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
     t = np.asarray(times, dtype=np.float64)
     if t.shape != (p.shape[0],):
         raise ValueError(f'times must have shape ({p.shape[0]},), got {t.shape}')
+    scan_t, clouds = _scans(scans or [])
     frames = animation_frames(t, max_frames)
     fig, ax = _figure((size, size))
     fig.set_dpi(80)
-    # Fixed limits: the whole path plus an arrow's length, so the view does not jump.
-    lo = p[:, :2].min(axis=0) - arrow_length - 0.1
-    hi = p[:, :2].max(axis=0) + arrow_length + 0.1
+    # Fixed limits (the path, the scans and the room, plus an arrow's length): the view does
+    # not jump.
+    extent = [p[:, :2], *(c for c in clouds if c.size)]
+    if segments is not None:
+        room = _segments(segments)
+        _draw_room(ax, room)
+        extent.append(room.reshape(-1, 2))
+    every = np.concatenate(extent)
+    lo = every.min(axis=0) - arrow_length - 0.1
+    hi = every.max(axis=0) + arrow_length + 0.1
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect('equal', adjustable='box')
+    swept = np.concatenate(clouds) if clouds else np.zeros((0, 2))
+    ends = np.cumsum([c.shape[0] for c in clouds])
+    (trail_pts,) = ax.plot([], [], '.', ms=1.5, color=TRAIL_COLOR, label='swept before')
+    (scan,) = ax.plot([], [], '.', ms=2.5, color=SCAN_COLOR, label='latest scan')
+    if not clouds:
+        trail_pts.remove()
+        scan.remove()
     if boundary_poses is not None:
         b = _poses(boundary_poses, 'boundary_poses')
         ax.plot(b[:, 0], b[:, 1], 'o', ms=8.0, mfc='none', mec=CLOSED_FORM_COLOR, mew=1.5,
@@ -274,6 +352,12 @@ def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
     writer = PillowWriter(fps=fps)
     with writer.saving(fig, str(out), dpi=80):
         for i in frames:
+            if clouds:
+                k = int(np.searchsorted(scan_t, t[i], side='right')) - 1
+                shown = clouds[k] if k >= 0 else swept[:0]
+                scan.set_data(shown[:, 0], shown[:, 1])
+                before = swept[: ends[k - 1]] if k >= 1 else swept[:0]
+                trail_pts.set_data(before[:, 0], before[:, 1])
             trail.set_data(p[: i + 1, 0], p[: i + 1, 1])
             robot.set_data([p[i, 0]], [p[i, 1]])
             heading.set_offsets([[p[i, 0], p[i, 1]]])

@@ -8,7 +8,12 @@
   recorded links when there is no cloud);
 - odometry that moves: ``trajectory.png`` and ``motion.gif``; with ``--actions`` the
   closed-form poses at the action boundaries are overlaid (from ``--initial-pose``, default
-  the first recorded pose).
+  the first recorded pose);
+- odometry that moves and clouds: ``clouds.png`` (every cloud over the room plan, coloured
+  by time, with the trajectory), and the GIF shows each scan as the robot sweeps it.
+
+``--room FILE`` (a room YAML, ``planar_robot.room``) draws the room's segments in the cloud
+figure and the GIF; ``--prefix P`` puts P before every file name.
 """
 
 from __future__ import annotations
@@ -24,11 +29,12 @@ from typing import Any
 import numpy as np
 
 from planar_robot import kinematics, se2
-from planar_robot._typing import Array
+from planar_robot._typing import SECOND_NS, Array
 from planar_robot.actions import load_actions
 from planar_robot.frames import FrameError
 from planar_robot.lab import figures
 from planar_robot.lab.bagdata import BagData, BagReadError, Scan, load
+from planar_robot.room import load_room
 
 __all__ = ['Motion', 'Rendered', 'main', 'render_bag']
 
@@ -81,7 +87,7 @@ def _global_frame(data: BagData) -> str:
     return 'odom'
 
 
-def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
+def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str = '') -> None:
     """Scan in the laser frame; robot, laser and scan in the global frame."""
     if not data.scans:
         for name in ('scan_laser', 'positions', 'scan_global'):
@@ -91,7 +97,7 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
     laser = scan.frame_id
     pts_laser = scan.points()
     rendered.files['scan_laser'] = figures.render_scan_laser(
-        pts_laser, out_dir / 'scan_laser.png', laser_frame=laser)
+        pts_laser, out_dir / f'{prefix}scan_laser.png', laser_frame=laser)
     graph = data.frame_graph()
     base = graph.parent_of(laser)
     world = _global_frame(data)
@@ -109,7 +115,7 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
     laser_pose, base_pose = se2.matrix_to_pose(laser2world), se2.matrix_to_pose(base2world)
     names = {'global_frame': world, 'base_frame': base, 'laser_frame': laser}
     rendered.files['positions'] = figures.render_positions(
-        base_pose, laser_pose, out_dir / 'positions.png', **names)
+        base_pose, laser_pose, out_dir / f'{prefix}positions.png', **names)
     cloud = _cloud_for(data, scan)
     if cloud is not None:
         pts_world, label = cloud, 'cloud'
@@ -118,7 +124,7 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
         pts_world, label = se2.transform_points(laser2world, pts_laser), 'scan'
         title = f'Scan projected into {world} through the recorded frames'
     rendered.files['scan_global'] = figures.render_scan_global(
-        pts_world, base_pose, laser_pose, out_dir / 'scan_global.png', points_label=label,
+        pts_world, base_pose, laser_pose, out_dir / f'{prefix}scan_global.png', points_label=label,
         title=title, **names)
 
 
@@ -132,26 +138,39 @@ def _cloud_for(data: BagData, scan: Scan) -> Array | None:
 
 def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
                   motion: Motion | None = None,
-                  max_frames: int = figures.GIF_MAX_FRAMES) -> None:
-    """Trajectory (with the closed-form boundary poses) and the animation."""
+                  max_frames: int = figures.GIF_MAX_FRAMES, segments: Array | None = None,
+                  prefix: str = '') -> None:
+    """Trajectory (with the closed-form boundary poses), the clouds, the animation."""
     odom = data.odom
+    names = ('trajectory', 'motion', 'clouds')
     if odom is None or odom.poses.shape[0] < 2:
         reason = 'no Odometry in the bag' if odom is None else 'a single Odometry message'
-        rendered.skipped['trajectory'] = rendered.skipped['motion'] = reason
+        for name in names:
+            rendered.skipped[name] = reason
         return
     span = np.ptp(odom.poses, axis=0)
     if np.all(span < MOVED_M):
-        rendered.skipped['trajectory'] = rendered.skipped['motion'] = (
-            f'the robot did not move (odometry spans < {MOVED_M} m)')
+        for name in names:
+            rendered.skipped[name] = f'the robot did not move (odometry spans < {MOVED_M} m)'
         return
     boundary = None if motion is None else motion.boundary_poses()
     rendered.files['trajectory'] = figures.render_trajectory(
-        odom.poses, out_dir / 'trajectory.png', boundary_poses=boundary,
+        odom.poses, out_dir / f'{prefix}trajectory.png', boundary_poses=boundary,
         global_frame=odom.frame_id)
+    # Clouds on the odometry's clock (s since its first stamp), in time order.
+    scans = [((c.stamp_ns - int(odom.stamps_ns[0])) / SECOND_NS, c.points)
+             for c in sorted(data.clouds, key=lambda c: c.stamp_ns)]
+    if scans:
+        rendered.files['clouds'] = figures.render_clouds(
+            scans, odom.poses, out_dir / f'{prefix}clouds.png', segments=segments,
+            global_frame=odom.frame_id)
+    else:
+        rendered.skipped['clouds'] = 'no PointCloud2 in the bag'
     moving = moving_span(odom.poses, odom.times())
     rendered.files['motion'] = figures.render_animation(
-        odom.times()[moving], odom.poses[moving], out_dir / 'motion.gif',
-        boundary_poses=boundary, global_frame=odom.frame_id, max_frames=max_frames)
+        odom.times()[moving], odom.poses[moving], out_dir / f'{prefix}motion.gif',
+        boundary_poses=boundary, global_frame=odom.frame_id, max_frames=max_frames,
+        scans=scans or None, segments=segments)
 
 
 def moving_span(poses: Array, times: Array, pad: float = 0.5) -> slice:
@@ -171,13 +190,17 @@ def moving_span(poses: Array, times: Array, pad: float = 0.5) -> slice:
 
 
 def render_bag(data: BagData, out_dir: str | os.PathLike[str], motion: Motion | None = None,
-               max_frames: int = figures.GIF_MAX_FRAMES) -> Rendered:
-    """Every figure ``data`` allows, written under ``out_dir``."""
+               max_frames: int = figures.GIF_MAX_FRAMES, segments: Array | None = None,
+               prefix: str = '') -> Rendered:
+    """Every figure ``data`` allows, written under ``out_dir`` (file names after ``prefix``).
+
+    ``segments`` ``(K, 2, 2)``: the room (global frame, m), drawn under the clouds.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rendered = Rendered()
-    render_sensing(data, out, rendered)
-    render_motion(data, out, rendered, motion, max_frames)
+    render_sensing(data, out, rendered, prefix)
+    render_motion(data, out, rendered, motion, max_frames, segments, prefix)
     return rendered
 
 
@@ -193,6 +216,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--wheel-separation', type=float, default=0.5, help='m (default 0.5)')
     p.add_argument('--max-frames', type=int, default=figures.GIF_MAX_FRAMES,
                    help=f'animation frames at most (default {figures.GIF_MAX_FRAMES})')
+    p.add_argument('--room', type=Path,
+                   help='room YAML (walls and boxes): drawn under the clouds and in the GIF')
+    p.add_argument('--prefix', default='', help='put before every file name (default none)')
     return p
 
 
@@ -213,7 +239,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                             load_actions(args.actions), args.wheel_separation)
         if args.max_frames < 2:
             raise ValueError(f'--max-frames must be >= 2, got {args.max_frames}')
-        rendered = render_bag(data, args.out, motion, args.max_frames)
+        segments = None if args.room is None else load_room(args.room).segments
+        rendered = render_bag(data, args.out, motion, args.max_frames, segments, args.prefix)
     except (BagReadError, OSError, ValueError) as exc:
         print(f'plot_bag: error: {exc}', file=sys.stderr)
         return 1

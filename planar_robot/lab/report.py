@@ -68,6 +68,54 @@ def _sensing_section(s: Entry) -> list[str]:
     return lines
 
 
+def _m(value: float | None) -> str:
+    return 'n/a' if value is None else f'{value:.3e} m'
+
+
+def _survey_section(s: Entry) -> list[str]:
+    v = s['survey']
+    d, ratio, tr = v['distance'], v['ratio_linear_to_recorded'], v['trajectory']
+    noise = v['noise']
+    quiet = noise['range_noise_stddev'] == 0.0
+    lines = [f'Clouds against the room `{v["room"]["name"]}` ({v["room"]["segments"]} '
+             f'segments): every point\'s distance to the nearest segment; {v["clouds"]} clouds '
+             f'of {v["scans"]} scans recorded (laser noise {noise["range_noise_stddev"]:g} m, '
+             f'dropout {noise["dropout_probability"]:g}). Re-projected: the '
+             f'{v["reprojected_scans"]} scans that have a recorded cloud, each beam through '
+             "the bag's /tf and /tf_static at its own time, in float64.", '',
+             '| cloud | points | max | p99 | mean |', '|---|---:|---:|---:|---:|']
+    rows = (('as recorded (scan_to_world: arc interpolation, float32 points)', 'recorded'),
+            ('re-projected, arc rule (constant twist)', 'arc'),
+            ('re-projected, linear rule (tf2: chord + slerp)', 'linear'))
+    for label, key in rows:
+        e = d[key]
+        lines.append(f'| {label} | {e["points"]} | {_m(e["max_m"])} | {_m(e["p99_m"])} | '
+                     f'{_m(e["mean_m"])} |')
+    times = ' / '.join('n/a' if ratio[k] is None else f'{ratio[k]:.1f}x'
+                       for k in ('max_m', 'p99_m'))
+    verdict = 'met' if v['goal_met'] else 'NOT met'
+    lines += ['', f'The linear rule puts the points {times} (max / p99) farther from the walls '
+              f'than the recorded cloud. Goal (noise off): every recorded point within '
+              f'{v["goal_m"]:.0e} m of a segment: {verdict if quiet else "noise on, n/a"}.', '']
+    t = v.get('truth')
+    if t:
+        lines += [f'Scans against the closed-form robot (`kinematics.pose_at` of the driven '
+                  f'actions from the first /wheel_cmd stamp, {t["t0_ns"]} ns; every beam cast '
+                  f'from the true laser pose at its time): max range error '
+                  f'{_m(t["max_range_error_m"])}; {t["scans_off"]} of {t["scans"]} scans off by '
+                  f'more than {v["goal_m"]:.0e} m, {t["scans_off_across_a_change"]} of them '
+                  f'across a change of the wheel speeds ({t["scans_across_a_change"]} scans '
+                  'are), where one interval between two pose samples '
+                  f'({t["pose_sample_ns"] / 1e6:.1f} ms) holds two arcs; elsewhere max '
+                  f'{_m(t["max_range_error_elsewhere_m"])}; {t["beams_unlike"]} beams '
+                  'with a return in one and none in the other.', '']
+    lines += [f'Trajectory ({tr["poses"]} /odom poses): inside the room: '
+              f'{"yes" if tr["inside"] else "NO"}; closest to a segment: base '
+              f'{tr["min_clearance_base_m"]:.3f} m, laser {tr["min_clearance_laser_m"]:.3f} m.',
+              '']
+    return lines
+
+
 def _locomotion_summary(name: str, s: Entry) -> list[str]:
     e = s['final_pose']['error']
     return [f'{name}: final pose {fmt_pose(s["final_pose"]["measured"])}, closed form '
@@ -82,14 +130,25 @@ def _sensing_summary(name: str, s: Entry) -> list[str]:
             f'{s["cloud"]["max_error_m"]:.2e} m']
 
 
+def _survey_summary(name: str, s: Entry) -> list[str]:
+    d = s['survey']['distance']
+    ratio = s['survey']['ratio_linear_to_recorded']['max_m']
+    times = '' if ratio is None else f' ({ratio:.1f}x)'
+    return [f'{name}: clouds vs the room: max {d["recorded"]["max_m"]:.2e} m, p99 '
+            f'{d["recorded"]["p99_m"]:.2e} m as recorded (arc); linear rule max '
+            f'{d["linear"]["max_m"]:.2e} m{times}']
+
+
 SECTIONS: dict[str, Callable[[Entry], list[str]]] = {
     'locomotion': _locomotion_section,
     'sensing': _sensing_section,
+    'survey': _survey_section,
 }
 """Markdown lines of each analysis's results, by analysis name."""
 SUMMARIES: dict[str, Callable[[str, Entry], list[str]]] = {
     'locomotion': _locomotion_summary,
     'sensing': _sensing_summary,
+    'survey': _survey_summary,
 }
 """The lines the demo prints at the end for each analysis (scenario name, entry)."""
 

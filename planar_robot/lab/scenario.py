@@ -16,6 +16,7 @@ and ``launch/lab.launch.py`` both read it through ``Scenario.load``::
         settle: 0.5                    # s of odometry kept after the driver finishes
         min_clouds: 10                 # or: record until this many clouds are published
         analyses: [locomotion]         # what lab_demo computes from the bag (lab/analysis.py)
+        figure_prefix: survey_         # put before its figures' file names (default '')
 
 A scenario ends when its driver has finished (plus ``settle``) and ``min_clouds`` clouds have
 been published; it needs at least one of the two. Adding a scenario is adding such a file
@@ -41,7 +42,7 @@ SECTION = 'lab_scenario'
 ROBOT_FILE = 'robot.yaml'
 DEFAULT_ORDER = 100
 KEYS = ('description', 'order', 'nodes', 'topics', 'driver', 'actions_file', 'settle',
-        'min_clouds', 'analyses')
+        'min_clouds', 'analyses', 'figure_prefix')
 """The keys of a ``lab_scenario`` section; any other is refused (a typo would be ignored)."""
 
 
@@ -82,6 +83,9 @@ class Scenario:
     min_clouds: int
     analyses: tuple[str, ...]
     order: int = DEFAULT_ORDER
+    figure_prefix: str = ''
+    """Put before the file names of its figures, so scenarios that draw the same figures do
+    not overwrite each other's in one run folder."""
 
     @classmethod
     def load(cls, config_dir: str | os.PathLike[str], name: str) -> Scenario:
@@ -138,12 +142,17 @@ class Scenario:
         if not driver and not min_clouds:
             raise ScenarioError(f'{where}: nothing says when it ends: set a driver or '
                                 'min_clouds')
+        prefix = p.get('figure_prefix', '')
+        if not isinstance(prefix, str) or not all(c.isalnum() or c in '_-' for c in prefix):
+            raise ScenarioError(f'{where}.figure_prefix: letters, digits, _ and - only, '
+                                f'got {prefix!r}')
         return cls(name=name, params_file=path, robot_file=robot,
                    description=str(p.get('description') or name), nodes=nodes,
                    topics=topics, driver=driver, actions_file=actions_file,
                    settle=float(settle), min_clouds=int(min_clouds),
                    analyses=_names(p, 'analyses', where),
-                   order=int(_number(p, 'order', where, DEFAULT_ORDER, integer=True)))
+                   order=int(_number(p, 'order', where, DEFAULT_ORDER, integer=True)),
+                   figure_prefix=prefix)
 
     @property
     def params_files(self) -> tuple[Path, Path]:

@@ -27,6 +27,12 @@ def _pixels(path: Path) -> np.ndarray:
         return np.asarray(im.convert('RGB'))
 
 
+def _count(pixels: np.ndarray, color: str, tol: int = 50) -> int:
+    """Pixels within ``tol`` of ``color`` (GIF frames are palette-quantized: a wide tol)."""
+    rgb = np.round(np.array(to_rgb(color)) * 255).astype(int)
+    return int(np.sum(np.all(np.abs(pixels.astype(int) - rgb) <= tol, axis=-1)))
+
+
 def _has_color(pixels: np.ndarray, color: str, tol: int = 3) -> bool:
     rgb = np.round(np.array(to_rgb(color)) * 255).astype(int)
     return bool(np.any(np.all(np.abs(pixels.astype(int) - rgb) <= tol, axis=-1)))
@@ -204,7 +210,7 @@ def _scan(ranges: np.ndarray, ns: int) -> object:
     inc = np.pi / (ranges.size - 1)
     return TYPES['sensor_msgs/msg/LaserScan'](
         header=_header('laser', ns), angle_min=-np.pi / 2, angle_max=np.pi / 2,
-        angle_increment=inc, time_increment=0.0, scan_time=0.1, range_min=0.02,
+        angle_increment=inc, time_increment=1e-4, scan_time=0.1, range_min=0.02,
         range_max=30.0, ranges=ranges.astype(np.float32),
         intensities=np.zeros(0, np.float32))
 
@@ -297,6 +303,7 @@ def test_bagdata_reads_back_what_was_written(lab_bag: tuple) -> None:
     assert_allclose(data.odom.times(), traj.times, atol=1e-9)
     assert_allclose(data.odom.poses, traj.poses, atol=1e-12)
     assert len(data.scans) == 3 and np.isnan(data.scans[0].ranges[3])
+    assert data.scans[0].time_increment == float(np.float32(1e-4))
     assert int(np.isnan(data.scans[0].points()[:, 0]).sum()) == 2
     assert_allclose(data.clouds[-1].points, last_cloud, atol=1e-5)  # float32 on the wire
     graph = data.frame_graph()
@@ -325,12 +332,78 @@ def test_plot_bag_renders_every_figure_from_the_bag(lab_bag: tuple, tmp_path: Pa
     assert plot_bag.main([str(path), '-o', str(out), '--actions', str(actions),
                           '--max-frames', '8']) == 0
     printed = capsys.readouterr().out
-    for name in ('scan_laser.png', 'positions.png', 'scan_global.png', 'trajectory.png'):
+    for name in ('scan_laser.png', 'positions.png', 'scan_global.png', 'trajectory.png',
+                 'clouds.png'):
         assert str(out / name) in printed
         assert _pixels(out / name).shape[0] > 300
     with Image.open(out / 'motion.gif') as im:
         assert im.n_frames == 8
     assert _has_color(_pixels(out / 'trajectory.png'), figures.CLOSED_FORM_COLOR)
+    assert not _has_color(_pixels(out / 'clouds.png'), figures.ROOM_COLOR)  # no --room
+
+
+def test_plot_bag_draws_the_room_and_prefixes_the_files(lab_bag: tuple, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str],
+                                                        ) -> None:
+    path, _, _ = lab_bag
+    room = tmp_path / 'room.yaml'
+    room.write_text('walls: [[[-3.0, -3.0], [3.0, -3.0]], [[3.0, -3.0], [3.0, 3.0]]]\n')
+    out = tmp_path / 'figs'
+    assert plot_bag.main([str(path), '-o', str(out), '--room', str(room), '--prefix', 'run1_',
+                          '--max-frames', '4']) == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {f'run1_{n}' for n in ('scan_laser.png', 'positions.png',
+                                            'scan_global.png', 'trajectory.png', 'clouds.png',
+                                            'motion.gif')}
+    assert _has_color(_pixels(out / 'run1_clouds.png'), figures.ROOM_COLOR)
+    assert str(out / 'run1_clouds.png') in capsys.readouterr().out
+
+
+def _sweep(k: int) -> np.ndarray:
+    """Scan k's points: an arc of radius 1 + k / 2 m around the origin."""
+    a = np.linspace(0.0, np.pi, 50)
+    return (1.0 + 0.5 * k) * np.stack([np.cos(a), np.sin(a)], axis=-1)
+
+
+def test_clouds_are_coloured_by_time_over_the_room(tmp_path: Path) -> None:
+    scans = [(0.1 * k, _sweep(k)) for k in range(8)]
+    poses = np.stack([np.linspace(0.0, 0.5, 20), np.zeros(20), np.zeros(20)], axis=-1)
+    room = np.array([[[-5.0, -1.0], [5.0, -1.0]], [[5.0, -1.0], [5.0, 6.0]]])
+    px = _pixels(figures.render_clouds(scans, poses, tmp_path / 'clouds.png', segments=room))
+    # The first cloud in viridis' first colour, the last in its last, the room in grey.
+    assert _has_color(px, '#440154', tol=12) and _has_color(px, '#fde725', tol=12)
+    assert _has_color(px, figures.ROOM_COLOR) and _has_color(px, figures.ROBOT_COLOR)
+    bare = _pixels(figures.render_clouds(scans, poses, tmp_path / 'bare.png'))
+    assert not _has_color(bare, figures.ROOM_COLOR)
+    with pytest.raises(ValueError, match='in time order'):
+        figures.render_clouds(scans[::-1], poses, tmp_path / 'x.png')
+    with pytest.raises(ValueError, match=r'segments must have shape \(K, 2, 2\)'):
+        figures.render_clouds(scans, poses, tmp_path / 'x.png', segments=np.zeros((3, 2)))
+
+
+def test_the_animation_shows_each_scan_as_the_robot_sweeps_it(tmp_path: Path) -> None:
+    t = np.linspace(0.0, 1.0, 51)
+    poses = np.stack([t, np.zeros_like(t), np.zeros_like(t)], axis=-1)
+    scans = [(0.3 + 0.1 * k, _sweep(k)) for k in range(6)]  # nothing before t = 0.3 s
+    room = np.array([[[-5.0, -1.0], [5.0, -1.0]]])
+    out = figures.render_animation(t, poses, tmp_path / 'sweep.gif', max_frames=11,
+                                   scans=scans, segments=room)
+    frames = []
+    with Image.open(out) as im:
+        assert im.n_frames == 11
+        for i in range(im.n_frames):
+            im.seek(i)
+            frames.append(np.asarray(im.convert('RGB')))
+    # The legend shows both markers in every frame: count the pixels beyond the first frame's.
+    scan_px = np.array([_count(f, figures.SCAN_COLOR) for f in frames])
+    trail_px = np.array([_count(f, figures.TRAIL_COLOR, tol=6) for f in frames])
+    scan_px -= scan_px[0]
+    trail_px -= trail_px[0]
+    # Frames about every 0.1 s: no scan before 0.3 s, one from then on; the ones swept before
+    # in grey from the second scan on, more with each (the palette moves counts by a few).
+    assert np.all(np.abs(scan_px[:3]) <= 10) and np.all(scan_px[3:] > 100)
+    assert np.all(np.abs(trail_px[:4]) <= 10) and np.all(trail_px[4:] > 30)
+    assert np.all(np.diff(trail_px[3:9]) > 20)
 
 
 def test_plot_bag_skips_what_the_bag_cannot_show(tmp_path: Path,

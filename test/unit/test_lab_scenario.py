@@ -8,12 +8,15 @@ from pathlib import Path
 import shutil
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
+from planar_robot.actions import load_actions
 from planar_robot.lab import analysis, report
 from planar_robot.lab.errors import ScenarioError
 from planar_robot.lab.scenario import Scenario, available
+from planar_robot.room import load_room
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config'
@@ -55,11 +58,14 @@ def _config_with_survey(tmp_path: Path) -> Path:
     return config
 
 
+SHIPPED = ['sensing', 'locomotion', 'survey']
+
+
 def test_the_shipped_scenarios_in_their_order() -> None:
-    assert available(CONFIG) == ('sensing', 'locomotion')
+    assert available(CONFIG) == tuple(SHIPPED)
 
 
-@pytest.mark.parametrize('name', ['sensing', 'locomotion'])
+@pytest.mark.parametrize('name', SHIPPED)
 def test_a_scenario_is_its_lab_scenario_section(name: str) -> None:
     raw = _section(name)
     s = Scenario.load(CONFIG, name)
@@ -69,6 +75,7 @@ def test_a_scenario_is_its_lab_scenario_section(name: str) -> None:
     assert s.min_clouds == raw.get('min_clouds', 0) and s.settle == raw.get('settle', 0.0)
     assert s.params_files == (CONFIG / 'robot.yaml', CONFIG / f'{name}.yaml')
     assert s.actions_file == (CONFIG / raw['actions_file'] if raw['driver'] else None)
+    assert s.figure_prefix == raw.get('figure_prefix', '')
     assert s.ros_args() == ['--ros-args', '--params-file', str(CONFIG / 'robot.yaml'),
                             '--params-file', str(CONFIG / f'{name}.yaml')]
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -90,7 +97,7 @@ def test_node_params_robot_file_then_the_scenario() -> None:
         Scenario.load(CONFIG, 'sensing').driver_overrides(recorded=True)
 
 
-@pytest.mark.parametrize('name', ['sensing', 'locomotion'])
+@pytest.mark.parametrize('name', SHIPPED)
 def test_launch_file_runs_what_the_config_says(name: str) -> None:
     launch, raw = _launch_module(), _section(name)
     steps = launch.plan(ROOT, name, record=True, bag='/tmp/b')
@@ -111,7 +118,8 @@ def test_launch_file_runs_what_the_config_says(name: str) -> None:
         assert alone[-1]['parameters'][2] == {'actions_file': actions, 'min_subscribers': 1}
         mine = launch.plan(ROOT, name, actions_file='/my/actions.yaml')
         assert mine[-1]['parameters'][2]['actions_file'] == '/my/actions.yaml'
-    with pytest.raises(ValueError, match="scenario must be one of sensing, locomotion, got 'x'"):
+    with pytest.raises(ValueError, match="scenario must be one of sensing, locomotion, survey, "
+                                         "got 'x'"):
         launch.plan(ROOT, 'x')
 
 
@@ -137,7 +145,7 @@ def test_an_analysis_the_demo_does_not_know_is_refused(tmp_path: Path) -> None:
     path = config / 'survey.yaml'
     path.write_text(SURVEY.replace('analyses: [locomotion]', 'analyses: [locomotion, map]'))
     with pytest.raises(ScenarioError, match=r"analyses: unknown 'map' \(known: locomotion, "
-                                            r'sensing\)'):
+                                            r'sensing, survey\)'):
         analysis.check(Scenario.load(config, 'survey'))
     path.write_text(SURVEY.replace('driver: drive_script', "driver: ''")
                     .replace('    actions_file: survey_actions.yaml\n', '')
@@ -164,6 +172,8 @@ def test_an_analysis_the_demo_does_not_know_is_refused(tmp_path: Path) -> None:
     (('min_clouds: 10', 'min_clouds: true'), 'min_clouds: an integer >= 0, got True'),
     (('min_clouds: 10', 'min_clouds: 10\n    settle: -1.0'), 'settle: a number >= 0, got -1.0'),
     (('min_clouds: 10', 'min_clouds: 10\n    settle: .nan'), 'settle: a number >= 0, got nan'),
+    (('min_clouds: 10', 'min_clouds: 10\n    figure_prefix: a/b'),
+     "figure_prefix: letters, digits, _ and - only, got 'a/b'"),
     (('lab_scenario:', 'lab_scenari:'), 'no lab_scenario.ros__parameters section'),
     (('lab_scenario:', 'lab_scenario: [\n'), 'cannot read parameters'),
 ])
@@ -208,3 +218,55 @@ def test_report_renders_known_analyses_and_keeps_the_rest_in_json(tmp_path: Path
     assert report.summary(doc) == [f'x: bag {tmp_path / "bags" / "x"}']
     json_path, md_path = report.write(doc, tmp_path)
     assert md_path.read_text() == md and '"future"' in json_path.read_text()
+
+
+def test_the_survey_is_laser_sim_in_the_room_and_refused_without_it(tmp_path: Path) -> None:
+    survey = Scenario.load(CONFIG, 'survey')
+    assert survey.nodes == ('diffdrive_sim', 'laser_sim', 'scan_to_world')
+    assert survey.analyses == ('locomotion', 'survey') and survey.figure_prefix == 'survey_'
+    laser = survey.node_params('laser_sim')
+    assert laser['range_noise_stddev'] == 0.0 and laser['dropout_probability'] == 0.0
+    assert 'room_file' not in laser  # the installed data/room.yaml
+    config = tmp_path / 'config'
+    shutil.copytree(CONFIG, config)
+    path = config / 'survey.yaml'
+    path.write_text(path.read_text().replace('nodes: [diffdrive_sim, laser_sim, scan_to_world]',
+                                             'nodes: [diffdrive_sim, scan_to_world]'))
+    with pytest.raises(ScenarioError, match="'survey' needs laser_sim among the nodes"):
+        analysis.check(Scenario.load(config, 'survey'))
+
+
+def _arc(pose: np.ndarray, vl: float, vr: float, t: np.ndarray, sep: float) -> np.ndarray:
+    """The lab's differential-drive step (R = v / w form; straight when w = 0) at times t."""
+    x, y, th = pose
+    v, w = (vr + vl) / 2, (vr - vl) / sep
+    if w == 0.0:
+        return np.stack([x + v * np.cos(th) * t, y + v * np.sin(th) * t, th + 0 * t], axis=-1)
+    r = v / w
+    return np.stack([x - r * np.sin(th) + r * np.sin(th + w * t),
+                     y + r * np.cos(th) - r * np.cos(th + w * t), th + w * t], axis=-1)
+
+
+def test_the_survey_route_stays_inside_the_room_clear_of_every_wall_and_box() -> None:
+    survey = Scenario.load(CONFIG, 'survey')
+    sim = survey.node_params('diffdrive_sim')
+    mount = survey.node_params('laser_sim')['mount']
+    actions = load_actions(survey.actions_file)
+    kinds = {('spin' if vl == -vr else 'reverse' if vl + vr < 0 else 'arc' if vl != vr
+              else 'straight') for vl, vr, _ in actions}
+    assert kinds == {'straight', 'arc', 'spin', 'reverse'}
+    room = load_room(ROOT / 'data' / 'room.yaml')
+    pose = np.asarray(sim['initial_pose'], dtype=float)
+    poses = []
+    for vl, vr, dt in actions:
+        step = _arc(pose, vl, vr, np.linspace(0.0, dt, 200), sim['wheel_separation'])
+        poses.append(step)
+        pose = step[-1]
+    path = np.concatenate(poses)
+    laser = path[:, :2] + mount[0] * np.stack([np.cos(path[:, 2]), np.sin(path[:, 2])], -1)
+    assert room.distance(path[:, :2]).min() > 1.0  # the robot (and its 0.2 m mount) clear
+    assert room.distance(laser).min() > 1.0
+    # Inside: from every position, rays in four directions hit the room (closed around it).
+    origins = np.repeat(path[::10, :2], 4, axis=0)
+    ways = np.tile([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]], (len(path[::10]), 1))
+    assert np.all(np.isfinite(room.caster.cast(origins, ways)))
