@@ -1,12 +1,12 @@
 """The lab end to end: ``lab_demo`` on the live nodes, checked from its bags.
 
-One demo run (both scenarios, locomotion sped up 4x: the same arcs in 4 s) is shared by the
-tests of this module. Every expectation is computed here, independently of the demo: the
-bags are read with the mcap library and rosbags' CDR deserializer (not ``bagdata``), the
-closed form with the lab's own formulas (the R = v / w step, the mount composed by hand, each
-beam at ``angle_min + i * angle_increment``) from the config files' numbers. Each figure of
-the report is recomputed from the bag and must match it (both ways: a report saying 0.0
-fails).
+One demo run (the three scenarios; locomotion and survey sped up 4x: the same arcs in 4 s
+and 2.75 s) is shared by the tests of this module. Every expectation is computed here,
+independently of the demo: the bags are read with the mcap library and rosbags' CDR
+deserializer (not ``bagdata``), the closed form with the lab's own formulas (the R = v / w
+step, the mount composed by hand, each beam at ``angle_min + i * angle_increment``, each ray
+cast with Cramer's rule) from the config files' numbers. Each figure of the report is
+recomputed from the bag and must match it (both ways: a report saying 0.0 fails).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from planar_robot import kinematics, se2
 from planar_robot.lab import demo, plot_bag
 from planar_robot.lab.monitor import Monitor
 from planar_robot.processes import claim_domain_id
+from planar_robot.room import load_room
 
 SPEEDUP = 4.0
 MAX_FRAMES = 12
@@ -182,9 +183,12 @@ def _beams(ranges: np.ndarray, angle_min: float, angle_increment: float, range_m
 # -- the run --------------------------------------------------------------------------------
 
 
+SCENARIOS = ['sensing', 'locomotion', 'survey']
+
+
 def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
     out, run_dir = lab_run['stdout'], lab_run['dir']
-    for name in ('sensing', 'locomotion'):
+    for name in SCENARIOS:
         bag = run_dir / 'bags' / name
         assert (bag / 'metadata.yaml').is_file() and list(bag.glob('*.mcap'))
         assert f'bag {bag}' in out
@@ -192,22 +196,36 @@ def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
     assert f'report: {run_dir / "report.md"}' in out
     assert 'ROS_DOMAIN_ID=' in out
     report = lab_run['report']['scenarios']
-    assert list(report) == ['sensing', 'locomotion']
+    assert list(report) == SCENARIOS
     ids = {s['domain_id'] for s in report.values()}
-    assert len(ids) == 2 and ids <= set(range(1, 101))
+    assert len(ids) == 3 and ids <= set(range(1, 101))
     cloud = report['sensing']['cloud']
     assert (f'sensing: cloud of {cloud["points"]} points, max error vs closed form '
             f'{cloud["max_error_m"]:.2e} m') in out
     final = report['locomotion']['final_pose']
     assert (f'error {final["error"]["distance"]:.2e} m, {final["error"]["dtheta"]:.2e} rad'
             in out)
+    d = report['survey']['survey']['distance']
+    assert (f'survey: clouds vs the room: max {d["recorded"]["max_m"]:.2e} m, p99 '
+            f'{d["recorded"]["p99_m"]:.2e} m as recorded (arc); linear rule max '
+            f'{d["linear"]["max_m"]:.2e} m') in out
+
+
+FIGURES = {'sensing': {'scan_laser', 'positions', 'scan_global'},
+           'locomotion': {'trajectory', 'motion'},
+           'survey': {'scan_laser', 'positions', 'scan_global', 'trajectory', 'motion',
+                      'clouds'}}
 
 
 def test_figures_are_rendered_and_not_empty(lab_run: dict[str, Any]) -> None:
-    figs = {k: Path(v) for s in lab_run['report']['scenarios'].values()
-            for k, v in s['figures'].items()}
-    assert set(figs) == {'scan_laser', 'positions', 'scan_global', 'trajectory', 'motion'}
-    for name, path in figs.items():
+    scenarios = lab_run['report']['scenarios']
+    assert {name: set(s['figures']) for name, s in scenarios.items()} == FIGURES
+    figs = [(name, Path(path)) for s in scenarios.values() for name, path in s['figures'].items()]
+    assert len({path for _, path in figs}) == len(figs)  # no scenario overwrote another's
+    assert all(path.name.startswith('survey_') for path in map(Path,
+                                                               scenarios['survey']['figures']
+                                                               .values()))
+    for name, path in figs:
         assert path.parent == lab_run['dir'] / 'figures'
         assert f'`figures/{path.name}`' in lab_run['markdown']
         with Image.open(path) as im:
@@ -410,18 +428,202 @@ def test_sensing_report_is_recomputed_from_the_bag(lab_run: dict[str, Any]) -> N
         assert_allclose(measured, closed_form, rtol=0, atol=SAME)
 
 
+# -- survey ---------------------------------------------------------------------------------
+
+
+ROOM = load_room(ROOT / 'data' / 'room.yaml').segments
+"""(K, 2, 2) the room laser_sim scans (the input of the scenario, not a result)."""
+GOAL = 1e-5
+"""m: every recorded cloud point (noise off) within this of a room segment."""
+
+
+def _wall_distance(points: np.ndarray) -> np.ndarray:
+    """(M,) distance of each point to the nearest room segment: the foot clipped to each."""
+    best = np.full(points.shape[0], np.inf)
+    for (ax, ay), (bx, by) in ROOM.tolist():
+        ex, ey = bx - ax, by - ay
+        s = np.clip(((points[:, 0] - ax) * ex + (points[:, 1] - ay) * ey) / (ex * ex + ey * ey),
+                    0.0, 1.0)
+        best = np.minimum(best, np.hypot(points[:, 0] - ax - s * ex, points[:, 1] - ay - s * ey))
+    return best
+
+
+def _ray_ranges(x: np.ndarray, y: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """(N,) first hit of each ray among the room's segments, Cramer's rule (inf: none)."""
+    dx, dy = np.cos(heading), np.sin(heading)
+    best = np.full(x.size, np.inf)
+    for (ax, ay), (bx, by) in ROOM.tolist():
+        ex, ey = bx - ax, by - ay
+        det = -dx * ey + dy * ex
+        rx, ry = ax - x, ay - y
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t = (-rx * ey + ry * ex) / det
+            u = (dx * ry - dy * rx) / det
+        hit = (np.abs(det) > 1e-14) & (t > 0.0) & (u >= 0.0) & (u <= 1.0)
+        best = np.where(hit & (t < best), t, best)
+    return best
+
+
+def _stats(d: np.ndarray) -> dict[str, float]:
+    return {'points': d.size, 'max_m': float(d.max()), 'p99_m': float(np.percentile(d, 99.0)),
+            'mean_m': float(d.mean())}
+
+
+def _survey(lab_run: dict[str, Any]) -> dict[str, Any]:
+    msgs = _messages(lab_run['dir'] / 'bags' / 'survey')
+    tf = sorted(((_stamp(tr), tr.transform) for t, _, m in msgs if t == '/tf'
+                 for tr in m.transforms
+                 if (tr.header.frame_id, tr.child_frame_id) == ('odom', 'base_link')),
+                key=lambda st: st[0])
+    mount = next(tr.transform for t, _, m in msgs if t == '/tf_static' for tr in m.transforms
+                 if (tr.header.frame_id, tr.child_frame_id) == ('base_link', 'laser'))
+    doc = yaml.safe_load((CONFIG / 'survey_actions.yaml').read_text())
+    actions = np.array(doc['drive_script']['ros__parameters']['actions'], dtype=float)
+    odom = sorted((m for t, _, m in msgs if t == '/odom'), key=_stamp)
+    return {
+        'scans': {_stamp(m): m for t, _, m in msgs if t == '/scan'},
+        'clouds': [m for t, _, m in msgs if t == '/cloud'],
+        'tf_stamps': np.array([st for st, _ in tf]),
+        'tf_poses': np.array([[tr.translation.x, tr.translation.y, _yaw(tr.rotation)]
+                              for _, tr in tf]),
+        'mount': (mount.translation.x, mount.translation.y, _yaw(mount.rotation)),
+        't0': min(_stamp(m) for t, _, m in msgs if t == '/wheel_cmd'),
+        'odom_stamps': np.array([_stamp(m) for m in odom]),
+        'odom_xy': np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom]),
+        'fast': actions * [SPEEDUP, SPEEDUP, 1.0 / SPEEDUP],
+        'pose0': _params('survey.yaml', 'diffdrive_sim')['initial_pose'],
+        'sep': _params('robot.yaml', 'diffdrive_sim')['wheel_separation'],
+    }
+
+
+def _beam_times(scan: Any) -> np.ndarray:
+    """Beam i at stamp + round(i * time_increment * 1e9) ns (the ns product, then rounded)."""
+    i = np.arange(len(scan.ranges), dtype=float)
+    return _stamp(scan) + np.rint(i * (scan.time_increment * 1e9)).astype(np.int64)
+
+
+def _laser_at(base: np.ndarray, mount: tuple[float, float, float]) -> np.ndarray:
+    """(N, 3) laser poses from (N, 3) base poses and the mount, composed by hand."""
+    mx, my, mth = mount
+    c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
+    return np.stack([base[:, 0] + c * mx - s * my, base[:, 1] + s * mx + c * my,
+                     base[:, 2] + mth], axis=-1)
+
+
+def _chord(stamps: np.ndarray, poses: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """tf2's rule at each ``t``: x, y along the chord, yaw along the shorter turn."""
+    j = np.searchsorted(stamps, t, side='right') - 1
+    j = np.minimum(j, stamps.size - 2)
+    f = (t - stamps[j]) / (stamps[j + 1] - stamps[j])
+    a, b = poses[j], poses[j + 1]
+    turn = _wrap(b[:, 2] - a[:, 2])
+    return np.stack([a[:, 0] + f * (b[:, 0] - a[:, 0]), a[:, 1] + f * (b[:, 1] - a[:, 1]),
+                     a[:, 2] + f * turn], axis=-1)
+
+
+def test_survey_clouds_lie_on_the_walls_and_the_report_is_the_bags(
+        lab_run: dict[str, Any]) -> None:
+    sv, s = _survey(lab_run), lab_run['report']['scenarios']['survey']['survey']
+    md = lab_run['markdown']
+    scans, clouds = sv['scans'], sv['clouds']
+    assert len(clouds) >= 20 and s['clouds'] == len(clouds) and s['scans'] == len(scans)
+    assert s['noise'] == {'range_noise_stddev': 0.0, 'dropout_probability': 0.0}
+    # The clouds as recorded: every point of every scan on a wall, while the robot drove.
+    recorded = _wall_distance(np.concatenate([_cloud_xy_index(c)[0] for c in clouds]))
+    assert recorded.max() <= GOAL
+    want = _stats(recorded)
+    assert s['distance']['recorded']['points'] == want['points']
+    for key in ('max_m', 'p99_m', 'mean_m'):
+        assert_allclose(s['distance']['recorded'][key], want[key], rtol=0, atol=1e-13)
+    assert s['goal_met'] is True and 'a segment: met.' in md
+    moving = [c for c in clouds if sv['t0'] <= _stamp(c) <= sv['t0'] + sv['fast'][:, 2].sum()
+              * 1e9]
+    assert len(moving) >= 20  # 2.75 s of driving at 10 Hz
+    # The scans re-projected with tf2's rule, written here: farther off, by the chord error.
+    stamps, poses = sv['tf_stamps'], sv['tf_poses']
+    linear, used = [], 0
+    with_cloud = {_stamp(c) for c in clouds}
+    for stamp, scan in scans.items():
+        if stamp not in with_cloud:
+            continue
+        t = _beam_times(scan)
+        if t.min() < stamps[0] or t.max() > stamps[-1]:
+            continue
+        used += 1
+        ranges = np.asarray(scan.ranges, float)
+        index, angles = _beams(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
+                               scan.range_max)
+        laser = _laser_at(_chord(stamps, poses, t[index]), sv['mount'])
+        r, a = ranges[index], angles[index]
+        linear.append(np.stack([laser[:, 0] + r * np.cos(laser[:, 2] + a),
+                                laser[:, 1] + r * np.sin(laser[:, 2] + a)], axis=-1))
+    assert used == s['reprojected_scans'] - s['not_covered']['linear']
+    want = _stats(_wall_distance(np.concatenate(linear)))
+    assert s['distance']['linear']['points'] == want['points']
+    for key in ('max_m', 'p99_m', 'mean_m'):
+        assert_allclose(s['distance']['linear'][key], want[key], rtol=0, atol=1e-10)
+    ratio = s['distance']['linear']['max_m'] / s['distance']['recorded']['max_m']
+    assert_allclose(s['ratio_linear_to_recorded']['max_m'], ratio, rtol=1e-12)
+    assert ratio > 10.0  # at 4 m/s and 6.4 rad/s the chord is ~1e-3 m off the arc
+    assert s['distance']['arc']['max_m'] <= GOAL
+    for key, label in (('recorded', 'as recorded'), ('linear', 're-projected, linear rule')):
+        e = s['distance'][key]
+        assert f'{label}' in md and f'| {e["points"]} | {e["max_m"]:.3e} m | ' in md
+    # Each scan against the closed-form robot, every beam from its true pose (written here).
+    truth, fast, t0 = s['truth'], sv['fast'], sv['t0']
+    assert truth['t0_ns'] == t0
+    changes = t0 + np.rint(np.concatenate([[0.0], np.cumsum(fast[:, 2])]) * 1e9)
+    tick = int(np.median(np.diff(sv['odom_stamps'])))
+    worst, across = [], []
+    for scan in scans.values():
+        t = _beam_times(scan)
+        base = _lab_pose_at(sv['pose0'], fast, sv['sep'], (t - t0) / 1e9)
+        laser = _laser_at(base, sv['mount'])
+        angles = scan.angle_min + np.arange(t.size) * scan.angle_increment
+        exact = _ray_ranges(laser[:, 0], laser[:, 1], laser[:, 2] + angles)
+        sent = exact.astype(np.float32).astype(float)
+        sent[(sent > scan.range_max) | (sent < scan.range_min)] = np.nan
+        got = np.asarray(scan.ranges, float)
+        both = np.isfinite(sent) & np.isfinite(got)
+        worst.append(np.max(np.abs(got[both] - sent[both]), initial=0.0))
+        across.append(bool(np.any((changes > t.min() - tick) & (changes < t.max() + tick))))
+    worst, across = np.array(worst), np.array(across)
+    off = worst > GOAL
+    assert truth['scans'] == len(scans) and truth['pose_sample_ns'] == tick
+    assert truth['scans_across_a_change'] == int(across.sum())
+    assert truth['scans_off'] == int(off.sum())
+    assert truth['scans_off_across_a_change'] == int((off & across).sum())
+    assert_allclose(truth['max_range_error_m'], worst.max(), rtol=0, atol=1e-6)
+    # Away from the changes of wheel speed every scan is the true robot's view; across one
+    # too once the simulator samples its pose at every change (a /tf stamp at each).
+    assert truth['max_range_error_elsewhere_m'] <= GOAL and not np.any(off & ~across)
+    if set(changes.astype(np.int64).tolist()) <= set(stamps.tolist()):
+        assert truth['scans_off'] == 0
+    # The route stays inside the room, clear of every wall and box.
+    traj = s['trajectory']
+    assert traj['inside'] is True and traj['poses'] == len(sv['odom_xy'])
+    assert_allclose(traj['min_clearance_base_m'], _wall_distance(sv['odom_xy']).min(),
+                    rtol=0, atol=1e-12)
+    assert traj['min_clearance_base_m'] > 1.0
+
+
 def test_plot_bag_renders_a_demo_bag_again(lab_run: dict[str, Any], tmp_path: Path) -> None:
     bag = lab_run['dir'] / 'bags' / 'sensing'
     assert plot_bag.main([str(bag), '-o', str(tmp_path)]) == 0
     assert {p.name for p in tmp_path.iterdir()} == {'scan_laser.png', 'positions.png',
                                                      'scan_global.png'}
+    survey = lab_run['dir'] / 'bags' / 'survey'
+    assert plot_bag.main([str(survey), '-o', str(tmp_path / 's'), '--room',
+                          str(ROOT / 'data' / 'room.yaml'), '--max-frames', '4']) == 0
+    assert {'clouds.png', 'motion.gif'} <= {p.name for p in (tmp_path / 's').iterdir()}
 
 
 @pytest.mark.parametrize(('argv', 'needle'), [
     (['--locomotion-speedup', '0'], '--locomotion-speedup must be in (0, 16]'),
     (['--locomotion-speedup', 'nan'], '--locomotion-speedup must be in (0, 16]'),
     (['--max-frames', '1'], '--max-frames must be >= 2'),
-    (['--scenario', 'nope'], "--scenario must be one of sensing, locomotion, all, got 'nope'"),
+    (['--scenario', 'nope'],
+     "--scenario must be one of sensing, locomotion, survey, all, got 'nope'"),
 ])
 def test_bad_options_exit_2(argv: list[str], needle: str, tmp_path: Path,
                             capsys: pytest.CaptureFixture[str]) -> None:
