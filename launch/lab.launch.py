@@ -4,6 +4,7 @@
 
     ros2 launch planar_robot lab.launch.py scenario:=sensing
     ros2 launch planar_robot lab.launch.py scenario:=locomotion record:=true bag:=lab_bag
+    ros2 launch planar_robot lab.launch.py scenario:=survey    # laser_sim, the robot driving
 
 Reads the same files as ``lab_demo``, through the same ``planar_robot.lab.scenario``:
 ``share/planar_robot/config/<scenario>.yaml`` (its ``lab_scenario`` section lists the nodes,

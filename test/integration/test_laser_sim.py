@@ -179,11 +179,16 @@ def test_every_cloud_point_lies_on_a_wall_while_the_robot_drives(
     assert checked >= 10 and skipped <= 2 * len(bounds)
 
 
-def test_a_scan_goes_out_once_the_chain_covers_its_last_beam(spawn: Any, node: Any,
-                                                              spin: Any) -> None:
-    """The test is the robot: its odom -> base_link samples cover 2.5 s of an arc, no more."""
+@pytest.mark.parametrize('time_increment', [1 / 3610, -1 / 3610])
+def test_a_scan_goes_out_once_the_chain_covers_its_last_beam(spawn: Any, node: Any, spin: Any,
+                                                              time_increment: float) -> None:
+    """The test is the robot: its odom -> base_link samples cover 2.5 s of an arc, no more.
+
+    A negative time increment sweeps from the last beam to the first (the stamp's).
+    """
     scans = collect(node, LaserScan, 'scan', SENSOR)
     proc = spawn('laser_sim', '--ros-args', '-p', 'wait_timeout:=0.3',
+                 '-p', f'time_increment:={time_increment!r}',
                  '-p', 'intensities:=true', '-p', 'hit_intensity:=5.0')
     frames_pub, _ = frame_publishers(node)
     wait_for(lambda: frames_pub.get_subscription_count() > 0, STARTUP, spin=spin)
@@ -204,10 +209,10 @@ def test_a_scan_goes_out_once_the_chain_covers_its_last_beam(spawn: Any, node: A
     assert len(scans) >= 5
     for scan in scans:
         stamp = adapters.stamp_to_ns(scan.header.stamp)
-        last = stamp + round((len(scan.ranges) - 1) * scan.time_increment * 1e9)
-        assert t0 <= stamp and last <= covered
+        end = stamp + round((len(scan.ranges) - 1) * scan.time_increment * 1e9)
+        assert t0 <= min(stamp, end) and max(stamp, end) <= covered
         assert scan.header.frame_id == 'laser' and len(scan.ranges) == 361
-        assert scan.time_increment == pytest.approx(1 / 3610, rel=1e-7)
+        assert scan.time_increment == pytest.approx(time_increment, rel=1e-7)
         assert scan.scan_time == pytest.approx(0.1, rel=1e-7)
         got = np.asarray(scan.ranges, dtype=np.float64)
         want = expected_ranges(scan, lambda t: arc(start, 0.6, 1.4, (t - t0) / S))
