@@ -16,10 +16,13 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+import rclpy
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan, PointCloud2
 
 from planar_robot import adapters
+from planar_robot.nodes.laser_sim import LaserSim
 from planar_robot.qos import SENSOR, STATE
 from planar_robot.room import load_room
 from planar_robot.testing.fixtures import (
@@ -286,3 +289,23 @@ def test_bad_parameters_exit_2_naming_them(ros_env: dict[str, str], args: list[s
     code, out = run_to_exit(ros_env, *[a for arg in args for a in ('-p', arg)])
     assert code == 2, out
     assert f"error: parameter '{name}'" in out
+
+
+def test_noise_and_dropout_change_at_run_time_the_geometry_does_not(domain_id: int) -> None:
+    rclpy.init(domain_id=domain_id)
+    try:
+        laser = LaserSim()
+        try:
+            done = laser.set_parameters([Parameter('range_noise_stddev', value=0.02),
+                                         Parameter('dropout_probability', value=0.1)])
+            assert all(r.successful for r in done)
+            assert (laser.spec.range_noise_stddev, laser.spec.dropout_probability) == (0.02, 0.1)
+            refused = laser.set_parameters([Parameter('dropout_probability', value=2.0),
+                                            Parameter('beams', value=100),
+                                            Parameter('scan_rate', value=20.0)])
+            assert not any(r.successful for r in refused)
+            assert laser.spec.dropout_probability == 0.1 and laser.spec.beams == 361
+        finally:
+            laser.destroy_node()
+    finally:
+        rclpy.try_shutdown()
