@@ -241,9 +241,10 @@ def test_the_mount_reaches_a_late_joiner(spawn: Any, node: Any, spin: Any) -> No
 
 def test_sim_time_stamps_scans_on_the_simulated_clock(spawn: Any, node: Any,
                                                       spin: Any) -> None:
+    """An instantaneous laser (time_increment 0) on /clock, dropping a quarter of its beams."""
     scans = collect(node, LaserScan, 'scan', SENSOR)
     clock_pub = node.create_publisher(Clock, '/clock', 10)
-    spawn('laser_sim', '--ros-args', '-p', 'use_sim_time:=true',
+    spawn('laser_sim', '--ros-args', '-p', 'use_sim_time:=true', '-p', 'time_increment:=0.0',
           '-p', 'dropout_probability:=0.25', '-p', 'seed:=3')
     frames_pub, _ = frame_publishers(node)
     wait_for(lambda: frames_pub.get_subscription_count() > 0
@@ -267,6 +268,7 @@ def test_sim_time_stamps_scans_on_the_simulated_clock(spawn: Any, node: Any,
     ranges = np.stack([np.asarray(s.ranges, dtype=np.float64) for s in scans])
     dropped = np.isnan(ranges)
     assert 0.15 < dropped.mean() < 0.35
+    assert all(s.time_increment == 0.0 for s in scans)
     want = expected_ranges(scans[0], lambda t: pose)
     for r in ranges:
         kept = ~np.isnan(r)
