@@ -181,7 +181,6 @@ class LaserSim(Node):
         self._sweep = self.spec.sweep_ns()
         self.wait_ns = int(round(wait * SECOND_NS))
         self.graph = FrameGraph(history_ns=int(round(history * SECOND_NS)))
-        self._mount = (base_frame, mount_pose)
         self.graph.set_transform(base_frame, self.frame_id, 0, mount_pose, static=True)
         self.grid = ScanGrid(rate)
         self._pending: deque[_Pending] = deque()
@@ -219,9 +218,7 @@ class LaserSim(Node):
                        'grid restarts, waiting scans and dynamic links are dropped')
             self.grid.reset()
             self._pending.clear()
-            self.graph.clear(keep_static=True)
-            self.graph.set_transform(self._mount[0], self.frame_id, 0, self._mount[1],
-                                     static=True)
+            self.graph.clear(keep_static=True)  # the mount stays
         if not self.grid.started:
             if not self._connected(now):
                 return
