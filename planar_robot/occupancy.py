@@ -51,9 +51,10 @@ thin the sliver of wall they hold (a cell outside the grid counts as not occupie
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 import math
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -63,7 +64,7 @@ from planar_robot.projection import project_scan
 
 __all__ = [
     'MapConfig', 'MapConfigError', 'MapScore', 'OccupancyMap', 'RoomLike', 'chain_cells',
-    'logodds_to_occupancy', 'scan_rays', 'score_map',
+    'config_from', 'logodds_to_occupancy', 'scan_rays', 'score_map',
 ]
 
 OCCUPIED_ABOVE = 50
@@ -259,6 +260,28 @@ def chain_cells(starts: ArrayLike, ends: ArrayLike) -> tuple[NDArray[np.intp], .
     j, i = np.divmod(chains.flat, width)
     beam = np.repeat(np.arange(q0.shape[0]), chains.length)
     return beam.astype(np.intp), (i + lo[0]).astype(np.intp), (j + lo[1]).astype(np.intp)
+
+
+def config_from(values: Mapping[str, Any]) -> MapConfig:
+    """A ``MapConfig`` from parameters named as its fields (``scan_to_map``'s, a params file's).
+
+    Absent ones take the defaults; a ``size`` of [0, 0] is a growing map. Raises
+    ``MapConfigError`` naming the first bad field.
+    """
+    d = MapConfig()
+    size = [float(v) for v in values.get('size', (0.0, 0.0))]
+    origin = [float(v) for v in values.get('origin', d.origin)]
+    if len(size) != 2:
+        raise MapConfigError('size', f'expected [width m, height m], got {size}')
+    if len(origin) != 2:
+        raise MapConfigError('origin', f'expected [x m, y m], got {origin}')
+    return MapConfig(
+        resolution=float(values.get('resolution', d.resolution)),
+        hit=float(values.get('hit', d.hit)), miss=float(values.get('miss', d.miss)),
+        min_logodds=float(values.get('min_logodds', d.min_logodds)),
+        max_logodds=float(values.get('max_logodds', d.max_logodds)),
+        size=None if size == [0.0, 0.0] else (size[0], size[1]),
+        origin=(origin[0], origin[1]), max_cells=int(values.get('max_cells', d.max_cells)))
 
 
 class OccupancyMap:

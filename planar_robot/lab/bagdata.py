@@ -74,7 +74,7 @@ class Scan(NamedTuple):
     range_min: float
     range_max: float
     time_increment: float = 0.0
-    """s between beams (beam i at ``stamp + i * time_increment``); 0: all at the stamp."""
+    """s between beams: beam i was measured at ``stamp + i * time_increment``."""
 
     def points(self) -> Array:
         """(N, 2) points in the laser frame, m; NaN rows for invalid beams."""
@@ -152,9 +152,10 @@ class BagData:
         """Time between the first and the last message (bag receive times), s."""
         return (self.end_ns - self.start_ns) / SECOND_NS
 
-    def frame_graph(self, tolerance_ns: int = SECOND_NS // 10) -> FrameGraph:
-        """The bag's links in a ``FrameGraph`` holding the whole recording."""
-        return frame_graph(self.links, tolerance_ns=tolerance_ns)
+    def frame_graph(self, tolerance_ns: int = SECOND_NS // 10,
+                    interpolation: str = 'arc') -> FrameGraph:
+        """The bag's links in a ``FrameGraph`` holding the whole recording (``frame_graph``)."""
+        return frame_graph(self.links, tolerance_ns=tolerance_ns, interpolation=interpolation)
 
 
 @contextlib.contextmanager
@@ -352,15 +353,18 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
     return data
 
 
-def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10) -> FrameGraph:
+def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10,
+                interpolation: str = 'arc') -> FrameGraph:
     """A ``FrameGraph`` with every link (history spanning all of them).
 
     ``tolerance_ns``: lookups up to that far outside a dynamic link's samples hold the
     nearest one (a scan stamped just before the first pose of a robot standing still).
+    ``interpolation``: the graph's rule between samples, ``'arc'`` (constant twist) or
+    ``'linear'`` (tf2's chord), to re-project a recording either way.
     """
     stamps = [link.stamp_ns for link in links] or [0]
     graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
-                       tolerance_ns=tolerance_ns)
+                       tolerance_ns=tolerance_ns, interpolation=interpolation)
     for link in sorted(links, key=lambda k: k.stamp_ns):
         graph.set_transform(link.parent, link.child, link.stamp_ns, link.pose, static=link.static)
     return graph

@@ -13,6 +13,9 @@
   map) and, with maps of two stamps or more, ``map_growth.gif``; the room's segments are
   drawn over them with ``--room FILE``, or by default (``--room auto``) the installed
   ``data/room.yaml`` when its frame is the map's (``odom``); ``--room none`` draws none.
+- odometry that moves and clouds: ``clouds.png`` (every cloud over the room plan, coloured
+  by time, with the trajectory), and the GIF shows each scan as the robot sweeps it; the
+  room (``--room``) is drawn under them too. ``--prefix P`` puts P before every file name.
 """
 
 from __future__ import annotations
@@ -92,7 +95,7 @@ def _global_frame(data: BagData) -> str:
     return 'odom'
 
 
-def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
+def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str = '') -> None:
     """Scan in the laser frame; robot, laser and scan in the global frame."""
     if not data.scans:
         for name in ('scan_laser', 'positions', 'scan_global'):
@@ -102,7 +105,7 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
     laser = scan.frame_id
     pts_laser = scan.points()
     rendered.files['scan_laser'] = figures.render_scan_laser(
-        pts_laser, out_dir / 'scan_laser.png', laser_frame=laser)
+        pts_laser, out_dir / f'{prefix}scan_laser.png', laser_frame=laser)
     graph = data.frame_graph()
     base = graph.parent_of(laser)
     world = _global_frame(data)
@@ -120,7 +123,7 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
     laser_pose, base_pose = se2.matrix_to_pose(laser2world), se2.matrix_to_pose(base2world)
     names = {'global_frame': world, 'base_frame': base, 'laser_frame': laser}
     rendered.files['positions'] = figures.render_positions(
-        base_pose, laser_pose, out_dir / 'positions.png', **names)
+        base_pose, laser_pose, out_dir / f'{prefix}positions.png', **names)
     cloud = _cloud_for(data, scan)
     if cloud is not None:
         pts_world, label = cloud, 'cloud'
@@ -129,7 +132,7 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered) -> None:
         pts_world, label = se2.transform_points(laser2world, pts_laser), 'scan'
         title = f'Scan projected into {world} through the recorded frames'
     rendered.files['scan_global'] = figures.render_scan_global(
-        pts_world, base_pose, laser_pose, out_dir / 'scan_global.png', points_label=label,
+        pts_world, base_pose, laser_pose, out_dir / f'{prefix}scan_global.png', points_label=label,
         title=title, **names)
 
 
@@ -143,26 +146,39 @@ def _cloud_for(data: BagData, scan: Scan) -> Array | None:
 
 def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
                   motion: Motion | None = None,
-                  max_frames: int = figures.GIF_MAX_FRAMES) -> None:
-    """Trajectory (with the closed-form boundary poses) and the animation."""
+                  max_frames: int = figures.GIF_MAX_FRAMES, segments: Array | None = None,
+                  prefix: str = '') -> None:
+    """Trajectory (with the closed-form boundary poses), the clouds, the animation."""
     odom = data.odom
+    names = ('trajectory', 'motion', 'clouds')
     if odom is None or odom.poses.shape[0] < 2:
         reason = 'no Odometry in the bag' if odom is None else 'a single Odometry message'
-        rendered.skipped['trajectory'] = rendered.skipped['motion'] = reason
+        for name in names:
+            rendered.skipped[name] = reason
         return
     span = np.ptp(odom.poses, axis=0)
     if np.all(span < MOVED_M):
-        rendered.skipped['trajectory'] = rendered.skipped['motion'] = (
-            f'the robot did not move (odometry spans < {MOVED_M} m)')
+        for name in names:
+            rendered.skipped[name] = f'the robot did not move (odometry spans < {MOVED_M} m)'
         return
     boundary = None if motion is None else motion.boundary_poses()
     rendered.files['trajectory'] = figures.render_trajectory(
-        odom.poses, out_dir / 'trajectory.png', boundary_poses=boundary,
+        odom.poses, out_dir / f'{prefix}trajectory.png', boundary_poses=boundary,
         global_frame=odom.frame_id)
+    # Clouds on the odometry's clock (s since its first stamp), in time order.
+    scans = [((c.stamp_ns - int(odom.stamps_ns[0])) / SECOND_NS, c.points)
+             for c in sorted(data.clouds, key=lambda c: c.stamp_ns)]
+    if scans:
+        rendered.files['clouds'] = figures.render_clouds(
+            scans, odom.poses, out_dir / f'{prefix}clouds.png', segments=segments,
+            global_frame=odom.frame_id)
+    else:
+        rendered.skipped['clouds'] = 'no PointCloud2 in the bag'
     moving = moving_span(odom.poses, odom.times())
     rendered.files['motion'] = figures.render_animation(
-        odom.times()[moving], odom.poses[moving], out_dir / 'motion.gif',
-        boundary_poses=boundary, global_frame=odom.frame_id, max_frames=max_frames)
+        odom.times()[moving], odom.poses[moving], out_dir / f'{prefix}motion.gif',
+        boundary_poses=boundary, global_frame=odom.frame_id, max_frames=max_frames,
+        scans=scans or None, segments=segments)
 
 
 def moving_span(poses: Array, times: Array, pad: float = 0.5) -> slice:
@@ -187,7 +203,8 @@ def _image(grid: GridMap) -> figures.MapImage:
 
 
 def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room | None = None,
-                   room_source: str = '', max_frames: int = figures.GIF_MAX_FRAMES) -> None:
+                   room_source: str = '', max_frames: int = figures.GIF_MAX_FRAMES,
+                   prefix: str = '') -> None:
     """The last map (with the room's segments) and, from maps of 2 stamps or more, its growth."""
     if not data.maps:
         rendered.skipped['map'] = rendered.skipped['map_growth'] = 'no OccupancyGrid in the bag'
@@ -196,7 +213,7 @@ def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room 
     segments = None if room is None else room.segments
     label = 'room walls' if room is None else f'room walls ({room.name})'
     rendered.files['map'] = figures.render_map(
-        _image(last), out_dir / 'map.png', segments=segments, global_frame=last.frame_id,
+        _image(last), out_dir / f'{prefix}map.png', segments=segments, global_frame=last.frame_id,
         room_label=label)
     if room is not None:
         rendered.notes['map'] = f'room: {room_source or room.name}'
@@ -204,7 +221,7 @@ def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room 
         rendered.skipped['map_growth'] = 'maps of a single stamp'
         return
     rendered.files['map_growth'] = figures.render_map_growth(
-        [_image(m) for m in data.maps], out_dir / 'map_growth.gif', segments=segments,
+        [_image(m) for m in data.maps], out_dir / f'{prefix}map_growth.gif', segments=segments,
         global_frame=last.frame_id, room_label=label, max_frames=max_frames)
 
 
@@ -242,14 +259,18 @@ def room_for(choice: str, data: BagData) -> tuple[Room | None, str]:
 
 def render_bag(data: BagData, out_dir: str | os.PathLike[str], motion: Motion | None = None,
                max_frames: int = figures.GIF_MAX_FRAMES, room: Room | None = None,
-               room_source: str = '') -> Rendered:
-    """Every figure ``data`` allows, written under ``out_dir`` (``room`` over the maps)."""
+               room_source: str = '', prefix: str = '') -> Rendered:
+    """Every figure ``data`` allows, written under ``out_dir`` (file names after ``prefix``).
+
+    ``room`` is drawn under the clouds and the animation and over the maps.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rendered = Rendered()
-    render_sensing(data, out, rendered)
-    render_motion(data, out, rendered, motion, max_frames)
-    render_mapping(data, out, rendered, room, room_source, max_frames)
+    segments = None if room is None else room.segments
+    render_sensing(data, out, rendered, prefix)
+    render_motion(data, out, rendered, motion, max_frames, segments, prefix)
+    render_mapping(data, out, rendered, room, room_source, max_frames, prefix)
     return rendered
 
 
@@ -266,8 +287,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--max-frames', type=int, default=figures.GIF_MAX_FRAMES,
                    help=f'animation frames at most (default {figures.GIF_MAX_FRAMES})')
     p.add_argument('--room', default=ROOM_AUTO, metavar='FILE|auto|none',
-                   help='room YAML whose segments are drawn over the maps; auto (default): the '
-                        "installed data/room.yaml when its frame is the map's; none: no room")
+                   help='room YAML drawn under the clouds and the animation and over the maps; '
+                        "auto (default): the installed data/room.yaml when its frame is the "
+                        "bag's map's; none: no room")
+    p.add_argument('--prefix', default='', help='put before every file name (default none)')
     return p
 
 
@@ -289,7 +312,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.max_frames < 2:
             raise ValueError(f'--max-frames must be >= 2, got {args.max_frames}')
         room, room_source = room_for(args.room, data)
-        rendered = render_bag(data, args.out, motion, args.max_frames, room, room_source)
+        rendered = render_bag(data, args.out, motion, args.max_frames, room, room_source,
+                              args.prefix)
     except (BagReadError, OSError, ValueError) as exc:
         print(f'plot_bag: error: {exc}', file=sys.stderr)
         return 1

@@ -34,7 +34,13 @@ from planar_robot.nodes.scan_lookup import (
     ScanLookup,
     declare_lookup_parameters,
 )
-from planar_robot.occupancy import MapConfig, MapConfigError, OccupancyMap, scan_rays
+from planar_robot.occupancy import (
+    MapConfig,
+    MapConfigError,
+    OccupancyMap,
+    config_from,
+    scan_rays,
+)
 from planar_robot.qos import MAP, SENSOR
 
 MAX_RATE = 100.0
@@ -69,14 +75,10 @@ def declare_map_config(node: Node) -> MapConfig:
     max_cells = declare(node, 'max_cells', d.max_cells,
                         'largest map (cells, 13 bytes each); a scan growing it beyond is dropped',
                         read_only=True, min_value=1, max_value=10**9, integer=True)
-    require(len(size) == 2, 'size', f'expected [width, height] in m, got {list(size)}')
-    require(len(origin) == 2, 'origin', f'expected [x, y] in m, got {list(origin)}')
-    growing = all(v == 0.0 for v in size)
     try:
-        return MapConfig(resolution=resolution, hit=hit, miss=miss, min_logodds=min_logodds,
-                         max_logodds=max_logodds,
-                         size=None if growing else (float(size[0]), float(size[1])),
-                         origin=(float(origin[0]), float(origin[1])), max_cells=max_cells)
+        return config_from({'resolution': resolution, 'hit': hit, 'miss': miss,
+                            'min_logodds': min_logodds, 'max_logodds': max_logodds,
+                            'size': size, 'origin': origin, 'max_cells': max_cells})
     except MapConfigError as exc:
         hint = ' ([0, 0] for a growing map)' if exc.field == 'size' else ''
         raise ConfigError(f'parameter {exc.field!r}: {exc.detail}{hint}') from None
