@@ -118,6 +118,21 @@ def declare_all(node: Node, table: Iterable[Param]) -> dict[str, Any]:
             for p in table}
 
 
+def declare_frame_prefix(node: Node) -> str:
+    """Declare ``frame_prefix`` (read-only) and return it, checked.
+
+    As robot_state_publisher's: put verbatim before every frame id the node publishes or
+    looks up (``robot1/`` gives ``robot1/odom``, ``robot1/base_link``), so that several
+    robots share ``/tf``. '' (the default) leaves the ids as configured.
+    """
+    prefix = declare(node, 'frame_prefix', '',
+                     "put before every frame id this node publishes or looks up, e.g. "
+                     "'robot1/' ('' = none)", read_only=True)
+    require(not prefix.startswith('/') and not any(c.isspace() for c in prefix),
+            'frame_prefix', f'a tf2 frame id has no leading / nor spaces, got {prefix!r}')
+    return prefix
+
+
 def require(condition: bool, name: str, message: str) -> None:
     """Raise ``ConfigError`` for parameter ``name`` unless ``condition``."""
     if not condition:

@@ -82,6 +82,7 @@ from planar_robot.nodes.common import (
     Param,
     ThrottledWarnings,
     declare_all,
+    declare_frame_prefix,
     require,
     run,
 )
@@ -207,9 +208,11 @@ class DiffDriveSim(Node):
         """Declare ``PARAMETERS`` and ``FIXED``; the settings' values and ``cmd_vel_stamped``."""
         values = declare_all(self, PARAMETERS)
         fixed = declare_all(self, FIXED)
-        self.odom_frame, self.base_frame = fixed['odom_frame'], fixed['base_frame']
+        prefix = declare_frame_prefix(self)
+        self.odom_frame = prefix + fixed['odom_frame']
+        self.base_frame = prefix + fixed['base_frame']
         self.joints = [fixed['left_wheel_joint'], fixed['right_wheel_joint']]
-        require(bool(self.odom_frame) and bool(self.base_frame)
+        require(bool(fixed['odom_frame']) and bool(fixed['base_frame'])
                 and self.odom_frame != self.base_frame, 'base_frame',
                 f'odom_frame and base_frame must be distinct non-empty ids, got '
                 f'{self.odom_frame!r}, {self.base_frame!r}')

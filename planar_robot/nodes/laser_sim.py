@@ -60,6 +60,7 @@ from planar_robot.nodes.common import (
     ConfigError,
     ThrottledWarnings,
     declare,
+    declare_frame_prefix,
     installed_file,
     require,
     run,
@@ -149,6 +150,8 @@ class LaserSim(Node):
         require(bool(base_frame) and base_frame != self.frame_id, 'base_frame',
                 f'must be a frame id other than frame_id ({self.frame_id!r}), got '
                 f'{base_frame!r}')
+        prefix = declare_frame_prefix(self)
+        self.frame_id, base_frame = prefix + self.frame_id, prefix + base_frame
         mount_pose = np.asarray(mount, dtype=np.float64)
         require(mount_pose.shape == (3,) and bool(np.all(np.isfinite(mount_pose))), 'mount',
                 f'expected [x, y, yaw], three finite numbers, got {list(mount)}')
@@ -171,7 +174,7 @@ class LaserSim(Node):
             room = load_room(room_file)
         except ValueError as exc:
             raise ConfigError(f"parameter 'room_file': {exc}") from None
-        self.global_frame = global_frame or room.frame
+        self.global_frame = prefix + (global_frame or room.frame)
         require(self.global_frame not in (self.frame_id, base_frame), 'global_frame',
                 f'must differ from frame_id and base_frame, got {self.global_frame!r}')
 

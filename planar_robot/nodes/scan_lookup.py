@@ -14,7 +14,8 @@ links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept).
 
 The parameters (``declare_lookup_parameters``): ``global_frame`` (odom), ``sensor_frame``
 ('' = each scan's frame), ``wait_timeout`` (0.5 s), ``queue_size`` (20), ``buffer_length``
-(10 s), all read-only.
+(10 s), ``frame_prefix`` ('': put before ``global_frame`` and ``sensor_frame``; a scan's own
+frame id is used as it comes), all read-only.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from sensor_msgs.msg import LaserScan
 from planar_robot import adapters
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.frames import ExtrapolationError, FrameError, FrameGraph
-from planar_robot.nodes.common import ThrottledWarnings, declare, require
+from planar_robot.nodes.common import ThrottledWarnings, declare, declare_frame_prefix, require
 from planar_robot.nodes.tf import FrameListener
 from planar_robot.projection import beam_stamps
 
@@ -90,8 +91,9 @@ def declare_lookup_parameters(node: Node) -> LookupParameters:
     history = declare(node, 'buffer_length', 10.0, 'frame history kept (s)',
                       min_value=0.1, max_value=3600.0, read_only=True)
     require(bool(global_frame), 'global_frame', 'must be a frame id, got an empty one')
-    return LookupParameters(global_frame, sensor_frame, float(wait), int(queue_size),
-                            float(history))
+    prefix = declare_frame_prefix(node)
+    return LookupParameters(prefix + global_frame, sensor_frame and prefix + sensor_frame,
+                            float(wait), int(queue_size), float(history))
 
 
 class ScanFrames(NamedTuple):

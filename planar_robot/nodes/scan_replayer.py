@@ -25,6 +25,7 @@ from planar_robot.nodes.common import (
     PACKAGE,
     ConfigError,
     declare,
+    declare_frame_prefix,
     installed_file,
     require,
     run,
@@ -73,6 +74,8 @@ class ScanReplayer(Node):
         require(bool(base_frame) and base_frame != self.frame_id, 'base_frame',
                 f'must be a frame id other than frame_id ({self.frame_id!r}), got '
                 f'{base_frame!r}')
+        prefix = declare_frame_prefix(self)
+        self.frame_id, base_frame = prefix + self.frame_id, prefix + base_frame
         require(bool(scan_file), 'scan_file',
                 f'no default: {PACKAGE} is not installed (run `make setup`); set it')
         require(self.range_max > self.range_min, 'range_max',
