@@ -7,7 +7,8 @@ from collections.abc import Sequence
 import datetime
 import sys
 
-from planar_robot.bag.reader import BagReader, BagReadError
+from planar_robot.bag.errors import BagReadError
+from planar_robot.bag.reader import BagReader
 from planar_robot.bag.status import human_bytes
 
 EXIT_OK = 0

@@ -67,8 +67,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv, ros_args = argv[:i], argv[i:]
     args = parser().parse_args(argv)
 
+    from planar_robot.bag.errors import BagReadError
     from planar_robot.bag.player import Player, PlayOptions
-    from planar_robot.bag.reader import BagReader, BagReadError
+    from planar_robot.bag.reader import BagReader
 
     try:
         options = PlayOptions(rate=args.rate, loop=args.loop, start_offset=args.start_offset,

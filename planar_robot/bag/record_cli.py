@@ -12,8 +12,9 @@ import sys
 import time
 from types import FrameType
 
+from planar_robot.bag.errors import BagWriteError
 from planar_robot.bag.status import StatusLine, human_bytes
-from planar_robot.bag.writer import COMPRESSIONS, BagWriteError, WriterOptions
+from planar_robot.bag.writer import COMPRESSIONS, WriterOptions
 
 EXIT_OK = 0
 EXIT_ERROR = 1

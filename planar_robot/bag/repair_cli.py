@@ -28,7 +28,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``bag_repair``; returns the exit status."""
     args = parser().parse_args(argv)
-    from planar_robot.bag.reader import BagReadError
+    from planar_robot.bag.errors import BagReadError
     from planar_robot.bag.repair import repair_bag
 
     try:

@@ -14,15 +14,13 @@ from typing import Any
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from planar_robot.bag.errors import UnknownTypeError
+
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 SCHEMA_ENCODING = 'ros2msg'
 MESSAGE_ENCODING = 'cdr'
-
-
-class UnknownTypeError(LookupError):
-    """A message type neither rosbags' Jazzy typestore nor any ``share/<pkg>/msg`` defines."""
 
 
 @lru_cache(maxsize=1)
