@@ -27,7 +27,9 @@ from planar_robot.bag.writer import BagWriter, WriterOptions  # noqa: E402
 from planar_robot.testing.fixtures import claim_domain_id, executable  # noqa: E402
 
 INF = 2**63 - 1
-QOS = [qos_yaml.profile('keep_last', 1000, 'reliable', 'volatile', INF, INF, 'automatic', INF)]
+QOS = [qos_yaml.profile(history='keep_last', depth=1000, reliability='reliable',
+                 durability='volatile', deadline_ns=INF, lifespan_ns=INF,
+                 liveliness='automatic', lease_ns=INF)]
 
 
 def scan_cloud_bytes() -> tuple[str, bytes]:
@@ -77,7 +79,7 @@ def bagwriter(msgtype: str, data: bytes, n: int) -> float:
             with BagWriter(Path(tmp) / f'b{k}', WriterOptions()) as bag:
                 bag.add_topic('/t', msgtype, QOS)
                 for i in range(n):
-                    bag.write('/t', i, data, i)
+                    bag.write('/t', i, data, publish_time_ns=i)
             best = min(best, time.perf_counter() - t0)
     return best
 

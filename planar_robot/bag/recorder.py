@@ -117,7 +117,7 @@ class Recorder:
         type_hash = hashes.pop() if len(hashes) == 1 else ''
         type_hash = type_hash if type_hash.startswith('RIHS01_') else ''
         try:
-            self.writer.add_topic(name, msgtype, offered, type_hash)
+            self.writer.add_topic(name, msgtype, offered, type_hash=type_hash)
         except UnknownTypeError as exc:
             self._skip(name, f'no message definition: {exc}')
             return False
@@ -133,7 +133,7 @@ class Recorder:
     def _write(self, topic: _Topic, raw: bytes, info: dict[str, Any]) -> None:
         log_time = info.get('received_timestamp') or time.time_ns()
         publish_time = info.get('source_timestamp') or log_time
-        self.writer.write(topic.name, log_time, raw, publish_time)
+        self.writer.write(topic.name, log_time, raw, publish_time_ns=publish_time)
         topic.received += 1
         self.received += 1
 

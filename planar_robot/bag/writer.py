@@ -12,30 +12,26 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 import errno
+from io import BufferedWriter, RawIOBase
 import os
 from pathlib import Path
 import time
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, TypeVar
 
 from mcap.writer import CompressionType, Writer
 
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import qos_yaml
+from planar_robot.bag.errors import BagWriteError
 from planar_robot.bag.types import MESSAGE_ENCODING, SCHEMA_ENCODING, message_definition
 
 PROFILE = 'ros2'
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
-RECORD_OVERHEAD = 31
-"""Bytes an MCAP message record adds to its payload (opcode, length, channel, seq, 2 times)."""
-
 
 Opener = Callable[[Path, str], IO[bytes]]
-
-
-class BagWriteError(RuntimeError):
-    """The bag could not be written (e.g. the disk is full); the message says what to do."""
+T = TypeVar('T')
 
 
 @dataclass(frozen=True)
@@ -44,7 +40,7 @@ class WriterOptions:
 
     compression: str = 'zstd'
     chunk_size: int = 768 * 1024
-    """Close a chunk once this many uncompressed bytes are in it (mcap's C++ default)."""
+    """Close a chunk once more than this many uncompressed bytes are in it (mcap's own rule)."""
     chunk_interval: float = 0.5
     """Close a chunk once it is this old (s), so a crash loses at most that much."""
     max_file_size: int = 0
@@ -63,20 +59,64 @@ class WriterOptions:
             raise ValueError('max_file_size and max_file_duration must be >= 0')
 
 
+class _CountingStream:
+    """The stream under the mcap Writer: counts what reaches it (its size, without a seek).
+
+    The mcap Writer writes to its stream only when it closes a chunk (or writes the header
+    and the summary), so a change of ``position`` across ``add_message`` says that it closed
+    the chunk by size.
+    """
+
+    def __init__(self, raw: IO[bytes]) -> None:
+        self.inner: IO[bytes] = BufferedWriter(raw) if isinstance(raw, RawIOBase) else raw
+        self.position = 0
+
+    def write(self, data: bytes | memoryview) -> int:
+        """Write ``data``; count it."""
+        written = self.inner.write(data)
+        self.position += len(data)
+        return written
+
+    def tell(self) -> int:
+        """Bytes written so far (the file is written from its start, never seeked)."""
+        return self.position
+
+    def flush(self) -> None:
+        """Hand the buffered bytes to the OS."""
+        self.inner.flush()
+
+    def sync(self) -> None:
+        """Flush, then fsync when the stream is a real file."""
+        self.inner.flush()
+        fileno = getattr(self.inner, 'fileno', None)
+        if fileno is not None:
+            try:
+                fd = fileno()
+            except OSError:  # io.UnsupportedOperation: an in-memory stream has no file
+                return
+            os.fsync(fd)
+
+    def close(self) -> None:
+        """Close the file."""
+        self.inner.close()
+
+
 class _File:
     """One open ``.mcap`` file of the bag."""
 
     def __init__(self, path: Path, options: WriterOptions, opener: Opener) -> None:
         self.path = path
         self.info = meta.FileInfo(path.name)
-        self.stream: IO[bytes] = opener(path, 'xb')
-        self.mcap = Writer(self.stream, chunk_size=2**62,
+        self.stream = _CountingStream(opener(path, 'xb'))
+        self.mcap = Writer(self.stream, chunk_size=options.chunk_size,  # type: ignore[arg-type]
                            compression=COMPRESSIONS[options.compression], enable_crcs=True)
         self.mcap.start(profile=PROFILE, library='planar_robot bag_record')
         self.schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
-        self.chunk_bytes = 0
+        self.chunk_open = False
+        """True while the mcap Writer holds messages in a chunk it has not written yet."""
         self.chunk_since = 0.0
+        """``time.monotonic()`` of the first message of the open chunk."""
 
     def add_topic(self, topic: meta.TopicInfo) -> None:
         if topic.type not in self.schemas:
@@ -88,16 +128,14 @@ class _File:
              'topic_type_hash': topic.type_hash})
 
     def size(self) -> int:
-        return self.stream.tell()
+        return self.stream.position
 
-    def close(self, info: dict[str, Any]) -> None:
+    def close(self, info: meta.BagInformation) -> None:
         try:
             self.mcap.add_metadata('rosbag2', {
                 'serialized_metadata': meta.dump_information(info)})
             self.mcap.finish()
-            self.stream.flush()
-            if hasattr(self.stream, 'fileno'):
-                os.fsync(self.stream.fileno())
+            self.stream.sync()
         finally:
             self.stream.close()
 
@@ -108,6 +146,9 @@ class BagWriter:
     >>> with BagWriter(path) as bag:
     ...     bag.add_topic('/chatter', 'std_msgs/msg/String', offered_qos)
     ...     bag.write('/chatter', log_time_ns, cdr_bytes)
+
+    Chunks are closed by the mcap Writer once larger than ``chunk_size``, and by ``tick()``
+    once older than ``chunk_interval``; a split closes the file and starts the next one.
     """
 
     def __init__(self, bag_dir: Path | str, options: WriterOptions | None = None,
@@ -123,6 +164,8 @@ class BagWriter:
         self._file: _File | None = None
         self._closed_size = 0
         self._broken: BagWriteError | None = None
+        self._split_size = self.options.max_file_size
+        self._split_ns = int(self.options.max_file_duration * 1e9)
 
     # -- lifecycle ---------------------------------------------------------------------------
     def open(self) -> BagWriter:
@@ -152,7 +195,7 @@ class BagWriter:
         """Bytes in the bag's files so far."""
         return self._closed_size + (self._file.size() if self._file else 0)
 
-    def information(self) -> dict[str, Any]:
+    def information(self) -> meta.BagInformation:
         """The current ``rosbag2_bagfile_information`` of the bag."""
         return meta.bag_information(list(self.topics.values()), self.files, self.custom_data)
 
@@ -167,23 +210,24 @@ class BagWriter:
         if self._broken is not None:
             try:
                 file.stream.close()
-            except OSError:
+            except OSError:  # the disk that broke the bag refuses the close too: said already
                 pass
             raise self._broken
         self._guard(lambda: file.close(self.information()))
-        self._closed_size += file.path.stat().st_size
+        self._closed_size += file.size()
         self._guard(lambda: meta.write_metadata(self.path, self.information()))
 
     # -- writing -----------------------------------------------------------------------------
-    def add_topic(self, name: str, msgtype: str, offered_qos: list[qos_yaml.QosDict],
+    def add_topic(self, name: str, msgtype: str, offered_qos: list[qos_yaml.QosDict], *,
                   type_hash: str = '') -> meta.TopicInfo:
         """Register ``name`` (a channel in every file from now on); return its TopicInfo.
 
-        Raises ``UnknownTypeError`` when no definition of ``msgtype`` is known and
-        ``ValueError`` when ``name`` is registered already.
+        ``type_hash``: the ``RIHS01_...`` hash the publishers announced (default: computed
+        from the definition). Raises ``UnknownTypeError`` when no definition of ``msgtype``
+        is known and ``BagWriteError`` when ``name`` is registered already.
         """
         if name in self.topics:
-            raise ValueError(f'topic {name!r} is registered already')
+            raise BagWriteError(f'topic {name!r} is registered already in bag {self.path}')
         if not type_hash:
             from planar_robot.bag.types import type_hash as rihs01
             type_hash = rihs01(msgtype)
@@ -193,29 +237,42 @@ class BagWriter:
         self.topics[name] = topic
         return topic
 
-    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview,
+    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview, *,
               publish_time_ns: int | None = None) -> None:
-        """Append one serialized message of a registered ``topic``, logged at ``log_time_ns``."""
-        file = self._require_file()
-        if self._should_split(file, log_time_ns):
+        """Append one serialized message of a registered ``topic``, logged at ``log_time_ns``.
+
+        ``publish_time_ns`` defaults to ``log_time_ns``. Raises ``BagWriteError`` for a topic
+        not registered with ``add_topic``, or when the disk refuses.
+        """
+        file = self._file
+        if file is None or self._broken is not None:
+            file = self._require_file()
+        if (self._split_size or self._split_ns) and self._should_split(file, log_time_ns):
             file = self._split()
-        channel = file.channels[topic]
-        pub = log_time_ns if publish_time_ns is None else publish_time_ns
-        if file.chunk_bytes == 0:
+        channel = file.channels.get(topic)
+        if channel is None:
+            raise BagWriteError(f'topic {topic!r} is not registered in bag {self.path} '
+                                f'(call add_topic first)')
+        if not file.chunk_open:
+            file.chunk_open = True
             file.chunk_since = time.monotonic()
-        self._guard(lambda: file.mcap.add_message(channel, log_time_ns, bytes(data), pub))
-        size = len(data)
-        file.chunk_bytes += size + RECORD_OVERHEAD
+        position = file.stream.position
+        payload = data if isinstance(data, bytes) else bytes(data)
+        try:
+            file.mcap.add_message(channel, log_time_ns, payload,
+                                  log_time_ns if publish_time_ns is None else publish_time_ns)
+        except OSError as exc:
+            raise self._failed(exc) from exc
+        if file.stream.position != position:
+            file.chunk_open = False  # the mcap Writer closed the chunk by size
         file.info.add(log_time_ns)
         self.topics[topic].count += 1
-        self.bytes_written += size
-        if file.chunk_bytes >= self.options.chunk_size:
-            self.flush()
+        self.bytes_written += len(payload)
 
     def tick(self) -> None:
         """Close the open chunk when it is older than ``chunk_interval``; call it periodically."""
         file = self._file
-        if file is not None and file.chunk_bytes and (
+        if file is not None and file.chunk_open and (
                 time.monotonic() - file.chunk_since >= self.options.chunk_interval):
             self.flush()
 
@@ -223,7 +280,7 @@ class BagWriter:
         """Close the open chunk and hand everything written to the OS."""
         file = self._require_file()
         self._guard(file.mcap.flush)
-        file.chunk_bytes = 0
+        file.chunk_open = False
 
     # -- internals ---------------------------------------------------------------------------
     def _require_file(self) -> _File:
@@ -233,16 +290,21 @@ class BagWriter:
             raise BagWriteError(f'bag {self.path} is not open')
         return self._file
 
-    def _guard(self, action: Any) -> Any:
+    def _failed(self, exc: OSError) -> BagWriteError:
+        """Mark the bag broken by ``exc`` (the disk refused); the error to raise."""
+        reason = 'the disk is full' if exc.errno == errno.ENOSPC else (
+            exc.strerror or str(exc))
+        self._broken = BagWriteError(
+            f'cannot write bag {self.path}: {reason}; what was written before is '
+            f'readable up to its last complete chunk (run `bag_repair {self.path}`)')
+        return self._broken
+
+    def _guard(self, action: Callable[[], T]) -> T:
+        """Run ``action``; an ``OSError`` breaks the bag and is raised as ``BagWriteError``."""
         try:
             return action()
         except OSError as exc:
-            reason = 'the disk is full' if exc.errno == errno.ENOSPC else (
-                exc.strerror or str(exc))
-            self._broken = BagWriteError(
-                f'cannot write bag {self.path}: {reason}; what was written before is '
-                f'readable up to its last complete chunk (run `bag_repair {self.path}`)')
-            raise self._broken from exc
+            raise self._failed(exc) from exc
 
     def _open_file(self) -> _File:
         index = len(self.files)
@@ -257,15 +319,13 @@ class BagWriter:
     def _should_split(self, file: _File, log_time_ns: int) -> bool:
         if not file.info.count:
             return False
-        opts = self.options
-        if opts.max_file_size and file.size() + file.chunk_bytes >= opts.max_file_size:
+        if self._split_size and file.size() >= self._split_size:
             return True
-        return bool(opts.max_file_duration) and (
-            log_time_ns - file.info.start_ns >= opts.max_file_duration * 1e9)
+        return bool(self._split_ns) and log_time_ns - file.info.start_ns >= self._split_ns
 
     def _split(self) -> _File:
         file = self._require_file()
         self._guard(lambda: file.close(self.information()))
-        self._closed_size += file.path.stat().st_size
+        self._closed_size += file.size()
         self._guard(lambda: meta.write_metadata(self.path, self.information()))
         return self._open_file()
