@@ -9,6 +9,7 @@ could not be read is listed in ``BagReader.problems``, so callers can report it 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+import copy
 from dataclasses import dataclass, field
 import heapq
 from pathlib import Path
@@ -19,35 +20,30 @@ from typing import IO, Any
 import zlib
 
 from mcap.exceptions import EndOfFile, McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Message, Schema
+from mcap.reader import FOOTER_SIZE, SeekingReader
+from mcap.records import Channel, Chunk, ChunkIndex, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
 
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import qos_yaml
+from planar_robot.bag.errors import BagReadError, EmptyFileError
 
 MAGIC = b'\x89MCAP0\r\n'
 FOOTER_TAIL = 8 + 4
 """Bytes after the summary CRC region: the footer's CRC field and the closing magic."""
 EMPTY_FILE = 'empty file (0 B): nothing was written to it (its recorder killed at once?)'
 
-# Everything a damaged file can make the mcap library (or a decompressor) raise.
+# What damaged bytes make the mcap library (or a decompressor) raise: framing and CRC errors
+# (McapError), short reads (EOFError, struct.error), bad lengths and codes (ValueError),
+# undecodable strings, the disk. Not KeyError & co: those would be bugs, not damage.
 READ_ERRORS: tuple[type[BaseException], ...] = (McapError, ValueError, struct.error, EOFError,
-                                                 OSError, KeyError, UnicodeDecodeError)
+                                                 OSError, UnicodeDecodeError)
 try:
     import zstandard
     READ_ERRORS += (zstandard.ZstdError,)
 except ImportError:  # pragma: no cover (mcap depends on zstandard)
     pass
-
-
-class BagReadError(RuntimeError):
-    """The path is not a readable bag (no MCAP file, not MCAP at all)."""
-
-
-class EmptyFileError(BagReadError):
-    """An ``.mcap`` file of 0 bytes: its recorder was killed before its first write."""
 
 
 @dataclass
@@ -144,6 +140,24 @@ def _ns(t: int) -> str:
     return f'{t / 1e9:.3f} s'
 
 
+def _in_range(start: int, end: int, start_ns: int | None, stop_ns: int | None) -> bool:
+    """True iff log times ``start..end`` (inclusive) meet ``[start_ns, stop_ns)``."""
+    return (start_ns is None or end >= start_ns) and (stop_ns is None or start < stop_ns)
+
+
+class _IndexedReader(SeekingReader):
+    """mcap's ``SeekingReader`` over a given summary: the file's, less its damaged chunks."""
+
+    def __init__(self, stream: IO[bytes], summary: Summary, validate_crcs: bool) -> None:
+        stream.seek(0)
+        super().__init__(stream, validate_crcs=validate_crcs)
+        self._given = summary
+
+    def get_summary(self) -> Summary:
+        """The summary given (never re-read from the file)."""
+        return self._given
+
+
 class McapFile:
     """One ``.mcap`` file opened for reading; use as a context manager."""
 
@@ -156,6 +170,7 @@ class McapFile:
         self._fh: IO[bytes] | None = None
         self._summary: Summary | None = None
         self.info: FileSummary | None = None
+        self.readable_bytes = 0
 
     def __enter__(self) -> McapFile:
         """Open; return self."""
@@ -196,6 +211,7 @@ class McapFile:
 
     # -- summary -----------------------------------------------------------------------------
     def _read_summary(self, size: int) -> Summary | None:
+        """The file's summary through mcap's reader, or None when it is missing or damaged."""
         fh = self._fh
         assert fh is not None
         try:
@@ -203,9 +219,8 @@ class McapFile:
             if fh.read(len(MAGIC)) != MAGIC:
                 return None
             fh.seek(0)
-            reader = SeekingReader(fh)
-            summary = reader.get_summary()
-            fh.seek(size - len(MAGIC) - 29)
+            summary = SeekingReader(fh).get_summary()
+            fh.seek(size - len(MAGIC) - FOOTER_SIZE)
             footer = next(StreamReader(fh, skip_magic=True).records)
             if (summary is None or summary.statistics is None or not isinstance(footer, Footer)
                     or not _verify_summary_crc(fh, footer, size)):
@@ -232,11 +247,13 @@ class McapFile:
         return info
 
     # -- sequential scan ---------------------------------------------------------------------
-    def _records(self, report: list[str]) -> Iterator[tuple[int, list[Any], Chunk | None]]:
+    def _records(self, report: list[str], start_ns: int | None = None,
+                 stop_ns: int | None = None) -> Iterator[tuple[int, list[Any], Chunk | None]]:
         """``(message_start_time, records, chunk)`` per chunk or lone record, readable part only.
 
-        Stops at the first framing error (truncation); skips chunks that fail their checks.
-        Describes every loss in ``report``; ``self.readable_bytes`` ends at the last good record.
+        Stops at the first framing error (truncation); skips chunks that fail their checks,
+        and, undecompressed, chunks wholly outside ``[start_ns, stop_ns)``. Describes every loss
+        in ``report``; ``self.readable_bytes`` ends at the last good record.
         """
         fh = self._fh
         assert fh is not None
@@ -257,6 +274,10 @@ class McapFile:
                               f'({size - self.readable_bytes} B unreadable{detail})')
                 return
             if isinstance(record, Chunk):
+                if not _in_range(record.message_start_time, record.message_end_time,
+                                 start_ns, stop_ns):
+                    self.readable_bytes = fh.tell()
+                    continue
                 try:
                     inner = _chunk_records(record, self.validate_crcs)
                 except READ_ERRORS as exc:
@@ -297,53 +318,127 @@ class McapFile:
         elif isinstance(record, Channel):
             self.channels[record.id] = record
 
-    # -- messages ----------------------------------------------------------------------------
-    def _indexed_chunks(self, report: list[str]) -> Iterator[tuple[int, list[Any]]]:
-        fh = self._fh
-        summary = self._summary
-        assert fh is not None and summary is not None
-        for index in sorted(summary.chunk_indexes, key=lambda c: c.message_start_time):
-            try:
-                fh.seek(index.chunk_start_offset)
-                chunk = next(StreamReader(fh, skip_magic=True, emit_chunks=True).records)
-                if not isinstance(chunk, Chunk):
-                    raise ValueError(f'no chunk at byte {index.chunk_start_offset}')
-                yield index.message_start_time, _chunk_records(chunk, self.validate_crcs)
-            except READ_ERRORS as exc:
-                report.append(f'{self.path.name}: chunk {_ns(index.message_start_time)}..'
-                              f'{_ns(index.message_end_time)} at byte '
-                              f'{index.chunk_start_offset} unreadable ({exc})')
+    def _scanned_messages(self, report: list[str], topics: set[str] | None,
+                          start_ns: int | None, stop_ns: int | None,
+                          ) -> Iterator[tuple[Channel, Message]]:
+        """Messages of a file without a (valid) summary, merged into log time order.
 
-    def messages(self, report: list[str], topics: Iterable[str] | None = None,
-                 start_ns: int | None = None) -> Iterator[tuple[Channel, Message]]:
-        """``(channel, message)`` in log time order from the readable chunks of the file."""
-        wanted = None if topics is None else set(topics)
-        if self._summary is not None and self._summary.chunk_indexes:
-                chunks: Iterator[tuple[int, list[Any]]] = self._indexed_chunks(report)
-        else:
-            chunks = ((start, records) for start, records, _ in self._records(report))
+        mcap's own readers cannot do this part: its ``NonSeekingReader`` sorts the whole file
+        in memory and stops at the first damaged chunk. Chunks (in file order) may overlap in
+        time; a heap holds what was read until no later chunk can come before it.
+        """
         heap: list[tuple[int, int, Message]] = []
         seq = 0
-        for chunk_start, records in chunks:
+        for chunk_start, records, _ in self._records(report, start_ns, stop_ns):
             while heap and heap[0][0] < chunk_start:
-                _, _, message = heapq.heappop(heap)
+                message = heapq.heappop(heap)[2]
                 yield self.channels[message.channel_id], message
             for record in records:
                 if not isinstance(record, Message):
                     self._learn(record)
                     continue
                 channel = self.channels.get(record.channel_id)
-                if channel is None:
+                if channel is None or (topics is not None and channel.topic not in topics):
                     continue
-                if wanted is not None and channel.topic not in wanted:
-                    continue
-                if start_ns is not None and record.log_time < start_ns:
+                if not _in_range(record.log_time, record.log_time, start_ns, stop_ns):
                     continue
                 heapq.heappush(heap, (record.log_time, seq, record))
                 seq += 1
         while heap:
-            _, _, message = heapq.heappop(heap)
+            message = heapq.heappop(heap)[2]
             yield self.channels[message.channel_id], message
+
+    # -- indexed reading ---------------------------------------------------------------------
+    def _check_chunk(self, index: ChunkIndex) -> None:
+        """Read, decompress and CRC-check the chunk of ``index``; raise what fails."""
+        fh = self._fh
+        assert fh is not None
+        fh.seek(index.chunk_start_offset)
+        chunk = next(StreamReader(fh, skip_magic=True, emit_chunks=True).records)
+        if not isinstance(chunk, Chunk):
+            raise McapError(f'no chunk at byte {index.chunk_start_offset}')
+        _chunk_records(chunk, self.validate_crcs)
+
+    def _first_damaged_chunk(self, summary: Summary, topics: set[str] | None,
+                             start_ns: int | None, stop_ns: int | None,
+                             ) -> tuple[ChunkIndex, BaseException] | None:
+        """The chunk mcap's reader failed on: the first bad one it would read, in its order."""
+        wanted = None if topics is None else {
+            cid for cid, ch in summary.channels.items() if ch.topic in topics}
+        for index in sorted(summary.chunk_indexes,
+                            key=lambda c: (c.message_start_time, c.chunk_start_offset)):
+            if not _in_range(index.message_start_time, index.message_end_time,
+                             start_ns, stop_ns):
+                continue
+            if wanted is not None and index.message_index_offsets and not (
+                    wanted & set(index.message_index_offsets)):
+                continue
+            try:
+                self._check_chunk(index)
+            except READ_ERRORS as exc:
+                return index, exc
+        return None
+
+    def _indexed_messages(self, report: list[str], topics: set[str] | None,
+                          start_ns: int | None, stop_ns: int | None,
+                          ) -> Iterator[tuple[Channel, Message]]:
+        """Messages through mcap's ``SeekingReader.iter_messages(log_time_order=True)``.
+
+        The library drops chunks by time and topic before decompressing them and merges
+        overlapping chunks. A damaged chunk stops its iteration: that chunk is found, reported,
+        left out of the summary, and the iteration resumes where it stopped (after the
+        messages of the same log time already given).
+        """
+        fh = self._fh
+        assert fh is not None and self._summary is not None
+        summary = self._summary
+        last_ns: int | None = None
+        at_last = 0  # messages given with log time last_ns
+        while True:
+            skip = at_last
+            resume = start_ns if last_ns is None else last_ns
+            reader = _IndexedReader(fh, summary, self.validate_crcs)
+            try:
+                for _schema, channel, message in reader.iter_messages(
+                        topics, starting_at=resume, ending_before=stop_ns,
+                        log_time_order=True):
+                    if skip and message.log_time == last_ns:
+                        skip -= 1
+                        continue
+                    skip = 0
+                    if message.log_time == last_ns:
+                        at_last += 1
+                    else:
+                        last_ns, at_last = message.log_time, 1
+                    yield channel, message
+                return
+            except READ_ERRORS as exc:
+                found = self._first_damaged_chunk(summary, topics, resume, stop_ns)
+                if found is None:  # not a chunk: say what failed, read no further
+                    report.append(f'{self.path.name}: unreadable after log time '
+                                  f'{_ns(resume or 0)} ({type(exc).__name__}: {exc})')
+                    return
+                index, why = found
+                report.append(f'{self.path.name}: chunk {_ns(index.message_start_time)}..'
+                              f'{_ns(index.message_end_time)} at byte '
+                              f'{index.chunk_start_offset} unreadable ({why})')
+                summary = copy.copy(summary)
+                summary.chunk_indexes = [c for c in summary.chunk_indexes if c is not index]
+
+    def messages(self, report: list[str], topics: Iterable[str] | None = None,
+                 start_ns: int | None = None, stop_ns: int | None = None,
+                 ) -> Iterator[tuple[Channel, Message]]:
+        """``(channel, message)`` logged in ``[start_ns, stop_ns)``, in log time order.
+
+        Readable chunks only; what could not be read is appended to ``report``.
+        """
+        if self._fh is None:
+            raise BagReadError(f'{self.path} is not open')
+        wanted = None if topics is None else set(topics)
+        if self._summary is not None and self._summary.chunk_indexes:
+            yield from self._indexed_messages(report, wanted, start_ns, stop_ns)
+        else:
+            yield from self._scanned_messages(report, wanted, start_ns, stop_ns)
 
 
 class BagReader:
@@ -351,18 +446,20 @@ class BagReader:
 
     ``topics`` (name -> BagTopic) is known after opening. ``problems`` lists what could not be
     read (damaged or unfinished files at open, damaged chunks as ``messages()`` meets them);
-    ``notes`` what is odd but harmless (a directory without metadata.yaml).
+    ``notes`` what is odd but harmless (a directory without metadata.yaml). Its properties
+    and ``messages()`` raise ``BagReadError`` unless it is open.
     """
 
     def __init__(self, path: Path | str, validate_crcs: bool = True) -> None:
         self.path = Path(path)
         self.validate_crcs = validate_crcs
         self.files: list[McapFile] = []
-        self.summaries: list[FileSummary] = []
-        self.topics: dict[str, BagTopic] = {}
+        self._summaries: list[FileSummary] = []
+        self._topics: dict[str, BagTopic] = {}
         self.problems: list[str] = []
         self.notes: list[str] = []
-        self.metadata: dict[str, Any] | None = None
+        self.metadata: meta.BagInformation | None = None
+        self._open = False
 
     def __enter__(self) -> BagReader:
         """Open; return self."""
@@ -373,6 +470,12 @@ class BagReader:
                  tb: TracebackType | None) -> None:
         """Close."""
         self.close()
+
+    def _check_open(self) -> None:
+        """Raise ``BagReadError`` unless the bag is open."""
+        if not self._open:
+            raise BagReadError(f'bag {self.path} is not open (call open(), or use '
+                               f'`with BagReader(path) as bag:`)')
 
     def open(self) -> BagReader:
         """Open every file of the bag and merge their topics."""
@@ -396,9 +499,10 @@ class BagReader:
                 self.close()
                 raise
             self.files.append(file)
-            self.summaries.append(summary)
+            self._summaries.append(summary)
             self.problems.extend(summary.problems)
             self._merge_topics(file, summary)
+        self._open = True
         return self
 
     def close(self) -> None:
@@ -406,23 +510,36 @@ class BagReader:
         for file in self.files:
             file.close()
         self.files.clear()
+        self._open = False
 
     def _merge_topics(self, file: McapFile, summary: FileSummary) -> None:
         for cid, channel in file.channels.items():
             schema = file.schemas.get(channel.schema_id)
-            topic = self.topics.get(channel.topic)
+            topic = self._topics.get(channel.topic)
             if topic is None:
                 try:
                     qos = qos_yaml.parse(channel.metadata.get('offered_qos_profiles', ''))
-                except (ValueError, TypeError, AttributeError) as exc:
+                except ValueError as exc:
                     self.notes.append(f'{channel.topic}: unreadable offered QoS ({exc})')
                     qos = []
                 topic = BagTopic(channel.topic, schema.name if schema else '', qos,
                                  message_encoding=channel.message_encoding,
                                  schema_encoding=schema.encoding if schema else '',
                                  type_hash=channel.metadata.get('topic_type_hash', ''))
-                self.topics[channel.topic] = topic
+                self._topics[channel.topic] = topic
             topic.count += summary.counts.get(cid, 0)
+
+    @property
+    def topics(self) -> dict[str, BagTopic]:
+        """Topic name -> BagTopic, merged over the files."""
+        self._check_open()
+        return self._topics
+
+    @property
+    def summaries(self) -> list[FileSummary]:
+        """What each readable file holds, in recording order."""
+        self._check_open()
+        return self._summaries
 
     @property
     def message_count(self) -> int:
@@ -439,19 +556,21 @@ class BagReader:
         """Log time of the last readable message."""
         return max((s.end_ns for s in self.summaries if s.message_count), default=0)
 
-    def messages(self, topics: Iterable[str] | None = None,
-                 start_ns: int | None = None) -> Iterator[BagMessage]:
-        """Messages of ``topics`` (all by default) logged at/after ``start_ns``, in log time order.
+    def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
+                 stop_ns: int | None = None) -> Iterator[BagMessage]:
+        """Messages of ``topics`` (all by default) logged in ``[start_ns, stop_ns)``, in order.
 
         Files are read one after the other (a split bag's files follow each other in time).
         """
+        self._check_open()
         wanted = None if topics is None else list(topics)
         for file in self.files:
             found: list[str] = []
             try:
-                for channel, message in file.messages(found, wanted, start_ns):
+                for channel, message in file.messages(found, wanted, start_ns, stop_ns):
+                    data = message.data
                     yield BagMessage(channel.topic, message.log_time, message.publish_time,
-                                     bytes(message.data))
+                                     data if isinstance(data, bytes) else bytes(data))
             finally:
                 self.problems.extend(p for p in found if p not in self.problems)
 
