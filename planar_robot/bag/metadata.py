@@ -1,11 +1,17 @@
-"""rosbag2 ``metadata.yaml`` (format version 9, as Jazzy writes it) for MCAP bag directories."""
+"""rosbag2 ``metadata.yaml`` (format version 9, as Jazzy writes it) for MCAP bag directories.
+
+The content is what rosbags' ``Writer(version=9)`` writes for the same topics (a golden test
+holds them together); what this module adds is what rosbags' writer cannot do: the per-file
+entries of a bag split into several files, kept up to date as each file closes, and an atomic
+write (temp file, fsync, rename) so a crash never leaves a half-written metadata.yaml.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
-from typing import Any
+from typing import TypedDict
 
 import yaml
 
@@ -18,6 +24,61 @@ ROS_DISTRO = 'jazzy'
 METADATA_FILE = 'metadata.yaml'
 NO_TIME = 2**63 - 1
 """rosbag2's starting time of a bag without messages (time_point::max)."""
+
+
+class Duration(TypedDict):
+    """A duration in nanoseconds."""
+
+    nanoseconds: int
+
+
+class StartingTime(TypedDict):
+    """A point in time in nanoseconds since the epoch."""
+
+    nanoseconds_since_epoch: int
+
+
+class TopicMetadata(TypedDict):
+    """One topic: name, type, serialization, offered QoS (list in v9, text in v8), type hash."""
+
+    name: str
+    type: str
+    serialization_format: str
+    offered_qos_profiles: list[qos_yaml.QosDict] | str
+    type_description_hash: str
+
+
+class TopicWithMessageCount(TypedDict):
+    """One topic and how many messages it has."""
+
+    message_count: int
+    topic_metadata: TopicMetadata
+
+
+class FileInformation(TypedDict):
+    """One storage file: its name in the directory, time range and count."""
+
+    path: str
+    starting_time: StartingTime
+    duration: Duration
+    message_count: int
+
+
+class BagInformation(TypedDict):
+    """``rosbag2_bagfile_information``: the content of metadata.yaml (as rosbags' ``Metadata``)."""
+
+    version: int
+    storage_identifier: str
+    duration: Duration
+    starting_time: StartingTime
+    message_count: int
+    topics_with_message_count: list[TopicWithMessageCount]
+    compression_format: str
+    compression_mode: str
+    relative_file_paths: list[str]
+    files: list[FileInformation]
+    custom_data: dict[str, str] | None
+    ros_distro: str
 
 
 @dataclass
@@ -44,20 +105,20 @@ class FileInfo:
     def add(self, log_time_ns: int) -> None:
         """Account one message logged at ``log_time_ns``."""
         self.count += 1
-        self.start_ns = min(self.start_ns, log_time_ns)
-        self.end_ns = max(self.end_ns, log_time_ns)
+        if log_time_ns < self.start_ns:
+            self.start_ns = log_time_ns
+        if log_time_ns > self.end_ns:
+            self.end_ns = log_time_ns
 
 
-def _time_fields(start_ns: int, end_ns: int, count: int) -> dict[str, Any]:
+def _span(start_ns: int, end_ns: int, count: int) -> tuple[StartingTime, Duration]:
     if not count:
-        return {'starting_time': {'nanoseconds_since_epoch': NO_TIME},
-                'duration': {'nanoseconds': 0}}
-    return {'starting_time': {'nanoseconds_since_epoch': int(start_ns)},
-            'duration': {'nanoseconds': int(end_ns - start_ns)}}
+        return {'nanoseconds_since_epoch': NO_TIME}, {'nanoseconds': 0}
+    return {'nanoseconds_since_epoch': int(start_ns)}, {'nanoseconds': int(end_ns - start_ns)}
 
 
 def bag_information(topics: list[TopicInfo], files: list[FileInfo],
-                    custom_data: dict[str, str] | None = None) -> dict[str, Any]:
+                    custom_data: dict[str, str] | None = None) -> BagInformation:
     """The ``rosbag2_bagfile_information`` mapping (also the MCAP ``rosbag2`` metadata record).
 
     Compression fields stay empty: MCAP chunk compression is a storage detail, as in rosbag2.
@@ -65,12 +126,17 @@ def bag_information(topics: list[TopicInfo], files: list[FileInfo],
     count = sum(f.count for f in files)
     start = min((f.start_ns for f in files if f.count), default=NO_TIME)
     end = max((f.end_ns for f in files if f.count), default=0)
-    times = _time_fields(start, end, count)
+    starting_time, duration = _span(start, end, count)
+    file_entries: list[FileInformation] = []
+    for f in files:
+        f_start, f_duration = _span(f.start_ns, f.end_ns, f.count)
+        file_entries.append({'path': f.path, 'starting_time': f_start, 'duration': f_duration,
+                             'message_count': f.count})
     return {
         'version': VERSION,
         'storage_identifier': STORAGE_ID,
-        'duration': times['duration'],
-        'starting_time': times['starting_time'],
+        'duration': duration,
+        'starting_time': starting_time,
         'message_count': count,
         'topics_with_message_count': [
             {
@@ -78,7 +144,7 @@ def bag_information(topics: list[TopicInfo], files: list[FileInfo],
                     'name': t.name,
                     'type': t.type,
                     'serialization_format': t.serialization_format,
-                    'offered_qos_profiles': [dict(p) for p in t.offered_qos],
+                    'offered_qos_profiles': list(t.offered_qos),
                     'type_description_hash': t.type_hash,
                 },
                 'message_count': t.count,
@@ -88,37 +154,36 @@ def bag_information(topics: list[TopicInfo], files: list[FileInfo],
         'compression_format': '',
         'compression_mode': '',
         'relative_file_paths': [f.path for f in files],
-        'files': [
-            {'path': f.path, **_time_fields(f.start_ns, f.end_ns, f.count),
-             'message_count': f.count}
-            for f in files
-        ],
+        'files': file_entries,
         'custom_data': dict(custom_data) if custom_data else None,
         'ros_distro': ROS_DISTRO,
     }
 
 
-def dump_information(info: dict[str, Any]) -> str:
+def dump_information(info: BagInformation) -> str:
     """YAML text of a ``rosbag2_bagfile_information`` mapping."""
-    return yaml.safe_dump(info, default_flow_style=False, sort_keys=False)
+    return yaml.safe_dump(dict(info), default_flow_style=False, sort_keys=False)
 
 
-def write_metadata(bag_dir: Path, info: dict[str, Any]) -> Path:
+def write_metadata(bag_dir: Path, info: BagInformation) -> Path:
     """Write ``bag_dir/metadata.yaml`` atomically (temp file, fsync, rename); return its path."""
     path = Path(bag_dir) / METADATA_FILE
     tmp = path.with_suffix('.yaml.tmp')
+    text = yaml.safe_dump({'rosbag2_bagfile_information': dict(info)},
+                          default_flow_style=False, sort_keys=False)
     with open(tmp, 'w', encoding='utf-8') as fh:
-        fh.write(dump_information({'rosbag2_bagfile_information': info}))
+        fh.write(text)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
     return path
 
 
-def read_metadata(bag_dir: Path) -> dict[str, Any]:
+def read_metadata(bag_dir: Path) -> BagInformation:
     """The ``rosbag2_bagfile_information`` mapping of ``bag_dir/metadata.yaml``.
 
-    Raises ``FileNotFoundError`` without one, ``ValueError`` when it is not rosbag2 metadata.
+    Raises ``FileNotFoundError`` without one, ``ValueError`` when it is not rosbag2 metadata
+    or of a version newer than 9 (as rosbags' reader refuses it).
     """
     path = Path(bag_dir) / METADATA_FILE
     try:
@@ -130,4 +195,11 @@ def read_metadata(bag_dir: Path) -> dict[str, Any]:
     if not isinstance(data, dict) or not isinstance(
             data.get('rosbag2_bagfile_information'), dict):
         raise ValueError(f'{path} is not rosbag2 metadata (no rosbag2_bagfile_information)')
-    return data['rosbag2_bagfile_information']
+    info = data['rosbag2_bagfile_information']
+    version = info.get('version')
+    if not isinstance(version, int) or isinstance(version, bool):
+        raise ValueError(f'{path}: no integer version ({version!r})')
+    if version > VERSION:
+        raise ValueError(f'{path}: rosbag2 metadata version {version} is newer than '
+                         f'{VERSION}, the newest this reader knows')
+    return info

@@ -1,39 +1,49 @@
 """Offered QoS profiles as rosbag2 stores them (metadata.yaml version 9 and MCAP channel metadata).
 
-A profile is a plain dict with rosbag2's keys (``history``, ``depth``, ``reliability``,
-``durability``, ``deadline``, ``lifespan``, ``liveliness``, ``liveliness_lease_duration``,
-``avoid_ros_namespace_conventions``); policies are lower-case names (version 9), durations
-``{sec, nsec}``. No rclpy here.
+A profile is a ``QosDict`` with rosbag2's keys; policies are lower-case names (version 9),
+durations ``{sec, nsec}``. Parsing (versions 8 and 9) is rosbags' own (``parse_qos`` then
+``dump_qos_v9``); writing is the same YAML as rosbags' writer, ``[]`` for no profile. No rclpy.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TypedDict
 
+from rosbags.rosbag2 import ReaderError
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 import yaml
 
 from planar_robot._typing import SECOND_NS
 
-QosDict = dict[str, Any]
+
+class QosTimeDict(TypedDict):
+    """A QoS duration: whole seconds and nanoseconds."""
+
+    sec: int
+    nsec: int
 
 
-# rosbag2 < 9 stored policies as rmw enum integers; map them to the version 9 names.
-_V8_NAMES = {
-    'history': ['system_default', 'keep_last', 'keep_all', 'unknown'],
-    'reliability': ['system_default', 'reliable', 'best_effort', 'unknown', 'best_available'],
-    'durability': ['system_default', 'transient_local', 'volatile', 'unknown', 'best_available'],
-    'liveliness': ['system_default', 'automatic', 'manual_by_node', 'manual_by_topic', 'unknown',
-                   'best_available'],
-}
+class QosDict(TypedDict):
+    """One offered QoS profile in rosbag2's version 9 layout."""
+
+    history: str
+    depth: int
+    reliability: str
+    durability: str
+    deadline: QosTimeDict
+    lifespan: QosTimeDict
+    liveliness: str
+    liveliness_lease_duration: QosTimeDict
+    avoid_ros_namespace_conventions: bool
 
 
-def duration(ns: int) -> dict[str, int]:
+def duration(ns: int) -> QosTimeDict:
     """A duration in integer nanoseconds as rosbag2's ``{sec, nsec}``."""
     sec, nsec = divmod(int(ns), SECOND_NS)
     return {'sec': sec, 'nsec': nsec}
 
 
-def profile(history: str, depth: int, reliability: str, durability: str, deadline_ns: int,
+def profile(*, history: str, depth: int, reliability: str, durability: str, deadline_ns: int,
             lifespan_ns: int, liveliness: str, lease_ns: int,
             avoid_ros_namespace_conventions: bool = False) -> QosDict:
     """One offered profile in rosbag2's version 9 layout (policies as lower-case names)."""
@@ -51,31 +61,36 @@ def profile(history: str, depth: int, reliability: str, durability: str, deadlin
 
 
 def dump(profiles: list[QosDict]) -> str:
-    """The YAML text of ``profiles`` (the ``offered_qos_profiles`` channel metadata value)."""
+    """The YAML text of ``profiles`` (the ``offered_qos_profiles`` channel metadata value).
+
+    No profile is ``[]``, as rosbags and rosbag2 write it.
+    """
     if not profiles:
-        return ''
-    return yaml.safe_dump(profiles, default_flow_style=False, sort_keys=False).strip()
-
-
-def _normalize(item: QosDict) -> QosDict:
-    out = dict(item)
-    for key, names in _V8_NAMES.items():
-        value = out.get(key)
-        if isinstance(value, int) and not isinstance(value, bool):
-            out[key] = names[value] if 0 <= value < len(names) else 'unknown'
-        elif isinstance(value, str):
-            out[key] = value.lower()
-    return out
+        return '[]'
+    return yaml.safe_dump(list(profiles), default_flow_style=False, sort_keys=False).strip()
 
 
 def parse(value: str | list[QosDict] | None) -> list[QosDict]:
-    """Profiles from channel metadata text or a metadata.yaml list (versions 8 and 9)."""
+    """Profiles from channel metadata text or a metadata.yaml list (versions 8 and 9).
+
+    Version 8 stores policies as rmw enum integers; they become version 9 names. Raises
+    ``ValueError`` when the value is not a list of complete profiles.
+    """
     if not value:
         return []
-    items = yaml.safe_load(value) if isinstance(value, str) else value
-    if not isinstance(items, list):
-        raise ValueError(f'offered_qos_profiles is not a list: {value!r}')
-    return [_normalize(item) for item in items if isinstance(item, dict)]
+    try:
+        items = yaml.safe_load(value) if isinstance(value, str) else value
+        if not isinstance(items, list):
+            raise ValueError(f'offered_qos_profiles is not a list: {value!r}')
+        return dump_qos_v9(parse_qos(items))
+    except yaml.YAMLError as exc:
+        raise ValueError(f'offered_qos_profiles is not YAML: {exc}') from None
+    except ReaderError as exc:
+        raise ValueError(str(exc)) from None
+    except (KeyError, TypeError, AttributeError) as exc:
+        # rosbags' parse_qos meets a profile without a key, or a key of the wrong kind
+        raise ValueError(f'offered_qos_profiles has an incomplete profile '
+                         f'({type(exc).__name__}: {exc}): {value!r}') from None
 
 
 def all_have(profiles: list[QosDict], key: str, value: str) -> bool:

@@ -29,10 +29,11 @@ def _ns(value: Duration | object) -> int:
 def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
     """A publisher's offered profile (from ``get_publishers_info_by_topic``) as a rosbag2 dict."""
     return qos_yaml.profile(
-        profile.history.name, profile.depth, profile.reliability.name,
-        profile.durability.name, _ns(profile.deadline), _ns(profile.lifespan),
-        profile.liveliness.name, _ns(profile.liveliness_lease_duration),
-        profile.avoid_ros_namespace_conventions)
+        history=profile.history.name, depth=profile.depth,
+        reliability=profile.reliability.name, durability=profile.durability.name,
+        deadline_ns=_ns(profile.deadline), lifespan_ns=_ns(profile.lifespan),
+        liveliness=profile.liveliness.name, lease_ns=_ns(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
 
 
 def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:

@@ -284,7 +284,9 @@ def run_to_exit(env: dict[str, str], spin: Any, name: str, *args: str,
 
 def test_truncated_mcap_plays_the_prefix_and_fails(node: Any, spin: Any, ros_env: Any,
                                                    tmp_path: Path) -> None:
-    qos = [qos_yaml.profile('keep_last', 10, 'reliable', 'volatile', INF, INF, 'automatic', INF)]
+    qos = [qos_yaml.profile(history='keep_last', depth=10, reliability='reliable',
+                 durability='volatile', deadline_ns=INF, lifespan_ns=INF,
+                 liveliness='automatic', lease_ns=INF)]
     with BagWriter(tmp_path / 'bag', WriterOptions(chunk_size=2048)) as writer:
         writer.add_topic('/value', 'std_msgs/msg/Float64', qos)
         for i in range(400):
@@ -309,7 +311,9 @@ def test_clock_drives_a_use_sim_time_node(ros_context: Any, spawn: Any,
     import rclpy
 
     t0 = 1000 * 10**9
-    qos = [qos_yaml.profile('keep_last', 10, 'reliable', 'volatile', INF, INF, 'automatic', INF)]
+    qos = [qos_yaml.profile(history='keep_last', depth=10, reliability='reliable',
+                 durability='volatile', deadline_ns=INF, lifespan_ns=INF,
+                 liveliness='automatic', lease_ns=INF)]
     with BagWriter(tmp_path / 'bag') as writer:
         writer.add_topic('/value', 'std_msgs/msg/Float64', qos)
         for i in range(150):  # 3 s of bag time

@@ -28,10 +28,12 @@ from planar_robot.bag.writer import BagWriteError, BagWriter, WriterOptions
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T0 = 1_700_000_000_000_000_000
 INF = 2**63 - 1
-RELIABLE = [qos_yaml.profile('keep_last', 10, 'reliable', 'volatile', INF, INF, 'automatic',
-                             INF)]
-LATCHED = [qos_yaml.profile('unknown', 0, 'reliable', 'transient_local', INF, INF, 'automatic',
-                            INF)]
+RELIABLE = [qos_yaml.profile(history='keep_last', depth=10, reliability='reliable',
+                 durability='volatile', deadline_ns=INF, lifespan_ns=INF,
+                 liveliness='automatic', lease_ns=INF)]
+LATCHED = [qos_yaml.profile(history='unknown', depth=0, reliability='reliable',
+                 durability='transient_local', deadline_ns=INF, lifespan_ns=INF,
+                 liveliness='automatic', lease_ns=INF)]
 
 
 def float64(value: float) -> bytes:
