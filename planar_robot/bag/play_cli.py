@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import signal
 import sys
 import time
 from types import FrameType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from planar_robot.bag.player import MatchReport
 
 EXIT_OK = 0
 EXIT_DAMAGED = 1
 EXIT_USAGE = 2
+MATCH_TIMEOUT_S = 4.0
+"""Default of --match-timeout (``player.MATCH_TIMEOUT_S``, kept here for a fast --help)."""
 
 
 def parser() -> argparse.ArgumentParser:
@@ -34,6 +40,11 @@ def parser() -> argparse.ArgumentParser:
                    help='publish /clock with the bag time (default 40 Hz) for use_sim_time')
     p.add_argument('-d', '--delay', type=float, default=0.0, metavar='S',
                    help='wait this long after creating the publishers')
+    p.add_argument('--match-timeout', type=float, default=MATCH_TIMEOUT_S, metavar='S',
+                   help='before the first message, wait up to S seconds until every '
+                        'subscription the graph shows for a played topic has matched, so '
+                        'subscribers already running get every message (default '
+                        f'{MATCH_TIMEOUT_S:g}; 0: play at once)')
     p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                    help='wait up to S seconds until every played topic has a subscriber')
     return p
@@ -48,6 +59,20 @@ def _remaps(items: list[str]) -> dict[str, str]:
         old = old if old.startswith('/') else '/' + old
         remap[old] = new if new.startswith('/') else '/' + new
     return remap
+
+
+def _say_matches(say: Callable[[str], None], report: MatchReport, timeout: float) -> None:
+    """One line on what the wait before playing found."""
+    matched = {t: n for t, n in report.matched.items() if n}
+    if report.pending:
+        say(f'warning: after {timeout:g} s, subscriptions not matched on '
+            f'{", ".join(report.pending)} (may miss the first messages); playing')
+    elif matched:
+        subs = sum(matched.values())
+        say(f'matched {subs} subscription{"s" * (subs != 1)} on {", ".join(sorted(matched))} '
+            f'in {report.waited_s:.2f} s')
+    else:
+        say(f'no subscriber on the played topics after {report.waited_s:.1f} s; playing')
 
 
 class _Stop:
@@ -95,6 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rclpy.init(args=['bag_play', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     node = rclpy.create_node('bag_play', enable_rosout=False, start_parameter_services=False)
+    player = None
     try:
         for problem in bag.problems:
             say(f'warning: {problem}')
@@ -104,9 +130,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 'none of the --topics is in the bag')
             say(f'error: nothing to play in {args.bag}: {why}')
             return EXIT_DAMAGED
-        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
-                args.wait_for_subscribers, lambda: stop.requested):
-            say('warning: not every topic has a subscriber; playing anyway')
+        if args.wait_for_subscribers > 0:
+            report = player.wait_for_matches(args.wait_for_subscribers,
+                                             lambda: stop.requested, every_topic=True)
+            if not report.ready and not stop.requested:
+                say('warning: not every topic has a subscriber; playing anyway')
+        elif args.match_timeout > 0:
+            report = player.wait_for_matches(args.match_timeout, lambda: stop.requested)
+            _say_matches(say, report, args.match_timeout)
         if args.delay > 0:
             deadline = time.monotonic() + args.delay
             while time.monotonic() < deadline and not stop.requested:
@@ -130,6 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_DAMAGED
         return EXIT_OK
     finally:
+        if player is not None:
+            player.close()
         bag.close()
         node.destroy_node()
         rclpy.try_shutdown()

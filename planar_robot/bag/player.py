@@ -17,8 +17,15 @@ import time
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    QoSCompatibility,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_check_compatible,
+)
 
+from planar_robot.bag import metadata as meta
 from planar_robot.bag import ros_qos
 from planar_robot.bag.reader import BagMessage, BagReader, BagTopic
 from planar_robot.bag.types import import_message_class
@@ -29,8 +36,15 @@ SPIN_NS = 300_000
 """The last stretch before a message's time is busy-waited (sleep is coarser than that)."""
 SLICE_S = 0.05
 """The longest single sleep, so a stop request is seen quickly."""
-SETTLE_S = 0.5
-"""Time after publisher-side matching for subscribers to match back (see wait_for_...)."""
+MATCH_TIMEOUT_S = 4.0
+"""Default bound of the wait, before the first message, for the graph's subscriptions to match.
+
+Discovery of the participants already running usually takes 0.1-0.5 s here, but when the
+new participant's initial announcements go unanswered it waits for a periodic announcement
+(Fast DDS: every 3 s): measured up to 3.2 s (2 of 30 starts over 2 s) on this machine."""
+SETTLE_S = 0.1
+"""How long the matched graph must stay unchanged before playing starts (see wait_for_matches)."""
+POLL_S = 0.005
 
 
 @dataclass
@@ -68,6 +82,24 @@ class PlayStats:
     clock_messages: int = 0
     lateness_ns: list[int] = field(default_factory=list)
     stopped: bool = False
+
+
+@dataclass
+class MatchReport:
+    """What ``Player.wait_for_matches`` found: per played topic, subscriptions shown/matched."""
+
+    shown: dict[str, int] = field(default_factory=dict)
+    """Topic -> subscriptions with a compatible QoS the graph shows."""
+    matched: dict[str, int] = field(default_factory=dict)
+    """Topic -> subscriptions the topic's publisher has matched."""
+    waited_s: float = 0.0
+    ready: bool = False
+    """True when the condition was met (not the timeout, not a stop)."""
+
+    @property
+    def pending(self) -> list[str]:
+        """Topics with a subscription the graph shows and the publisher has not matched."""
+        return sorted(t for t, n in self.shown.items() if self.matched.get(t, 0) < n)
 
 
 def _wait_until(target_ns: int, stop: Callable[[], bool]) -> bool:
@@ -134,34 +166,69 @@ class Player:
         qos = ros_qos.replay_qos(topic.offered_qos)
         target = self._target(name)
         self.publishers[name] = self.node.create_publisher(cls, target, qos)
-        latched = ' (transient local)' if qos.durability.name == 'TRANSIENT_LOCAL' else ''
+        latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        latched_note = ' (transient local)' if latched else ''
         renamed = f' as {target}' if target != name else ''
-        self.log(f'playing {name}{renamed} [{topic.type}]{latched}')
+        self.log(f'playing {name}{renamed} [{topic.type}]{latched_note}')
 
     def _skip(self, name: str, reason: str) -> None:
         self.skipped[name] = reason
         self.warn(f'skipping {name}: {reason}')
 
-    def wait_for_subscribers(self, timeout: float, stop: Callable[[], bool]) -> bool:
-        """Wait up to ``timeout`` s until every publisher has a subscriber; True if they do.
+    def _all_publishers(self) -> list[Publisher]:
+        pubs = list(self.publishers.values())
+        return pubs + [self._clock_pub] if self._clock_pub is not None else pubs
 
-        A publisher sees a match before the subscriber may have matched it back (and a
-        reliable volatile reader drops samples of a writer it does not know yet), so after
-        every publisher has a match, ``SETTLE_S`` more pass before playing.
+    def _graph_view(self) -> MatchReport:
+        """Per played topic: the compatible subscriptions the graph shows, and those matched."""
+        view = MatchReport()
+        for pub in self._all_publishers():
+            name = pub.topic_name
+            offered = ros_qos.as_discovered(pub.qos_profile)
+            shown = 0
+            for info in self.node.get_subscriptions_info_by_topic(name):
+                verdict, _ = qos_check_compatible(offered, info.qos_profile)
+                shown += verdict != QoSCompatibility.ERROR
+            view.shown[name] = shown
+            view.matched[name] = pub.get_subscription_count()
+        return view
+
+    def wait_for_matches(self, timeout: float = MATCH_TIMEOUT_S,
+                         stop: Callable[[], bool] = lambda: False,
+                         every_topic: bool = False) -> MatchReport:
+        """Wait up to ``timeout`` s until each publisher matched what the graph shows; report.
+
+        The default before playing: a subscriber that was running before ``bag_play`` gets
+        the first message too (published before the match, it would be lost). The player's
+        node has just joined, so the graph fills as discovery finds the other participants:
+        wait until the graph shows at least one subscription of a played topic, every such
+        subscription (with a compatible QoS) is matched by its publisher, and this has held
+        for ``SETTLE_S`` (other participants answering the same discovery round, and a
+        best-effort reader matching the new writer back: measured up to 6 ms after the
+        writer here; a reliable reader recovers samples sent before it matched, through the
+        writer's heartbeats). Topics nobody subscribes to (``/rosout``, ``/parameter_events``)
+        are not waited for. ``every_topic``: also wait until every publisher has a match
+        (``--wait-for-subscribers``). Returns when ready, at ``timeout`` or on ``stop()``.
         """
-        deadline = time.monotonic() + timeout
-
-        def matched() -> bool:
-            return all(p.get_subscription_count() > 0 for p in self.publishers.values())
-
-        while not matched():
-            if stop() or time.monotonic() >= deadline:
-                return False
-            time.sleep(0.01)
-        settle = time.monotonic() + SETTLE_S
-        while time.monotonic() < settle and not stop():
-            time.sleep(0.01)
-        return True
+        start = time.monotonic()
+        deadline = start + timeout
+        last: tuple[dict[str, int], dict[str, int]] | None = None
+        since = start
+        while True:
+            view = self._graph_view()
+            now = time.monotonic()
+            view.waited_s = now - start
+            key = (view.shown, view.matched)
+            if key != last:
+                last, since = key, now
+            met = not view.pending and (
+                all(view.matched.values()) if every_topic else any(view.shown.values()))
+            if met and now - since >= SETTLE_S:
+                view.ready = True
+                return view
+            if now >= deadline or stop():
+                return view
+            time.sleep(POLL_S)
 
     def wait_for_acks(self, timeout: float = 2.0) -> bool:
         """Wait up to ``timeout`` s until every reliable subscriber has acknowledged all.
@@ -177,6 +244,13 @@ class Player:
             left = max(0.0, deadline - time.monotonic())
             done &= pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         return done
+
+    def close(self) -> None:
+        """Destroy the publishers (the node stays the caller's)."""
+        for pub in self._all_publishers():
+            self.node.destroy_publisher(pub)
+        self.publishers.clear()
+        self._clock_pub = None
 
     def _publish_clock(self, bag_ns: int, stats: PlayStats) -> None:
         assert self._clock_pub is not None and self._clock_cls is not None
@@ -196,11 +270,11 @@ class Player:
 
     def _play_once(self, stats: PlayStats, stop: Callable[[], bool]) -> None:
         opts = self.options
-        if self.bag.start_ns == 2**63 - 1:
+        if self.bag.start_ns == meta.NO_TIME:
             return
         bag_t0 = self.bag.start_ns + int(round(opts.start_offset * 1e9))
-        with _ReadAhead(self.bag.messages(list(self.publishers), start_ns=bag_t0)) as queue:
-            first = queue.get()  # the first chunk is read before the clock starts
+        with _ReadAhead(self.bag.messages(list(self.publishers), start_ns=bag_t0)) as ahead:
+            first = ahead.get()  # the first chunk is read before the clock starts
             wall_t0 = time.perf_counter_ns()
             clock_period = int(1e9 / (opts.clock_rate * opts.rate)) if self._clock_pub else 0
             next_clock = wall_t0
@@ -225,7 +299,7 @@ class Player:
                     stats.lateness_ns.append(time.perf_counter_ns() - target)
                 stats.published += 1
                 stats.per_topic[message.topic] = stats.per_topic.get(message.topic, 0) + 1
-                message = queue.get()
+                message = ahead.get()
             if clock_period:
                 self._publish_clock(bag_time(time.perf_counter_ns()), stats)
 

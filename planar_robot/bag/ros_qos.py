@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+import copy
 
-from rclpy.duration import Duration
+from rclpy.duration import Duration, Infinite
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -34,6 +35,20 @@ def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
         deadline_ns=_ns(profile.deadline), lifespan_ns=_ns(profile.lifespan),
         liveliness=profile.liveliness.name, lease_ns=_ns(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
+
+
+def as_discovered(profile: QoSProfile) -> QoSProfile:
+    """``profile`` as discovery reports it: unspecified (0) durations are infinite.
+
+    A local profile keeps deadline, lifespan and liveliness lease at 0 ("the default"), which
+    DDS applies as infinite and the graph reports as ``Infinite``; comparing the two with
+    ``qos_check_compatible`` needs one spelling.
+    """
+    out = copy.copy(profile)
+    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
+        if _ns(getattr(out, name)) == 0:
+            setattr(out, name, Infinite)
+    return out
 
 
 def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:

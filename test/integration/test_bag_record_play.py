@@ -21,7 +21,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 from tf2_msgs.msg import TFMessage
 
 from planar_robot import adapters
@@ -344,3 +344,37 @@ def test_clock_drives_a_use_sim_time_node(ros_context: Any, spawn: Any,
         executor.shutdown()
         sim.destroy_node()
 
+
+
+TALKER_BAG = Path(__file__).resolve().parents[1] / 'data' / 'rosbag2_talker'
+"""Recorded by the real rosbag2 (its own test data, see test/data/rosbag2_talker/README.md)."""
+
+
+def test_a_rosbag2_talker_bag_replays_every_message_to_a_running_subscriber(
+        node: Any, spin: Any, ros_env: dict[str, str]) -> None:
+    """No wait flag: bag_play waits for the subscription the graph shows, then plays at once.
+
+    Five runs in a row, so that it is not luck: each gets all 10 messages, the first too.
+    """
+    with open(TALKER_BAG / 'talker.mcap', 'rb') as fh:  # what rosbag2 recorded, read by mcap
+        expected = [STORE.deserialize_cdr(m.data, 'std_msgs/msg/String').data
+                    for _s, c, m in make_reader(fh).iter_messages() if c.topic == '/topic']
+    assert expected == [f'Hello, world! {i}' for i in range(10)]
+    received: list[str] = []
+    node.create_subscription(String, 'topic', lambda m: received.append(m.data), 10)
+    waits = []
+    for run in range(5):
+        received.clear()
+        done = run_to_exit(ros_env, spin, 'bag_play', str(TALKER_BAG), '--rate', '10')
+        assert done.returncode == 0, done.stdout
+        try:
+            wait_for(lambda: len(received) >= len(expected), 5.0, spin=spin)
+        except TimeoutError:
+            pass  # the comparison below says what arrived
+        assert received == expected, f'run {run}: {received}\n{done.stdout}'
+        # ended on the condition (the subscription matched), not on the 4 s bound; /rosout
+        # and /parameter_events have no subscriber and were not waited for
+        found = re.search(r'matched 1 subscription on /topic in ([\d.]+) s', done.stdout)
+        assert found, done.stdout
+        waits.append(float(found.group(1)))
+    print(f'\ntalker bag, 5 runs: 10 of 10 each; waited {waits} s for the match')
