@@ -478,7 +478,9 @@ class BagReader:
                                f'`with BagReader(path) as bag:`)')
 
     def open(self) -> BagReader:
-        """Open every file of the bag and merge their topics."""
+        """Open every file of the bag and merge their topics (once: open again is a no-op)."""
+        if self._open:
+            return self
         if self.path.is_dir():
             try:
                 self.metadata = meta.read_metadata(self.path)

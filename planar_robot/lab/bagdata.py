@@ -1,15 +1,16 @@
-"""Read a project bag back (rosbags ``AnyReader``, Jazzy typestore): poses, scans, clouds, links.
+"""Read a project bag back into arrays: poses, scans, clouds, links, commands.
 
-An independent reader: no rclpy, no project writer code, only the bag on disk. Topics are
-found by message type (so remapped or namespaced recordings work); when several topics
-carry one type the conventional name wins (``/odom``, ``/scan``, ``/cloud``).
-Stamps are int nanoseconds from the message headers; poses are ``[x, y, theta]``.
+Reads through the package's one bag reader (``planar_robot.bag.reader.BagReader``: MCAP bag
+directories and lone files, ours and ``ros2 bag record``'s) and decodes with rosbags' Jazzy
+typestore (``bag.types.decode``); no rclpy. Topics are found by message type (so remapped or
+namespaced recordings work); when several topics carry one type the conventional name wins
+(``/odom``, ``/scan``, ``/cloud``). Stamps are int nanoseconds from the message headers;
+poses are ``[x, y, theta]``. The tests read every bag the project writes with rosbags and the
+mcap library directly, as independent readers.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-import contextlib
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -17,18 +18,19 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.typesys import Stores, get_typestore
 
 from planar_robot import scan as scan_core
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
+from planar_robot.bag.errors import BagError
+from planar_robot.bag.reader import BagReader
+from planar_robot.bag.types import decode
 from planar_robot.frames import FrameGraph
 from planar_robot.se2 import NonPlanarRotationError, planar_yaw, quaternion_to_yaw
 
 __all__ = [
-    'CLOUD', 'JOINT_STATE', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData', 'BagReadError',
+    'CLOUD', 'JOINT_STATE', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData', 'BagDataError',
     'Cloud', 'Commands', 'Link', 'Poses', 'Scan', 'cloud_fields', 'frame_graph', 'load',
-    'open_bag', 'pick_topic', 'topic_counts',
+    'pick_topic', 'topic_counts',
 ]
 
 
@@ -40,13 +42,15 @@ TF = 'tf2_msgs/msg/TFMessage'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud'}
 
-_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # sensor_msgs/PointField datatypes (INT8 = 1 .. FLOAT64 = 8) as numpy scalar types.
 _FIELD_DTYPES = {1: 'i1', 2: 'u1', 3: 'i2', 4: 'u2', 5: 'i4', 6: 'u4', 7: 'f4', 8: 'f8'}
 
 
-class BagReadError(ValueError):
-    """A bag that cannot be read as asked; the message names the bag."""
+class BagDataError(BagError, ValueError):
+    """A bag whose content cannot be read as asked; the message names the bag or topic.
+
+    A topic of another type than asked, several candidates for one, a damaged bag.
+    """
 
 
 class Poses(NamedTuple):
@@ -125,6 +129,8 @@ class BagData:
     links: list[Link] = field(default_factory=list)
     link_topics: list[str] = field(default_factory=list)
     commands: Commands | None = None
+    problems: list[str] = field(default_factory=list)
+    """What could not be read (only with ``load(..., allow_damaged=True)``)."""
 
     @property
     def duration_s(self) -> float:
@@ -136,32 +142,33 @@ class BagData:
         return frame_graph(self.links, tolerance_ns=tolerance_ns)
 
 
-@contextlib.contextmanager
-def open_bag(path: str | os.PathLike[str]) -> Iterator[AnyReader]:
-    """An open ``AnyReader`` over the rosbag2 directory ``path`` (Jazzy types as fallback)."""
-    p = Path(path)
-    if not p.exists():
-        raise BagReadError(f'{p}: no such bag')
+def _check_whole(reader: BagReader, path: str | os.PathLike[str], allow_damaged: bool) -> None:
+    """``BagDataError`` when reading met damage (a chunk found bad on the way) not allowed."""
+    if reader.problems and not allow_damaged:
+        raise BagDataError(f'{path} is damaged ({"; ".join(reader.problems)}); '
+                           f'run `bag_repair {path}`, or read it with allow_damaged=True')
+
+
+def _open(path: str | os.PathLike[str], allow_damaged: bool) -> BagReader:
+    """The open reader of ``path``; ``BagDataError`` for a damaged bag unless allowed."""
+    reader = BagReader(path).open()
     try:
-        reader = AnyReader([p], default_typestore=_TYPESTORE)
-        reader.open()
-    except (AnyReaderError, OSError) as exc:
-        raise BagReadError(f'{p}: cannot be read as a rosbag2 bag: {exc}') from None
-    try:
-        yield reader
-    finally:
+        _check_whole(reader, path, allow_damaged)
+    except BagDataError:
         reader.close()
+        raise
+    return reader
 
 
 def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None) -> str | None:
     """The topic carrying ``msgtype``: ``topic`` if given, else the preferred or only one.
 
-    Returns None when no topic has that type; raises ``BagReadError`` when ``topic`` has
+    Returns None when no topic has that type; raises ``BagDataError`` when ``topic`` has
     another type or several topics qualify and none has the conventional name.
     """
     if topic is not None:
         if types.get(topic) != msgtype:
-            raise BagReadError(f'topic {topic!r} is not {msgtype} '
+            raise BagDataError(f'topic {topic!r} is not {msgtype} '
                                f'(it is {types.get(topic, "absent")})')
         return topic
     candidates = sorted(t for t, ty in types.items() if ty == msgtype)
@@ -171,15 +178,17 @@ def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None) ->
         return candidates[0]
     if PREFERRED.get(msgtype) in candidates:
         return PREFERRED[msgtype]
-    raise BagReadError(f'several {msgtype} topics ({", ".join(candidates)}): choose one')
+    raise BagDataError(f'several {msgtype} topics ({", ".join(candidates)}): choose one')
 
 
-def topic_counts(path: str | os.PathLike[str]) -> dict[str, int]:
+def topic_counts(path: str | os.PathLike[str], allow_damaged: bool = False) -> dict[str, int]:
     """Messages per topic, counted by reading every record (not from the metadata)."""
-    with open_bag(path) as reader:
+    reader = _open(path, allow_damaged)
+    with reader:
         counts = dict.fromkeys(sorted(reader.topics), 0)
-        for connection, _, _ in reader.messages():
-            counts[connection.topic] += 1
+        for message in reader.messages():
+            counts[message.topic] += 1
+        _check_whole(reader, path, allow_damaged)
     return counts
 
 
@@ -201,7 +210,7 @@ def cloud_fields(msg: Any, wanted: tuple[str, ...] = ('x', 'y', 'index')) -> np.
     """The ``wanted`` fields present in a ``PointCloud2`` as a structured array (x, y needed)."""
     names = [f.name for f in msg.fields]
     if 'x' not in names or 'y' not in names:
-        raise BagReadError(f'PointCloud2 without x and y fields (fields: {names})')
+        raise BagDataError(f'PointCloud2 without x and y fields (fields: {names})')
     order = '>' if msg.is_bigendian else '<'
     chosen = [f for f in msg.fields if f.name in wanted]
     dtype = np.dtype({
@@ -251,14 +260,17 @@ def _link_topics(types: dict[str, str]) -> list[str]:
 
 def load(path: str | os.PathLike[str], odom_topic: str | None = None,
          scan_topic: str | None = None, cloud_topic: str | None = None,
-         command_topic: str = '/wheel_cmd') -> BagData:
+         command_topic: str = '/wheel_cmd', allow_damaged: bool = False) -> BagData:
     """Read the whole bag once: counts, types, odometry, scans, clouds, links, commands.
 
     ``command_topic``: the stamped wheel commands (``JointState``), by name (``joint_states``
-    has the same type).
+    has the same type). A damaged or unfinished bag raises ``BagDataError`` (and a path that
+    is no bag ``BagReadError``, both ``BagError``) unless ``allow_damaged``: then what is
+    readable is read and ``BagData.problems`` says what was not.
     """
-    with open_bag(path) as reader:
-        types = {topic: info.msgtype for topic, info in reader.topics.items()}
+    reader = _open(path, allow_damaged)
+    with reader:
+        types = {topic: info.type for topic, info in reader.topics.items()}
         topics = {
             'odom': pick_topic(types, ODOMETRY, odom_topic),
             'scan': pick_topic(types, SCAN, scan_topic),
@@ -275,14 +287,14 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
         stamps: list[int] = []
         poses: list[Array] = []
         frames = ('', '')
-        data = BagData(Path(path), counts, types, reader.start_time, reader.end_time,
-                       link_topics=link_topics)
-        for connection, _, raw in reader.messages():
-            topic = connection.topic
+        data = BagData(Path(path), counts, types, reader.start_ns, reader.end_ns,
+                       link_topics=link_topics, problems=reader.problems)
+        for message in reader.messages():
+            topic = message.topic
             counts[topic] += 1
             if topic not in wanted:
                 continue
-            msg = reader.deserialize(raw, connection.msgtype)
+            msg = decode(message.data, types[topic])
             if topic == topics['odom']:
                 p, q = msg.pose.pose.position, msg.pose.pose.orientation
                 stamps.append(_stamp(msg.header))
@@ -296,10 +308,11 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
                 cmd_stamps.append(_stamp(msg.header))
                 cmd_velocities.append(np.asarray(msg.velocity, dtype=np.float64))
                 cmd_names = list(msg.name)
-            elif connection.msgtype == TF:
+            elif types[topic] == TF:
                 data.links.extend(_links(msg.transforms, _is_static(topic)))
             else:
                 data.links.extend(_links([msg], _is_static(topic)))
+        _check_whole(reader, path, allow_damaged)
     if poses:
         order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
         data.odom = Poses(np.asarray(stamps, dtype=np.int64)[order], np.vstack(poses)[order],

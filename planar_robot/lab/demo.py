@@ -42,6 +42,7 @@ import yaml
 
 from planar_robot import se2
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
+from planar_robot.bag.errors import BagError
 from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.figures import GIF_MAX_FRAMES
 from planar_robot.processes import (
@@ -581,7 +582,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for run in runs:
             say(f'{run.scenario.name}: reading {run.bag} back, rendering figures')
             report['scenarios'][run.scenario.name] = analyse(run, args.max_frames, figures_dir)
-    except (DemoError, bagdata.BagReadError, OSError, ValueError) as exc:
+    except (DemoError, BagError, OSError, ValueError) as exc:
         say(f'error: {exc}')
         return 1
     except KeyboardInterrupt:

@@ -26,9 +26,10 @@ import yaml
 
 from planar_robot import kinematics, se2
 from planar_robot._typing import Array
+from planar_robot.bag.errors import BagError
 from planar_robot.frames import FrameError
 from planar_robot.lab import figures
-from planar_robot.lab.bagdata import BagData, BagReadError, Scan, load
+from planar_robot.lab.bagdata import BagData, Scan, load
 
 __all__ = ['Motion', 'Rendered', 'load_actions', 'main', 'node_params', 'render_bag']
 
@@ -240,7 +241,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.max_frames < 2:
             raise ValueError(f'--max-frames must be >= 2, got {args.max_frames}')
         rendered = render_bag(data, args.out, motion, args.max_frames)
-    except (BagReadError, OSError, ValueError) as exc:
+    except (BagError, OSError, ValueError) as exc:
         print(f'plot_bag: error: {exc}', file=sys.stderr)
         return 1
     print(f'{args.bag}: {sum(data.counts.values())} messages on {len(data.counts)} topics, '
