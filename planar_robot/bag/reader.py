@@ -34,16 +34,21 @@ FOOTER_TAIL = 8 + 4
 """Bytes after the summary CRC region: the footer's CRC field and the closing magic."""
 EMPTY_FILE = 'empty file (0 B): nothing was written to it (its recorder killed at once?)'
 
-# What damaged bytes make the mcap library (or a decompressor) raise: framing and CRC errors
-# (McapError), short reads (EOFError, struct.error), bad lengths and codes (ValueError),
-# undecodable strings, the disk. Not KeyError & co: those would be bugs, not damage.
+# What damaged bytes make the mcap library raise: framing and CRC errors (McapError,
+# CRCValidationError is a ValueError), short reads (EOFError, struct.error), bad lengths and
+# codes (ValueError), undecodable strings, the disk. Not KeyError & co: those are bugs.
 READ_ERRORS: tuple[type[BaseException], ...] = (McapError, ValueError, struct.error, EOFError,
                                                  OSError, UnicodeDecodeError)
+# What a damaged compressed chunk makes the decompressors raise: zstandard its ZstdError,
+# lz4.frame a bare RuntimeError. Caught around chunk decompression only (and, from mcap's
+# iteration, only once a chunk check has confirmed the damage).
+DECOMPRESS_ERRORS: tuple[type[BaseException], ...] = (RuntimeError,)
 try:
     import zstandard
-    READ_ERRORS += (zstandard.ZstdError,)
+    DECOMPRESS_ERRORS += (zstandard.ZstdError,)
 except ImportError:  # pragma: no cover (mcap depends on zstandard)
     pass
+CHUNK_ERRORS = READ_ERRORS + DECOMPRESS_ERRORS
 
 
 @dataclass
@@ -280,7 +285,7 @@ class McapFile:
                     continue
                 try:
                     inner = _chunk_records(record, self.validate_crcs)
-                except READ_ERRORS as exc:
+                except CHUNK_ERRORS as exc:
                     report.append(f'{self.path.name}: chunk {_ns(record.message_start_time)}..'
                                   f'{_ns(record.message_end_time)} at byte '
                                   f'{self.readable_bytes} unreadable ({exc})')
@@ -375,7 +380,7 @@ class McapFile:
                 continue
             try:
                 self._check_chunk(index)
-            except READ_ERRORS as exc:
+            except CHUNK_ERRORS as exc:
                 return index, exc
         return None
 
@@ -385,9 +390,10 @@ class McapFile:
         """Messages through mcap's ``SeekingReader.iter_messages(log_time_order=True)``.
 
         The library drops chunks by time and topic before decompressing them and merges
-        overlapping chunks. A damaged chunk stops its iteration: that chunk is found, reported,
-        left out of the summary, and the iteration resumes where it stopped (after the
-        messages of the same log time already given).
+        overlapping chunks. A damaged chunk stops its iteration: that chunk is found (each
+        candidate checked in the library's order), reported, left out of the summary, and the
+        iteration resumes where it stopped (after the messages of its log time already
+        given). An error no chunk check confirms is raised: a bug is not reported as damage.
         """
         fh = self._fh
         assert fh is not None and self._summary is not None
@@ -412,12 +418,10 @@ class McapFile:
                         last_ns, at_last = message.log_time, 1
                     yield channel, message
                 return
-            except READ_ERRORS as exc:
+            except CHUNK_ERRORS:
                 found = self._first_damaged_chunk(summary, topics, resume, stop_ns)
-                if found is None:  # not a chunk: say what failed, read no further
-                    report.append(f'{self.path.name}: unreadable after log time '
-                                  f'{_ns(resume or 0)} ({type(exc).__name__}: {exc})')
-                    return
+                if found is None:  # no chunk is damaged: not the file's fault, a bug
+                    raise
                 index, why = found
                 report.append(f'{self.path.name}: chunk {_ns(index.message_start_time)}..'
                               f'{_ns(index.message_end_time)} at byte '
