@@ -5,10 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 import re
 import signal
+import struct
 import subprocess
 from typing import Any
 
 from geometry_msgs.msg import TransformStamped, TwistStamped
+from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -211,13 +213,15 @@ def test_sigint_mid_run_gives_a_complete_bag(node: Any, spin: Any, spawn: Any,
     while rec.popen.poll() is None:  # keep publishing while it finishes
         n = publish_counter(node, spin, pub, n, 10)
     assert rec.stop() == 0, rec.output
+    finished = re.search(r'finished: (\d+) messages', rec.output)
+    assert finished, rec.output
     with open(bag / read_metadata(bag)['relative_file_paths'][0], 'rb') as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None and summary.statistics.message_count >= 300
     values = float_values(bag)
     assert 300 <= len(values) <= n
-    assert values == list(range(len(values)))
-    assert read_metadata(bag)['message_count'] == len(values)
+    assert values == list(range(len(values)))  # in order, none lost or doubled
+    assert len(values) == int(finished.group(1)) == read_metadata(bag)['message_count']
 
 
 def test_sigkill_then_repair_gives_a_prefix(node: Any, spin: Any, spawn: Any, ros_env: Any,
@@ -242,26 +246,28 @@ def test_sigkill_then_repair_gives_a_prefix(node: Any, spin: Any, spawn: Any, ro
     assert 0 < len(values) <= n
     assert values == list(range(len(values)))  # a prefix of what was published
     assert read_metadata(bag)['message_count'] == len(values)
+    assert f'{len(values)} messages readable' in repair.output
     assert len(read_mcap(bag / 'killed_0.mcap')['/counter']) == len(values)
 
 
 def mcap_prefix(path: Path) -> list[float]:
-    """Float64 values of the complete chunks of a damaged file, via the mcap stream reader."""
+    """Float64 values of the complete chunks of a truncated file, via the mcap stream reader.
+
+    The stream must end at the cut: the mcap library raises ``EndOfFile`` there, or
+    ``struct.error`` when the cut falls inside a record's 9-byte opcode and length.
+    """
     values: list[float] = []
     channels: dict[int, Channel] = {}
-    with open(path, 'rb') as fh:
-        try:
-            for record in StreamReader(fh, emit_chunks=True).records:
-                if not isinstance(record, Chunk):
-                    continue
-                for inner in breakup_chunk(record, validate_crc=True):
-                    if isinstance(inner, Channel):
-                        channels[inner.id] = inner
-                    elif isinstance(inner, Message) and channels[inner.channel_id].topic == (
-                            '/value'):
-                        values.append(decode(inner.data, 'std_msgs/msg/Float64').data)
-        except Exception:  # noqa: BLE001 the damaged tail ends the stream
-            pass
+    with open(path, 'rb') as fh, pytest.raises((EndOfFile, struct.error)):
+        for record in StreamReader(fh, emit_chunks=True).records:
+            if not isinstance(record, Chunk):
+                continue
+            for inner in breakup_chunk(record, validate_crc=True):
+                if isinstance(inner, Channel):
+                    channels[inner.id] = inner
+                elif isinstance(inner, Message) and channels[inner.channel_id].topic == (
+                        '/value'):
+                    values.append(decode(inner.data, 'std_msgs/msg/Float64').data)
     return values
 
 

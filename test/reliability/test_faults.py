@@ -57,6 +57,13 @@ def publish_counter(spin: Any, pub: Any, start: int, count: int) -> int:
     return start + count
 
 
+def readable_after_repair(output: str) -> int:
+    """The message count bag_repair says the repaired bag holds."""
+    found = re.search(r'(\d+) messages readable', output)
+    assert found, output
+    return int(found.group(1))
+
+
 def run_cli(env: dict[str, str], name: str, *args: str) -> tuple[int, str]:
     done = subprocess.run([executable(name), *args], env=env, capture_output=True, text=True,
                           timeout=STARTUP)
@@ -83,11 +90,13 @@ def test_sigterm_or_a_second_sigint_mid_run_gives_a_complete_bag(
     while rec.exited() is None:  # keep publishing while it finishes
         n = publish_counter(spin, pub, n, 10)
     assert rec.stop() == 0, rec.output
-    assert 'finished' in rec.output and 'Traceback' not in rec.output
+    assert 'Traceback' not in rec.output
+    finished = re.search(r'finished: (\d+) messages', rec.output)
+    assert finished, rec.output
     values = counter_values(bag)  # rosbags needs the summary and metadata.yaml: complete
     assert 300 <= len(values) <= n
-    assert values == list(range(len(values)))
-    assert read_metadata(bag)['message_count'] == len(values)
+    assert values == list(range(len(values)))  # in order, none lost or doubled
+    assert len(values) == int(finished.group(1)) == read_metadata(bag)['message_count']
 
 
 def test_sigkill_right_after_a_split_keeps_the_finished_files(
@@ -124,6 +133,7 @@ def test_sigkill_right_after_a_split_keeps_the_finished_files(
     values = counter_values(bag)
     assert finished <= len(values) <= n
     assert values == list(range(len(values)))  # a prefix of what was published
+    assert len(values) == readable_after_repair(output)
     print(f'\nSIGKILL after the split: second file {size} B; {finished} messages in the '
           f'finished file, {len(values)} after repair, of {n} published')
 
@@ -151,6 +161,8 @@ def test_sigkill_before_the_first_chunk_leaves_a_repairable_bag(
     assert status == 0, output
     values = counter_values(bag)  # rosbags opens it: nothing, or what reached the disk
     assert values == list(range(len(values)))
+    assert len(values) == readable_after_repair(output)  # as many as bag_repair found
+    assert len(values) == 0 if size == 0 else len(values) <= 20
     print(f'\nSIGKILL within the first chunk: file of {size} B, {len(values)} messages after '
           'repair (20 published)')
 
