@@ -1,35 +1,103 @@
-"""Bag benchmark: recording throughput with zero loss, overhead vs the mcap writer, replay timing.
+"""Bag benchmark: the recorder's CPU per message beside the bare mcap writer's, loss, replay.
 
-Prints figures, asserts nothing. About 2 minutes. Run: `source setup.bash && python
-bench/bench_bag.py`. DDS stays on loopback, on a private domain id.
+Prints figures, asserts nothing. About 4 minutes. Run: `source setup.bash && python
+bench/bench_bag.py [--repeat N] [--rates 100,1000,10000,30000] [--quick]`. DDS stays on
+loopback, on a private domain id.
+
+CPU is whole-process CPU time (every thread: the DDS receive and event threads too), read with
+the process's CPU clock (``clock_getcpuclockid``, ns; /proc's ticks are 10 ms). The machine is
+shared: each figure is the median of ``--repeat`` runs, and all figures are preliminary.
+
+- bare writer: the mcap Writer alone in this process (zstd, CRCs), the same bytes.
+- recorder: a ``bag_record`` process recording a reliable publisher in this process, from the
+  first publish until every message is acknowledged and one batch window more.
+- DDS + take: the same subscriptions and take loop (``bag.recorder.Recorder``) with a writer
+  that keeps nothing: what receiving costs before the bag is written.
+- idle: the recorder subscribed, nothing published.
 """
 
 from __future__ import annotations
 
+import argparse
+import ctypes
+import ctypes.util
 import io
 import os
 from pathlib import Path
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
+from typing import Any
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 from mcap.writer import CompressionType, Writer  # noqa: E402
 import numpy as np  # noqa: E402
-import psutil  # noqa: E402
 
 from planar_robot.bag import qos_yaml  # noqa: E402
 from planar_robot.bag.reader import BagReader  # noqa: E402
+from planar_robot.bag.recorder import BATCH_MAX_S  # noqa: E402
 from planar_robot.bag.writer import BagWriter, WriterOptions  # noqa: E402
 from planar_robot.testing.fixtures import claim_domain_id, executable  # noqa: E402
 
 INF = 2**63 - 1
 QOS = [qos_yaml.profile(history='keep_last', depth=1000, reliability='reliable',
-                 durability='volatile', deadline_ns=INF, lifespan_ns=INF,
-                 liveliness='automatic', lease_ns=INF)]
+                        durability='volatile', deadline_ns=INF, lifespan_ns=INF,
+                        liveliness='automatic', lease_ns=INF)]
+RATES = (100, 1_000, 10_000, 30_000)
+_LIBC = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
+
+# A receiver with the recorder's subscriptions and take loop, and a writer that keeps nothing.
+FLOOR_SCRIPT = textwrap.dedent("""
+    import signal, sys, time
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from planar_robot.bag.recorder import Recorder, RecordOptions
+
+    class NullWriter:
+        def add_topic(self, *args, **kwargs): pass
+        def write(self, *args, **kwargs): pass
+        def tick(self): pass
+
+    stop = []
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
+    node = rclpy.create_node('bag_floor', enable_rosout=False, start_parameter_services=False)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    recorder = Recorder(node, NullWriter(), RecordOptions(topics=[sys.argv[1]]),
+                        log=lambda m: None, warn=lambda m: None)
+    flowing = False
+    while not stop:
+        if flowing:
+            time.sleep(recorder.batch_window())
+            flowing = recorder.drain_all() > 0
+        else:
+            flowing = recorder.wait_for_data(executor)
+        recorder.tick()
+    recorder.drain_all()
+    print(recorder.received, flush=True)
+""")
+
+
+def cpu_clock(pid: int) -> Any:
+    """A function returning the CPU time (s) process ``pid`` has used, all its threads."""
+    clock = ctypes.c_int()
+    if _LIBC.clock_getcpuclockid(pid, ctypes.byref(clock)) != 0:
+        raise OSError(ctypes.get_errno(), f'no CPU clock for process {pid}')
+    return lambda: time.clock_gettime(clock.value)
+
+
+def float_bytes() -> tuple[str, bytes]:
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    return 'std_msgs/msg/Float64', serialize_message(Float64(data=1.5))
 
 
 def scan_cloud_bytes() -> tuple[str, bytes]:
@@ -46,19 +114,12 @@ def scan_cloud_bytes() -> tuple[str, bytes]:
         adapters.point_cloud(pts, 'odom', 10**9))
 
 
-def float_bytes() -> tuple[str, bytes]:
-    from rclpy.serialization import serialize_message
-    from std_msgs.msg import Float64
-
-    return 'std_msgs/msg/Float64', serialize_message(Float64(data=1.5))
-
-
-def writer_alone(data: bytes, n: int) -> float:
-    """Seconds the mcap Writer alone (zstd, CRCs) takes for ``n`` messages of ``data``."""
-    best = float('inf')
-    for _ in range(3):
+def writer_alone(data: bytes, n: int, repeat: int = 3) -> float:
+    """CPU seconds per message of the mcap Writer alone (zstd, CRCs), median of ``repeat``."""
+    runs = []
+    for _ in range(repeat):
         out = io.BytesIO()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         w = Writer(out, chunk_size=768 * 1024, compression=CompressionType.ZSTD)
         w.start(profile='ros2')
         sid = w.register_schema('t', 'ros2msg', b'')
@@ -66,70 +127,81 @@ def writer_alone(data: bytes, n: int) -> float:
         for i in range(n):
             w.add_message(cid, i, data, i)
         w.finish()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        runs.append((time.process_time() - t0) / n)
+    return statistics.median(runs)
 
 
-def bagwriter(msgtype: str, data: bytes, n: int) -> float:
-    """Seconds our BagWriter takes for ``n`` messages (incl. metadata.yaml), best of 3."""
-    best = float('inf')
-    for k in range(3):
+def bagwriter(msgtype: str, data: bytes, n: int, repeat: int = 3) -> float:
+    """CPU seconds per message of our BagWriter (incl. metadata.yaml), median of ``repeat``."""
+    runs = []
+    for k in range(repeat):
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             with BagWriter(Path(tmp) / f'b{k}', WriterOptions()) as bag:
                 bag.add_topic('/t', msgtype, QOS)
                 for i in range(n):
                     bag.write('/t', i, data, publish_time_ns=i)
-            best = min(best, time.perf_counter() - t0)
-    return best
+            runs.append((time.process_time() - t0) / n)
+    return statistics.median(runs)
 
 
-def record_run(env: dict[str, str], msg_cls: type, msg: object, rate: float, n: int,
-               tmp: Path, label: str) -> None:
-    """Publish ``n`` messages at ``rate``/s to a bag_record process; print loss and cost."""
-    import rclpy
+def _publish_paced(pub: Any, raw: bytes, rate: float, n: int) -> float:
+    """Publish ``n`` times at ``rate``/s (sleeping, the last ms spun); the seconds it took."""
+    period = 1.0 / rate
+    start = time.perf_counter()
+    for i in range(n):
+        target = start + i * period
+        while (left := target - time.perf_counter()) > 0:
+            if left > 0.002:
+                time.sleep(left - 0.001)
+        pub.publish(raw)
+    return time.perf_counter() - start
+
+
+def record_run(env: dict[str, str], node: Any, msg_cls: type, raw: bytes, rate: float,
+               seconds: float, tmp: Path, label: str, floor: bool = False) -> dict[str, float]:
+    """One recorder (or floor) process: idle CPU, then ``seconds`` at ``rate``; its figures."""
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import serialize_message
 
-    bag = tmp / f'rec_{label}_{int(rate)}'
-    log = open(tmp / f'{bag.name}.log', 'w')  # noqa: SIM115
-    proc = subprocess.Popen([executable('bag_record'), '-o', str(bag), '--topics', 'bench'],
-                            env=env, stdout=log, stderr=subprocess.STDOUT)
-    node = rclpy.create_node('bench_pub')
+    n = max(int(rate * seconds), 300)
+    bag = tmp / f'{label}_{int(rate)}_{time.monotonic_ns()}'
+    if floor:
+        argv = [sys.executable, '-c', FLOOR_SCRIPT, '/bench']
+    else:
+        argv = [executable('bag_record'), '-o', str(bag), '--topics', 'bench']
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
     pub = node.create_publisher(msg_cls, 'bench', QoSProfile(
         depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    deadline = time.monotonic() + 20
-    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(1.0)  # let the recorder's reader match back (see Player.wait_for_subscribers)
-    raw = serialize_message(msg)
-    ps = psutil.Process(proc.pid)
-    cpu0 = sum(ps.cpu_times()[:2])
-    period = 1.0 / rate if rate else 0.0
-    t0 = time.perf_counter()
-    for i in range(n):
-        if period:
-            target = t0 + i * period
-            while time.perf_counter() < target:
-                pass
-        pub.publish(raw)
-    elapsed = time.perf_counter() - t0
-    pub.wait_for_all_acked()
-    time.sleep(0.3)  # the last chunk of work in the recorder (then SIGINT drains the rest)
-    cpu = sum(ps.cpu_times()[:2]) - cpu0
-    proc.send_signal(signal.SIGINT)
-    proc.wait(30)
-    log.close()
-    node.destroy_node()
-    with BagReader(bag) as reader:
-        got = reader.topics['/bench'].count if '/bench' in reader.topics else 0
-        size = sum(s.size for s in reader.summaries)
-    mb = n * len(raw) / elapsed / 1e6
-    alone = writer_alone(raw, n)
-    print(f'  {label:<11} target {rate or float("inf"):>8.0f} msg/s: published {n / elapsed:8.0f}'
-          f' msg/s ({mb:6.1f} MB/s payload), recorded {got}/{n}, lost {n - got}; '
-          f'recorder CPU {cpu / n * 1e6:6.1f} us/msg = {cpu / alone:4.1f}x the mcap writer '
-          f'alone ({alone / n * 1e6:.1f} us/msg); bag {size / 1e6:.1f} MB')
+    try:
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        cpu = cpu_clock(proc.pid)
+        time.sleep(1.0)  # startup work (discovery, imports) settles before the idle window
+        c0, t0 = cpu(), time.monotonic()
+        time.sleep(2.0)
+        idle = (cpu() - c0) / (time.monotonic() - t0)
+        c0 = cpu()
+        elapsed = _publish_paced(pub, raw, rate, n)
+        pub.wait_for_all_acked(Duration(seconds=10))
+        time.sleep(2 * BATCH_MAX_S)  # the last batch window: then every message is taken
+        used = cpu() - c0
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+        node.destroy_publisher(pub)
+    if floor:
+        got = int(out.split()[-1])
+    else:
+        with BagReader(bag) as reader:
+            got = reader.topics['/bench'].count if '/bench' in reader.topics else 0
+    return {'rate': n / elapsed, 'cpu': used / n, 'idle': idle, 'lost': n - got, 'n': n}
+
+
+def median_runs(runs: list[dict[str, float]]) -> dict[str, float]:
+    return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
 
 
 def replay_timing(tmp: Path) -> None:
@@ -148,7 +220,9 @@ def replay_timing(tmp: Path) -> None:
             w.write('/bench', int(t), raw)
     node = rclpy.create_node('bench_play')
     with BagReader(bag) as reader:
-        stats = Player(node, reader, PlayOptions(record_timing=True), log=lambda m: None).play()
+        player = Player(node, reader, PlayOptions(record_timing=True), log=lambda m: None)
+        stats = player.play()
+        player.close()
     node.destroy_node()
     late = np.array(stats.lateness_ns) / 1e3
     print(f'  replay at rate 1, {len(late)} msgs over {(times[-1] - times[0]) / 1e9:.1f} s: '
@@ -156,36 +230,64 @@ def replay_timing(tmp: Path) -> None:
           f'p99 {np.percentile(late, 99):.0f} us, max {late.max():.0f} us')
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--repeat', type=int, default=3, help='runs per figure (median)')
+    parser.add_argument('--rates', default=','.join(map(str, RATES)),
+                        help='msg/s to record at, comma separated')
+    parser.add_argument('--seconds', type=float, default=3.0, help='publishing time per run')
+    parser.add_argument('--quick', action='store_true',
+                        help='recorder only: no floor, no PointCloud2, no replay')
+    args = parser.parse_args(argv)
+    rates = [float(r) for r in args.rates.split(',')]
+
     import rclpy
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import Float64
 
     from planar_robot.bag.types import decode  # noqa: F401 (warm the typestore)
 
-    print('bag writing, in process (zstd, CRCs), same bytes:')
+    print('bag writing, in process (zstd, CRCs), same bytes, CPU per message:')
     for msgtype, data, n in (float_bytes() + (100_000,), scan_cloud_bytes() + (20_000,)):
         alone, ours = writer_alone(data, n), bagwriter(msgtype, data, n)
-        print(f'  {msgtype:<28} {len(data):5d} B: mcap Writer {n / alone:9.0f} msg/s, '
-              f'BagWriter {n / ours:9.0f} msg/s ({n * len(data) / ours / 1e6:6.1f} MB/s), '
-              f'overhead {ours / alone:.2f}x')
+        print(f'  {msgtype:<28} {len(data):5d} B: mcap Writer {alone * 1e6:5.2f} us, '
+              f'BagWriter {ours * 1e6:5.2f} us ({ours / alone:.2f}x)')
     with claim_domain_id() as did, tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        env = {**os.environ, 'ROS_DOMAIN_ID': str(did), 'ROS_AUTOMATIC_DISCOVERY_RANGE':
-               'LOCALHOST'}
+        env = {**os.environ, 'ROS_DOMAIN_ID': str(did),
+               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
         rclpy.init(domain_id=did)
+        node = rclpy.create_node('bench_pub')
         try:
-            _, cloud_raw = scan_cloud_bytes()
-            from rclpy.serialization import deserialize_message
-            cloud = deserialize_message(cloud_raw, PointCloud2)
-            print('bag_record process, reliable publisher in this process:')
-            for rate in (1_000, 10_000, 20_000, 30_000, 0):
-                record_run(env, Float64, Float64(data=1.5), rate, 30_000, tmp, 'Float64')
-            for rate in (1_000, 5_000, 10_000, 0):
-                record_run(env, PointCloud2, cloud, rate, 10_000, tmp, 'PointCloud2')
-            print('bag replay (Player in process, no subscriber):')
-            replay_timing(tmp)
+            cases = [('Float64', Float64, float_bytes()[1])]
+            if not args.quick:
+                cases.append(('PointCloud2', PointCloud2, scan_cloud_bytes()[1]))
+            for label, cls, raw in cases:
+                bare = writer_alone(raw, 50_000 if len(raw) < 1000 else 10_000)
+                print(f'bag_record process, {label} ({len(raw)} B), reliable publisher; '
+                      f'whole-process CPU per message, median of {args.repeat} (preliminary):')
+                print(f'  bare mcap writer: {bare * 1e6:.2f} us/msg')
+                for rate in rates if label == 'Float64' else [r for r in rates if r <= 10_000]:
+                    rec = median_runs([record_run(env, node, cls, raw, rate, args.seconds, tmp,
+                                                  label) for _ in range(args.repeat)])
+                    line = (f'  {rate:>6.0f} msg/s (published {rec["rate"]:6.0f}/s, '
+                            f'{rec["n"]:.0f} msgs): recorder {rec["cpu"] * 1e6:6.1f} us/msg = '
+                            f'{rec["cpu"] / bare:5.1f}x the bare writer, lost {rec["lost"]:.0f}')
+                    if not args.quick:
+                        flo = median_runs([record_run(env, node, cls, raw, rate, args.seconds,
+                                                      tmp, label, floor=True)
+                                           for _ in range(args.repeat)])
+                        line += (f'; DDS + take alone {flo["cpu"] * 1e6:6.1f} us/msg, so the '
+                                 f'writing {(rec["cpu"] - flo["cpu"]) * 1e6:5.1f} us/msg')
+                    print(line)
+                    print(f'         idle (subscribed, nothing published): '
+                          f'{rec["idle"] * 1e3:.2f} ms CPU/s = {rec["idle"] * 100:.2f} % of '
+                          f'a core')
+            if not args.quick:
+                print('bag replay (Player in process, no subscriber):')
+                replay_timing(tmp)
         finally:
+            node.destroy_node()
             rclpy.try_shutdown()
     return 0
 

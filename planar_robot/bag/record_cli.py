@@ -19,8 +19,6 @@ from planar_robot.bag.writer import COMPRESSIONS, WriterOptions
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
-BATCH_S = 0.0005
-"""While messages flow, how long the recorder lets a batch build up between takes."""
 
 
 def parser() -> argparse.ArgumentParser:
@@ -127,12 +125,13 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         started = time.monotonic()
         last_count, last_time, rate = 0, started, 0.0
         try:
+            flowing = False
             while stop.signal is None:
-                if recorder.drain_all():
-                    # busy: take batches directly, far cheaper than an executor wake-up each
-                    time.sleep(BATCH_S)
-                else:
-                    executor.spin_once(timeout_sec=0.05)
+                if flowing:  # let a batch build, then take it whole (see bag/recorder.py)
+                    time.sleep(recorder.batch_window())
+                    flowing = recorder.drain_all() > 0
+                else:  # block until a message comes (wakes at most every IDLE_WAKE_S)
+                    flowing = recorder.wait_for_data(executor)
                 recorder.tick()
                 now = time.monotonic()
                 if args.max_duration and now - started >= args.max_duration:

@@ -1,9 +1,28 @@
-"""Record topics of a live ROS graph into a ``BagWriter``: raw subscriptions, discovery polling.
+"""Record topics of a live graph into a ``BagWriter``: raw subscriptions, discovery polling.
 
-Messages are never deserialized: each subscription is ``raw=True`` (CDR bytes) and its
-callback drains the subscription's queue, so bursts cost one executor wake-up. Log time is the
+Messages are never deserialized: each subscription is ``raw=True`` (CDR bytes). Log time is the
 DDS reception time (as rosbag2), publish time the source time. ``/tf`` and ``/tf_static`` are
 recorded as they come, like every other topic.
+
+How messages are taken (the CPU a message costs is what limits a recorder at low rates):
+
+1. ``wait_for_data``: block in ``executor.spin_once`` until a message comes (no busy loop; when
+   nothing arrives the process wakes only every ``IDLE_WAKE_S`` for discovery and signals).
+   The executor's callback writes that first message.
+2. While messages flow, the loop sleeps ``batch_window()`` (at most ``BATCH_MAX_S``, less when
+   the queue could overflow) and then ``drain_all()`` takes every queued message at once, so a
+   batch costs one wake-up instead of one executor cycle per message.
+
+Step 2 takes with ``sub.handle.take_message``, the call rclpy's own executor makes
+(``Executor._take_subscription``), reached through the subscription's handle: not public
+API. Measured here (bench/bench_bag.py, shared 2-core machine): an executor cycle costs
+130-200 us of CPU with a message ready and ~470 us when it waits and times out, so taking each
+message through the public ``spin_once`` costs >= 150 us per message (4.5 cores at 30k msg/s),
+against ~1 us for the handle's take. rclpy's public alternatives do not help: Jazzy's
+``rclpy.experimental.EventsExecutor`` takes messages cheaply but fails on callbacks that take
+the ``MessageInfo`` (``SystemError``), and without it the log time would be the batch's take
+time, not the reception time. So the private take is the only way to the speed; it is used
+behind ``_take`` only, and ``drain_all`` falls back to nothing else.
 """
 
 from __future__ import annotations
@@ -14,15 +33,26 @@ import re
 import time
 from typing import Any
 
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from planar_robot.bag import ros_qos
-from planar_robot.bag.types import UnknownTypeError, import_message_class
+from planar_robot.bag.errors import UnknownTypeError
+from planar_robot.bag.types import import_message_class
 from planar_robot.bag.writer import BagWriter
 
 Log = Callable[[str], None]
+IDLE_WAKE_S = 0.5
+"""Longest blocking wait for data: how often an idle recorder wakes (discovery, signals)."""
+BATCH_MAX_S = 0.1
+"""Longest time a batch builds up while messages flow (a killed recorder loses it too)."""
+QUEUE_MARGIN = 4
+"""A batch window holds at most 1/QUEUE_MARGIN of the subscription queue depth at the rate seen."""
+BATCH_MESSAGES = 256
+"""A batch window holds about this many messages at the rate seen: the wake-up is shared by
+enough of them, and taking them stays short (the DDS threads keep the CPU they need)."""
 
 
 @dataclass
@@ -71,6 +101,9 @@ class Recorder:
         self._skipped: set[str] = set()
         self._next_discovery = 0.0
         self.received = 0
+        self._rate = 0.0
+        """Messages per second the last batch came at."""
+        self._last_drain = time.monotonic()
 
     # -- discovery ---------------------------------------------------------------------------
     def wanted(self, name: str) -> bool:
@@ -137,26 +170,58 @@ class Recorder:
         topic.received += 1
         self.received += 1
 
+    def _on_message(self, topic: _Topic, raw: bytes, info: dict[str, Any]) -> None:
+        """The executor's callback (the public path): the message that woke the recorder."""
+        self._write(topic, raw, info)
+
+    @staticmethod
+    def _take(sub: Subscription) -> tuple[bytes, dict[str, Any]] | None:
+        """The next queued message of ``sub`` (bytes, info) or None: rclpy's private take."""
+        with sub.handle:
+            return sub.handle.take_message(sub.msg_type, True)
+
     def _drain(self, topic: _Topic) -> int:
         sub = topic.subscription
         if sub is None:
             return 0
         taken = 0
-        with sub.handle:
-            while True:
-                item = sub.handle.take_message(sub.msg_type, True)
-                if item is None:
-                    return taken
-                self._write(topic, item[0], item[1])
-                taken += 1
-
-    def _on_message(self, topic: _Topic, raw: bytes, info: dict[str, Any]) -> None:
-        self._write(topic, raw, info)
-        self._drain(topic)
+        while (item := self._take(sub)) is not None:
+            self._write(topic, item[0], item[1])
+            taken += 1
+        return taken
 
     def drain_all(self) -> int:
-        """Write every message already received by any subscription (before finalizing)."""
-        return sum(self._drain(t) for t in self.topics.values())
+        """Write every message already received by any subscription; return how many."""
+        now = time.monotonic()
+        taken = sum(self._drain(t) for t in self.topics.values())
+        if taken:
+            self._rate = taken / max(now - self._last_drain, 1e-3)
+        self._last_drain = now
+        return taken
+
+    def wait_for_data(self, executor: Executor, timeout: float | None = None) -> bool:
+        """Block until a message comes; True when one was written.
+
+        ``timeout`` defaults to ``IDLE_WAKE_S`` or the discovery period, whichever is shorter.
+        """
+        before = self.received
+        if timeout is None:
+            timeout = min(IDLE_WAKE_S, self.options.discovery_period)
+        executor.spin_once(timeout_sec=timeout)
+        self._last_drain = time.monotonic()
+        return self.received != before
+
+    def batch_window(self) -> float:
+        """Seconds to let the next batch build (``BATCH_MAX_S`` or less).
+
+        Less at rates that would bring more than ``BATCH_MESSAGES`` in that time, or more
+        than ``1 / QUEUE_MARGIN`` of the subscription queue depth (keep-last: an overflow
+        loses messages).
+        """
+        if self._rate <= 0:
+            return BATCH_MAX_S
+        most = min(BATCH_MESSAGES, self.options.depth / QUEUE_MARGIN)
+        return min(BATCH_MAX_S, most / self._rate)
 
     def tick(self) -> None:
         """Periodic work: discovery polling and the writer's chunk age bound."""

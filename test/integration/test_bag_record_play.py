@@ -29,6 +29,7 @@ from tf2_msgs.msg import TFMessage
 from planar_robot import adapters
 from planar_robot.bag import qos_yaml
 from planar_robot.bag.metadata import read_metadata
+from planar_robot.bag.recorder import BATCH_MAX_S
 from planar_robot.bag.types import decode
 from planar_robot.bag.writer import BagWriter, WriterOptions
 from planar_robot.qos import COMMAND, SENSOR, STATE, TF_STATIC_LISTENER
@@ -222,6 +223,11 @@ def test_sigint_mid_run_gives_a_complete_bag(node: Any, spin: Any, spawn: Any,
     assert 300 <= len(values) <= n
     assert values == list(range(len(values)))  # in order, none lost or doubled
     assert len(values) == int(finished.group(1)) == read_metadata(bag)['message_count']
+    # the recorder takes messages in batches (up to BATCH_MAX_S apart), but logs each at its
+    # DDS reception: log time - publish (source) time is the transport delay, not the batch's
+    with open(bag / read_metadata(bag)['relative_file_paths'][0], 'rb') as fh:
+        delays = [m.log_time - m.publish_time for _s, _c, m in make_reader(fh).iter_messages()]
+    assert min(delays) >= 0 and np.median(delays) < BATCH_MAX_S * 1e9 / 10, np.median(delays)
 
 
 def test_sigkill_then_repair_gives_a_prefix(node: Any, spin: Any, spawn: Any, ros_env: Any,
