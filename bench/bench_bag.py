@@ -13,6 +13,8 @@ shared: each figure is the median of ``--repeat`` runs, and all figures are prel
   first publish until every message is acknowledged and one batch window more.
 - DDS + take: the same subscriptions and take loop (``bag.recorder.Recorder``) with a writer
   that keeps nothing: what receiving costs before the bag is written.
+- public API only: the Recorder and BagWriter, every message taken through
+  ``executor.spin_once`` (no private take): what the public API alone costs.
 - idle: the recorder subscribed, nothing published.
 """
 
@@ -82,6 +84,33 @@ FLOOR_SCRIPT = textwrap.dedent("""
         recorder.tick()
     recorder.drain_all()
     print(recorder.received, flush=True)
+""")
+
+
+# The same recorder on rclpy's public API only: every message through an executor cycle.
+PUBLIC_SCRIPT = textwrap.dedent("""
+    import signal, sys, time
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from planar_robot.bag.recorder import Recorder, RecordOptions
+    from planar_robot.bag.writer import BagWriter
+
+    stop = []
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
+    node = rclpy.create_node('bag_public', enable_rosout=False, start_parameter_services=False)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    with BagWriter(sys.argv[2]) as writer:
+        recorder = Recorder(node, writer, RecordOptions(topics=[sys.argv[1]]),
+                            log=lambda m: None, warn=lambda m: None)
+        while not stop:
+            executor.spin_once(timeout_sec=0.5)
+            recorder.tick()
+        while recorder.wait_for_data(executor, timeout=0.0):
+            pass
+    print(writer.message_count, flush=True)
 """)
 
 
@@ -159,15 +188,21 @@ def _publish_paced(pub: Any, raw: bytes, rate: float, n: int) -> float:
 
 
 def record_run(env: dict[str, str], node: Any, msg_cls: type, raw: bytes, rate: float,
-               seconds: float, tmp: Path, label: str, floor: bool = False) -> dict[str, float]:
-    """One recorder (or floor) process: idle CPU, then ``seconds`` at ``rate``; its figures."""
+               seconds: float, tmp: Path, label: str, kind: str = 'bag_record',
+               ) -> dict[str, float]:
+    """One recorder process: idle CPU, then ``seconds`` at ``rate``; its figures.
+
+    ``kind``: ``bag_record``, ``floor`` (DDS + take, nothing written) or ``public``.
+    """
     from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     n = max(int(rate * seconds), 300)
     bag = tmp / f'{label}_{int(rate)}_{time.monotonic_ns()}'
-    if floor:
+    if kind == 'floor':
         argv = [sys.executable, '-c', FLOOR_SCRIPT, '/bench']
+    elif kind == 'public':
+        argv = [sys.executable, '-c', PUBLIC_SCRIPT, '/bench', str(bag)]
     else:
         argv = [executable('bag_record'), '-o', str(bag), '--topics', 'bench']
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -192,7 +227,7 @@ def record_run(env: dict[str, str], node: Any, msg_cls: type, raw: bytes, rate: 
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=60)
         node.destroy_publisher(pub)
-    if floor:
+    if kind != 'bag_record':
         got = int(out.split()[-1])
     else:
         with BagReader(bag) as reader:
@@ -275,11 +310,17 @@ def main(argv: list[str] | None = None) -> int:
                             f'{rec["cpu"] / bare:5.1f}x the bare writer, lost {rec["lost"]:.0f}')
                     if not args.quick:
                         flo = median_runs([record_run(env, node, cls, raw, rate, args.seconds,
-                                                      tmp, label, floor=True)
+                                                      tmp, label, kind='floor')
                                            for _ in range(args.repeat)])
                         line += (f'; DDS + take alone {flo["cpu"] * 1e6:6.1f} us/msg, so the '
                                  f'writing {(rec["cpu"] - flo["cpu"]) * 1e6:5.1f} us/msg')
                     print(line)
+                    if not args.quick and label == 'Float64' and rate <= 10_000:
+                        pub = median_runs([record_run(env, node, cls, raw, rate, args.seconds,
+                                                      tmp, label, kind='public')
+                                           for _ in range(args.repeat)])
+                        print(f'         public API only (an executor cycle per message): '
+                              f'{pub["cpu"] * 1e6:6.1f} us/msg, lost {pub["lost"]:.0f}')
                     print(f'         idle (subscribed, nothing published): '
                           f'{rec["idle"] * 1e3:.2f} ms CPU/s = {rec["idle"] * 100:.2f} % of '
                           f'a core')
