@@ -9,8 +9,9 @@ the process's CPU clock (``clock_getcpuclockid``, ns; /proc's ticks are 10 ms). 
 shared: each figure is the median of ``--repeat`` runs, and all figures are preliminary.
 
 - bare writer: the mcap Writer alone in this process (zstd, CRCs), the same bytes.
-- recorder: a ``bag_record`` process recording a reliable publisher in this process, from the
-  first publish until every message is acknowledged and one batch window more.
+- recorder: a ``bag_record`` process recording a reliable keep-last ``PUBLISHER_DEPTH``
+  publisher in this process, from the first publish until every message is acknowledged and
+  two batch windows more.
 - DDS + take: the same subscriptions and take loop (``bag.recorder.Recorder``) with a writer
   that keeps nothing: what receiving costs before the bag is written.
 - public API only: the Recorder and BagWriter, every message taken through
@@ -51,6 +52,11 @@ QOS = [qos_yaml.profile(history='keep_last', depth=1000, reliability='reliable',
                         durability='volatile', deadline_ns=INF, lifespan_ns=INF,
                         liveliness='automatic', lease_ns=INF)]
 RATES = (100, 1_000, 10_000, 30_000)
+PUBLISHER_DEPTH = 10_000
+"""Keep-last depth of the bench's publisher (as test_load's). With 1000, at 30k msg/s on the
+shared 2-core machine (this publisher spins one core), 177..12877 of 90000 were lost in 3 runs:
+the publisher overwrote samples before the recorder's DDS threads, short of CPU, acknowledged
+them (the DDS + take floor, writing nothing, lost none)."""
 _LIBC = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
 
 # A receiver with the recorder's subscriptions and take loop, and a writer that keeps nothing.
@@ -208,7 +214,7 @@ def record_run(env: dict[str, str], node: Any, msg_cls: type, raw: bytes, rate: 
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     pub = node.create_publisher(msg_cls, 'bench', QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        depth=PUBLISHER_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
     try:
         deadline = time.monotonic() + 30
         while pub.get_subscription_count() == 0 and time.monotonic() < deadline:

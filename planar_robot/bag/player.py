@@ -221,8 +221,10 @@ class Player:
             key = (view.shown, view.matched)
             if key != last:
                 last, since = key, now
+            played = [pub.topic_name for pub in self.publishers.values()]  # not /clock
             met = not view.pending and (
-                all(view.matched.values()) if every_topic else any(view.shown.values()))
+                all(view.matched[t] for t in played) if every_topic
+                else any(view.shown.values()))
             if met and now - since >= SETTLE_S:
                 view.ready = True
                 return view
