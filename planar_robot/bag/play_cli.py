@@ -118,7 +118,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     stop = _Stop()
     rclpy.init(args=['bag_play', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    # The handlers are not restored: a second Ctrl-C while the bag is finished (launch
+    # forwards one, impatient users press again) only repeats the stop request, and once all
+    # is done the signals are ignored (the interpreter's exit takes ~0.1 s, a signal there
+    # would kill the process: exit -2 instead of 0).
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop)
     node = rclpy.create_node('bag_play', enable_rosout=False, start_parameter_services=False)
     player = None
     try:
@@ -166,8 +171,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         bag.close()
         node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 if __name__ == '__main__':

@@ -14,6 +14,7 @@ from pathlib import Path
 import re
 import signal
 import subprocess
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
@@ -97,6 +98,58 @@ def test_sigterm_or_a_second_sigint_mid_run_gives_a_complete_bag(
     assert 300 <= len(values) <= n
     assert values == list(range(len(values)))  # in order, none lost or doubled
     assert len(values) == int(finished.group(1)) == read_metadata(bag)['message_count']
+
+
+def sigint_until_exit(proc: Any, first_gap: float) -> None:
+    """SIGINT, again ``first_gap`` s later, then every 20 ms until the process exits.
+
+    Launch forwards Ctrl-C ~50 ms after the group got it; the repeats reach every phase of
+    the shutdown (before the fix, one in the interpreter's exit killed bag_record: -2).
+    """
+    proc.popen.send_signal(signal.SIGINT)
+    time.sleep(first_gap)  # the stimulus timing, not a wait for a condition
+    while proc.popen.poll() is None:  # not reaped until it exits: the pid stays its own
+        proc.popen.send_signal(signal.SIGINT)
+        time.sleep(0.02)
+
+
+SECOND_SIGNAL_S = (0.05, 0.1)
+
+
+def test_a_second_sigint_while_bag_record_finishes(node: Any, spin: Any, spawn: Any,
+                                                   tmp_path: Path) -> None:
+    pub = node.create_publisher(Float64, 'counter', DEEP)
+    for k, delay in enumerate(SECOND_SIGNAL_S):
+        bag = tmp_path / f'bag{k}'
+        rec = spawn('bag_record', '-o', str(bag), '--topics', 'counter')
+        wait_for(lambda: pub.get_subscription_count() > 0, STARTUP, spin=spin)
+        n = publish_counter(spin, pub, 0, 100)
+        assert pub.wait_for_all_acked()
+        sigint_until_exit(rec, delay)
+        assert rec.wait(STARTUP) == 0, f'second SIGINT after {delay} s:\n{rec.output}'
+        assert 'Traceback' not in rec.output
+        assert counter_values(bag) == list(range(n))  # complete: rosbags reads all of it
+        wait_for(lambda: pub.get_subscription_count() == 0, STARTUP, spin=spin)
+
+
+def test_a_second_sigint_while_bag_play_stops(node: Any, spin: Any, spawn: Any,
+                                              tmp_path: Path) -> None:
+    from rclpy.serialization import serialize_message
+
+    from planar_robot.bag.writer import BagWriter
+
+    with BagWriter(tmp_path / 'bag') as writer:  # 4 s of messages: stopped while playing
+        writer.add_topic('/counter', 'std_msgs/msg/Float64', [])
+        for i in range(4000):
+            writer.write('/counter', S + i * 1_000_000, serialize_message(Float64(data=i)))
+    got = collect(node, Float64, 'counter', DEEP)
+    for delay in SECOND_SIGNAL_S:
+        got.clear()
+        play = spawn('bag_play', str(tmp_path / 'bag'), '--wait-for-subscribers', str(STARTUP))
+        wait_for(lambda: len(got) >= 10, STARTUP, spin=spin)  # playing
+        sigint_until_exit(play, delay)
+        assert play.wait(STARTUP) == 0, f'second SIGINT after {delay} s:\n{play.output}'
+        assert 'Traceback' not in play.output and '(stopped)' in play.output, play.output
 
 
 def test_sigkill_right_after_a_split_keeps_the_finished_files(
