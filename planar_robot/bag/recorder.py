@@ -21,8 +21,8 @@ message through the public ``spin_once`` costs >= 150 us per message (4.5 cores 
 against ~1 us for the handle's take. rclpy's public alternatives do not help: Jazzy's
 ``rclpy.experimental.EventsExecutor`` takes messages cheaply but fails on callbacks that take
 the ``MessageInfo`` (``SystemError``), and without it the log time would be the batch's take
-time, not the reception time. So the private take is the only way to the speed; it is used
-behind ``_take`` only, and ``drain_all`` falls back to nothing else.
+time, not the reception time. So the private take is the only way to the speed; it is made
+in ``Recorder._take`` only. bench/bench_bag.py measures both ("public API only").
 """
 
 from __future__ import annotations
