@@ -12,14 +12,13 @@ import sys
 import time
 from types import FrameType
 
+from planar_robot.bag.errors import BagWriteError
 from planar_robot.bag.status import StatusLine, human_bytes
-from planar_robot.bag.writer import COMPRESSIONS, BagWriteError, WriterOptions
+from planar_robot.bag.writer import COMPRESSIONS, WriterOptions
 
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
-BATCH_S = 0.0005
-"""While messages flow, how long the recorder lets a batch build up between takes."""
 
 
 def parser() -> argparse.ArgumentParser:
@@ -104,7 +103,12 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
 
     stop = _Stop()
     rclpy.init(args=['bag_record', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    # The handlers are not restored: a second Ctrl-C while the bag is finished (launch
+    # forwards one, impatient users press again) only repeats the stop request, and once all
+    # is done the signals are ignored (the interpreter's exit takes ~0.1 s, a signal there
+    # would kill the process: exit -2 instead of 0).
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop)
     node = rclpy.create_node('bag_record', enable_rosout=False,
                              start_parameter_services=False)
     executor = SingleThreadedExecutor()
@@ -126,12 +130,13 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         started = time.monotonic()
         last_count, last_time, rate = 0, started, 0.0
         try:
+            flowing = False
             while stop.signal is None:
-                if recorder.drain_all():
-                    # busy: take batches directly, far cheaper than an executor wake-up each
-                    time.sleep(BATCH_S)
-                else:
-                    executor.spin_once(timeout_sec=0.05)
+                if flowing:  # let a batch build, then take it whole (see bag/recorder.py)
+                    time.sleep(recorder.batch_window())
+                    flowing = recorder.drain_all() > 0
+                else:  # block until a message comes (wakes at most every IDLE_WAKE_S)
+                    flowing = recorder.wait_for_data(executor)
                 recorder.tick()
                 now = time.monotonic()
                 if args.max_duration and now - started >= args.max_duration:
@@ -167,8 +172,8 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         executor.shutdown(timeout_sec=0)
         node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
     return code
 
 

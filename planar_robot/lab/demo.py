@@ -27,7 +27,8 @@ import signal
 import sys
 from typing import Any
 
-from planar_robot.lab import analysis, bagdata, report
+from planar_robot.bag.errors import BagError
+from planar_robot.lab import analysis, report
 from planar_robot.lab.errors import DemoError
 from planar_robot.lab.figures import GIF_MAX_FRAMES
 from planar_robot.lab.runner import Progress, Run, RunOptions, run_scenario
@@ -133,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             say(f'{run.scenario.name}: reading {run.bag} back, rendering figures')
             result['scenarios'][run.scenario.name] = analysis.analyse(run, args.max_frames,
                                                                       figures_dir)
-    except (DemoError, bagdata.BagReadError, OSError, ValueError) as exc:
+    except (DemoError, BagError, OSError, ValueError) as exc:
         say(f'error: {exc}')
         return 1
     except KeyboardInterrupt:

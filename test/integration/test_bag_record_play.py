@@ -5,10 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 import re
 import signal
+import struct
 import subprocess
 from typing import Any
 
 from geometry_msgs.msg import TransformStamped, TwistStamped
+from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -21,12 +23,13 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 from tf2_msgs.msg import TFMessage
 
 from planar_robot import adapters
 from planar_robot.bag import qos_yaml
 from planar_robot.bag.metadata import read_metadata
+from planar_robot.bag.recorder import BATCH_MAX_S
 from planar_robot.bag.types import decode
 from planar_robot.bag.writer import BagWriter, WriterOptions
 from planar_robot.qos import COMMAND, SENSOR, STATE, TF_STATIC_LISTENER
@@ -211,13 +214,20 @@ def test_sigint_mid_run_gives_a_complete_bag(node: Any, spin: Any, spawn: Any,
     while rec.popen.poll() is None:  # keep publishing while it finishes
         n = publish_counter(node, spin, pub, n, 10)
     assert rec.stop() == 0, rec.output
+    finished = re.search(r'finished: (\d+) messages', rec.output)
+    assert finished, rec.output
     with open(bag / read_metadata(bag)['relative_file_paths'][0], 'rb') as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None and summary.statistics.message_count >= 300
     values = float_values(bag)
     assert 300 <= len(values) <= n
-    assert values == list(range(len(values)))
-    assert read_metadata(bag)['message_count'] == len(values)
+    assert values == list(range(len(values)))  # in order, none lost or doubled
+    assert len(values) == int(finished.group(1)) == read_metadata(bag)['message_count']
+    # the recorder takes messages in batches (up to BATCH_MAX_S apart), but logs each at its
+    # DDS reception: log time - publish (source) time is the transport delay, not the batch's
+    with open(bag / read_metadata(bag)['relative_file_paths'][0], 'rb') as fh:
+        delays = [m.log_time - m.publish_time for _s, _c, m in make_reader(fh).iter_messages()]
+    assert min(delays) >= 0 and np.median(delays) < BATCH_MAX_S * 1e9 / 10, np.median(delays)
 
 
 def test_sigkill_then_repair_gives_a_prefix(node: Any, spin: Any, spawn: Any, ros_env: Any,
@@ -242,26 +252,28 @@ def test_sigkill_then_repair_gives_a_prefix(node: Any, spin: Any, spawn: Any, ro
     assert 0 < len(values) <= n
     assert values == list(range(len(values)))  # a prefix of what was published
     assert read_metadata(bag)['message_count'] == len(values)
+    assert f'{len(values)} messages readable' in repair.output
     assert len(read_mcap(bag / 'killed_0.mcap')['/counter']) == len(values)
 
 
 def mcap_prefix(path: Path) -> list[float]:
-    """Float64 values of the complete chunks of a damaged file, via the mcap stream reader."""
+    """Float64 values of the complete chunks of a truncated file, via the mcap stream reader.
+
+    The stream must end at the cut: the mcap library raises ``EndOfFile`` there, or
+    ``struct.error`` when the cut falls inside a record's 9-byte opcode and length.
+    """
     values: list[float] = []
     channels: dict[int, Channel] = {}
-    with open(path, 'rb') as fh:
-        try:
-            for record in StreamReader(fh, emit_chunks=True).records:
-                if not isinstance(record, Chunk):
-                    continue
-                for inner in breakup_chunk(record, validate_crc=True):
-                    if isinstance(inner, Channel):
-                        channels[inner.id] = inner
-                    elif isinstance(inner, Message) and channels[inner.channel_id].topic == (
-                            '/value'):
-                        values.append(decode(inner.data, 'std_msgs/msg/Float64').data)
-        except Exception:  # noqa: BLE001 the damaged tail ends the stream
-            pass
+    with open(path, 'rb') as fh, pytest.raises((EndOfFile, struct.error)):
+        for record in StreamReader(fh, emit_chunks=True).records:
+            if not isinstance(record, Chunk):
+                continue
+            for inner in breakup_chunk(record, validate_crc=True):
+                if isinstance(inner, Channel):
+                    channels[inner.id] = inner
+                elif isinstance(inner, Message) and channels[inner.channel_id].topic == (
+                        '/value'):
+                    values.append(decode(inner.data, 'std_msgs/msg/Float64').data)
     return values
 
 
@@ -284,7 +296,9 @@ def run_to_exit(env: dict[str, str], spin: Any, name: str, *args: str,
 
 def test_truncated_mcap_plays_the_prefix_and_fails(node: Any, spin: Any, ros_env: Any,
                                                    tmp_path: Path) -> None:
-    qos = [qos_yaml.profile('keep_last', 10, 'reliable', 'volatile', INF, INF, 'automatic', INF)]
+    qos = [qos_yaml.profile(history='keep_last', depth=10, reliability='reliable',
+                 durability='volatile', deadline_ns=INF, lifespan_ns=INF,
+                 liveliness='automatic', lease_ns=INF)]
     with BagWriter(tmp_path / 'bag', WriterOptions(chunk_size=2048)) as writer:
         writer.add_topic('/value', 'std_msgs/msg/Float64', qos)
         for i in range(400):
@@ -309,7 +323,9 @@ def test_clock_drives_a_use_sim_time_node(ros_context: Any, spawn: Any,
     import rclpy
 
     t0 = 1000 * 10**9
-    qos = [qos_yaml.profile('keep_last', 10, 'reliable', 'volatile', INF, INF, 'automatic', INF)]
+    qos = [qos_yaml.profile(history='keep_last', depth=10, reliability='reliable',
+                 durability='volatile', deadline_ns=INF, lifespan_ns=INF,
+                 liveliness='automatic', lease_ns=INF)]
     with BagWriter(tmp_path / 'bag') as writer:
         writer.add_topic('/value', 'std_msgs/msg/Float64', qos)
         for i in range(150):  # 3 s of bag time
@@ -340,3 +356,37 @@ def test_clock_drives_a_use_sim_time_node(ros_context: Any, spawn: Any,
         executor.shutdown()
         sim.destroy_node()
 
+
+
+TALKER_BAG = Path(__file__).resolve().parents[1] / 'data' / 'rosbag2_talker'
+"""Recorded by the real rosbag2 (its own test data, see test/data/rosbag2_talker/README.md)."""
+
+
+def test_a_rosbag2_talker_bag_replays_every_message_to_a_running_subscriber(
+        node: Any, spin: Any, ros_env: dict[str, str]) -> None:
+    """No wait flag: bag_play waits for the subscription the graph shows, then plays at once.
+
+    Five runs in a row, so that it is not luck: each gets all 10 messages, the first too.
+    """
+    with open(TALKER_BAG / 'talker.mcap', 'rb') as fh:  # what rosbag2 recorded, read by mcap
+        expected = [STORE.deserialize_cdr(m.data, 'std_msgs/msg/String').data
+                    for _s, c, m in make_reader(fh).iter_messages() if c.topic == '/topic']
+    assert expected == [f'Hello, world! {i}' for i in range(10)]
+    received: list[str] = []
+    node.create_subscription(String, 'topic', lambda m: received.append(m.data), 10)
+    waits = []
+    for run in range(5):
+        received.clear()
+        done = run_to_exit(ros_env, spin, 'bag_play', str(TALKER_BAG), '--rate', '10')
+        assert done.returncode == 0, done.stdout
+        try:
+            wait_for(lambda: len(received) >= len(expected), 5.0, spin=spin)
+        except TimeoutError:
+            pass  # the comparison below says what arrived
+        assert received == expected, f'run {run}: {received}\n{done.stdout}'
+        # ended on the condition (the subscription matched), not on the 4 s bound; /rosout
+        # and /parameter_events have no subscriber and were not waited for
+        found = re.search(r'matched 1 subscription on /topic in ([\d.]+) s', done.stdout)
+        assert found, done.stdout
+        waits.append(float(found.group(1)))
+    print(f'\ntalker bag, 5 runs: 10 of 10 each; waited {waits} s for the match')
