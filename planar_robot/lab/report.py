@@ -198,7 +198,8 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
     """``report.md`` from the report dictionary (every number from the bags)."""
     lines = [f'# planar_robot lab run {report["created"]}', '',
              f'Run folder: `{run_dir}`. Every number below was read back from the bags '
-             '(rosbags AnyReader, Jazzy types), not taken from the running nodes.', '']
+             "(the package's bag reader, decoded with rosbags' Jazzy types), not taken from "
+             'the running nodes.', '']
     for name, s in report['scenarios'].items():
         lines += [f'## {name}', '', s['description'] + '.', '',
                   f'- bag: `{_rel(s["bag"], run_dir)}` ({sum(s["counts"].values())} messages, '
