@@ -143,6 +143,11 @@ class BagData:
     start_ns: int
     end_ns: int
     odom: Poses | None = None
+    """The robot's odometry (``/odom`` or the only Odometry topic; None when several)."""
+    odoms: dict[str, Poses] = field(default_factory=dict)
+    """Every Odometry topic's, by topic (several robots: ``/robot1/odom``, ...)."""
+    notes: list[str] = field(default_factory=list)
+    """Choices the reader could not make (several topics of one type, none named)."""
     scans: list[Scan] = field(default_factory=list)
     clouds: list[Cloud] = field(default_factory=list)
     maps: list[GridMap] = field(default_factory=list)
@@ -182,11 +187,13 @@ def _open(path: str | os.PathLike[str], allow_damaged: bool) -> BagReader:
     return reader
 
 
-def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None) -> str | None:
+def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None,
+               notes: list[str] | None = None) -> str | None:
     """The topic carrying ``msgtype``: ``topic`` if given, else the preferred or only one.
 
     Returns None when no topic has that type; raises ``BagDataError`` when ``topic`` has
-    another type or several topics qualify and none has the conventional name.
+    another type, or when several topics qualify and none has the conventional name (with
+    ``notes``: None then, and the reason appended to ``notes``).
     """
     if topic is not None:
         if types.get(topic) != msgtype:
@@ -200,7 +207,16 @@ def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None) ->
         return candidates[0]
     if PREFERRED.get(msgtype) in candidates:
         return PREFERRED[msgtype]
-    raise BagDataError(f'several {msgtype} topics ({", ".join(candidates)}): choose one')
+    why = f'several {msgtype} topics ({", ".join(candidates)}): choose one'
+    if notes is None:
+        raise BagDataError(why)
+    notes.append(why)
+    return None
+
+
+def _present(types: dict[str, str], topic: str, msgtype: str) -> str | None:
+    """``topic`` if the bag has it with ``msgtype``, else None."""
+    return topic if types.get(topic) == msgtype else None
 
 
 def topic_counts(path: str | os.PathLike[str], allow_damaged: bool = False) -> dict[str, int]:
@@ -298,47 +314,68 @@ def _link_topics(types: dict[str, str]) -> list[str]:
 def load(path: str | os.PathLike[str], odom_topic: str | None = None,
          scan_topic: str | None = None, cloud_topic: str | None = None,
          command_topic: str = '/wheel_cmd', map_topic: str | None = None,
-         allow_damaged: bool = False) -> BagData:
+         allow_damaged: bool = False, namespace: str = '') -> BagData:
     """Read the whole bag once: counts, types, odometry, scans, clouds, links, commands.
 
     ``command_topic``: the stamped wheel commands (``JointState``), by name (``joint_states``
-    has the same type). A damaged or unfinished bag raises ``BagDataError`` (and a path that
-    is no bag ``BagReadError``, both ``BagError``) unless ``allow_damaged``: then what is
-    readable is read and ``BagData.problems`` says what was not.
+    has the same type). ``namespace`` (``/robot1``): one robot's topics of a bag of several
+    (``<namespace>/odom``, ``/scan``, ``/cloud``, ``/map``, ``/wheel_cmd``, where not given);
+    without one, a type several topics carry is left unread, with a note (``notes``).
+    Every Odometry topic is read (``odoms``). A damaged or unfinished bag raises
+    ``BagDataError`` (and a path that is no bag ``BagReadError``, both ``BagError``) unless
+    ``allow_damaged``: then what is readable is read and ``BagData.problems`` says what was
+    not.
     """
     reader = _open(path, allow_damaged)
     with reader:
         types = {topic: info.type for topic, info in reader.topics.items()}
+        ns = namespace.rstrip('/')
+        if ns:
+            if not ns.startswith('/'):
+                ns = '/' + ns
+            odom_topic, scan_topic, cloud_topic, map_topic = (
+                given if given is not None else _present(types, f'{ns}/{name}', msgtype)
+                for given, name, msgtype in ((odom_topic, 'odom', ODOMETRY),
+                                             (scan_topic, 'scan', SCAN),
+                                             (cloud_topic, 'cloud', CLOUD),
+                                             (map_topic, 'map', MAP)))
+            if command_topic == '/wheel_cmd':
+                command_topic = f'{ns}/wheel_cmd'
+            if odom_topic is None:
+                raise BagDataError(f'{path}: no Odometry on {ns}/odom (namespace {ns!r})')
+        notes: list[str] = []
         topics = {
-            'odom': pick_topic(types, ODOMETRY, odom_topic),
-            'scan': pick_topic(types, SCAN, scan_topic),
-            'cloud': pick_topic(types, CLOUD, cloud_topic),
-            'map': pick_topic(types, MAP, map_topic),
+            'odom': pick_topic(types, ODOMETRY, odom_topic, notes),
+            'scan': pick_topic(types, SCAN, scan_topic, notes),
+            'cloud': pick_topic(types, CLOUD, cloud_topic, notes),
+            'map': pick_topic(types, MAP, map_topic, notes),
         }
+        odom_topics = sorted(t for t, ty in types.items() if ty == ODOMETRY)
         link_topics = _link_topics(types)
         if types.get(command_topic) == JOINT_STATE:
             topics['commands'] = command_topic
-        wanted = {t for t in topics.values() if t is not None} | set(link_topics)
+        wanted = ({t for t in topics.values() if t is not None} | set(link_topics)
+                  | set(odom_topics))
         cmd_stamps: list[int] = []
         cmd_velocities: list[Array] = []
         cmd_names: list[str] = []
         counts = dict.fromkeys(sorted(types), 0)
-        stamps: list[int] = []
-        poses: list[Array] = []
-        frames = ('', '')
+        odom_samples: dict[str, tuple[list[int], list[Array], list[tuple[str, str]]]] = {
+            t: ([], [], [('', '')]) for t in odom_topics}
         data = BagData(Path(path), counts, types, reader.start_ns, reader.end_ns,
-                       link_topics=link_topics, problems=reader.problems)
+                       link_topics=link_topics, problems=reader.problems, notes=notes)
         for message in reader.messages():
             topic = message.topic
             counts[topic] += 1
             if topic not in wanted:
                 continue
             msg = decode(message.data, types[topic])
-            if topic == topics['odom']:
+            if topic in odom_samples:
                 p, q = msg.pose.pose.position, msg.pose.pose.orientation
+                stamps, poses, frames = odom_samples[topic]
                 stamps.append(_stamp(msg.header))
                 poses.append(np.array([p.x, p.y, _yaw(q)]))
-                frames = (msg.header.frame_id, msg.child_frame_id)
+                frames[0] = (msg.header.frame_id, msg.child_frame_id)
             elif topic == topics['scan']:
                 data.scans.append(_scan(msg))
             elif topic == topics['cloud']:
@@ -354,10 +391,12 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             else:
                 data.links.extend(_links([msg], _is_static(topic)))
         _check_whole(reader, path, allow_damaged)
-    if poses:
-        order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
-        data.odom = Poses(np.asarray(stamps, dtype=np.int64)[order], np.vstack(poses)[order],
-                          *frames)
+    for topic, (stamps, poses, frames) in odom_samples.items():
+        if poses:
+            order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
+            data.odoms[topic] = Poses(np.asarray(stamps, dtype=np.int64)[order],
+                                      np.vstack(poses)[order], *frames[0])
+    data.odom = data.odoms.get(topics['odom']) if topics['odom'] else None
     if cmd_stamps:
         width = max(v.size for v in cmd_velocities)
         velocities = np.full((len(cmd_stamps), width), np.nan)

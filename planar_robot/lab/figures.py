@@ -30,7 +30,7 @@ from planar_robot.se2 import check_pose
 __all__ = [
     'ARROW_COUNT', 'GIF_MAX_FRAMES', 'MapImage', 'animation_frames', 'map_rgb', 'motion_length',
     'render_animation', 'render_clouds', 'render_map', 'render_map_growth', 'render_positions',
-    'render_scan_global', 'render_scan_laser', 'render_trajectory',
+    'render_scan_global', 'render_scan_laser', 'render_trajectories', 'render_trajectory',
 ]
 
 PathLike = str | os.PathLike[str]
@@ -39,7 +39,7 @@ ROBOT_COLOR = 'tab:red'
 LASER_COLOR = 'tab:green'
 POINT_COLOR = 'tab:blue'
 CLOSED_FORM_COLOR = 'tab:orange'
-ROOM_COLOR = 'tab:orange'
+ROOM_COLOR = 'tab:brown'
 MAP_UNKNOWN_COLOR = '#a9c4de'
 """Never observed cells (-1): light blue, apart from the grays of p = 0 (white) .. 1 (black)."""
 TRAIL_COLOR = '0.75'
@@ -234,6 +234,35 @@ def render_trajectory(poses: ArrayLike, path: PathLike, *,
     ax.legend(loc='best', fontsize='small')
     return _save(fig, path)
 
+
+
+def render_trajectories(trajectories: dict[str, ArrayLike], path: PathLike, *,
+                        global_frame: str = 'odom', arrow_length: float = 0.15,
+                        title: str = 'Robot trajectories') -> Path:
+    """Several robots' trajectories ``name -> (M, 3)`` in one figure, a colour each.
+
+    Each starts at a circle and ends at a square, with its name; ``global_frame`` labels the
+    axes (the robots' odometry frames share its origin).
+    """
+    if not trajectories:
+        raise ValueError('trajectories must name at least one robot')
+    fig, ax = _figure()
+    colors = ['tab:blue', 'tab:red', 'tab:green', 'tab:purple', 'tab:cyan', 'tab:olive',
+              'tab:pink', 'tab:gray']
+    for k, (name, poses) in enumerate(sorted(trajectories.items())):
+        p = _poses(poses, f'trajectories[{name!r}]')
+        color = colors[k % len(colors)]
+        ax.plot(p[:, 0], p[:, 1], '-', color=color, lw=1.5, label=f'{name} ({p.shape[0]} poses)')
+        idx = _evenly(motion_length(p), ARROW_COUNT)
+        ax.quiver(p[idx, 0], p[idx, 1], np.cos(p[idx, 2]), np.sin(p[idx, 2]), color=color,
+                  angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.004)
+        ax.plot(p[0, 0], p[0, 1], 'o', ms=9.0, mfc=color, mec='k')
+        ax.plot(p[-1, 0], p[-1, 1], 's', ms=9.0, mfc=color, mec='k')
+        ax.annotate(name, (p[0, 0], p[0, 1]), textcoords='offset points', xytext=(8, 6),
+                    fontsize='small', color=color, weight='bold')
+    _labels(ax, global_frame, title + ' (start: circle, end: square)')
+    ax.legend(loc='best', fontsize='small')
+    return _save(fig, path)
 
 def animation_frames(times: ArrayLike, max_frames: int = GIF_MAX_FRAMES) -> NDArray[np.intp]:
     """Sample indices of at most ``max_frames`` frames evenly spaced in time, last included."""

@@ -2,6 +2,9 @@
 
 ``plot_bag BAG -o DIR`` reads BAG back (``bagdata``, rosbags) and writes what its data allows:
 
+- several robots (Odometry on several topics, e.g. ``/robot1/odom``, ``/robot2/odom``):
+  ``trajectories.png``, every robot's path; ``--namespace /robot1`` draws one robot's
+  figures as below;
 - scans: ``scan_laser.png`` (the last scan in the laser frame);
 - scans + frame links: ``positions.png`` (robot and laser in the global frame) and
   ``scan_global.png`` (the cloud recorded with that scan, or the scan projected through the
@@ -99,8 +102,10 @@ def _global_frame(data: BagData) -> str:
 def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str = '') -> None:
     """Scan in the laser frame; robot, laser and scan in the global frame."""
     if not data.scans:
+        several = [n for n in data.notes if 'LaserScan' in n]
         for name in ('scan_laser', 'positions', 'scan_global'):
-            rendered.skipped[name] = 'no LaserScan in the bag'
+            rendered.skipped[name] = (f'{several[0]} (--namespace)' if several
+                                      else 'no LaserScan in the bag')
         return
     scan = _chosen_scan(data)
     laser = scan.frame_id
@@ -149,11 +154,27 @@ def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
                   motion: Motion | None = None,
                   max_frames: int = figures.GIF_MAX_FRAMES, segments: Array | None = None,
                   prefix: str = '') -> None:
-    """Trajectory (with the closed-form boundary poses), the clouds, the animation."""
+    """Trajectory (with the closed-form boundary poses), the clouds, the animation.
+
+    A bag of several robots (Odometry on several topics) also gives ``trajectories``, every
+    robot's path in one figure.
+    """
+    moved = {topic: o for topic, o in data.odoms.items()
+             if o.poses.shape[0] >= 2 and np.any(np.ptp(o.poses, axis=0) >= MOVED_M)}
+    if len(data.odoms) > 1:
+        if moved:
+            rendered.files['trajectories'] = figures.render_trajectories(
+                {topic.rsplit('/', 1)[0].lstrip('/') or topic: o.poses
+                 for topic, o in moved.items()}, out_dir / f'{prefix}trajectories.png',
+                global_frame=' / '.join(sorted({o.frame_id for o in moved.values()})))
+        else:
+            rendered.skipped['trajectories'] = 'no robot moved'
     odom = data.odom
     names = ('trajectory', 'motion', 'clouds')
     if odom is None or odom.poses.shape[0] < 2:
-        reason = 'no Odometry in the bag' if odom is None else 'a single Odometry message'
+        reason = ('no Odometry in the bag' if not data.odoms else
+                  f'{len(data.odoms)} robots: choose one with --namespace'
+                  if odom is None else 'a single Odometry message')
         for name in names:
             rendered.skipped[name] = reason
         return
@@ -292,6 +313,9 @@ def _parser() -> argparse.ArgumentParser:
                         "auto (default): the installed data/room.yaml when its frame is the "
                         "bag's map's; none: no room")
     p.add_argument('--prefix', default='', help='put before every file name (default none)')
+    p.add_argument('--namespace', default='', metavar='NS',
+                   help="one robot's topics of a bag of several (e.g. /robot1: its odom, scan, "
+                        'cloud, map and wheel_cmd)')
     return p
 
 
@@ -299,7 +323,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: ``plot_bag BAG -o DIR [--actions FILE]``; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
-        data = load(args.bag)
+        data = load(args.bag, namespace=args.namespace)
         motion = None
         if args.actions is not None:
             if args.initial_pose is not None:

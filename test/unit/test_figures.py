@@ -423,3 +423,43 @@ def test_plot_bag_names_a_missing_bag(tmp_path: Path,
                                       capsys: pytest.CaptureFixture[str]) -> None:
     assert plot_bag.main([str(tmp_path / 'nope'), '-o', str(tmp_path / 'figs')]) == 1
     assert 'nope: no such bag' in capsys.readouterr().err
+
+
+def test_a_bag_of_two_robots_draws_both_trajectories_and_one_with_namespace(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    starts = {'robot1': [0.0, 0.0, np.pi / 4], 'robot2': [3.0, -1.0, -np.pi / 2]}
+    msgs: list[tuple[str, str, int, object]] = []
+    paths = {}
+    for name, start in starts.items():
+        traj = kinematics.simulate(start, LAB_ACTIONS[:3], 0.5, dt=0.05)
+        paths[name] = traj.poses
+        for ns, pose in zip((T0_NS + np.round(traj.times * 1e9).astype(np.int64)).tolist(),
+                            traj.poses):
+            msgs.append((f'/{name}/odom', 'nav_msgs/msg/Odometry', ns, _odom(pose, ns)))
+        msgs.append((f'/{name}/scan', 'sensor_msgs/msg/LaserScan', T0_NS,
+                     _scan(np.full(181, 2.0), T0_NS)))
+    path = _write_bag(tmp_path / 'two', msgs)
+    data = bagdata.load(path)
+    assert data.odom is None and sorted(data.odoms) == ['/robot1/odom', '/robot2/odom']
+    for name, poses in paths.items():
+        assert_allclose(data.odoms[f'/{name}/odom'].poses, poses, atol=1e-12)
+    assert not data.scans
+    assert data.notes == [
+        'several nav_msgs/msg/Odometry topics (/robot1/odom, /robot2/odom): choose one',
+        'several sensor_msgs/msg/LaserScan topics (/robot1/scan, /robot2/scan): choose one']
+    out = tmp_path / 'figs'
+    assert plot_bag.main([str(path), '-o', str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert str(out / 'trajectories.png') in printed
+    assert 'trajectory   skipped: 2 robots: choose one with --namespace' in printed
+    assert {p.name for p in out.iterdir()} == {'trajectories.png'}
+    px = _pixels(out / 'trajectories.png')
+    assert _has_color(px, 'tab:blue') and _has_color(px, 'tab:red')  # one colour each
+    one = bagdata.load(path, namespace='robot2')
+    assert_allclose(one.odom.poses, paths['robot2'], atol=1e-12)
+    assert len(one.scans) == 1 and not one.notes
+    assert plot_bag.main([str(path), '-o', str(tmp_path / 'r2'), '--namespace', '/robot2']) == 0
+    assert {'trajectory.png', 'scan_laser.png', 'trajectories.png'} <= {
+        p.name for p in (tmp_path / 'r2').iterdir()}
+    with pytest.raises(bagdata.BagDataError, match='no Odometry on /robot3/odom'):
+        bagdata.load(path, namespace='/robot3')
