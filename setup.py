@@ -13,7 +13,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml', 'requirements-workspace.txt']),
-        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')
+         + glob('config/*.xml')),
         ('share/' + package_name + '/data', glob('data/*.dat') + glob('data/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
@@ -29,6 +30,7 @@ setup(
             'drive_script = planar_robot.entry:drive_script',
             'scan_replayer = planar_robot.entry:scan_replayer',
             'laser_sim = planar_robot.entry:laser_sim',
+            'sim_clock = planar_robot.entry:sim_clock',
             'scan_to_world = planar_robot.entry:scan_to_world',
             'scan_to_map = planar_robot.entry:scan_to_map',
             'foxglove_server = planar_robot.entry:foxglove_server',

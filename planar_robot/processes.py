@@ -64,9 +64,31 @@ def claim_domain_id() -> Iterator[int]:
         yield ids[0]
 
 
+DDS_PROFILE = 'config/fastdds.xml'
+"""The package's Fast DDS profile (quick discovery), under its share folder."""
+
+
+def dds_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """``FASTRTPS_DEFAULT_PROFILES_FILE`` = the package's profile, unless ``base`` sets one.
+
+    Empty when it is set already, or the package is not installed.
+    """
+    env = os.environ if base is None else base
+    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        return {}
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        profile = Path(get_package_share_directory(PACKAGE)) / DDS_PROFILE
+    except PackageNotFoundError:
+        return {}
+    return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)} if profile.is_file() else {}
+
+
 def domain_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """A child environment on ``domain_id`` with discovery on loopback only."""
+    """A child environment on ``domain_id`` with discovery on loopback only (quick: dds_env)."""
     env = dict(os.environ if base is None else base)
+    env.update(dds_env(env))
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'

@@ -13,9 +13,10 @@ from rclpy.qos import (
 SENSOR = qos_profile_sensor_data
 """Sensor streams (scan, cloud): best effort, keep last 5, as sensor drivers publish."""
 
-STATE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+STATE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                    history=HistoryPolicy.KEEP_LAST)
-"""Odometry, joint states and the dynamic frame links: reliable, keep last 50."""
+"""Odometry and joint states: reliable, keep last 1000 (20 s at 50 Hz: on a clock 50x
+faster than real time, 0.4 s of wall time for a slow reader to catch up without a loss)."""
 
 COMMAND = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
@@ -45,3 +46,8 @@ TF_STATIC_LISTENER = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABL
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                 history=HistoryPolicy.KEEP_LAST)
 """``/tf_static`` as tf2's listener subscribes: deep enough for many static broadcasters."""
+
+CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+"""``/clock`` from ``sim_clock``: the newest time only; reliable, which rclpy's best-effort
+``use_sim_time`` subscription and a reliable one (a recorder) both match."""

@@ -6,8 +6,11 @@ import os
 
 import pytest
 
+from planar_robot.processes import dds_env
+
 # DDS stays on loopback in every test run, before anything can import rclpy.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.update(dds_env())  # the package's quick-discovery profile, in-process too
 
 # domain_id, ros_env, ros_context, node, spin, spawn
 pytest_plugins = ['planar_robot.testing.fixtures']

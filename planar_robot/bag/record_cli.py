@@ -55,6 +55,9 @@ def parser() -> argparse.ArgumentParser:
                    help='stop by itself after this long (0: until Ctrl-C)')
     p.add_argument('--status-interval', type=float, default=5.0, metavar='S',
                    help='status log period when not on a TTY (default 5 s)')
+    p.add_argument('--use-sim-time', action='store_true',
+                   help='log times from /clock (a simulated clock): the bag replays at the '
+                        "simulated pace (rosbag2's flag)")
     p.add_argument('--repair', metavar='DIR',
                    help='do not record: repair the bag DIR left by a killed recorder')
     return p
@@ -91,7 +94,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         rec_options = RecordOptions(
             topics=list(args.topics), regex=args.regex, exclude=args.exclude,
             include_hidden=args.include_hidden_topics, depth=args.qos_depth,
-            discovery_period=args.polling_interval)
+            discovery_period=args.polling_interval, use_sim_time=args.use_sim_time)
         for pattern in (args.regex, args.exclude):
             if pattern is not None:
                 re.compile(pattern)

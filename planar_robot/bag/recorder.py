@@ -35,15 +35,22 @@ from typing import Any
 
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from planar_robot.bag import ros_qos
 from planar_robot.bag.errors import UnknownTypeError
 from planar_robot.bag.types import import_message_class
 from planar_robot.bag.writer import BagWriter
 from planar_robot.graph import TopicDiscovery, TopicFilter
+from planar_robot.sim_time import SimTimeline, header_stamp_ns
 
 Log = Callable[[str], None]
+CLOCK_READER = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""``/clock`` for the log times: every clock message (best effort matches every publisher)."""
+TIMELINE_KEEP_NS = 10 * 1_000_000_000
+"""Wall time of /clock history kept to map late-taken messages (10 s)."""
 IDLE_WAKE_S = 0.5
 """Longest blocking wait for data: how often an idle recorder wakes (discovery, signals)."""
 BATCH_MAX_S = 0.1
@@ -69,6 +76,10 @@ class RecordOptions:
     depth: int = 10_000
     """Subscription queue depth (keep-last): the burst the recorder absorbs without loss."""
     discovery_period: float = 0.5
+    use_sim_time: bool = False
+    """Log times from ``/clock``: each message's DDS receive time mapped to the sim time the
+    clock showed then (``sim_time.SimTimeline``), so a bag of a fast run replays at its
+    simulated pace. Messages that come before the first ``/clock`` are logged at its time."""
 
     @property
     def record_all(self) -> bool:
@@ -106,6 +117,14 @@ class Recorder:
         self._rate = 0.0
         """Messages per second the last batch came at."""
         self._last_drain = time.monotonic()
+        self.timeline: SimTimeline | None = None
+        self._clock_sub: Subscription | None = None
+        self._early: list[tuple[_Topic, bytes, dict[str, Any]]] = []
+        """Messages received before the first /clock (use_sim_time), written once it comes."""
+        if options.use_sim_time:
+            self.timeline = SimTimeline()
+            self._clock_sub = node.create_subscription(
+                ClockMsg, '/clock', self._on_clock, CLOCK_READER, raw=True)
 
     # -- discovery ---------------------------------------------------------------------------
     def wanted(self, name: str) -> bool:
@@ -147,8 +166,31 @@ class Recorder:
         return True
 
     # -- messages ----------------------------------------------------------------------------
+    def _on_clock(self, raw: bytes, info: dict[str, Any]) -> None:
+        assert self.timeline is not None
+        try:
+            sim_ns = header_stamp_ns(raw)
+        except ValueError as exc:
+            self.warn(f'/clock: {exc}')
+            return
+        first = not len(self.timeline)
+        self.timeline.add(info.get('received_timestamp') or time.time_ns(), sim_ns)
+        if first and self._early:
+            early, self._early = self._early, []
+            for topic, msg, msg_info in early:
+                self._write(topic, msg, msg_info)
+
     def _write(self, topic: _Topic, raw: bytes, info: dict[str, Any]) -> None:
         log_time = info.get('received_timestamp') or time.time_ns()
+        if self.timeline is not None:
+            sim = self.timeline.sim_at(log_time)
+            if sim is None:
+                sim = self.timeline.sim_at(2**63 - 1)  # came before the first /clock
+                if sim is None:
+                    self._early.append((topic, raw, info))
+                    return
+            self.timeline.forget(log_time - TIMELINE_KEEP_NS)
+            log_time = sim
         publish_time = info.get('source_timestamp') or log_time
         self.writer.write(topic.name, log_time, raw, publish_time_ns=publish_time)
         topic.received += 1
@@ -177,6 +219,9 @@ class Recorder:
     def drain_all(self) -> int:
         """Write every message already received by any subscription; return how many."""
         now = time.monotonic()
+        if self._clock_sub is not None:  # the clock first: the messages are mapped with it
+            while (item := self._take(self._clock_sub)) is not None:
+                self._on_clock(*item)
         taken = sum(self._drain(t) for t in self.topics.values())
         if taken:
             self._rate = taken / max(now - self._last_drain, 1e-3)
@@ -217,6 +262,8 @@ class Recorder:
 
     def close(self) -> None:
         """Destroy the subscriptions."""
+        if self._early:
+            self.warn(f'{len(self._early)} messages came but no /clock: not recorded')
         for topic in self.topics.values():
             if topic.subscription is not None:
                 self.node.destroy_subscription(topic.subscription)

@@ -11,6 +11,10 @@ The parts: ``scenario`` (the config files), ``runner`` (processes and waits, wit
 ``monitor`` node), ``analysis`` (bag vs closed form, figures), ``report`` (JSON, markdown);
 this module is the command line only.
 
+Every scenario runs on a simulated clock (``sim_clock``, every node with ``use_sim_time``);
+``--real-time-factor K`` runs it K times faster than real time (0: as fast as the nodes keep
+up) with the same stamps and poses: the clock waits for the simulator and the driver.
+
 ``--locomotion-speedup K`` drives every action K times faster for 1/K of its duration: the
 same arcs, so the same path and end pose, in 16/K s.
 """
@@ -39,6 +43,7 @@ __all__ = ['main']
 
 ALL = 'all'
 MAX_SPEEDUP = 16.0
+MAX_FACTOR = 1000.0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -53,6 +58,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--locomotion-speedup', type=float, default=1.0, metavar='K',
                    help='drive each action K times faster for 1/K of its time: the same '
                         'path in 16/K s (default 1)')
+    p.add_argument('--real-time-factor', type=float, default=1.0, metavar='K',
+                   help='run each scenario on sim_clock, K s of robot time per s of wall '
+                        'time (0: as fast as the nodes keep up); the results are the same '
+                        'at any K (default 1)')
     p.add_argument('--max-frames', type=int, default=GIF_MAX_FRAMES,
                    help=f'animation frames at most (default {GIF_MAX_FRAMES})')
     p.add_argument('--config-dir', type=Path,
@@ -103,6 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (math.isfinite(args.locomotion_speedup)
             and 0.0 < args.locomotion_speedup <= MAX_SPEEDUP):
         return _usage_error(f'--locomotion-speedup must be in (0, {MAX_SPEEDUP:g}]')
+    if not (math.isfinite(args.real_time_factor) and 0.0 <= args.real_time_factor
+            <= MAX_FACTOR):
+        return _usage_error(f'--real-time-factor must be in [0, {MAX_FACTOR:g}]')
     if args.max_frames < 2:
         return _usage_error('--max-frames must be >= 2')
     run_dir = _run_dir(args.out)
@@ -117,7 +129,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # this process's monitor too
     signal.signal(signal.SIGTERM, _terminate)  # stop the children as Ctrl-C does
-    options = RunOptions(speedup=args.locomotion_speedup)
+    options = RunOptions(speedup=args.locomotion_speedup,
+                         real_time_factor=args.real_time_factor)
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
         say(f'lab demo: {", ".join(s.name for s in scenarios)} -> {run_dir} '

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+import time
 from types import TracebackType
 from typing import Any
 
@@ -15,13 +16,20 @@ from planar_robot._typing import stamp_to_ns
 __all__ = ['Monitor']
 
 NODE_NAME = 'lab_demo_monitor'
+CLOCK_NODE = 'sim_clock'
 
 
 class Monitor:
     """The demo's eyes on a scenario's graph; a context manager (``open`` / ``close``)."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, sim_time: bool = False) -> None:
+        """``sim_time``: the node runs on ``/clock`` (``use_sim_time``), like the scenario's."""
         self.domain_id = domain_id
+        self.sim_time = sim_time
+        self.wheel_cmds = 0
+        """Wheel commands received since ``open``."""
+        self._cmd_wall: list[float] = []
+        """Wall (monotonic) times of the first and the latest wheel command, s."""
         self.clouds = 0
         """Clouds received since ``open``."""
         self.last_odom_ns: int | None = None
@@ -36,22 +44,29 @@ class Monitor:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
         from rclpy.signals import SignalHandlerOptions
-        from sensor_msgs.msg import PointCloud2
+        from sensor_msgs.msg import JointState, PointCloud2
+        from std_srvs.srv import SetBool
 
-        from planar_robot.qos import SENSOR, STATE
+        from planar_robot.qos import COMMAND, SENSOR, STATE
 
         self._context = Context()
         rclpy.init(context=self._context, domain_id=self.domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         try:
-            self._node = rclpy.create_node(NODE_NAME, context=self._context,
-                                           enable_rosout=False, start_parameter_services=False)
+            self._node = rclpy.create_node(
+                NODE_NAME, context=self._context, enable_rosout=False,
+                start_parameter_services=False,
+                parameter_overrides=[Parameter('use_sim_time', value=self.sim_time)])
             self._executor = SingleThreadedExecutor(context=self._context)
             self._executor.add_node(self._node)
             self._node.create_subscription(Odometry, 'odom', self._on_odom, STATE)
             self._node.create_subscription(PointCloud2, 'cloud', self._on_cloud, SENSOR,
                                            raw=True)
+            self._node.create_subscription(JointState, 'wheel_cmd', self._on_wheel_cmd,
+                                           COMMAND, raw=True)
+            self._pause = self._node.create_client(SetBool, f'{CLOCK_NODE}/set_paused')
         except BaseException:
             self.close()
             raise
@@ -89,8 +104,36 @@ class Monitor:
     def _on_cloud(self, raw: bytes) -> None:
         self.clouds += 1
 
+    def _on_wheel_cmd(self, raw: bytes) -> None:
+        self.wheel_cmds += 1
+        now = time.monotonic()
+        self._cmd_wall = [self._cmd_wall[0] if self._cmd_wall else now, now]
+
+    @property
+    def drive_wall_s(self) -> float | None:
+        """Wall time from the first to the latest wheel command received, s (None: none)."""
+        return self._cmd_wall[1] - self._cmd_wall[0] if self._cmd_wall else None
+
+    def clock_ready(self) -> bool:
+        """Whether ``sim_clock``'s pause service is up."""
+        self._check_open()
+        return bool(self._pause.service_is_ready())
+
+    def set_paused(self, paused: bool, timeout: float = 10.0) -> str:
+        """Pause or resume ``sim_clock``; its answer (``running at 0.000000000 s``)."""
+        from std_srvs.srv import SetBool
+
+        self._check_open()
+        future = self._pause.call_async(SetBool.Request(data=paused))
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'{CLOCK_NODE}/set_paused did not answer within {timeout} s')
+            self._executor.spin_once(timeout_sec=0.05)
+        return str(future.result().message)
+
     def now_ns(self) -> int:
-        """The node clock's now, ns (the nodes' clock too: system time)."""
+        """The node clock's now, ns (the nodes' clock too: /clock's with ``sim_time``)."""
         return int(self._check_open().get_clock().now().nanoseconds)
 
     def subscribed_topics(self, node_name: str, topics: Sequence[str]) -> set[str]:

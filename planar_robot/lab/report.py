@@ -205,6 +205,10 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
                   f'- bag: `{_rel(s["bag"], run_dir)}` ({sum(s["counts"].values())} messages, '
                   f'{s["duration_s"]:.2f} s; ROS_DOMAIN_ID {s["domain_id"]}; '
                   f'ran in {s["wall_s"]:.1f} s wall time)',
+                  f'- clock: `sim_clock` at real_time_factor {s["real_time_factor"]:g}: '
+                  f'{s["sim_s"]:.2f} s of sim time in {s["wall_s"]:.2f} s of wall time'
+                  + (f'; the drive (first to last wheel command) took {s["drive_wall_s"]:.3f} s '
+                     'of wall time' if s.get('drive_wall_s') is not None else ''),
                   f'- logs: `{_rel(s["logs"], run_dir)}`']
         if 'actions_file' in s:
             lines.append(f'- actions: `{_rel(s["actions_file"], run_dir)}` '
@@ -234,7 +238,11 @@ def summary(report: dict[str, Any]) -> list[str]:
         for analysis in s.get('analyses', ()):
             if analysis in SUMMARIES:
                 lines += SUMMARIES[analysis](name, s)
-        lines.append(f'{name}: bag {s["bag"]}')
+        drive = (f', drive {s["drive_wall_s"]:.3f} s' if s.get('drive_wall_s') is not None
+                 else '')
+        lines.append(f'{name}: {s["sim_s"]:.2f} s of sim time in {s["wall_s"]:.2f} s of wall '
+                     f'time (real_time_factor {s["real_time_factor"]:g}{drive}); '
+                     f'bag {s["bag"]}')
     return lines
 
 

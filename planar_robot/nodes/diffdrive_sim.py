@@ -32,6 +32,12 @@ from ``joint_states`` through robot_state_publisher and the robot's URDF, not fr
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
+On a simulated clock with ``command_lockstep`` (the demo sets it), while ``wheel_cmd`` or
+``cmd_vel`` has a publisher, odometry waits at the newest stamped command received: a driver
+that streams its commands ahead (``drive_script``) then never has one applied late, however
+far behind this node's queue is, and a run is the same at any clock pace (a stamped command
+after the last sample applies at its stamp). The driver must keep streaming or exit.
+
 A clock that jumps back or changes source (a /clock reset, a looping bag's clock), reported
 by the clock's jump callback as tf2_ros' Buffer gets it: the base goes on from the last state
 it published (pose, wheel angles and speeds, the command in effect), as if no time had
@@ -90,6 +96,8 @@ from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
+MAX_CATCH_UP = 10_000
+"""Most grid samples one tick publishes after a simulated clock jumped ahead."""
 DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 DEFAULT_TWIST_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 PARAMETERS = (
@@ -115,6 +123,9 @@ PARAMETERS = (
     Param('look_back', 0.0, 're-integration window (s): a wheel_cmd/cmd_vel stamped up to this '
           'late is integrated from its stamp, rewriting published odometry; 0: a late one '
           'takes effect on arrival (causal)', min_value=0.0, max_value=10.0),
+    Param('command_lockstep', False, 'on a simulated clock: while stamped commands have a '
+          'publisher, odometry never passes the newest one received (the sim waits for its '
+          'driver, which must stream ahead or exit)'),
     Param('pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
           'odom pose variances (x y z roll pitch yaw)'),
     Param('twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
@@ -143,6 +154,7 @@ class _Settings:
         except DriveConfigError as exc:
             raise ConfigError(f'parameter {exc.field!r}: {exc.detail}') from None
         self.rate = float(values['publish_rate'])
+        self.lockstep = bool(values['command_lockstep'])
         require(math.isfinite(self.rate) and 0.0 < self.rate <= MAX_RATE, 'publish_rate',
                 f'must be in (0, {MAX_RATE:g}] Hz, got {self.rate}')
         self.initial_pose = _finite_array(values, 'initial_pose', 3, '[x m, y m, theta rad]')
@@ -174,6 +186,8 @@ class DiffDriveSim(Node):
         self._warn = ThrottledWarnings(self.get_logger())
         self._last: DriveState | None = None
         """The last state published (stamps only increase)."""
+        self._newest_cmd_ns: int | None = None
+        """Stamp of the newest stamped command accepted (``command_lockstep``)."""
         # As tf2_ros' Buffer does: a clock jumping back (or changing source) is reported by the
         # clock itself (a /clock reset, a looping bag); the base goes on from its last state.
         self._jump_handle = self.get_clock().create_jump_callback(
@@ -187,9 +201,11 @@ class DiffDriveSim(Node):
                                  lambda m: self.on_wheel('left', m), COMMAND)
         self.create_subscription(Float64, 'wheel_right/velocity',
                                  lambda m: self.on_wheel('right', m), COMMAND)
-        self.create_subscription(JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND)
+        self._stamped_subs = [
+            self.create_subscription(JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND)]
         if stamped:
-            self.create_subscription(TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND)
+            self._stamped_subs.append(self.create_subscription(
+                TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND))
         else:
             self.create_subscription(Twist, 'cmd_vel', self.on_cmd_vel, COMMAND)
         self.create_service(Empty, '~/reset', self.on_reset)
@@ -236,7 +252,7 @@ class DiffDriveSim(Node):
             phi_dot = adapters.joint_velocities(msg, self.joints)
             vl, vr = wheel_linear_speed(phi_dot, self._settings.config.wheel_radius)
             cmd = self._model.command(vl, vr, adapters.stamp_to_ns(msg.header.stamp),
-                                      self._now_ns())
+                                      self._command_now())
         except ValueError as exc:  # CommandError, or a malformed JointState
             self._warn(f'wheel_cmd:{type(exc).__name__}', f'wheel_cmd dropped: {exc}')
             return
@@ -254,13 +270,30 @@ class DiffDriveSim(Node):
         v, w = adapters.twist_to_body(twist)
         vl, vr = body_to_wheels(v, w, self._settings.config.wheel_separation)
         try:
-            cmd = self._model.command(vl, vr, stamp_ns, self._now_ns())
+            cmd = self._model.command(vl, vr, stamp_ns, self._command_now())
         except CommandError as exc:
             self._warn(f'cmd_vel:{type(exc).__name__}', f'cmd_vel dropped: {exc}')
             return
         self._accepted(cmd, 'cmd_vel')
 
+    def _command_now(self) -> int:
+        """Now, for a stamped command; in lockstep: just after the last sample.
+
+        Nothing after the last sample is published yet, so a command stamped there applies
+        at its stamp and odometry stays causal.
+        """
+        now = self._now_ns()
+        if self._holding and self._last is not None:
+            return min(now, self._last.stamp_ns + 1)
+        return now
+
+    @property
+    def _holding(self) -> bool:
+        return self._settings.lockstep and self.get_clock().ros_time_is_active
+
     def _accepted(self, cmd: Command, kind: str) -> None:
+        if kind != 'wheel' and (self._newest_cmd_ns is None or cmd.stamp_ns > self._newest_cmd_ns):
+            self._newest_cmd_ns = cmd.stamp_ns
         if cmd.late_ns > SECOND_NS / self._settings.rate:
             self._warn(f'{kind}_late', f'{kind} applied on arrival, {cmd.late_ns / SECOND_NS:.6f} '
                        f's after its stamp (more than one tick, {1 / self._settings.rate:g} s)')
@@ -272,19 +305,54 @@ class DiffDriveSim(Node):
     # -- outputs -------------------------------------------------------------------------
 
     def publish_state(self) -> None:
-        """Publish odom, the odom -> base link and the joint states at now (and speed changes)."""
+        """Publish odom, the odom -> base link and the joint states at now (and speed changes).
+
+        On a simulated clock: at each ``publish_rate`` grid stamp since the last sample
+        (a clock that advances several periods at once gets them all, at most
+        ``MAX_CATCH_UP``), so the stamps are the same whatever the clock's pace.
+        """
         now = self._now_ns()
         if self._last is not None and now <= self._last.stamp_ns:
             if now < self._last.stamp_ns:  # the system clock stepped back: rcl reports no jump
                 self._continue_after_jump(now)
             return  # a paused or repeated clock: no second sample at one stamp
-        # A sample at each stamp since the last one where the wheel speeds changed: every
-        # interval between two samples is one arc (a constant twist), exact to interpolate.
+        if self._last is None and self._model.start_ns == 0 \
+                and now > MAX_CATCH_UP * self._period_ns:
+            # Created on a simulated clock before its first /clock, which starts late: start
+            # there (commands stamped by time 0 + look_ahead cannot mean that time).
+            self._model.reset(self._settings.initial_pose, now)
         after = self._model.start_ns - 1 if self._last is None else self._last.stamp_ns
-        for stamp in self._model.speed_changes(after, now):
+        stamps = [now]
+        if self.get_clock().ros_time_is_active:
+            period = self._period_ns
+            newest = self._newest_cmd_ns
+            if self._holding and newest is not None and newest < now and self._driven():
+                now = newest  # a later command may be on its way: wait for it
+            grid = now - now % period
+            if grid <= after and self._last is not None:
+                return  # the next grid stamp is not due yet
+            first = max(after, 0) // period + 1
+            if grid // period - first >= MAX_CATCH_UP:
+                self._warn('catch_up', f'the clock advanced {(grid - after) / SECOND_NS:.3f} s '
+                           f'at once: publishing the last {MAX_CATCH_UP} samples only')
+                first = grid // period - MAX_CATCH_UP + 1
+            stamps = [k * period for k in range(first, grid // period + 1)] or [now]
+        # A sample at each stamp where the wheel speeds changed: every interval between two
+        # samples is one arc (a constant twist), exact to interpolate.
+        for stamp in stamps:
+            for change in self._model.speed_changes(after, stamp):
+                self.publish(self._model.state_at(change))
             self.publish(self._model.state_at(stamp))
-        self.publish(self._model.state_at(now))
-        self._model.forget(now)
+            after = stamp
+        self._model.forget(after)
+
+    def _driven(self) -> bool:
+        """Whether stamped commands (wheel_cmd, cmd_vel) have a publisher now."""
+        return any(self.count_publishers(sub.topic_name) > 0 for sub in self._stamped_subs)
+
+    @property
+    def _period_ns(self) -> int:
+        return round(SECOND_NS / self._settings.rate)
 
     def _on_time_jump(self, jump: TimeJump) -> None:
         """The clock jumped back or changed source: go on from the last published state."""
@@ -299,6 +367,7 @@ class DiffDriveSim(Node):
         last = self._last if self._last is not None else self._model.state_at(
             self._model.start_ns)
         self._model.continue_from(last, now)
+        self._newest_cmd_ns = None
         why = why or f'time jumped back {(last.stamp_ns - now) / SECOND_NS:.3f} s'
         self._warn('time', f'{why}: going on from the last published pose '
                    f'{last.pose.tolist()} at {now / SECOND_NS:.3f} s, pending commands dropped')
@@ -321,6 +390,7 @@ class DiffDriveSim(Node):
     def on_reset(self, request: Empty.Request, response: Empty.Response) -> Empty.Response:
         """Back to ``initial_pose`` with the wheels at rest; pending commands dropped."""
         self._model.reset(self._settings.initial_pose, self._now_ns())
+        self._newest_cmd_ns = None
         self.get_logger().info(f'reset to {self._settings.initial_pose.tolist()}')
         return response
 

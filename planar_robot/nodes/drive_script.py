@@ -15,7 +15,12 @@ stamped at the end. Each message is sent ``lead_time`` s before its stamp (keep 
 simulator's ``look_ahead``), so it is waiting in the simulator when its stamp comes: the run
 is exact for any latency below ``lead_time`` (the simulator applies a later one on arrival,
 and warns). The first message is stamped exactly ``t0``. The node exits
-0 once the last stamp is due, 1 if nobody subscribed within ``wait_timeout`` s.
+0 once the last stamp is due (on a simulated clock: once the last command is sent and
+acknowledged), 1 if nobody subscribed within ``wait_timeout`` s.
+
+``use_sim_time:=true``: every stamp and ``lead_time`` is in sim time; the node checks what is
+due every ``TICK`` s of wall time, so it gets ready on a paused clock too (t0 = the paused
+time + ``start_delay``: the same at any pace).
 
 Joint speeds are rim speeds over ``wheel_radius``, which must equal the simulator's: pass
 both nodes the same ``config/robot.yaml`` (its ``/**`` section sets ``wheel_radius`` for every
@@ -32,6 +37,8 @@ import time
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -53,6 +60,8 @@ DEFAULT_ACTIONS = 'config/lab_actions.yaml'
 TICK = 0.005
 """Seconds between checks of what is due to be sent."""
 EXIT_NO_SUBSCRIBER = 1
+ACK_TIMEOUT = 5.0
+"""Seconds to wait, once all is sent, for the subscribers to acknowledge it."""
 
 
 class DriveScript(Node):
@@ -116,7 +125,10 @@ class DriveScript(Node):
             self._radius_client = self.create_client(
                 GetParameters, f'{self.radius_from}/get_parameters')
         self._pub = self.create_publisher(JointState, 'wheel_cmd', COMMAND)
-        self._timer = self.create_timer(TICK, self.tick)
+        # Wall-clock ticks: on a paused simulated clock the node still gets ready (and picks
+        # t0 at the paused time); what is due is judged by the node clock.
+        self._timer = self.create_timer(TICK, self.tick,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'{actions_file}: {len(self.actions)} actions, '
             f'{float(self.actions[:, 2].sum()):g} s; waiting for {self.min_subscribers} '
@@ -137,7 +149,13 @@ class DriveScript(Node):
                 self.joints, np.empty(0), self._joint_speeds[self._next],
                 int(self._stamps[self._next])))
             self._next += 1
-        if self._next == len(self._stamps) and now >= self._stamps[-1]:
+        sim_time = self.get_clock().ros_time_is_active
+        if self._next == len(self._stamps) and (sim_time or now >= self._stamps[-1]):
+            # On a simulated clock, done once all is sent and delivered: a clock source
+            # that keeps behind the commands (sim_clock's keep_up_with) is released then.
+            if not self._pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):
+                self.get_logger().warning(f'not every subscriber acknowledged the commands '
+                                          f'within {ACK_TIMEOUT:g} s')
             self.get_logger().info(f'done: {len(self._stamps)} commands, last stamped '
                                    f'{int(self._stamps[-1])} ns')
             self.exit_status = 0

@@ -26,6 +26,7 @@ import re
 from typing import Any
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -144,7 +145,8 @@ class FoxgloveServer(Node):
         if address != 'localhost' and not ipaddress.ip_address(address).is_loopback:
             self.get_logger().warning(f'listening on {address}: other computers can connect')
         self.discover()
-        self.create_timer(period, self.discover)
+        # Wall-clock polling: a paused or not yet started /clock must not stop discovery.
+        self.create_timer(period, self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(READY.format(url=self.live.url) + (
             f'; clients may publish on {sorted(allowed)}' if allowed else ''))
 

@@ -1,0 +1,182 @@
+"""A simulated clock's arithmetic (no ROS): pacing, keep-up gates, and wall -> sim mapping.
+
+``ClockPacer`` says which sim time a clock source publishes next: ``start`` plus the wall
+time elapsed times ``real_time_factor``, on a grid of ``step``, never past ``start +
+duration``, and never past the lowest *gate*: a topic the clock keeps up with. A gate
+``odom:0.05`` holds the clock at most 0.05 s ahead of the newest header stamp seen on
+``odom`` (the simulator's output: the clock waits for it); ``wheel_cmd:-0.25`` at least
+0.25 s behind the newest command stamp (a driver that sends ahead: the clock never passes
+a command it has not seen). A gate is held only while its topic has publishers.
+
+Whenever the clock is held back (paused, gated, at its end), the pacing starts again from
+where it stands: the factor is a maximum, the clock never races to make up lost time.
+Factor 0: as fast as the gates allow (one step per publish without a gate).
+
+``SimTimeline`` maps a wall time (a message's DDS receive time) to the sim time the clock
+showed then, from the ``/clock`` messages seen with their receive times: how ``bag_record
+--use-sim-time`` stamps log times.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from collections import deque
+from dataclasses import dataclass
+import math
+import struct
+
+from planar_robot._typing import SECOND_NS
+
+__all__ = ['ClockPacer', 'Gate', 'GateSpecError', 'SimTimeline', 'header_stamp_ns',
+           'parse_gate']
+
+
+class GateSpecError(ValueError):
+    """A ``keep_up_with`` entry that is not ``topic`` or ``topic:seconds``."""
+
+
+@dataclass
+class Gate:
+    """One topic the clock keeps up with: at most ``lead_ns`` ahead of its newest stamp."""
+
+    topic: str
+    lead_ns: int
+    """Signed: > 0 the clock may run ahead of the newest stamp, < 0 it stays behind it."""
+    newest_ns: int | None = None
+    """Newest header stamp seen (None: none yet)."""
+    since_ns: int | None = None
+    """The clock's time when publishers were first seen without a message (a floor to hold
+    at until the first message comes)."""
+
+    def limit(self, active: bool, now_ns: int) -> int | None:
+        """The highest time the clock may publish (None: no limit), ``active``: has publishers."""
+        if not active:
+            self.since_ns = None
+            return None
+        if self.newest_ns is None:
+            if self.since_ns is None:
+                self.since_ns = now_ns
+            return self.since_ns + max(self.lead_ns, 0)
+        return self.newest_ns + self.lead_ns
+
+    def saw(self, stamp_ns: int) -> None:
+        """A message stamped ``stamp_ns`` arrived."""
+        if self.newest_ns is None or stamp_ns > self.newest_ns:
+            self.newest_ns = stamp_ns
+
+
+def parse_gate(spec: str) -> Gate:
+    """``'odom'`` (lead 0) or ``'odom:0.05'`` / ``'wheel_cmd:-0.25'`` (lead in s) -> ``Gate``."""
+    topic, sep, lead = spec.partition(':')
+    topic = topic.strip()
+    if not topic or any(c.isspace() for c in topic):
+        raise GateSpecError(f'{spec!r}: expected topic or topic:seconds')
+    try:
+        seconds = float(lead) if sep else 0.0
+    except ValueError:
+        raise GateSpecError(f'{spec!r}: {lead!r} is not a number of seconds') from None
+    if not math.isfinite(seconds) or abs(seconds) > 3600.0:
+        raise GateSpecError(f'{spec!r}: the lead must be finite, within +-3600 s')
+    return Gate(topic, round(seconds * SECOND_NS))
+
+
+def header_stamp_ns(raw: bytes) -> int:
+    """The stamp (ns) of a serialized message that starts with a ``std_msgs/Header``.
+
+    Or a ``rosgraph_msgs/Clock``: CDR, 4-byte encapsulation then ``int32 sec, uint32 nanosec``.
+    Raises ``ValueError`` for fewer than 12 bytes.
+    """
+    if len(raw) < 12:
+        raise ValueError(f'{len(raw)} bytes: too short for a stamp')
+    order = '<' if raw[1] & 1 else '>'
+    sec, nanosec = struct.unpack_from(order + 'iI', raw, 4)
+    return sec * SECOND_NS + nanosec
+
+
+class ClockPacer:
+    """The times a clock source publishes: paced by wall time, on a step grid, gated.
+
+    ``start_ns`` is published first; ``duration_ns`` 0 = no end. ``factor`` >= 0 (0: as fast
+    as the gates allow). Times are integers (ns); wall times from a monotonic clock.
+    """
+
+    def __init__(self, start_ns: int, step_ns: int, factor: float, duration_ns: int = 0,
+                 ) -> None:
+        if step_ns <= 0:
+            raise ValueError(f'step must be > 0 ns, got {step_ns}')
+        if not (math.isfinite(factor) and factor >= 0.0):
+            raise ValueError(f'real_time_factor must be a finite number >= 0, got {factor}')
+        if duration_ns < 0:
+            raise ValueError(f'duration must be >= 0, got {duration_ns} ns')
+        self.step_ns = int(step_ns)
+        self.factor = float(factor)
+        self.start_ns = int(start_ns)
+        self.end_ns = self.start_ns + int(duration_ns) if duration_ns else None
+        self.now_ns = self.start_ns
+        self._anchor: tuple[int, int] | None = None
+        """(wall ns, sim ns) the pacing counts from; None: restart at the next call."""
+
+    @property
+    def finished(self) -> bool:
+        """True once the clock stands at its end."""
+        return self.end_ns is not None and self.now_ns >= self.end_ns
+
+    def hold(self) -> None:
+        """Paused: the pacing starts again from the current time at the next ``advance``."""
+        self._anchor = None
+
+    def advance(self, wall_ns: int, limit_ns: int | None = None) -> int:
+        """The time to publish at wall time ``wall_ns`` (never back), at most ``limit_ns``."""
+        if self._anchor is None:
+            self._anchor = (wall_ns, self.now_ns)
+        wall0, sim0 = self._anchor
+        if self.factor > 0.0:
+            target = sim0 + int((wall_ns - wall0) * self.factor)
+        else:
+            target = self.now_ns + self.step_ns
+        target = self.start_ns + (target - self.start_ns) // self.step_ns * self.step_ns
+        held = False
+        for bound in (limit_ns, self.end_ns):
+            if bound is not None and target > bound:
+                target, held = bound, True
+        if target <= self.now_ns:
+            target, held = self.now_ns, held or target < self.now_ns
+        self.now_ns = target
+        if held:  # count again from here, from now
+            self._anchor = (wall_ns, target)
+        return self.now_ns
+
+
+class SimTimeline:
+    """Wall -> sim time from ``/clock`` messages and their receive (wall) times."""
+
+    def __init__(self, keep: int = 100_000) -> None:
+        self._wall: deque[int] = deque(maxlen=keep)
+        self._sim: deque[int] = deque(maxlen=keep)
+
+    def __len__(self) -> int:
+        """Number of clock samples kept."""
+        return len(self._wall)
+
+    def add(self, wall_ns: int, sim_ns: int) -> None:
+        """The clock showed ``sim_ns`` from wall time ``wall_ns`` on.
+
+        Out-of-order ones are dropped: a receive time never goes back on one subscription.
+        """
+        if self._wall and wall_ns < self._wall[-1]:
+            return
+        self._wall.append(wall_ns)
+        self._sim.append(sim_ns)
+
+    def sim_at(self, wall_ns: int) -> int | None:
+        """The sim time the clock showed at ``wall_ns`` (None before the first sample)."""
+        if self._wall and wall_ns >= self._wall[-1]:
+            return self._sim[-1]
+        k = bisect_right(self._wall, wall_ns) - 1
+        return None if k < 0 else self._sim[k]
+
+    def forget(self, before_wall_ns: int) -> None:
+        """Drop the samples older than the one in effect at ``before_wall_ns``."""
+        while len(self._wall) > 1 and self._wall[1] <= before_wall_ns:
+            self._wall.popleft()
+            self._sim.popleft()
