@@ -98,12 +98,14 @@ class Process:
     """A package executable started in its own session; stdout and stderr go to a log file.
 
     ``prefix`` is prepended to the command line (e.g. ``netns_exec('hostA')``); the prefix
-    must exec the executable (``ip netns exec`` does), so signals reach it.
+    must exec the executable (``ip netns exec`` does), so signals reach it. ``label``: its
+    ``name`` in messages when several run one executable (default the executable's name).
     """
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log_dir: Path,
-                 log_name: str | None = None, prefix: Sequence[str] = ()) -> None:
-        self.name = name
+                 log_name: str | None = None, prefix: Sequence[str] = (),
+                 label: str | None = None) -> None:
+        self.name = label or name
         self.argv = [*prefix, executable(name), *args]
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / (log_name or f'{name}-{time.monotonic_ns()}.log')

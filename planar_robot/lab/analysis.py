@@ -26,6 +26,7 @@ go into the scenario's entry of ``report.json`` (``report.py`` renders the known
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -73,11 +74,11 @@ def _pose_entry(measured: Array, expected: Array) -> dict[str, Any]:
 
 
 def motion_of(run: Run) -> plot_bag.Motion | None:
-    """The closed form of what the run drove (None when nothing drove)."""
+    """The closed form of what the run (its first robot) drove (None when nothing drove)."""
     if run.actions is None:
         return None
     sim = run.scenario.node_params('diffdrive_sim')
-    return plot_bag.Motion(np.asarray(sim['initial_pose'], dtype=np.float64), run.actions,
+    return plot_bag.Motion(np.asarray(run.robot.pose, dtype=np.float64), run.actions,
                            float(sim.get('wheel_separation', 0.5)))
 
 
@@ -86,11 +87,11 @@ def analyse_sensing(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     scenario = run.scenario
     if not data.scans:
         raise DemoError(f'{data.path}: no LaserScan recorded')
-    sim = scenario.node_params('diffdrive_sim')
     rep = scenario.node_params('scan_replayer')
-    world = str(scenario.node_params('scan_to_world').get('global_frame', 'odom'))
-    base = str(rep.get('base_frame', 'base_link'))
-    base2world = np.asarray(sim['initial_pose'], dtype=np.float64)
+    prefix = run.robot.frame_prefix
+    world = prefix + str(scenario.node_params('scan_to_world').get('global_frame', 'odom'))
+    base = prefix + str(rep.get('base_frame', 'base_link'))
+    base2world = np.asarray(run.robot.pose, dtype=np.float64)
     laser2base = np.asarray(rep['mount'], dtype=np.float64)
     laser2world_T = se2.pose_to_matrix(*base2world) @ se2.pose_to_matrix(*laser2base)
     graph = data.frame_graph()
@@ -430,7 +431,8 @@ def analyse_survey(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     if data.odom is None:
         raise DemoError(f'{data.path}: no Odometry recorded')
     laser = scenario.node_params(LASER)
-    world = str(scenario.node_params('scan_to_world').get('global_frame', 'odom'))
+    world = run.robot.frame_prefix + str(
+        scenario.node_params('scan_to_world').get('global_frame', 'odom'))
     mount = np.asarray(laser.get('mount', DEFAULT_MOUNT), dtype=np.float64)
     noise = {'range_noise_stddev': float(laser.get('range_noise_stddev', 0.0)),
              'dropout_probability': float(laser.get('dropout_probability', 0.0))}
@@ -490,7 +492,12 @@ def check(scenario: Scenario) -> None:
 
 
 def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
-    """Read the run's bag back, run its analyses, render its figures: its report entry."""
+    """Read the run's bag back, run its analyses, render its figures: its report entry.
+
+    Several robots: the analyses and figures of each (``robots``: name -> its entries and
+    figures, ``<prefix><robot>_*``, from its namespace's topics and its prefixed frames), and
+    ``trajectories`` (every robot's path) from the whole bag.
+    """
     check(run.scenario)
     data = bagdata.load(run.bag)
     result: dict[str, Any] = {
@@ -504,14 +511,45 @@ def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
         'types': data.types,
         'analyses': list(run.scenario.analyses),
     }
-    if run.actions_file is not None:
-        result['actions_file'] = str(run.actions_file)
+    if len(run.robots) <= 1:
+        if run.actions_file is not None:
+            result['actions_file'] = str(run.actions_file)
+        result.update(_analyse_robot(data, run, max_frames, figures_dir,
+                                     run.scenario.figure_prefix))
+        return result
+    result['robots'] = {}
+    for r in run.robots:
+        one = bagdata.load(run.bag, namespace=r.robot.namespace)
+        own = replace(one, odoms={} if one.odom is None else {
+            f'{r.robot.namespace}/odom': one.odom})  # its figures, not everyone's
+        entry: dict[str, Any] = {'namespace': r.robot.namespace,
+                                 'frame_prefix': r.robot.frame_prefix,
+                                 'initial_pose': list(r.robot.pose),
+                                 'mirrored': r.robot.mirrored}
+        if r.actions_file is not None:
+            entry['actions_file'] = str(r.actions_file)
+        if r.params_file is not None:
+            entry['params_file'] = str(r.params_file)
+        entry.update(_analyse_robot(own, run.for_robot(r), max_frames, figures_dir,
+                                    f'{run.scenario.figure_prefix}{r.robot.name}_'))
+        result['robots'][r.robot.name] = entry
+    rendered = plot_bag.Rendered()
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    plot_bag.render_motion(replace(data, odom=None), figures_dir, rendered,
+                           prefix=run.scenario.figure_prefix)
+    result['figures'] = {name: str(path) for name, path in rendered.files.items()}
+    return result
+
+
+def _analyse_robot(data: bagdata.BagData, run: Run, max_frames: int, figures_dir: Path,
+                   prefix: str) -> dict[str, Any]:
+    """The scenario's analyses and figures of ``run``'s (first) robot."""
+    result: dict[str, Any] = {}
     for name in run.scenario.analyses:
         result.update(ANALYSES[name](data, run))
     room = room_of(run.scenario)
     room_file = room_file_of(run.scenario)
     rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames, room,
-                                   '' if room_file is None else str(room_file),
-                                   run.scenario.figure_prefix)
+                                   '' if room_file is None else str(room_file), prefix)
     result['figures'] = {name: str(path) for name, path in rendered.files.items()}
     return result

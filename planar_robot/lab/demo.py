@@ -13,6 +13,14 @@ this module is the command line only.
 
 ``--locomotion-speedup K`` drives every action K times faster for 1/K of its duration: the
 same arcs, so the same path and end pose, in 16/K s.
+
+``--robots N`` runs N robots in each scenario (``fleet``: robot k in ``/robot<k>`` with frames
+``robot<k>/*``, 1 m to the left of robot k - 1, even robots driving the actions mirrored), one
+recorder for them all; the report gives each robot's figures against its own closed form.
+
+``--live`` starts ``foxglove_server`` (``--live-port``, default 8765, loopback) beside each
+scenario and prints the URL to open in Foxglove; a port already in use is an error (exit 2)
+before anything starts.
 """
 
 from __future__ import annotations
@@ -20,10 +28,12 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 import datetime
+import errno
 import math
 import os
 from pathlib import Path
 import signal
+import socket
 import sys
 from typing import Any
 
@@ -31,6 +41,7 @@ from planar_robot.bag.errors import BagError
 from planar_robot.lab import analysis, report
 from planar_robot.lab.errors import DemoError
 from planar_robot.lab.figures import GIF_MAX_FRAMES
+from planar_robot.lab.fleet import MAX_ROBOTS
 from planar_robot.lab.runner import Progress, Run, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, available, default_config_dir
 from planar_robot.processes import claim_domain_ids
@@ -39,6 +50,7 @@ __all__ = ['main']
 
 ALL = 'all'
 MAX_SPEEDUP = 16.0
+LIVE_PORT = 8765
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -53,6 +65,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--locomotion-speedup', type=float, default=1.0, metavar='K',
                    help='drive each action K times faster for 1/K of its time: the same '
                         'path in 16/K s (default 1)')
+    p.add_argument('--robots', type=int, default=1, metavar='N',
+                   help=f'robots per scenario (1..{MAX_ROBOTS}, default 1): robot k in '
+                        'namespace /robotk with frames robotk/*, 1 m left of robot k-1, even '
+                        'ones driving the actions mirrored; one bag for all')
+    p.add_argument('--live', action='store_true',
+                   help='run foxglove_server beside each scenario and print the URL to open '
+                        'in Foxglove (layout: config/foxglove_layout.json)')
+    p.add_argument('--live-port', type=int, default=LIVE_PORT, metavar='PORT',
+                   help=f'the port of --live (default {LIVE_PORT}; loopback only)')
     p.add_argument('--max-frames', type=int, default=GIF_MAX_FRAMES,
                    help=f'animation frames at most (default {GIF_MAX_FRAMES})')
     p.add_argument('--config-dir', type=Path,
@@ -74,6 +95,19 @@ def _run_dir(out: Path | None) -> Path:
     while path.exists():
         path, i = base.with_name(f'{base.name}-{i}'), i + 1
     return path
+
+
+def _port_in_use(port: int) -> bool:
+    """Whether something listens on 127.0.0.1:``port`` (connections closing do not count)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(('127.0.0.1', port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                return True
+            raise
+    return False
 
 
 def _terminate(signum: int, frame: Any) -> None:
@@ -105,6 +139,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _usage_error(f'--locomotion-speedup must be in (0, {MAX_SPEEDUP:g}]')
     if args.max_frames < 2:
         return _usage_error('--max-frames must be >= 2')
+    if not 1 <= args.robots <= MAX_ROBOTS:
+        return _usage_error(f'--robots must be in 1..{MAX_ROBOTS}, got {args.robots}')
+    if args.live:
+        if not 1 <= args.live_port <= 65535:
+            return _usage_error(f'--live-port must be in 1..65535, got {args.live_port}')
+        try:
+            in_use = _port_in_use(args.live_port)
+        except OSError as exc:
+            return _usage_error(f'--live-port {args.live_port}: cannot listen on it: '
+                                f'{exc.strerror}')
+        if in_use:
+            return _usage_error(f'--live-port {args.live_port} is in use on 127.0.0.1 '
+                                '(another foxglove_server or foxglove_bridge?); choose another '
+                                'with --live-port N')
     run_dir = _run_dir(args.out)
     say = Progress()
     try:
@@ -117,7 +165,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # this process's monitor too
     signal.signal(signal.SIGTERM, _terminate)  # stop the children as Ctrl-C does
-    options = RunOptions(speedup=args.locomotion_speedup)
+    options = RunOptions(speedup=args.locomotion_speedup, robots=args.robots,
+                         live_port=args.live_port if args.live else None)
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
         say(f'lab demo: {", ".join(s.name for s in scenarios)} -> {run_dir} '
@@ -144,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for line in report.summary(result):
         say(line)
     say(f'figures: {figures_dir}')
-    for path in sorted({p for s in result['scenarios'].values() for p in s['figures'].values()}):
+    for path in report.figure_paths(result):
         print(f'    {path}', flush=True)
     say(f'report: {md_path}')
     return 0

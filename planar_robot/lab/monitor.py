@@ -1,12 +1,14 @@
 """A small rclpy node in a scenario's domain: graph queries, odometry stamps, cloud count.
 
 ``with Monitor(domain_id) as monitor:`` gives a node in a private ``Context`` on that domain
-(no signal handlers: the demo handles Ctrl-C), shut down when the block ends.
+(no signal handlers: the demo handles Ctrl-C), shut down when the block ends. With several
+robots (``Monitor(domain_id, ['/robot1', '/robot2'])``) it watches each robot's ``odom`` and
+``cloud``; ``last_odom_ns`` and ``clouds`` are then the laggard's.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any
 
@@ -20,12 +22,12 @@ NODE_NAME = 'lab_demo_monitor'
 class Monitor:
     """The demo's eyes on a scenario's graph; a context manager (``open`` / ``close``)."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, namespaces: Sequence[str] = ('',)) -> None:
         self.domain_id = domain_id
-        self.clouds = 0
-        """Clouds received since ``open``."""
-        self.last_odom_ns: int | None = None
-        """Stamp of the latest odometry received, ns (None before the first)."""
+        self.namespaces = tuple(namespaces)
+        """The robots' namespaces ('': the one robot, topics ``odom`` and ``cloud``)."""
+        self._clouds = dict.fromkeys(self.namespaces, 0)
+        self._odom_ns: dict[str, int | None] = dict.fromkeys(self.namespaces, None)
         self._context: Any = None
         self._node: Any = None
         self._executor: Any = None
@@ -49,9 +51,11 @@ class Monitor:
                                            enable_rosout=False, start_parameter_services=False)
             self._executor = SingleThreadedExecutor(context=self._context)
             self._executor.add_node(self._node)
-            self._node.create_subscription(Odometry, 'odom', self._on_odom, STATE)
-            self._node.create_subscription(PointCloud2, 'cloud', self._on_cloud, SENSOR,
-                                           raw=True)
+            for ns in self.namespaces:
+                self._node.create_subscription(Odometry, _topic(ns, 'odom'),
+                                               self._odom_callback(ns), STATE)
+                self._node.create_subscription(PointCloud2, _topic(ns, 'cloud'),
+                                               self._cloud_callback(ns), SENSOR, raw=True)
         except BaseException:
             self.close()
             raise
@@ -83,11 +87,29 @@ class Monitor:
             raise RuntimeError('Monitor is not open: use it in a with block')
         return self._node
 
-    def _on_odom(self, msg: Any) -> None:
-        self.last_odom_ns = stamp_to_ns(msg.header.stamp)
+    def _odom_callback(self, ns: str) -> Callable[[Any], None]:
+        def on_odom(msg: Any) -> None:
+            self._odom_ns[ns] = stamp_to_ns(msg.header.stamp)
+        return on_odom
 
-    def _on_cloud(self, raw: bytes) -> None:
-        self.clouds += 1
+    def _cloud_callback(self, ns: str) -> Callable[[bytes], None]:
+        def on_cloud(raw: bytes) -> None:
+            self._clouds[ns] += 1
+        return on_cloud
+
+    @property
+    def clouds(self) -> int:
+        """Clouds received since ``open`` (several robots: the fewest any robot sent)."""
+        return min(self._clouds.values())
+
+    @property
+    def last_odom_ns(self) -> int | None:
+        """Stamp of the latest odometry received, ns (None before the first).
+
+        Several robots: the oldest of their latest (None until each has sent one).
+        """
+        stamps = [s for s in self._odom_ns.values() if s is not None]
+        return min(stamps) if len(stamps) == len(self._odom_ns) else None
 
     def now_ns(self) -> int:
         """The node clock's now, ns (the nodes' clock too: system time)."""
@@ -102,3 +124,8 @@ class Monitor:
         """Process callbacks for up to ``seconds``."""
         self._check_open()
         self._executor.spin_once(timeout_sec=seconds)
+
+
+def _topic(namespace: str, name: str) -> str:
+    """``name`` relative (the node's namespace: ``/``) or under ``namespace``."""
+    return f'{namespace.rstrip("/")}/{name}' if namespace else name

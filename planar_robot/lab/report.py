@@ -1,8 +1,10 @@
 """The demo's report: ``report.json`` (every number) and ``report.md`` (the same, readable).
 
 The report is a dictionary: ``created``, ``run_dir`` and ``scenarios`` (name -> the entry
-``analysis.analyse`` made). Each analysis has a markdown section (``SECTIONS``) and summary
-lines for the end of the run (``SUMMARIES``); an analysis without them is in the JSON only.
+``analysis.analyse`` made; with several robots, each robot's analyses are in its entry under
+``robots``, name -> entry, and the markdown has a subsection per robot). Each analysis has a
+markdown section (``SECTIONS``) and summary lines for the end of the run (``SUMMARIES``); an
+analysis without them is in the JSON only.
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-__all__ = ['SECTIONS', 'SUMMARIES', 'fmt_pose', 'render_markdown', 'summary', 'write']
+__all__ = ['SECTIONS', 'SUMMARIES', 'figure_paths', 'fmt_pose', 'render_markdown', 'summary',
+           'write']
 
 Entry = dict[str, Any]
 """One scenario's entry of the report."""
@@ -210,13 +213,25 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
             lines.append(f'- actions: `{_rel(s["actions_file"], run_dir)}` '
                          f'(speedup {s["speedup"]:g}x)')
         lines.append('')
-        for analysis in s.get('analyses', ()):
-            if analysis in SECTIONS:
-                lines += SECTIONS[analysis](s)
+        robots = s.get('robots', {})
+        if not robots:
+            lines += _analysis_sections(s)
+        for robot, r in robots.items():
+            mirrored = ' mirrored (wheels swapped)' if r['mirrored'] else ''
+            lines += [f'### {robot}', '', f'Namespace `{r["namespace"]}`, frames '
+                      f'`{r["frame_prefix"]}*`, from {fmt_pose(r["initial_pose"])}; the '
+                      f'actions{mirrored}.', '']
+            lines += [f'- {what}: `{_rel(r[key], run_dir)}`'
+                      for what, key in (('parameters', 'params_file'),
+                                        ('actions', 'actions_file')) if key in r]
+            lines.append('')
+            lines += _analysis_sections(r, s.get('analyses', ()))
         lines += ['| topic | type | messages |', '|---|---|---:|']
         lines += [f'| `{t}` | `{s["types"][t]}` | {n} |' for t, n in s['counts'].items()]
         lines += ['', 'Figures:', '']
         lines += [f'- {fig}: `{_rel(p, run_dir)}`' for fig, p in s['figures'].items()]
+        for robot, r in robots.items():
+            lines += [f'- {robot} {fig}: `{_rel(p, run_dir)}`' for fig, p in r['figures'].items()]
         lines.append('')
     bag = next(iter(report['scenarios'].values()))['bag']
     lines += ['## Look at the bags', '',
@@ -227,15 +242,39 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
     return '\n'.join(lines)
 
 
+def _analysis_sections(entry: Entry, analyses: Sequence[str] | None = None) -> list[str]:
+    """The markdown of each analysis of ``entry`` (a scenario's, or one robot's of it)."""
+    lines: list[str] = []
+    for analysis in entry.get('analyses', ()) if analyses is None else analyses:
+        if analysis in SECTIONS:
+            lines += SECTIONS[analysis](entry)
+    return lines
+
+
 def summary(report: dict[str, Any]) -> list[str]:
-    """The lines the demo prints at the end: each analysis's figures, then the bag."""
+    """The lines the demo prints at the end: each analysis's figures, then the bag.
+
+    Several robots: each robot's lines, named ``<scenario>/<robot>``.
+    """
     lines: list[str] = []
     for name, s in report['scenarios'].items():
-        for analysis in s.get('analyses', ()):
-            if analysis in SUMMARIES:
-                lines += SUMMARIES[analysis](name, s)
+        entries = {f'{name}/{robot}': r for robot, r in s.get('robots', {}).items()} or {name: s}
+        for label, entry in entries.items():
+            for analysis in s.get('analyses', ()):
+                if analysis in SUMMARIES:
+                    lines += SUMMARIES[analysis](label, entry)
         lines.append(f'{name}: bag {s["bag"]}')
     return lines
+
+
+def figure_paths(report: dict[str, Any]) -> list[str]:
+    """Every figure file of the report (each robot's too), sorted, once each."""
+    paths = set()
+    for s in report['scenarios'].values():
+        paths |= set(s['figures'].values())
+        for r in s.get('robots', {}).values():
+            paths |= set(r['figures'].values())
+    return sorted(paths)
 
 
 def write(report: dict[str, Any], run_dir: Path) -> tuple[Path, Path]:

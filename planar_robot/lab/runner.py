@@ -11,12 +11,23 @@ finds them; ``planar_robot.processes``):
    for two ``wheel_cmd`` subscribers (the simulator and the recorder); the run waits for it
    to finish plus ``settle`` s of odometry; then for ``min_clouds`` clouds, if any;
 3. stops everything (SIGINT, the recorder first) and checks every exit status.
+
+Several robots (``RunOptions.robots``, ``fleet``): robot k's nodes and driver run in
+``/robot<k>`` with a parameters file of their own (``<run>/params/<scenario>_robot<k>.yaml``)
+and its actions (``<scenario>_robot<k>_actions.yaml``), logs in
+``<run>/logs/<scenario>/robot<k>/``; the one recorder waits for every robot's topics; the run
+waits for every driver and for every robot's odometry and clouds.
+
+Live (``RunOptions.live_port``): ``foxglove_server`` starts beside the recorder, the run waits
+for its ready line and says the URL to open; the drivers then also wait for its
+``wheel_cmd`` subscription (it subscribes to every topic), so the recorder is never the one
+left out. It stops with the rest.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 import signal
 import sys
@@ -26,13 +37,18 @@ from typing import IO
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.actions import load_actions, speed_up, write_actions
 from planar_robot.lab.errors import DemoError
+from planar_robot.lab.fleet import Robot, fleet, write_params
 from planar_robot.lab.monitor import Monitor
-from planar_robot.lab.scenario import Scenario
+from planar_robot.lab.scenario import Scenario, default_config_dir
 from planar_robot.processes import Process, domain_env
 
-__all__ = ['RECORDER', 'Progress', 'Run', 'RunOptions', 'run_scenario', 'wait_until']
+__all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RobotRun', 'Run', 'RunOptions',
+           'run_scenario', 'wait_until']
 
 RECORDER = 'bag_record'
+LIVE = 'foxglove_server'
+LAYOUT = 'foxglove_layout.json'
+"""The Foxglove layout in the config folder."""
 STARTUP_TIMEOUT = 30.0
 """s for the recorder to subscribe to a scenario's topics (process start + discovery)."""
 CLEAN_EXITS = (0, -signal.SIGINT)
@@ -45,6 +61,22 @@ class RunOptions:
 
     speedup: float = 1.0
     """Each action this many times faster for 1/speedup of its time (scenarios that drive)."""
+    robots: int = 1
+    """Robots per scenario (``fleet``); 1: the scenario as configured."""
+    live_port: int | None = None
+    """Run ``foxglove_server`` on this port beside each scenario; None: not."""
+
+
+@dataclass
+class RobotRun:
+    """One robot of a run: what it drove and the files it was given."""
+
+    robot: Robot
+    actions: Array | None = None
+    """(K, 3) actions its driver was given (sped up), None without a driver."""
+    actions_file: Path | None = None
+    params_file: Path | None = None
+    """Its parameters file (several robots); None: the scenario's files (one robot)."""
 
 
 @dataclass
@@ -61,6 +93,20 @@ class Run:
     """(K, 3) actions the driver was given (sped up), None without a driver."""
     actions_file: Path | None = None
     exits: dict[str, int] = field(default_factory=dict)
+    robots: list[RobotRun] = field(default_factory=list)
+    """Every robot (one when alone); ``actions`` / ``actions_file`` are the first's."""
+    live_url: str = ''
+    """The Foxglove URL the run offered ('' without ``live_port``)."""
+
+    @property
+    def robot(self) -> Robot:
+        """The (first) robot: the one of a ``for_robot`` view, the scenario's when alone."""
+        return self.robots[0].robot if self.robots else fleet(self.scenario)[0]
+
+    def for_robot(self, robot: RobotRun) -> Run:
+        """This run seen as ``robot``'s alone (its actions): what an analysis of it gets."""
+        return replace(self, actions=robot.actions, actions_file=robot.actions_file,
+                       robots=[robot])
 
 
 class Progress:
@@ -99,36 +145,52 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
     """Record one scenario through the live nodes; return where everything went."""
     tag = scenario.name
     run = Run(scenario, domain_id, run_dir / 'bags' / tag, run_dir / 'logs' / tag,
-              speedup=options.speedup if scenario.driver else 1.0)
+              speedup=options.speedup if scenario.driver else 1.0,
+              robots=[RobotRun(robot) for robot in fleet(scenario, options.robots)])
     run.bag.parent.mkdir(parents=True, exist_ok=True)
+    _prepare(run, run_dir / 'params', options)
     env = domain_env(domain_id)
     started = time.monotonic()
     say(f'{tag}: {scenario.description} (ROS_DOMAIN_ID={domain_id}, loopback only)')
+    if len(run.robots) > 1:
+        for r in run.robots:
+            say(f'{tag}: {r.robot.describe()}')
     children: list[Process] = []
-    with Monitor(domain_id) as monitor:
+    with Monitor(domain_id, [r.robot.namespace for r in run.robots]) as monitor:
         try:
             children.append(Process(
                 RECORDER, ['-o', str(run.bag), '--polling-interval', '0.1',
                            '--status-interval', '60', '-x', '^/parameter_events$'],
                 env, run.log_dir, log_name=f'{RECORDER}.log'))
-            for name in scenario.nodes:
-                children.append(Process(name, scenario.ros_args(), env, run.log_dir,
-                                        log_name=f'{name}.log'))
+            live = None
+            if options.live_port is not None:
+                live = _start_live(options.live_port, env, run.log_dir)
+                children.append(live)
+            for r in run.robots:
+                for name in scenario.nodes:
+                    children.append(Process(name, _node_args(run, r), env,
+                                            run.log_dir / r.robot.name, log_name=f'{name}.log',
+                                            label=r.robot.label(name)))
             say(f'{tag}: started {", ".join(c.name for c in children)}; logs in {run.log_dir}')
-            topics = set(scenario.topics)
+            if live is not None:
+                run.live_url = _wait_live(monitor, children, live)
+                say(f'{tag}: open Foxglove -> {run.live_url} (layout: {_layout(scenario)})')
+            topics = sorted({r.robot.topic(t) for r in run.robots for t in scenario.topics})
             wait_until(monitor, children,
-                       lambda: monitor.subscribed_topics(RECORDER, scenario.topics) == topics,
+                       lambda: monitor.subscribed_topics(RECORDER, topics) == set(topics),
                        STARTUP_TIMEOUT,
-                       f'the recorder to subscribe to {" ".join(scenario.topics)}')
-            say(f'{tag}: recording {" ".join(scenario.topics)} to {run.bag}')
+                       f'the recorder to subscribe to {" ".join(topics)}')
+            say(f'{tag}: recording {" ".join(topics)} to {run.bag}')
             if scenario.driver:
-                _drive(run, monitor, children, env, say)
+                _drive(run, monitor, children, env, say, live is not None)
             if scenario.min_clouds:
                 first = monitor.clouds
                 wait_until(monitor, children,
                            lambda: monitor.clouds - first >= scenario.min_clouds,
-                           STARTUP_TIMEOUT, f'{scenario.min_clouds} clouds')
-                say(f'{tag}: {monitor.clouds - first} clouds published while recording')
+                           STARTUP_TIMEOUT, f'{scenario.min_clouds} clouds'
+                           + (' from every robot' if len(run.robots) > 1 else ''))
+                say(f'{tag}: {monitor.clouds - first} clouds published while recording'
+                    + (' (the fewest of a robot)' if len(run.robots) > 1 else ''))
         finally:
             # The recorder first, while everything is live; then the nodes.
             for child in children:
@@ -144,35 +206,111 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
     return run
 
 
-def _drive(run: Run, monitor: Monitor, children: list[Process], env: dict[str, str],
-           say: Progress) -> None:
-    """Start the driver with the (sped-up) actions; wait for it and ``settle`` s of odom."""
+def _prepare(run: Run, params_dir: Path, options: RunOptions) -> None:
+    """Each robot's (sped-up) actions and, with several robots, its parameters file."""
     scenario, speedup = run.scenario, run.speedup
-    assert scenario.actions_file is not None  # Scenario.load: a driver has its actions
-    source = scenario.actions_file
-    actions = load_actions(source)
-    if speedup != 1.0:
-        actions = speed_up(actions, speedup)
-    run.actions = actions
-    run.actions_file = write_actions(
-        run.bag.parent.parent / 'params' / f'{scenario.name}_actions.yaml', actions,
-        f'{source} sped up {speedup:g}x (the same arcs in 1/{speedup:g} of the time)')
-    total = float(actions[:, 2].sum())
-    overrides = scenario.driver_overrides(recorded=True, actions_file=run.actions_file)
-    args = [*scenario.ros_args()]
-    for key, value in overrides.items():
-        args += ['-p', f'{key}:={value}']
-    driver = Process(scenario.driver, args, env, run.log_dir, log_name=f'{scenario.driver}.log')
-    children.append(driver)
-    say(f'{scenario.name}: {scenario.driver} drives {len(actions)} actions, {total:g} s '
-        f'(speedup {speedup:g}x) from {run.actions_file}')
-    wait_until(monitor, children, lambda: driver.exited() is not None,
-               total + STARTUP_TIMEOUT, f'{scenario.driver} to finish', (scenario.driver,))
+    actions = None
+    if scenario.driver:
+        assert scenario.actions_file is not None  # Scenario.load: a driver has its actions
+        actions = load_actions(scenario.actions_file)
+        if speedup != 1.0:
+            actions = speed_up(actions, speedup)
+    several = len(run.robots) > 1
+    for r in run.robots:
+        tag = f'{scenario.name}_{r.robot.name}' if several else scenario.name
+        extra: dict[str, dict[str, object]] = {}
+        if actions is not None:
+            r.actions = r.robot.actions(actions)
+            r.actions_file = write_actions(
+                params_dir / f'{tag}_actions.yaml', r.actions,
+                f'{scenario.actions_file} sped up {speedup:g}x (the same arcs in '
+                f'1/{speedup:g} of the time)' + ('; left and right wheels swapped (mirrored)'
+                                                 if r.robot.mirrored else ''))
+            extra[scenario.driver] = _driver_overrides(run, r, options.live_port is not None)
+        if several:
+            nodes = [*scenario.nodes, *([scenario.driver] if scenario.driver else [])]
+            r.params_file = write_params(params_dir / f'{tag}.yaml', scenario, r.robot, nodes,
+                                         extra)
+    run.actions, run.actions_file = run.robots[0].actions, run.robots[0].actions_file
+
+
+def _driver_overrides(run: Run, r: RobotRun, live: bool) -> dict[str, object]:
+    """The driver's actions file and the ``wheel_cmd`` subscribers it waits for.
+
+    The simulator and the recorder; with ``live``, ``foxglove_server`` too (it subscribes to
+    every topic: two of three could otherwise be the simulator and the server).
+    """
+    overrides = run.scenario.driver_overrides(recorded=True, actions_file=r.actions_file)
+    if live:
+        overrides['min_subscribers'] += 1
+    return overrides
+
+
+def _node_args(run: Run, r: RobotRun) -> list[str]:
+    """``--ros-args`` of a robot's node: the scenario's files, or its namespace and file."""
+    if r.params_file is None:
+        return run.scenario.ros_args()
+    return ['--ros-args', '-r', f'__ns:={r.robot.namespace}', '--params-file',
+            str(r.params_file)]
+
+
+def _drive(run: Run, monitor: Monitor, children: list[Process], env: dict[str, str],
+           say: Progress, live: bool = False) -> None:
+    """Start each robot's driver with its actions; wait for them and ``settle`` s of odom."""
+    scenario = run.scenario
+    drivers = []
+    for r in run.robots:
+        assert r.actions is not None and r.actions_file is not None  # _prepare
+        args = _node_args(run, r)
+        if r.params_file is None:  # one robot: the overrides on the command line
+            for key, value in _driver_overrides(run, r, live).items():
+                args += ['-p', f'{key}:={value}']
+        driver = Process(scenario.driver, args, env, run.log_dir / r.robot.name,
+                         log_name=f'{scenario.driver}.log', label=r.robot.label(scenario.driver))
+        drivers.append(driver)
+        children.append(driver)
+        total = float(r.actions[:, 2].sum())
+        say(f'{scenario.name}: {driver.name} drives {len(r.actions)} actions, {total:g} s '
+            f'(speedup {run.speedup:g}x) from {r.actions_file}')
+    names = tuple(d.name for d in drivers)
+    longest = max(float(r.actions[:, 2].sum()) for r in run.robots if r.actions is not None)
+    wait_until(monitor, children, lambda: all(d.exited() is not None for d in drivers),
+               longest + STARTUP_TIMEOUT, f'{" and ".join(names)} to finish', names)
     until = monitor.now_ns() + round(scenario.settle * SECOND_NS)
 
     def settled() -> bool:
         return monitor.last_odom_ns is not None and monitor.last_odom_ns >= until
 
     wait_until(monitor, children, settled, STARTUP_TIMEOUT,
-               f'{scenario.settle:g} s of odometry after the last action', (scenario.driver,))
-    say(f'{scenario.name}: {scenario.driver} finished; robot at rest')
+               f'{scenario.settle:g} s of odometry after the last action', names)
+    say(f'{scenario.name}: {" and ".join(names)} finished; '
+        + ('every robot' if len(drivers) > 1 else 'robot') + ' at rest')
+
+
+def _layout(scenario: Scenario) -> Path:
+    """The Foxglove layout: the scenario's config folder's, else the installed one."""
+    path = scenario.params_file.parent / LAYOUT
+    return path if path.is_file() else default_config_dir() / LAYOUT
+
+
+def _start_live(port: int, env: dict[str, str], log_dir: Path) -> Process:
+    """``foxglove_server`` on ``port`` (loopback) in the scenario's domain."""
+    from planar_robot.nodes.foxglove_server import server_args
+
+    return Process(LIVE, server_args(port, '127.0.0.1'), env, log_dir, log_name=f'{LIVE}.log')
+
+
+def _wait_live(monitor: Monitor, children: Sequence[Process], live: Process) -> str:
+    """Wait for ``foxglove_server``'s ready line; the URL it says (a port in use: it exits 2)."""
+    from planar_robot.nodes.foxglove_server import READY_PATTERN
+
+    url: list[str] = []
+
+    def ready() -> bool:
+        found = READY_PATTERN.search(live.output)
+        if found:
+            url.append(found.group(1))
+        return bool(found)
+
+    wait_until(monitor, children, ready, STARTUP_TIMEOUT, f'{LIVE} to listen')
+    return url[0]
