@@ -101,12 +101,14 @@ class Robot:
             out['initial_pose'] = list(self.pose)
         return out
 
-    def describe(self) -> str:
-        """One line: name, namespace, start pose, which actions."""
+    def describe(self, drives: bool = True) -> str:
+        """One line: name, namespace, start pose and, if ``drives``, which actions."""
         x, y, th = self.pose
-        actions = 'the actions mirrored' if self.mirrored else 'the actions'
-        return (f'{self.name or "robot"} in {self.namespace or "/"} from ({x:.3f} m, {y:.3f} m, '
-                f'{th:.3f} rad), {actions}')
+        actions = ''
+        if drives:
+            actions = ', the actions mirrored' if self.mirrored else ', the actions'
+        return (f'{self.name or "robot"} in {self.namespace or "/"} at ({x:.3f} m, {y:.3f} m, '
+                f'{th:.3f} rad){actions}')
 
 
 def start_pose(scenario: Scenario) -> Array:
@@ -151,8 +153,9 @@ def write_params(path: str | os.PathLike[str], scenario: Scenario, robot: Robot,
     """Write ``params_document`` to ``path`` (``--params-file``); the path."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    head = (f'# {robot.describe()}: the parameters of scenario {scenario.name!r} '
-            f'({scenario.robot_file.name}, {scenario.params_file.name}) for {robot.namespace}\n')
+    head = (f'# {robot.describe(bool(scenario.driver))}: the parameters of scenario '
+            f'{scenario.name!r} ({scenario.robot_file.name}, {scenario.params_file.name}) for '
+            f'{robot.namespace}\n')
     out.write_text(head + yaml.safe_dump(params_document(scenario, robot, nodes, extra),
                                          default_flow_style=None, sort_keys=False),
                    encoding='utf-8')

@@ -217,10 +217,12 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
         if not robots:
             lines += _analysis_sections(s)
         for robot, r in robots.items():
-            mirrored = ' mirrored (wheels swapped)' if r['mirrored'] else ''
+            actions = ('' if 'actions_file' not in r else
+                       '; the actions mirrored (wheels swapped)' if r['mirrored'] else
+                       '; the actions')
             lines += [f'### {robot}', '', f'Namespace `{r["namespace"]}`, frames '
-                      f'`{r["frame_prefix"]}*`, from {fmt_pose(r["initial_pose"])}; the '
-                      f'actions{mirrored}.', '']
+                      f'`{r["frame_prefix"]}*`, starting at {fmt_pose(r["initial_pose"])}'
+                      f'{actions}.', '']
             lines += [f'- {what}: `{_rel(r[key], run_dir)}`'
                       for what, key in (('parameters', 'params_file'),
                                         ('actions', 'actions_file')) if key in r]

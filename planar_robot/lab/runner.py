@@ -154,7 +154,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
     say(f'{tag}: {scenario.description} (ROS_DOMAIN_ID={domain_id}, loopback only)')
     if len(run.robots) > 1:
         for r in run.robots:
-            say(f'{tag}: {r.robot.describe()}')
+            say(f'{tag}: {r.robot.describe(bool(scenario.driver))}')
     children: list[Process] = []
     with Monitor(domain_id, [r.robot.namespace for r in run.robots]) as monitor:
         try:

@@ -7,6 +7,10 @@ deserializer (not ``bagdata``), the closed form with the lab's own formulas (the
 step, the mount composed by hand, each beam at ``angle_min + i * angle_increment``, each ray
 cast with Cramer's rule) from the config files' numbers. Each figure of the report is
 recomputed from the bag and must match it (both ways: a report saying 0.0 fails).
+
+Two shorter runs of locomotion alone (16x): ``--robots 2`` (each robot's own topics, frames,
+actions and closed form in one bag) and ``--live`` (a client of the Foxglove WebSocket
+protocol connects while it runs and gets ``/odom``, the bag's own bytes).
 """
 
 from __future__ import annotations
@@ -16,8 +20,10 @@ import json
 import math
 import os
 from pathlib import Path
+import socket
 import subprocess
 import sys
+import threading
 from typing import Any
 
 from mcap.reader import make_reader
@@ -29,10 +35,12 @@ from rosbags.typesys import Stores, get_typestore
 import yaml
 
 from planar_robot import kinematics, se2
-from planar_robot.lab import demo, plot_bag
+from planar_robot.lab import demo, plot_bag, report
 from planar_robot.lab.monitor import Monitor
 from planar_robot.processes import claim_domain_id
 from planar_robot.room import load_room
+from planar_robot.testing.fixtures import wait_for
+from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
 
 SPEEDUP = 4.0
 MAX_FRAMES = 12
@@ -668,7 +676,192 @@ def test_plot_bag_renders_a_demo_bag_again(lab_run: dict[str, Any], tmp_path: Pa
     assert {'clouds.png', 'motion.gif'} <= {p.name for p in (tmp_path / 's').iterdir()}
 
 
+# -- several robots: lab_demo --robots 2 (locomotion only, 16x) ---------------------------------
+
+
+FLEET_SPEEDUP = 16.0
+ROBOT_NAMES = ['robot1', 'robot2']
+
+
+@pytest.fixture(scope='module')
+def fleet_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    run_dir = tmp_path_factory.mktemp('fleet') / 'run'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'planar_robot.lab.demo', '--out', str(run_dir), '--scenario',
+         'locomotion', '--robots', '2', '--locomotion-speedup', str(FLEET_SPEEDUP),
+         '--max-frames', '4'], env=env, capture_output=True, text=True, timeout=DEMO_TIMEOUT)
+    assert proc.returncode == 0, f'demo failed:\n{proc.stdout}\n{proc.stderr}'
+    return {'dir': run_dir, 'stdout': proc.stdout,
+            'report': json.loads((run_dir / 'report.json').read_text()),
+            'markdown': (run_dir / 'report.md').read_text(),
+            'msgs': _messages(run_dir / 'bags' / 'locomotion')}
+
+
+def _fleet() -> dict[str, tuple[list[float], np.ndarray]]:
+    """Each robot's start pose and actions, as the README says.
+
+    robot1 at the scenario's pose with its actions; robot2 1 m to its left, wheels swapped.
+    """
+    x, y, th = _params('locomotion.yaml', 'diffdrive_sim')['initial_pose']
+    fast = _lab_actions() * [FLEET_SPEEDUP, FLEET_SPEEDUP, 1.0 / FLEET_SPEEDUP]
+    return {'robot1': ([x, y, th], fast),
+            'robot2': ([x - math.sin(th), y + math.cos(th), th], fast[:, [1, 0, 2]])}
+
+
+def test_two_robots_share_one_bag_with_their_own_topics_and_frames(
+        fleet_run: dict[str, Any]) -> None:
+    msgs = fleet_run['msgs']
+    topics = {t for t, _, _ in msgs}
+    for name in ROBOT_NAMES:
+        assert {f'/{name}/odom', f'/{name}/wheel_cmd', f'/{name}/joint_states'} <= topics
+    assert '/tf' in topics and not {'/odom', '/wheel_cmd', '/joint_states'} & topics
+    links = {(tr.header.frame_id, tr.child_frame_id)
+             for t, _, m in msgs if t == '/tf' for tr in m.transforms}
+    assert links == {(f'{n}/odom', f'{n}/base_link') for n in ROBOT_NAMES}
+    for name in ROBOT_NAMES:
+        odom = [m for t, _, m in msgs if t == f'/{name}/odom']
+        assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {
+            (f'{name}/odom', f'{name}/base_link')}
+    # Each drove its own actions: robot2's wheel commands are robot1's, wheels swapped.
+    first = {n: next(m for t, _, m in msgs if t == f'/{n}/wheel_cmd') for n in ROBOT_NAMES}
+    assert list(first['robot1'].name) == list(first['robot2'].name)
+    assert_allclose(first['robot2'].velocity, first['robot1'].velocity[::-1], rtol=0, atol=0)
+    assert first['robot1'].velocity[0] != first['robot1'].velocity[1]
+    assert fleet_run['report']['scenarios']['locomotion']['counts'] == dict(
+        Counter(t for t, _, _ in msgs))
+
+
+@pytest.mark.parametrize('name', ROBOT_NAMES)
+def test_each_robot_ends_at_its_own_closed_form(fleet_run: dict[str, Any], name: str) -> None:
+    msgs, pose0, actions = fleet_run['msgs'], *_fleet()[name]
+    sep = _params('robot.yaml', 'diffdrive_sim')['wheel_separation']
+    odom = sorted((m for t, _, m in msgs if t == f'/{name}/odom'), key=_stamp)
+    t0 = min(_stamp(m) for t, _, m in msgs if t == f'/{name}/wheel_cmd')
+    t = (np.array([_stamp(m) for m in odom]) - t0) / 1e9
+    xy = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for m in odom])
+    yaw = np.array([_yaw(m.pose.pose.orientation) for m in odom])
+    assert t[0] < 0.0 < actions[:, 2].sum() < t[-1], 'the bag must cover rest, motion, rest'
+    expected = _lab_pose_at(pose0, actions, sep, t)
+    assert_allclose(xy, expected[:, :2], atol=EXACT, rtol=0)
+    assert_allclose(_wrap(yaw - expected[:, 2]), 0.0, atol=EXACT, rtol=0)
+    final = _lab_boundaries(pose0, actions, sep)[-1]
+    assert_allclose([*xy[-1], yaw[-1]], final, atol=EXACT, rtol=0)
+    # The report's entry for this robot: its namespace, pose, actions and final pose.
+    entry = fleet_run['report']['scenarios']['locomotion']['robots'][name]
+    assert (entry['namespace'], entry['frame_prefix']) == (f'/{name}', f'{name}/')
+    assert_allclose(entry['initial_pose'], pose0, rtol=0, atol=0)
+    assert entry['mirrored'] == (name == 'robot2')
+    assert_allclose(entry['actions'], actions, rtol=0, atol=0)
+    fp = entry['final_pose']
+    last = odom[-1].pose.pose
+    assert fp['measured'][:2] == [last.position.x, last.position.y]
+    assert_allclose(fp['closed_form'], final, rtol=0, atol=SAME)
+    assert fp['error']['distance'] <= EXACT and abs(fp['error']['dtheta']) <= EXACT
+    assert entry['trajectory']['t0_ns'] == t0 and entry['trajectory']['poses'] == len(odom)
+    assert (f'locomotion/{name}: final pose {report.fmt_pose(fp["measured"])}, closed form '
+            f'{report.fmt_pose(fp["closed_form"])}') in fleet_run['stdout']
+    assert f'### {name}' in fleet_run['markdown']
+
+
+def test_two_robots_figures_each_and_all(fleet_run: dict[str, Any]) -> None:
+    s = fleet_run['report']['scenarios']['locomotion']
+    assert set(s['figures']) == {'trajectories'}
+    figs = [Path(s['figures']['trajectories'])]
+    for name in ROBOT_NAMES:
+        entry = s['robots'][name]['figures']
+        assert set(entry) == {'trajectory', 'motion'}
+        assert {Path(p).name for p in entry.values()} == {f'{name}_trajectory.png',
+                                                           f'{name}_motion.gif'}
+        figs += [Path(p) for p in entry.values()]
+    assert figs[0].name == 'trajectories.png'
+    for path in figs:
+        assert path.parent == fleet_run['dir'] / 'figures'
+        assert f'`figures/{path.name}`' in fleet_run['markdown']
+        with Image.open(path) as im:
+            pixels = np.asarray(im.convert('RGB'))
+        assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 20, f'{path.name} looks blank'
+
+
+# -- live: lab_demo --live ---------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return int(s.getsockname()[1])
+
+
+def test_live_demo_serves_the_graph_to_a_foxglove_client(tmp_path: Path) -> None:
+    port, run_dir = _free_port(), tmp_path / 'run'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'planar_robot.lab.demo', '--out', str(run_dir), '--scenario',
+         'locomotion', '--locomotion-speedup', str(FLEET_SPEEDUP), '--max-frames', '2',
+         '--live', '--live-port', str(port)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    stdout = proc.stdout
+    assert stdout is not None
+    reader = threading.Thread(target=lambda: lines.extend(iter(stdout.readline, '')),
+                              daemon=True)
+    reader.start()
+    url = f'ws://127.0.0.1:{port}'
+    try:
+        wait_for(lambda: any(f'open Foxglove -> {url}' in line for line in lines)
+                 or proc.poll() is not None, DEMO_TIMEOUT)
+        assert proc.poll() is None, ''.join(lines)
+        with FoxgloveClient(url) as client:
+            channel = client.channel('/odom')
+            assert channel['schemaName'] == 'nav_msgs/msg/Odometry'
+            client.subscribe(channel['id'])
+            client.wait(lambda: len(client.received('/odom')) >= 10, 30.0)
+            received = client.received('/odom')
+        assert proc.wait(DEMO_TIMEOUT) == 0, ''.join(lines)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    reader.join(5.0)
+    out = ''.join(lines)
+    assert 'foxglove_layout.json' in out
+    # What the viewer got is what DDS carried: the bag's own bytes for the same stamps.
+    bag: dict[int, bytes] = {}
+    for path in sorted((run_dir / 'bags' / 'locomotion').glob('*.mcap')):
+        with path.open('rb') as fh:
+            for _, _, message in make_reader(fh).iter_messages(topics=['/odom']):
+                bag[_stamp(STORE.deserialize_cdr(message.data, 'nav_msgs/msg/Odometry'))] = (
+                    message.data)
+    decoded = [(decode_with_schema(channel, m.data), m.data) for m in received]
+    assert {(o.header.frame_id, o.child_frame_id) for o, _ in decoded} == {('odom', 'base_link')}
+    shared = [(o, raw) for o, raw in decoded if _stamp(o) in bag]
+    assert shared, 'no message the viewer got is in the bag'
+    assert all(bag[_stamp(o)] == raw for o, raw in shared)
+    # The server's wheel_cmd subscription took nothing from the bag: the closed form still holds.
+    final = json.loads((run_dir / 'report.json').read_text())['scenarios']['locomotion'][
+        'final_pose']
+    assert final['error']['distance'] <= EXACT and abs(final['error']['dtheta']) <= EXACT
+    assert 'serving /odom' in (run_dir / 'logs' / 'locomotion' / 'foxglove_server.log').read_text()
+
+
+def test_live_port_in_use_exits_2_before_anything_starts(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert demo.main(['--live', '--live-port', str(port), '--out',
+                          str(tmp_path / 'run')]) == 2
+    assert capsys.readouterr().err == (
+        f'lab_demo: error: --live-port {port} is in use on 127.0.0.1 (another foxglove_server '
+        'or foxglove_bridge?); choose another with --live-port N\n')
+    assert not (tmp_path / 'run').exists()
+
+
 @pytest.mark.parametrize(('argv', 'needle'), [
+    (['--robots', '0'], '--robots must be in 1..8, got 0'),
+    (['--robots', '9'], '--robots must be in 1..8, got 9'),
+    (['--live', '--live-port', '0'], '--live-port must be in 1..65535, got 0'),
     (['--locomotion-speedup', '0'], '--locomotion-speedup must be in (0, 16]'),
     (['--locomotion-speedup', 'nan'], '--locomotion-speedup must be in (0, 16]'),
     (['--max-frames', '1'], '--max-frames must be >= 2'),
