@@ -101,8 +101,9 @@ def test_node_params_robot_file_then_the_scenario() -> None:
 def test_launch_file_runs_what_the_config_says(name: str) -> None:
     launch, raw = _launch_module(), _section(name)
     steps = launch.plan(ROOT, name, record=True, bag='/tmp/b')
-    assert steps[0] == {'executable': 'bag_record', 'parameters': [],
+    assert steps[0] == {'executable': 'bag_record', 'namespace': '', 'parameters': [],
                         'arguments': ['-o', '/tmp/b']}
+    assert {step['namespace'] for step in steps} == {''}
     names = [s['executable'] for s in steps[1:]]
     assert names == raw['nodes'] + ([raw['driver']] if raw['driver'] else [])
     files = [str(CONFIG / 'robot.yaml'), str(CONFIG / f'{name}.yaml')]
