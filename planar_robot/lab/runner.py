@@ -175,7 +175,8 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
             if live is not None:
                 run.live_url = _wait_live(monitor, children, live)
                 say(f'{tag}: open Foxglove -> {run.live_url} (layout: {_layout(scenario)})')
-            topics = sorted({r.robot.topic(t) for r in run.robots for t in scenario.topics})
+            topics = list(dict.fromkeys(r.robot.topic(t) for r in run.robots
+                                        for t in scenario.topics))  # in order, once each
             wait_until(monitor, children,
                        lambda: monitor.subscribed_topics(RECORDER, topics) == set(topics),
                        STARTUP_TIMEOUT,
