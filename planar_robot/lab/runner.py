@@ -61,6 +61,10 @@ CLOCK_RATE = 250.0
 """/clock messages per wall second at most (each advances factor / rate s)."""
 DEFAULT_LEAD = 0.5
 """drive_script's default ``lead_time`` (s), when the scenario's files do not set one."""
+DEFAULT_DELAY = 0.5
+"""drive_script's default ``start_delay`` (s)."""
+END_MARGIN = 0.1
+"""s of sim time the clock runs past ``settle`` before it stops (a driven scenario)."""
 SIM_TIME = ('-p', 'use_sim_time:=true', '-p', 'command_lockstep:=true')
 """Every node's arguments on the clock (only ``diffdrive_sim`` has ``command_lockstep``)."""
 LIVE = 'foxglove_server'
@@ -243,12 +247,32 @@ def _clock_args(run: Run, factor: float) -> list[str]:
     """``sim_clock``'s arguments: paused at 0, ``factor``, the gates (see the module doc)."""
     scenario = run.scenario
     gates = [f'{r.robot.topic("/odom")}:{ODOM_LEAD:g}' for r in run.robots]
-    if scenario.driver:
-        lead = float(scenario.node_params(scenario.driver).get('lead_time', DEFAULT_LEAD))
+    args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
+            '-p', f'max_rate:={CLOCK_RATE!r}']
+    end = _end_s(run)
+    if end is not None:
+        params = scenario.node_params(scenario.driver)
+        lead = float(params.get('lead_time', DEFAULT_LEAD))
         gates += [f'{r.robot.topic("/wheel_cmd")}:{-lead / 2:g}' for r in run.robots]
-    return ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
-            '-p', f'max_rate:={CLOCK_RATE!r}',
-            '-p', 'keep_up_with:=[' + ', '.join(repr(g) for g in gates) + ']']
+        args += ['-p', f'duration:={end!r}']
+    return [*args, '-p', 'keep_up_with:=[' + ', '.join(repr(g) for g in gates) + ']']
+
+
+def _end_s(run: Run) -> float | None:
+    """Where a driven scenario's clock stops, s (None: no driver).
+
+    The drivers' start (the paused clock's 0 plus ``start_delay``), the longest drive,
+    ``settle`` and ``END_MARGIN``.
+
+    So the run ends at the same sim time at any factor (what the robot did at rest, what the
+    laser saw meanwhile: the same).
+    """
+    scenario = run.scenario
+    if not scenario.driver:
+        return None
+    start = float(scenario.node_params(scenario.driver).get('start_delay', DEFAULT_DELAY))
+    longest = max(float(r.actions[:, 2].sum()) for r in run.robots if r.actions is not None)
+    return start + longest + scenario.settle + END_MARGIN
 
 
 def _start_clock(run: Run, monitor: Monitor, children: list[Process], say: Progress) -> None:
@@ -332,16 +356,20 @@ def _drive(run: Run, monitor: Monitor, children: list[Process], env: dict[str, s
                f'the first command of {" and ".join(names)}')
     _start_clock(run, monitor, children, say)
     longest = max(float(r.actions[:, 2].sum()) for r in run.robots if r.actions is not None)
+    ended = (*names, CLOCK)  # the clock stops (exit 0) at its end
     wait_until(monitor, children, lambda: all(d.exited() is not None for d in drivers),
                longest / max(run.real_time_factor, 1.0) + STARTUP_TIMEOUT,
-               f'{" and ".join(names)} to finish', names)
-    until = monitor.now_ns() + round(scenario.settle * SECOND_NS)
+               f'{" and ".join(names)} to finish', ended)
+    end = _end_s(run)
+    assert end is not None
+    until = min(monitor.now_ns() + round(scenario.settle * SECOND_NS),
+                round((end - END_MARGIN) * SECOND_NS))
 
     def settled() -> bool:
         return monitor.last_odom_ns is not None and monitor.last_odom_ns >= until
 
     wait_until(monitor, children, settled, STARTUP_TIMEOUT,
-               f'{scenario.settle:g} s of odometry after the last action', names)
+               f'{scenario.settle:g} s of odometry after the last action', ended)
     say(f'{scenario.name}: {" and ".join(names)} finished; '
         + ('every robot' if len(drivers) > 1 else 'robot') + ' at rest')
 
