@@ -12,12 +12,13 @@ finds them; ``planar_robot.processes``):
    fast, not what happens);
 1. ``bag_record`` into ``<run>/bags/<scenario>``; then the scenario's nodes, each given
    ``--params-file robot.yaml --params-file <scenario>.yaml``;
-2. once the recorder is subscribed to the scenario's topics: the driver, if any, with its
-   actions (sped up ``speedup`` times: the same arcs) written to ``<run>/params/``; it waits
-   for its ``wheel_cmd`` subscribers (the simulator, the recorder, the clock's gate and the
-   monitor) and picks its start on the paused clock; once every driver's first command is
-   out the clock starts (without a driver: at once); the run waits for the drivers to
-   finish plus ``settle`` s of odometry (sim time); then for ``min_clouds`` clouds, if any;
+2. with them the driver, if any, with its actions (sped up ``speedup`` times: the same
+   arcs) written to ``<run>/params/``; it waits for its ``wheel_cmd`` subscribers (the
+   simulator, the recorder, the clock's gate and the monitor) and picks its start on the
+   paused clock. Once the recorder is subscribed to the scenario's topics and every driver's
+   first command is out, the clock starts (without a driver: once the recorder is); the run
+   waits for the drivers to finish plus ``settle`` s of odometry (sim time; the clock stops
+   there, ``_end_s``); then for ``min_clouds`` clouds, if any;
 3. stops everything (SIGINT, the recorder first) and checks every exit status.
 
 Several robots (``RunOptions.robots``, ``fleet``): robot k's nodes and driver run in
@@ -202,6 +203,10 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                                             label=r.robot.label(name)))
             children.append(Process(CLOCK, _clock_args(run, options.real_time_factor), env,
                                     run.log_dir, log_name=f'{CLOCK}.log'))
+            # The drivers at once: each waits for every wheel_cmd subscriber (the recorder's
+            # among them) and picks its start on the paused clock.
+            drivers = (_start_drivers(run, children, env, say, live is not None)
+                       if scenario.driver else [])
             say(f'{tag}: started {", ".join(c.name for c in children)}; logs in {run.log_dir}')
             if live is not None:
                 run.live_url = _wait_live(monitor, children, live)
@@ -213,8 +218,8 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                        STARTUP_TIMEOUT,
                        f'the recorder to subscribe to {" ".join(topics)}')
             say(f'{tag}: recording {" ".join(topics)} to {run.bag}')
-            if scenario.driver:
-                _drive(run, monitor, children, env, say, live is not None)
+            if drivers:
+                _drive(run, monitor, children, drivers, say)
             else:
                 _start_clock(run, monitor, children, say)
             if scenario.min_clouds:
@@ -332,9 +337,9 @@ def _node_args(run: Run, r: RobotRun) -> list[str]:
             str(r.params_file)]
 
 
-def _drive(run: Run, monitor: Monitor, children: list[Process], env: dict[str, str],
-           say: Progress, live: bool = False) -> None:
-    """Start each robot's driver with its actions; wait for them and ``settle`` s of odom."""
+def _start_drivers(run: Run, children: list[Process], env: dict[str, str], say: Progress,
+                   live: bool = False) -> list[Process]:
+    """Start each robot's driver with its actions (they wait for their subscribers)."""
     scenario = run.scenario
     drivers = []
     for r in run.robots:
@@ -350,6 +355,13 @@ def _drive(run: Run, monitor: Monitor, children: list[Process], env: dict[str, s
         total = float(r.actions[:, 2].sum())
         say(f'{scenario.name}: {driver.name} drives {len(r.actions)} actions, {total:g} s '
             f'(speedup {run.speedup:g}x) from {r.actions_file}')
+    return drivers
+
+
+def _drive(run: Run, monitor: Monitor, children: list[Process], drivers: list[Process],
+           say: Progress) -> None:
+    """Start the clock once every driver is out; wait for them and ``settle`` s of odom."""
+    scenario = run.scenario
     names = tuple(d.name for d in drivers)
     # Their starts are picked on the paused clock: the same stamps at any factor.
     wait_until(monitor, children, lambda: monitor.wheel_cmds > 0, STARTUP_TIMEOUT,
