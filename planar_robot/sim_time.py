@@ -19,7 +19,7 @@ showed then, from the ``/clock`` messages seen with their receive times: how ``b
 
 from __future__ import annotations
 
-from bisect import bisect_right
+from bisect import bisect_left, bisect_right
 from collections import deque
 from dataclasses import dataclass
 import math
@@ -174,6 +174,11 @@ class SimTimeline:
             return self._sim[-1]
         k = bisect_right(self._wall, wall_ns) - 1
         return None if k < 0 else self._sim[k]
+
+    def wall_at(self, sim_ns: int) -> int | None:
+        """The wall time the clock first showed ``sim_ns`` or later (None: not yet)."""
+        k = bisect_left(self._sim, sim_ns)
+        return None if k == len(self._sim) else self._wall[k]
 
     def forget(self, before_wall_ns: int) -> None:
         """Drop the samples older than the one in effect at ``before_wall_ns``."""

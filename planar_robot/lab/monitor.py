@@ -14,6 +14,7 @@ from types import TracebackType
 from typing import Any
 
 from planar_robot._typing import stamp_to_ns
+from planar_robot.sim_time import SimTimeline, header_stamp_ns
 
 __all__ = ['Monitor']
 
@@ -30,8 +31,10 @@ class Monitor:
         self.domain_id = domain_id
         self.sim_time = sim_time
         self._cmds = dict.fromkeys(tuple(namespaces), 0)
-        self._cmd_wall: list[float] = []
-        """Wall (monotonic) times of the first and the latest wheel command (any robot), s."""
+        self._cmd_stamps: list[int] = []
+        """The first and the last wheel command stamps (any robot), ns."""
+        self._clock = SimTimeline()
+        """/clock as this node received it (wall -> sim), for the drive's wall time."""
         self.namespaces = tuple(namespaces)
         """The robots' namespaces ('': the one robot, topics ``odom`` and ``cloud``)."""
         self._clouds = dict.fromkeys(self.namespaces, 0)
@@ -48,9 +51,11 @@ class Monitor:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
         from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState, PointCloud2
         from std_srvs.srv import SetBool
 
+        from planar_robot.bag.recorder import CLOCK_READER
         from planar_robot.qos import COMMAND, SENSOR, STATE
 
         self._context = Context()
@@ -71,6 +76,9 @@ class Monitor:
                 self._node.create_subscription(JointState, _topic(ns, 'wheel_cmd'),
                                                self._cmd_callback(ns), COMMAND, raw=True)
             self._pause = self._node.create_client(SetBool, f'{CLOCK_NODE}/set_paused')
+            if self.sim_time:
+                self._node.create_subscription(Clock, '/clock', self._on_clock, CLOCK_READER,
+                                               raw=True)
         except BaseException:
             self.close()
             raise
@@ -115,9 +123,13 @@ class Monitor:
     def _cmd_callback(self, ns: str) -> Callable[[bytes], None]:
         def on_cmd(raw: bytes) -> None:
             self._cmds[ns] += 1
-            now = time.monotonic()
-            self._cmd_wall = [self._cmd_wall[0] if self._cmd_wall else now, now]
+            stamp = header_stamp_ns(raw)
+            first, last = self._cmd_stamps or (stamp, stamp)
+            self._cmd_stamps = [min(first, stamp), max(last, stamp)]
         return on_cmd
+
+    def _on_clock(self, raw: bytes, info: dict[str, Any]) -> None:
+        self._clock.add(info.get('received_timestamp') or time.time_ns(), header_stamp_ns(raw))
 
     @property
     def wheel_cmds(self) -> int:
@@ -126,8 +138,14 @@ class Monitor:
 
     @property
     def drive_wall_s(self) -> float | None:
-        """Wall time from the first to the latest wheel command received, s (None: none)."""
-        return self._cmd_wall[1] - self._cmd_wall[0] if self._cmd_wall else None
+        """Wall time the clock took from the first to the last wheel command's stamp, s.
+
+        None before both came (or without a clock).
+        """
+        if not self._cmd_stamps:
+            return None
+        first, last = (self._clock.wall_at(s) for s in self._cmd_stamps)
+        return None if first is None or last is None else (last - first) / 1e9
 
     def clock_ready(self) -> bool:
         """Whether ``sim_clock``'s pause service is up."""

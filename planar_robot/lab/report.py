@@ -210,8 +210,9 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
                   f'ran in {s["wall_s"]:.1f} s wall time)',
                   f'- clock: `sim_clock` at real_time_factor {s["real_time_factor"]:g}: '
                   f'{s["sim_s"]:.2f} s of sim time in {s["wall_s"]:.2f} s of wall time'
-                  + (f'; the drive (first to last wheel command) took {s["drive_wall_s"]:.3f} s '
-                     'of wall time' if s.get('drive_wall_s') is not None else ''),
+                  + (f'; the drive (the clock from the first to the last wheel command '
+                     f'stamp) took {s["drive_wall_s"]:.3f} s of wall time'
+                     if s.get('drive_wall_s') is not None else ''),
                   f'- logs: `{_rel(s["logs"], run_dir)}`']
         if 'actions_file' in s:
             lines.append(f'- actions: `{_rel(s["actions_file"], run_dir)}` '

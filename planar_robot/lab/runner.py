@@ -5,16 +5,16 @@ processes from the installed executables (``lib/planar_robot/<exe>``, found as `
 finds them; ``planar_robot.processes``):
 
 0. ``sim_clock``, paused at 0 s, at ``real_time_factor``: every node runs with
-   ``use_sim_time:=true`` (``diffdrive_sim`` in ``command_lockstep``) and the recorder with
-   ``--use-sim-time``. The clock keeps up with each robot's ``odom`` (at most ``ODOM_LEAD``
-   s ahead of its newest odometry) and, while a driver runs, stays half its ``lead_time``
-   behind its newest wheel command: a run is the same at any factor (the factor is how
-   fast, not what happens);
+   ``use_sim_time:=true`` and the recorder with ``--use-sim-time``. The clock keeps up with
+   each robot's ``odom`` (at most ``ODOM_LEAD`` s ahead of its newest odometry), and
+   ``diffdrive_sim`` runs in ``command_lockstep``: while a driver publishes, its odometry
+   waits at the newest command received. So every command is applied at its stamp and a
+   run is the same at any factor (the factor is how fast, not what happens);
 1. ``bag_record`` into ``<run>/bags/<scenario>``; then the scenario's nodes, each given
    ``--params-file robot.yaml --params-file <scenario>.yaml``;
 2. with them the driver, if any, with its actions (sped up ``speedup`` times: the same
    arcs) written to ``<run>/params/``; it waits for its ``wheel_cmd`` subscribers (the
-   simulator, the recorder, the clock's gate and the monitor) and picks its start on the
+   simulator, the recorder and the monitor) and picks its start on the
    paused clock. Once the recorder is subscribed to the scenario's topics and every driver's
    first command is out, the clock starts (without a driver: once the recorder is); the run
    waits for the drivers to finish plus ``settle`` s of odometry (sim time; the clock stops
@@ -58,16 +58,20 @@ RECORDER = 'bag_record'
 CLOCK = 'sim_clock'
 ODOM_LEAD = 0.5
 """s of sim time the clock may run ahead of the newest odometry (of each robot)."""
+LOOK_AHEAD = 3.0
+"""diffdrive_sim's ``look_ahead`` on the clock (s): in lockstep its clock may trail the
+driver's by up to ``ODOM_LEAD`` plus a tick, so a command sent ``lead_time`` ahead can be
+stamped up to about ``lead_time + ODOM_LEAD`` past its now."""
 CLOCK_RATE = 250.0
 """/clock messages per wall second at most (each advances factor / rate s)."""
-DEFAULT_LEAD = 0.5
-"""drive_script's default ``lead_time`` (s), when the scenario's files do not set one."""
 DEFAULT_DELAY = 0.5
 """drive_script's default ``start_delay`` (s)."""
 END_MARGIN = 0.1
 """s of sim time the clock runs past ``settle`` before it stops (a driven scenario)."""
-SIM_TIME = ('-p', 'use_sim_time:=true', '-p', 'command_lockstep:=true')
-"""Every node's arguments on the clock (only ``diffdrive_sim`` has ``command_lockstep``)."""
+SIM_TIME = ('-p', 'use_sim_time:=true', '-p', 'command_lockstep:=true', '-p',
+            f'look_ahead:={LOOK_AHEAD!r}')
+"""Every node's arguments on the clock (only ``diffdrive_sim`` has ``command_lockstep`` and
+``look_ahead``)."""
 LIVE = 'foxglove_server'
 LAYOUT = 'foxglove_layout.json'
 """The Foxglove layout in the config folder."""
@@ -201,8 +205,9 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                     children.append(Process(name, [*_node_args(run, r), *SIM_TIME], env,
                                             run.log_dir / r.robot.name, log_name=f'{name}.log',
                                             label=r.robot.label(name)))
-            children.append(Process(CLOCK, _clock_args(run, options.real_time_factor), env,
-                                    run.log_dir, log_name=f'{CLOCK}.log'))
+            clock = Process(CLOCK, _clock_args(run, options.real_time_factor), env, run.log_dir,
+                            log_name=f'{CLOCK}.log')
+            children.append(clock)
             # The drivers at once: each waits for every wheel_cmd subscriber (the recorder's
             # among them) and picks its start on the paused clock.
             drivers = (_start_drivers(run, children, env, say, live is not None)
@@ -230,7 +235,9 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                            + (' from every robot' if len(run.robots) > 1 else ''))
                 say(f'{tag}: {monitor.clouds - first} clouds published while recording'
                     + (' (the fewest of a robot)' if len(run.robots) > 1 else ''))
-            run.sim_s = monitor.now_ns() / SECOND_NS
+            end = _end_s(run)
+            at_end = end is not None and clock.exited() == 0  # it stops there
+            run.sim_s = end if at_end else monitor.now_ns() / SECOND_NS
             run.drive_wall_s = monitor.drive_wall_s
         finally:
             # The recorder first, while everything is live; then the nodes.
@@ -250,15 +257,11 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
 
 def _clock_args(run: Run, factor: float) -> list[str]:
     """``sim_clock``'s arguments: paused at 0, ``factor``, the gates (see the module doc)."""
-    scenario = run.scenario
     gates = [f'{r.robot.topic("/odom")}:{ODOM_LEAD:g}' for r in run.robots]
     args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
             '-p', f'max_rate:={CLOCK_RATE!r}']
     end = _end_s(run)
     if end is not None:
-        params = scenario.node_params(scenario.driver)
-        lead = float(params.get('lead_time', DEFAULT_LEAD))
-        gates += [f'{r.robot.topic("/wheel_cmd")}:{-lead / 2:g}' for r in run.robots]
         args += ['-p', f'duration:={end!r}']
     return [*args, '-p', 'keep_up_with:=[' + ', '.join(repr(g) for g in gates) + ']']
 
@@ -322,8 +325,8 @@ def _driver_overrides(run: Run, r: RobotRun, live: bool) -> dict[str, object]:
     every topic: two of three could otherwise be the simulator and the server).
     """
     overrides = run.scenario.driver_overrides(recorded=True, actions_file=r.actions_file)
-    # ... and the clock's gate and the monitor: both see the first command.
-    overrides['min_subscribers'] += 2
+    # ... and the monitor (it starts the clock once it sees the first command).
+    overrides['min_subscribers'] += 1
     if live:
         overrides['min_subscribers'] += 1
     return overrides

@@ -63,10 +63,11 @@ from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import ClockChange, JumpThreshold, TimeJump
+from rclpy.clock import Clock, ClockChange, ClockType, JumpThreshold, TimeJump
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Empty
@@ -96,6 +97,8 @@ from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
 MAX_RATE = 10_000.0
+HOLD_RETRY = 0.005
+"""s of wall time between two looks while odometry waits for a command (lockstep)."""
 MAX_CATCH_UP = 10_000
 """Most grid samples one tick publishes after a simulated clock jumped ahead."""
 DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
@@ -186,6 +189,7 @@ class DiffDriveSim(Node):
         self._warn = ThrottledWarnings(self.get_logger())
         self._last: DriveState | None = None
         """The last state published (stamps only increase)."""
+        self._retry: Timer | None = None
         self._newest_cmd_ns: int | None = None
         """Stamp of the newest stamped command accepted (``command_lockstep``)."""
         # As tf2_ros' Buffer does: a clock jumping back (or changing source) is reported by the
@@ -326,7 +330,10 @@ class DiffDriveSim(Node):
         if self.get_clock().ros_time_is_active:
             period = self._period_ns
             newest = self._newest_cmd_ns
-            if self._holding and newest is not None and newest < now and self._driven():
+            held = self._holding and newest is not None and newest < now and self._driven()
+            self._hold_retry(held)
+            if held:
+                assert newest is not None
                 now = newest  # a later command may be on its way: wait for it
             grid = now - now % period
             if grid <= after and self._last is not None:
@@ -345,6 +352,18 @@ class DiffDriveSim(Node):
             self.publish(self._model.state_at(stamp))
             after = stamp
         self._model.forget(after)
+
+    def _hold_retry(self, held: bool) -> None:
+        """While held, look again every ``HOLD_RETRY`` s of wall time.
+
+        A held clock (a gate on odom) would otherwise never fire the tick timer again.
+        """
+        if held and self._retry is None:
+            self._retry = self.create_timer(HOLD_RETRY, self.publish_state,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        elif not held and self._retry is not None:
+            self.destroy_timer(self._retry)
+            self._retry = None
 
     def _driven(self) -> bool:
         """Whether stamped commands (wheel_cmd, cmd_vel) have a publisher now."""
