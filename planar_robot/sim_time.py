@@ -10,7 +10,8 @@ a command it has not seen). A gate is held only while its topic has publishers.
 
 Whenever the clock is held back (paused, gated, at its end), the pacing starts again from
 where it stands: the factor is a maximum, the clock never races to make up lost time.
-Factor 0: as fast as the gates allow (one step per publish without a gate).
+Factor 0: as fast as the gates allow (each publish goes to the gates' limit; one step per
+publish without a gate).
 
 ``SimTimeline`` maps a wall time (a message's DDS receive time) to the sim time the clock
 showed then, from the ``/clock`` messages seen with their receive times: how ``bag_record
@@ -132,6 +133,8 @@ class ClockPacer:
         wall0, sim0 = self._anchor
         if self.factor > 0.0:
             target = sim0 + int((wall_ns - wall0) * self.factor)
+        elif limit_ns is not None:  # as fast as the gates allow: straight to the limit
+            target = limit_ns
         else:
             target = self.now_ns + self.step_ns
         target = self.start_ns + (target - self.start_ns) // self.step_ns * self.step_ns

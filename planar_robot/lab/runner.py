@@ -56,8 +56,12 @@ __all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RobotRun', 'Run', 'RunOpti
 
 RECORDER = 'bag_record'
 CLOCK = 'sim_clock'
-ODOM_LEAD = 0.5
-"""s of sim time the clock may run ahead of the newest odometry (of each robot)."""
+ODOM_LEAD = 0.3
+"""s of sim time the clock may run ahead of the newest odometry (of each robot): below the
+``wait_timeout`` (0.5 s) the scan nodes wait for the frame chain with."""
+CLOUD_LEAD = 0.3
+"""s of sim time the clock may run ahead of the newest cloud (scenarios that record clouds):
+a scan waiting for its frames is never timed out by a clock that ran ahead."""
 LOOK_AHEAD = 3.0
 """diffdrive_sim's ``look_ahead`` on the clock (s): in lockstep its clock may trail the
 driver's by up to ``ODOM_LEAD`` plus a tick, so a command sent ``lead_time`` ahead can be
@@ -235,6 +239,8 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                            + (' from every robot' if len(run.robots) > 1 else ''))
                 say(f'{tag}: {monitor.clouds - first} clouds published while recording'
                     + (' (the fewest of a robot)' if len(run.robots) > 1 else ''))
+                if clock.exited() is None:
+                    monitor.set_paused(True)  # done: time stands still while all stops
             end = _end_s(run)
             at_end = end is not None and clock.exited() == 0  # it stops there
             run.sim_s = end if at_end else monitor.now_ns() / SECOND_NS
@@ -258,6 +264,8 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
 def _clock_args(run: Run, factor: float) -> list[str]:
     """``sim_clock``'s arguments: paused at 0, ``factor``, the gates (see the module doc)."""
     gates = [f'{r.robot.topic("/odom")}:{ODOM_LEAD:g}' for r in run.robots]
+    if '/cloud' in run.scenario.topics:
+        gates += [f'{r.robot.topic("/cloud")}:{CLOUD_LEAD:g}' for r in run.robots]
     args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
             '-p', f'max_rate:={CLOCK_RATE!r}']
     end = _end_s(run)

@@ -43,6 +43,8 @@ from planar_robot.testing.fixtures import wait_for
 from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
 
 SPEEDUP = 4.0
+FACTOR = 20.0
+"""The demo's --real-time-factor here: robot time 20x faster than real time, same results."""
 MAX_FRAMES = 12
 DEMO_TIMEOUT = 150.0
 """s: a hang guard for the subprocess, not a timing claim."""
@@ -70,7 +72,8 @@ def lab_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
     proc = subprocess.run(
         [sys.executable, '-m', 'planar_robot.lab.demo', '--out', str(run_dir),
-         '--locomotion-speedup', str(SPEEDUP), '--max-frames', str(MAX_FRAMES)],
+         '--locomotion-speedup', str(SPEEDUP), '--max-frames', str(MAX_FRAMES),
+         '--real-time-factor', str(FACTOR)],
         env=env, capture_output=True, text=True, timeout=DEMO_TIMEOUT)
     assert proc.returncode == 0, f'demo failed:\n{proc.stdout}\n{proc.stderr}'
     report = json.loads((run_dir / 'report.json').read_text())
@@ -279,6 +282,25 @@ def _locomotion(lab_run: dict[str, Any]) -> dict[str, Any]:
         'pose0': _params('locomotion.yaml', 'diffdrive_sim')['initial_pose'],
         'sep': _params('robot.yaml', 'diffdrive_sim')['wheel_separation'],
     }
+
+
+def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
+    """Each scenario ran on sim_clock: the report says so, the bag's log times are sim time."""
+    s = lab_run['report']['scenarios']['locomotion']
+    assert s['real_time_factor'] == FACTOR
+    # The clock stops at start_delay + the drive (16 s / SPEEDUP) + settle + 0.1 s.
+    end = 0.5 + 16.0 / SPEEDUP + 0.5 + 0.1
+    assert s['sim_s'] == pytest.approx(end, abs=1e-9)
+    assert f'{end:.2f} s of sim time in' in lab_run['markdown']
+    bag = Path(s['bag'])
+    for path in sorted(bag.glob('*.mcap')):
+        with path.open('rb') as fh:
+            for _, channel, message in make_reader(fh).iter_messages():
+                # log times from /clock (a run from 0 s to its end), not the wall clock
+                assert 0 <= message.log_time <= round(end * 1e9), channel.topic
+                if channel.topic == '/odom':  # received once the clock showed its stamp
+                    msg = STORE.deserialize_cdr(message.data, 'nav_msgs/msg/Odometry')
+                    assert message.log_time >= _stamp(msg)
 
 
 def test_trajectory_in_the_bag_is_the_lab_closed_form(lab_run: dict[str, Any]) -> None:
@@ -690,6 +712,7 @@ def fleet_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     proc = subprocess.run(
         [sys.executable, '-m', 'planar_robot.lab.demo', '--out', str(run_dir), '--scenario',
          'locomotion', '--robots', '2', '--locomotion-speedup', str(FLEET_SPEEDUP),
+         '--real-time-factor', str(FACTOR),
          '--max-frames', '4'], env=env, capture_output=True, text=True, timeout=DEMO_TIMEOUT)
     assert proc.returncode == 0, f'demo failed:\n{proc.stdout}\n{proc.stderr}'
     return {'dir': run_dir, 'stdout': proc.stdout,
@@ -863,6 +886,8 @@ def test_live_port_in_use_exits_2_before_anything_starts(
     (['--robots', '9'], '--robots must be in 1..8, got 9'),
     (['--live', '--live-port', '0'], '--live-port must be in 1..65535, got 0'),
     (['--locomotion-speedup', '0'], '--locomotion-speedup must be in (0, 16]'),
+    (['--real-time-factor', '-1'], '--real-time-factor must be in [0, 1000]'),
+    (['--real-time-factor', 'inf'], '--real-time-factor must be in [0, 1000]'),
     (['--locomotion-speedup', 'nan'], '--locomotion-speedup must be in (0, 16]'),
     (['--max-frames', '1'], '--max-frames must be >= 2'),
     (['--scenario', 'nope'],

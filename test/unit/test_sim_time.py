@@ -50,8 +50,9 @@ def test_a_held_clock_does_not_race_to_make_up_the_lost_time() -> None:
 
 def test_factor_zero_steps_as_fast_as_the_gate_allows() -> None:
     pacer = ClockPacer(start_ns=0, step_ns=MS, factor=0.0)
-    assert [pacer.advance(0) for _ in range(3)] == [MS, 2 * MS, 3 * MS]
-    assert pacer.advance(0, limit_ns=3 * MS) == 3 * MS
+    assert [pacer.advance(0) for _ in range(3)] == [MS, 2 * MS, 3 * MS]  # no gate: a step
+    assert pacer.advance(0, limit_ns=3 * MS) == 3 * MS  # held
+    assert pacer.advance(0, limit_ns=500 * MS + 1) == 500 * MS  # to the gate (on the grid)
 
 
 @pytest.mark.parametrize('kwargs', [dict(step_ns=0, factor=1.0), dict(step_ns=1, factor=-1.0),
