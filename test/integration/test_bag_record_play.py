@@ -390,3 +390,33 @@ def test_a_rosbag2_talker_bag_replays_every_message_to_a_running_subscriber(
         assert found, done.stdout
         waits.append(float(found.group(1)))
     print(f'\ntalker bag, 5 runs: 10 of 10 each; waited {waits} s for the match')
+
+
+def test_use_sim_time_logs_each_message_at_the_clock_shown_when_it_came(
+        node: Any, spin: Any, spawn: Any, tmp_path: Path) -> None:
+    """bag_record --use-sim-time: log times from /clock, as rosbag2's flag gives them."""
+    from rosgraph_msgs.msg import Clock
+
+    from planar_robot.qos import CLOCK
+
+    clock = node.create_publisher(Clock, '/clock', CLOCK)
+    value = node.create_publisher(Float64, 'value', COMMAND)
+    bag = tmp_path / 'bag'
+    rec = spawn('bag_record', '-o', str(bag), '--topics', '/value', '--use-sim-time',
+                '--polling-interval', '0.1')
+    wait_for(lambda: value.get_subscription_count() > 0 and clock.get_subscription_count() > 0,
+             STARTUP, spin=spin)
+    sent = []
+    for k, sim_s in enumerate((100.0, 100.25, 250.0)):
+        clock.publish(Clock(clock=adapters.ns_to_stamp(round(sim_s * 1e9))))
+        spin(0.3)  # the clock reaches the recorder before the message does
+        value.publish(Float64(data=float(k)))
+        sent.append(round(sim_s * 1e9))
+        spin(0.3)
+    assert rec.stop() == 0, rec.output
+    logged = []
+    for path in sorted(bag.glob('*.mcap')):
+        with path.open('rb') as fh:
+            logged += [(decode(m.data, 'std_msgs/msg/Float64').data, m.log_time)
+                       for _, _, m in make_reader(fh).iter_messages(log_time_order=True)]
+    assert logged == [(float(k), t) for k, t in enumerate(sent)]
