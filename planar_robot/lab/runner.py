@@ -59,9 +59,12 @@ CLOCK = 'sim_clock'
 ODOM_LEAD = 0.3
 """s of sim time the clock may run ahead of the newest odometry (of each robot): below the
 ``wait_timeout`` (0.5 s) the scan nodes wait for the frame chain with."""
-CLOUD_LEAD = 0.3
-"""s of sim time the clock may run ahead of the newest cloud (scenarios that record clouds):
-a scan waiting for its frames is never timed out by a clock that ran ahead."""
+CLOUD_LEAD = 0.45
+"""s of sim time the clock may run ahead of the newest cloud (scenarios that record clouds).
+Above a scan period plus its sweep (0.1 + 0.1 s: the first scan can be cast and projected
+before the clock is held), below the scan nodes' ``wait_timeout`` (0.5 s): a scan waiting
+for its frames is never timed out by a clock that ran ahead (the clock stays within 0.45 s
+of the scan before it, so within 0.35 s of its own stamp)."""
 LOOK_AHEAD = 3.0
 """diffdrive_sim's ``look_ahead`` on the clock (s): in lockstep its clock may trail the
 driver's by up to ``ODOM_LEAD`` plus a tick, so a command sent ``lead_time`` ahead can be

@@ -225,7 +225,10 @@ class LaserSim(Node):
         if not self.grid.started:
             if not self._connected(now):
                 return
-            self.grid.start(now)
+            # On the clock's 1 / scan_rate grid (k / scan_rate s): the same stamps whatever
+            # the moment the chain appeared (a run on a simulated clock at any pace).
+            period = round(SECOND_NS / self.grid.rate_hz)
+            self.grid.start(-(-now // period) * period)
         due, skipped = self.grid.due(now, self.queue_size)
         if skipped:
             self._warn('skipped', f'the clock leapt {skipped} scan periods ahead: those '

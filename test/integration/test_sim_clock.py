@@ -81,6 +81,7 @@ def test_keep_up_gate_holds_the_clock_at_the_newest_stamp_plus_lead(
     # Paused until the gate has subscribed (a gate acts once its topic is discovered).
     wait_for(lambda: odom.get_subscription_count() > 0, STARTUP, spin=spin)
     publish(1 * S)
+    spin(0.5)  # ... and has it (a gate ahead of its topic acts from its first message)
     set_paused(node, spin, False)
     wait_for(lambda: clock_ns(clocks)[-1] == 1_050_000_000, STARTUP, spin=spin)
     n = len(clocks)
