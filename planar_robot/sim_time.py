@@ -6,8 +6,7 @@ duration``, and never past the lowest *gate*: a topic the clock keeps up with. A
 ``odom:0.05`` holds the clock at most 0.05 s ahead of the newest header stamp seen on
 ``odom`` (the simulator's output: the clock waits for it); ``wheel_cmd:-0.25`` at least
 0.25 s behind the newest command stamp (a driver that sends ahead: the clock never passes
-a command it has not seen). A gate holds only while its topic has publishers (and, with a
-positive lead, once it has sent a message).
+a command it has not seen). A gate holds only while its topic has publishers.
 
 Whenever the clock is held back (paused, gated, at its end), the pacing starts again from
 where it stands: the factor is a maximum, the clock never races to make up lost time.
@@ -53,19 +52,17 @@ class Gate:
     def limit(self, active: bool, now_ns: int) -> int | None:
         """The highest time the clock may publish (None: no limit), ``active``: has publishers.
 
-        Before the topic's first message a negative lead (a topic that must stay ahead of
-        the clock) holds the clock where it stood; a positive one (a topic that follows the
-        clock, and may have nothing to say yet) does not hold it.
+        Before the topic's first message the clock is held where it stood when the
+        publishers appeared, plus a positive lead (so a node that has yet to say something
+        is not outrun: its lead must be long enough for its first message).
         """
         if not active:
             self.since_ns = None
             return None
         if self.newest_ns is None:
-            if self.lead_ns > 0:
-                return None
             if self.since_ns is None:
                 self.since_ns = now_ns
-            return self.since_ns
+            return self.since_ns + max(self.lead_ns, 0)
         return self.newest_ns + self.lead_ns
 
     def saw(self, stamp_ns: int) -> None:

@@ -198,7 +198,17 @@ class Recorder:
 
     def _on_message(self, topic: _Topic, raw: bytes, info: dict[str, Any]) -> None:
         """The executor's callback (the public path): the message that woke the recorder."""
+        self._drain_clock()
         self._write(topic, raw, info)
+
+    def _drain_clock(self) -> None:
+        """Take every /clock message already received (use_sim_time).
+
+        The log times of the messages written next are mapped with them.
+        """
+        if self._clock_sub is not None:
+            while (item := self._take(self._clock_sub)) is not None:
+                self._on_clock(*item)
 
     @staticmethod
     def _take(sub: Subscription) -> tuple[bytes, dict[str, Any]] | None:
@@ -219,9 +229,7 @@ class Recorder:
     def drain_all(self) -> int:
         """Write every message already received by any subscription; return how many."""
         now = time.monotonic()
-        if self._clock_sub is not None:  # the clock first: the messages are mapped with it
-            while (item := self._take(self._clock_sub)) is not None:
-                self._on_clock(*item)
+        self._drain_clock()  # the clock first: the messages are mapped with it
         taken = sum(self._drain(t) for t in self.topics.values())
         if taken:
             self._rate = taken / max(now - self._last_drain, 1e-3)

@@ -59,16 +59,22 @@ CLOCK = 'sim_clock'
 ODOM_LEAD = 0.3
 """s of sim time the clock may run ahead of the newest odometry (of each robot): below the
 ``wait_timeout`` (0.5 s) the scan nodes wait for the frame chain with."""
-CLOUD_LEAD = 0.45
-"""s of sim time the clock may run ahead of the newest cloud (scenarios that record clouds).
-Above a scan period plus its sweep (0.1 + 0.1 s: the first scan can be cast and projected
-before the clock is held), below the scan nodes' ``wait_timeout`` (0.5 s): a scan waiting
-for its frames is never timed out by a clock that ran ahead (the clock stays within 0.45 s
-of the scan before it, so within 0.35 s of its own stamp)."""
 LOOK_AHEAD = 3.0
 """diffdrive_sim's ``look_ahead`` on the clock (s): in lockstep its clock may trail the
 driver's by up to ``ODOM_LEAD`` plus a tick, so a command sent ``lead_time`` ahead can be
 stamped up to about ``lead_time + ODOM_LEAD`` past its now."""
+CLOUD_LEAD = 0.45
+"""s of sim time the clock may run ahead of the newest cloud (scenarios that record clouds).
+Above a scan period plus its sweep (0.1 + 0.1 s: the first scan, at 0.1 s, is cast and
+projected before the clock is held), below the scan nodes' ``wait_timeout`` (0.5 s by
+default): a scan waiting for its frames is never timed out by a clock that ran ahead (the
+clock stays within 0.45 s of the scan before it, so within 0.35 s of its own stamp)."""
+SCAN_WAIT = 5.0
+"""The scan nodes' ``wait_timeout`` on the clock (s of sim time: 1/K of it in wall time at
+factor K, so 0.5 s would be 25 ms at 20x): a node that falls behind on /tf catches up
+instead of dropping scans."""
+SCAN_QUEUE = 100
+"""The scan nodes' ``queue_size`` on the clock (10 s of scans at 10 Hz)."""
 CLOCK_RATE = 250.0
 """/clock messages per wall second at most (each advances factor / rate s)."""
 DEFAULT_DELAY = 0.5
@@ -76,9 +82,10 @@ DEFAULT_DELAY = 0.5
 END_MARGIN = 0.1
 """s of sim time the clock runs past ``settle`` before it stops (a driven scenario)."""
 SIM_TIME = ('-p', 'use_sim_time:=true', '-p', 'command_lockstep:=true', '-p',
-            f'look_ahead:={LOOK_AHEAD!r}')
-"""Every node's arguments on the clock (only ``diffdrive_sim`` has ``command_lockstep`` and
-``look_ahead``)."""
+            f'look_ahead:={LOOK_AHEAD!r}', '-p', f'wait_timeout:={SCAN_WAIT!r}', '-p',
+            f'queue_size:={SCAN_QUEUE}')
+"""Every node's arguments on the clock (``command_lockstep`` and ``look_ahead`` are
+``diffdrive_sim``'s; ``wait_timeout`` and ``queue_size`` the scan nodes')."""
 LIVE = 'foxglove_server'
 LAYOUT = 'foxglove_layout.json'
 """The Foxglove layout in the config folder."""
@@ -232,6 +239,9 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
             say(f'{tag}: recording {" ".join(topics)} to {run.bag}')
             if drivers:
                 _drive(run, monitor, children, drivers, say)
+                wait_until(monitor, children, lambda: clock.exited() is not None,
+                           STARTUP_TIMEOUT, f'{CLOCK} to reach its end',
+                           (*(d.name for d in drivers), CLOCK))
             else:
                 _start_clock(run, monitor, children, say)
             if scenario.min_clouds:

@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
@@ -71,6 +72,8 @@ from planar_robot.room import load_room
 
 DEFAULT_ROOM = 'data/room.yaml'
 MAX_RATE = 1000.0
+WALL_TICK = 0.02
+"""s of wall time between two looks at what is due besides the node clock's timer."""
 RUNTIME = ('range_noise_stddev', 'dropout_probability')
 """The parameters that may change while the node runs."""
 
@@ -152,6 +155,7 @@ class LaserSim(Node):
                 f'{base_frame!r}')
         prefix = declare_frame_prefix(self)
         self.frame_id, base_frame = prefix + self.frame_id, prefix + base_frame
+        self.base_frame = base_frame
         mount_pose = np.asarray(mount, dtype=np.float64)
         require(mount_pose.shape == (3,) and bool(np.all(np.isfinite(mount_pose))), 'mount',
                 f'expected [x, y, yaw], three finite numbers, got {list(mount)}')
@@ -197,6 +201,10 @@ class LaserSim(Node):
                                                          self._started_ns)])
         self.frames = FrameListener(self, self.graph, on_update=self.process)
         self._timer = self.create_timer(1.0 / rate, self.tick)
+        # ... and on the wall clock: a simulated clock held until this node's scans come out
+        # (sim_clock's keep_up_with) fires no timer of its own.
+        self._wall_timer = self.create_timer(WALL_TICK, self.tick,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         s = self.spec
@@ -225,10 +233,13 @@ class LaserSim(Node):
         if not self.grid.started:
             if not self._connected(now):
                 return
-            # On the clock's 1 / scan_rate grid (k / scan_rate s): the same stamps whatever
-            # the moment the chain appeared (a run on a simulated clock at any pace).
+            # On the clock's 1 / scan_rate grid (k / scan_rate s) from the chain's first
+            # sample (or a wait_timeout ago): the same stamps whatever the moment this node
+            # saw it (a run on a simulated clock at any pace).
             period = round(SECOND_NS / self.grid.rate_hz)
-            self.grid.start(-(-now // period) * period)
+            span = self.graph.time_range(self.base_frame)
+            first = now if span is None else max(span[0], now - self.wait_ns)
+            self.grid.start(-(-first // period) * period)
         due, skipped = self.grid.due(now, self.queue_size)
         if skipped:
             self._warn('skipped', f'the clock leapt {skipped} scan periods ahead: those '

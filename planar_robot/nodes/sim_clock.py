@@ -4,7 +4,8 @@ Publishes ``rosgraph_msgs/Clock`` on ``/clock`` (QoS CLOCK) for nodes run with
 ``use_sim_time:=true``: from ``start`` s, ``real_time_factor`` s of sim time per s of wall time
 (0: as fast as the ``keep_up_with`` gates allow), in whole ``step``s, at most ``max_rate``
 messages per wall second (each then advances several steps), until ``start + duration``
-(``duration`` 0: no end), then exits 0. The pacing is ``planar_robot.sim_time.ClockPacer``.
+(``duration`` 0: no end), where it stays ``END_LINGER`` s (republished) and exits 0. The
+pacing is ``planar_robot.sim_time.ClockPacer``.
 
 ``keep_up_with`` (topics whose messages start with a ``std_msgs/Header``): ``'odom:0.05'``
 keeps the clock at most 0.05 s of sim time ahead of the newest ``odom`` stamp, so a simulator
@@ -38,8 +39,11 @@ from planar_robot.nodes.common import Param, declare_all, require, run, spin
 from planar_robot.qos import CLOCK
 from planar_robot.sim_time import ClockPacer, Gate, GateSpecError, header_stamp_ns, parse_gate
 
-REPUBLISH = 0.1
+REPUBLISH = 0.05
 """Seconds of wall time between two messages of a paused or held clock."""
+END_LINGER = 0.5
+"""Seconds of wall time the end time is republished before the node exits (a best-effort
+reader that missed one message still gets it)."""
 PARAMETERS = (
     Param('real_time_factor', 1.0, 'sim seconds per wall second (0 = as fast as the '
           'keep_up_with gates allow)', read_only=True, min_value=0.0, max_value=1e6),
@@ -87,6 +91,7 @@ class SimClock(Node):
         self._pub = self.create_publisher(ClockMsg, '/clock', CLOCK)
         self._last_sent = -1
         self._last_wall = 0.0
+        self._end_wall: float | None = None
         self.create_service(SetBool, '~/set_paused', self.on_set_paused)
         period = max(1.0 / v['max_rate'],
                      v['step'] / v['real_time_factor'] if v['real_time_factor'] else 0.0)
@@ -147,8 +152,11 @@ class SimClock(Node):
             self._pub.publish(ClockMsg(clock=adapters.ns_to_stamp(self.pacer.now_ns)))
             self._last_sent, self._last_wall = self.pacer.now_ns, now
         if self.pacer.finished:
-            self.get_logger().info(f'reached the end, {self.pacer.now_ns / SECOND_NS:g} s')
-            self.exit_status = 0
+            if self._end_wall is None:
+                self._end_wall = now
+                self.get_logger().info(f'reached the end, {self.pacer.now_ns / SECOND_NS:g} s')
+            elif now - self._end_wall >= END_LINGER:
+                self.exit_status = 0
 
     def on_set_paused(self, request: SetBool.Request, response: SetBool.Response,
                       ) -> SetBool.Response:

@@ -69,11 +69,10 @@ def test_gates_hold_ahead_or_behind_the_newest_stamp_while_published() -> None:
         'odom', 50 * MS, '/robot1/wheel_cmd', -250 * MS)
     assert parse_gate('odom').lead_ns == 0
     assert ahead.limit(active=False, now_ns=7 * S) is None  # no publisher: no hold
-    # Publishers but no message yet: a follower (lead > 0) does not hold, a topic that must
-    # lead the clock (lead < 0) holds it where it stood.
-    assert ahead.limit(active=True, now_ns=7 * S) is None
+    # Publishers but no message yet: held where the clock stood (plus a positive lead).
+    assert ahead.limit(active=True, now_ns=7 * S) == 7 * S + 50 * MS
+    assert ahead.limit(active=True, now_ns=8 * S) == 7 * S + 50 * MS
     assert behind.limit(active=True, now_ns=7 * S) == 7 * S
-    assert behind.limit(active=True, now_ns=8 * S) == 7 * S
     ahead.saw(9 * S)
     ahead.saw(8 * S)  # an older stamp does not lower the newest
     behind.saw(10 * S)
