@@ -86,6 +86,8 @@ SIM_TIME = ('-p', 'use_sim_time:=true', '-p', 'command_lockstep:=true', '-p',
             f'queue_size:={SCAN_QUEUE}')
 """Every node's arguments on the clock (``command_lockstep`` and ``look_ahead`` are
 ``diffdrive_sim``'s; ``wait_timeout`` and ``queue_size`` the scan nodes')."""
+DRIVER_SIM_TIME = ('-p', 'use_sim_time:=true')
+"""The driver's (its own ``wait_timeout`` is for its subscribers, in wall time)."""
 LIVE = 'foxglove_server'
 LAYOUT = 'foxglove_layout.json'
 """The Foxglove layout in the config folder."""
@@ -368,7 +370,7 @@ def _start_drivers(run: Run, children: list[Process], env: dict[str, str], say: 
     drivers = []
     for r in run.robots:
         assert r.actions is not None and r.actions_file is not None  # _prepare
-        args = [*_node_args(run, r), *SIM_TIME]
+        args = [*_node_args(run, r), *DRIVER_SIM_TIME]
         if r.params_file is None:  # one robot: the overrides on the command line
             for key, value in _driver_overrides(run, r, live).items():
                 args += ['-p', f'{key}:={value}']
