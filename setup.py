@@ -39,5 +39,8 @@ setup(
             'plot_bag = planar_robot.entry:plot_bag',
             'lab_demo = planar_robot.entry:lab_demo',
         ],
+        # The test helpers as a pytest plugin: pytest loads it from the installed package
+        # (its egg-info's entry_points.txt, also with colcon's --symlink-install).
+        'pytest11': ['planar_robot.testing.plugin = planar_robot.testing.plugin'],
     },
 )

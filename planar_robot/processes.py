@@ -7,7 +7,7 @@ Executables are resolved as ``ros2 run planar_robot NAME`` resolves them (ament 
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 import contextlib
 import fcntl
 import os
@@ -17,7 +17,7 @@ import signal
 import subprocess
 import tempfile
 import time
-from typing import IO
+from typing import IO, Any
 
 PACKAGE = 'planar_robot'
 DOMAIN_IDS = range(1, 101)
@@ -85,6 +85,46 @@ def executable(name: str) -> str:
     if not os.access(path, os.X_OK):
         raise NotInstalledError(f'{path} is not an executable: run `make setup`')
     return str(path)
+
+
+def param_value(value: Any) -> str:
+    """``value`` as the right-hand side of ``-p name:=value`` (YAML, as ``ros2 run`` parses it).
+
+    Booleans become ``true``/``false``, sequences ``[a, b]``, ``inf`` ``.inf``, and a string
+    that YAML would read as another type (``'1.0'``, ``'true'``) is quoted, so it stays a string.
+    In a sequence of numbers with one float the integers are written as floats (``[0, 0.5]``
+    becomes ``[0.0, 0.5]``, a double array: ROS parameters have no mixed arrays).
+    """
+    import yaml
+
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    elif isinstance(value, (list, tuple)):
+        value = list(value)
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        if numbers and any(isinstance(v, float) for v in value):
+            value = [float(v) for v in value]
+    text = yaml.safe_dump(value, default_flow_style=True, width=float('inf')).strip()
+    return text.removesuffix('...').strip()
+
+
+def ros_args(params: Mapping[str, Any] | None = None, remaps: Mapping[str, str] | None = None,
+             namespace: str | None = None, node_name: str | None = None) -> list[str]:
+    """``--ros-args`` for ``params`` (``-p``), ``remaps`` (``-r``), a namespace and a node name.
+
+    Empty when there is nothing to pass. Several ``--ros-args`` sections on one command line
+    are allowed (rcl reads them all), so this can follow arguments that have their own.
+    """
+    args: list[str] = []
+    if namespace is not None:
+        args += ['-r', f'__ns:={namespace}']
+    if node_name is not None:
+        args += ['-r', f'__node:={node_name}']
+    for source, target in (remaps or {}).items():
+        args += ['-r', f'{source}:={target}']
+    for name, value in (params or {}).items():
+        args += ['-p', f'{name}:={param_value(value)}']
+    return ['--ros-args', *args] if args else []
 
 
 def netns_exec(netns: str) -> list[str]:

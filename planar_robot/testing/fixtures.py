@@ -1,12 +1,15 @@
 """pytest fixtures and helpers for integration tests over real DDS.
 
 Every test gets a ROS domain id of its own, claimed with a lock file so concurrent test runs
-on one machine never share one, and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+on one machine never share one, and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. The fixtures
+are registered by the pytest plugin ``planar_robot.testing.plugin`` (entry point
+``planar_robot``), which also attaches the logs of the processes a failing test started.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
+import dataclasses
 from pathlib import Path
 import signal
 import sys
@@ -22,7 +25,28 @@ from planar_robot.processes import (  # noqa: F401 (re-exported for tests)
     claim_domain_id,
     domain_env,
     executable,
+    ros_args,
 )
+
+NOT_NODES = frozenset({'bag_info', 'bag_repair', 'plot_bag', 'lab_demo'})
+"""Executables that are not ROS nodes: ``spawn`` never gives them ``use_sim_time``."""
+
+SIM_CLOCK_NODE = '/sim_clock'
+"""The fully qualified name of the ``sim_clock`` node the ``sim_clock`` fixture starts."""
+
+
+@dataclasses.dataclass
+class TestRun:
+    """What one test started: its processes (logs attached on failure) and its clock."""
+
+    __test__ = False  # not a test class
+
+    processes: list[Process] = dataclasses.field(default_factory=list)
+    sim_clock: SimClock | None = None
+
+
+RUN = pytest.StashKey[TestRun]()
+"""``item.stash[RUN]``: the test's ``TestRun`` (set by the ``spawn`` fixture)."""
 
 
 def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, period: float = 0.01,
@@ -109,8 +133,10 @@ def now_ns(node: Any) -> int:
 
 def start_sim(spawn: Callable[..., Process], node: Any, spin: Callable[[float], None],
               pose: tuple[float, float, float], *params: str,
-              timeout: float = 15.0) -> tuple[Process, list[Any]]:
+              timeout: float = 15.0, **spawn_kwargs: Any) -> tuple[Process, list[Any]]:
     """Start ``diffdrive_sim`` at ``pose`` (plus ``-p`` params); wait for its first odom.
+
+    ``spawn_kwargs`` go to ``spawn`` (``params``, ``remaps``, ``namespace``, ...).
 
     Returns the process and the list the test node's odom messages are appended to.
     """
@@ -122,26 +148,154 @@ def start_sim(spawn: Callable[..., Process], node: Any, spin: Callable[[float], 
     args = ['--ros-args', '-p', f'initial_pose:=[{pose[0]}, {pose[1]}, {pose[2]}]']
     for p in params:
         args += ['-p', p]
-    proc = spawn('diffdrive_sim', *args)
+    proc = spawn('diffdrive_sim', *args, **spawn_kwargs)
     wait_for(lambda: odoms, timeout, spin=spin)
     return proc, odoms
 
 
 @pytest.fixture
-def spawn(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Callable[..., Process]]:
-    """Start package executables (``spawn('diffdrive_sim', '--ros-args', ...)``); stopped after."""
-    started: list[Process] = []
+def spawn(ros_env: dict[str, str], tmp_path: Path,
+          request: pytest.FixtureRequest) -> Iterator[Callable[..., Process]]:
+    """Start package executables as ``ros2 run planar_robot NAME ARGS`` would; stopped after.
 
-    def _spawn(name: str, *args: str, env: dict[str, str] | None = None) -> Process:
-        proc = Process(name, list(args), {**ros_env, **(env or {})}, tmp_path / 'logs')
-        started.append(proc)
+    ``spawn(name, *args, params=None, remaps=None, namespace=None, node_name=None,
+    use_sim_time=None, env=None)``: ``args`` go to the executable as they are (e.g.
+    ``'--ros-args', '-p', 'publish_rate:=20.0'``); ``params`` (``-p``, values written as YAML:
+    ``{'initial_pose': [1.0, 0.0, 0.0]}``), ``remaps`` (``-r from:=to``), ``namespace``
+    (``-r __ns:=``) and ``node_name`` (``-r __node:=``) are appended in one ``--ros-args``
+    section. ``use_sim_time=None`` follows the test: ``true`` once the test has started a
+    ``sim_clock`` (not for the CLIs that are no nodes), else nothing is passed. Each process
+    runs in this test's domain with loopback discovery and logs to a file; the logs are
+    attached to the report of a failing test. At teardown each gets SIGINT (SIGKILL after
+    10 s); an exit status other than 0 or -SIGINT is printed to stderr.
+    """
+    run = TestRun()
+    request.node.stash[RUN] = run
+
+    def _spawn(name: str, *args: str, params: Mapping[str, Any] | None = None,
+               remaps: Mapping[str, str] | None = None, namespace: str | None = None,
+               node_name: str | None = None, use_sim_time: bool | None = None,
+               env: dict[str, str] | None = None) -> Process:
+        if use_sim_time is None and run.sim_clock is not None and name not in NOT_NODES:
+            use_sim_time = True
+        if use_sim_time is not None:
+            params = {'use_sim_time': use_sim_time, **(params or {})}
+        argv = [*args, *ros_args(params, remaps, namespace, node_name)]
+        proc = Process(name, argv, {**ros_env, **(env or {})}, tmp_path / 'logs')
+        run.processes.append(proc)
         return proc
 
     yield _spawn
-    for proc in reversed(started):
+    for proc in reversed(run.processes):
         proc.stop()
         if proc.popen.returncode not in (0, -signal.SIGINT, None):
             sys.stderr.write(f'--- {proc.name} exited {proc.popen.returncode}:\n{proc.output}\n')
+
+
+class SimClock:
+    """A running ``sim_clock`` node (``/clock`` at ``factor`` times real time) and its controls.
+
+    Waits and reads go through the test node, which is on sim time from its start on.
+    """
+
+    def __init__(self, process: Process, node: Any, spin: Callable[[float], None],
+                 factor: float, step: float, start: float) -> None:
+        from std_srvs.srv import SetBool
+
+        self.process = process
+        self.factor = factor
+        self.step = step
+        self.start = start
+        self._node = node
+        self._spin = spin
+        self._set_paused = node.create_client(SetBool, f'{SIM_CLOCK_NODE}/set_paused')
+
+    def _check_running(self) -> None:
+        status = self.process.exited()
+        if status is not None:
+            raise RuntimeError(f'sim_clock exited with status {status}:\n{self.process.tail()}')
+
+    def now_ns(self) -> int:
+        """The sim time the test node has seen last, in nanoseconds."""
+        return self._node.get_clock().now().nanoseconds
+
+    def now(self) -> float:
+        """The sim time the test node has seen last, in seconds."""
+        return self.now_ns() / 1e9
+
+    def wait_ready(self, running: bool, timeout: float) -> None:
+        """Wait until ``~/set_paused`` is there and, if ``running``, sim time has started."""
+
+        def ready() -> bool:
+            self._check_running()
+            if not self._set_paused.service_is_ready():
+                return False
+            return not running or self.now_ns() > round(self.start * 1e9)
+
+        wait_for(ready, timeout, spin=self._spin)
+
+    def wait_until(self, t: float, timeout: float = 30.0) -> float:
+        """Spin the test node until sim time reaches ``t`` s (``timeout`` in wall seconds)."""
+        target = round(t * 1e9)
+
+        def reached() -> bool:
+            self._check_running()
+            return self.now_ns() >= target
+
+        wait_for(reached, timeout, period=0.001, spin=self._spin)
+        return self.now()
+
+    def sleep(self, seconds: float, timeout: float = 30.0) -> float:
+        """Spin the test node for ``seconds`` of sim time; the sim time then."""
+        return self.wait_until(self.now() + seconds, timeout)
+
+    def set_paused(self, paused: bool, timeout: float = 10.0) -> None:
+        """Pause or resume the clock (``~/set_paused``); raises if the node refuses."""
+        from std_srvs.srv import SetBool
+
+        future = self._set_paused.call_async(SetBool.Request(data=paused))
+        wait_for(future.done, timeout, spin=self._spin)
+        response = future.result()
+        if not response.success:
+            raise RuntimeError(f'sim_clock refused set_paused({paused}): {response.message}')
+
+    def pause(self) -> None:
+        self.set_paused(True)
+
+    def resume(self) -> None:
+        self.set_paused(False)
+
+
+@pytest.fixture
+def sim_clock(spawn: Callable[..., Process], node: Any, spin: Callable[[float], None],
+              request: pytest.FixtureRequest) -> Callable[..., SimClock]:
+    """``sim_clock(factor=1.0, step=0.001, start=0.0, duration=0.0, paused=False)``.
+
+    Starts the package's ``sim_clock`` node in this test's domain (``/clock`` at ``factor``
+    times real time, 0 = as fast as possible; ``step`` s of sim time per message), puts the
+    test node on sim time, and makes every later ``spawn`` of a node pass
+    ``use_sim_time:=true``. Returns once the clock's ``~/set_paused`` service is up and (unless
+    ``paused``) the test node has seen sim time pass ``start``. One clock per test.
+    """
+    from rclpy.parameter import Parameter
+
+    run = request.node.stash[RUN]
+
+    def _start(factor: float = 1.0, *, step: float = 0.001, start: float = 0.0,
+               duration: float = 0.0, paused: bool = False, timeout: float = 15.0) -> SimClock:
+        if run.sim_clock is not None:
+            raise RuntimeError('this test has a sim_clock already (one /clock per domain)')
+        params = {'real_time_factor': float(factor), 'step': float(step),
+                  'start': float(start), 'duration': float(duration), 'paused': paused}
+        proc = spawn('sim_clock', params=params, use_sim_time=False,
+                     node_name=SIM_CLOCK_NODE.lstrip('/'), namespace='/')
+        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+        clock = SimClock(proc, node, spin, float(factor), float(step), float(start))
+        run.sim_clock = clock
+        clock.wait_ready(running=not paused, timeout=timeout)
+        return clock
+
+    return _start
 
 
 def frame_publishers(node: Any) -> tuple[Any, Any]:

@@ -16,6 +16,8 @@ from planar_robot.processes import (
     domain_env,
     executable,
     netns_exec,
+    param_value,
+    ros_args,
 )
 
 HOLD = """
@@ -80,3 +82,20 @@ def test_netns_exec_refuses_names_that_are_not_namespaces(name: str) -> None:
 
 def test_netns_exec_is_ip_netns_exec() -> None:
     assert netns_exec('host_a') == ['ip', 'netns', 'exec', 'host_a']
+
+
+@pytest.mark.parametrize(('value', 'text'), [
+    (True, 'true'), (False, 'false'), (3, '3'), (0.5, '0.5'), (-1e-9, '-1.0e-09'),
+    (float('inf'), '.inf'), ('odom', 'odom'), ('1.0', "'1.0'"), ('true', "'true'"), ('', "''"),
+    ([1.0, 2.0, -0.785], '[1.0, 2.0, -0.785]'), ((0, 0.5), '[0.0, 0.5]'), ([1, 2], '[1, 2]'),
+    ([True, False], '[true, false]'), (['a', 'b c'], '[a, b c]'), (Path('/x/y z'), '/x/y z'),
+])
+def test_param_values_are_written_as_ros2_run_reads_them(value: object, text: str) -> None:
+    assert param_value(value) == text
+
+
+def test_ros_args_namespace_name_remaps_then_params() -> None:
+    assert ros_args({'a': 1.0, 'b': True}, {'odom': '/r1/odom'}, '/robot1', 'sim') == [
+        '--ros-args', '-r', '__ns:=/robot1', '-r', '__node:=sim', '-r', 'odom:=/r1/odom',
+        '-p', 'a:=1.0', '-p', 'b:=true']
+    assert ros_args() == [] and ros_args({}, {}) == []

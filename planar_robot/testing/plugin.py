@@ -1,0 +1,67 @@
+"""The pytest plugin of planar_robot (a ``pytest11`` entry point named after this module).
+
+Installed with the package, it is loaded by every pytest run in an environment that has
+planar_robot (``source setup.bash``, or a ROS workspace's ``install/setup.bash``); with
+``PYTEST_DISABLE_PLUGIN_AUTOLOAD=1`` load it with ``-p planar_robot.testing.plugin``. The
+entry point has the module's name, so ``-p planar_robot.testing.plugin`` or a conftest's
+``pytest_plugins = ['planar_robot.testing.plugin']`` next to it registers it once, not twice
+(``-p no:planar_robot.testing.plugin`` turns it off). It provides the
+fixtures of ``planar_robot.testing.fixtures`` (``domain_id``, ``ros_env``, ``ros_context``,
+``node``, ``spin``, ``spawn``, ``sim_clock``; helpers ``wait_for``, ``collect``, ...), keeps DDS
+discovery on loopback, and attaches the logs of the processes a failing test started to
+its report.
+"""
+
+from __future__ import annotations
+
+import os
+
+# DDS stays on loopback in every test run, before anything can import rclpy (this module is
+# imported while pytest loads its plugins, before conftest files and test modules).
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+from collections.abc import Iterator  # noqa: E402
+
+import pytest  # noqa: E402
+
+from planar_robot.processes import Process  # noqa: E402
+from planar_robot.testing.fixtures import (  # noqa: E402, F401 (fixtures registered from here)
+    RUN,
+    domain_id,
+    node,
+    ros_context,
+    ros_env,
+    sim_clock,
+    spawn,
+    spin,
+)
+
+LOG_CHARS = 20_000
+"""At most this many characters of each process's log (its end) go into a report."""
+
+
+def _log_section(proc: Process) -> tuple[str, str]:
+    """A report section: the (end of the) log of ``proc``, titled with its state and path."""
+    status = proc.exited()
+    state = 'running' if status is None else f'exit status {status}'
+    text = proc.output
+    if len(text) > LOG_CHARS:
+        text = f'[... {len(text) - LOG_CHARS} characters cut]\n' + text[-LOG_CHARS:]
+    title = f'log of {proc.name} (pid {proc.popen.pid}, {state}; {proc.log_path})'
+    return title, text or '(no output)'
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Iterator[None]:
+    """A failing test's report gets the log of every process its ``spawn`` started."""
+    outcome = yield
+    report = outcome.get_result()
+    run = item.stash.get(RUN, None)
+    if run is None or not report.failed or item.stash.get(_ATTACHED, False):
+        return
+    item.stash[_ATTACHED] = True  # once per test: setup/call, or teardown if only it failed
+    for proc in run.processes:
+        report.sections.append(_log_section(proc))
+
+
+_ATTACHED = pytest.StashKey[bool]()
