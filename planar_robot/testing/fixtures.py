@@ -167,7 +167,7 @@ def spawn(ros_env: dict[str, str], tmp_path: Path,
     ``sim_clock`` (not for the CLIs that are no nodes), else nothing is passed. Each process
     runs in this test's domain with loopback discovery and logs to a file; the logs are
     attached to the report of a failing test. At teardown each gets SIGINT (SIGKILL after
-    10 s); an exit status other than 0 or -SIGINT is printed to stderr.
+    10 s); an exit status other than 0 or -SIGINT is printed to stderr with the log's end.
     """
     run = TestRun()
     request.node.stash[RUN] = run
@@ -189,7 +189,8 @@ def spawn(ros_env: dict[str, str], tmp_path: Path,
     for proc in reversed(run.processes):
         proc.stop()
         if proc.popen.returncode not in (0, -signal.SIGINT, None):
-            sys.stderr.write(f'--- {proc.name} exited {proc.popen.returncode}:\n{proc.output}\n')
+            sys.stderr.write(f'--- {proc.name} exited {proc.popen.returncode} '
+                             f'(log: {proc.log_path}):\n{proc.tail()}\n')
 
 
 class SimClock:
