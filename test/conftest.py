@@ -16,8 +16,9 @@ def pytest_configure(config: pytest.Config) -> None:
     plugin = sys.modules.get('planar_robot.testing.plugin')
     if plugin is None or not config.pluginmanager.is_registered(plugin):
         raise pytest.UsageError(
-            'the planar_robot pytest plugin is not loaded: run `make setup` and '
-            '`source setup.bash` (with PYTEST_DISABLE_PLUGIN_AUTOLOAD set, add `-p planar_robot.testing.plugin`)')
+            'the planar_robot pytest plugin is not loaded: run `make setup` and `source '
+            'setup.bash` (with PYTEST_DISABLE_PLUGIN_AUTOLOAD set, add '
+            '`-p planar_robot.testing.plugin`)')
     config.addinivalue_line('markers', 'slow: long-running (make reliability)')
     config.addinivalue_line(
         'markers', 'realtime: measures wall-clock rates or latency; `make test` runs these '
