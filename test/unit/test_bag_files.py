@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 import shutil
 import time
+from typing import Any
 
 from mcap.reader import make_reader
 from mcap.records import Message
@@ -140,11 +141,13 @@ def test_mcap_reader_validates_crcs_and_decodes_from_the_schema_alone(tmp_path: 
         assert reader.get_header().profile == 'ros2'
         summary = reader.get_summary()
         assert summary is not None and summary.chunk_indexes
+        stores: dict[int, Any] = {}  # schema id -> a type store knowing that schema only
         for schema, channel, message in reader.iter_messages(log_time_order=True):
             assert schema.encoding == 'ros2msg' and channel.message_encoding == 'cdr'
-            store = get_typestore(Stores.EMPTY)
-            store.register(get_types_from_msg(schema.data.decode(), schema.name))
-            store.deserialize_cdr(message.data, schema.name)  # the schema alone decodes it
+            if schema.id not in stores:
+                stores[schema.id] = get_typestore(Stores.EMPTY)
+                stores[schema.id].register(get_types_from_msg(schema.data.decode(), schema.name))
+            stores[schema.id].deserialize_cdr(message.data, schema.name)  # the schema alone
             got.setdefault(channel.topic, []).append(message.data)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     assert got == sent
