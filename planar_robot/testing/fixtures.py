@@ -200,13 +200,14 @@ class SimClock:
     """
 
     def __init__(self, process: Process, node: Any, spin: Callable[[float], None],
-                 factor: float, step: float, start: float) -> None:
+                 factor: float, step: float, start: float, gates: list[str]) -> None:
         from std_srvs.srv import SetBool
 
         self.process = process
         self.factor = factor
         self.step = step
         self.start = start
+        self.gate_topics = ['/' + g.rpartition(':')[0].lstrip('/') for g in gates if g]
         self._node = node
         self._spin = spin
         self._set_paused = node.create_client(SetBool, f'{SIM_CLOCK_NODE}/set_paused')
@@ -260,20 +261,33 @@ class SimClock:
         if not response.success:
             raise RuntimeError(f'sim_clock refused set_paused({paused}): {response.message}')
 
+    def gates_armed(self) -> bool:
+        """Whether ``sim_clock`` subscribes to each ``keep_up_with`` topic that has publishers."""
+        name = SIM_CLOCK_NODE.lstrip('/')
+        return all(not self._node.count_publishers(topic) or any(
+            (i.node_name, i.node_namespace) == (name, '/')
+            for i in self._node.get_subscriptions_info_by_topic(topic))
+            for topic in self.gate_topics)
+
     def pause(self) -> None:
         self.set_paused(True)
 
-    def resume(self) -> None:
+    def resume(self, timeout: float = 10.0) -> None:
+        """Run the clock once each gate whose topic has a publisher holds it (``gates_armed``)."""
+        wait_for(self.gates_armed, timeout, spin=self._spin)
         self.set_paused(False)
 
 
 @pytest.fixture
 def sim_clock(spawn: Callable[..., Process], node: Any, spin: Callable[[float], None],
               request: pytest.FixtureRequest) -> Callable[..., SimClock]:
-    """``sim_clock(factor=1.0, step=0.001, start=0.0, duration=0.0, paused=False)``.
+    """``sim_clock(factor=1.0, step=0.001, start=0.0, duration=0.0, paused=False, **more)``.
 
     Starts the package's ``sim_clock`` node in this test's domain (``/clock`` at ``factor``
-    times real time, 0 = as fast as possible; ``step`` s of sim time per message), puts the
+    times real time, 0 = as fast as possible; ``step`` s of sim time per message; ``more``:
+    its other parameters, e.g. ``keep_up_with=['/odom:0.05']``, gates that hold the clock
+    at most 0.05 s ahead of the newest ``/odom`` stamp, so a simulator that falls behind is
+    waited for and a run gives the same stamps at any factor), puts the
     test node on sim time, and makes every later ``spawn`` of a node pass
     ``use_sim_time:=true``. Returns once the clock's ``~/set_paused`` service is up and (unless
     ``paused``) the test node has seen sim time pass ``start``. One clock per test.
@@ -283,15 +297,17 @@ def sim_clock(spawn: Callable[..., Process], node: Any, spin: Callable[[float], 
     run = request.node.stash[RUN]
 
     def _start(factor: float = 1.0, *, step: float = 0.001, start: float = 0.0,
-               duration: float = 0.0, paused: bool = False, timeout: float = 15.0) -> SimClock:
+               duration: float = 0.0, paused: bool = False, timeout: float = 15.0,
+               **more: Any) -> SimClock:
         if run.sim_clock is not None:
             raise RuntimeError('this test has a sim_clock already (one /clock per domain)')
         params = {'real_time_factor': float(factor), 'step': float(step),
-                  'start': float(start), 'duration': float(duration), 'paused': paused}
+                  'start': float(start), 'duration': float(duration), 'paused': paused, **more}
         proc = spawn('sim_clock', params=params, use_sim_time=False,
                      node_name=SIM_CLOCK_NODE.lstrip('/'), namespace='/')
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
-        clock = SimClock(proc, node, spin, float(factor), float(step), float(start))
+        clock = SimClock(proc, node, spin, float(factor), float(step), float(start),
+                         list(more.get('keep_up_with', [])))
         run.sim_clock = clock
         clock.wait_ready(running=not paused, timeout=timeout)
         return clock
