@@ -9,6 +9,11 @@ STAMP := $(VENV)/.requirements.stamp
 # DDS stays on loopback in every run started from here.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 PYTEST_ARGS ?=
+# `make test` runs the tests on pytest-xdist workers (each test claims a ROS domain of its
+# own, so workers never meet); the ones marked `realtime` (they measure rates or latency on the
+# wall clock) run after them, alone, so no other test takes their CPU. WORKERS=0: one process.
+# --dist loadgroup: the tests of an xdist_group (test_demo's, sharing one demo run) on one worker.
+WORKERS ?= 3
 
 .PHONY: help setup build lint test unit integration reliability bench demo clean
 
@@ -40,7 +45,9 @@ lint: setup
 	$(VENV)/bin/ruff check $(wildcard planar_robot test bench tools launch) setup.py
 
 test: setup lint
-	source setup.bash && python -m pytest -m 'not slow' $(PYTEST_ARGS) test
+	source setup.bash && { python -m pytest -m 'not slow and not realtime' -n $(WORKERS) \
+	  --dist loadgroup $(PYTEST_ARGS) test; s=$$?; python -m pytest -m 'not slow and realtime' $(PYTEST_ARGS) test \
+	  && exit $$s; }
 
 unit: setup
 	source setup.bash && python -m pytest $(PYTEST_ARGS) test/unit

@@ -202,6 +202,7 @@ def float_values(bag: Path) -> list[float]:
                 if c.topic == '/counter']
 
 
+@pytest.mark.realtime  # bounds the median transport delay
 def test_sigint_mid_run_gives_a_complete_bag(node: Any, spin: Any, spawn: Any,
                                              tmp_path: Path) -> None:
     bag = tmp_path / 'sigint'

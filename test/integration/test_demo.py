@@ -50,6 +50,10 @@ FLOAT32_M = 2e-6
 # 3x3 matrices), to a few ulps of ~10 m.
 SAME = 1e-12
 STORE = get_typestore(Stores.ROS2_JAZZY)
+# One xdist worker runs this module: its tests share one demo run (a module fixture), which
+# every worker running one of them would otherwise repeat.
+pytestmark = pytest.mark.xdist_group('demo')
+
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config'
 # sensor_msgs/PointField datatypes as numpy types (FLOAT32 = 7, UINT32 = 6).

@@ -86,6 +86,7 @@ def stream_float64_wheels(spawn: Any, node: Any, spin: Any,
     return odoms, first_sent, last_sent
 
 
+@pytest.mark.realtime  # streams at 20 Hz of wall time against a 0.3 s cmd_timeout
 def test_2_float64_wheels_move_the_robot_and_silence_stops_it(
         spawn: Any, node: Any, spin: Any) -> None:
     """On arrival, one wheel's first message a little before the other's: three arcs, exactly.
@@ -212,6 +213,7 @@ def test_5_executable_resolved_as_ros2_run_starts_and_publishes(
     assert np.median(np.diff(stamps)) == pytest.approx(S // 50, rel=0.25)
 
 
+@pytest.mark.realtime  # counts the 200 Hz samples in a wall-clock window
 def test_stamped_cmd_vel_in_the_future_is_applied_at_its_stamp(
         spawn: Any, node: Any, spin: Any) -> None:
     _, odoms = start_sim(spawn, node, spin, 'publish_rate:=200.0', 'cmd_timeout:=0.0',

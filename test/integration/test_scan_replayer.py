@@ -29,6 +29,7 @@ def run_to_exit(env: dict[str, str], *ros_args: str) -> tuple[int, str]:
     return done.returncode, done.stdout + done.stderr
 
 
+@pytest.mark.realtime  # the 20 Hz is measured in wall-clock stamps
 def test_scans_of_the_installed_file_at_the_rate(spawn: Any, node: Any, spin: Any) -> None:
     scans = collect(node, LaserScan, 'scan', SENSOR)
     proc = spawn('scan_replayer', '--ros-args', '-p', 'publish_rate:=20.0')

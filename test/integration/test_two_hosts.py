@@ -166,6 +166,7 @@ def in_window(values: np.ndarray, t0: int, t1: int) -> np.ndarray:
     return values[(values >= t0) & (values <= t1)]
 
 
+@pytest.mark.realtime  # counts messages per wall-clock window (rates within RATE_TOL)
 @pytest.mark.parametrize('case', list(CASES))
 def test_graph_over_two_hosts(case: str, hosts: netns.HostPair, start: Callable[..., Process],
                               domain_id: int, tmp_path: Path) -> None:
