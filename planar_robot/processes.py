@@ -64,9 +64,31 @@ def claim_domain_id() -> Iterator[int]:
         yield ids[0]
 
 
+DDS_PROFILE = 'config/fastdds.xml'
+"""The package's Fast DDS profile (quick discovery), under its share folder."""
+
+
+def dds_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """``FASTRTPS_DEFAULT_PROFILES_FILE`` = the package's profile, unless ``base`` sets one.
+
+    Empty when it is set already, or the package is not installed.
+    """
+    env = os.environ if base is None else base
+    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        return {}
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        profile = Path(get_package_share_directory(PACKAGE)) / DDS_PROFILE
+    except PackageNotFoundError:
+        return {}
+    return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)} if profile.is_file() else {}
+
+
 def domain_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
-    """A child environment on ``domain_id`` with discovery on loopback only."""
+    """A child environment on ``domain_id`` with discovery on loopback only (quick: dds_env)."""
     env = dict(os.environ if base is None else base)
+    env.update(dds_env(env))
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'
@@ -138,12 +160,14 @@ class Process:
     """A package executable started in its own session; stdout and stderr go to a log file.
 
     ``prefix`` is prepended to the command line (e.g. ``netns_exec('hostA')``); the prefix
-    must exec the executable (``ip netns exec`` does), so signals reach it.
+    must exec the executable (``ip netns exec`` does), so signals reach it. ``label``: its
+    ``name`` in messages when several run one executable (default the executable's name).
     """
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log_dir: Path,
-                 log_name: str | None = None, prefix: Sequence[str] = ()) -> None:
-        self.name = name
+                 log_name: str | None = None, prefix: Sequence[str] = (),
+                 label: str | None = None) -> None:
+        self.name = label or name
         self.argv = [*prefix, executable(name), *args]
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / (log_name or f'{name}-{time.monotonic_ns()}.log')

@@ -8,8 +8,9 @@ entry point has the module's name, so ``-p planar_robot.testing.plugin`` or a co
 (``-p no:planar_robot.testing.plugin`` turns it off). It provides the
 fixtures of ``planar_robot.testing.fixtures`` (``domain_id``, ``ros_env``, ``ros_context``,
 ``node``, ``spin``, ``spawn``, ``sim_clock``; helpers ``wait_for``, ``collect``, ...), keeps DDS
-discovery on loopback, and attaches the logs of the processes a failing test started to
-its report.
+discovery on loopback (and quick: the package's Fast DDS profile, unless
+``FASTRTPS_DEFAULT_PROFILES_FILE`` names one), and attaches the logs of the processes a
+failing test started to its report.
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ from collections.abc import Iterator  # noqa: E402
 
 import pytest  # noqa: E402
 
-from planar_robot.processes import Process  # noqa: E402
+from planar_robot.processes import Process, dds_env  # noqa: E402
+
+os.environ.update(dds_env())  # the package's quick-discovery Fast DDS profile, in-process too
 from planar_robot.testing.fixtures import (  # noqa: E402, F401 (fixtures registered from here)
     RUN,
     domain_id,
