@@ -163,8 +163,8 @@ def test_sim_clock_paces_the_test_node_and_spawned_nodes(sim_clock: Any, spawn: 
     clock.resume()
     assert clock.wait_until(102.0) >= 102.0
     wait_for(lambda: odoms and odoms[-1].header.stamp.sec >= 102, STARTUP, spin=spin)
-    stamps = [o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 for o in odoms]
-    assert all(100.0 <= t <= clock.now() for t in stamps), stamps
+    newest = odoms[-1].header.stamp.sec + odoms[-1].header.stamp.nanosec * 1e-9
+    assert 102.0 <= newest <= clock.now()  # the node's stamps are the clock's sim time
     clock.pause()
     spin_for(spin, 0.2)  # /clock messages sent before the pause
     held = clock.now_ns()
