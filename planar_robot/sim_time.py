@@ -6,7 +6,7 @@ duration``, and never past the lowest *gate*: a topic the clock keeps up with. A
 ``odom:0.05`` holds the clock at most 0.05 s ahead of the newest header stamp seen on
 ``odom`` (the simulator's output: the clock waits for it); ``wheel_cmd:-0.25`` at least
 0.25 s behind the newest command stamp (a driver that sends ahead: the clock never passes
-a command it has not seen). A gate is held only while its topic has publishers.
+a command it has not seen). A gate holds only while its topic has publishers.
 
 Whenever the clock is held back (paused, gated, at its end), the pacing starts again from
 where it stands: the factor is a maximum, the clock never races to make up lost time.
@@ -46,11 +46,16 @@ class Gate:
     newest_ns: int | None = None
     """Newest header stamp seen (None: none yet)."""
     since_ns: int | None = None
-    """The clock's time when publishers were first seen without a message (a floor to hold
-    at until the first message comes)."""
+    """The clock's time when publishers were first seen without a message (a negative lead
+    holds there until the first message comes)."""
 
     def limit(self, active: bool, now_ns: int) -> int | None:
-        """The highest time the clock may publish (None: no limit), ``active``: has publishers."""
+        """The highest time the clock may publish (None: no limit), ``active``: has publishers.
+
+        Before the topic's first message the clock is held where it stood when the
+        publishers appeared, plus a positive lead (so a node that has yet to say something
+        is not outrun: its lead must be long enough for its first message).
+        """
         if not active:
             self.since_ns = None
             return None
