@@ -321,9 +321,9 @@ class DiffDriveSim(Node):
                 self._continue_after_jump(now)
             return  # a paused or repeated clock: no second sample at one stamp
         if self._last is None and self._model.start_ns == 0 \
-                and now > MAX_CATCH_UP * self._period_ns:
-            # Created on a simulated clock before its first /clock, which starts late: start
-            # there (commands stamped by time 0 + look_ahead cannot mean that time).
+                and now > round(self._settings.config.look_ahead * SECOND_NS):
+            # Created on a simulated clock before its first /clock, which starts later than
+            # look_ahead: start there (no command accepted at time 0 can be meant for then).
             self._model.reset(self._settings.initial_pose, now)
         after = self._model.start_ns - 1 if self._last is None else self._last.stamp_ns
         stamps = [now]

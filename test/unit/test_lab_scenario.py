@@ -207,7 +207,8 @@ def test_report_renders_known_analyses_and_keeps_the_rest_in_json(tmp_path: Path
     pose = {'measured': [1.0, 2.0, 0.5], 'closed_form': [1.0, 2.0, 0.5],
             'error': {'dx': 0.0, 'dy': 0.0, 'distance': 1.5e-15, 'dtheta': -2.5e-15}}
     entry = {'description': 'x', 'bag': str(tmp_path / 'bags' / 'x'), 'domain_id': 7,
-             'wall_s': 1.0, 'logs': str(tmp_path / 'logs' / 'x'), 'duration_s': 2.0,
+             'wall_s': 1.0, 'real_time_factor': 20.0, 'sim_s': 3.5, 'drive_wall_s': None,
+             'logs': str(tmp_path / 'logs' / 'x'), 'duration_s': 2.0,
              'counts': {'/odom': 3}, 'types': {'/odom': 'nav_msgs/msg/Odometry'},
              'analyses': ['sensing', 'future'], 'robot_pose': pose, 'laser_pose': pose,
              'beams': 3, 'valid_beams': 2, 'cloud': None, 'figures': {}}
@@ -216,7 +217,11 @@ def test_report_renders_known_analyses_and_keeps_the_rest_in_json(tmp_path: Path
     assert '| robot base_link | (1.000000 m, 2.000000 m, 0.500000 rad) |' in md
     assert '1.500e-15 m | -2.500e-15 rad |' in md
     assert 'Cloud' not in md and '- bag: `bags/x` (3 messages, 2.00 s; ROS_DOMAIN_ID 7;' in md
-    assert report.summary(doc) == [f'x: bag {tmp_path / "bags" / "x"}']
+    assert '- clock: `sim_clock` at real_time_factor 20: 3.50 s of sim time in 1.00 s of wall' \
+        ' time\n' in md
+    assert report.summary(doc) == [
+        f'x: 3.50 s of sim time in 1.00 s of wall time (real_time_factor 20); '
+        f'bag {tmp_path / "bags" / "x"}']
     json_path, md_path = report.write(doc, tmp_path)
     assert md_path.read_text() == md and '"future"' in json_path.read_text()
 
