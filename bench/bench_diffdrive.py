@@ -2,9 +2,9 @@
 
 A. Achieved vs requested ``publish_rate`` at 50, 200 and 1000 Hz: odom messages received
    over a window, rate from their stamps, and the largest stamp gap; with the sim's CPU
-   share (user + system time of its process / wall time) at each rate. The sim spins
-   rclpy's EventsExecutor; the default SingleThreadedExecutor is run too at 50 and 1000 Hz
-   (``PLANAR_ROBOT_EXECUTOR=single``) for comparison.
+   share (user + system time of its process / wall time) at each rate. The sim spins its
+   default SingleThreadedExecutor; rclpy's EventsExecutor is run too at 50 and 1000 Hz
+   (``PLANAR_ROBOT_EXECUTOR=events``) for comparison.
 B. Command -> odom latency at 1000 Hz and 50 Hz: a ``wheel_left/velocity`` command with a
    unique speed is published at a random phase of the sim's tick, and the time until the
    first odom carrying it is received here. That odom is the sample the sim publishes at the
@@ -154,7 +154,7 @@ def model_costs() -> tuple[float, float]:
 def main() -> None:
     """Run A, B and C and print the figures."""
     print(f'machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}')
-    runs = [(rate, 'events') for rate in RATES] + [(50.0, 'single'), (1000.0, 'single')]
+    runs = [(rate, 'single') for rate in RATES] + [(50.0, 'events'), (1000.0, 'events')]
     with claim_domain_id() as domain_id:
         bench = Bench(domain_id)
         try:
@@ -167,7 +167,7 @@ def main() -> None:
                     got, gap, cpu = bench.rate_and_cpu(proc)
                     print(f'   {rate:6.0f} Hz  {executor:8s} {got:7.1f} Hz  {got / rate:6.3f}  '
                           f'{gap * 1e3:8.2f} ms   {cpu * 100:8.1f} %')
-                    if executor == 'events' and rate in (50.0, 1000.0):
+                    if executor == 'single' and rate in (50.0, 1000.0):
                         n = LATENCY_SAMPLES if rate == 1000.0 else LATENCY_SAMPLES // 3
                         latency[rate] = bench.latencies(n, rate)
                 finally:

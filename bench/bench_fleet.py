@@ -2,7 +2,7 @@
 
 A. N processes (N = 1, 2, 4, 8, ...): each robot is its own ``diffdrive_sim`` process in its
    own namespace (``--ros-args -r __ns:=/robotK``), at the default 50 Hz, with its default
-   executor (rclpy's EventsExecutor; ``--executor single`` for the SingleThreadedExecutor).
+   executor (the SingleThreadedExecutor; ``--executor events`` for rclpy's EventsExecutor).
 B. N robots in one process: N ``DiffDriveSim`` nodes (``namespace=/robotK``) in one
    executor, run by this script in a child process (``--one-process N``).
 
@@ -257,10 +257,10 @@ def one_process(robots: int) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _: stop.append(signum))
     nodes = [DiffDriveSim(namespace=namespace(k + 1)) for k in range(robots)]
-    if os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'single':
-        executor = SingleThreadedExecutor()
-    else:
+    if os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'events':
         executor = EventsExecutor()
+    else:
+        executor = SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
     try:
@@ -283,7 +283,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--retries', type=int, default=1,
                    help='runs of an N past the first that missed ticks (default 1)')
     p.add_argument('--modes', nargs='+', choices=['A', 'B'], default=['A', 'B'])
-    p.add_argument('--executor', choices=['events', 'single'], default='events')
+    p.add_argument('--executor', choices=['events', 'single'], default='single')
     p.add_argument('--one-process', type=int, metavar='N', help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one_process:

@@ -356,19 +356,25 @@ class DiffDriveSim(Node):
 
 
 def spin(node: Node) -> int:
-    """Spin ``node`` (``common.spin``) with rclpy's EventsExecutor if present; the status.
+    """Spin ``node`` (``common.spin``) with a ``SingleThreadedExecutor``; the status.
 
-    The events executor takes about a third less CPU than the default one at 1 kHz (see
-    bench/bench_diffdrive.py); ``PLANAR_ROBOT_EXECUTOR=single`` picks the default one.
+    ``PLANAR_ROBOT_EXECUTOR=events`` picks rclpy's EventsExecutor instead (if this rclpy has
+    it): about 30 % of a core at 1 kHz commands against 52 %, but it runs callbacks in
+    arrival order, so on a busy machine a backlog of commands delays the odom timer by the
+    whole backlog (odom stamp gaps of 338-782 ms with other processes loading both cores,
+    against <= 54 ms for the SingleThreadedExecutor, which takes a due timer before the
+    subscriptions in each wait; docs/reliability.md, bench/bench_load.py section D).
     (``spin_once`` in a loop: this build's ``EventsExecutor.spin()`` never runs the timers.)
     """
-    try:
-        from rclpy.experimental.events_executor import EventsExecutor
-    except ImportError:
-        EventsExecutor = None  # noqa: N806
-    if EventsExecutor is None or os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'single':
-        return common.spin(node)
-    return common.spin(node, executor=EventsExecutor(context=node.context))
+    if os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'events':
+        try:
+            from rclpy.experimental.events_executor import EventsExecutor
+        except ImportError:
+            node.get_logger().warning('PLANAR_ROBOT_EXECUTOR=events: this rclpy has no '
+                                      'EventsExecutor; using the SingleThreadedExecutor')
+        else:
+            return common.spin(node, executor=EventsExecutor(context=node.context))
+    return common.spin(node)
 
 
 def main(args: Sequence[str] | None = None) -> int:
