@@ -11,7 +11,9 @@ B. Command -> odom latency at 1000 Hz and 50 Hz: a ``wheel_left/velocity`` comma
    speed change, stamped when the command was applied; it goes out at the next tick. Split at
    its stamp (same system clock): command -> applied (the DDS hop and the sim's executor) and
    applied -> received (the wait for the next tick, up to one period, and the hop back).
-C. The model alone (no DDS): ``DriveModel.state_at`` and ``command`` + ``forget`` per call.
+C. The model alone (no DDS): ``DriveModel.state_at`` and ``command`` + ``forget`` per call;
+   and per command of a 1 kHz stream applied on arrival (as test_load.py sends), with the
+   few-pieces path on Python floats (the default) and with every regeneration vectorized.
 
 Prints figures and ratios (goals: holds 1 kHz; p99 latency < 2 ms on loopback); asserts
 nothing. Run: ``source setup.bash && python bench/bench_diffdrive.py`` (about a minute).
@@ -34,7 +36,7 @@ from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from std_msgs.msg import Float64
 
-from planar_robot import adapters
+from planar_robot import adapters, drive_model
 from planar_robot.drive_model import DriveConfig, DriveModel
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.testing.fixtures import claim_domain_id, executable
@@ -151,6 +153,30 @@ def model_costs() -> tuple[float, float]:
     return state * 1e6, cmd * 1e6
 
 
+def stream_cost(few: int) -> float:
+    """Microseconds per command of a 1 kHz stream arriving 0.3 ms late (a 50 Hz tick included).
+
+    ``few``: ``drive_model.FEW_PIECES`` for the run (0: every regeneration vectorized).
+    """
+    saved, drive_model.FEW_PIECES = drive_model.FEW_PIECES, few
+    try:
+        model = DriveModel(DriveConfig(), [0.0, 0.0, 0.0], 0)
+        now = [S]
+
+        def command() -> None:
+            now[0] += S // 1000
+            model.command(0.2, 0.1, now[0] - 300_000, now[0])
+            if now[0] % (S // 50) == 0:
+                model.speed_changes(now[0] - S // 50, now[0])
+                model.state_at(now[0])
+                model.forget(now[0])
+
+        n = 5000
+        return min(timeit.repeat(command, number=n, repeat=3)) / n * 1e6
+    finally:
+        drive_model.FEW_PIECES = saved
+
+
 def main() -> None:
     """Run A, B and C and print the figures."""
     print(f'machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}')
@@ -185,6 +211,8 @@ def main() -> None:
     state_us, command_us = model_costs()
     print('C. model alone (no DDS, hot loop)')
     print(f'   state_at {state_us:.1f} us/call; command + forget {command_us:.1f} us/call')
+    print(f'   1 kHz stream on arrival: {stream_cost(drive_model.FEW_PIECES):.1f} us/command '
+          f'(few-pieces path), {stream_cost(0):.1f} us/command (vectorized)')
 
 
 if __name__ == '__main__':

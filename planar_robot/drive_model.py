@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planar_robot._typing import SECOND_NS, Array
-from planar_robot.kinematics import check_actions, diffdrive, wheels_to_body
+from planar_robot.kinematics import SERIES_BELOW, check_actions, diffdrive, wheels_to_body
 from planar_robot.se2 import check_pose, wrap_angle
 
 __all__ = [
@@ -455,8 +455,12 @@ class DriveModel:
         entering = self._segments[r - 1].hold if r else self._origin
         events = self._events[bisect_left(self._events, (seg.start_ns,)):]
         starts, holds, restarts = self._schedule(seg.start_ns, entering, events)
-        speeds = np.array([h.speeds for h in holds], dtype=np.float64).reshape(-1, 2)
-        poses, angles = self._integrate(seg.pose, seg.wheel_angles, starts, speeds)
+        if len(starts) <= FEW_PIECES:  # a command in a stream: numpy's call overhead dominates
+            poses, angles = self._integrate_few(seg.pose, seg.wheel_angles, starts,
+                                                [h.speeds for h in holds])
+        else:
+            speeds = np.array([h.speeds for h in holds], dtype=np.float64).reshape(-1, 2)
+            poses, angles = self._integrate(seg.pose, seg.wheel_angles, starts, speeds)
         self._segments[r:] = [_Segment(t, pose, ang, hold, rs) for t, pose, ang, hold, rs
                               in zip(starts, poses, angles, holds, restarts)]
 
@@ -523,6 +527,62 @@ class DriveModel:
         poses = np.column_stack([xy, wrap_angle(heading)])
         turns = np.concatenate([np.zeros((1, 2)), np.cumsum(speeds[:-1] * dt[:, None], axis=0)])
         return poses, angles0 + turns / cfg.wheel_radius
+
+    def _integrate_few(self, pose0: Array, angles0: Array, starts: list[int],
+                       speeds: list[Speeds]) -> tuple[list[Array], list[Array]]:
+        """``_integrate`` on Python floats, for a few pieces (a command in a stream).
+
+        The same operations in the same order (``cumsum`` adds in sequence, ``np.sin`` and
+        ``np.cos`` as in ``diffdrive``), so the same bits, without numpy's per-call cost on
+        arrays of two or three pieces (bench/bench_diffdrive.py, C).
+        """
+        if len(starts) == 1:
+            return [pose0.copy()], [angles0.copy()]
+        cfg = self._config
+        sep, radius = cfg.wheel_separation, cfg.wheel_radius
+        x0, y0, h0 = float(pose0[0]), float(pose0[1]), float(pose0[2])
+        a0l, a0r = float(angles0[0]), float(angles0[1])
+        if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(h0)):
+            check_pose(pose0)  # raises as diffdrive would
+        turn = sx = sy = tl = tr = 0.0
+        poses = [np.array([x0 + 0.0, y0 + 0.0, _wrap(h0 + 0.0)])]
+        angles = [np.array([a0l + 0.0 / radius, a0r + 0.0 / radius])]
+        for k in range(1, len(starts)):
+            dt = (starts[k] - starts[k - 1]) / SECOND_NS
+            vl, vr = speeds[k - 1]
+            v, w = 0.5 * (vr + vl), (vr - vl) / sep
+            heading = h0 + turn  # the piece's start heading, as _integrate's ``local``
+            half = 0.5 * w * dt
+            chord = v * dt * _sinc(half)
+            along = heading + half
+            cx = 0.0 + chord * float(np.cos(along))
+            cy = 0.0 + chord * float(np.sin(along))
+            turn = w * dt if k == 1 else turn + w * dt
+            sx, sy = (cx, cy) if k == 1 else (sx + cx, sy + cy)
+            tl, tr = (vl * dt, vr * dt) if k == 1 else (tl + vl * dt, tr + vr * dt)
+            poses.append(np.array([x0 + sx, y0 + sy, _wrap(h0 + turn)]))
+            angles.append(np.array([a0l + tl / radius, a0r + tr / radius]))
+        return poses, angles
+
+
+FEW_PIECES = 8
+"""Up to this many pieces a regeneration integrates on Python floats (``_integrate_few``)."""
+
+
+def _sinc(u: float) -> float:
+    """``se2.sinc`` of one float (same branches and operations)."""
+    if abs(u) < SERIES_BELOW:
+        u2 = u * u
+        return 1.0 - u2 / 6.0 + u2 * u2 / 120.0
+    return float(np.sin(u)) / u
+
+
+def _wrap(a: float) -> float:
+    """``se2.wrap_angle`` of one float (Python's float ``%`` is numpy's ``mod``)."""
+    if -math.pi < a <= math.pi:
+        return a
+    wrapped = math.pi - (math.pi - a) % (2.0 * math.pi)
+    return math.pi if wrapped <= -math.pi else wrapped
 
 
 def _step(speed: tuple[float, float], target: tuple[float, float],

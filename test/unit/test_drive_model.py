@@ -474,3 +474,32 @@ def test_speed_changes_include_each_step_of_a_ramp() -> None:
     model = DriveModel(cfg, LAB_START, T0)
     model.command(0.1, 0.1, T0 + S, T0)  # 5 steps of 0.02 m/s, 10 ms apart
     assert model.speed_changes(T0, T0 + 2 * S) == [T0 + S + i * 10_000_000 for i in range(5)]
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_few_pieces_integrate_to_the_same_bits_as_the_vectorized_pass(seed: int) -> None:
+    """``_integrate_few`` (Python floats, a command in a stream) is ``_integrate``, bit for bit.
+
+    Pieces of any length, straight (the series branch of sinc), still, signed zeros, and
+    headings that wrap.
+    """
+    rng = np.random.default_rng(seed)
+    model = DriveModel(DriveConfig(wheel_separation=float(rng.uniform(0.01, 3.0)),
+                                   wheel_radius=float(rng.uniform(0.01, 0.5))), LAB_START, T0)
+    m = int(rng.integers(1, 9))
+    starts = [T0 + int(x) for x in np.cumsum(rng.integers(0, 2 * S, m))]
+    speeds = rng.uniform(-2.0, 2.0, (m, 2))
+    kind = seed % 3
+    if kind == 1:  # nearly straight: |w t / 2| below SERIES_BELOW
+        speeds[:, 1] = speeds[:, 0] + rng.uniform(-1e-6, 1e-6, m)
+    elif kind == 2:
+        speeds = rng.choice([0.0, -0.0, 0.3, -0.3], (m, 2))
+    pose = np.array([rng.uniform(-1e3, 1e3), rng.choice([-0.0, rng.uniform(-5.0, 5.0)]),
+                     rng.choice([np.pi, -np.pi + 1e-12, rng.uniform(-np.pi, np.pi)])])
+    angles = np.array([rng.choice([-0.0, rng.uniform(-1e4, 1e4)]), rng.uniform(-10.0, 10.0)])
+    poses, turns = model._integrate(pose, angles, starts, speeds.copy())
+    few_poses, few_turns = model._integrate_few(pose, angles, starts,
+                                                [(float(a), float(b)) for a, b in speeds])
+    assert np.array(few_poses).tobytes() == poses.tobytes()
+    assert np.array(few_turns).tobytes() == turns.tobytes()
