@@ -2,8 +2,8 @@
 
 A. diffdrive_sim fed 1 kHz ``wheel_cmd``, 1 kHz ``wheel_left/right`` Float64 pairs, and
    both at once (3000 msg/s, beyond the goal of test_load.py), for each executor of the
-   sim's spin loop (rclpy's EventsExecutor, the default; the SingleThreadedExecutor with
-   ``PLANAR_ROBOT_EXECUTOR=single``): odom rate, ticks missed, largest stamp gap, sim CPU
+   sim's spin loop (the SingleThreadedExecutor, the default; rclpy's EventsExecutor with
+   ``PLANAR_ROBOT_EXECUTOR=events``): odom rate, ticks missed, largest stamp gap, sim CPU
    share, the publisher's largest lateness. ``--busy 1`` adds a busy-loop process taking
    one CPU (contention, as another test run or a build would).
 B. bag_record fed 10k msg/s (Float64 5000 + 3000/s, Odometry 2000/s) for 10 s by publishers
@@ -15,8 +15,17 @@ C. The calibration of B: bag_record stopped (SIGSTOP) for 300 ms in the middle o
    causes (keep-last drops the oldest unacknowledged samples; the publisher does not
    block).
 
+D. The 1 kHz stall (issue 15): diffdrive_sim fed 1 kHz ``wheel_cmd`` for ``--seconds`` (40)
+   with no other load and with ``--d-busy`` (2) busy-loop processes (one per core here),
+   each executor in turn (``--repeats`` (2) runs of each, alternating): the largest odom
+   stamp gap between the timer's ticks, and the longest delivery lag (the speeds step every
+   0.1 s; the odom sample the sim publishes at each speed change gives when the step's first
+   command was applied, less its stamp: ``load_publisher.step_lags``), with the steps never
+   applied, the sim's CPU share and the load average. Not in the default sections (about
+   11 minutes): ``--sections D``.
+
 The load comes from ``test/reliability/load_publisher.py`` in its own process. Prints
-figures, asserts nothing. About 3 minutes. Run: ``source setup.bash && python
+figures, asserts nothing. About 3 minutes (A to C). Run: ``source setup.bash && python
 bench/bench_load.py [--busy 1] [--sections A]``. DDS stays on loopback, on private domain ids.
 """
 
@@ -50,6 +59,9 @@ from planar_robot.processes import claim_domain_id, domain_env, executable  # no
 from planar_robot.qos import STATE  # noqa: E402
 
 PUBLISHER = Path(__file__).resolve().parents[1] / 'test' / 'reliability' / 'load_publisher.py'
+sys.path.insert(0, str(PUBLISHER.parent))
+from load_publisher import speeds, step_lags  # noqa: E402
+
 S = 1_000_000_000
 ODOM_RATE = 50.0
 SIM_SECONDS = 15.0
@@ -115,6 +127,65 @@ def sim_run(executor: str, kinds: str) -> None:
           f'publisher max lateness {ev["done"]["max_late_s"] * 1e3:6.1f} ms')
 
 
+def stall_run(executor: str, seconds: float) -> dict[str, float]:
+    """D: 1 kHz ``wheel_cmd`` for ``seconds`` with ``executor``; the figures (and printed)."""
+    left, right, step, segment, cycle, separation = 0.2, 0.1, 0.002, 0.1, 50, 0.5
+    with claim_domain_id() as did:
+        env = domain_env(did)
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=did)
+        node = rclpy.create_node('bench_load', context=ctx)
+        spinner = SingleThreadedExecutor(context=ctx)
+        spinner.add_node(node)
+        odoms: list[tuple[int, float, float]] = []
+        node.create_subscription(
+            Odometry, 'odom', lambda m: odoms.append((adapters.stamp_to_ns(m.header.stamp),
+                                                      m.twist.twist.linear.x,
+                                                      m.twist.twist.angular.z)), STATE)
+        sim = subprocess.Popen([executable('diffdrive_sim'), '--ros-args', '-p',
+                                f'wheel_separation:={separation}', '--log-level', 'error'],
+                               env={**env, 'PLANAR_ROBOT_EXECUTOR': executor})
+        try:
+            deadline = time.monotonic() + 20
+            while len(odoms) < 5 and time.monotonic() < deadline:
+                spinner.spin_once(timeout_sec=0.05)
+            pub = subprocess.Popen([sys.executable, str(PUBLISHER), 'commands', '--duration',
+                                    str(seconds), '--kinds', 'wheel_cmd', '--left', str(left),
+                                    '--right', str(right), '--step', str(step), '--segment',
+                                    str(segment), '--cycle', str(cycle)],
+                                   env=env, stdout=subprocess.PIPE, text=True)
+            ps = psutil.Process(sim.pid)
+            cpu0, wall0 = sum(ps.cpu_times()[:2]), time.monotonic()
+            while pub.poll() is None:
+                spinner.spin_once(timeout_sec=0.02)
+            cpu = (sum(ps.cpu_times()[:2]) - cpu0) / (time.monotonic() - wall0)
+            ev = events(pub.stdout.read() if pub.stdout else '')
+        finally:
+            stop(sim)
+            spinner.shutdown()
+            node.destroy_node()
+            ctx.try_shutdown()
+    t0 = ev['start']['t0_ns']
+    t1 = t0 + round(ev['done']['elapsed_s'] * S)
+    got = np.array([o for o in odoms if t0 <= o[0] <= t1])
+
+    def twist(k: int) -> tuple[float, float]:
+        vl, vr = speeds(k, left, right, step, cycle)
+        return (vl + vr) / 2.0, (vr - vl) / separation
+
+    lags, tick = step_lags(got[:, 0].astype(np.int64), got[:, 1], got[:, 2],
+                           ev['done']['step_ns'], twist, cycle)
+    ticks = got[tick, 0].astype(np.int64)
+    fig = {'gap': float(np.diff(ticks).max()) / S, 'lag': float(np.nanmax(lags)),
+           'never': int(np.isnan(lags).sum()), 'steps': len(lags), 'cpu': cpu,
+           'load': os.getloadavg()[0], 'late': ev['done']['max_late_s']}
+    print(f'   {executor:7s} largest odom stamp gap {fig["gap"] * 1e3:6.1f} ms, longest '
+          f'delivery lag {fig["lag"] * 1e3:6.1f} ms ({fig["never"]} of {fig["steps"]} steps '
+          f'never applied), sim CPU {cpu * 100:3.0f} %, publisher max lateness '
+          f'{fig["late"] * 1e3:5.1f} ms, load average {fig["load"]:.2f}', flush=True)
+    return fig
+
+
 def record_run(depth: int, tmp: Path, streams: dict[str, tuple[str, int]],
                seconds: float, stall: float = 0.0) -> None:
     """B, C: ``streams`` into bag_record from publishers of history ``depth``; the losses.
@@ -164,11 +235,40 @@ def record_run(depth: int, tmp: Path, streams: dict[str, tuple[str, int]],
           + ', '.join(f'{name} {n}' for name, n in lost.items()))
 
 
+def stall_section(seconds: float, repeats: int, loads: list[int]) -> None:
+    """D: each executor in turn, ``repeats`` times, under each load; the worst of each."""
+    print(f'D. diffdrive_sim, 1 kHz wheel_cmd for {seconds:g} s (speed steps every 0.1 s), '
+          f'odom 50 Hz; executors alternating')
+    for n in loads:
+        extra = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+                 for _ in range(n)]
+        try:
+            print(f'  {n} busy-loop processes (load average {os.getloadavg()[0]:.2f} before)')
+            figs: dict[str, list[dict[str, float]]] = {'single': [], 'events': []}
+            for _ in range(repeats):
+                for executor in figs:
+                    figs[executor].append(stall_run(executor, seconds))
+            for executor, runs in figs.items():
+                print(f'   {executor:7s} over {len(runs)} runs: largest odom stamp gap '
+                      f'{max(f["gap"] for f in runs) * 1e3:.1f} ms, longest delivery lag '
+                      f'{max(f["lag"] for f in runs) * 1e3:.1f} ms, never applied '
+                      f'{sum(f["never"] for f in runs)}, sim CPU '
+                      f'{np.mean([f["cpu"] for f in runs]) * 100:.0f} %')
+        finally:
+            for proc in extra:
+                proc.kill()
+                proc.wait()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--busy', type=int, default=0, metavar='N',
                    help='run N busy-loop processes meanwhile (CPU contention)')
-    p.add_argument('--sections', default='ABC', help='which sections to run (default ABC)')
+    p.add_argument('--sections', default='ABC', help='which sections to run (default ABC; D)')
+    p.add_argument('--seconds', type=float, default=40.0, help='D: seconds per run')
+    p.add_argument('--repeats', type=int, default=2, help='D: runs of each executor per load')
+    p.add_argument('--d-busy', type=int, nargs='+', default=[0, 2], metavar='N',
+                   help='D: busy-loop processes of each load (default 0 2)')
     args = p.parse_args(argv)
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
             for _ in range(args.busy)]
@@ -179,8 +279,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f'A. diffdrive_sim, 1 kHz commands for {SIM_SECONDS:g} s, odom at '
                   f'{ODOM_RATE:g} Hz (wheel_cmd,float64: both at once, 3000 msg/s)')
             for kinds in ('wheel_cmd', 'float64', 'wheel_cmd,float64'):
-                for executor in ('events', 'single'):
+                for executor in ('single', 'events'):
                     sim_run(executor, kinds)
+        if 'D' in args.sections:
+            stall_section(args.seconds, args.repeats, args.d_busy)
         with tempfile.TemporaryDirectory() as tmp:
             if 'B' in args.sections:
                 print(f'B. bag_record, 10000 msg/s over 3 topics for {RECORD_SECONDS:g} s, '

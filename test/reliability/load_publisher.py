@@ -6,8 +6,10 @@ part begins, ``{"event": "done", ...}`` with its figures at the end):
 - ``commands``: wheel commands at ``--rate`` Hz for ``--duration`` s into diffdrive_sim:
   a ``wheel_cmd`` (``sensor_msgs/JointState``, stamped now) and/or a ``wheel_left/velocity``
   + ``wheel_right/velocity`` pair (``std_msgs/Float64``) per period. The speeds step every
-  ``--segment`` s (segment k: ``left + step * (k % 4)``, ``right - step * (k % 4)``) so a
-  listener can tell from odom that every segment's commands arrived.
+  ``--segment`` s (segment k: ``left + step * (k % cycle)``, ``right - step * (k % cycle)``,
+  ``--cycle`` 4 by default; segments of the schedule, so a late loop skips none) so a
+  listener can tell from odom that every segment's commands arrived, and when
+  (``step_lags``; the ``done`` event lists each segment's first stamp, ``step_ns``).
 - ``counter``: ``--topic NAME:TYPE:RATE`` streams (TYPE ``Float64`` or ``Odometry``) carrying
   their sequence number (``data`` / ``pose.pose.position.x``), reliable keep-last ``--depth``.
   Until every stream has a subscriber and ``--settle`` s more, warm-up messages with
@@ -54,9 +56,51 @@ def wait_matched(pubs: list[Any], count: int, timeout: float,
     return True
 
 
-def speeds(k: int, left: float, right: float, step: float) -> tuple[float, float]:
+def speeds(k: int, left: float, right: float, step: float,
+           cycle: int = 4) -> tuple[float, float]:
     """Rim speeds (m/s) of segment ``k``."""
-    return left + step * (k % 4), right - step * (k % 4)
+    return left + step * (k % cycle), right - step * (k % cycle)
+
+
+def step_lags(stamps: Any, v: Any, w: Any, step_ns: list[int], twist: Any, cycle: int,
+              tolerance: float = 1e-9) -> tuple[Any, Any]:
+    """When diffdrive_sim applied each speed step of a ``commands`` run, from its odom.
+
+    ``stamps`` (ns), ``v``, ``w``: the odom samples in stamp order; ``step_ns[k]`` the stamp
+    of the first command of segment ``k`` (the ``done`` event's ``step_ns``), ``twist(k)``
+    that segment's body ``(v, w)``, repeating every ``cycle`` segments. The sim publishes a
+    sample at each stamp where the wheel speeds change (a late command applies on arrival),
+    so the first sample from step ``k``'s stamp on that shows segment ``k``'s twist is
+    stamped when the step's first command was applied: that less the command's stamp is the
+    step's lag (the DDS delivery and the sim's executor). Walked in order, so a lag longer
+    than a segment is measured too; a step whose twist never shows (its commands lost, or
+    overwritten in a full reader history) is NaN and the walk goes on with the next steps
+    (within a cycle). Returns ``(lags, ticks)``: the lag (s) of steps 1, 2, ..., and a mask
+    of the samples that are not speed changes (the timer's ticks: the twist of the sample
+    before).
+    """
+    import numpy as np
+
+    stamps = np.asarray(stamps, dtype=np.int64)
+    v, w = np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64)
+    changed = np.ones(len(stamps), dtype=bool)
+    changed[1:] = (np.abs(np.diff(v)) > tolerance) | (np.abs(np.diff(w)) > tolerance)
+    want = np.array([twist(k) for k in range(len(step_ns))], dtype=np.float64).reshape(-1, 2)
+    due = np.asarray(step_ns, dtype=np.int64)
+    lags = np.full(len(step_ns) - 1, np.nan)
+    k = 1
+    for i in np.flatnonzero(changed):
+        if k >= len(step_ns):
+            break
+        ahead = slice(k, min(k + cycle - 1, len(step_ns)))
+        match = np.flatnonzero((stamps[i] >= due[ahead])
+                               & (np.abs(want[ahead, 0] - v[i]) <= tolerance)
+                               & (np.abs(want[ahead, 1] - w[i]) <= tolerance))
+        if len(match):
+            j = k + int(match[0])
+            lags[j - 1] = (stamps[i] - due[j]) / S
+            k = j + 1
+    return lags, ~changed
 
 
 def run_commands(args: argparse.Namespace, node: Any) -> int:
@@ -90,6 +134,7 @@ def run_commands(args: argparse.Namespace, node: Any) -> int:
     t0 = time.time_ns()
     emit('start', t0_ns=t0, rate=args.rate, n=n, kinds=sorted(kinds))
     max_late = 0
+    step_ns: list[int] = []  # the stamp of each segment's first command
     for i in range(n):
         target = t0 + i * period_ns
         now = time.time_ns()
@@ -97,7 +142,10 @@ def run_commands(args: argparse.Namespace, node: Any) -> int:
             time.sleep((target - now) / S)
             now = time.time_ns()
         max_late = max(max_late, now - target)
-        vl, vr = speeds((now - t0) // segment_ns, args.left, args.right, args.step)
+        k = i * period_ns // segment_ns  # the schedule's segment: a late loop skips none
+        if k == len(step_ns):
+            step_ns.append(now)
+        vl, vr = speeds(k, args.left, args.right, args.step, args.cycle)
         if 'wheel_cmd' in pubs:
             msg.header.stamp = adapters.ns_to_stamp(now)
             msg.velocity = [vl / args.wheel_radius, vr / args.wheel_radius]
@@ -109,7 +157,7 @@ def run_commands(args: argparse.Namespace, node: Any) -> int:
     elapsed = (time.time_ns() - t0) / S
     acked = all(p.wait_for_all_acked(_duration(5.0)) for p in pubs.values())
     emit('done', published=n, elapsed_s=elapsed, rate=(n - 1) / elapsed if n > 1 else 0.0,
-         max_late_s=max_late / S, acked=acked, end_ns=time.time_ns())
+         max_late_s=max_late / S, acked=acked, end_ns=time.time_ns(), step_ns=step_ns)
     return 0
 
 
@@ -203,6 +251,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument('--right', type=float, default=0.1)
     c.add_argument('--step', type=float, default=0.02)
     c.add_argument('--segment', type=float, default=1.0)
+    c.add_argument('--cycle', type=int, default=4, help='segments before the speeds repeat')
     c.add_argument('--wheel-radius', type=float, default=0.05)
     c.add_argument('--settle', type=float, default=0.5)
     k = sub.add_parser('counter', help='numbered streams for a recorder')

@@ -22,6 +22,7 @@ import sys
 import time
 from typing import Any
 
+from load_publisher import speeds, step_lags  # beside this file, on pytest's path
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -122,10 +123,10 @@ def finished(pub: LoadPublisher, timeout: float, spin: Callable[[float], None],
     return pub.events()
 
 
-def segment_twist(k: np.ndarray, left: float, right: float,
-                  step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Body (v m/s, w rad/s) of load_publisher's segment ``k`` speeds."""
-    vl, vr = left + step * (k % 4), right - step * (k % 4)
+def segment_twist(k: Any, left: float, right: float, step: float,
+                  cycle: int = 4) -> tuple[Any, Any]:
+    """Body (v m/s, w rad/s) of load_publisher's segment ``k`` speeds (arrays or ints)."""
+    vl, vr = speeds(k, left, right, step, cycle)
     return (vl + vr) / 2.0, (vr - vl) / SEPARATION
 
 
@@ -191,20 +192,30 @@ ODOM_RATE = 50.0
 RATE_SHORTFALL = 0.01
 """Odom may run at most this fraction below its rate (ticks skipped by a late timer)."""
 MAX_GAP_TICKS = 10
-"""Largest odom stamp gap allowed, in periods (200 ms; the receive gap: 1.5 times that).
-Measured on 2 otherwise idle CPUs: 27 ms (wheel_cmd), 40 ms (Float64 pairs); with another
-process taking one CPU: up to 170 ms, and ticks missed (see docs/reliability.md)."""
+"""Largest odom stamp gap allowed between the timer's ticks, in periods (200 ms; the
+receive gap, the observer's, is printed). Measured on 2 otherwise idle CPUs: 27 ms
+(wheel_cmd), 40 ms (Float64 pairs); see docs/reliability.md for runs under contention."""
+SEGMENT = 0.1
+"""Seconds between speed steps: 600 steps a minute, each a delivery lag sample."""
+CYCLE = 50
+"""Segments before the speeds repeat (5 s): a stall of up to that is still told apart."""
+MAX_LAG = 1.0 / ODOM_RATE
+"""Longest a speed step may take from its first command's stamp to being applied by the sim
+(one odom tick, 20 ms). A command up to ``cmd_timeout`` (0.5 s) late would still be applied,
+on arrival (``look_back`` 0), with a warning past one tick; one more late is dropped. The
+goal: none dropped, none later than a tick (so no sim warning either), every step applied."""
 RSS_GROWTH = 20 * MB
 """Generous bound on the sim's RSS growth over the minute (goal: flat)."""
-SEGMENT_MARGIN = 0.1
-"""Seconds at each end of a speed segment where Float64 (applied on arrival) and wheel_cmd
-(applied at its stamp) may still disagree: odom inside the rest must show the segment."""
 
 
 @pytest.mark.parametrize('kind', ['wheel_cmd', 'float64'])
 def test_1khz_wheel_commands_for_60s_keep_odom_rate_and_memory_flat(
         kind: str, spawn: Any, node: Any, spin: Any, publisher: Any, show: Any) -> None:
-    """1 kHz stamped ``wheel_cmd`` (JointState), or 1 kHz ``wheel_*/velocity`` pairs."""
+    """1 kHz stamped ``wheel_cmd`` (JointState), or 1 kHz ``wheel_*/velocity`` pairs.
+
+    The speeds step every ``SEGMENT`` s; from the odom samples the sim publishes at each
+    speed change, the lag of every step (command stamp -> applied) is measured.
+    """
     odoms: list[tuple[int, int, float, float]] = []  # stamp, received, v, w
 
     def on_odom(msg: Odometry) -> None:
@@ -217,52 +228,71 @@ def test_1khz_wheel_commands_for_60s_keep_odom_rate_and_memory_flat(
     wait_for(lambda: len(odoms) > 5, STARTUP, spin=spin)
     ps = psutil.Process(sim.popen.pid)
     idle_rss = rss(ps)
-    left, right, step = 0.2, 0.1, 0.02
+    left, right, step = 0.2, 0.1, 0.002
     pub = publisher('commands', '--rate', str(COMMAND_RATE), '--duration',
                     str(COMMAND_DURATION), '--kinds', kind, '--left', str(left),
-                    '--right', str(right), '--step', str(step), '--segment', '1.0')
+                    '--right', str(right), '--step', str(step), '--segment', str(SEGMENT),
+                    '--cycle', str(CYCLE))
     meter = Meter(ps, psutil.Process(pub.popen.pid))
     events = finished(pub, COMMAND_DURATION + 2 * STARTUP, spin, meter.sample)
     start, done = events['start'], events['done']
     # t1: the last command was sent (the robot stops cmd_timeout later)
     t0, t1 = start['t0_ns'], start['t0_ns'] + round(done['elapsed_s'] * S)
+    step_ns = np.array(done['step_ns'], dtype=np.int64)
     assert done['acked'], done
+    assert len(step_ns) == round(COMMAND_DURATION / SEGMENT), len(step_ns)
     fig = meter.window(t0 + S, t1)  # from 1 s into the load: the start RSS includes warm-up
 
     got = np.array([o for o in odoms if t0 <= o[0] <= t1])
-    stamps, received = got[:, 0].astype(np.int64), got[:, 1].astype(np.int64)
+    assert np.all(np.diff(got[:, 0]) > 0), 'odom stamps must increase'
+    lags, tick = step_lags(got[:, 0].astype(np.int64), got[:, 2], got[:, 3], step_ns.tolist(),
+                           lambda k: segment_twist(k, left, right, step, CYCLE), CYCLE)
+    never = int(np.isnan(lags).sum())
+    seen = lags[~np.isnan(lags)]
+    lag_max, lag_p99, lag_p50 = seen.max(), np.percentile(seen, 99), np.median(seen)
+    worst = int(np.nanargmax(lags)) + 1 if len(seen) else 0
+    # the timer's ticks (not the samples at speed changes): rate and gaps
+    ticks = got[tick]
+    stamps, received = ticks[:, 0].astype(np.int64), ticks[:, 1].astype(np.int64)
     rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
     missed = round((stamps[-1] - stamps[0]) / S * ODOM_RATE) + 1 - len(stamps)
     gaps = np.diff(stamps) / S
     stamp_gap, gap_p99 = gaps.max(), np.percentile(gaps, 99)
     receive_gap = np.diff(received).max() / S
-    # odom inside every speed segment shows that segment's twist: the commands arrived
-    k = (stamps - t0) // S
-    phase = (stamps - t0) % S / S
-    inside = (phase > SEGMENT_MARGIN) & (phase < 1.0 - SEGMENT_MARGIN) & (
-        stamps + SEGMENT_MARGIN * S <= t1)
-    v, w = segment_twist(k[inside], left, right, step)
-    v_errs, w_errs = np.abs(got[inside, 2] - v), np.abs(got[inside, 3] - w)
+    # every tick more than MAX_LAG into a segment shows that segment's twist
+    k = np.searchsorted(step_ns, stamps, side='right') - 1
+    inside = (k >= 0) & (stamps - step_ns[np.maximum(k, 0)] > MAX_LAG * S) & (stamps <= t1)
+    v, w = segment_twist(k[inside], left, right, step, CYCLE)
+    v_errs, w_errs = np.abs(ticks[inside, 2] - v), np.abs(ticks[inside, 3] - w)
     v_err, w_err = v_errs.max(), w_errs.max()
     wrong = np.flatnonzero((v_errs > EXACT) | (w_errs > EXACT))
-    wrong_at = [(round((stamps[inside][i] - t0) / S, 3), round(got[inside, 2][i], 4),
-                 round(got[inside, 3][i], 4)) for i in wrong[:8]]
+    wrong_at = [(round((stamps[inside][i] - t0) / S, 3), round(ticks[inside, 2][i], 4),
+                 round(ticks[inside, 3][i], 4)) for i in wrong[:8]]
     warnings = [line for line in sim.output.splitlines() if 'WARN' in line or 'ERROR' in line]
+    dropped = [line for line in warnings if 'dropped' in line]
     what = 'wheel_cmd' if kind == 'wheel_cmd' else 'wheel_left/right Float64 pairs'
     busy = busy_note(fig)
     show(f'1 kHz {what}: published {done["published"]} in {done["elapsed_s"]:.2f} s '
          f'({done["rate"]:.1f} Hz, publisher max lateness {done["max_late_s"] * 1e3:.1f} ms)\n'
-         f'  odom: {len(stamps)} msgs, rate {rate:.3f} Hz (goal {ODOM_RATE:g}), {missed} ticks '
-         f'missed, stamp gap p99 {gap_p99 * 1e3:.1f} ms, largest {stamp_gap * 1e3:.1f} ms, '
-         f'largest receive gap {receive_gap * 1e3:.1f} ms\n'
+         f"  delivery: {len(lags)} speed steps, {never} never applied; lag (first command's "
+         f'stamp -> applied by the sim) p50 {lag_p50 * 1e3:.2f} ms, p99 {lag_p99 * 1e3:.2f} '
+         f'ms, longest {lag_max * 1e3:.2f} ms (step {worst}, at '
+         f'{(step_ns[min(worst, len(step_ns) - 1)] - t0) / S:.1f} s)\n'
+         f'  odom: {len(stamps)} ticks (+ {len(got) - len(stamps)} samples at speed changes), '
+         f'rate {rate:.3f} Hz (goal {ODOM_RATE:g}), {missed} ticks missed, stamp gap p99 '
+         f'{gap_p99 * 1e3:.1f} ms, largest {stamp_gap * 1e3:.1f} ms, largest receive gap '
+         f'{receive_gap * 1e3:.1f} ms\n'
          f'  diffdrive_sim RSS: idle {idle_rss / MB:.1f} MB, load start (+1 s) '
          f'{fig["rss_start"] / MB:.1f} MB, end {fig["rss_end"] / MB:.1f} MB (growth '
          f'{(fig["rss_end"] - fig["rss_start"]) / MB:+.2f} MB, peak {fig["rss_peak"] / MB:.1f} '
          f'MB); CPU share {fig["cpu"] * 100:.0f} %\n'
-         f'  segment twist check: {int(inside.sum())} odoms, |v err| {v_err:.1e}, '
+         f'  segment twist check: {int(inside.sum())} ticks, |v err| {v_err:.1e}, '
          f'|w err| {w_err:.1e}, {len(wrong)} wrong (t s, v, w): {wrong_at}; sim warnings: '
-         f'{len(warnings)}\n  {busy}')
+         f'{len(warnings)} ({len(dropped)} of dropped commands)\n  {busy}')
     assert abs(done['rate'] / COMMAND_RATE - 1.0) < 0.01, done
+    assert not dropped, '\n'.join(dropped[:10])
+    assert never == 0, f'{never} speed steps never applied; {busy}'
+    assert lag_max <= MAX_LAG, busy
     assert rate > (1.0 - RATE_SHORTFALL) * ODOM_RATE, busy
     assert stamp_gap < MAX_GAP_TICKS / ODOM_RATE, busy
     # The receive gap (printed) is the observer's: this test process and its DDS delivery,
