@@ -247,17 +247,21 @@ def test_1khz_wheel_commands_for_60s_keep_odom_rate_and_memory_flat(
     assert len(step_ns) == round(COMMAND_DURATION / SEGMENT), len(step_ns)
     fig = meter.window(t0 + S, t1)  # from 1 s into the load: the start RSS includes warm-up
 
-    got = np.array([o for o in odoms if t0 <= o[0] <= t1])
-    assert np.all(np.diff(got[:, 0]) > 0), 'odom stamps must increase'
-    lags, tick = step_lags(got[:, 0].astype(np.int64), got[:, 2], got[:, 3], step_ns.tolist(),
+    rows = [o for o in odoms if t0 <= o[0] <= t1]
+    every = np.array([o[0] for o in rows], dtype=np.int64)  # stamps, exact (not via float)
+    got = np.array(rows)
+    assert np.all(np.diff(every) > 0), 'odom stamps must increase'
+    lags, tick = step_lags(every, got[:, 2], got[:, 3], step_ns.tolist(),
                            lambda k: segment_twist(k, left, right, step, CYCLE), CYCLE)
     never = int(np.isnan(lags).sum())
     seen = lags[~np.isnan(lags)]
+    assert len(seen), 'no speed step was applied'
     lag_max, lag_p99, lag_p50 = seen.max(), np.percentile(seen, 99), np.median(seen)
-    worst = int(np.nanargmax(lags)) + 1 if len(seen) else 0
+    worst = int(np.nanargmax(lags)) + 1
     # the timer's ticks (not the samples at speed changes): rate and gaps
     ticks = got[tick]
-    stamps, received = ticks[:, 0].astype(np.int64), ticks[:, 1].astype(np.int64)
+    stamps = every[tick]
+    received = np.array([o[1] for o in rows], dtype=np.int64)[tick]
     rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / S)
     missed = round((stamps[-1] - stamps[0]) / S * ODOM_RATE) + 1 - len(stamps)
     gaps = np.diff(stamps) / S
