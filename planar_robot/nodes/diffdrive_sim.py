@@ -359,10 +359,10 @@ def spin(node: Node) -> int:
     """Spin ``node`` (``common.spin``) with a ``SingleThreadedExecutor``; the status.
 
     ``PLANAR_ROBOT_EXECUTOR=events`` picks rclpy's EventsExecutor instead (if this rclpy has
-    it): about 30 % of a core at 1 kHz commands against 52 %, but it runs callbacks in
-    arrival order, so on a busy machine a backlog of commands delays the odom timer by the
-    whole backlog (odom stamp gaps of 338-782 ms with other processes loading both cores,
-    against <= 54 ms for the SingleThreadedExecutor, which takes a due timer before the
+    it): about 25 % of a core at 1 kHz ``wheel_cmd`` against 50-60 %, but it runs callbacks
+    in arrival order, so on a busy machine a backlog of commands delays the odom timer by the
+    whole backlog (odom stamp gaps of 0.34-2.5 s with other processes loading both cores,
+    against 54-142 ms for the SingleThreadedExecutor, which takes a due timer before the
     subscriptions in each wait; docs/reliability.md, bench/bench_load.py section D).
     (``spin_once`` in a loop: this build's ``EventsExecutor.spin()`` never runs the timers.)
     """
