@@ -75,6 +75,8 @@ factor K, so 0.5 s would be 25 ms at 20x): a node that falls behind on /tf catch
 instead of dropping scans."""
 SCAN_QUEUE = 100
 """The scan nodes' ``queue_size`` on the clock (10 s of scans at 10 Hz)."""
+GATE_TIMEOUT = 3.0
+"""Wall seconds the gates may hold the clock still (a lost first scan: nothing would come)."""
 CLOCK_RATE = 250.0
 """/clock messages per wall second at most (each advances factor / rate s)."""
 DEFAULT_DELAY = 0.5
@@ -282,7 +284,7 @@ def _clock_args(run: Run, factor: float) -> list[str]:
     if '/cloud' in run.scenario.topics:
         gates += [f'{r.robot.topic("/cloud")}:{CLOUD_LEAD:g}' for r in run.robots]
     args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
-            '-p', f'max_rate:={CLOCK_RATE!r}']
+            '-p', f'max_rate:={CLOCK_RATE!r}', '-p', f'gate_timeout:={GATE_TIMEOUT!r}']
     end = _end_s(run)
     if end is not None:
         args += ['-p', f'duration:={end!r}']

@@ -55,6 +55,9 @@ PARAMETERS = (
           read_only=True, min_value=0.0),
     Param('max_rate', 1000.0, 'most /clock messages per wall second (Hz)', read_only=True,
           min_value=1.0, max_value=100_000.0),
+    Param('gate_timeout', 0.0, 'wall seconds a gate may hold the clock still before it is '
+          'passed over, with a warning (a node that will not speak: a lost first message); '
+          '0 = hold for ever', read_only=True, min_value=0.0, max_value=3600.0),
     Param('paused', False, 'start paused (resume with ~/set_paused data:=false)',
           read_only=True),
     Param('keep_up_with', [''], "gates: 'topic:lead_s' (lead > 0: at most this far ahead of "
@@ -86,6 +89,8 @@ class SimClock(Node):
                 gate.topic = self.resolve_topic_name(gate.topic)
                 self.gates.append(gate)
         self.paused = bool(v['paused'])
+        self.gate_timeout = float(v['gate_timeout'])
+        self._held_since: float | None = None
         self.exit_status: int | None = None
         self._subscribed: set[str] = set()
         self._pub = self.create_publisher(ClockMsg, '/clock', CLOCK)
@@ -139,15 +144,31 @@ class SimClock(Node):
                   for gate in self.gates]
         return min((x for x in limits if x is not None), default=None)
 
+    def _gated(self, limit: int | None, now: float) -> int | None:
+        """``limit``, unless the gates have held the clock still ``gate_timeout`` s (None)."""
+        if limit is None or limit > self.pacer.now_ns or not self.gate_timeout:
+            self._held_since = None
+            return limit
+        if self._held_since is None:
+            self._held_since = now
+        if now - self._held_since < self.gate_timeout:
+            return limit
+        self.get_logger().warning(
+            f'the gates held the clock at {self.pacer.now_ns / SECOND_NS:.3f} s for '
+            f'{self.gate_timeout:g} s of wall time: going on without them until their topics '
+            'catch up (' + ', '.join(f'{g.topic} newest {g.newest_ns}' for g in self.gates)
+            + ')', throttle_duration_sec=5.0)
+        return None
+
     def tick(self) -> None:
         """Publish the next time (or the same one again, now and then, while held)."""
         if self.exit_status is not None:
             return
+        now = time.monotonic()
         if self.paused:
             self.pacer.hold()
         else:
-            self.pacer.advance(time.monotonic_ns(), self.limit_ns())
-        now = time.monotonic()
+            self.pacer.advance(time.monotonic_ns(), self._gated(self.limit_ns(), now))
         if self.pacer.now_ns != self._last_sent or now - self._last_wall >= REPUBLISH:
             self._pub.publish(ClockMsg(clock=adapters.ns_to_stamp(self.pacer.now_ns)))
             self._last_sent, self._last_wall = self.pacer.now_ns, now

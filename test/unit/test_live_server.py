@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 import socket
 import threading
+import time
 
 import numpy as np
 from numpy.testing import assert_allclose
@@ -236,6 +237,9 @@ def test_two_clients_must_agree_on_a_topic_type(publishing: LiveServer, ros: Fak
         b.advertise('/cmd_vel', 'geometry_msgs/msg/TwistStamped')
         status = b.wait(lambda: b.statuses)[0]
         assert f'a client publishes /cmd_vel as {TWIST}' in status['message']
+    deadline = time.monotonic() + 5.0  # the server sees the disconnections on its own thread
+    while ros.open and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert ros.open == {}  # both gone: closed once, when the last left
     assert ros.closed == ['/cmd_vel']
 
