@@ -75,6 +75,8 @@ factor K, so 0.5 s would be 25 ms at 20x): a node that falls behind on /tf catch
 instead of dropping scans."""
 SCAN_QUEUE = 100
 """The scan nodes' ``queue_size`` on the clock (10 s of scans at 10 Hz)."""
+SCAN_CONSUMERS = ('scan_to_world', 'scan_to_map')
+"""Nodes that subscribe to the scans: the clock starts once they have."""
 GATE_TIMEOUT = 3.0
 """Wall seconds the gates may hold the clock still (a lost first scan: nothing would come)."""
 CLOCK_RATE = 250.0
@@ -309,8 +311,17 @@ def _end_s(run: Run) -> float | None:
 
 
 def _start_clock(run: Run, monitor: Monitor, children: list[Process], say: Progress) -> None:
-    """Resume the paused clock (once the graph is ready)."""
+    """Resume the paused clock once the graph is ready.
+
+    The clock's service is up, and the scan consumers listen to every robot's ``scan`` (a
+    best-effort scan sent before they match is lost, and the clock waits for its cloud).
+    """
     wait_until(monitor, children, monitor.clock_ready, STARTUP_TIMEOUT, f'{CLOCK} to serve')
+    scans = [r.robot.topic('/scan') for r in run.robots]
+    for node in (n for n in SCAN_CONSUMERS if n in run.scenario.nodes):
+        wait_until(monitor, children,
+                   lambda node=node: monitor.subscribed_topics(node, scans) == set(scans),
+                   STARTUP_TIMEOUT, f'{node} to subscribe to {" ".join(scans)}')
     message = monitor.set_paused(False)
     say(f'{run.scenario.name}: clock {message}, real_time_factor {run.real_time_factor:g}')
 

@@ -303,12 +303,13 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
                 # log times from /clock (a run from 0 s to its end), not the wall clock
                 assert 0 <= message.log_time <= round(end * 1e9), channel.topic
                 if channel.topic == '/odom':
-                    # The clock the recorder saw when it came: odometry is published once the
-                    # clock shows its stamp, the clock stays within 0.3 s of the newest odom
-                    # (its gate); one /clock message (20 / 250 s) may be on its way still.
+                    # The clock the recorder had seen when it came: odometry is published
+                    # once the clock shows its stamp and the clock stays within 0.3 s of the
+                    # newest odom (its gate); DDS does not order two writers' samples, so the
+                    # /clock messages (20 / 250 s apart) that caused it may come a few after.
                     msg = STORE.deserialize_cdr(message.data, 'nav_msgs/msg/Odometry')
                     late = (message.log_time - _stamp(msg)) / 1e9
-                    assert -FACTOR / 250.0 - 1e-9 <= late <= 0.3 + FACTOR / 250.0, late
+                    assert -3 * FACTOR / 250.0 <= late <= 0.3 + FACTOR / 250.0, late
 
 
 def test_trajectory_in_the_bag_is_the_lab_closed_form(lab_run: dict[str, Any]) -> None:
