@@ -85,11 +85,11 @@ DEFAULT_DELAY = 0.5
 """drive_script's default ``start_delay`` (s)."""
 END_MARGIN = 0.1
 """s of sim time the clock runs past ``settle`` before it stops (a driven scenario)."""
-SIM_TIME = ('-p', 'use_sim_time:=true', '-p', 'command_lockstep:=true', '-p',
-            f'look_ahead:={LOOK_AHEAD!r}', '-p', f'wait_timeout:={SCAN_WAIT!r}', '-p',
-            f'queue_size:={SCAN_QUEUE}')
-"""Every node's arguments on the clock (``command_lockstep`` and ``look_ahead`` are
-``diffdrive_sim``'s; ``wait_timeout`` and ``queue_size`` the scan nodes')."""
+SIM_PARAMETERS = {'use_sim_time': True, 'command_lockstep': True, 'look_ahead': LOOK_AHEAD,
+                  'wait_timeout': SCAN_WAIT, 'queue_size': SCAN_QUEUE}
+"""Every node's parameters on the clock, in a parameters file given last (it wins over the
+scenario's files; ``command_lockstep`` and ``look_ahead`` are ``diffdrive_sim``'s,
+``wait_timeout`` and ``queue_size`` the scan nodes')."""
 DRIVER_SIM_TIME = ('-p', 'use_sim_time:=true')
 """The driver's (its own ``wait_timeout`` is for its subscribers, in wall time)."""
 LIVE = 'foxglove_server'
@@ -203,6 +203,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
               robots=[RobotRun(robot) for robot in fleet(scenario, options.robots)])
     run.bag.parent.mkdir(parents=True, exist_ok=True)
     _prepare(run, run_dir / 'params', options)
+    sim_args = _sim_params(run, run_dir / 'params')
     env = domain_env(domain_id)
     started = time.monotonic()
     say(f'{tag}: {scenario.description} (ROS_DOMAIN_ID={domain_id}, loopback only)')
@@ -222,7 +223,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                 children.append(live)
             for r in run.robots:
                 for name in scenario.nodes:
-                    children.append(Process(name, [*_node_args(run, r), *SIM_TIME], env,
+                    children.append(Process(name, [*_node_args(run, r), *sim_args], env,
                                             run.log_dir / r.robot.name, log_name=f'{name}.log',
                                             label=r.robot.label(name)))
             clock = Process(CLOCK, _clock_args(run, options.real_time_factor), env, run.log_dir,
@@ -278,6 +279,24 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
     say(f'{tag}: done in {run.wall_s:.1f} s of wall time, {run.sim_s:.1f} s of sim time '
         f'(real_time_factor {run.real_time_factor:g}), bag {run.bag}')
     return run
+
+
+def _sim_params(run: Run, params_dir: Path) -> list[str]:
+    """``--params-file`` of ``SIM_PARAMETERS`` for every node (written to ``params_dir``).
+
+    One section per node under its full name (a scenario file's ``<node>:`` section would
+    win over a ``/**`` one), given after the scenario's files (the later file wins).
+    """
+    import yaml
+
+    names = [f'{r.robot.namespace.rstrip("/")}/{node}' for r in run.robots
+             for node in run.scenario.nodes]
+    path = params_dir / f'{run.scenario.name}_sim_time.yaml'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text('# lab_demo: every node on sim_clock (planar_robot/lab/runner.py)\n'
+                    + yaml.safe_dump({name: {'ros__parameters': dict(SIM_PARAMETERS)}
+                                      for name in names}), encoding='utf-8')
+    return ['--params-file', str(path)]
 
 
 def _clock_args(run: Run, factor: float) -> list[str]:
