@@ -62,7 +62,9 @@ SAME = 1e-12
 STORE = get_typestore(Stores.ROS2_JAZZY)
 # One xdist worker runs this module: its tests share one demo run (a module fixture), which
 # every worker running one of them would otherwise repeat.
-pytestmark = pytest.mark.xdist_group('demo')
+LAB = pytest.mark.xdist_group('demo_lab')
+"""Tests of the one shared demo run (module fixture): on one xdist worker, run once."""
+FLEET = pytest.mark.xdist_group('demo_fleet')
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / 'config'
@@ -201,6 +203,7 @@ def _beams(ranges: np.ndarray, angle_min: float, angle_increment: float, range_m
 SCENARIOS = ['sensing', 'locomotion', 'survey']
 
 
+@LAB
 def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
     out, run_dir = lab_run['stdout'], lab_run['dir']
     for name in SCENARIOS:
@@ -232,6 +235,7 @@ FIGURES = {'sensing': {'scan_laser', 'positions', 'scan_global'},
                       'clouds', 'map', 'map_growth'}}
 
 
+@LAB
 def test_figures_are_rendered_and_not_empty(lab_run: dict[str, Any]) -> None:
     scenarios = lab_run['report']['scenarios']
     assert {name: set(s['figures']) for name, s in scenarios.items()} == FIGURES
@@ -255,6 +259,7 @@ def test_figures_are_rendered_and_not_empty(lab_run: dict[str, Any]) -> None:
         assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 20, f'{name} looks blank'
 
 
+@LAB
 def test_report_counts_are_the_bags(lab_run: dict[str, Any]) -> None:
     report, md = lab_run['report'], lab_run['markdown']
     for name, s in report['scenarios'].items():
@@ -288,6 +293,7 @@ def _locomotion(lab_run: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+@LAB
 def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
     """Each scenario ran on sim_clock: the report says so, the bag's log times are sim time."""
     s = lab_run['report']['scenarios']['locomotion']
@@ -312,6 +318,7 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
                     assert -3 * FACTOR / 250.0 <= late <= 0.3 + FACTOR / 250.0, late
 
 
+@LAB
 def test_trajectory_in_the_bag_is_the_lab_closed_form(lab_run: dict[str, Any]) -> None:
     loco = _locomotion(lab_run)
     t, fast = loco['t'], loco['fast']
@@ -326,6 +333,7 @@ def test_trajectory_in_the_bag_is_the_lab_closed_form(lab_run: dict[str, Any]) -
     assert_allclose(final, [0.30234, 0.11618, -2.53142], atol=1e-5)
 
 
+@LAB
 def test_locomotion_report_is_recomputed_from_the_bag(lab_run: dict[str, Any]) -> None:
     loco, s = _locomotion(lab_run), lab_run['report']['scenarios']['locomotion']
     t, fast, odom = loco['t'], loco['fast'], loco['odom']
@@ -389,6 +397,7 @@ def _expected_cloud(laser2odom: np.ndarray, ranges: np.ndarray, angles: np.ndarr
     return np.stack([x + r * np.cos(th + a), y + r * np.sin(th + a)], axis=-1)
 
 
+@LAB
 def test_every_cloud_is_the_lab_projection_of_its_scan(lab_run: dict[str, Any]) -> None:
     sens = _sensing(lab_run)
     scans, clouds, rep = sens['scans'], sens['clouds'], sens['rep']
@@ -427,6 +436,7 @@ def test_every_cloud_is_the_lab_projection_of_its_scan(lab_run: dict[str, Any]) 
     assert with_scan >= _params('sensing.yaml', 'lab_scenario')['min_clouds']
 
 
+@LAB
 def test_sensing_report_is_recomputed_from_the_bag(lab_run: dict[str, Any]) -> None:
     sens, s = _sensing(lab_run), lab_run['report']['scenarios']['sensing']
     md = lab_run['markdown']
@@ -562,6 +572,7 @@ def _chord(stamps: np.ndarray, poses: np.ndarray, t: np.ndarray) -> np.ndarray:
                      a[:, 2] + f * turn], axis=-1)
 
 
+@LAB
 def test_survey_clouds_lie_on_the_walls_and_the_report_is_the_bags(
         lab_run: dict[str, Any]) -> None:
     sv, s = _survey(lab_run), lab_run['report']['scenarios']['survey']['survey']
@@ -648,6 +659,7 @@ def test_survey_clouds_lie_on_the_walls_and_the_report_is_the_bags(
     assert traj['min_clearance_base_m'] > 1.0
 
 
+@LAB
 def test_survey_map_is_the_bags_and_scores_on_the_room(lab_run: dict[str, Any]) -> None:
     """The report's map entry against the bag's last /map, scored here.
 
@@ -696,6 +708,7 @@ def test_survey_map_is_the_bags_and_scores_on_the_room(lab_run: dict[str, Any]) 
     assert f'| recorded `/map` (laser noise off) | {m["precision"]:.4f} |' in lab_run['markdown']
 
 
+@LAB
 def test_plot_bag_renders_a_demo_bag_again(lab_run: dict[str, Any], tmp_path: Path) -> None:
     bag = lab_run['dir'] / 'bags' / 'sensing'
     assert plot_bag.main([str(bag), '-o', str(tmp_path)]) == 0
@@ -741,6 +754,7 @@ def _fleet() -> dict[str, tuple[list[float], np.ndarray]]:
             'robot2': ([x - math.sin(th), y + math.cos(th), th], fast[:, [1, 0, 2]])}
 
 
+@FLEET
 def test_two_robots_share_one_bag_with_their_own_topics_and_frames(
         fleet_run: dict[str, Any]) -> None:
     msgs = fleet_run['msgs']
@@ -765,6 +779,7 @@ def test_two_robots_share_one_bag_with_their_own_topics_and_frames(
 
 
 @pytest.mark.parametrize('name', ROBOT_NAMES)
+@FLEET
 def test_each_robot_ends_at_its_own_closed_form(fleet_run: dict[str, Any], name: str) -> None:
     msgs, pose0, actions = fleet_run['msgs'], *_fleet()[name]
     sep = _params('robot.yaml', 'diffdrive_sim')['wheel_separation']
@@ -796,6 +811,7 @@ def test_each_robot_ends_at_its_own_closed_form(fleet_run: dict[str, Any], name:
     assert f'### {name}' in fleet_run['markdown']
 
 
+@FLEET
 def test_two_robots_figures_each_and_all(fleet_run: dict[str, Any]) -> None:
     s = fleet_run['report']['scenarios']['locomotion']
     assert set(s['figures']) == {'trajectories'}
