@@ -146,7 +146,11 @@ def test_a_second_sigint_while_bag_play_stops(node: Any, spin: Any, spawn: Any,
     for delay in SECOND_SIGNAL_S:
         got.clear()
         play = spawn('bag_play', str(tmp_path / 'bag'), '--wait-for-subscribers', str(STARTUP))
-        wait_for(lambda: len(got) >= 10, STARTUP, spin=spin)  # playing
+        # Playing: this process's messages (the last one's may still be arriving, and a SIGINT
+        # before bag_play's handlers are in is Python's own KeyboardInterrupt: exit -2).
+        wait_for(lambda p=play: 'playing /counter' in p.output, STARTUP, spin=spin)
+        got.clear()
+        wait_for(lambda: len(got) >= 10, STARTUP, spin=spin)
         sigint_until_exit(play, delay)
         assert play.wait(STARTUP) == 0, f'second SIGINT after {delay} s:\n{play.output}'
         assert 'Traceback' not in play.output and '(stopped)' in play.output, play.output
