@@ -57,9 +57,10 @@ scan_to_map:
     publish_rate: 1.0                                # Hz: /map (latched)
     # A light miss: the room's walls run at 45 deg to the grid, so many cells hold only a
     # sliver of wall, and beams ending on the wall in the next cell would clear them with
-    # the default (OctoMap's -0.4). With -0.1 a sliver cell hit once stays occupied against
-    # eight grazing misses (0.85 - 8 * 0.1 > 0); precision is unchanged (1.0, noise off).
-    miss: -0.1
+    # the default (OctoMap's -0.4). With -0.05 a sliver cell hit once stays occupied against
+    # sixteen grazing misses (0.85 - 16 * 0.05 > 0); precision is unchanged (1.0, noise off).
+    # Measured at factor 1: recall 0.984 (-0.1: 0.925 with the scans on the k / 10 s grid).
+    miss: -0.05
 
 drive_script:
   ros__parameters:
