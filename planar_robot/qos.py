@@ -32,9 +32,12 @@ MAP = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 """Maps (``map``, ``map_metadata``) as map_server offers them: reliable, transient-local, the
 last one only, so a late RViz or Foxglove gets the current map."""
 
-TF = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+TF = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-"""``/tf``: tf2's dynamic broadcaster and listener QoS (reliable, volatile, keep last 100)."""
+"""``/tf``: tf2's dynamic broadcaster and listener QoS (reliable, volatile) but keep last 1000
+instead of 100 (depth is no matching rule: tf2's nodes interoperate): on a clock 20x faster a
+50 Hz robot sends 1000 links a second, and a listener 0.1 s behind would lose samples (the
+arcs between the ones left are not the robot's: a map went from precision 1.0 to 0.61)."""
 
 TF_STATIC = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
