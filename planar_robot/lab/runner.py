@@ -95,6 +95,8 @@ DRIVER_SIM_TIME = ('-p', 'use_sim_time:=true')
 LIVE = 'foxglove_server'
 LAYOUT = 'foxglove_layout.json'
 """The Foxglove layout in the config folder."""
+RECORDER_DRAIN = 0.5
+"""Wall seconds between the end of a run (clock stopped or paused) and stopping the recorder."""
 STARTUP_TIMEOUT = 30.0
 """s for the recorder to subscribe to a scenario's topics (process start + discovery)."""
 CLEAN_EXITS = (0, -signal.SIGINT)
@@ -265,6 +267,10 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
             at_end = end is not None and clock.exited() == 0  # it stops there
             run.sim_s = end if at_end else monitor.now_ns() / SECOND_NS
             run.drive_wall_s = monitor.drive_wall_s
+            # The recorder takes its messages in batches (up to 0.1 s): let it have the last.
+            deadline = time.monotonic() + RECORDER_DRAIN
+            while time.monotonic() < deadline:
+                monitor.spin(0.05)
         finally:
             # The recorder first, while everything is live; then the nodes.
             for child in children:

@@ -122,6 +122,7 @@ def test_1_every_odom_pose_is_the_closed_form_pose_at_its_stamp(
     assert f'wheel_radius {radius!r} m from diffdrive_sim' in script.output
 
 
+@pytest.mark.realtime  # counts the 200 Hz odometry in a wall-clock window
 def test_short_actions_file_with_a_fractional_duration(spawn: Any, node: Any, spin: Any,
                                                        tmp_path: Path) -> None:
     """Another file, non-grid durations (0.37 s), streamed at 13 Hz: still exact."""
