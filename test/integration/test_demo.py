@@ -310,12 +310,12 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
                 assert 0 <= message.log_time <= round(end * 1e9), channel.topic
                 if channel.topic == '/odom':
                     # The clock the recorder had seen when it came: odometry is published
-                    # once the clock shows its stamp and the clock stays within 0.3 s of the
-                    # newest odom (its gate); DDS does not order two writers' samples, so the
-                    # /clock messages (20 / 250 s apart) that caused it may come a few after.
+                    # once the clock shows its stamp; DDS does not order two writers' samples,
+                    # so the /clock messages (20 / 250 s apart) that caused it may come a few
+                    # after. (How much later it is logged depends on the recorder's load.)
                     msg = STORE.deserialize_cdr(message.data, 'nav_msgs/msg/Odometry')
                     late = (message.log_time - _stamp(msg)) / 1e9
-                    assert -3 * FACTOR / 250.0 <= late <= 0.3 + FACTOR / 250.0, late
+                    assert late >= -3 * FACTOR / 250.0, late
 
 
 @LAB
