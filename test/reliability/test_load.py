@@ -311,7 +311,7 @@ def test_1khz_wheel_commands_for_60s_keep_odom_rate_and_memory_flat(
     # The receive gap (printed) is the observer's: this test process and its DDS delivery,
     # not the simulator, whose timing the stamp gap and the rate measure.
     assert fig['rss_end'] - fig['rss_start'] < RSS_GROWTH
-    assert inside.sum() > 0.4 * COMMAND_DURATION * ODOM_RATE  # 2 or 3 ticks of 5 a segment
+    assert inside.sum() >= 0.4 * COMMAND_DURATION * ODOM_RATE  # 2 or 3 ticks of 5 a segment
     assert v_err < EXACT and w_err < EXACT, wrong_at
     assert not other, '\n'.join(other[:10])
 
