@@ -32,6 +32,7 @@ bench/bench_load.py [--busy 1] [--sections A]``. DDS stays on loopback, on priva
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import json
 import os
 from pathlib import Path
@@ -100,18 +101,8 @@ def sim_run(executor: str, kinds: str) -> None:
         sim = subprocess.Popen([executable('diffdrive_sim'), '--ros-args', '--log-level',
                                 'warn'], env={**env, 'PLANAR_ROBOT_EXECUTOR': executor})
         try:
-            deadline = time.monotonic() + 20
-            while len(stamps) < 5 and time.monotonic() < deadline:
-                spinner.spin_once(timeout_sec=0.05)
-            pub = subprocess.Popen([sys.executable, str(PUBLISHER), 'commands', '--duration',
-                                    str(SIM_SECONDS), '--kinds', kinds],
-                                   env=env, stdout=subprocess.PIPE, text=True)
-            ps = psutil.Process(sim.pid)
-            cpu0, wall0 = sum(ps.cpu_times()[:2]), time.monotonic()
-            while pub.poll() is None:
-                spinner.spin_once(timeout_sec=0.02)
-            cpu = (sum(ps.cpu_times()[:2]) - cpu0) / (time.monotonic() - wall0)
-            ev = events(pub.stdout.read() if pub.stdout else '')
+            cpu, ev = _drive_sim(spinner, sim, lambda: len(stamps), env,
+                                 ['--duration', str(SIM_SECONDS), '--kinds', kinds])
         finally:
             stop(sim)
             spinner.shutdown()
@@ -125,6 +116,25 @@ def sim_run(executor: str, kinds: str) -> None:
           f'ticks missed, largest gap {np.diff(st).max() / 1e6:7.1f} ms; sim CPU '
           f'{cpu * 100:3.0f} %; '
           f'publisher max lateness {ev["done"]["max_late_s"] * 1e3:6.1f} ms')
+
+
+def _drive_sim(spinner: Any, sim: subprocess.Popen, received: Callable[[], int],
+               env: dict[str, str], command_args: list[str]) -> tuple[float, dict[str, Any]]:
+    """Run the command publisher with ``command_args`` once odom flows; (sim CPU, events).
+
+    Odom flows once ``received()`` >= 5; the test node spins all along.
+    """
+    deadline = time.monotonic() + 20
+    while received() < 5 and time.monotonic() < deadline:
+        spinner.spin_once(timeout_sec=0.05)
+    pub = subprocess.Popen([sys.executable, str(PUBLISHER), 'commands', *command_args],
+                           env=env, stdout=subprocess.PIPE, text=True)
+    ps = psutil.Process(sim.pid)
+    cpu0, wall0 = sum(ps.cpu_times()[:2]), time.monotonic()
+    while pub.poll() is None:
+        spinner.spin_once(timeout_sec=0.02)
+    cpu = (sum(ps.cpu_times()[:2]) - cpu0) / (time.monotonic() - wall0)
+    return cpu, events(pub.stdout.read() if pub.stdout else '')
 
 
 def stall_run(executor: str, seconds: float) -> dict[str, float]:
@@ -146,20 +156,10 @@ def stall_run(executor: str, seconds: float) -> dict[str, float]:
                                 f'wheel_separation:={separation}', '--log-level', 'error'],
                                env={**env, 'PLANAR_ROBOT_EXECUTOR': executor})
         try:
-            deadline = time.monotonic() + 20
-            while len(odoms) < 5 and time.monotonic() < deadline:
-                spinner.spin_once(timeout_sec=0.05)
-            pub = subprocess.Popen([sys.executable, str(PUBLISHER), 'commands', '--duration',
-                                    str(seconds), '--kinds', 'wheel_cmd', '--left', str(left),
-                                    '--right', str(right), '--step', str(step), '--segment',
-                                    str(segment), '--cycle', str(cycle)],
-                                   env=env, stdout=subprocess.PIPE, text=True)
-            ps = psutil.Process(sim.pid)
-            cpu0, wall0 = sum(ps.cpu_times()[:2]), time.monotonic()
-            while pub.poll() is None:
-                spinner.spin_once(timeout_sec=0.02)
-            cpu = (sum(ps.cpu_times()[:2]) - cpu0) / (time.monotonic() - wall0)
-            ev = events(pub.stdout.read() if pub.stdout else '')
+            cpu, ev = _drive_sim(spinner, sim, lambda: len(odoms), env,
+                                 ['--duration', str(seconds), '--kinds', 'wheel_cmd',
+                                  '--left', str(left), '--right', str(right), '--step',
+                                  str(step), '--segment', str(segment), '--cycle', str(cycle)])
         finally:
             stop(sim)
             spinner.shutdown()
