@@ -369,6 +369,9 @@ def test_a_rosbag2_talker_bag_replays_every_message_to_a_running_subscriber(
 
     Five runs in a row, so that it is not luck: each gets all 10 messages, the first too.
     """
+    if not (TALKER_BAG / 'talker.mcap').is_file():
+        pytest.skip(f'{TALKER_BAG}/talker.mcap is not in the repository (recorded bags are kept '
+                    'out of git): copy it from ros2/rosbag2, see its README.md')
     with open(TALKER_BAG / 'talker.mcap', 'rb') as fh:  # what rosbag2 recorded, read by mcap
         expected = [STORE.deserialize_cdr(m.data, 'std_msgs/msg/String').data
                     for _s, c, m in make_reader(fh).iter_messages() if c.topic == '/topic']
