@@ -43,8 +43,8 @@ from planar_robot.testing.fixtures import wait_for
 from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
 
 SPEEDUP = 4.0
-FACTOR = 20.0
-"""The demo's --real-time-factor here: robot time 20x faster than real time, same results."""
+FACTOR = 10.0
+"""The demo's --real-time-factor here: robot time 10x faster than real time, same results."""
 MAX_FRAMES = 12
 DEMO_TIMEOUT = 150.0
 """s: a hang guard for the subprocess, not a timing claim."""
@@ -311,7 +311,7 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
                 if channel.topic == '/odom':
                     # The clock the recorder had seen when it came: odometry is published
                     # once the clock shows its stamp; DDS does not order two writers' samples,
-                    # so the /clock messages (20 / 250 s apart) that caused it may come a few
+                    # so the /clock messages (FACTOR / 250 s apart) that caused it may come a few
                     # after. (How much later it is logged depends on the recorder's load.)
                     msg = STORE.deserialize_cdr(message.data, 'nav_msgs/msg/Odometry')
                     late = (message.log_time - _stamp(msg)) / 1e9
