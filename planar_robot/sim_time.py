@@ -6,7 +6,8 @@ duration``, and never past the lowest *gate*: a topic the clock keeps up with. A
 ``odom:0.05`` holds the clock at most 0.05 s ahead of the newest header stamp seen on
 ``odom`` (the simulator's output: the clock waits for it); ``wheel_cmd:-0.25`` at least
 0.25 s behind the newest command stamp (a driver that sends ahead: the clock never passes
-a command it has not seen). A gate holds only while its topic has publishers.
+a command it has not seen). A gate holds only while its topic has publishers; one that holds
+the clock still too long with no new message is passed over until its next (``gates_limit``).
 
 Whenever the clock is held back (paused, gated, at its end), the pacing starts again from
 where it stands: the factor is a maximum, the clock never races to make up lost time.
@@ -22,14 +23,15 @@ from __future__ import annotations
 
 from bisect import bisect_left, bisect_right
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 import struct
 
 from planar_robot._typing import SECOND_NS
 
-__all__ = ['ClockPacer', 'Gate', 'GateSpecError', 'SimTimeline', 'header_stamp_ns',
-           'parse_gate']
+__all__ = ['ClockPacer', 'Gate', 'GateSpecError', 'SimTimeline', 'gates_limit',
+           'header_stamp_ns', 'parse_gate']
 
 
 class GateSpecError(ValueError):
@@ -48,6 +50,10 @@ class Gate:
     since_ns: int | None = None
     """The clock's time when publishers were first seen without a message (a negative lead
     holds there until the first message comes)."""
+    stalled_since: float | None = None
+    """Wall time (s) from which this gate has held the clock still with no new message."""
+    passed: bool = False
+    """Passed over (it held the clock still too long): no limit until its next message."""
 
     def limit(self, active: bool, now_ns: int) -> int | None:
         """The highest time the clock may publish (None: no limit), ``active``: has publishers.
@@ -57,7 +63,8 @@ class Gate:
         is not outrun: its lead must be long enough for its first message).
         """
         if not active:
-            self.since_ns = None
+            self.since_ns = self.stalled_since = None
+            self.passed = False
             return None
         if self.newest_ns is None:
             if self.since_ns is None:
@@ -69,6 +76,36 @@ class Gate:
         """A message stamped ``stamp_ns`` arrived."""
         if self.newest_ns is None or stamp_ns > self.newest_ns:
             self.newest_ns = stamp_ns
+            self.stalled_since, self.passed = None, False
+
+
+def gates_limit(gates: Sequence[Gate], active: Sequence[bool], now_ns: int, wall_s: float,
+                timeout_s: float = 0.0) -> tuple[int | None, list[Gate]]:
+    """The lowest limit of ``gates`` (None: none holds) and the gates passed over just now.
+
+    ``active[i]``: gate ``i``'s topic has publishers; ``now_ns`` the clock's time, ``wall_s``
+    a monotonic wall time. With ``timeout_s`` > 0, a gate that has held the clock still
+    (limit <= ``now_ns``) for ``timeout_s`` of wall time without a newer message is passed
+    over until its next one: a node that lost its message (or will not speak) stops holding
+    the clock, while a gate whose topic still advances, however slowly, keeps holding it.
+    """
+    lowest: int | None = None
+    passed: list[Gate] = []
+    for gate, is_active in zip(gates, active, strict=True):
+        limit = gate.limit(is_active, now_ns)
+        if limit is None or gate.passed:
+            continue
+        if timeout_s > 0.0 and limit <= now_ns:
+            if gate.stalled_since is None:
+                gate.stalled_since = wall_s
+            elif wall_s - gate.stalled_since >= timeout_s:
+                gate.passed = True
+                passed.append(gate)
+                continue
+        else:
+            gate.stalled_since = None
+        lowest = limit if lowest is None else min(lowest, limit)
+    return lowest, passed
 
 
 def parse_gate(spec: str) -> Gate:

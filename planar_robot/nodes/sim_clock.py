@@ -13,7 +13,9 @@ that falls behind holds the clock instead of being outrun; ``'wheel_cmd:-0.25'``
 least 0.25 s behind the newest command, so a driver that sends its commands ahead (like
 ``drive_script``) always has them delivered before their stamps come. A gate holds only while
 its topic has publishers (a finished driver releases it). With gates, a run gives the same
-stamps and poses at any factor: the factor is how fast, not what happens.
+stamps and poses at any factor: the factor is how fast, not what happens. ``gate_timeout``
+passes over a gate that held the clock still that long with no new message (until its next
+one); the gates whose topics still advance keep holding.
 
 Paused (``paused:=true``, or ``~/set_paused``, ``std_srvs/SetBool``) it republishes the same
 time every ``REPUBLISH`` s of wall time, so late joiners know it; resumed, it goes on from
@@ -37,7 +39,14 @@ from planar_robot.bag.ros_qos import subscription_qos
 from planar_robot.bag.types import import_message_class
 from planar_robot.nodes.common import Param, declare_all, require, run, spin
 from planar_robot.qos import CLOCK
-from planar_robot.sim_time import ClockPacer, Gate, GateSpecError, header_stamp_ns, parse_gate
+from planar_robot.sim_time import (
+    ClockPacer,
+    Gate,
+    GateSpecError,
+    gates_limit,
+    header_stamp_ns,
+    parse_gate,
+)
 
 REPUBLISH = 0.05
 """Seconds of wall time between two messages of a paused or held clock."""
@@ -55,9 +64,10 @@ PARAMETERS = (
           read_only=True, min_value=0.0),
     Param('max_rate', 1000.0, 'most /clock messages per wall second (Hz)', read_only=True,
           min_value=1.0, max_value=100_000.0),
-    Param('gate_timeout', 0.0, 'wall seconds a gate may hold the clock still before it is '
-          'passed over, with a warning (a node that will not speak: a lost first message); '
-          '0 = hold for ever', read_only=True, min_value=0.0, max_value=3600.0),
+    Param('gate_timeout', 0.0, 'wall seconds a gate may hold the clock still with no new '
+          'message before it is passed over until its next one, with a warning (a lost '
+          'message, a node that will not speak); the other gates keep holding; 0 = hold for '
+          'ever', read_only=True, min_value=0.0, max_value=3600.0),
     Param('paused', False, 'start paused (resume with ~/set_paused data:=false)',
           read_only=True),
     Param('keep_up_with', [''], "gates: 'topic:lead_s' (lead > 0: at most this far ahead of "
@@ -90,7 +100,6 @@ class SimClock(Node):
                 self.gates.append(gate)
         self.paused = bool(v['paused'])
         self.gate_timeout = float(v['gate_timeout'])
-        self._held_since: float | None = None
         self.exit_status: int | None = None
         self._subscribed: set[str] = set()
         self._pub = self.create_publisher(ClockMsg, '/clock', CLOCK)
@@ -137,28 +146,24 @@ class SimClock(Node):
         except ValueError as exc:
             self.get_logger().warning(f'keep_up_with {gate.topic}: {exc}', once=True)
 
-    def limit_ns(self) -> int | None:
-        """The lowest gate limit now (None: no gate holds)."""
-        limits = [gate.limit(gate.topic in self._subscribed
-                             and self.count_publishers(gate.topic) > 0, self.pacer.now_ns)
-                  for gate in self.gates]
-        return min((x for x in limits if x is not None), default=None)
+    def limit_ns(self, wall_s: float) -> int | None:
+        """The lowest limit of the gates that hold now (None: none does).
 
-    def _gated(self, limit: int | None, now: float) -> int | None:
-        """``limit``, unless the gates have held the clock still ``gate_timeout`` s (None)."""
-        if limit is None or limit > self.pacer.now_ns or not self.gate_timeout:
-            self._held_since = None
-            return limit
-        if self._held_since is None:
-            self._held_since = now
-        if now - self._held_since < self.gate_timeout:
-            return limit
-        self.get_logger().warning(
-            f'the gates held the clock at {self.pacer.now_ns / SECOND_NS:.3f} s for '
-            f'{self.gate_timeout:g} s of wall time: going on without them until their topics '
-            'catch up (' + ', '.join(f'{g.topic} newest {g.newest_ns}' for g in self.gates)
-            + ')', throttle_duration_sec=5.0)
-        return None
+        A gate that held the clock still ``gate_timeout`` s with no new message is passed
+        over, with a warning, until its next message; the others keep holding.
+        """
+        active = [gate.topic in self._subscribed and self.count_publishers(gate.topic) > 0
+                  for gate in self.gates]
+        limit, passed = gates_limit(self.gates, active, self.pacer.now_ns, wall_s,
+                                    self.gate_timeout)
+        for gate in passed:
+            newest = ('none yet' if gate.newest_ns is None
+                      else f'{gate.newest_ns / SECOND_NS:.3f} s')
+            self.get_logger().warning(
+                f'{gate.topic} held the clock at {self.pacer.now_ns / SECOND_NS:.3f} s for '
+                f'{self.gate_timeout:g} s of wall time with no new message (newest stamp: '
+                f'{newest}): going on without it until its next message')
+        return limit
 
     def tick(self) -> None:
         """Publish the next time (or the same one again, now and then, while held)."""
@@ -168,7 +173,7 @@ class SimClock(Node):
         if self.paused:
             self.pacer.hold()
         else:
-            self.pacer.advance(time.monotonic_ns(), self._gated(self.limit_ns(), now))
+            self.pacer.advance(time.monotonic_ns(), self.limit_ns(now))
         if self.pacer.now_ns != self._last_sent or now - self._last_wall >= REPUBLISH:
             self._pub.publish(ClockMsg(clock=adapters.ns_to_stamp(self.pacer.now_ns)))
             self._last_sent, self._last_wall = self.pacer.now_ns, now

@@ -94,6 +94,40 @@ def test_keep_up_gate_holds_the_clock_at_the_newest_stamp_plus_lead(
     wait_for(lambda: clock_ns(clocks)[-1] > 3 * S, STARTUP, spin=spin)
 
 
+def test_a_silent_gate_is_passed_over_while_an_advancing_one_keeps_holding(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """gate_timeout: a /cloud that never speaks stops holding; a slow /odom still holds."""
+    clocks = collect(node, Clock, '/clock', COMMAND)  # reliable, deep: every time
+    odom = node.create_publisher(Odometry, 'odom', STATE)
+    cloud = node.create_publisher(Odometry, 'cloud', STATE)  # publishers, never a message
+    proc = spawn('sim_clock', '--ros-args', '-p', 'real_time_factor:=10.0', '-p', 'paused:=true',
+                 '-p', 'gate_timeout:=1.0', '-p', "keep_up_with:=['odom:0.05', 'cloud:0.1']")
+
+    def publish(stamp_ns: int) -> None:
+        msg = Odometry()
+        msg.header = adapters.header('odom', stamp_ns)
+        odom.publish(msg)
+
+    wait_for(lambda: odom.get_subscription_count() > 0 and cloud.get_subscription_count() > 0,
+             STARTUP, spin=spin)
+    publish(1 * S)
+    spin(0.5)
+    set_paused(node, spin, False)
+    wait_for(lambda: clock_ns(clocks)[-1] == 100 * MS, STARTUP, spin=spin)  # cloud holds it
+    # odom advances 10 ms of stamp every 0.2 s of wall time: 20x slower than the factor.
+    stamp = 1 * S
+    for _ in range(20):
+        stamp += 10 * MS
+        publish(stamp)
+        spin(0.2)
+    wait_for(lambda: clock_ns(clocks)[-1] == stamp + 50 * MS, STARTUP, spin=spin)
+    spin(0.3)
+    assert clock_ns(clocks).max() == stamp + 50 * MS  # never ahead of odom's gate
+    assert ('/cloud held the clock at 0.100 s for 1 s of wall time with no new message '
+            '(newest stamp: none yet)') in proc.output
+    assert '/odom held' not in proc.output
+
+
 @pytest.mark.parametrize('spec', ['odom:fast', ' :1'])
 def test_a_bad_gate_exits_2_naming_it(spawn: Any, spec: str) -> None:
     proc = spawn('sim_clock', '--ros-args', '-p', f'keep_up_with:=[{spec!r}]')

@@ -10,6 +10,7 @@ from planar_robot.sim_time import (
     ClockPacer,
     GateSpecError,
     SimTimeline,
+    gates_limit,
     header_stamp_ns,
     parse_gate,
 )
@@ -78,6 +79,40 @@ def test_gates_hold_ahead_or_behind_the_newest_stamp_while_published() -> None:
     behind.saw(10 * S)
     assert ahead.limit(True, 0) == 9 * S + 50 * MS
     assert behind.limit(True, 0) == 10 * S - 250 * MS
+
+
+def test_a_stalled_gate_is_passed_over_while_an_advancing_one_keeps_holding() -> None:
+    """gate_timeout 3 s: a silent /cloud stops holding the clock; a slow /odom never does."""
+    odom, cloud = parse_gate('odom:0.3'), parse_gate('cloud:0.45')
+    gates, active = [odom, cloud], [True, True]
+    odom.saw(0)
+    # t = 0: odom (newest 0) limits the clock to 0.3 s, cloud (no message yet) to 0 + 0.45 s.
+    assert gates_limit(gates, active, 0, wall_s=0.0, timeout_s=3.0) == (300 * MS, [])
+    odom.saw(200 * MS)
+    assert gates_limit(gates, active, 300 * MS, wall_s=1.0, timeout_s=3.0) == (450 * MS, [])
+    # The clock stands at cloud's limit: held still from wall 2 s on; odom advances, slowly.
+    for wall, odom_ns in ((2.0, 300 * MS), (3.5, 400 * MS), (4.9, 500 * MS)):
+        odom.saw(odom_ns)
+        assert gates_limit(gates, active, 450 * MS, wall, 3.0) == (450 * MS, [])
+    # 3 s held still, cloud silent all along: passed over (reported once); odom still holds.
+    assert gates_limit(gates, active, 450 * MS, wall_s=5.0, timeout_s=3.0) == (800 * MS, [cloud])
+    # Now odom holds the clock still, but each new odom message restarts its count.
+    for k in range(10):
+        odom.saw((600 + 10 * k) * MS)
+        assert gates_limit(gates, active, (900 + 10 * k) * MS, 10.0 + 2.9 * k, 3.0) == (
+            (900 + 10 * k) * MS, [])
+    # Cloud's next message re-arms it: it holds again from its stamp.
+    cloud.saw(650 * MS)
+    assert gates_limit(gates, active, 990 * MS, 37.0, 3.0) == (990 * MS, [])
+    assert not cloud.passed
+    # Without a timeout nothing is ever passed over.
+    assert gates_limit(gates, active, 990 * MS, 1e6, 0.0) == (990 * MS, [])
+    # A gate whose publishers left: no limit, and its pass is forgotten.
+    cloud.passed = True
+    assert gates_limit(gates, [True, False], 990 * MS, 1e6, 3.0) == (990 * MS, [])
+    assert not cloud.passed
+    # And odom, once it stops advancing, is passed over like any other.
+    assert gates_limit(gates, [True, False], 990 * MS, 1e6 + 3.0, 3.0) == (None, [odom])
 
 
 @pytest.mark.parametrize('spec', ['', ':0.1', 'odom:fast', 'odom:inf', 'my topic:1',
