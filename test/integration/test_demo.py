@@ -48,6 +48,10 @@ FACTOR = 10.0
 MAX_FRAMES = 12
 DEMO_TIMEOUT = 150.0
 """s: a hang guard for the subprocess, not a timing claim."""
+SCHED_S = 0.25
+"""s of wall time: how far a loaded 2-core machine may delay one process's delivery behind
+another's (measured with three CPU burners: 28 ms; log times mapped from the wall clock
+would be 1.7e9 s off, from the wrong clock sample seconds off)."""
 # drive_script stamps every command on the schedule (the sped-up durations are whole
 # nanoseconds) and diffdrive_sim integrates exact arcs between command stamps: the recorded
 # odometry is the closed form up to float rounding (~1e-15 m). One 20 ms odom tick of
@@ -303,19 +307,25 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
     assert s['sim_s'] == pytest.approx(end, abs=1e-9)
     assert f'{end:.2f} s of sim time in' in lab_run['markdown']
     bag = Path(s['bag'])
+    late = []
     for path in sorted(bag.glob('*.mcap')):
         with path.open('rb') as fh:
             for _, channel, message in make_reader(fh).iter_messages():
                 # log times from /clock (a run from 0 s to its end), not the wall clock
                 assert 0 <= message.log_time <= round(end * 1e9), channel.topic
                 if channel.topic == '/odom':
-                    # The clock the recorder had seen when it came: odometry is published
-                    # once the clock shows its stamp; DDS does not order two writers' samples,
-                    # so the /clock messages (FACTOR / 250 s apart) that caused it may come a few
-                    # after. (How much later it is logged depends on the recorder's load.)
                     msg = STORE.deserialize_cdr(message.data, 'nav_msgs/msg/Odometry')
-                    late = (message.log_time - _stamp(msg)) / 1e9
-                    assert late >= -3 * FACTOR / 250.0, late
+                    late.append((message.log_time - _stamp(msg)) / 1e9)
+    # Each odometry is logged at the clock the recorder had seen when it was received. It is
+    # published once the clock shows its stamp, so that clock is its stamp or up to a clock
+    # period (FACTOR / 250 s) later: the median is in that range. DDS does not order two
+    # writers' samples and the processes share 2 cores with the test's other workers, so
+    # one odometry can come before the /clock message that caused it, or after later ones:
+    # each is within a scheduling allowance (SCHED_S of wall time) of its stamp.
+    period = FACTOR / 250.0
+    assert len(late) > 100
+    assert 0.0 <= float(np.median(late)) <= 2 * period, np.percentile(late, [0, 50, 100])
+    assert_allclose(late, 0.0, atol=SCHED_S * FACTOR, rtol=0)
 
 
 @LAB

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan, PointCloud2
 
@@ -284,6 +285,11 @@ def test_6_a_clock_jump_back_clears_the_dynamic_frames_and_keeps_the_mount(
     index = np.arange(361)
     msg = publish_until_cloud(scan_pub, lab_scan(999 * s + s // 2, ranges), clouds, spin)
     assert_allclose(cloud_xy(msg)[0], lab_points(ranges, index, before), atol=POINT_TOL, rtol=0)
+    # Every old sample in the node's reader before the jump: a reliable writer repairs a lost
+    # sample at its next heartbeat (seconds later), which would bring the old time line back
+    # after the clear.
+    assert frames_pub.wait_for_all_acked(Duration(seconds=STARTUP))
+    spin(0.1)
     clock[0] = 999 * s
     try:
         wait_for(lambda: 'time jumped back 1.000 s' in proc.output, STARTUP, spin=spin)
