@@ -38,6 +38,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+import re
 import signal
 import sys
 import time
@@ -49,6 +50,7 @@ from planar_robot.lab.errors import DemoError
 from planar_robot.lab.fleet import Robot, fleet, write_params
 from planar_robot.lab.monitor import Monitor
 from planar_robot.lab.scenario import Scenario, default_config_dir
+from planar_robot.nodes.scan_lookup import MATCHED
 from planar_robot.processes import Process, domain_env
 
 __all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RobotRun', 'Run', 'RunOptions',
@@ -76,6 +78,9 @@ instead of dropping scans."""
 SCAN_QUEUE = 100
 """The scan nodes' ``queue_size`` on the clock (10 s of scans at 10 Hz)."""
 SCAN_CONSUMERS = ('scan_to_world', 'scan_to_map')
+MATCH_SETTLE_S = 0.1
+"""s after the scan consumers matched before the clock runs: the publisher's side of a match
+follows the subscriber's by a few ms (measured up to 6 ms here)."""
 """Nodes that subscribe to the scans: the clock starts once they have."""
 GATE_TIMEOUT = 3.0
 """Wall seconds the gates may hold the clock still (a lost first scan: nothing would come)."""
@@ -338,15 +343,25 @@ def _end_s(run: Run) -> float | None:
 def _start_clock(run: Run, monitor: Monitor, children: list[Process], say: Progress) -> None:
     """Resume the paused clock once the graph is ready.
 
-    The clock's service is up, and the scan consumers listen to every robot's ``scan`` (a
-    best-effort scan sent before they match is lost, and the clock waits for its cloud).
+    The clock's service is up, and each scan consumer has matched its robot's ``scan``
+    publisher: it logs the match (``scan_lookup.MATCHED``), seen from its own side (the
+    graph this process sees does not say whether the two matched each other; a best-effort
+    scan sent before they match is lost, and then the map misses it and the clock waits for
+    its cloud). ``MATCH_SETTLE_S`` more lets the publisher's side of the match complete.
     """
     wait_until(monitor, children, monitor.clock_ready, STARTUP_TIMEOUT, f'{CLOCK} to serve')
-    scans = [r.robot.topic('/scan') for r in run.robots]
-    for node in (n for n in SCAN_CONSUMERS if n in run.scenario.nodes):
-        wait_until(monitor, children,
-                   lambda node=node: monitor.subscribed_topics(node, scans) == set(scans),
-                   STARTUP_TIMEOUT, f'{node} to subscribe to {" ".join(scans)}')
+    by_name = {c.name: c for c in children}
+    for r in run.robots:
+        scan = r.robot.topic('/scan')
+        line = re.compile(MATCHED.format(topic=re.escape(scan), count=r'[1-9]\d*', s='s?'))
+        for node in (n for n in SCAN_CONSUMERS if n in run.scenario.nodes):
+            child = by_name[r.robot.label(node)]
+            wait_until(monitor, children,
+                       lambda c=child, line=line: line.search(c.output) is not None,
+                       STARTUP_TIMEOUT, f'{child.name} to match a publisher of {scan}')
+    settled = time.monotonic() + MATCH_SETTLE_S
+    while time.monotonic() < settled:
+        monitor.spin(settled - time.monotonic())
     message = monitor.set_paused(False)
     say(f'{run.scenario.name}: clock {message}, real_time_factor {run.real_time_factor:g}')
 

@@ -11,6 +11,11 @@ once. Every scan looked up goes to the node's handler with its transforms (``Sca
 a handler refusing it raises ``BadScan`` (dropped the same way, with its reason). A clock
 jumping back (a /clock reset, a looping bag's clock) or changing source clears the dynamic
 links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept).
+``subscribe()`` makes the node's ``scan`` subscription (SENSOR QoS, its depth raised to
+``queue_size``: a node that falls behind a fast clock holds that many scans instead of losing
+all but 5) and logs each change of its matched publishers (``/scan: 1 publisher matched``):
+a best-effort scan sent before the match is lost, so whoever starts the graph can wait for
+that line (``lab_demo`` does).
 
 The parameters (``declare_lookup_parameters``): ``global_frame`` (odom), ``sensor_frame``
 ('' = each scan's frame), ``wait_timeout`` (0.5 s), ``queue_size`` (20), ``buffer_length``
@@ -28,7 +33,10 @@ from typing import NamedTuple
 import numpy as np
 from rclpy.clock import ClockChange, JumpThreshold, TimeJump
 from rclpy.duration import Duration
+from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import LaserScan
 
 from planar_robot import adapters
@@ -37,11 +45,14 @@ from planar_robot.frames import ExtrapolationError, FrameError, FrameGraph
 from planar_robot.nodes.common import ThrottledWarnings, declare, declare_frame_prefix, require
 from planar_robot.nodes.tf import FrameListener
 from planar_robot.projection import beam_stamps
+from planar_robot.qos import SENSOR
 
-__all__ = ['RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames', 'ScanLookup',
+__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames', 'ScanLookup',
            'declare_lookup_parameters']
 
 RETRY_PERIOD = 0.05
+MATCHED = '{topic}: {count} publisher{s} matched'
+"""The info line ``subscribe()`` logs when the scan subscription's matched publishers change."""
 """Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
 
 
@@ -86,7 +97,8 @@ def declare_lookup_parameters(node: Node) -> LookupParameters:
     wait = declare(node, 'wait_timeout', 0.5,
                    'how long a scan may wait for its transforms (s) before it is dropped',
                    min_value=0.0, max_value=60.0, read_only=True)
-    queue_size = declare(node, 'queue_size', 20, 'scans waiting for transforms, at most',
+    queue_size = declare(node, 'queue_size', 20,
+                         'scans waiting for transforms, at most (also the scan reader depth)',
                          min_value=1, max_value=10000, integer=True, read_only=True)
     history = declare(node, 'buffer_length', 10.0, 'frame history kept (s)',
                       min_value=0.1, max_value=3600.0, read_only=True)
@@ -143,6 +155,20 @@ class ScanLookup:
         self._jump_handle = node.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
                           on_clock_change=True), post_callback=self.on_time_jump)
+
+    def subscribe(self, topic: str = 'scan') -> Subscription:
+        """The node's scan subscription into ``add``; each change of its matches is logged."""
+        def matched(info: QoSSubscriptionMatchedInfo) -> None:
+            n = info.current_count
+            self._node.get_logger().info(MATCHED.format(topic=sub.topic_name, count=n,
+                                                        s='s' * (n != 1)))
+
+        qos = QoSProfile(history=SENSOR.history, depth=max(SENSOR.depth, self.params.queue_size),
+                         reliability=SENSOR.reliability, durability=SENSOR.durability)
+        sub = self._node.create_subscription(
+            LaserScan, topic, self.add, qos,
+            event_callbacks=SubscriptionEventCallbacks(matched=matched))
+        return sub
 
     def on_time_jump(self, jump: TimeJump) -> None:
         """The clock jumped back or changed source: clear the dynamic frames and the queue."""

@@ -41,7 +41,7 @@ from planar_robot.occupancy import (
     config_from,
     scan_rays,
 )
-from planar_robot.qos import MAP, SENSOR
+from planar_robot.qos import MAP
 
 MAX_RATE = 100.0
 """Hz: the highest ``publish_rate``."""
@@ -112,7 +112,7 @@ class ScanToMap(Node):
         # the scans of the new time line.
         self.lookup = ScanLookup(self, params, self.integrate, on_clear=self._restamp)
         self.graph = self.lookup.graph
-        self.create_subscription(LaserScan, 'scan', self.lookup.add, SENSOR)
+        self.lookup.subscribe()
         self.create_timer(1.0 / rate, self.publish_map)
         c = self.config
         extent = ('growing' if c.size is None else

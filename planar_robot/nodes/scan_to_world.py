@@ -39,7 +39,7 @@ class ScanToWorld(Node):
         # The frame chain, the wait queue and its drops: shared with scan_to_map.
         self.lookup = ScanLookup(self, params, self.publish_cloud)
         self.graph = self.lookup.graph
-        self.create_subscription(LaserScan, 'scan', self.lookup.add, SENSOR)
+        self.lookup.subscribe()
         self.get_logger().info(f'projecting scans into {self.global_frame!r}, waiting up to '
                                f'{params.wait_timeout:g} s for transforms '
                                f'({params.queue_size} scans at most)')

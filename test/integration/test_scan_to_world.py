@@ -12,6 +12,7 @@ import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 from rclpy.duration import Duration
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan, PointCloud2
 
@@ -184,6 +185,34 @@ def test_2_a_scan_waits_in_the_queue_for_late_frames(spawn: Any, node: Any,
     assert adapters.stamp_to_ns(clouds[0].header.stamp) == t0 + 300_000_000
     index = cloud['index'].astype(np.intp)
     assert_allclose(xy, lab_points(ranges, index, (0.3, 0.0, 0.0)), atol=POINT_TOL, rtol=0)
+
+
+def test_2_a_burst_of_queue_size_scans_is_all_projected(spawn: Any, node: Any,
+                                                       spin: Any) -> None:
+    """A node behind its scans (a fast clock, a busy CPU) holds ``queue_size`` in its reader.
+
+    The scans come faster than it projects them; with the sensor profile's depth (5) all but
+    the newest 5 would be lost. It logs its matched publishers: the burst waits for that line.
+    """
+    burst = 40
+    clouds = collect(node, PointCloud2, 'cloud', QoSProfile(
+        depth=burst, reliability=ReliabilityPolicy.BEST_EFFORT))
+    proc, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin,
+                                                         '-p', f'queue_size:={burst}')
+    wait_for(lambda: '/scan: 1 publisher matched' in proc.output, STARTUP, spin=spin)
+    t0 = now_ns(node)
+    static_pub.publish(link(LAB_MOUNT, 'base_link', 'laser', t0))
+    send(frames_pub, [link(LAB_ROBOT, 'odom', 'base_link', t0 + k * 100_000_000)
+                      for k in range(11)], spin, times=1)
+    assert frames_pub.wait_for_all_acked(Duration(seconds=STARTUP))
+    stamps = [t0 + 50_000_000 + k * 20_000_000 for k in range(burst)]
+    ranges = np.full(361, 2.0)
+    for stamp in stamps:  # at once, as a clock 10x fast delivers 1 s of scans
+        scan_pub.publish(lab_scan(stamp, ranges))
+    wait_for(lambda: len(clouds) >= burst, STARTUP, spin=spin)
+    assert [adapters.stamp_to_ns(m.header.stamp) for m in clouds] == stamps
+    assert_allclose(cloud_xy(clouds[-1])[0], lab_points(ranges, np.arange(361), LAB_ROBOT),
+                    atol=POINT_TOL, rtol=0)
 
 
 def test_3_no_frames_drops_with_a_warning_then_recovers(spawn: Any, node: Any,
