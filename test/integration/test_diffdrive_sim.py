@@ -425,7 +425,7 @@ def test_clock_jumping_back_keeps_the_moving_robot_where_it_was(
     cmd_vel.publish(msg)
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + S, STARTUP, spin=spin)
     sim_t[0] -= 100 * S  # the next /clock is 100 s back
-    jumped = sim_t[0] + 10_000_000
+    back = sim_t[0]  # after the jump /clock says back + k * 10 ms, k = 1, 2, ...
     wait_for(lambda: sum(adapters.stamp_to_ns(m.header.stamp) < 1000 * S for m in odoms) > 20,
              STARTUP, spin=spin)
     stamps, poses = stamps_poses(odoms)
@@ -433,7 +433,11 @@ def test_clock_jumping_back_keeps_the_moving_robot_where_it_was(
     before, after = slice(first), slice(first, None)
     assert np.all(stamps[before] >= 1000 * S) and np.all(stamps[after] < 1000 * S)
     assert np.all(np.diff(stamps[before]) > 0) and np.all(np.diff(stamps[after]) > 0)
-    assert stamps[first] == jumped  # a sample at the jump itself...
+    # A sample at the jump itself, at the first /clock time the sim saw after it (rclpy's
+    # /clock reader is best effort, depth 1: under load it can miss the first one back)...
+    jumped = int(stamps[first])
+    assert (jumped - back) % 10_000_000 == 0 and back < jumped <= back + S // 10
+    assert f'at {jumped / S:.3f} s, pending commands dropped' in proc.output
     assert_allclose(poses[first], poses[first - 1], rtol=0, atol=1e-9)  # ... where it was
     # Moving before: 1 m/s from t1 on, along theta = 0.5.
     moved = lab_pose_at(START, [[1.0, 1.0, 100.0]], 0.5, (stamps[before] - t1) / S)
