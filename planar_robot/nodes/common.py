@@ -13,6 +13,7 @@ from typing import Any, NamedTuple, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -24,6 +25,17 @@ from rclpy.signals import SignalHandlerOptions
 
 EXIT_CONFIG = 2
 """Exit status of a node refused to start for a bad configuration."""
+
+
+NO_PUBLISHER_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+NO_SUBSCRIPTION_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+"""``event_callbacks`` for an endpoint on a hot path: none of rclpy's default QoS event handlers.
+
+By default rclpy gives every publisher and subscription two (incompatible QoS, incompatible
+type: a warning each), and each is a waitable the executor adds to every wait set: at 1 kHz
+commands, 16 of them were most of ``diffdrive_sim``'s executor overhead (docs/reliability.md,
+"The 1 kHz stall"). The other end of the topic still warns: rclpy and rclcpp report an
+incompatible endpoint on both sides, and DDS matches nothing either way."""
 
 
 class ConfigError(ValueError):

@@ -85,6 +85,8 @@ from planar_robot.drive_model import (
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
 from planar_robot.nodes import common
 from planar_robot.nodes.common import (
+    NO_PUBLISHER_EVENTS,
+    NO_SUBSCRIPTION_EVENTS,
     ConfigError,
     Param,
     ThrottledWarnings,
@@ -198,20 +200,24 @@ class DiffDriveSim(Node):
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
                           on_clock_change=True), post_callback=self._on_time_jump)
 
-        self._odom_pub = self.create_publisher(Odometry, 'odom', STATE)
+        # the hot path's endpoints without rclpy's default QoS event handlers (16 waitables in
+        # every executor wait at 1 kHz commands; common.NO_PUBLISHER_EVENTS says why)
+        quiet_pub = {'event_callbacks': NO_PUBLISHER_EVENTS}
+        quiet_sub = {'event_callbacks': NO_SUBSCRIPTION_EVENTS}
+        self._odom_pub = self.create_publisher(Odometry, 'odom', STATE, **quiet_pub)
         self._tf = FrameBroadcaster(self)
-        self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE)
+        self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE, **quiet_pub)
         self.create_subscription(Float64, 'wheel_left/velocity',
-                                 lambda m: self.on_wheel('left', m), COMMAND)
+                                 lambda m: self.on_wheel('left', m), COMMAND, **quiet_sub)
         self.create_subscription(Float64, 'wheel_right/velocity',
-                                 lambda m: self.on_wheel('right', m), COMMAND)
-        self._stamped_subs = [
-            self.create_subscription(JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND)]
+                                 lambda m: self.on_wheel('right', m), COMMAND, **quiet_sub)
+        self._stamped_subs = [self.create_subscription(
+            JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND, **quiet_sub)]
         if stamped:
             self._stamped_subs.append(self.create_subscription(
-                TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND))
+                TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND, **quiet_sub))
         else:
-            self.create_subscription(Twist, 'cmd_vel', self.on_cmd_vel, COMMAND)
+            self.create_subscription(Twist, 'cmd_vel', self.on_cmd_vel, COMMAND, **quiet_sub)
         self.create_service(Empty, '~/reset', self.on_reset)
         self._timer = self.create_timer(1.0 / self._settings.rate, self.publish_state)
         self.add_on_set_parameters_callback(self._validate_parameters)

@@ -18,7 +18,7 @@ from tf2_msgs.msg import TFMessage
 
 from planar_robot import adapters
 from planar_robot.frames import FrameError, FrameGraph
-from planar_robot.nodes.common import ThrottledWarnings
+from planar_robot.nodes.common import NO_PUBLISHER_EVENTS, ThrottledWarnings
 from planar_robot.qos import TF, TF_STATIC, TF_STATIC_LISTENER
 from planar_robot.se2 import NonPlanarRotationError
 
@@ -33,7 +33,8 @@ class FrameBroadcaster:
     """Publishes dynamic links on ``/tf``."""
 
     def __init__(self, node: Node, topic: str = TF_TOPIC) -> None:
-        self._pub = node.create_publisher(TFMessage, topic, TF)
+        self._pub = node.create_publisher(TFMessage, topic, TF,
+                                          event_callbacks=NO_PUBLISHER_EVENTS)
 
     def send(self, transforms: Iterable[TransformStamped]) -> None:
         """Publish ``transforms`` in one ``TFMessage``."""

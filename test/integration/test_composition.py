@@ -37,3 +37,23 @@ def test_two_sims_in_one_executor_publish_in_their_namespaces(ros_context: Any,
         executor.shutdown()
         for sim in sims:
             sim.destroy_node()
+
+
+def test_sim_endpoints_carry_no_qos_event_handlers(ros_context: Any) -> None:
+    """The sim's own publishers and subscriptions have no QoS event waitables (the 1 kHz path).
+
+    rclpy's defaults add two to every endpoint, each in every executor wait; only the
+    ``/parameter_events`` publisher rclpy's Node makes itself keeps them.
+    """
+    sim = DiffDriveSim(context=ros_context, parameter_overrides=[
+        Parameter('cmd_vel_stamped', value=False)])
+    try:
+        endpoints = [*sim.publishers, *sim.subscriptions]
+        with_events = sorted(e.topic_name for e in endpoints if e.event_handlers)
+        assert with_events == ['/parameter_events']
+        assert sorted(e.topic_name for e in endpoints) == [
+            '/cmd_vel', '/joint_states', '/odom', '/parameter_events', '/tf',
+            '/wheel_cmd', '/wheel_left/velocity', '/wheel_right/velocity']
+        assert len(list(sim.waitables)) == 2
+    finally:
+        sim.destroy_node()
