@@ -454,7 +454,7 @@ def spin(node: Node) -> int:
     """Spin ``node`` (``common.spin``) with a ``SingleThreadedExecutor``; the status.
 
     ``PLANAR_ROBOT_EXECUTOR=events`` picks rclpy's EventsExecutor instead (if this rclpy has
-    it): about 25 % of a core at 1 kHz ``wheel_cmd`` against 50-60 %, but it runs callbacks
+    it): about 25 % of a core at 1 kHz ``wheel_cmd`` against 65-80 %, but it runs callbacks
     in arrival order, so on a busy machine a backlog of commands delays the odom timer by the
     whole backlog (odom stamp gaps of 0.34-2.5 s with other processes loading both cores,
     against 54-142 ms for the SingleThreadedExecutor, which takes a due timer before the
