@@ -22,7 +22,8 @@ against ~1 us for the handle's take. rclpy's public alternatives do not help: Ja
 ``rclpy.experimental.EventsExecutor`` takes messages cheaply but fails on callbacks that take
 the ``MessageInfo`` (``SystemError``), and without it the log time would be the batch's take
 time, not the reception time. So the private take is the only way to the speed; it is made
-in ``Recorder._take`` only. bench/bench_bag.py measures both ("public API only").
+in ``nodes.common.take_queued`` only (``diffdrive_sim`` drains its commands with it too).
+bench/bench_bag.py measures both ("public API only").
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from planar_robot.bag.errors import UnknownTypeError
 from planar_robot.bag.types import import_message_class
 from planar_robot.bag.writer import BagWriter
 from planar_robot.graph import TopicDiscovery, TopicFilter
+from planar_robot.nodes.common import take_queued
 from planar_robot.sim_time import SimTimeline, header_stamp_ns
 
 Log = Callable[[str], None]
@@ -212,9 +214,8 @@ class Recorder:
 
     @staticmethod
     def _take(sub: Subscription) -> tuple[bytes, dict[str, Any]] | None:
-        """The next queued message of ``sub`` (bytes, info) or None: rclpy's private take."""
-        with sub.handle:
-            return sub.handle.take_message(sub.msg_type, True)
+        """The next queued message of ``sub`` (bytes, info: a raw subscription) or None."""
+        return take_queued(sub)
 
     def _drain(self, topic: _Topic) -> int:
         sub = topic.subscription

@@ -92,6 +92,7 @@ from planar_robot.nodes.common import (
     ThrottledWarnings,
     declare_all,
     declare_frame_prefix,
+    draining_subscription,
     require,
     run,
 )
@@ -203,21 +204,22 @@ class DiffDriveSim(Node):
         # the hot path's endpoints without rclpy's default QoS event handlers (16 waitables in
         # every executor wait at 1 kHz commands; common.NO_PUBLISHER_EVENTS says why)
         quiet_pub = {'event_callbacks': NO_PUBLISHER_EVENTS}
-        quiet_sub = {'event_callbacks': NO_SUBSCRIPTION_EVENTS}
+        commands = {'event_callbacks': NO_SUBSCRIPTION_EVENTS, 'limit': COMMAND.depth}
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE, **quiet_pub)
         self._tf = FrameBroadcaster(self)
         self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE, **quiet_pub)
-        self.create_subscription(Float64, 'wheel_left/velocity',
-                                 lambda m: self.on_wheel('left', m), COMMAND, **quiet_sub)
-        self.create_subscription(Float64, 'wheel_right/velocity',
-                                 lambda m: self.on_wheel('right', m), COMMAND, **quiet_sub)
-        self._stamped_subs = [self.create_subscription(
-            JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND, **quiet_sub)]
+        # commands drained: a queued backlog costs its callbacks, not an executor cycle each
+        draining_subscription(self, Float64, 'wheel_left/velocity',
+                              lambda m: self.on_wheel('left', m), COMMAND, **commands)
+        draining_subscription(self, Float64, 'wheel_right/velocity',
+                              lambda m: self.on_wheel('right', m), COMMAND, **commands)
+        self._stamped_subs = [draining_subscription(
+            self, JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND, **commands)]
         if stamped:
-            self._stamped_subs.append(self.create_subscription(
-                TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND, **quiet_sub))
+            self._stamped_subs.append(draining_subscription(
+                self, TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND, **commands))
         else:
-            self.create_subscription(Twist, 'cmd_vel', self.on_cmd_vel, COMMAND, **quiet_sub)
+            draining_subscription(self, Twist, 'cmd_vel', self.on_cmd_vel, COMMAND, **commands)
         self.create_service(Empty, '~/reset', self.on_reset)
         self._timer = self.create_timer(1.0 / self._settings.rate, self.publish_state)
         self.add_on_set_parameters_callback(self._validate_parameters)

@@ -40,7 +40,7 @@ def test_two_sims_in_one_executor_publish_in_their_namespaces(ros_context: Any,
 
 
 def test_sim_endpoints_carry_no_qos_event_handlers(ros_context: Any) -> None:
-    """The sim's own publishers and subscriptions have no QoS event waitables (the 1 kHz path).
+    """The sim's endpoints have no QoS event waitables, its commands drain (the 1 kHz path).
 
     rclpy's defaults add two to every endpoint, each in every executor wait; only the
     ``/parameter_events`` publisher rclpy's Node makes itself keeps them.
@@ -55,5 +55,10 @@ def test_sim_endpoints_carry_no_qos_event_handlers(ros_context: Any) -> None:
             '/cmd_vel', '/joint_states', '/odom', '/parameter_events', '/tf',
             '/wheel_cmd', '/wheel_left/velocity', '/wheel_right/velocity']
         assert len(list(sim.waitables)) == 2
+        # every command subscription also takes what is queued behind (a backlog in one cycle)
+        drained = sorted(s.topic_name for s in sim.subscriptions
+                         if s.callback.__qualname__ == 'draining_subscription.<locals>.on_message')
+        assert drained == ['/cmd_vel', '/wheel_cmd', '/wheel_left/velocity',
+                           '/wheel_right/velocity']
     finally:
         sim.destroy_node()
