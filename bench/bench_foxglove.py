@@ -61,6 +61,7 @@ def publish(seconds: float) -> None:
     """The publisher process: the lab's topics at the lab's rates for ``seconds``."""
     import rclpy
     from rclpy.serialization import serialize_message
+    from rclpy.signals import SignalHandlerOptions
 
     from planar_robot import adapters
     from planar_robot.projection import cloud_array, project_scan
@@ -68,7 +69,9 @@ def publish(seconds: float) -> None:
     from planar_robot.scan import angle_increment_for, load_scan
     from planar_robot.se2 import pose_to_matrix
 
-    rclpy.init()
+    # SIGINT (the end of the load) as KeyboardInterrupt, not rclpy's context shutdown: that
+    # made the next publish raise "publisher's context is invalid"
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bench_lab_load')
     ranges = load_scan(ROOT / 'data' / 'laserscan.dat')[0]
     inc = angle_increment_for(ranges.size, -math.pi / 2, math.pi / 2)
