@@ -209,20 +209,15 @@ class Recorder:
         The log times of the messages written next are mapped with them.
         """
         if self._clock_sub is not None:
-            while (item := self._take(self._clock_sub)) is not None:
+            while (item := take_queued(self._clock_sub)) is not None:
                 self._on_clock(*item)
-
-    @staticmethod
-    def _take(sub: Subscription) -> tuple[bytes, dict[str, Any]] | None:
-        """The next queued message of ``sub`` (bytes, info: a raw subscription) or None."""
-        return take_queued(sub)
 
     def _drain(self, topic: _Topic) -> int:
         sub = topic.subscription
         if sub is None:
             return 0
         taken = 0
-        while (item := self._take(sub)) is not None:
+        while (item := take_queued(sub)) is not None:
             self._write(topic, item[0], item[1])
             taken += 1
         return taken

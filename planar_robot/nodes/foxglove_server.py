@@ -27,7 +27,6 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -43,7 +42,13 @@ from planar_robot.live import (
     SdkLogs,
     ServerOptions,
 )
-from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.nodes.common import (
+    NO_SUBSCRIPTION_EVENTS,
+    ConfigError,
+    declare,
+    require,
+    run,
+)
 from planar_robot.qos import COMMAND
 
 NODE_NAME = 'foxglove_server'
@@ -194,7 +199,7 @@ class FoxgloveServer(Node):
 
         topic.subscription = self.create_subscription(
             cls, topic.name, on_message, topic.qos, raw=True,
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+            event_callbacks=NO_SUBSCRIPTION_EVENTS)
 
     def _follow(self, topic: _Bridged, publishers: Sequence[Any]) -> None:
         """Resubscribe when the publishers' QoS asks for another match; resize the store."""
