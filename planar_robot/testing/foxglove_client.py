@@ -10,6 +10,12 @@ opcode ``0x01``, uint32 client channel id, payload.
 
 A reader thread takes every frame as it arrives and stamps it (``time.time_ns``), so latency
 figures do not depend on when the test looks.
+
+A subscription the server refuses with "Unknown channel ID: N" for a channel it has advertised is
+sent again (at most ``RESUBSCRIBE`` times): the Foxglove SDK's server sends a channel's
+``advertise`` to a connected client before it adds the channel to that client's table
+(``ConnectedClient::advertise_channels`` in foxglove-sdk's ``connected_client.rs``), so a client
+that subscribes at once can be told the channel is unknown (seen once in CI under load).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 import json
+import re
 import struct
 import threading
 import time
@@ -36,6 +43,9 @@ _DATA_HEADER = struct.Struct('<BIQ')
 _CLIENT_DATA_HEADER = struct.Struct('<BI')
 POLL = 0.01
 """Seconds between two checks of a ``wait`` predicate when no frame comes."""
+RESUBSCRIBE = 3
+"""Times a subscription refused as an unknown (but advertised) channel is sent again."""
+_UNKNOWN_CHANNEL = re.compile(r'Unknown channel ID: (\d+)')
 T = TypeVar('T')
 
 
@@ -65,6 +75,10 @@ class FoxgloveClient:
         self.statuses: list[dict[str, Any]] = []
         self.messages: list[Received] = []
         self._topics: dict[int, str] = {}
+        self._channel_of: dict[int, int] = {}
+        """Subscription id -> channel id, for the subscriptions sent."""
+        self.resubscribed: dict[int, int] = {}
+        """Channel id -> times its subscription was sent again (see the module docstring)."""
         self._next_subscription = 1
         self._next_client_channel = 1
         self._changed = threading.Condition()
@@ -108,6 +122,19 @@ class FoxgloveClient:
                 self.channels.pop(cid, None)
         elif op == 'status':
             self.statuses.append(msg)
+            refused = _UNKNOWN_CHANNEL.fullmatch(msg.get('message', ''))
+            if refused:
+                self._subscribe_again(int(refused.group(1)))
+
+    def _subscribe_again(self, cid: int) -> None:
+        """Send the subscriptions of advertised channel ``cid`` again (SDK race, bounded)."""
+        again = self.resubscribed.get(cid, 0)
+        subs = [{'id': sid, 'channelId': cid}
+                for sid, channel in self._channel_of.items() if channel == cid]
+        if cid not in self.channels or not subs or again >= RESUBSCRIBE:
+            return
+        self.resubscribed[cid] = again + 1
+        self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
 
     def wait(self, predicate: Callable[[], T], timeout: float = 10.0) -> T:
         """Wait until ``predicate()`` is truthy; return it.
@@ -146,12 +173,16 @@ class FoxgloveClient:
                 sid = self._next_subscription
                 self._next_subscription += 1
                 self._topics[sid] = self.channels[cid]['topic']
+                self._channel_of[sid] = cid
                 subs.append({'id': sid, 'channelId': cid})
         self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
         return [s['id'] for s in subs]
 
     def unsubscribe(self, *subscription_ids: int) -> None:
         """End subscriptions."""
+        with self._changed:
+            for sid in subscription_ids:
+                self._channel_of.pop(sid, None)
         self.ws.send(json.dumps({'op': 'unsubscribe', 'subscriptionIds': list(subscription_ids)}))
 
     def advertise(self, topic: str, schema_name: str, encoding: str = 'cdr') -> int:
