@@ -136,13 +136,16 @@ def test_every_cloud_point_lies_on_a_wall_while_the_robot_drives(
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     odoms = collect(node, Odometry, 'odom', STATE)
     links = collect_links(node)
-    spawn('diffdrive_sim', '--ros-args', '-p', f'initial_pose:={list(start)}',
-          '-p', f'wheel_separation:={SEP}')
+    sim = spawn('diffdrive_sim', '--ros-args', '-p', f'initial_pose:={list(start)}',
+                '-p', f'wheel_separation:={SEP}')
     spawn('laser_sim')
     spawn('scan_to_world')
     wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
+    # start_delay above lead_time: the first command goes out lead_time after the driver saw
+    # the sim's subscription, time for the sim's side of the match too (a reliable message
+    # sent before the reader knows the writer waits for the writer's resend).
     driver = spawn('drive_script', '--ros-args', '-p', f'actions_file:={actions}',
-                   '-p', 'start_delay:=0.3')
+                   '-p', 'start_delay:=1.0')
     wait_for(lambda: driver.exited() is not None, STARTUP + 10, spin=spin)
     assert driver.exited() == 0, driver.output
     t0 = int(re.search(r't0_ns=(\d+)', driver.output).group(1))
@@ -177,7 +180,8 @@ def test_every_cloud_point_lies_on_a_wall_while_the_robot_drives(
             continue
         got = np.asarray(scan.ranges, dtype=np.float64)
         want = expected_ranges(scan, lambda t: pose_at(start, ROUTE, (t - t0) / S))
-        assert_allclose(got, want, rtol=0, atol=ON_A_WALL)
+        assert_allclose(got, want, rtol=0, atol=ON_A_WALL, err_msg=f'scan at {stamp} ns, '
+                        f't0 {t0} ns; the sim said:\n{sim.output}')
         checked += 1
     assert checked >= 10 and skipped <= 2 * len(bounds)
 
