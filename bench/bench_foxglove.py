@@ -13,8 +13,10 @@ Figures: latency p50 / p99 / max per topic and over all; the server's CPU (user 
 psutil) idle, under the load with no client, and with one client subscribed to everything:
 per message forwarded and in % of one core. Goal: p99 < 5 ms, < 5 % of a core. Asserts
 nothing. About 50 s. The machine is shared: the figures are preliminary, and the CPU other
-processes took during the run is printed beside them. Run: ``source setup.bash && python
-bench/bench_foxglove.py [--seconds 20]``. DDS stays on loopback, on a private domain id.
+processes took during the run is printed beside them. The server spins the EventsExecutor
+unless ``PLANAR_ROBOT_EXECUTOR=single`` is set (for the comparison). Run: ``source
+setup.bash && python bench/bench_foxglove.py [--seconds 20]``. DDS stays on loopback, on a
+private domain id.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
+from planar_robot.nodes.common import executor_kind  # noqa: E402
 from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args  # noqa: E402
 from planar_robot.processes import Process, claim_domain_id, domain_env  # noqa: E402
 from planar_robot.testing.foxglove_client import FoxgloveClient  # noqa: E402
@@ -194,6 +197,7 @@ def report(got: list, idle: tuple[float, float, float], no_client: tuple[float, 
     """Print the latency table and the CPU figures."""
     print(f'foxglove_server, lab load: {", ".join(f"{t} {r:.0f} Hz" for t, r in RATES.items())}'
           f', {FRAMES_STATIC} once; one client, {seconds:.0f} s per measurement')
+    print(f'server executor: {executor_kind("events")} (PLANAR_ROBOT_EXECUTOR=single|events)')
     print(f'\n{"latency publish -> client":<27} {"msgs":>6} {"expected":>8}   '
           f'{"p50":>7} {"p99":>7} {"max":>7}')
     every: list[float] = []

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+import importlib.util
 import math
+import os
 from pathlib import Path
 import signal
 import sys
@@ -237,6 +239,33 @@ another main (a CLI) may do the same around its own loop."""
 def stop_requested() -> bool:
     """Whether SIGINT or SIGTERM arrived since ``run`` started."""
     return STOP.received is not None
+
+
+EXECUTOR_VARIABLE = 'PLANAR_ROBOT_EXECUTOR'
+"""Environment variable naming the executor a node spins: ``events`` or ``single``."""
+
+
+def executor_kind(default: str) -> str:
+    """``'events'`` (rclpy's EventsExecutor) or ``'single'`` (SingleThreadedExecutor).
+
+    ``PLANAR_ROBOT_EXECUTOR`` when it is one of them, else ``default``; ``'single'`` where this
+    rclpy has no ``rclpy.experimental.events_executor`` (it came with Jazzy's later releases).
+    """
+    kind = os.environ.get(EXECUTOR_VARIABLE, default)
+    if kind not in ('events', 'single'):
+        kind = default
+    if kind == 'events' and importlib.util.find_spec('rclpy.experimental.events_executor') \
+            is None:
+        return 'single'
+    return kind
+
+
+def make_executor(kind: str, node: Node) -> Executor:
+    """An executor of ``kind`` (``executor_kind``) in the node's context."""
+    if kind == 'events':
+        from rclpy.experimental.events_executor import EventsExecutor
+        return EventsExecutor(context=node.context)
+    return SingleThreadedExecutor(context=node.context)
 
 
 def spin(node: Node, *, executor: Executor | None = None,

@@ -463,15 +463,11 @@ def spin(node: Node) -> int:
     subscriptions in each wait; docs/reliability.md, bench/bench_load.py section D).
     (``spin_once`` in a loop: this build's ``EventsExecutor.spin()`` never runs the timers.)
     """
-    if os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'events':
-        try:
-            from rclpy.experimental.events_executor import EventsExecutor
-        except ImportError:
-            node.get_logger().warning('PLANAR_ROBOT_EXECUTOR=events: this rclpy has no '
-                                      'EventsExecutor; using the SingleThreadedExecutor')
-        else:
-            return common.spin(node, executor=EventsExecutor(context=node.context))
-    return common.spin(node)
+    kind = common.executor_kind('single')
+    if os.environ.get(common.EXECUTOR_VARIABLE) == 'events' and kind != 'events':
+        node.get_logger().warning('PLANAR_ROBOT_EXECUTOR=events: this rclpy has no '
+                                  'EventsExecutor; using the SingleThreadedExecutor')
+    return common.spin(node, executor=common.make_executor(kind, node))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -15,14 +15,23 @@ With ``client_publish:=true`` a client may publish (Foxglove's Teleop panel) on 
 ``address`` defaults to loopback: nothing outside this computer gets in unless you say so
 (``-p address:=0.0.0.0``). A port in use (or an address not of this computer) stops the node
 at start with one line naming it and exit status 2.
+
+The node spins rclpy's EventsExecutor (``rclpy.experimental``): under the lab's load it costs
+half the CPU of the SingleThreadedExecutor, whose every wait rebuilds its wait set in Python
+(bench/bench_foxglove.py: 3.7 % of a core with a client against 7.8 %). A message's log time
+is then the callback's ``time.time_ns()`` (that executor calls each callback as its message
+arrives and cannot pass the MessageInfo), not DDS's reception time. ``PLANAR_ROBOT_EXECUTOR=
+single`` (or an rclpy without the EventsExecutor) spins the SingleThreadedExecutor and logs
+the reception time.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 import ipaddress
 import re
+import time
 from typing import Any
 
 import rclpy
@@ -46,8 +55,11 @@ from planar_robot.nodes.common import (
     NO_SUBSCRIPTION_EVENTS,
     ConfigError,
     declare,
+    executor_kind,
+    make_executor,
     require,
     run,
+    spin,
 )
 from planar_robot.qos import COMMAND
 
@@ -107,6 +119,8 @@ class FoxgloveServer(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        self.executor_kind = executor_kind('events')
+        """The executor ``main`` spins (``nodes.common.executor_kind``)."""
         address = declare(self, 'address', '127.0.0.1',
                           'IP address to listen on (127.0.0.1: this computer only; 0.0.0.0: '
                           'every interface)', read_only=True)
@@ -192,14 +206,19 @@ class FoxgloveServer(Node):
         load, and cannot fire: the QoS asked is what every publisher offers or less, and a topic
         of several types is not served.
         """
-        forward = self.live.forward
-
-        def on_message(raw: bytes, info: dict[str, Any]) -> None:
-            forward(topic.name, raw, info['received_timestamp'])
+        forward, name = self.live.forward, topic.name
+        callback: Callable[..., None]
+        if self.executor_kind == 'events':
+            # rclpy's EventsExecutor cannot call a callback that takes the MessageInfo
+            # (SystemError); it calls each one as its message arrives, so now is the receipt.
+            def callback(raw: bytes) -> None:
+                forward(name, raw, time.time_ns())
+        else:
+            def callback(raw: bytes, info: dict[str, Any]) -> None:
+                forward(name, raw, info['received_timestamp'])
 
         topic.subscription = self.create_subscription(
-            cls, topic.name, on_message, topic.qos, raw=True,
-            event_callbacks=NO_SUBSCRIPTION_EVENTS)
+            cls, name, callback, topic.qos, raw=True, event_callbacks=NO_SUBSCRIPTION_EVENTS)
 
     def _follow(self, topic: _Bridged, publishers: Sequence[Any]) -> None:
         """Resubscribe when the publishers' QoS asks for another match; resize the store."""
@@ -264,7 +283,11 @@ def main(args: Sequence[str] | None = None) -> int:
 
     ``common.run`` handles Ctrl-C: a second one while the server closes is ignored.
     """
-    return run(FoxgloveServer, args)
+    return run(FoxgloveServer, args, spin=_spin)
+
+
+def _spin(node: FoxgloveServer) -> int:
+    return spin(node, executor=make_executor(node.executor_kind, node))
 
 
 if __name__ == '__main__':
