@@ -65,10 +65,12 @@ FLOAT32_M = 2e-6
 # 3x3 matrices), to a few ulps of ~10 m.
 SAME = 1e-12
 STORE = get_typestore(Stores.ROS2_JAZZY)
-# One xdist worker runs this module: its tests share one demo run (a module fixture), which
-# every worker running one of them would otherwise repeat.
+# One xdist worker runs each group: its tests share one demo run, which every worker running
+# one of them would otherwise repeat. The runs are session fixtures: a module fixture is torn
+# down whenever the worker runs another module's test in between, and the lab run was made
+# three times, the fleet run twice (~130 s of one worker, the suite's longest path).
 LAB = pytest.mark.xdist_group('demo_lab')
-"""Tests of the one shared demo run (module fixture): on one xdist worker, run once."""
+"""Tests of the one shared demo run (session fixture): on one xdist worker, run once."""
 FLEET = pytest.mark.xdist_group('demo_fleet')
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,7 +79,7 @@ CONFIG = ROOT / 'config'
 FIELD_TYPES = {6: 'u4', 7: 'f4', 8: 'f8'}
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='session')
 def lab_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     run_dir = tmp_path_factory.mktemp('lab') / 'run'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
@@ -740,7 +742,7 @@ FLEET_SPEEDUP = 16.0
 ROBOT_NAMES = ['robot1', 'robot2']
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='session')
 def fleet_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     run_dir = tmp_path_factory.mktemp('fleet') / 'run'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
