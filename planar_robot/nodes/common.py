@@ -245,17 +245,26 @@ EXECUTOR_VARIABLE = 'PLANAR_ROBOT_EXECUTOR'
 """Environment variable naming the executor a node spins: ``events`` or ``single``."""
 
 
-def executor_kind(default: str) -> str:
+def executor_kind(default: str, warn: Callable[[str], Any] | None = None) -> str:
     """``'events'`` (rclpy's EventsExecutor) or ``'single'`` (SingleThreadedExecutor).
 
     ``PLANAR_ROBOT_EXECUTOR`` when it is one of them, else ``default``; ``'single'`` where this
     rclpy has no ``rclpy.experimental.events_executor`` (it came with Jazzy's later releases).
+    ``warn`` (e.g. a node logger's ``warning``) is told when the variable's value is not one of
+    them, or asks for an EventsExecutor this rclpy does not have.
     """
-    kind = os.environ.get(EXECUTOR_VARIABLE, default)
+    asked = os.environ.get(EXECUTOR_VARIABLE)
+    kind = default if asked is None else asked
     if kind not in ('events', 'single'):
+        if warn is not None:
+            warn(f'{EXECUTOR_VARIABLE}={asked!r} is neither events nor single; spinning the '
+                 f'default ({default})')
         kind = default
     if kind == 'events' and importlib.util.find_spec('rclpy.experimental.events_executor') \
             is None:
+        if warn is not None:
+            warn('this rclpy has no EventsExecutor (rclpy.experimental); spinning the '
+                 'SingleThreadedExecutor')
         return 'single'
     return kind
 

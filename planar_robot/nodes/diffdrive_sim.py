@@ -56,7 +56,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 import dataclasses
 import math
-import os
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
@@ -463,10 +462,7 @@ def spin(node: Node) -> int:
     subscriptions in each wait; docs/reliability.md, bench/bench_load.py section D).
     (``spin_once`` in a loop: this build's ``EventsExecutor.spin()`` never runs the timers.)
     """
-    kind = common.executor_kind('single')
-    if os.environ.get(common.EXECUTOR_VARIABLE) == 'events' and kind != 'events':
-        node.get_logger().warning('PLANAR_ROBOT_EXECUTOR=events: this rclpy has no '
-                                  'EventsExecutor; using the SingleThreadedExecutor')
+    kind = common.executor_kind('single', warn=node.get_logger().warning)
     return common.spin(node, executor=common.make_executor(kind, node))
 
 

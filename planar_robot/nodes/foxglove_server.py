@@ -119,7 +119,7 @@ class FoxgloveServer(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.executor_kind = executor_kind('events')
+        self.executor_kind = executor_kind('events', warn=self.get_logger().warning)
         """The executor ``main`` spins (``nodes.common.executor_kind``)."""
         address = declare(self, 'address', '127.0.0.1',
                           'IP address to listen on (127.0.0.1: this computer only; 0.0.0.0: '
