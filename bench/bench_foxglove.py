@@ -38,7 +38,11 @@ import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
 from planar_robot.nodes.common import executor_kind  # noqa: E402
-from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args  # noqa: E402
+from planar_robot.nodes.foxglove_server import (  # noqa: E402
+    EXECUTOR,
+    READY_PATTERN,
+    server_args,
+)
 from planar_robot.processes import Process, claim_domain_id, domain_env  # noqa: E402
 from planar_robot.testing.foxglove_client import FoxgloveClient  # noqa: E402
 
@@ -197,7 +201,7 @@ def report(got: list, idle: tuple[float, float, float], no_client: tuple[float, 
     """Print the latency table and the CPU figures."""
     print(f'foxglove_server, lab load: {", ".join(f"{t} {r:.0f} Hz" for t, r in RATES.items())}'
           f', {FRAMES_STATIC} once; one client, {seconds:.0f} s per measurement')
-    print(f'server executor: {executor_kind("events")} (PLANAR_ROBOT_EXECUTOR=single|events)')
+    print(f'server executor: {executor_kind(EXECUTOR)} (PLANAR_ROBOT_EXECUTOR=single|events)')
     print(f'\n{"latency publish -> client":<27} {"msgs":>6} {"expected":>8}   '
           f'{"p50":>7} {"p99":>7} {"max":>7}')
     every: list[float] = []

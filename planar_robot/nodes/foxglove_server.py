@@ -65,6 +65,8 @@ from planar_robot.qos import COMMAND
 
 NODE_NAME = 'foxglove_server'
 DEPTH = 100
+EXECUTOR = 'events'
+"""The executor the node spins unless ``PLANAR_ROBOT_EXECUTOR`` says otherwise (docstring)."""
 """Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
 READY = 'open {url} in Foxglove'
 """The start line's text (``{url}`` filled in), logged once the server listens."""
@@ -119,7 +121,7 @@ class FoxgloveServer(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.executor_kind = executor_kind('events', warn=self.get_logger().warning)
+        self.executor_kind = executor_kind(EXECUTOR, warn=self.get_logger().warning)
         """The executor ``main`` spins (``nodes.common.executor_kind``)."""
         address = declare(self, 'address', '127.0.0.1',
                           'IP address to listen on (127.0.0.1: this computer only; 0.0.0.0: '

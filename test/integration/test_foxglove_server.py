@@ -117,8 +117,8 @@ def test_a_late_client_sees_the_lab_scene(spawn: Any, node: Any, spin: Any) -> N
         assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
         # logged when the server got it: after the sim stamped it (wall clock), before the
         # client had it
-        stamp = odom.header.stamp.sec * 1_000_000_000 + odom.header.stamp.nanosec
-        assert stamp <= odom_frame.log_time <= odom_frame.received_ns
+        assert adapters.stamp_to_ns(odom.header.stamp) <= odom_frame.log_time \
+            <= odom_frame.received_ns
         q = odom.pose.pose.orientation
         assert_allclose([odom.pose.pose.position.x, odom.pose.pose.position.y],
                         LAB_ROBOT[:2], rtol=0, atol=EXACT)
