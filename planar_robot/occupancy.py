@@ -51,7 +51,7 @@ thin the sliver of wall they hold (a cell outside the grid counts as not occupie
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 import math
 from typing import Any, NamedTuple, Protocol
@@ -182,39 +182,42 @@ class _Chains(NamedTuple):
     """``(N,)`` flat index of each segment's end cell (its chain's last)."""
 
 
-def _trace(q: Array, c: Array, lo: NDArray[np.int64], width: int) -> _Chains:
-    """Chains of segments ``q[0] -> q[1]`` (``(2, N, 2)``, lattice cell units) in a window.
+def _trace(q: Array, c: Array, lo: Sequence[int], width: int) -> _Chains:
+    """Chains of segments ``q[:, 0] -> q[:, 1]`` (lattice cell units) in a window.
 
-    ``c = floor(q)`` are the start and end cells. The window's lattice cell ``lo`` has flat
-    index 0 and rows ``width`` long; every chain cell must lie in it. A chain is ``n`` steps
-    along the segment's major axis (the one it moves more along; x on a tie) and ``r`` along
-    its minor axis, from the start cell to the end cell, so its flat indices are the
-    cumulative sum of steps of ``+-1`` or ``+-width``. Only where the minor steps go is
-    computed: the segment crosses minor lattice line ``m`` (``m = 1..r``) ``u_m`` major cells
-    past the start column's entry side; the number of major lines it crossed before is
-    ``k_m = ceil(u_m) - 1`` moving up the minor axis, ``floor(u_m)`` moving down (so at a
-    corner, ``u_m`` integral, the chain goes minor-first up and major-first down: through the
-    side cell with the corner's minor index), and minor step ``m`` is step ``k_m + m`` of the
-    chain. Each step is decided once, from one number, so a chain is 4-connected, has each
-    cell once, and ends exactly in the end cell, whatever the rounding.
+    ``q`` is ``(2, 2, N)``: component (x, y), then point (start, end), then segment, so that
+    every per-segment quantity below is one contiguous row. ``c = floor(q)`` are the start and
+    end cells. The window's lattice cell ``lo`` has flat index 0 and rows ``width`` long; every
+    chain cell must lie in it. A chain is ``n`` steps along the segment's major axis (the one
+    it moves more along; x on a tie) and ``r`` along its minor axis, from the start cell to the
+    end cell, so its flat indices are the cumulative sum of steps of ``+-1`` or ``+-width``.
+    Only where the minor steps go is computed: the segment crosses minor lattice line ``m``
+    (``m = 1..r``) ``u_m`` major cells past the start column's entry side; the number of major
+    lines it crossed before is ``k_m = ceil(u_m) - 1`` moving up the minor axis, ``floor(u_m)``
+    moving down (so at a corner, ``u_m`` integral, the chain goes minor-first up and
+    major-first down: through the side cell with the corner's minor index), and minor step
+    ``m`` is step ``k_m + m`` of the chain. Each step is decided once, from one number, so a
+    chain is 4-connected, has each cell once, and ends exactly in the end cell, whatever the
+    rounding.
     """
-    d = q[1] - q[0]
-    steep = np.abs(d[:, 1]) > np.abs(d[:, 0])
-    swap = steep[None, :, None]
-    qs = np.where(swap, q[..., ::-1], q)                # (2, N, [major, minor])
-    cs = np.where(swap, c[..., ::-1], c)
-    dq = qs[1] - qs[0]
-    dc = cs[1] - cs[0]
-    n, r = np.abs(dc).astype(np.int64).T
-    sa, sb = np.where(dc < 0.0, -1.0, 1.0).T
-    frac = qs[0] - cs[0]                                # start point within its cell, [0, 1)
+    d = q[:, 1] - q[:, 0]                               # (2, N)
+    steep = np.abs(d[1]) > np.abs(d[0])
+    # (component, [start point within its cell ([0, 1)), segment, cell span], N), then the
+    # same for the (major, minor) components
+    parts = np.empty((2, 3, steep.size))
+    np.subtract(q[:, 0], c[:, 0], out=parts[:, 0])
+    parts[:, 1] = d
+    np.subtract(c[:, 1], c[:, 0], out=parts[:, 2])
+    (frac_a, dq_a, _), (frac_b, dq_b, _) = axes = np.where(steep, parts[::-1], parts)
+    n, r = np.abs(axes[:, 2]).astype(np.int64)           # cells to go along each
+    sa, sb = np.where(axes[:, 2] < 0.0, -1.0, 1.0)       # direction along each
     # minor line m (0-based) is crossed u_m = h + g m major cells past the start column's
     # entry side, g = |da / db| >= 1. With v = s_b u, k_m = s_b ceil(v_m) - (s_b > 0): that
     # is ceil(u) - 1 going up, floor(u) going down; clipping v to [1, n + 1] (up) or [-n, 0]
     # (down) keeps 0 <= k_m <= n despite rounding
-    ratio = np.divide(dq[:, 0], dq[:, 1], out=np.zeros(n.size), where=r > 0)
+    ratio = np.divide(dq_a, dq_b, out=np.zeros(n.size), where=r > 0)
     up = sb > 0.0
-    h = sa * frac[:, 0] + (sa < 0.0) + sa * ratio * (up - frac[:, 1])
+    h = sa * frac_a + (sa < 0.0) + sa * ratio * (up - frac_b)
     length = n + r + 1
     start = np.cumsum(length) - length
     before = np.cumsum(r) - r                           # crossings of the beams before
@@ -222,18 +225,26 @@ def _trace(q: Array, c: Array, lo: NDArray[np.int64], width: int) -> _Chains:
         sb * h, np.abs(ratio) * sb, np.where(up, 1.0, -n), np.where(up, n + 1.0, 0.0), sb,
         start + 1.0 - up - before, before]), r, axis=1)
     index = np.arange(per_crossing.shape[1], dtype=np.float64)
-    m = index - per_crossing[6]                         # crossing number in its beam
-    v = per_crossing[0] + per_crossing[1] * m
-    np.clip(v, per_crossing[2], per_crossing[3], out=v)
+    v = index - per_crossing[6]                         # m, the crossing number in its beam
+    v *= per_crossing[1]
+    v += per_crossing[0]
+    np.maximum(v, per_crossing[2], out=v)               # clip (np.clip costs more)
+    np.minimum(v, per_crossing[3], out=v)
     np.ceil(v, out=v)
     # minor step m is step k_m + m + 1 of its chain: start + 1 - up + s_b ceil(v) + m
-    where = (per_crossing[4] * v + index + per_crossing[5]).astype(np.int64)
-    strides = np.where(steep[:, None], [width, 1], [1, width]).astype(np.int64)
-    steps = np.repeat(sa.astype(np.int64) * strides[:, 0], length)
-    steps[where] = np.repeat(sb.astype(np.int64) * strides[:, 1], r)
-    flat = ((c - lo) @ np.array([1.0, width])).astype(np.int64)  # (2, N): first, end cells
-    steps[start] = flat[0] - np.concatenate([[0], flat[1, :-1]])
-    return _Chains(np.cumsum(steps), length, flat[1])
+    v *= per_crossing[4]
+    v += index
+    v += per_crossing[5]
+    major = 1 + (width - 1) * steep                     # cell strides along each: 1 or width
+    minor = width - (width - 1) * steep
+    steps = np.repeat(major * sa.astype(np.int64), length)
+    steps[v.astype(np.int64)] = np.repeat(minor * sb.astype(np.int64), r)
+    # (N,) flat indices of the first and end cells; each chain's first step jumps from the
+    # previous chain's end cell to its first cell
+    first, end = (c[0] + width * c[1] - (int(lo[0]) + width * int(lo[1]))).astype(np.int64)
+    steps[start] = first
+    steps[start[1:]] -= end[:-1]
+    return _Chains(np.cumsum(steps, out=steps), length, end)
 
 
 def chain_cells(starts: ArrayLike, ends: ArrayLike) -> tuple[NDArray[np.intp], ...]:
@@ -252,10 +263,10 @@ def chain_cells(starts: ArrayLike, ends: ArrayLike) -> tuple[NDArray[np.intp], .
     if q0.shape[0] == 0:
         empty = np.zeros(0, dtype=np.intp)
         return empty, empty, empty
-    q = np.stack([q0, q1])
+    q = np.stack([q0.T, q1.T], axis=1)                  # (2, 2, N): x, y; start, end
     c = np.floor(q)
-    lo = c.min(axis=(0, 1)).astype(np.int64)
-    width = int(c[..., 0].max()) + 1 - int(lo[0])
+    lo = [int(v) for v in c.reshape(2, -1).min(axis=1).tolist()]
+    width = int(c[0].max()) + 1 - lo[0]
     chains = _trace(q, c, lo, width)
     j, i = np.divmod(chains.flat, width)
     beam = np.repeat(np.arange(q0.shape[0]), chains.length)
@@ -377,9 +388,7 @@ class OccupancyMap:
             raise ValueError(f'endpoints must have shape (N, 2), got {ends.shape}')
         count = ends.shape[0]
         starts = np.asarray(origins, dtype=np.float64)
-        if starts.shape == (2,):
-            starts = np.broadcast_to(starts, (count, 2))
-        elif starts.shape != (count, 2):
+        if starts.shape != (2,) and starts.shape != (count, 2):
             raise ValueError(f'origins must have shape (2,) or ({count}, 2) for {count} '
                              f'endpoints, got {starts.shape}')
         if hit is None:
@@ -389,87 +398,95 @@ class OccupancyMap:
             if returns.dtype != np.bool_ or returns.shape != (count,):
                 raise ValueError(f'hit must be a ({count},) bool array, got {returns.dtype} '
                                  f'{returns.shape}')
-        points = np.stack([starts, ends])                            # (2, N, 2)
-        if not np.isfinite(points).all():
-            bad = ~np.isfinite(points).all(axis=(0, 2))
+        q = np.empty((2, 2, count))                     # (2, 2, N): x, y; origin, endpoint
+        q[:, 0] = starts.T if starts.ndim == 2 else starts[:, None]
+        q[:, 1] = ends.T
+        if not np.isfinite(q).all():
+            bad = ~np.isfinite(q).all(axis=(0, 1))
             first = int(np.flatnonzero(bad)[0])
+            origin = starts if starts.ndim == 1 else starts[first]
             raise ValueError(f'{int(bad.sum())} beams with a non-finite origin or endpoint '
-                             f'(first: beam {first}, {starts[first].tolist()} -> '
+                             f'(first: beam {first}, {origin.tolist()} -> '
                              f'{ends[first].tolist()}); drop invalid beams before integrating')
         if count == 0:
             return
-        q = self.lattice_coordinates(points)
+        q -= self._anchor[:, None, None]                # lattice cell units, in place
+        q /= self.resolution
         c = np.floor(q)
-        span = np.abs(c[1] - c[0]).sum(axis=1) + 1.0
-        longest = int(np.argmax(span))
-        if span[longest] > self.config.max_beam_cells:
-            raise ValueError(f'beam {longest} is {int(span[longest])} cells long, more than '
-                             f'max_beam_cells = {self.config.max_beam_cells}')
-        lo = np.array([c[..., 0].min(), c[..., 1].min()], dtype=np.int64)
-        hi = np.array([c[..., 0].max(), c[..., 1].max()], dtype=np.int64) + 1
+        span = np.abs(c[:, 1] - c[:, 0]).sum(axis=0)
+        longest = int(span.argmax())
+        if span[longest] + 1.0 > self.config.max_beam_cells:
+            raise ValueError(f'beam {longest} is {int(span[longest]) + 1} cells long, more '
+                             f'than max_beam_cells = {self.config.max_beam_cells}')
+        cells = c.reshape(2, -1)
+        lo = [int(v) for v in cells.min(axis=1).tolist()]
+        hi = [int(v) + 1 for v in cells.max(axis=1).tolist()]
         if not self._fixed:
             self._grow_to(lo, hi)
         self._apply(q, c, returns, lo, hi)
 
-    def _grow_to(self, lo: NDArray[np.int64], hi: NDArray[np.int64]) -> None:
+    def _grow_to(self, lo: list[int], hi: list[int]) -> None:
         """Enlarge the window, by whole blocks, to hold lattice cells ``lo`` .. ``hi - 1``."""
         b = self.config.block
         if self.width:
-            lo = np.minimum(lo, [self._i0, self._j0])
-            hi = np.maximum(hi, [self._i0 + self.width, self._j0 + self.height])
-        new_lo = (np.floor(lo / b) * b).astype(np.int64)
-        new_hi = (np.ceil(hi / b) * b).astype(np.int64)
-        width, height = (int(v) for v in new_hi - new_lo)
+            lo = [min(lo[0], self._i0), min(lo[1], self._j0)]
+            hi = [max(hi[0], self._i0 + self.width), max(hi[1], self._j0 + self.height)]
+        new_lo = [v // b * b for v in lo]
+        new_hi = [-(-v // b) * b for v in hi]
+        width, height = new_hi[0] - new_lo[0], new_hi[1] - new_lo[1]
         if width == self.width and height == self.height:
             return
         if width * height > self.config.max_cells:
             raise ValueError(f'the scan would grow the map to {width} x {height} cells, more '
                              f'than max_cells = {self.config.max_cells}')
-        di, dj = int(self._i0 - new_lo[0]), int(self._j0 - new_lo[1])
+        di, dj = self._i0 - new_lo[0], self._j0 - new_lo[1]
         for name, dtype in (('_logodds', np.float64), ('_observed', bool), ('_hits', np.int32)):
             old = getattr(self, name)
             new = np.zeros((height, width), dtype=dtype)
             new[dj:dj + old.shape[0], di:di + old.shape[1]] = old
             setattr(self, name, new)
-        self._i0, self._j0 = int(new_lo[0]), int(new_lo[1])
+        self._i0, self._j0 = new_lo
 
-    def _apply(self, q: Array, c: Array, returns: NDArray[np.bool_], lo: NDArray[np.int64],
-               hi: NDArray[np.int64]) -> None:
+    def _apply(self, q: Array, c: Array, returns: NDArray[np.bool_], lo: list[int],
+               hi: list[int]) -> None:
         """Trace all beams at once; add the scan to the map where it overlaps ``lo .. hi``."""
-        grid_lo = np.array([self._i0, self._j0], dtype=np.int64)
-        w_lo = np.maximum(lo, grid_lo)
-        w_hi = np.minimum(hi, grid_lo + [self.width, self.height])
-        if np.any(w_hi <= w_lo):
+        map_width = self.width
+        w_lo = [max(lo[0], self._i0), max(lo[1], self._j0)]
+        w_hi = [min(hi[0], self._i0 + map_width), min(hi[1], self._j0 + self.height)]
+        w_width, w_height = w_hi[0] - w_lo[0], w_hi[1] - w_lo[1]
+        if w_width <= 0 or w_height <= 0:
             return  # a fixed map the scan does not reach
-        width = int(hi[0] - lo[0])
+        width = hi[0] - lo[0]
         chains = _trace(q, c, lo, width)
         flat, end = chains.flat, chains.end[returns]
-        w_width, w_height = (int(v) for v in w_hi - w_lo)
         cells = w_width * w_height
-        if np.any(w_lo != lo) or np.any(w_hi != hi):        # a fixed map crops the scan
+        if w_lo != lo or w_hi != hi:                    # a fixed map crops the scan
             flat = _crop(flat, lo, width, w_lo, w_hi)
             end = _crop(end, lo, width, w_lo, w_hi)
             end = end[end < cells]
-        counts = np.bincount(flat, minlength=cells + 1)[:cells]   # chains through each cell
-        wi, wj = int(w_lo[0] - self._i0), int(w_lo[1] - self._j0)
+            counts = np.bincount(flat, minlength=cells + 1)[:cells]
+        else:
+            counts = np.bincount(flat, minlength=cells)  # chains through each cell
+        wi, wj = w_lo[0] - self._i0, w_lo[1] - self._j0
         window = (slice(wj, wj + w_height), slice(wi, wi + w_width))
         observed = self._observed[window]
         np.logical_or(observed, counts.reshape(w_height, w_width), out=observed)
-        counts[end] = 0            # rule 3: the scan's hit cells get no miss from it
-        delta = counts.astype(np.float64)
-        delta *= self.config.miss
+        delta = np.multiply(counts, self.config.miss)
+        delta[end] = 0.0           # rule 3: the scan's hit cells get no miss from it
         np.add.at(delta, end, self.config.hit)
         logodds = self._logodds[window]
         logodds += delta.reshape(w_height, w_width)
         # clamp: misses only lower a cell, hits (this scan's end cells) only raise it
         np.maximum(logodds, self.config.min_logodds, out=logodds)
-        end_cell = np.divmod(end, w_width)
-        logodds[end_cell] = np.minimum(logodds[end_cell], self.config.max_logodds)
-        np.add.at(self._hits[window], end_cell, 1)
+        # the end cells in the whole map's flat arrays (both C-contiguous, map_width rows)
+        end += end // w_width * (map_width - w_width) + (wj * map_width + wi)
+        flat_logodds = self._logodds.reshape(-1)
+        flat_logodds[end] = np.minimum(flat_logodds[end], self.config.max_logodds)
+        np.add.at(self._hits.reshape(-1), end, np.int32(1))  # int32: add.at's fast path
 
 
-def _crop(flat: NDArray[np.int64], lo: NDArray[np.int64], width: int, w_lo: NDArray[np.int64],
-          w_hi: NDArray[np.int64]) -> NDArray[np.int64]:
+def _crop(flat: NDArray[np.int64], lo: Sequence[int], width: int, w_lo: Sequence[int],
+          w_hi: Sequence[int]) -> NDArray[np.int64]:
     """Flat indices of the window at lattice ``lo`` (rows ``width`` long) in a window within.
 
     The inner window spans lattice cells ``w_lo .. w_hi - 1``; cells outside it get its size
@@ -478,7 +495,7 @@ def _crop(flat: NDArray[np.int64], lo: NDArray[np.int64], width: int, w_lo: NDAr
     j, i = np.divmod(flat, width)
     i += lo[0] - w_lo[0]
     j += lo[1] - w_lo[1]
-    w_width, w_height = (int(v) for v in w_hi - w_lo)
+    w_width, w_height = w_hi[0] - w_lo[0], w_hi[1] - w_lo[1]
     inside = (i >= 0) & (i < w_width) & (j >= 0) & (j < w_height)
     return np.where(inside, j * w_width + i, w_width * w_height)
 
