@@ -14,6 +14,12 @@ PYTEST_ARGS ?=
 # wall clock) run after them, alone, so no other test takes their CPU. WORKERS=0: one process.
 # --dist loadgroup: the tests of an xdist_group (test_demo's, sharing one demo run) on one worker.
 WORKERS ?= 3
+# The test runs start some 270 Python processes (nodes, tools) and four pytest processes.
+# With PYTHONDONTWRITEBYTECODE set in the environment, each of them compiles the package's
+# and the tests' modules again (pytest's collection alone: 5.4 s of CPU against 2.1 s with
+# cached bytecode). The test targets unset it: bytecode goes to the usual __pycache__
+# folders (git-ignored), as a pip or colcon install of the package would have it.
+PYTEST := env -u PYTHONDONTWRITEBYTECODE python -m pytest
 
 .PHONY: help setup build lint test unit integration reliability bench demo clean
 
@@ -45,18 +51,18 @@ lint: setup
 	$(VENV)/bin/ruff check $(wildcard planar_robot test bench tools launch) setup.py
 
 test: setup lint
-	source setup.bash && { python -m pytest -m 'not slow and not realtime' -n $(WORKERS) \
-	  --dist loadgroup $(PYTEST_ARGS) test; s=$$?; python -m pytest -m 'not slow and realtime' $(PYTEST_ARGS) test \
+	source setup.bash && { $(PYTEST) -m 'not slow and not realtime' -n $(WORKERS) \
+	  --dist loadgroup $(PYTEST_ARGS) test; s=$$?; $(PYTEST) -m 'not slow and realtime' $(PYTEST_ARGS) test \
 	  && exit $$s; }
 
 unit: setup
-	source setup.bash && python -m pytest $(PYTEST_ARGS) test/unit
+	source setup.bash && $(PYTEST) $(PYTEST_ARGS) test/unit
 
 integration: setup
-	source setup.bash && python -m pytest $(PYTEST_ARGS) test/integration
+	source setup.bash && $(PYTEST) $(PYTEST_ARGS) test/integration
 
 reliability: setup
-	source setup.bash && python -m pytest $(PYTEST_ARGS) -m slow test/reliability
+	source setup.bash && $(PYTEST) $(PYTEST_ARGS) -m slow test/reliability
 
 bench: setup
 	source setup.bash && for b in bench/bench_*.py; do echo "== $$b"; python $$b || exit 1; done
@@ -66,3 +72,4 @@ demo: setup
 
 clean:
 	rm -rf build install log .pytest_cache setup.bash
+	find planar_robot test bench tools launch -name __pycache__ -prune -exec rm -rf {} +
