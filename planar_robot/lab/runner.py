@@ -54,7 +54,7 @@ from planar_robot.nodes.scan_lookup import MATCHED
 from planar_robot.processes import Process, domain_env
 
 __all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RobotRun', 'Run', 'RunOptions',
-           'run_scenario', 'wait_until']
+           'clock_rate', 'run_scenario', 'wait_until']
 
 RECORDER = 'bag_record'
 CLOCK = 'sim_clock'
@@ -86,6 +86,13 @@ GATE_TIMEOUT = 3.0
 """Wall seconds the gates may hold the clock still (a lost first scan: nothing would come)."""
 CLOCK_RATE = 250.0
 """/clock messages per wall second at most (each advances factor / rate s)."""
+CLOCK_ADVANCE = 0.01
+"""s of sim time a /clock message advances at least: at factors below
+``CLOCK_RATE * CLOCK_ADVANCE`` (2.5) the clock sends fewer messages (100 a second at factor
+1; gazebo_ros sends 10), each a whole number of ``step``s as always. Every node on the clock
+handles each message (a Python callback): at factor 1 a 250 Hz clock cost the locomotion run
+19.7 s of its nodes' CPU and 5.6 s of the runner's, a 100 Hz one 14.1 s and 3.7 s, the same
+odometry."""
 DEFAULT_DELAY = 0.5
 """drive_script's default ``start_delay`` (s)."""
 END_MARGIN = 0.1
@@ -310,13 +317,24 @@ def _sim_params(run: Run, params_dir: Path) -> list[str]:
     return ['--params-file', str(path)]
 
 
+def clock_rate(factor: float) -> float:
+    """sim_clock's ``max_rate`` at ``factor``: ``CLOCK_RATE``, fewer below factor 2.5.
+
+    Each message then advances at least ``CLOCK_ADVANCE`` s of sim time (0: as fast as the
+    gates allow, at ``CLOCK_RATE``); never below 1 message a second (``max_rate``'s bound).
+    """
+    if factor <= 0.0:
+        return CLOCK_RATE
+    return max(1.0, min(CLOCK_RATE, factor / CLOCK_ADVANCE))
+
+
 def _clock_args(run: Run, factor: float) -> list[str]:
     """``sim_clock``'s arguments: paused at 0, ``factor``, the gates (see the module doc)."""
     gates = [f'{r.robot.topic("/odom")}:{ODOM_LEAD:g}' for r in run.robots]
     if '/cloud' in run.scenario.topics:
         gates += [f'{r.robot.topic("/cloud")}:{CLOUD_LEAD:g}' for r in run.robots]
     args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
-            '-p', f'max_rate:={CLOCK_RATE!r}', '-p', f'gate_timeout:={GATE_TIMEOUT!r}']
+            '-p', f'max_rate:={clock_rate(factor)!r}', '-p', f'gate_timeout:={GATE_TIMEOUT!r}']
     end = _end_s(run)
     if end is not None:
         args += ['-p', f'duration:={end!r}']

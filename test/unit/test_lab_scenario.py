@@ -15,6 +15,7 @@ import yaml
 from planar_robot.actions import load_actions
 from planar_robot.lab import analysis, report
 from planar_robot.lab.errors import ScenarioError
+from planar_robot.lab.runner import clock_rate
 from planar_robot.lab.scenario import Scenario, available
 from planar_robot.room import load_room
 
@@ -278,3 +279,17 @@ def test_the_survey_route_stays_inside_the_room_clear_of_every_wall_and_box() ->
     origins = np.repeat(path[::10, :2], 4, axis=0)
     ways = np.tile([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]], (len(path[::10]), 1))
     assert np.all(np.isfinite(room.caster.cast(origins, ways)))
+
+
+@pytest.mark.parametrize(('factor', 'rate'), [
+    (1.0, 100.0),     # each message 0.01 s of sim time, not 0.004 s
+    (0.5, 50.0),
+    (2.5, 250.0),     # from here on the cap: each message factor / 250 s
+    (10.0, 250.0),
+    (1000.0, 250.0),
+    (0.0, 250.0),     # as fast as the gates allow: the cap
+    (0.001, 1.0),     # sim_clock's max_rate is >= 1
+])
+def test_the_demo_clock_sends_at_most_250_messages_a_second_each_at_least_10_ms(
+        factor: float, rate: float) -> None:
+    assert clock_rate(factor) == rate
