@@ -300,6 +300,17 @@ def spin(node: Node, *, executor: Executor | None = None,
     return 0
 
 
+def spin_on(node: Node, default: str, done: Callable[[], int | None] | None = None) -> int:
+    """``spin`` with the executor ``executor_kind(default)`` names; a warning if it falls back.
+
+    ``default``: ``'events'`` or ``'single'``, the node's choice unless ``PLANAR_ROBOT_EXECUTOR``
+    says otherwise. (``spin_once`` in a loop, as ``spin`` does: this rclpy's
+    ``EventsExecutor.spin()`` never runs the timers.)
+    """
+    kind = executor_kind(default, warn=node.get_logger().warning)
+    return spin(node, executor=make_executor(kind, node), done=done)
+
+
 def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
         spin: Callable[[N], int] = spin) -> int:
     """Init, build the node, ``spin`` it; return its status (0 after Ctrl-C or SIGTERM).

@@ -460,10 +460,8 @@ def spin(node: Node) -> int:
     whole backlog (odom stamp gaps of 0.34-2.5 s with other processes loading both cores,
     against 54-142 ms for the SingleThreadedExecutor, which takes a due timer before the
     subscriptions in each wait; docs/reliability.md, bench/bench_load.py section D).
-    (``spin_once`` in a loop: this build's ``EventsExecutor.spin()`` never runs the timers.)
     """
-    kind = common.executor_kind('single', warn=node.get_logger().warning)
-    return common.spin(node, executor=common.make_executor(kind, node))
+    return common.spin_on(node, 'single')
 
 
 def main(args: Sequence[str] | None = None) -> int:
