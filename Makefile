@@ -18,8 +18,9 @@ WORKERS ?= 3
 # With PYTHONDONTWRITEBYTECODE set in the environment, each of them compiles the package's
 # and the tests' modules again (pytest's collection alone: 5.4 s of CPU against 2.1 s with
 # cached bytecode). The test targets unset it: bytecode goes to the usual __pycache__
-# folders (git-ignored), as a pip or colcon install of the package would have it.
-PYTEST := env -u PYTHONDONTWRITEBYTECODE python -m pytest
+# folders (git-ignored), as a pip or colcon install of the package would have it. And one
+# OpenBLAS thread (unless set), as every tool of the package sets for itself (entry.py).
+PYTEST := env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=$${OPENBLAS_NUM_THREADS:-1} python -m pytest
 
 .PHONY: help setup build lint test unit integration reliability bench demo clean
 

@@ -11,9 +11,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import importlib
+import os
 import sys
 
-__all__ = ['EXIT_MISSING', 'MISSING_HINT', 'run_main']
+__all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'MISSING_HINT', 'run_main']
+
+BLAS_THREADS = {'OPENBLAS_NUM_THREADS': '1'}
+"""Set for each tool before it imports numpy, unless the environment sets them already. The
+nodes do numpy on small arrays, one process per node: numpy's OpenBLAS thread pool (a thread
+per core) gives them nothing, and starting it cost 0.13 s of CPU per process (``import numpy``
+0.30 -> 0.17 s, a ``diffdrive_sim`` import 0.53 -> 0.39 s, medians of 12 here)."""
 
 EXIT_MISSING = 2
 """Exit status of a tool that cannot start: a Python package it needs is missing."""
@@ -31,7 +38,12 @@ MISSING_HINT = {
 
 
 def run_main(module: str, prog: str, function: str = 'main') -> int:
-    """Import ``module`` and return ``module.function()``; a missing dependency is one line."""
+    """Import ``module`` and return ``module.function()``; a missing dependency is one line.
+
+    ``BLAS_THREADS`` go into the environment first (values already set are kept).
+    """
+    for name, value in BLAS_THREADS.items():
+        os.environ.setdefault(name, value)
     try:
         main: Callable[[], int | None] = getattr(importlib.import_module(module), function)
     except ModuleNotFoundError as exc:

@@ -52,3 +52,24 @@ def test_with_everything_installed_the_tool_runs() -> None:
     done = run_without('no_such_module_at_all', 'bag_info', '--help')
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith('usage: bag_info')
+
+
+@pytest.mark.parametrize(('given', 'seen'), [(None, '1'), ('2', '2')])
+def test_a_tool_runs_with_one_blas_thread_unless_told(monkeypatch: pytest.MonkeyPatch,
+                                                      given: str | None, seen: str) -> None:
+    """``run_main`` sets ``OPENBLAS_NUM_THREADS=1`` before the import; a given value stays."""
+    if given is None:
+        monkeypatch.delenv('OPENBLAS_NUM_THREADS', raising=False)
+    else:
+        monkeypatch.setenv('OPENBLAS_NUM_THREADS', given)
+    code = ('import os, sys, types; '
+            "tool = types.ModuleType('blas_probe'); "
+            "tool.main = lambda: print(os.environ.get('OPENBLAS_NUM_THREADS'), "
+            "'numpy' in sys.modules); "
+            "sys.modules['blas_probe'] = tool; "
+            'from planar_robot.entry import run_main; '
+            "sys.exit(run_main('blas_probe', 'probe'))")
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [seen, 'False']  # set before any numpy import
