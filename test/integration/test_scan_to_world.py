@@ -318,7 +318,13 @@ def test_6_a_clock_jump_back_clears_the_dynamic_frames_and_keeps_the_mount(
     # sample at its next heartbeat (seconds later), which would bring the old time line back
     # after the clear.
     assert frames_pub.wait_for_all_acked(Duration(seconds=STARTUP))
-    spin(0.1)
+    # ... and taken by the node: one that is still queued when the clock jumps would go into
+    # the cleared buffer (seen once in a loaded run: the cloud below on the old time line).
+    # A reader takes one writer's samples in order, so once a last sample, sent after them
+    # all, gives a cloud, every one before it is in.
+    last = 1000 * s + 50_000_000
+    send(frames_pub, [link(before, 'odom', 'base_link', last)], spin, times=1)
+    publish_until_cloud(scan_pub, lab_scan(last, ranges), clouds, spin)
     clock[0] = 999 * s
     try:
         wait_for(lambda: 'time jumped back 1.000 s' in proc.output, STARTUP, spin=spin)
