@@ -24,6 +24,12 @@ DOMAIN_IDS = range(1, 101)
 LOCK_DIR = Path(tempfile.gettempdir()) / 'planar_robot_domains'
 STOP_TIMEOUT = 10.0
 """Seconds a process gets to exit after SIGINT before it is killed."""
+STACKS_SIGNAL = signal.SIGUSR1
+"""The package's nodes print every thread's Python stack to their log on this signal
+(``faulthandler``, registered by ``nodes.common.run``): ``kill -USR1 <pid>`` shows where a
+node is. ``Process.stop`` sends it to a process that does not exit in time, before SIGKILL."""
+STACKS_WAIT = 1.0
+"""Seconds ``Process.stop`` gives the stacks to be written before it kills."""
 
 
 class NotInstalledError(FileNotFoundError):
@@ -197,13 +203,21 @@ class Process:
         return self.popen.wait(timeout=timeout)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT) -> int:
-        """Send ``sig`` (default SIGINT, as Ctrl-C), SIGKILL after ``timeout`` s; the status."""
+        """Send ``sig`` (default SIGINT, as Ctrl-C), SIGKILL after ``timeout`` s; the status.
+
+        Before the SIGKILL, ``STACKS_SIGNAL``: a node of the package writes where it hung
+        to its log (another program may die of it: it was to be killed anyway).
+        """
         if self.popen.poll() is None:
             self.popen.send_signal(sig)
             try:
                 self.popen.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
-                self.popen.kill()
+                self.popen.send_signal(STACKS_SIGNAL)
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    self.popen.wait(timeout=STACKS_WAIT)
+                if self.popen.poll() is None:
+                    self.popen.kill()
                 self.popen.wait()
         self._log.close()
         return self.popen.returncode

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
+import faulthandler
 import importlib.util
 import math
 import os
@@ -25,6 +26,8 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
+
+from planar_robot.processes import STACKS_SIGNAL
 
 EXIT_CONFIG = 2
 """Exit status of a node refused to start for a bad configuration."""
@@ -321,6 +324,7 @@ def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
     ``StopSignals``): a second SIGINT during shutdown is ignored, and the process exits 0.
     """
     STOP.install()
+    faulthandler.register(STACKS_SIGNAL, all_threads=True)  # where it is, on demand
     try:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

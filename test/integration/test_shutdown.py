@@ -52,3 +52,13 @@ def test_a_second_sigint_during_shutdown_still_exits_0(spawn: Any, node: Any,
             failures.append(f'second SIGINT {gap * 1000:g} ms later: exit {status}\n'
                             f'{proc.tail(30)}')
     assert not failures, '\n'.join(failures)
+
+
+def test_a_node_that_does_not_stop_shows_its_stacks_before_it_is_killed(spawn: Any) -> None:
+    """``Process.stop``: after the timeout STACKS_SIGNAL (the stacks, to the log), SIGKILL."""
+    proc = spawn('diffdrive_sim')
+    wait_for(lambda: NODES['diffdrive_sim'][1] in proc.output, STARTUP)
+    status = proc.stop(signal.SIGWINCH, timeout=1.0)  # ignored: it keeps spinning
+    assert status == -signal.SIGKILL
+    log = proc.output
+    assert 'most recent call first' in log and 'in spin_once' in log, log
