@@ -201,8 +201,8 @@ class SimClock(Node):
     def on_set_paused(self, request: SetBool.Request, response: SetBool.Response,
                       ) -> SetBool.Response:
         """Pause (``data`` true) or resume."""
-        self.paused = bool(request.data)
-        if self._timer.timer_period_ns != self._tick_period_ns():
+        was_paused, self.paused = self.paused, bool(request.data)
+        if self.paused != was_paused:
             self._timer.timer_period_ns = self._tick_period_ns()
             self._timer.reset()         # the new period from now (resumed: a tick one away)
         response.success = True

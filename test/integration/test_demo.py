@@ -37,7 +37,7 @@ import yaml
 from planar_robot import kinematics, se2
 from planar_robot.lab import demo, plot_bag, report
 from planar_robot.lab.monitor import Monitor
-from planar_robot.lab.runner import ODOM_LEAD
+from planar_robot.lab.runner import ODOM_LEAD, clock_rate
 from planar_robot.processes import claim_domain_id
 from planar_robot.room import load_room
 from planar_robot.testing.fixtures import wait_for
@@ -321,13 +321,13 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
                     late.append((message.log_time - _stamp(msg)) / 1e9)
     # Each odometry is logged at the clock the recorder had seen when it was received. It is
     # published once the clock shows its stamp, and sim_clock's gate holds the clock within
-    # ODOM_LEAD of the newest odometry (a clock step, FACTOR / 250 s, may cross it): so the
+    # ODOM_LEAD of the newest odometry (a clock step, the period below, may cross it): so the
     # clock at its receipt is its stamp up to ODOM_LEAD + a step later. (Not much less: in
     # lockstep the sim's tick waits for the driver's commands, so the clock runs ahead.)
     # DDS does not order two writers' samples and the processes share 2 cores with the
     # test's other workers: one odometry can come before the /clock message that caused it,
     # or after later ones; each is within a scheduling allowance (SCHED_S of wall time).
-    period = FACTOR / 250.0
+    period = FACTOR / clock_rate(FACTOR)
     assert len(late) > 100
     assert 0.0 <= float(np.median(late)) <= ODOM_LEAD + period, np.percentile(late, [0, 50, 100])
     assert -SCHED_S * FACTOR <= min(late) and max(late) <= ODOM_LEAD + period + SCHED_S * FACTOR
