@@ -14,13 +14,20 @@ import importlib
 import os
 import sys
 
-__all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'MISSING_HINT', 'run_main']
+__all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'GENERATOR', 'MISSING_HINT', 'run_main']
 
 BLAS_THREADS = {'OPENBLAS_NUM_THREADS': '1'}
 """Set for each tool before it imports numpy, unless the environment sets them already. The
 nodes do numpy on small arrays, one process per node: numpy's OpenBLAS thread pool (a thread
 per core) gives them nothing, and starting it cost 0.13 s of CPU per process (``import numpy``
 0.30 -> 0.17 s, a ``diffdrive_sim`` import 0.53 -> 0.39 s, medians of 12 here)."""
+
+GENERATOR = 'rosidl_generator_py.generate_py_impl'
+"""The message code generator. ``rosidl_generator_py``'s ``__init__`` imports it when it can
+(with rosidl_parser, lark and empy: 0.04-0.06 s of CPU per process here, medians of 12) and
+goes on without it when it cannot (its ``except ImportError``, for installs without the
+generator's dependencies). A tool runs generated message code and never generates any:
+``run_main`` has it take that branch."""
 
 EXIT_MISSING = 2
 """Exit status of a tool that cannot start: a Python package it needs is missing."""
@@ -40,10 +47,12 @@ MISSING_HINT = {
 def run_main(module: str, prog: str, function: str = 'main') -> int:
     """Import ``module`` and return ``module.function()``; a missing dependency is one line.
 
-    ``BLAS_THREADS`` go into the environment first (values already set are kept).
+    ``BLAS_THREADS`` go into the environment first (values already set are kept), and
+    ``rosidl_generator_py`` is imported without its ``GENERATOR``.
     """
     for name, value in BLAS_THREADS.items():
         os.environ.setdefault(name, value)
+    _import_without_generator()
     try:
         main: Callable[[], int | None] = getattr(importlib.import_module(module), function)
     except ModuleNotFoundError as exc:
@@ -56,6 +65,24 @@ def run_main(module: str, prog: str, function: str = 'main') -> int:
               f'(needed by {module}); install it with: {command}', file=sys.stderr)
         return EXIT_MISSING
     return int(main() or 0)
+
+
+def _import_without_generator() -> None:
+    """Import ``rosidl_generator_py`` with its ``GENERATOR`` blocked, then lift the block.
+
+    Message classes need its ``import_type_support`` only; a later import of the generator
+    still works. Nothing happens if ``rosidl_generator_py`` is imported already or is not
+    installed.
+    """
+    if 'rosidl_generator_py' in sys.modules or GENERATOR in sys.modules:
+        return
+    sys.modules[GENERATOR] = None  # type: ignore[assignment]  # an import of it: ImportError
+    try:
+        importlib.import_module('rosidl_generator_py')
+    except ImportError:
+        pass
+    finally:
+        del sys.modules[GENERATOR]
 
 
 def _requirements_file() -> str:

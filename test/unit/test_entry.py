@@ -73,3 +73,37 @@ def test_a_tool_runs_with_one_blas_thread_unless_told(monkeypatch: pytest.Monkey
                           timeout=60)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == [seen, 'False']  # set before any numpy import
+
+
+
+PROBE = """
+import importlib, sys, types
+from planar_robot.entry import GENERATOR, run_main
+
+def main():
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    data = serialize_message(String(data='hi'))
+    print(len(data), GENERATOR in sys.modules, 'lark' in sys.modules)
+
+tool = types.ModuleType('msg_probe')
+tool.main = main
+sys.modules['msg_probe'] = tool
+status = run_main('msg_probe', 'probe')
+importlib.import_module(GENERATOR)
+print('generator', 'lark' in sys.modules)
+sys.exit(status)
+"""
+
+
+def test_a_tool_runs_message_code_without_the_message_generator() -> None:
+    """``run_main`` imports ``rosidl_generator_py`` with its generator blocked, then lifts it.
+
+    The tool serializes a message (its type support comes through ``import_type_support``)
+    with neither the generator nor its parser loaded; after it, the generator imports.
+    """
+    done = subprocess.run([sys.executable, '-c', PROBE], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    # CDR: a 4-byte header, a 4-byte length, 'hi' and its NUL
+    assert done.stdout.splitlines() == ['11 False False', 'generator True']
