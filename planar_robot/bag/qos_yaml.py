@@ -9,8 +9,6 @@ from __future__ import annotations
 
 from typing import TypedDict
 
-from rosbags.rosbag2 import ReaderError
-from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 import yaml
 
 from planar_robot._typing import SECOND_NS
@@ -78,6 +76,11 @@ def parse(value: str | list[QosDict] | None) -> list[QosDict]:
     """
     if not value:
         return []
+    # Here, not at the top: rosbags' rosbag2 reader (0.05-0.09 s of CPU to import) is for the
+    # tools that read bags; recorders and the nodes that adapt QoS to publishers never parse.
+    from rosbags.rosbag2 import ReaderError
+    from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
+
     try:
         items = yaml.safe_load(value) if isinstance(value, str) else value
         if not isinstance(items, list):
