@@ -70,8 +70,8 @@ def run_main(module: str, prog: str, function: str = 'main') -> int:
 def _import_without_generator() -> None:
     """Import ``rosidl_generator_py`` with its ``GENERATOR`` blocked, then lift the block.
 
-    Message classes need its ``import_type_support`` only; a later import of the generator
-    still works. Nothing happens if ``rosidl_generator_py`` is imported already or is not
+    Message classes need its ``import_type_support`` only; a later import of ``GENERATOR``
+    itself still works. Nothing happens if ``rosidl_generator_py`` is imported already or is not
     installed.
     """
     if 'rosidl_generator_py' in sys.modules or GENERATOR in sys.modules:
