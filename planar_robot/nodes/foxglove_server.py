@@ -65,9 +65,9 @@ from planar_robot.qos import COMMAND
 
 NODE_NAME = 'foxglove_server'
 DEPTH = 100
+"""Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
 EXECUTOR = 'events'
 """The executor the node spins unless ``PLANAR_ROBOT_EXECUTOR`` says otherwise (docstring)."""
-"""Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
 READY = 'open {url} in Foxglove'
 """The start line's text (``{url}`` filled in), logged once the server listens."""
 READY_PATTERN = re.compile(r'open (ws://\S+) in Foxglove')
