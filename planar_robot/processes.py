@@ -1,27 +1,34 @@
 """Running the package's executables in private ROS domains (used by the demo and the tests).
 
-A domain id is claimed with an exclusive lock file, so concurrent demos and test runs on one
-machine never share one; every child gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
-Executables are resolved as ``ros2 run planar_robot NAME`` resolves them (ament index).
+Domain ids come from ``planar_robot.domains`` (the user's range, each claimed once, none in
+use); every child gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, and dies with the process
+that started it (``die_with_parent``). Executables are resolved as ``ros2 run planar_robot
+NAME`` resolves them (ament index).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 import contextlib
-import fcntl
+import ctypes
+import functools
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
-import tempfile
+import threading
 import time
 from typing import IO, Any
 
+from planar_robot.domains import (  # noqa: F401 (re-exported: the claims' old home)
+    DOMAIN_IDS,
+    LOCK_DIR,
+    claim_domain_id,
+    claim_domain_ids,
+)
+
 PACKAGE = 'planar_robot'
-DOMAIN_IDS = range(1, 101)
-LOCK_DIR = Path(tempfile.gettempdir()) / 'planar_robot_domains'
 STOP_TIMEOUT = 10.0
 """Seconds a process gets to exit after SIGINT before it is killed."""
 STACKS_SIGNAL = signal.SIGUSR1
@@ -32,42 +39,15 @@ STACKS_WAIT = 1.0
 """Seconds ``Process.stop`` gives the stacks to be written before it kills."""
 
 
+ORPHAN_SIGNAL = signal.SIGKILL
+"""The signal a started process gets when the process that started it dies (a test run killed
+by a timeout, a demo killed): nothing is left running in a domain that is claimed again."""
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal the calling process gets when its parent thread exits."""
+
+
 class NotInstalledError(FileNotFoundError):
     """The package or one of its executables is not installed (run ``make setup``)."""
-
-
-@contextlib.contextmanager
-def claim_domain_ids(count: int) -> Iterator[list[int]]:
-    """Hold exclusive locks on ``count`` free ROS domain ids (1..100) for the block."""
-    LOCK_DIR.mkdir(exist_ok=True)
-    ids = list(DOMAIN_IDS)
-    random.shuffle(ids)
-    held: list[tuple[int, IO[str]]] = []
-    try:
-        for did in ids:
-            if len(held) == count:
-                break
-            fh = open(LOCK_DIR / f'{did}.lock', 'w')  # noqa: SIM115 (held for the block)
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                fh.close()
-                continue
-            held.append((did, fh))
-        if len(held) < count:
-            raise RuntimeError(f'fewer than {count} free ROS domain ids in 1..100')
-        yield [did for did, _ in held]
-    finally:
-        for _, fh in held:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-            fh.close()
-
-
-@contextlib.contextmanager
-def claim_domain_id() -> Iterator[int]:
-    """Hold an exclusive lock on one free ROS domain id for the block."""
-    with claim_domain_ids(1) as ids:
-        yield ids[0]
 
 
 DDS_PROFILE = 'config/fastdds.xml'
@@ -162,8 +142,42 @@ def netns_exec(netns: str) -> list[str]:
     return ['ip', 'netns', 'exec', netns]
 
 
+_prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
+_spawner_lock = threading.Lock()
+_spawner: ThreadPoolExecutor | None = None
+
+
+def _die_with(parent: int) -> None:
+    """In the child, before exec: ``ORPHAN_SIGNAL`` once ``parent`` dies (even before now)."""
+    if _prctl(PR_SET_PDEATHSIG, int(ORPHAN_SIGNAL), 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), 'prctl(PR_SET_PDEATHSIG) failed')
+    if os.getppid() != parent:  # it died between fork and prctl
+        os.kill(os.getpid(), ORPHAN_SIGNAL)
+
+
+def die_with_parent(argv: Sequence[str], **popen_kwargs: Any) -> subprocess.Popen[str]:
+    """``subprocess.Popen(argv, **popen_kwargs)`` whose child gets ``ORPHAN_SIGNAL`` on our death.
+
+    The kernel sends it when the *thread* that forked the child exits (``PR_SET_PDEATHSIG``),
+    so a call from any thread but the main one forks from one long-lived spawner thread
+    instead: a child of a worker thread outlives the worker. The signal survives ``exec``
+    (not that of a set-user-ID program, e.g. ``sudo``).
+    """
+    popen = functools.partial(subprocess.Popen, argv, preexec_fn=functools.partial(
+        _die_with, os.getpid()), **popen_kwargs)
+    if threading.current_thread() is threading.main_thread():
+        return popen()
+    global _spawner
+    with _spawner_lock:
+        if _spawner is None:
+            _spawner = ThreadPoolExecutor(max_workers=1, thread_name_prefix='planar_robot_spawn')
+    return _spawner.submit(popen).result()
+
+
 class Process:
     """A package executable started in its own session; stdout and stderr go to a log file.
+
+    It gets ``ORPHAN_SIGNAL`` if the process that started it dies first (``die_with_parent``).
 
     ``prefix`` is prepended to the command line (e.g. ``netns_exec('hostA')``); the prefix
     must exec the executable (``ip netns exec`` does), so signals reach it. ``label``: its
@@ -178,9 +192,9 @@ class Process:
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / (log_name or f'{name}-{time.monotonic_ns()}.log')
         self._log: IO[str] = open(self.log_path, 'w', encoding='utf-8')  # noqa: SIM115
-        self.popen = subprocess.Popen(self.argv, env=env, stdout=self._log,
-                                      stderr=subprocess.STDOUT, text=True,
-                                      start_new_session=True)
+        self.popen = die_with_parent(self.argv, env=env, stdout=self._log,
+                                     stderr=subprocess.STDOUT, text=True,
+                                     start_new_session=True)
 
     @property
     def output(self) -> str:

@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from planar_robot.domains import domain_ids
 from planar_robot.processes import (
     Process,
     claim_domain_id,
@@ -30,13 +31,14 @@ with claim_domain_ids(int(sys.argv[1])) as ids:
 
 
 def test_claims_in_another_process_are_never_handed_out_again() -> None:
-    holder = subprocess.Popen([sys.executable, '-c', HOLD, '30'], stdin=subprocess.PIPE,
+    count = min(30, len(domain_ids()) // 3)  # a third each: other runs may hold some
+    holder = subprocess.Popen([sys.executable, '-c', HOLD, str(count)], stdin=subprocess.PIPE,
                               stdout=subprocess.PIPE, text=True)
     try:
         held = {int(v) for v in holder.stdout.readline().split()}
-        assert len(held) == 30
-        with claim_domain_ids(30) as mine:
-            assert len(set(mine)) == 30
+        assert len(held) == count
+        with claim_domain_ids(count) as mine:
+            assert len(set(mine)) == count
             assert not held & set(mine)
     finally:
         holder.communicate('\n', timeout=10)

@@ -1,0 +1,156 @@
+"""ROS domain ids for the package's runs: the user's range, each claimed once, none in use.
+
+The ids come from ``PLANAR_ROBOT_DOMAIN_IDS`` (``20-39``, or a list such as ``5,7,40-49``;
+unset or empty: ``1-100``). ``claim_domain_ids`` hands out ids of that set that no other run
+holds (an exclusive lock file each, under ``LOCK_DIR``, so concurrent demos, test runs and
+benches on one machine never share one) and in which no DDS participant of this host is
+present: a Fast DDS (or any RTPS) participant binds UDP ports of its domain
+(``PORT_BASE + DOMAIN_GAIN * domain + offset``, the RTPS well-known port formula), which
+``/proc/net/udp`` and ``/proc/net/udp6`` list. Participants on other hosts, or on shared
+memory only, are not seen; a UDP socket of another program that happens to use such a port
+makes its domain look busy (ids above 101 share ports with Linux's ephemeral range).
+
+Standard library only: the demo, the tests and the benches claim ids before any ROS import.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Mapping
+import contextlib
+import fcntl
+import os
+from pathlib import Path
+import random
+import tempfile
+from typing import IO
+
+ENV = 'PLANAR_ROBOT_DOMAIN_IDS'
+"""The environment variable that names the domain ids the package's runs may use."""
+DOMAIN_IDS = range(1, 101)
+"""The ids used when ``ENV`` is unset or empty."""
+MAX_DOMAIN_ID = 232
+"""The largest id whose RTPS ports fit in 16 bits (7400 + 250 * 232 + 261 < 65536)."""
+LOCK_DIR = Path(tempfile.gettempdir()) / 'planar_robot_domains'
+PORT_BASE = 7400
+"""RTPS port formula: PB, the first port of domain 0."""
+DOMAIN_GAIN = 250
+"""RTPS port formula: DG, the ports of one domain."""
+PARTICIPANT_OFFSETS = (0, 1)
+"""Offsets d0 and d2 (multicast metatraffic and user traffic); unicast ports are at 10 and up
+(d1 = 10, d3 = 11, plus 2 per participant index)."""
+UNICAST_OFFSET = 10
+UDP_TABLES = ('/proc/net/udp', '/proc/net/udp6')
+
+
+class DomainError(RuntimeError):
+    """No usable ROS domain id: a bad ``PLANAR_ROBOT_DOMAIN_IDS``, or none of them is free."""
+
+
+def parse_domain_ids(text: str) -> list[int]:
+    """The ids of a spec such as ``20-39`` or ``5,7,40-49`` (ranges inclusive), in order, once.
+
+    Raises ``DomainError`` naming ``ENV`` for anything else, or an id outside 0..232.
+    """
+    ids: dict[int, None] = {}
+    for part in text.split(','):
+        first, sep, last = part.strip().partition('-')
+        try:
+            lo = int(first)
+            hi = int(last) if sep else lo
+        except ValueError:
+            raise DomainError(f'{ENV}={text!r}: {part.strip()!r} is not an id or a range '
+                              'first-last (e.g. 20-39)') from None
+        if not 0 <= lo <= hi <= MAX_DOMAIN_ID:
+            raise DomainError(f'{ENV}={text!r}: {part.strip()!r} is not within 0-{MAX_DOMAIN_ID}'
+                              ' (first <= last)')
+        ids.update(dict.fromkeys(range(lo, hi + 1)))
+    return list(ids)
+
+
+def domain_ids(environ: Mapping[str, str] | None = None) -> list[int]:
+    """The ids the package's runs may use: ``ENV`` of ``environ`` (default ``os.environ``)."""
+    text = (os.environ if environ is None else environ).get(ENV, '').strip()
+    return parse_domain_ids(text) if text else list(DOMAIN_IDS)
+
+
+def domain_of_port(port: int) -> int | None:
+    """The domain whose participants bind UDP ``port`` (RTPS port formula), or None."""
+    domain, offset = divmod(port - PORT_BASE, DOMAIN_GAIN)
+    if port < PORT_BASE or domain > MAX_DOMAIN_ID:
+        return None
+    return domain if offset in PARTICIPANT_OFFSETS or offset >= UNICAST_OFFSET else None
+
+
+def bound_udp_ports(tables: Iterable[str | os.PathLike[str]] = UDP_TABLES) -> set[int]:
+    """The local ports of this network namespace's UDP sockets (``/proc/net/udp*`` tables)."""
+    ports: set[int] = set()
+    for table in tables:
+        try:
+            lines = Path(table).read_text(encoding='ascii').splitlines()[1:]
+        except OSError:  # no IPv6, or not Linux: nothing seen there
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) > 1 and ':' in fields[1]:
+                ports.add(int(fields[1].rpartition(':')[2], 16))
+    return ports
+
+
+def domains_in_use(tables: Iterable[str | os.PathLike[str]] = UDP_TABLES) -> set[int]:
+    """Domains in which some process of this host has a DDS participant (its UDP ports)."""
+    return {d for d in map(domain_of_port, bound_udp_ports(tables)) if d is not None}
+
+
+@contextlib.contextmanager
+def claim_domain_ids(count: int) -> Iterator[list[int]]:
+    """Hold exclusive locks on ``count`` free ROS domain ids (of ``domain_ids()``) for the block.
+
+    Free: no other claim holds it and no participant is in it. The ids are tried in random
+    order (concurrent runs rarely contend). Raises ``DomainError`` when fewer are free.
+    """
+    LOCK_DIR.mkdir(exist_ok=True)
+    ids = domain_ids()
+    busy = domains_in_use()
+    candidates = [d for d in ids if d not in busy]
+    random.shuffle(candidates)
+    held: list[tuple[int, IO[str]]] = []
+    try:
+        for did in candidates:
+            if len(held) == count:
+                break
+            fh = open(LOCK_DIR / f'{did}.lock', 'w')  # noqa: SIM115 (held for the block)
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.close()
+                continue
+            held.append((did, fh))
+        if len(held) < count:
+            in_use = sorted(busy.intersection(ids))
+            raise DomainError(
+                f'fewer than {count} free ROS domain ids in {_describe(ids)} ({ENV}): '
+                f'{len(held)} free, {len(candidates) - len(held)} claimed by other runs, '
+                f'participants already in {in_use or "none"}')
+        yield [did for did, _ in held]
+    finally:
+        for _, fh in held:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+            fh.close()
+
+
+@contextlib.contextmanager
+def claim_domain_id() -> Iterator[int]:
+    """Hold an exclusive lock on one free ROS domain id for the block (``claim_domain_ids``)."""
+    with claim_domain_ids(1) as ids:
+        yield ids[0]
+
+
+def _describe(ids: list[int]) -> str:
+    """``ids`` as a short spec: ``1-100``, ``5,7,40-49``."""
+    parts: list[str] = []
+    for did in sorted(ids):
+        if parts and parts[-1].rpartition('-')[2] == str(did - 1):
+            parts[-1] = f'{parts[-1].partition("-")[0]}-{did}'
+        else:
+            parts.append(str(did))
+    return ','.join(parts)
