@@ -2,14 +2,22 @@
 
 The plugin ``planar_robot.testing.plugin`` (a ``pytest11`` entry point of the same name) is
 loaded by pytest from the installed package (``make setup`` and ``source setup.bash``), as in
-a user's package; it is not listed in ``pytest_plugins`` here.
+a user's package; it is not listed in ``pytest_plugins`` here. The plugin sets DDS's
+environment only for the tests that use its fixtures; this project wants it for every test
+(some make their own contexts and processes), so it is set here, before any test module loads.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 
 import pytest
+
+from planar_robot.processes import dds_env
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.update(dds_env())
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -1,8 +1,11 @@
 """pytest fixtures and helpers for integration tests over real DDS.
 
-Every test gets a ROS domain id of its own, claimed with a lock file so concurrent test runs
-on one machine never share one, and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. The fixtures
-are registered by the pytest plugin ``planar_robot.testing.plugin`` (entry point
+Every test that uses them gets a ROS domain id of its own (``planar_robot.domains``: one of
+``PLANAR_ROBOT_DOMAIN_IDS``, claimed with a lock file so concurrent test runs on one machine
+never share one, and with no participant in it yet) and, for its duration only,
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the package's quick-discovery Fast DDS profile
+in ``os.environ`` (``dds_env``), so its in-process nodes discover as its spawned ones do. The
+fixtures are registered by the pytest plugin ``planar_robot.testing.plugin`` (entry point
 ``planar_robot``), which also attaches the logs of the processes a failing test started.
 """
 
@@ -18,11 +21,10 @@ from typing import Any
 
 import pytest
 
+from planar_robot.domains import DOMAIN_IDS, LOCK_DIR, claim_domain_id  # noqa: F401 (re-exported)
 from planar_robot.processes import (  # noqa: F401 (re-exported for tests)
-    DOMAIN_IDS,
-    LOCK_DIR,
     Process,
-    claim_domain_id,
+    dds_env,
     domain_env,
     executable,
     ros_args,
@@ -70,8 +72,15 @@ def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, period: float 
 
 
 @pytest.fixture
-def domain_id() -> Iterator[int]:
+def domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
+    """A free ROS domain id for this test; DDS on loopback (and quick) in this process meanwhile.
+
+    Fast DDS reads its profile file once per process, at its first participant.
+    """
     with claim_domain_id() as did:
+        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        for name, value in dds_env().items():
+            monkeypatch.setenv(name, value)
         yield did
 
 

@@ -7,28 +7,21 @@ entry point has the module's name, so ``-p planar_robot.testing.plugin`` or a co
 ``pytest_plugins = ['planar_robot.testing.plugin']`` next to it registers it once, not twice
 (``-p no:planar_robot.testing.plugin`` turns it off). It provides the
 fixtures of ``planar_robot.testing.fixtures`` (``domain_id``, ``ros_env``, ``ros_context``,
-``node``, ``spin``, ``spawn``, ``sim_clock``; helpers ``wait_for``, ``collect``, ...), keeps DDS
-discovery on loopback (and quick: the package's Fast DDS profile, unless
-``FASTRTPS_DEFAULT_PROFILES_FILE`` names one), and attaches the logs of the processes a
-failing test started to its report.
+``node``, ``spin``, ``spawn``, ``sim_clock``; helpers ``wait_for``, ``collect``, ...), which
+keep DDS discovery on loopback (and quick: the package's Fast DDS profile, unless
+``FASTRTPS_DEFAULT_PROFILES_FILE`` names one) in the tests that use them, and attaches the
+logs of the processes a failing test started to its report. It changes nothing else: a test
+run that uses none of its fixtures gets the environment it was started with.
 """
 
 from __future__ import annotations
 
-import os
+from collections.abc import Iterator
 
-# DDS stays on loopback in every test run, before anything can import rclpy (this module is
-# imported while pytest loads its plugins, before conftest files and test modules).
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import pytest
 
-from collections.abc import Iterator  # noqa: E402
-
-import pytest  # noqa: E402
-
-from planar_robot.processes import Process, dds_env  # noqa: E402
-
-os.environ.update(dds_env())  # the package's quick-discovery Fast DDS profile, in-process too
-from planar_robot.testing.fixtures import (  # noqa: E402, F401 (fixtures registered from here)
+from planar_robot.processes import Process
+from planar_robot.testing.fixtures import (  # noqa: F401 (fixtures registered from here)
     RUN,
     domain_id,
     node,

@@ -70,19 +70,46 @@ pytest_plugins = ['planar_robot.testing.plugin']  # as well as the entry point: 
 TWICE = """
 import os
 
+from planar_robot.domains import domain_ids
+
 
 def test_a_private_loopback_domain(domain_id, ros_env):
-    assert 1 <= domain_id <= 100 and ros_env['ROS_DOMAIN_ID'] == str(domain_id)
+    assert domain_id in domain_ids() and ros_env['ROS_DOMAIN_ID'] == str(domain_id)
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert ros_env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
 """
 """A user's conftest that names the plugin too; a test of the domain fixtures."""
 
 
-def run_pytest(pkg: Path) -> subprocess.CompletedProcess[str]:
-    """``python -m pytest`` in ``pkg``, in this shell's environment less pytest's own variables."""
+UNTOUCHED = """
+import os
+
+DDS_VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+
+
+def test_a_test_without_the_fixtures_has_the_environment_it_was_given():
+    assert [v for v in DDS_VARIABLES if v in os.environ] == []
+
+
+def test_one_with_them_is_on_loopback_with_the_quick_profile(domain_id):
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('/config/fastdds.xml')
+
+
+def test_and_the_next_one_without_has_it_again():
+    assert [v for v in DDS_VARIABLES if v in os.environ] == []
+"""
+"""Tests of what the plugin sets in ``os.environ``: only for the tests that use its fixtures."""
+
+
+def run_pytest(pkg: Path, unset: tuple[str, ...] = ()) -> subprocess.CompletedProcess[str]:
+    """``python -m pytest`` in ``pkg``, in this shell's environment less pytest's own variables.
+
+    ``unset``: more variables to leave out.
+    """
     env = {k: v for k, v in os.environ.items()
-           if not k.startswith(('PYTEST_', 'PYTHONSAFEPATH')) and k != 'ROS_DOMAIN_ID'}
+           if not k.startswith(('PYTEST_', 'PYTHONSAFEPATH')) and k != 'ROS_DOMAIN_ID'
+           and k not in unset}
     return subprocess.run([sys.executable, '-m', 'pytest', '-p', 'no:cacheprovider', '-rfE'],
                           cwd=pkg, env=env, capture_output=True, text=True,
                           timeout=RUN_TIMEOUT, check=False)
@@ -129,6 +156,16 @@ def test_naming_the_plugin_in_a_conftest_too_registers_it_once(tmp_path: Path) -
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
     assert outcomes(output) == {'passed': 1}, output
+
+
+def test_the_plugin_sets_dds_variables_only_for_tests_that_use_its_fixtures(
+        tmp_path: Path) -> None:
+    pkg = scratch_package(tmp_path, UNTOUCHED)
+    result = run_pytest(pkg, unset=('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                    'FASTRTPS_DEFAULT_PROFILES_FILE'))
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert outcomes(output) == {'passed': 3}, output
 
 
 def test_spawn_keywords_are_ros2_run_arguments(spawn: Any, node: Any, spin: Any) -> None:
