@@ -3,6 +3,8 @@
 Shared by the recorder (``bag_record``) and the live viewer server (``foxglove_server``): both
 poll the graph, take each wanted topic once it has a publisher (its offered QoS is known only
 then) and subscribe with a QoS matched to those publishers (``bag.ros_qos.subscription_qos``).
+A publisher asks which nodes its topic's subscriptions belong to (``drive_script`` waits for
+its simulator): ``subscriptions_for``, ``node_of``.
 """
 
 from __future__ import annotations
@@ -13,7 +15,10 @@ import re
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+
+from planar_robot.qos import as_discovered
 
 Skip = Callable[[str, str], None]
 """``skip(topic, reason)``: told once per topic that is wanted but cannot be taken."""
@@ -99,3 +104,19 @@ class TopicDiscovery:
     def publishers(self, name: str) -> tuple[Any, ...]:
         """The publishers of ``name`` now (to follow a taken topic's publishers)."""
         return tuple(self.node.get_publishers_info_by_topic(name))
+
+
+def node_of(info: Any) -> str:
+    """The fully qualified name (``/ns/name``) of an endpoint's node (``TopicEndpointInfo``)."""
+    return f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+
+
+def subscriptions_for(node: Node, topic: str, offered: QoSProfile) -> list[Any]:
+    """The subscriptions of ``topic`` the graph shows that a publisher ``offered`` can match.
+
+    ``TopicEndpointInfo`` each; those whose QoS is incompatible with ``offered`` (they will
+    never match it) are left out.
+    """
+    offered = as_discovered(offered)
+    return [info for info in node.get_subscriptions_info_by_topic(topic)
+            if qos_check_compatible(offered, info.qos_profile)[0] != QoSCompatibility.ERROR]

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+
+from rclpy.duration import Infinite
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -54,3 +57,17 @@ CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 """``/clock`` from ``sim_clock``: the newest time only; reliable, which rclpy's best-effort
 ``use_sim_time`` subscription and a reliable one (a recorder) both match."""
+
+
+def as_discovered(profile: QoSProfile) -> QoSProfile:
+    """``profile`` as discovery reports it: unspecified (0) durations are infinite.
+
+    A local profile keeps deadline, lifespan and liveliness lease at 0 ("the default"), which
+    DDS applies as infinite and the graph reports as ``Infinite``; comparing the two with
+    ``qos_check_compatible`` needs one spelling.
+    """
+    out = copy.copy(profile)
+    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
+        if getattr(getattr(out, name), 'nanoseconds', 0) == 0:
+            setattr(out, name, Infinite)
+    return out

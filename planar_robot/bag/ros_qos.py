@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-import copy
 
-from rclpy.duration import Duration, Infinite
+from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -15,7 +14,7 @@ from rclpy.qos import (
 )
 
 from planar_robot.bag import qos_yaml
-from planar_robot.qos import LATCHED
+from planar_robot.qos import LATCHED, as_discovered  # noqa: F401 (re-exported)
 
 INFINITE_NS = 2**63 - 1
 REPLAY_DEPTH = LATCHED.depth
@@ -35,20 +34,6 @@ def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
         deadline_ns=_ns(profile.deadline), lifespan_ns=_ns(profile.lifespan),
         liveliness=profile.liveliness.name, lease_ns=_ns(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
-
-
-def as_discovered(profile: QoSProfile) -> QoSProfile:
-    """``profile`` as discovery reports it: unspecified (0) durations are infinite.
-
-    A local profile keeps deadline, lifespan and liveliness lease at 0 ("the default"), which
-    DDS applies as infinite and the graph reports as ``Infinite``; comparing the two with
-    ``qos_check_compatible`` needs one spelling.
-    """
-    out = copy.copy(profile)
-    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
-        if _ns(getattr(out, name)) == 0:
-            setattr(out, name, Infinite)
-    return out
 
 
 def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:

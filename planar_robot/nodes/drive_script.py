@@ -6,8 +6,14 @@ at the top level or under ``<node>: ros__parameters:``; default: the installed
 this node itself: ROS parameters cannot hold a list of rows, so do not pass it as
 ``--params-file``.
 
-Once ``wheel_cmd`` has ``min_subscribers`` subscribers (and the radius is known, see below)
-it picks one start time ``t0 = now + start_delay`` (node clock), logs ``t0_ns=<ns>``, and
+It waits for the node it drives, ``target_node``: by default the simulator, found in the ROS
+graph as a node that subscribes to ``wheel_cmd`` and publishes ``odom`` in ``wheel_cmd``'s
+namespace (any other listener, ``ros2 topic echo`` or a recorder, is not it); or the node
+named (a relative name is in this node's namespace); ``'*'``: any subscribers. It logs the
+node it waited for. Ready means: that node's subscription is in the graph, ``wheel_cmd``
+matched every compatible subscription the graph shows (so the target's too), and at least
+``min_subscribers`` (and the radius is known, see below). Then it picks one start time
+``t0 = now + start_delay`` (node clock), logs ``t0_ns=<ns>``, and
 publishes ``sensor_msgs/JointState`` on ``wheel_cmd`` (QoS COMMAND): action i is stamped
 from ``t0 + sum of earlier durations`` and streamed every ``1 / stream_rate`` s within its
 interval (keep that shorter than the simulator's ``cmd_timeout``), then one zero command is
@@ -16,7 +22,7 @@ simulator's ``look_ahead``), so it is waiting in the simulator when its stamp co
 is exact for any latency below ``lead_time`` (the simulator applies a later one on arrival,
 and warns). The first message is stamped exactly ``t0``. The node exits
 0 once the last stamp is due (on a simulated clock: once the last command is sent and
-acknowledged), 1 if nobody subscribed within ``wait_timeout`` s.
+acknowledged), 1 if it was not ready within ``wait_timeout`` s.
 
 ``use_sim_time:=true``: every stamp and ``lead_time`` is in sim time; the node checks what is
 due every ``TICK`` s of wall time, so it gets ready on a paused clock too (t0 = the paused
@@ -36,6 +42,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
+import re
 import time
 
 import numpy as np
@@ -46,7 +53,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from planar_robot import adapters
+from planar_robot import adapters, graph
 from planar_robot.actions import load_actions
 from planar_robot.drive_model import SECOND_NS, command_schedule
 from planar_robot.nodes.common import (
@@ -66,6 +73,11 @@ TICK = 0.005
 EXECUTOR = 'events'
 """The executor the node spins unless ``PLANAR_ROBOT_EXECUTOR`` says otherwise (docstring)."""
 EXIT_NO_SUBSCRIBER = 1
+ANY_TARGET = '*'
+"""``target_node`` for "any subscribers": only ``min_subscribers`` counts."""
+ODOM = 'odom'
+"""The topic, in ``wheel_cmd``'s namespace, that tells the simulator from other subscribers."""
+NODE_NAME = re.compile(r'/?([A-Za-z_][A-Za-z0-9_]*/)*[A-Za-z_][A-Za-z0-9_]*')
 ACK_TIMEOUT = 5.0
 """Seconds to wait, once all is sent, for the subscribers to acknowledge it."""
 
@@ -103,9 +115,15 @@ class DriveScript(Node):
         self.min_subscribers = declare(self, 'min_subscribers', 1,
                                        'wheel_cmd subscribers to wait for before starting',
                                        read_only=True, min_value=0, max_value=100, integer=True)
+        target = declare(self, 'target_node', '',
+                         "node to wait for: '' = the simulator (a wheel_cmd subscriber that "
+                         "publishes odom beside it), a node name, or '*' (any subscribers)",
+                         read_only=True)
         self.wait_timeout = declare(self, 'wait_timeout', 30.0,
                                     'give up waiting for subscribers / the radius after (s)',
                                     read_only=True, min_value=0.0)
+        require(target in ('', ANY_TARGET) or NODE_NAME.fullmatch(target) is not None,
+                'target_node', f"not a node name, '' or '{ANY_TARGET}': {target!r}")
         require(bool(actions_file), 'actions_file',
                 f'no default: {PACKAGE} is not installed (run `make setup`); set it')
         require(self.radius > 0.0 and math.isfinite(self.radius), 'wheel_radius',
@@ -131,15 +149,46 @@ class DriveScript(Node):
             self._radius_client = self.create_client(
                 GetParameters, f'{self.radius_from}/get_parameters')
         self._pub = self.create_publisher(JointState, 'wheel_cmd', COMMAND)
+        self._odom_topic = f'{self._pub.topic_name.rpartition("/")[0]}/{ODOM}'
+        if target in ('', ANY_TARGET) or target.startswith('/'):
+            self.target = target
+        else:
+            self.target = f'{self.get_namespace().rstrip("/")}/{target}'
+        self.target_found: str | None = None
         # Wall-clock ticks: on a paused simulated clock the node still gets ready (and picks
         # t0 at the paused time); what is due is judged by the node clock.
         self._timer = self.create_timer(TICK, self.tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'{actions_file}: {len(self.actions)} actions, '
-            f'{float(self.actions[:, 2].sum()):g} s; waiting for {self.min_subscribers} '
-            'wheel_cmd subscriber(s)' + (f' and {self.radius_from} wheel_radius'
-                                         if self.radius_from else ''))
+            f'{float(self.actions[:, 2].sum()):g} s; waiting for {self._target_text()}, '
+            f'{self.min_subscribers} {self._pub.topic_name} subscriber(s)'
+            + (f' and {self.radius_from} wheel_radius' if self.radius_from else ''))
+
+    def _target_text(self) -> str:
+        if self.target == ANY_TARGET:
+            return 'any subscriber'
+        if self.target:
+            return f'{self.target} on {self._pub.topic_name}'
+        return (f'the simulator (a {self._pub.topic_name} subscriber that publishes '
+                f'{self._odom_topic})')
+
+    def _find_target(self) -> str | None:
+        """The node waited for once it is ready (``'*'``: any), else None (module docstring)."""
+        matched = self._pub.get_subscription_count()
+        if matched < self.min_subscribers:
+            return None
+        if self.target == ANY_TARGET:
+            return ANY_TARGET
+        shown = graph.subscriptions_for(self, self._pub.topic_name, self._pub.qos_profile)
+        if matched < len(shown):  # some shown are not matched yet: the target may be one
+            return None
+        names = {graph.node_of(info) for info in shown}
+        if self.target:
+            return self.target if self.target in names else None
+        sims = names.intersection(graph.node_of(info) for info in
+                                  self.get_publishers_info_by_topic(self._odom_topic))
+        return min(sims) if sims else None
 
     def tick(self) -> None:
         """Wait until ready, then send what is due; finish after the last stamp."""
@@ -168,23 +217,36 @@ class DriveScript(Node):
 
     def _wait(self) -> None:
         if time.monotonic() - self._wait_started > self.wait_timeout:
+            shown = sorted(graph.node_of(info) for info in
+                           self.get_subscriptions_info_by_topic(self._pub.topic_name))
             self.get_logger().error(
-                f'gave up after {self.wait_timeout:g} s: '
+                f'gave up after {self.wait_timeout:g} s waiting for {self._target_text()}: '
                 f'{self._pub.get_subscription_count()} wheel_cmd subscriber(s) of '
-                f'{self.min_subscribers}' + (f', {self.radius_from} wheel_radius '
-                                             'not read' if self._radius_client else ''))
+                f'{self.min_subscribers} matched, subscribed: {", ".join(shown) or "none"}'
+                + (f'; {self.radius_from} wheel_radius not read' if self._radius_client
+                   else ''))
             self.exit_status = EXIT_NO_SUBSCRIBER
             return
         if self._radius_client is not None and not self._read_radius():
             return
-        if self._pub.get_subscription_count() < self.min_subscribers:
+        self.target_found = self._find_target()
+        if self.target_found is None:
             return
         t0 = self.get_clock().now().nanoseconds + round(self.start_delay * SECOND_NS)
         self._stamps, self._speeds = command_schedule(self.actions, t0, self.period_ns)
         self._joint_speeds = self._speeds / self.radius
         self.get_logger().info(
-            f't0_ns={t0} wheel_radius={self.radius!r} lead_time={self.lead:g} s '
+            f'ready: {self._ready_text()}; t0_ns={t0} wheel_radius={self.radius!r} '
+            f'lead_time={self.lead:g} s '
             f'stream period {self.period_ns / SECOND_NS:g} s: {len(self._stamps)} commands')
+
+    def _ready_text(self) -> str:
+        count = self._pub.get_subscription_count()
+        if self.target_found == ANY_TARGET:
+            return f'{count} {self._pub.topic_name} subscriber(s)'
+        what = '' if self.target else f' and publishes {self._odom_topic}'
+        return (f'{self.target_found} subscribes to {self._pub.topic_name}{what} '
+                f'({count} subscriber(s) matched)')
 
     def _read_radius(self) -> bool:
         """Ask ``wheel_radius_from`` for its radius; True once known."""

@@ -15,6 +15,7 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from planar_robot import adapters, kinematics
+from planar_robot.actions import speed_up, write_actions
 from planar_robot.nodes.drive_script import load_actions
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.se2 import wrap_angle
@@ -148,6 +149,88 @@ def test_short_actions_file_with_a_fractional_duration(spawn: Any, node: Any, sp
     assert ((stamps > t0) & (stamps < end)).sum() > 0.8 * 200 * 1.37
 
 
+SPEEDUP = 4.0
+"""The lab's actions this much faster (the same arcs: the same final pose, in 4 s)."""
+
+
+def fast_lab_actions(tmp_path: Path) -> tuple[Path, float]:
+    """The lab's actions sped up ``SPEEDUP`` times, written for drive_script; (path, duration)."""
+    actions = speed_up(load_actions(ROOT / 'config' / 'lab_actions.yaml'), SPEEDUP)
+    return write_actions(tmp_path / 'fast.yaml', actions), float(actions[:, 2].sum())
+
+
+def final_pose(script: Any, odoms: list[Any], duration: float, spin: Any) -> np.ndarray:
+    """The odometry pose well after the end of ``script``'s drive (it has exited 0)."""
+    assert script.popen.returncode == 0, script.output
+    end = t0_of(script.output) + round(duration * S)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > end + S // 2, 5.0,
+             spin=spin)
+    return adapters.odometry_to_pose(odoms[-1])[1]
+
+
+@pytest.mark.parametrize('run', range(3))
+def test_a_listener_up_before_drive_script_changes_nothing(
+        spawn: Any, node: Any, spin: Any, tmp_path: Path, run: int) -> None:
+    """The simulator, then a ``wheel_cmd`` listener, then drive_script: the lab's pose.
+
+    The listener (this test's node) is discovered by drive_script as soon as the simulator;
+    drive_script must start on the simulator's subscription, not on the listener's.
+    """
+    path, duration = fast_lab_actions(tmp_path)
+    odoms = collect(node, Odometry, 'odom', STATE)
+    spawn('diffdrive_sim', *sim_args(0.05))
+    wait_for(lambda: odoms, STARTUP, spin=spin)
+    collect(node, JointState, 'wheel_cmd', COMMAND)
+    script = spawn('drive_script', '--ros-args', '-p', f'actions_file:={path}')
+    wait_for(lambda: script.popen.poll() is not None, STARTUP + duration, spin=spin)
+    assert_allclose(final_pose(script, odoms, duration, spin), LAB_FINAL, atol=5e-9)
+    assert 'ready: /diffdrive_sim subscribes to /wheel_cmd and publishes /odom' in script.output
+
+
+def test_drive_script_waits_for_the_simulator_not_for_a_listener(
+        spawn: Any, node: Any, spin: Any, tmp_path: Path) -> None:
+    """A listener first, drive_script, and only then the simulator: still the lab's pose."""
+    path, duration = fast_lab_actions(tmp_path)
+    commands = collect(node, JointState, 'wheel_cmd', COMMAND)
+    script = spawn('drive_script', '--ros-args', '-p', f'actions_file:={path}')
+    wait_for(lambda: node.count_publishers('/wheel_cmd') == 1, STARTUP, spin=spin)
+    odoms = collect(node, Odometry, 'odom', STATE)
+    spawn('diffdrive_sim', *sim_args(0.05))
+    wait_for(lambda: script.popen.poll() is not None, STARTUP + duration, spin=spin)
+    assert_allclose(final_pose(script, odoms, duration, spin), LAB_FINAL, atol=5e-9)
+    assert ('waiting for the simulator (a /wheel_cmd subscriber that publishes /odom), '
+            '1 /wheel_cmd subscriber(s)') in script.output
+    assert adapters.stamp_to_ns(commands[0].header.stamp) == t0_of(script.output)
+    assert 'ready: /diffdrive_sim subscribes to /wheel_cmd and publishes /odom' in script.output
+
+
+def test_a_named_target_node_is_waited_for(spawn: Any, node: Any, spin: Any,
+                                           tmp_path: Path) -> None:
+    """``target_node`` relative to drive_script's namespace; a simulator that publishes no odom."""
+    path, duration = fast_lab_actions(tmp_path)
+    odoms = collect(node, Odometry, '/robot1/odometry', STATE)
+    spawn('diffdrive_sim', *sim_args(0.05), namespace='/robot1', node_name='base',
+          remaps={'odom': 'odometry'})
+    wait_for(lambda: odoms, STARTUP, spin=spin)
+    script = spawn('drive_script', '--ros-args', '-p', f'actions_file:={path}',
+                   '-p', 'target_node:=base', namespace='/robot1')
+    wait_for(lambda: script.popen.poll() is not None, STARTUP + duration, spin=spin)
+    assert_allclose(final_pose(script, odoms, duration, spin), LAB_FINAL, atol=5e-9)
+    assert ('ready: /robot1/base subscribes to /robot1/wheel_cmd (1 subscriber(s) matched)'
+            in script.output)
+
+
+def test_without_its_simulator_it_gives_up_naming_what_it_waited_for(
+        ros_env: dict[str, str], node: Any) -> None:
+    """A listener is not the simulator: status 1 after ``wait_timeout``, the listener named."""
+    collect(node, JointState, 'wheel_cmd', COMMAND)
+    status, output = run_to_exit(ros_env, '-p', 'wait_timeout:=2.0')
+    assert status == 1, output
+    assert ('gave up after 2 s waiting for the simulator (a /wheel_cmd subscriber that '
+            'publishes /odom): 1 wheel_cmd subscriber(s) of 1 matched, subscribed: '
+            f'{node.get_fully_qualified_name()}') in output
+
+
 @pytest.mark.parametrize(('content', 'needle'), [
     (None, 'cannot read actions'),
     ('speed: 3\n', "no 'actions' list"),
@@ -173,7 +256,10 @@ def test_no_subscriber_gives_up_with_status_1(ros_env: dict[str, str]) -> None:
     assert '0 wheel_cmd subscriber(s) of 1' in output
 
 
-def test_bad_parameter_exits_2_naming_it(ros_env: dict[str, str]) -> None:
-    status, output = run_to_exit(ros_env, '-p', 'stream_rate:=0.0')
+@pytest.mark.parametrize(('param', 'value'), [('stream_rate', '0.0'),
+                                              ('target_node', 'not/a//name')])
+def test_bad_parameter_exits_2_naming_it(ros_env: dict[str, str], param: str,
+                                         value: str) -> None:
+    status, output = run_to_exit(ros_env, '-p', f'{param}:={value}')
     assert status == 2, output
-    assert "error: parameter 'stream_rate'" in output
+    assert f"error: parameter '{param}'" in output
