@@ -130,7 +130,7 @@ def claim_domain_ids(count: int) -> Iterator[list[int]]:
             raise DomainError(
                 f'fewer than {count} free ROS domain ids in {_describe(ids)} ({ENV}): '
                 f'{len(held)} free, {len(candidates) - len(held)} claimed by other runs, '
-                f'participants already in {in_use or "none"}')
+                + (f'participants already in {in_use}' if in_use else 'none with participants'))
         yield [did for did, _ in held]
     finally:
         for _, fh in held:
