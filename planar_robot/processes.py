@@ -39,13 +39,6 @@ STACKS_WAIT = 1.0
 """Seconds ``Process.stop`` gives the stacks to be written before it kills."""
 
 
-ORPHAN_SIGNAL = signal.SIGKILL
-"""The signal a started process gets when the process that started it dies (a test run killed
-by a timeout, a demo killed): nothing is left running in a domain that is claimed again."""
-PR_SET_PDEATHSIG = 1
-"""prctl(2) option: the signal the calling process gets when its parent thread exits."""
-
-
 class NotInstalledError(FileNotFoundError):
     """The package or one of its executables is not installed (run ``make setup``)."""
 
@@ -140,6 +133,13 @@ def netns_exec(netns: str) -> list[str]:
     if not netns or '/' in netns or netns in ('.', '..'):
         raise ValueError(f'not a network namespace name: {netns!r}')
     return ['ip', 'netns', 'exec', netns]
+
+
+ORPHAN_SIGNAL = signal.SIGKILL
+"""The signal a started process gets when the process that started it dies (a test run killed
+by a timeout, a demo killed): nothing is left running in a domain that is claimed again."""
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal the calling process gets when its parent thread exits."""
 
 
 _prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child

@@ -35,10 +35,10 @@ from rosbags.typesys import Stores, get_typestore
 import yaml
 
 from planar_robot import kinematics, se2
+from planar_robot.domains import claim_domain_id, domain_ids
 from planar_robot.lab import demo, plot_bag, report
 from planar_robot.lab.monitor import Monitor
 from planar_robot.lab.runner import ODOM_LEAD, clock_rate
-from planar_robot.processes import claim_domain_id
 from planar_robot.room import load_room
 from planar_robot.testing.fixtures import wait_for
 from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
@@ -223,7 +223,7 @@ def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
     report = lab_run['report']['scenarios']
     assert list(report) == SCENARIOS
     ids = {s['domain_id'] for s in report.values()}
-    assert len(ids) == 3 and ids <= set(range(1, 101))
+    assert len(ids) == 3 and ids <= set(domain_ids())
     cloud = report['sensing']['cloud']
     assert (f'sensing: cloud of {cloud["points"]} points, max error vs closed form '
             f'{cloud["max_error_m"]:.2e} m') in out
