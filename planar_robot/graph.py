@@ -106,8 +106,18 @@ class TopicDiscovery:
         return tuple(self.node.get_publishers_info_by_topic(name))
 
 
-def node_of(info: Any) -> str:
-    """The fully qualified name (``/ns/name``) of an endpoint's node (``TopicEndpointInfo``)."""
+UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+"""The node name the graph gives an endpoint before it knows its node (rmw_dds_common's
+placeholder, until the other participant's ``ros_discovery_info`` arrives)."""
+
+
+def node_of(info: Any) -> str | None:
+    """The fully qualified name (``/ns/name``) of an endpoint's node, None while unknown.
+
+    ``info``: a ``TopicEndpointInfo``.
+    """
+    if info.node_name == UNKNOWN_NODE_NAME:
+        return None
     return f'{info.node_namespace.rstrip("/")}/{info.node_name}'
 
 

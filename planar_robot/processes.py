@@ -15,6 +15,7 @@ import ctypes
 import functools
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import threading
@@ -138,18 +139,22 @@ def netns_exec(netns: str) -> list[str]:
 ORPHAN_SIGNAL = signal.SIGKILL
 """The signal a started process gets when the process that started it dies (a test run killed
 by a timeout, a demo killed): nothing is left running in a domain that is claimed again."""
+SETPRIV = shutil.which('setpriv')
+"""util-linux's ``setpriv``: ``setpriv --pdeathsig SIG -- argv`` sets the signal and execs
+argv (same pid). Without it the child sets it itself before exec (``preexec_fn``), which makes
+``subprocess`` fork instead of vfork: much slower from a large process (a test run's)."""
 PR_SET_PDEATHSIG = 1
 """prctl(2) option: the signal the calling process gets when its parent thread exits."""
-
-
-_prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
 _spawner_lock = threading.Lock()
 _spawner: ThreadPoolExecutor | None = None
 
 
-def _die_with(parent: int) -> None:
-    """In the child, before exec: ``ORPHAN_SIGNAL`` once ``parent`` dies (even before now)."""
-    if _prctl(PR_SET_PDEATHSIG, int(ORPHAN_SIGNAL), 0, 0, 0) != 0:
+def _die_with(prctl: Any, parent: int) -> None:
+    """In the child, before exec: ``ORPHAN_SIGNAL`` once ``parent`` dies (even before now).
+
+    ``prctl``: libc's, looked up in the parent (no loader lock taken after the fork).
+    """
+    if prctl(PR_SET_PDEATHSIG, int(ORPHAN_SIGNAL), 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), 'prctl(PR_SET_PDEATHSIG) failed')
     if os.getppid() != parent:  # it died between fork and prctl
         os.kill(os.getpid(), ORPHAN_SIGNAL)
@@ -158,13 +163,20 @@ def _die_with(parent: int) -> None:
 def die_with_parent(argv: Sequence[str], **popen_kwargs: Any) -> subprocess.Popen[str]:
     """``subprocess.Popen(argv, **popen_kwargs)`` whose child gets ``ORPHAN_SIGNAL`` on our death.
 
-    The kernel sends it when the *thread* that forked the child exits (``PR_SET_PDEATHSIG``),
-    so a call from any thread but the main one forks from one long-lived spawner thread
-    instead: a child of a worker thread outlives the worker. The signal survives ``exec``
-    (not that of a set-user-ID program, e.g. ``sudo``).
+    ``PR_SET_PDEATHSIG``, through ``SETPRIV`` (or a ``preexec_fn`` without it). The kernel
+    sends it when the *thread* that forked the child exits, so a call from any thread but the
+    main one forks from one long-lived spawner thread instead: a child of a worker thread
+    outlives the worker. The setting survives ``exec`` (not that of a set-user-ID program, e.g.
+    ``sudo``); the child's pid is the program's. Through ``setpriv``, a parent that dies in the
+    first moment of the child's life, before ``setpriv`` has made its call, leaves it running.
     """
-    popen = functools.partial(subprocess.Popen, argv, preexec_fn=functools.partial(
-        _die_with, os.getpid()), **popen_kwargs)
+    if SETPRIV is not None:
+        popen = functools.partial(subprocess.Popen, [
+            SETPRIV, '--pdeathsig', ORPHAN_SIGNAL.name, '--', *argv], **popen_kwargs)
+    else:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+        popen = functools.partial(subprocess.Popen, argv, preexec_fn=functools.partial(
+            _die_with, prctl, os.getpid()), **popen_kwargs)
     if threading.current_thread() is threading.main_thread():
         return popen()
     global _spawner

@@ -183,12 +183,12 @@ class DriveScript(Node):
         shown = graph.subscriptions_for(self, self._pub.topic_name, self._pub.qos_profile)
         if matched < len(shown):  # some shown are not matched yet: the target may be one
             return None
-        names = {graph.node_of(info) for info in shown}
+        names = [name for name in map(graph.node_of, shown) if name is not None]
         if self.target:
             return self.target if self.target in names else None
-        sims = names.intersection(graph.node_of(info) for info in
-                                  self.get_publishers_info_by_topic(self._odom_topic))
-        return min(sims) if sims else None
+        odom_nodes = set(map(graph.node_of, self.get_publishers_info_by_topic(self._odom_topic)))
+        sims = sorted(name for name in names if name in odom_nodes)
+        return sims[0] if sims else None
 
     def tick(self) -> None:
         """Wait until ready, then send what is due; finish after the last stamp."""
@@ -217,7 +217,7 @@ class DriveScript(Node):
 
     def _wait(self) -> None:
         if time.monotonic() - self._wait_started > self.wait_timeout:
-            shown = sorted(graph.node_of(info) for info in
+            shown = sorted(graph.node_of(info) or '(a node not known yet)' for info in
                            self.get_subscriptions_info_by_topic(self._pub.topic_name))
             self.get_logger().error(
                 f'gave up after {self.wait_timeout:g} s waiting for {self._target_text()}: '

@@ -71,6 +71,15 @@ def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, period: float 
             time.sleep(period)
 
 
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and has not exited (a zombie has: Linux ``/proc``)."""
+    try:
+        stat = Path(f'/proc/{pid}/stat').read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return stat.rpartition(')')[2].split()[0] != 'Z'
+
+
 @pytest.fixture
 def domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
     """A free ROS domain id for this test; DDS on loopback (and quick) in this process meanwhile.

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 
+from planar_robot.testing.fixtures import process_alive as alive
 from planar_robot.testing.fixtures import wait_for
 
 INNER = """
@@ -39,15 +40,6 @@ def test_nodes_running_until_the_run_is_killed(spawn, node, spin):
 STARTUP = 60.0
 DEATH = 5.0
 """Seconds within which the nodes must be gone once their pytest is killed."""
-
-
-def alive(pid: int) -> bool:
-    """Whether ``pid`` is a process that has not exited (a zombie has)."""
-    try:
-        stat = Path(f'/proc/{pid}/stat').read_text()
-    except FileNotFoundError:
-        return False
-    return stat.rpartition(')')[2].split()[0] != 'Z'
 
 
 def test_nodes_die_within_5_s_of_their_pytest_being_killed(tmp_path: Path) -> None:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 
 import pytest
 
+from planar_robot import processes
 from planar_robot.domains import domain_ids
 from planar_robot.processes import (
     Process,
@@ -20,6 +23,7 @@ from planar_robot.processes import (
     param_value,
     ros_args,
 )
+from planar_robot.testing.fixtures import process_alive, wait_for
 
 HOLD = """
 import sys, time
@@ -50,6 +54,58 @@ def test_nested_claims_differ_and_env_is_loopback() -> None:
         env = domain_env(a, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'})
         assert env['ROS_DOMAIN_ID'] == str(a)
         assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+
+
+PARENT = """
+import os
+import shutil
+import sys
+import threading
+
+from planar_robot import processes
+
+if sys.argv[1] == 'preexec':
+    processes.SETPRIV = None  # the fallback: prctl in the child before exec
+children = []
+start = lambda: children.append(processes.die_with_parent(['sleep', '600']))
+if sys.argv[2] == 'thread':
+    worker = threading.Thread(target=start)
+    worker.start()
+    worker.join()  # the thread that asked for it has exited
+else:
+    start()
+pid = children[0].pid
+sleep = os.path.realpath(shutil.which('sleep'))
+while os.readlink(f'/proc/{pid}/exe') != sleep:  # setpriv has set it, then exec'd
+    pass
+print(pid, flush=True)
+sys.stdin.readline()
+"""
+"""Starts ``sleep 600`` with ``die_with_parent`` (argv: setpriv|preexec, main|thread)."""
+
+
+@pytest.mark.parametrize('thread', ['main', 'thread'])
+@pytest.mark.parametrize('how', ['setpriv', 'preexec'])
+def test_a_started_process_dies_with_the_process_that_started_it(how: str,
+                                                                 thread: str) -> None:
+    if how == 'setpriv' and processes.SETPRIV is None:
+        pytest.skip('no setpriv (util-linux) here')
+    parent = subprocess.Popen([sys.executable, '-c', PARENT, how, thread],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    child = 0
+    try:
+        assert parent.stdout is not None
+        child = int(parent.stdout.readline())
+        assert process_alive(child) and parent.poll() is None
+        parent.kill()
+        parent.wait()
+        wait_for(lambda: not process_alive(child), timeout=5)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+        if child and process_alive(child):
+            os.kill(child, signal.SIGKILL)
 
 
 SHOW_ARGV = 'import json, os, sys; print(json.dumps([os.getpid(), sys.argv[1:]]), flush=True)'
