@@ -27,7 +27,7 @@ import sys
 import time
 from typing import IO, Any
 
-from planar_robot.processes import domain_env, netns_exec
+from planar_robot.processes import die_with_parent, domain_env, netns_exec
 
 POOL = ipaddress.ip_network('10.213.0.0/16')
 """Where the pairs' /30 networks are chosen (clear of the machine's own routes)."""
@@ -270,7 +270,7 @@ class Sniffer:
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f'sniff-{host.link}.log'
         self._log: IO[str] = open(self.log_path, 'w', encoding='utf-8')  # noqa: SIM115
-        self.popen = subprocess.Popen(
+        self.popen = die_with_parent(
             [*host.prefix, sys.executable, '-m', __name__, 'sniff', host.link],
             stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True,
             env={**os.environ, 'PYTHONUNBUFFERED': '1'})
