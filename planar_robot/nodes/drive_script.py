@@ -9,7 +9,8 @@ this node itself: ROS parameters cannot hold a list of rows, so do not pass it a
 It waits for the node it drives, ``target_node``: by default the simulator, found in the ROS
 graph as a node that subscribes to ``wheel_cmd`` and publishes ``odom`` in ``wheel_cmd``'s
 namespace (any other listener, ``ros2 topic echo`` or a recorder, is not it); or the node
-named (a relative name is in this node's namespace); ``'*'``: any subscribers. It logs the
+named (a relative name is in this node's namespace); ``'*'``: any subscribers (quoted on a
+command line, ``-p "target_node:='*'"``: a bare ``*`` is no YAML). It logs the
 node it waited for. Ready means: that node's subscription is in the graph, ``wheel_cmd``
 matched every compatible subscription the graph shows (so the target's too), and at least
 ``min_subscribers`` (and the radius is known, see below). Then it picks one start time

@@ -231,6 +231,19 @@ def test_without_its_simulator_it_gives_up_naming_what_it_waited_for(
             f'{node.get_fully_qualified_name()}') in output
 
 
+def test_target_any_starts_on_any_subscriber(ros_env: dict[str, str], node: Any,
+                                             tmp_path: Path) -> None:
+    """``target_node:='*'`` (YAML-quoted: a bare * is not YAML): a listener is enough."""
+    path = tmp_path / 'short.yaml'
+    path.write_text('actions: [[0.1, 0.1, 0.2]]\n')
+    collect(node, JointState, 'wheel_cmd', COMMAND)
+    status, output = run_to_exit(ros_env, '-p', f'actions_file:={path}',
+                                 '-p', "target_node:='*'")
+    assert status == 0, output
+    assert 'waiting for any subscriber, 1 /wheel_cmd subscriber(s)' in output
+    assert 'ready: 1 /wheel_cmd subscriber(s); t0_ns=' in output
+
+
 @pytest.mark.parametrize(('content', 'needle'), [
     (None, 'cannot read actions'),
     ('speed: 3\n', "no 'actions' list"),
