@@ -189,10 +189,15 @@ def test_a_listener_up_before_drive_script_changes_nothing(
 
 def test_drive_script_waits_for_the_simulator_not_for_a_listener(
         spawn: Any, node: Any, spin: Any, tmp_path: Path) -> None:
-    """A listener first, drive_script, and only then the simulator: still the lab's pose."""
+    """A listener first, drive_script, and only then the simulator: still the lab's pose.
+
+    The first command is stamped 1 s after ready (``start_delay``), sent 0.9 s ahead: a
+    simulator that discovers drive_script before it spins applies what waits for it in time.
+    """
     path, duration = fast_lab_actions(tmp_path)
     commands = collect(node, JointState, 'wheel_cmd', COMMAND)
-    script = spawn('drive_script', '--ros-args', '-p', f'actions_file:={path}')
+    script = spawn('drive_script', '--ros-args', '-p', f'actions_file:={path}',
+                   '-p', 'start_delay:=1.0', '-p', 'lead_time:=0.9')
     wait_for(lambda: node.count_publishers('/wheel_cmd') == 1, STARTUP, spin=spin)
     odoms = collect(node, Odometry, 'odom', STATE)
     spawn('diffdrive_sim', *sim_args(0.05))
