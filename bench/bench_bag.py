@@ -286,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import Float64
 
-    from planar_robot.bag.types import decode  # noqa: F401 (warm the typestore)
+    from planar_robot.msgtypes import decode  # noqa: F401 (warm the typestore)
 
     print('bag writing, in process (zstd, CRCs), same bytes, CPU per message:')
     for msgtype, data, n in (float_bytes() + (100_000,), scan_cloud_bytes() + (20_000,)):

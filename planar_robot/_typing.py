@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['Array', 'IntArray', 'SECOND_NS', 'stamp_to_ns']
+__all__ = ['STACKS_SIGNAL', 'Array', 'IntArray', 'SECOND_NS', 'stamp_to_ns']
 
 Array = NDArray[np.float64]
 """A float64 array; docstrings give its shape, frame and unit."""
@@ -13,6 +15,10 @@ IntArray = NDArray[np.int64]
 """An int64 array (stamps in nanoseconds)."""
 SECOND_NS = 1_000_000_000
 """Nanoseconds in a second: ROS time is integer nanoseconds."""
+STACKS_SIGNAL = signal.SIGUSR1
+"""The package's executables print every thread's Python stack to their log on this signal
+(``faulthandler``, registered by ``nodes.common.run``): ``kill -USR1 <pid>`` shows where one
+is. ``processes.Process.stop`` sends it to a process that does not exit in time."""
 
 
 def stamp_to_ns(stamp: object) -> int:

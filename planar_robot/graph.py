@@ -2,7 +2,7 @@
 
 Shared by the recorder (``bag_record``) and the live viewer server (``foxglove_server``): both
 poll the graph, take each wanted topic once it has a publisher (its offered QoS is known only
-then) and subscribe with a QoS matched to those publishers (``bag.ros_qos.subscription_qos``).
+then) and subscribe with a QoS matched to those publishers (``qos.subscription_qos``).
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from typing import Any, Protocol
 import foxglove
 from foxglove.websocket import Capability, ChannelView, Client, ClientChannel, StatusLevel
 
-from planar_robot.bag.types import MESSAGE_ENCODING, SCHEMA_ENCODING
+from planar_robot.msgtypes import MESSAGE_ENCODING, SCHEMA_ENCODING
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
 """The WebSocket subprotocol the SDK's server accepts (``foxglove.websocket.v1`` is refused)."""

@@ -19,15 +19,13 @@ import tempfile
 import time
 from typing import IO, Any
 
+from planar_robot._typing import STACKS_SIGNAL
+
 PACKAGE = 'planar_robot'
 DOMAIN_IDS = range(1, 101)
 LOCK_DIR = Path(tempfile.gettempdir()) / 'planar_robot_domains'
 STOP_TIMEOUT = 10.0
 """Seconds a process gets to exit after SIGINT before it is killed."""
-STACKS_SIGNAL = signal.SIGUSR1
-"""The package's nodes print every thread's Python stack to their log on this signal
-(``faulthandler``, registered by ``nodes.common.run``): ``kill -USR1 <pid>`` shows where a
-node is. ``Process.stop`` sends it to a process that does not exit in time, before SIGKILL."""
 STACKS_WAIT = 1.0
 """Seconds ``Process.stop`` gives the stacks to be written before it kills."""
 

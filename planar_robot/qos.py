@@ -1,7 +1,11 @@
-"""The project's QoS profiles, named once."""
+"""The project's QoS profiles, named once, and the QoS matched to a topic's publishers."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+import copy
+
+from rclpy.duration import Infinite
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -54,3 +58,34 @@ CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 """``/clock`` from ``sim_clock``: the newest time only; reliable, which rclpy's best-effort
 ``use_sim_time`` subscription and a reliable one (a recorder) both match."""
+
+
+def as_discovered(profile: QoSProfile) -> QoSProfile:
+    """``profile`` as discovery reports it: unspecified (0) durations are infinite.
+
+    A local profile keeps deadline, lifespan and liveliness lease at 0 ("the default"), which
+    DDS applies as infinite and the graph reports as ``Infinite``; comparing the two with
+    ``qos_check_compatible`` needs one spelling.
+    """
+    out = copy.copy(profile)
+    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
+        if getattr(getattr(out, name), 'nanoseconds', 0) == 0:
+            setattr(out, name, Infinite)
+    return out
+
+
+def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:
+    """The QoS a recorder subscribes with to match ``offers``, as rosbag2 adapts it.
+
+    Reliable iff every publisher is reliable, transient-local iff every one is (so latched
+    topics such as frames_static are received), keep-last ``depth``.
+    """
+    reliable = bool(offers) and all(
+        o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = bool(offers) and all(
+        o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                    else DurabilityPolicy.VOLATILE))

@@ -2,9 +2,13 @@
 
 As rosbags keeps ``ReaderError``/``WriterError`` in ``rosbag2/errors.py``: callers catch
 ``BagError`` for anything a bag (or its writing) can go wrong with, or a subclass for one kind.
+``UnknownTypeError`` (a type with no definition) belongs to ``planar_robot.msgtypes``, which
+the live view shares; it is re-exported here.
 """
 
 from __future__ import annotations
+
+from planar_robot.msgtypes import UnknownTypeError
 
 
 class BagError(Exception):
@@ -21,10 +25,6 @@ class EmptyFileError(BagReadError):
 
 class BagWriteError(BagError):
     """The bag could not be written (disk full, not open, unknown topic); the message says why."""
-
-
-class UnknownTypeError(BagError, LookupError):
-    """A message type neither rosbags' Jazzy typestore nor any ``share/<pkg>/msg`` defines."""
 
 
 __all__ = ['BagError', 'BagReadError', 'BagWriteError', 'EmptyFileError', 'UnknownTypeError']

@@ -16,7 +16,7 @@ from typing import TypedDict
 import yaml
 
 from planar_robot.bag import qos_yaml
-from planar_robot.bag.types import MESSAGE_ENCODING
+from planar_robot.msgtypes import MESSAGE_ENCODING
 
 VERSION = 9
 STORAGE_ID = 'mcap'

@@ -28,7 +28,8 @@ from rclpy.qos import (
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import ros_qos
 from planar_robot.bag.reader import BagMessage, BagReader, BagTopic
-from planar_robot.bag.types import import_message_class
+from planar_robot.msgtypes import import_message_class
+from planar_robot.qos import as_discovered
 
 Log = Callable[[str], None]
 CLOCK_TOPIC = '/clock'
@@ -184,7 +185,7 @@ class Player:
         view = MatchReport()
         for pub in self._all_publishers():
             name = pub.topic_name
-            offered = ros_qos.as_discovered(pub.qos_profile)
+            offered = as_discovered(pub.qos_profile)
             shown = 0
             for info in self.node.get_subscriptions_info_by_topic(name):
                 verdict, _ = qos_check_compatible(offered, info.qos_profile)

@@ -13,17 +13,11 @@ How messages are taken (the CPU a message costs is what limits a recorder at low
    the queue could overflow) and then ``drain_all()`` takes every queued message at once, so a
    batch costs one wake-up instead of one executor cycle per message.
 
-Step 2 takes with ``sub.handle.take_message``, the call rclpy's own executor makes
-(``Executor._take_subscription``), reached through the subscription's handle: not public
-API. Measured here (bench/bench_bag.py, shared 2-core machine): an executor cycle costs
-130-200 us of CPU with a message ready and ~470 us when it waits and times out, so taking each
-message through the public ``spin_once`` costs >= 150 us per message (4.5 cores at 30k msg/s),
-against ~1 us for the handle's take. rclpy's public alternatives do not help: Jazzy's
-``rclpy.experimental.EventsExecutor`` takes messages cheaply but fails on callbacks that take
-the ``MessageInfo`` (``SystemError``), and without it the log time would be the batch's take
-time, not the reception time. So the private take is the only way to the speed; it is made
-in ``nodes.common.take_queued`` only (``diffdrive_sim`` drains its commands with it too).
-bench/bench_bag.py measures both ("public API only").
+Step 2 takes with ``subscriptions.take_queued`` (rclpy's own take, through the subscription's
+handle: not public API). Through the public ``spin_once`` each message would cost an executor
+cycle, and rclpy's ``EventsExecutor`` cannot pass the ``MessageInfo`` that gives the log time;
+``bench/bench_bag.py`` prints both ways ("public API only"), and docs/performance.md keeps
+the figures.
 """
 
 from __future__ import annotations
@@ -41,12 +35,12 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from planar_robot.bag import ros_qos
-from planar_robot.bag.errors import UnknownTypeError
-from planar_robot.bag.types import import_message_class
 from planar_robot.bag.writer import BagWriter
 from planar_robot.graph import TopicDiscovery, TopicFilter
-from planar_robot.nodes.common import take_queued
+from planar_robot.msgtypes import UnknownTypeError, import_message_class
+from planar_robot.qos import subscription_qos
 from planar_robot.sim_time import SimTimeline, header_stamp_ns
+from planar_robot.subscriptions import take_queued
 
 Log = Callable[[str], None]
 CLOCK_READER = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -160,7 +154,7 @@ class Recorder:
             self._skip(name, f'no message definition: {exc}')
             return False
         topic = _Topic(name, msgtype)
-        qos = ros_qos.subscription_qos(offers, self.options.depth)
+        qos = subscription_qos(offers, self.options.depth)
         topic.subscription = self.node.create_subscription(
             cls, name, lambda raw, info, t=topic: self._on_message(t, raw, info), qos, raw=True)
         self.topics[name] = topic

@@ -1,11 +1,8 @@
-"""rclpy QoS <-> rosbag2 offered-QoS dicts, and the QoS a recorder or player uses (as rosbag2)."""
+"""rclpy QoS <-> rosbag2 offered-QoS dicts, and the QoS a player replays a recorded topic with."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-import copy
-
-from rclpy.duration import Duration, Infinite
+from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -17,7 +14,6 @@ from rclpy.qos import (
 from planar_robot.bag import qos_yaml
 from planar_robot.qos import LATCHED
 
-INFINITE_NS = 2**63 - 1
 REPLAY_DEPTH = LATCHED.depth
 """Depth of a player's publishers: a latched topic keeps this many messages for late joiners."""
 
@@ -35,37 +31,6 @@ def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
         deadline_ns=_ns(profile.deadline), lifespan_ns=_ns(profile.lifespan),
         liveliness=profile.liveliness.name, lease_ns=_ns(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
-
-
-def as_discovered(profile: QoSProfile) -> QoSProfile:
-    """``profile`` as discovery reports it: unspecified (0) durations are infinite.
-
-    A local profile keeps deadline, lifespan and liveliness lease at 0 ("the default"), which
-    DDS applies as infinite and the graph reports as ``Infinite``; comparing the two with
-    ``qos_check_compatible`` needs one spelling.
-    """
-    out = copy.copy(profile)
-    for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
-        if _ns(getattr(out, name)) == 0:
-            setattr(out, name, Infinite)
-    return out
-
-
-def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:
-    """The QoS a recorder subscribes with to match ``offers``, as rosbag2 adapts it.
-
-    Reliable iff every publisher is reliable, transient-local iff every one is (so latched
-    topics such as frames_static are received), keep-last ``depth``.
-    """
-    reliable = bool(offers) and all(
-        o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
-    latched = bool(offers) and all(
-        o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
-                    else DurabilityPolicy.VOLATILE))
 
 
 def replay_qos(offered: list[qos_yaml.QosDict], depth: int = REPLAY_DEPTH) -> QoSProfile:

@@ -24,7 +24,7 @@ from mcap.writer import CompressionType, Writer
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import qos_yaml
 from planar_robot.bag.errors import BagWriteError
-from planar_robot.bag.types import MESSAGE_ENCODING, SCHEMA_ENCODING, message_definition
+from planar_robot.msgtypes import MESSAGE_ENCODING, SCHEMA_ENCODING, message_definition
 
 PROFILE = 'ros2'
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
@@ -229,7 +229,7 @@ class BagWriter:
         if name in self.topics:
             raise BagWriteError(f'topic {name!r} is registered already in bag {self.path}')
         if not type_hash:
-            from planar_robot.bag.types import type_hash as rihs01
+            from planar_robot.msgtypes import type_hash as rihs01
             type_hash = rihs01(msgtype)
         topic = meta.TopicInfo(name, msgtype, list(offered_qos), type_hash)
         file = self._require_file()

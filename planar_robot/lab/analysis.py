@@ -37,7 +37,7 @@ from planar_robot._typing import SECOND_NS, Array
 from planar_robot.frames import FrameError
 from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.errors import DemoError, ScenarioError
-from planar_robot.lab.runner import Run
+from planar_robot.lab.run import Run
 from planar_robot.lab.scenario import Scenario, share_dir
 from planar_robot.laser import LaserSpec, cast_scan, measure
 from planar_robot.occupancy import MapConfig, OccupancyMap, config_from, scan_rays, score_map

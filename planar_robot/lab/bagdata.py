@@ -2,7 +2,7 @@
 
 Reads through the package's one bag reader (``planar_robot.bag.reader.BagReader``: MCAP bag
 directories and lone files, ours and ``ros2 bag record``'s) and decodes with rosbags' Jazzy
-typestore (``bag.types.decode``); no rclpy. Topics are found by message type (so remapped or
+typestore (``msgtypes.decode``); no rclpy. Topics are found by message type (so remapped or
 namespaced recordings work); when several topics carry one type the conventional name wins
 (``/odom``, ``/scan``, ``/cloud``, ``/map``). Stamps are int nanoseconds from the message
 headers; poses are ``[x, y, theta]``. The tests read every bag the project writes with rosbags
@@ -23,8 +23,8 @@ from planar_robot import scan as scan_core
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.bag.errors import BagError
 from planar_robot.bag.reader import BagReader
-from planar_robot.bag.types import decode
 from planar_robot.frames import FrameGraph
+from planar_robot.msgtypes import decode
 from planar_robot.se2 import NonPlanarRotationError, planar_yaw, quaternion_to_yaw
 
 __all__ = [

@@ -41,12 +41,13 @@ import socket
 import sys
 from typing import Any
 
-from planar_robot.bag.errors import BagError
+from planar_robot.bag.errors import BagError, UnknownTypeError
 from planar_robot.lab import analysis, report
 from planar_robot.lab.errors import DemoError
 from planar_robot.lab.figures import GIF_MAX_FRAMES
 from planar_robot.lab.fleet import MAX_ROBOTS
-from planar_robot.lab.runner import Progress, Run, RunOptions, run_scenario
+from planar_robot.lab.run import Run
+from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, available, default_config_dir
 from planar_robot.processes import claim_domain_ids
 
@@ -196,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             say(f'{run.scenario.name}: reading {run.bag} back, rendering figures')
             result['scenarios'][run.scenario.name] = analysis.analyse(run, args.max_frames,
                                                                       figures_dir)
-    except (DemoError, BagError, OSError, ValueError) as exc:
+    except (DemoError, BagError, UnknownTypeError, OSError, ValueError) as exc:
         say(f'error: {exc}')
         return 1
     except KeyboardInterrupt:

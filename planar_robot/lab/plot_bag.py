@@ -36,7 +36,7 @@ import numpy as np
 from planar_robot import kinematics, se2
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.actions import load_actions
-from planar_robot.bag.errors import BagError
+from planar_robot.bag.errors import BagError, UnknownTypeError
 from planar_robot.frames import FrameError
 from planar_robot.lab import figures
 from planar_robot.lab.bagdata import BagData, GridMap, Scan, load
@@ -339,7 +339,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         room, room_source = room_for(args.room, data)
         rendered = render_bag(data, args.out, motion, args.max_frames, room, room_source,
                               args.prefix)
-    except (BagError, OSError, ValueError) as exc:
+    except (BagError, UnknownTypeError, OSError, ValueError) as exc:
         print(f'plot_bag: error: {exc}', file=sys.stderr)
         return 1
     print(f'{args.bag}: {sum(data.counts.values())} messages on {len(data.counts)} topics, '

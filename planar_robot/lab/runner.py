@@ -36,7 +36,7 @@ left out. It stops with the rest.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 import re
 import signal
@@ -44,17 +44,18 @@ import sys
 import time
 from typing import IO
 
-from planar_robot._typing import SECOND_NS, Array
+from planar_robot._typing import SECOND_NS
 from planar_robot.actions import load_actions, speed_up, write_actions
 from planar_robot.lab.errors import DemoError
-from planar_robot.lab.fleet import Robot, fleet, write_params
+from planar_robot.lab.fleet import fleet, write_params
 from planar_robot.lab.monitor import Monitor
+from planar_robot.lab.run import RobotRun, Run
 from planar_robot.lab.scenario import Scenario, default_config_dir
 from planar_robot.nodes.scan_lookup import MATCHED
 from planar_robot.processes import Process, domain_env
 
-__all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RobotRun', 'Run', 'RunOptions',
-           'clock_rate', 'run_scenario', 'wait_until']
+__all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RunOptions', 'clock_rate', 'run_scenario',
+           'wait_until']
 
 RECORDER = 'bag_record'
 CLOCK = 'sim_clock'
@@ -78,10 +79,10 @@ instead of dropping scans."""
 SCAN_QUEUE = 100
 """The scan nodes' ``queue_size`` on the clock (10 s of scans at 10 Hz)."""
 SCAN_CONSUMERS = ('scan_to_world', 'scan_to_map')
+"""Nodes that subscribe to the scans: the clock starts once they have."""
 MATCH_SETTLE_S = 0.1
 """s after the scan consumers matched before the clock runs: the publisher's side of a match
-follows the subscriber's by a few ms (measured up to 6 ms here)."""
-"""Nodes that subscribe to the scans: the clock starts once they have."""
+follows the subscriber's by a few ms."""
 GATE_TIMEOUT = 3.0
 """Wall seconds the gates may hold the clock still (a lost first scan: nothing would come)."""
 CLOCK_RATE = 250.0
@@ -127,53 +128,6 @@ class RunOptions:
     """Run ``foxglove_server`` on this port beside each scenario; None: not."""
     real_time_factor: float = 1.0
     """sim_clock's factor: sim seconds per wall second (0: as fast as the graph keeps up)."""
-
-
-@dataclass
-class RobotRun:
-    """One robot of a run: what it drove and the files it was given."""
-
-    robot: Robot
-    actions: Array | None = None
-    """(K, 3) actions its driver was given (sped up), None without a driver."""
-    actions_file: Path | None = None
-    params_file: Path | None = None
-    """Its parameters file (several robots); None: the scenario's files (one robot)."""
-
-
-@dataclass
-class Run:
-    """One scenario's run: where its bag and logs went, what it drove."""
-
-    scenario: Scenario
-    domain_id: int
-    bag: Path
-    log_dir: Path
-    wall_s: float = 0.0
-    speedup: float = 1.0
-    real_time_factor: float = 1.0
-    sim_s: float = 0.0
-    """Sim time the scenario ran (from the clock's start to the stop), s."""
-    drive_wall_s: float | None = None
-    """Wall time from the first to the last wheel command the monitor saw, s."""
-    actions: Array | None = None
-    """(K, 3) actions the driver was given (sped up), None without a driver."""
-    actions_file: Path | None = None
-    exits: dict[str, int] = field(default_factory=dict)
-    robots: list[RobotRun] = field(default_factory=list)
-    """Every robot (one when alone); ``actions`` / ``actions_file`` are the first's."""
-    live_url: str = ''
-    """The Foxglove URL the run offered ('' without ``live_port``)."""
-
-    @property
-    def robot(self) -> Robot:
-        """The (first) robot: the one of a ``for_robot`` view, the scenario's when alone."""
-        return self.robots[0].robot if self.robots else fleet(self.scenario)[0]
-
-    def for_robot(self, robot: RobotRun) -> Run:
-        """This run seen as ``robot``'s alone (its actions): what an analysis of it gets."""
-        return replace(self, actions=robot.actions, actions_file=robot.actions_file,
-                       robots=[robot])
 
 
 class Progress:

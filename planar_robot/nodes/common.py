@@ -25,9 +25,8 @@ from rclpy.exceptions import (
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from rclpy.subscription import Subscription
 
-from planar_robot.processes import STACKS_SIGNAL
+from planar_robot._typing import STACKS_SIGNAL
 
 EXIT_CONFIG = 2
 """Exit status of a node refused to start for a bad configuration."""
@@ -42,42 +41,6 @@ type: a warning each), and each is a waitable the executor adds to every wait se
 commands, 16 of them were most of ``diffdrive_sim``'s executor overhead (docs/reliability.md,
 "The 1 kHz stall"). The other end of the topic still warns: rclpy and rclcpp report an
 incompatible endpoint on both sides, and DDS matches nothing either way."""
-
-
-def take_queued(sub: Subscription) -> tuple[Any, Any] | None:
-    """The next message ``sub`` has already received, ``(message, info)``, or None.
-
-    Not public API: rclpy's own take (``Executor._take_subscription`` makes this call), reached
-    through the subscription's handle. An executor cycle costs 130-200 us of CPU per message
-    in Python (bench/bench_bag.py), this take about 1 us; no public call takes what is queued
-    (the recorder's and ``draining_subscription``'s reason to use it).
-    """
-    with sub.handle:
-        return sub.handle.take_message(sub.msg_type, sub.raw)
-
-
-def draining_subscription(node: Node, msg_type: Any, topic: str,
-                          callback: Callable[[Any], None], qos: Any, *, limit: int,
-                          **kwargs: Any) -> Subscription:
-    """``node.create_subscription`` whose callback also takes what is already queued behind.
-
-    After the message the executor took, ``callback`` runs on each message already received
-    (``take_queued``), in order, up to ``limit`` of them: a backlog is cleared at the cost of
-    the callbacks instead of one executor cycle per message (which, once a stream outpaces the
-    executor, only lets the backlog grow). ``limit`` bounds how long the timers wait.
-    """
-    sub: Subscription | None = None
-
-    def on_message(msg: Any) -> None:
-        callback(msg)
-        for _ in range(limit):
-            item = take_queued(sub)
-            if item is None:
-                return
-            callback(item[0])
-
-    sub = node.create_subscription(msg_type, topic, on_message, qos, **kwargs)
-    return sub
 
 
 class ConfigError(ValueError):

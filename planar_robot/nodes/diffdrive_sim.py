@@ -91,12 +91,12 @@ from planar_robot.nodes.common import (
     ThrottledWarnings,
     declare_all,
     declare_frame_prefix,
-    draining_subscription,
     require,
     run,
 )
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
+from planar_robot.subscriptions import draining_subscription
 
 MAX_RATE = 10_000.0
 HOLD_RETRY = 0.005

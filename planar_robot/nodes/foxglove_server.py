@@ -41,8 +41,6 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.subscription import Subscription
 
-from planar_robot.bag.ros_qos import subscription_qos
-from planar_robot.bag.types import UnknownTypeError, import_message_class, message_definition
 from planar_robot.graph import TopicDiscovery, TopicFilter, TopicOffer
 from planar_robot.live import (
     ClientPublishRefused,
@@ -51,6 +49,7 @@ from planar_robot.live import (
     SdkLogs,
     ServerOptions,
 )
+from planar_robot.msgtypes import UnknownTypeError, import_message_class, message_definition
 from planar_robot.nodes.common import (
     NO_SUBSCRIPTION_EVENTS,
     ConfigError,
@@ -61,7 +60,7 @@ from planar_robot.nodes.common import (
     run,
     spin,
 )
-from planar_robot.qos import COMMAND
+from planar_robot.qos import COMMAND, subscription_qos
 
 NODE_NAME = 'foxglove_server'
 DEPTH = 100

@@ -51,9 +51,9 @@ __all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames
            'declare_lookup_parameters']
 
 RETRY_PERIOD = 0.05
+"""Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
 MATCHED = '{topic}: {count} publisher{s} matched'
 """The info line ``subscribe()`` logs when the scan subscription's matched publishers change."""
-"""Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
 
 
 class BadScan(ValueError):

@@ -41,10 +41,9 @@ from std_srvs.srv import SetBool
 
 from planar_robot import adapters
 from planar_robot._typing import SECOND_NS
-from planar_robot.bag.ros_qos import subscription_qos
-from planar_robot.bag.types import import_message_class
+from planar_robot.msgtypes import import_message_class
 from planar_robot.nodes.common import Param, declare_all, require, run, spin_on
-from planar_robot.qos import CLOCK
+from planar_robot.qos import CLOCK, subscription_qos
 from planar_robot.sim_time import (
     ClockPacer,
     Gate,

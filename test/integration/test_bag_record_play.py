@@ -30,8 +30,8 @@ from planar_robot import adapters
 from planar_robot.bag import qos_yaml
 from planar_robot.bag.metadata import read_metadata
 from planar_robot.bag.recorder import BATCH_MAX_S
-from planar_robot.bag.types import decode
 from planar_robot.bag.writer import BagWriter, WriterOptions
+from planar_robot.msgtypes import decode
 from planar_robot.qos import COMMAND, SENSOR, STATE, TF_STATIC_LISTENER
 from planar_robot.testing.fixtures import executable, frame_publishers, tf_of, wait_for
 

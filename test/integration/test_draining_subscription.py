@@ -1,4 +1,4 @@
-"""``common.draining_subscription``: one executor cycle takes a queued backlog, in order."""
+"""``subscriptions.draining_subscription``: one executor cycle takes a queued backlog, in order."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from typing import Any
 from rclpy.duration import Duration
 from std_msgs.msg import Float64
 
-from planar_robot.nodes.common import draining_subscription
 from planar_robot.qos import COMMAND
+from planar_robot.subscriptions import draining_subscription
 from planar_robot.testing.fixtures import wait_for
 
 LIMIT = 5

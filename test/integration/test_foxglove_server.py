@@ -26,8 +26,8 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from planar_robot import adapters
-from planar_robot.bag.types import TF_TYPE, message_definition
 from planar_robot.graph import TopicFilter
+from planar_robot.msgtypes import TF_TYPE, message_definition
 from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args
 from planar_robot.qos import LATCHED, SENSOR, TF_STATIC_LISTENER
 from planar_robot.room import load_room

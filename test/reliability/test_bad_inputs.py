@@ -35,10 +35,10 @@ from planar_robot.bag.info_cli import main as info_main
 from planar_robot.bag.reader import read_all
 from planar_robot.bag.repair_cli import main as repair_main
 from planar_robot.bag.ros_qos import offered_qos
-from planar_robot.bag.types import message_definition
 from planar_robot.bag.writer import BagWriter
 from planar_robot.drive_model import MAX_SPEED, DriveConfig, DriveModel, TooFastCommandError
 from planar_robot.frames import FrameGraph
+from planar_robot.msgtypes import message_definition
 from planar_robot.projection import beam_stamps, cloud_array, project_scan
 from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE, TF, TF_STATIC
 from planar_robot.scan import load_scan

@@ -42,8 +42,8 @@ from planar_robot.bag.metadata import NO_TIME, read_metadata
 from planar_robot.bag.reader import BagReader, McapFile, read_all
 from planar_robot.bag.repair import repair_bag
 from planar_robot.bag.repair_cli import main as repair_main
-from planar_robot.bag.types import TF_TYPE, decode, message_definition
 from planar_robot.bag.writer import BagWriter, WriterOptions
+from planar_robot.msgtypes import TF_TYPE, decode, message_definition
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T0 = 1_700_000_000_000_000_000

@@ -8,7 +8,7 @@ from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 
-from planar_robot.bag.types import typestore
+from planar_robot.msgtypes import typestore
 
 ROOT = Path(__file__).resolve().parents[2]
 LAYOUT = json.loads((ROOT / 'config' / 'foxglove_layout.json').read_text())

@@ -15,7 +15,6 @@ import pytest
 from rosbags.typesys import Stores, get_typestore
 from websockets.exceptions import InvalidStatus
 
-from planar_robot.bag.types import message_definition
 from planar_robot.live import (
     MAX_KEEP,
     SUBPROTOCOL,
@@ -27,6 +26,7 @@ from planar_robot.live import (
     listening_sockets,
     url,
 )
+from planar_robot.msgtypes import message_definition
 from planar_robot.testing.fixtures import wait_for
 from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
 

@@ -1,6 +1,7 @@
-"""Message types for bags: definitions, hashes and CDR re-encoding with rosbags' Jazzy typestore.
+"""Message types by name: classes, definitions, hashes and CDR decoding (rosbags' Jazzy typestore).
 
-No rclpy here. Type names are ROS 2 full names, ``pkg/msg/Type``.
+Shared by the bags, the recorder and the live view; no rclpy here. Type names are ROS 2 full
+names, ``pkg/msg/Type``.
 """
 
 from __future__ import annotations
@@ -14,13 +15,15 @@ from typing import Any
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from planar_robot.bag.errors import UnknownTypeError
-
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 SCHEMA_ENCODING = 'ros2msg'
 MESSAGE_ENCODING = 'cdr'
+
+
+class UnknownTypeError(LookupError):
+    """A message type neither rosbags' Jazzy typestore nor any ``share/<pkg>/msg`` defines."""
 
 
 @lru_cache(maxsize=1)
