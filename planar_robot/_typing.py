@@ -7,7 +7,8 @@ import signal
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['STACKS_SIGNAL', 'Array', 'IntArray', 'SECOND_NS', 'stamp_to_ns']
+__all__ = ['SECOND_NS', 'STACKS_SIGNAL', 'TIME_MAX_NS', 'Array', 'IntArray', 'seconds',
+           'stamp_to_ns']
 
 Array = NDArray[np.float64]
 """A float64 array; docstrings give its shape, frame and unit."""
@@ -15,6 +16,8 @@ IntArray = NDArray[np.int64]
 """An int64 array (stamps in nanoseconds)."""
 SECOND_NS = 1_000_000_000
 """Nanoseconds in a second: ROS time is integer nanoseconds."""
+TIME_MAX_NS = 2**63 - 1
+"""The latest time an int64 of nanoseconds holds (rosbag2's ``time_point::max``)."""
 STACKS_SIGNAL = signal.SIGUSR1
 """The package's executables print every thread's Python stack to their log on this signal
 (``faulthandler``, registered by ``nodes.common.run``): ``kill -USR1 <pid>`` shows where one
@@ -24,3 +27,10 @@ is. ``processes.Process.stop`` sends it to a process that does not exit in time.
 def stamp_to_ns(stamp: object) -> int:
     """A ``builtin_interfaces/Time`` (rclpy or rosbags message: ``sec``, ``nanosec``) as ns."""
     return int(stamp.sec) * SECOND_NS + int(stamp.nanosec)  # type: ignore[attr-defined]
+
+
+def seconds(ns: int) -> str:
+    """Integer nanoseconds as exact decimal seconds, ``'12.000000345'`` (no float rounding)."""
+    sign = '-' if ns < 0 else ''
+    whole, frac = divmod(abs(int(ns)), SECOND_NS)
+    return f'{sign}{whole}.{frac:09d}'

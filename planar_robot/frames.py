@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planar_robot._typing import SECOND_NS, Array
+from planar_robot._typing import SECOND_NS, Array, seconds
 from planar_robot.se2 import (
     INTERPOLATIONS,
     Segment,
@@ -349,9 +349,9 @@ class FrameGraph:
         bad = first if first < lo - self.tolerance_ns else last
         side = 'before the first' if bad < lo else 'after the last'
         raise ExtrapolationError(
-            f'{link.parent!r} -> {link.child!r} is unknown at {_fmt(bad)}: '
-            f'{_fmt(abs(bad - (lo if bad < lo else hi)))} {side} sample '
-            f'(samples cover {_fmt(lo)} .. {_fmt(hi)})', link.parent, link.child)
+            f'{link.parent!r} -> {link.child!r} is unknown at {seconds(bad)} s: '
+            f'{seconds(abs(bad - (lo if bad < lo else hi)))} s {side} sample '
+            f'(samples cover {seconds(lo)} s .. {seconds(hi)} s)', link.parent, link.child)
 
 
 def _chain(steps: tuple[_Step, ...], at: Callable[[_Link, Any], Rigid], stamps: Any) -> Rigid:
@@ -378,7 +378,3 @@ def _invert(A2B: Rigid) -> Rigid:
     q, t = A2B
     qi = q.conjugate()
     return qi, -(qi * t)
-
-
-def _fmt(ns: int) -> str:
-    return f'{ns / SECOND_NS:.9f} s'

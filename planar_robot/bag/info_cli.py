@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import datetime
 import sys
 
+from planar_robot._typing import seconds
 from planar_robot.bag.errors import BagReadError
 from planar_robot.bag.reader import BagReader
 from planar_robot.bag.status import human_bytes
@@ -22,13 +23,9 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _seconds(ns: int) -> str:
-    return f'{ns // 10**9}.{ns % 10**9:09d}'
-
-
 def _time(ns: int) -> str:
     stamp = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.UTC)
-    return f'{stamp:%b %d %Y %H:%M:%S.%f}'[:-3] + f' UTC ({_seconds(ns)})'
+    return f'{stamp:%b %d %Y %H:%M:%S.%f}'[:-3] + f' UTC ({seconds(ns)})'
 
 
 def describe(bag: BagReader) -> str:
@@ -44,7 +41,7 @@ def describe(bag: BagReader) -> str:
         f'({sum(s.chunk_count for s in bag.summaries)} chunks)',
     ]
     if count:
-        lines += [f'Duration:          {_seconds(bag.end_ns - bag.start_ns)}s',
+        lines += [f'Duration:          {seconds(bag.end_ns - bag.start_ns)}s',
                   f'Start:             {_time(bag.start_ns)}',
                   f'End:               {_time(bag.end_ns)}']
     else:
@@ -54,7 +51,7 @@ def describe(bag: BagReader) -> str:
     for i, topic in enumerate(sorted(bag.topics.values(), key=lambda t: t.name)):
         head = 'Topic information: ' if i == 0 else ' ' * 19
         lines.append(f'{head}Topic: {topic.name:<{width}} | Type: {topic.type} | '
-                     f'Count: {topic.count} | Serialization Format: {topic.message_encoding}')
+                     f'Count: {topic.count} | Serialization Format: {topic.serialization_format}')
     if not bag.topics:
         lines.append('Topic information:')
     for problem in bag.problems:

@@ -11,79 +11,33 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
-from typing import TypedDict
+from typing import TYPE_CHECKING
 
 import yaml
 
+from planar_robot._typing import TIME_MAX_NS
 from planar_robot.bag import qos_yaml
-from planar_robot.msgtypes import MESSAGE_ENCODING
+from planar_robot.msgtypes import MESSAGE_ENCODING, SCHEMA_ENCODING
+
+if TYPE_CHECKING:  # rosbags' own types of the file; importing them at run time would load its
+    # rosbag2 reader, which the recorder does not need to start
+    from rosbags.rosbag2.metadata import Duration, FileInformation, StartingTime
+    from rosbags.rosbag2.metadata import Metadata as BagInformation
 
 VERSION = 9
 STORAGE_ID = 'mcap'
 ROS_DISTRO = 'jazzy'
 METADATA_FILE = 'metadata.yaml'
-NO_TIME = 2**63 - 1
+NO_TIME = TIME_MAX_NS
 """rosbag2's starting time of a bag without messages (time_point::max)."""
-
-
-class Duration(TypedDict):
-    """A duration in nanoseconds."""
-
-    nanoseconds: int
-
-
-class StartingTime(TypedDict):
-    """A point in time in nanoseconds since the epoch."""
-
-    nanoseconds_since_epoch: int
-
-
-class TopicMetadata(TypedDict):
-    """One topic: name, type, serialization, offered QoS (list in v9, text in v8), type hash."""
-
-    name: str
-    type: str
-    serialization_format: str
-    offered_qos_profiles: list[qos_yaml.QosDict] | str
-    type_description_hash: str
-
-
-class TopicWithMessageCount(TypedDict):
-    """One topic and how many messages it has."""
-
-    message_count: int
-    topic_metadata: TopicMetadata
-
-
-class FileInformation(TypedDict):
-    """One storage file: its name in the directory, time range and count."""
-
-    path: str
-    starting_time: StartingTime
-    duration: Duration
-    message_count: int
-
-
-class BagInformation(TypedDict):
-    """``rosbag2_bagfile_information``: the content of metadata.yaml (as rosbags' ``Metadata``)."""
-
-    version: int
-    storage_identifier: str
-    duration: Duration
-    starting_time: StartingTime
-    message_count: int
-    topics_with_message_count: list[TopicWithMessageCount]
-    compression_format: str
-    compression_mode: str
-    relative_file_paths: list[str]
-    files: list[FileInformation]
-    custom_data: dict[str, str] | None
-    ros_distro: str
 
 
 @dataclass
 class TopicInfo:
-    """One recorded topic: name, type, offered QoS (rosbag2 dicts), type hash, message count."""
+    """One topic of a bag: name, type, offered QoS (rosbag2 dicts), type hash, message count.
+
+    What the writer registers and what the reader and repair merge from the files' channels.
+    """
 
     name: str
     type: str
@@ -91,6 +45,7 @@ class TopicInfo:
     type_hash: str = ''
     count: int = 0
     serialization_format: str = MESSAGE_ENCODING
+    schema_encoding: str = SCHEMA_ENCODING
 
 
 @dataclass

@@ -27,7 +27,8 @@ from rclpy.qos import (
 
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import ros_qos
-from planar_robot.bag.reader import BagMessage, BagReader, BagTopic
+from planar_robot.bag.metadata import TopicInfo
+from planar_robot.bag.reader import BagMessage, BagReader
 from planar_robot.msgtypes import import_message_class
 from planar_robot.qos import as_discovered
 
@@ -156,9 +157,9 @@ class Player:
             self._clock_pub = self.node.create_publisher(
                 Clock, CLOCK_TOPIC, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
 
-    def _add(self, name: str, topic: BagTopic) -> None:
-        if topic.message_encoding != 'cdr':
-            self._skip(name, f'its encoding is {topic.message_encoding!r}, not cdr')
+    def _add(self, name: str, topic: TopicInfo) -> None:
+        if topic.serialization_format != 'cdr':
+            self._skip(name, f'its encoding is {topic.serialization_format!r}, not cdr')
             return
         cls = import_message_class(topic.type)
         if cls is None:

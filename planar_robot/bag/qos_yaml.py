@@ -7,32 +7,14 @@ durations ``{sec, nsec}``. Parsing (versions 8 and 9) is rosbags' own (``parse_q
 
 from __future__ import annotations
 
-from typing import TypedDict
+from typing import TYPE_CHECKING
 
 import yaml
 
 from planar_robot._typing import SECOND_NS
 
-
-class QosTimeDict(TypedDict):
-    """A QoS duration: whole seconds and nanoseconds."""
-
-    sec: int
-    nsec: int
-
-
-class QosDict(TypedDict):
-    """One offered QoS profile in rosbag2's version 9 layout."""
-
-    history: str
-    depth: int
-    reliability: str
-    durability: str
-    deadline: QosTimeDict
-    lifespan: QosTimeDict
-    liveliness: str
-    liveliness_lease_duration: QosTimeDict
-    avoid_ros_namespace_conventions: bool
+if TYPE_CHECKING:  # rosbags' types (of its rosbag2 reader, imported where a profile is parsed)
+    from rosbags.rosbag2.metadata import QosDict, QosTimeDict
 
 
 def duration(ns: int) -> QosTimeDict:

@@ -24,12 +24,13 @@ from mcap.reader import FOOTER_SIZE, SeekingReader
 from mcap.records import Channel, Chunk, ChunkIndex, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
+from mcap.writer import MCAP0_MAGIC as MAGIC
 
+from planar_robot._typing import seconds
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import qos_yaml
 from planar_robot.bag.errors import BagReadError, EmptyFileError
 
-MAGIC = b'\x89MCAP0\r\n'
 FOOTER_TAIL = 8 + 4
 """Bytes after the summary CRC region: the footer's CRC field and the closing magic."""
 EMPTY_FILE = 'empty file (0 B): nothing was written to it (its recorder killed at once?)'
@@ -49,19 +50,6 @@ try:
 except ImportError:  # pragma: no cover (mcap depends on zstandard)
     pass
 CHUNK_ERRORS = READ_ERRORS + DECOMPRESS_ERRORS
-
-
-@dataclass
-class BagTopic:
-    """One topic of a bag, merged over its files."""
-
-    name: str
-    type: str
-    offered_qos: list[qos_yaml.QosDict] = field(default_factory=list)
-    count: int = 0
-    message_encoding: str = 'cdr'
-    schema_encoding: str = 'ros2msg'
-    type_hash: str = ''
 
 
 @dataclass(frozen=True)
@@ -134,15 +122,11 @@ def _verify_summary_crc(fh: IO[bytes], footer: Footer, size: int) -> bool:
     return zlib.crc32(region) == footer.summary_crc
 
 
-def _chunk_records(chunk: Chunk, validate_crcs: bool) -> list[Any]:
+def _chunk_records(chunk: Chunk) -> list[Any]:
     """The records of a chunk; raises on truncation, decompression or CRC failure."""
     if not chunk.compression and len(chunk.data) != chunk.uncompressed_size:
         raise ValueError(f'chunk truncated ({len(chunk.data)} of {chunk.uncompressed_size} B)')
-    return breakup_chunk(chunk, validate_crc=validate_crcs)
-
-
-def _ns(t: int) -> str:
-    return f'{t / 1e9:.3f} s'
+    return breakup_chunk(chunk, validate_crc=True)
 
 
 def _in_range(start: int, end: int, start_ns: int | None, stop_ns: int | None) -> bool:
@@ -153,9 +137,9 @@ def _in_range(start: int, end: int, start_ns: int | None, stop_ns: int | None) -
 class _IndexedReader(SeekingReader):
     """mcap's ``SeekingReader`` over a given summary: the file's, less its damaged chunks."""
 
-    def __init__(self, stream: IO[bytes], summary: Summary, validate_crcs: bool) -> None:
+    def __init__(self, stream: IO[bytes], summary: Summary) -> None:
         stream.seek(0)
-        super().__init__(stream, validate_crcs=validate_crcs)
+        super().__init__(stream, validate_crcs=True)
         self._given = summary
 
     def get_summary(self) -> Summary:
@@ -166,12 +150,10 @@ class _IndexedReader(SeekingReader):
 class McapFile:
     """One ``.mcap`` file opened for reading; use as a context manager."""
 
-    def __init__(self, path: Path | str, validate_crcs: bool = True) -> None:
+    def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
-        self.validate_crcs = validate_crcs
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
-        self.metadata: dict[str, dict[str, str]] = {}
         self._fh: IO[bytes] | None = None
         self._summary: Summary | None = None
         self.info: FileSummary | None = None
@@ -230,10 +212,6 @@ class McapFile:
             if (summary is None or summary.statistics is None or not isinstance(footer, Footer)
                     or not _verify_summary_crc(fh, footer, size)):
                 return None
-            for index in summary.metadata_indexes:
-                fh.seek(index.offset)
-                record = next(StreamReader(fh, skip_magic=True).records)
-                self.metadata[record.name] = dict(record.metadata)
         except READ_ERRORS:
             return None
         return summary
@@ -284,10 +262,11 @@ class McapFile:
                     self.readable_bytes = fh.tell()
                     continue
                 try:
-                    inner = _chunk_records(record, self.validate_crcs)
+                    inner = _chunk_records(record)
                 except CHUNK_ERRORS as exc:
-                    report.append(f'{self.path.name}: chunk {_ns(record.message_start_time)}..'
-                                  f'{_ns(record.message_end_time)} at byte '
+                    report.append(f'{self.path.name}: chunk '
+                                  f'{seconds(record.message_start_time)} s..'
+                                  f'{seconds(record.message_end_time)} s at byte '
                                   f'{self.readable_bytes} unreadable ({exc})')
                     self.readable_bytes = fh.tell()
                     continue
@@ -362,7 +341,7 @@ class McapFile:
         chunk = next(StreamReader(fh, skip_magic=True, emit_chunks=True).records)
         if not isinstance(chunk, Chunk):
             raise McapError(f'no chunk at byte {index.chunk_start_offset}')
-        _chunk_records(chunk, self.validate_crcs)
+        _chunk_records(chunk)
 
     def _first_damaged_chunk(self, summary: Summary, topics: set[str] | None,
                              start_ns: int | None, stop_ns: int | None,
@@ -403,7 +382,7 @@ class McapFile:
         while True:
             skip = at_last
             resume = start_ns if last_ns is None else last_ns
-            reader = _IndexedReader(fh, summary, self.validate_crcs)
+            reader = _IndexedReader(fh, summary)
             try:
                 for _schema, channel, message in reader.iter_messages(
                         topics, starting_at=resume, ending_before=stop_ns,
@@ -423,8 +402,9 @@ class McapFile:
                 if found is None:  # no chunk is damaged: not the file's fault, a bug
                     raise
                 index, why = found
-                report.append(f'{self.path.name}: chunk {_ns(index.message_start_time)}..'
-                              f'{_ns(index.message_end_time)} at byte '
+                report.append(f'{self.path.name}: chunk '
+                              f'{seconds(index.message_start_time)} s..'
+                              f'{seconds(index.message_end_time)} s at byte '
                               f'{index.chunk_start_offset} unreadable ({why})')
                 summary = copy.copy(summary)
                 summary.chunk_indexes = [c for c in summary.chunk_indexes if c is not index]
@@ -448,21 +428,20 @@ class McapFile:
 class BagReader:
     """A bag (directory of ``.mcap`` files or a lone ``.mcap``) opened for reading.
 
-    ``topics`` (name -> BagTopic) is known after opening. ``problems`` lists what could not be
-    read (damaged or unfinished files at open, damaged chunks as ``messages()`` meets them);
+    ``topics`` (name -> ``metadata.TopicInfo``) is known after opening. ``problems`` lists
+    what could not be read (damaged or unfinished files at open, damaged chunks as
+    ``messages()`` meets them);
     ``notes`` what is odd but harmless (a directory without metadata.yaml). Its properties
     and ``messages()`` raise ``BagReadError`` unless it is open.
     """
 
-    def __init__(self, path: Path | str, validate_crcs: bool = True) -> None:
+    def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
-        self.validate_crcs = validate_crcs
         self.files: list[McapFile] = []
         self._summaries: list[FileSummary] = []
-        self._topics: dict[str, BagTopic] = {}
+        self._topics: dict[str, meta.TopicInfo] = {}
         self.problems: list[str] = []
         self.notes: list[str] = []
-        self.metadata: meta.BagInformation | None = None
         self._open = False
 
     def __enter__(self) -> BagReader:
@@ -487,13 +466,13 @@ class BagReader:
             return self
         if self.path.is_dir():
             try:
-                self.metadata = meta.read_metadata(self.path)
+                meta.read_metadata(self.path)
             except FileNotFoundError:
                 self.notes.append(f'{self.path.name}: no metadata.yaml (bag_repair writes one)')
             except (OSError, ValueError) as exc:
                 self.notes.append(f'{self.path.name}: unreadable metadata.yaml ({exc})')
         for path in bag_files(self.path):
-            file = McapFile(path, self.validate_crcs)
+            file = McapFile(path)
             try:
                 summary = file.open()
             except EmptyFileError:
@@ -507,7 +486,7 @@ class BagReader:
             self.files.append(file)
             self._summaries.append(summary)
             self.problems.extend(summary.problems)
-            self._merge_topics(file, summary)
+            merge_topics(self._topics, file, summary.counts, self.notes)
         self._open = True
         return self
 
@@ -518,26 +497,9 @@ class BagReader:
         self.files.clear()
         self._open = False
 
-    def _merge_topics(self, file: McapFile, summary: FileSummary) -> None:
-        for cid, channel in file.channels.items():
-            schema = file.schemas.get(channel.schema_id)
-            topic = self._topics.get(channel.topic)
-            if topic is None:
-                try:
-                    qos = qos_yaml.parse(channel.metadata.get('offered_qos_profiles', ''))
-                except ValueError as exc:
-                    self.notes.append(f'{channel.topic}: unreadable offered QoS ({exc})')
-                    qos = []
-                topic = BagTopic(channel.topic, schema.name if schema else '', qos,
-                                 message_encoding=channel.message_encoding,
-                                 schema_encoding=schema.encoding if schema else '',
-                                 type_hash=channel.metadata.get('topic_type_hash', ''))
-                self._topics[channel.topic] = topic
-            topic.count += summary.counts.get(cid, 0)
-
     @property
-    def topics(self) -> dict[str, BagTopic]:
-        """Topic name -> BagTopic, merged over the files."""
+    def topics(self) -> dict[str, meta.TopicInfo]:
+        """Topic name -> its ``TopicInfo``, merged over the files."""
         self._check_open()
         return self._topics
 
@@ -581,11 +543,35 @@ class BagReader:
                 self.problems.extend(p for p in found if p not in self.problems)
 
 
+def merge_topics(topics: dict[str, meta.TopicInfo], file: McapFile, counts: dict[int, int],
+                 notes: list[str]) -> None:
+    """Add the channels of ``file`` to ``topics`` (name -> TopicInfo) with their ``counts``.
+
+    A topic's first channel gives its type, encodings, hash and offered QoS; an unreadable
+    QoS is noted in ``notes`` and taken as none.
+    """
+    for cid, channel in sorted(file.channels.items()):
+        topic = topics.get(channel.topic)
+        if topic is None:
+            schema = file.schemas.get(channel.schema_id)
+            try:
+                qos = qos_yaml.parse(channel.metadata.get('offered_qos_profiles', ''))
+            except ValueError as exc:
+                notes.append(f'{channel.topic}: unreadable offered QoS ({exc})')
+                qos = []
+            topic = meta.TopicInfo(channel.topic, schema.name if schema else '', qos,
+                                   channel.metadata.get('topic_type_hash', ''),
+                                   serialization_format=channel.message_encoding,
+                                   schema_encoding=schema.encoding if schema else '')
+            topics[channel.topic] = topic
+        topic.count += counts.get(cid, 0)
+
+
 def read_all(path: Path | str, topics: Iterable[str] | None = None) -> list[BagMessage]:
     """Every readable message of a bag (convenience for tests and small bags)."""
     with BagReader(path) as bag:
         return list(bag.messages(topics))
 
 
-__all__ = ['BagMessage', 'BagReadError', 'BagReader', 'BagTopic', 'EmptyFileError',
-           'FileSummary', 'McapFile', 'bag_files', 'read_all']
+__all__ = ['BagMessage', 'BagReadError', 'BagReader', 'EmptyFileError', 'FileSummary', 'McapFile',
+           'bag_files', 'merge_topics', 'read_all']

@@ -34,6 +34,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from planar_robot._typing import TIME_MAX_NS
 from planar_robot.bag import ros_qos
 from planar_robot.bag.writer import BagWriter
 from planar_robot.graph import TopicDiscovery, TopicFilter
@@ -77,12 +78,6 @@ class RecordOptions:
     clock showed then (``sim_time.SimTimeline``), so a bag of a fast run replays at its
     simulated pace. Messages that come before the first ``/clock`` are logged at its time."""
 
-    @property
-    def record_all(self) -> bool:
-        """True when neither topics nor a regex were given (record everything)."""
-        return not self.topics and self.regex is None
-
-
 @dataclass
 class _Topic:
     name: str
@@ -123,10 +118,6 @@ class Recorder:
                 ClockMsg, '/clock', self._on_clock, CLOCK_READER, raw=True)
 
     # -- discovery ---------------------------------------------------------------------------
-    def wanted(self, name: str) -> bool:
-        """True iff topic ``name`` (full name) is to be recorded under the options."""
-        return self.discovery.filter.wanted(name)
-
     def _skip(self, name: str, reason: str) -> None:
         self.discovery.skip(name, reason)
 
@@ -181,7 +172,7 @@ class Recorder:
         if self.timeline is not None:
             sim = self.timeline.sim_at(log_time)
             if sim is None:
-                sim = self.timeline.sim_at(2**63 - 1)  # came before the first /clock
+                sim = self.timeline.sim_at(TIME_MAX_NS)  # came before the first /clock
                 if sim is None:
                     self._early.append((topic, raw, info))
                     return

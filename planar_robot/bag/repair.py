@@ -15,9 +15,8 @@ from pathlib import Path
 from mcap.writer import Writer
 
 from planar_robot.bag import metadata as meta
-from planar_robot.bag import qos_yaml
 from planar_robot.bag.errors import BagReadError, EmptyFileError
-from planar_robot.bag.reader import EMPTY_FILE, McapFile, bag_files
+from planar_robot.bag.reader import EMPTY_FILE, McapFile, bag_files, merge_topics
 from planar_robot.bag.writer import COMPRESSIONS, PROFILE
 
 
@@ -65,21 +64,11 @@ def _write_empty(out_path: Path) -> None:
         os.fsync(stream.fileno())
 
 
-def _topics(files: list[McapFile]) -> list[meta.TopicInfo]:
+def _topics(files: list[McapFile], notes: list[str]) -> list[meta.TopicInfo]:
     topics: dict[str, meta.TopicInfo] = {}
     for file in files:
         assert file.info is not None
-        for cid, channel in sorted(file.channels.items()):
-            schema = file.schemas.get(channel.schema_id)
-            topic = topics.get(channel.topic)
-            if topic is None:
-                topic = meta.TopicInfo(
-                    channel.topic, schema.name if schema else '',
-                    qos_yaml.parse(channel.metadata.get('offered_qos_profiles', '')),
-                    channel.metadata.get('topic_type_hash', ''),
-                    serialization_format=channel.message_encoding)
-                topics[channel.topic] = topic
-            topic.count += file.info.counts.get(cid, 0)
+        merge_topics(topics, file, file.info.counts, notes)
     return list(topics.values())
 
 
@@ -136,7 +125,7 @@ def repair_bag(path: Path | str, keep_broken: bool = True,
                 custom = meta.read_metadata(bag_dir).get('custom_data')
             except (OSError, ValueError):
                 custom = None
-            info_map = meta.bag_information(_topics(files), infos, custom)
+            info_map = meta.bag_information(_topics(files, report.problems), infos, custom)
             report.metadata_path = meta.write_metadata(bag_dir, info_map)
     finally:
         for file in files:
