@@ -21,6 +21,7 @@ from pathlib import Path
 import re
 from typing import Any
 
+import netns_hosts as netns  # test/netns_hosts.py, on pytest's path (test/conftest.py)
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
@@ -34,7 +35,6 @@ from planar_robot import adapters
 from planar_robot.processes import Process
 from planar_robot.scan import load_scan
 from planar_robot.se2 import pose_to_matrix
-from planar_robot.testing import netns
 from planar_robot.testing.fixtures import wait_for
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -5,9 +5,8 @@ from __future__ import annotations
 import ipaddress
 import socket
 
+import netns_hosts as netns  # test/netns_hosts.py, on pytest's path (test/conftest.py)
 import pytest
-
-from planar_robot.testing import netns
 
 MAC_A = bytes.fromhex('020000000001')
 MAC_B = bytes.fromhex('020000000002')

@@ -3,7 +3,7 @@
 Each host is a namespace holding ``lo`` and one end of the veth pair, with an address of a
 private /30 on it and no other route: whatever runs inside can reach the other host and
 nothing else (the machine's own interfaces are not in the namespace). Made and removed with
-``ip`` (iproute2), as root. ``python -m planar_robot.testing.netns sniff DEV`` (run inside a
+``ip`` (iproute2), as root. ``python test/netns_hosts.py sniff DEV`` (run inside a
 namespace) counts the frames crossing the link, multicast apart, until SIGINT.
 """
 
@@ -271,7 +271,7 @@ class Sniffer:
         self.log_path = log_dir / f'sniff-{host.link}.log'
         self._log: IO[str] = open(self.log_path, 'w', encoding='utf-8')  # noqa: SIM115
         self.popen = subprocess.Popen(
-            [*host.prefix, sys.executable, '-m', __name__, 'sniff', host.link],
+            [*host.prefix, sys.executable, __file__, 'sniff', host.link],
             stdout=self._log, stderr=subprocess.STDOUT, text=True, start_new_session=True,
             env={**os.environ, 'PYTHONUNBUFFERED': '1'})
         deadline = time.monotonic() + timeout
@@ -352,8 +352,8 @@ def count_frames(link: str, stop: list[int]) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m planar_robot.testing.netns sniff DEV``: count until SIGINT, print JSON."""
-    p = argparse.ArgumentParser(prog='python -m planar_robot.testing.netns')
+    """``python test/netns_hosts.py sniff DEV``: count until SIGINT, print JSON."""
+    p = argparse.ArgumentParser(prog='netns_hosts.py')
     sub = p.add_subparsers(dest='command', required=True)
     sniff = sub.add_parser('sniff', help='count the frames on an interface until SIGINT')
     sniff.add_argument('link')
