@@ -23,7 +23,6 @@ from __future__ import annotations
 from bisect import bisect_left, bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass, field
-import math
 from typing import Any
 
 import numpy as np
@@ -32,10 +31,15 @@ from numpy.typing import ArrayLike, NDArray
 from planar_robot._typing import SECOND_NS, Array, seconds
 from planar_robot.se2 import (
     INTERPOLATIONS,
+    RIGID_IDENTITY,
+    Rigid,
     Segment,
     along_one,
     along_segments,
     check_pose,
+    compose_rigid,
+    invert_rigid,
+    rigid,
     segment_one,
 )
 
@@ -68,12 +72,6 @@ class ExtrapolationError(FrameError):
         super().__init__(message)
         self.parent = parent
         self.child = child
-
-
-Rigid = tuple[Any, Any]
-"""A rigid transform ``A2B`` as complex numbers ``(q, t)``: ``q = cos th + 1j sin th``,
-``t = x + 1j y``; a point ``p`` (complex) maps to ``q p + t``. Python complex for one stamp,
-``(M,)`` complex arrays for M stamps: one composition code for both."""
 
 
 @dataclass
@@ -252,8 +250,8 @@ class FrameGraph:
                     run = None
                 steps.append(link)
                 continue
-            link2parent = _rigid(*link.poses[0])
-            run = link2parent if run is None else _compose(link2parent, run)
+            link2parent = rigid(*link.poses[0])
+            run = link2parent if run is None else compose_rigid(link2parent, run)
         if run is not None:
             steps.append(_Static(run))
         return tuple(steps)
@@ -298,11 +296,11 @@ class FrameGraph:
         source2common = _chain(up, at, stamps)
         if not down:
             return source2common
-        return _compose(_invert(_chain(down, at, stamps)), source2common)
+        return compose_rigid(invert_rigid(_chain(down, at, stamps)), source2common)
 
     def _rigid_one(self, link: _Link, stamp: int) -> Rigid:
         """``child2parent`` of a dynamic link at one stamp, as Python complex numbers."""
-        return _rigid(*self._pose_one(link, stamp))
+        return rigid(*self._pose_one(link, stamp))
 
     def _pose_one(self, link: _Link, stamp: int) -> tuple[float, float, float]:
         """``child2parent`` of a dynamic link at one stamp, as (x, y, theta)."""
@@ -356,25 +354,7 @@ class FrameGraph:
 
 def _chain(steps: tuple[_Step, ...], at: Callable[[_Link, Any], Rigid], stamps: Any) -> Rigid:
     """``bottom2top`` of a chain (steps bottom first), dynamic links ``at(link, stamps)``."""
-    out: Rigid = (1.0 + 0.0j, 0.0j)
+    out = RIGID_IDENTITY
     for step in steps:
-        out = _compose(step.rigid if isinstance(step, _Static) else at(step, stamps), out)
+        out = compose_rigid(step.rigid if isinstance(step, _Static) else at(step, stamps), out)
     return out
-
-
-def _rigid(x: float, y: float, theta: float) -> Rigid:
-    return complex(math.cos(theta), math.sin(theta)), complex(x, y)
-
-
-def _compose(B2C: Rigid, A2B: Rigid) -> Rigid:
-    """``A2C = B2C @ A2B``: ``(q1 q2, q1 t2 + t1)``."""
-    q1, t1 = B2C
-    q2, t2 = A2B
-    return q1 * q2, q1 * t2 + t1
-
-
-def _invert(A2B: Rigid) -> Rigid:
-    """``B2A``: ``(conj q, -conj(q) t)``, the complex form of ``[R^T, -R^T t]``."""
-    q, t = A2B
-    qi = q.conjugate()
-    return qi, -(qi * t)

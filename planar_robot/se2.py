@@ -28,11 +28,12 @@ from numpy.typing import ArrayLike
 from planar_robot._typing import Array
 
 __all__ = [
-    'INTERPOLATIONS', 'NonPlanarRotationError', 'ORTHONORMAL_TOLERANCE', 'SERIES_BELOW',
-    'Segment', 'along_one', 'along_segments', 'check_pose', 'check_transform', 'compose', 'exp',
-    'interpolate', 'interpolate_one', 'invert', 'log', 'matrix_to_pose', 'planar_yaw',
-    'pose_to_matrix', 'quaternion_to_yaw', 'relative_pose', 'segment_one', 'segment_table',
-    'sinc', 'transform_points', 'wrap_angle', 'yaw_to_quaternion',
+    'INTERPOLATIONS', 'NonPlanarRotationError', 'ORTHONORMAL_TOLERANCE', 'RIGID_IDENTITY', 'Rigid',
+    'SERIES_BELOW',
+    'Segment', 'along_one', 'along_segments', 'check_pose', 'check_transform', 'compose',
+    'compose_rigid', 'exp', 'interpolate', 'invert', 'invert_rigid', 'log', 'matrix_to_pose',
+    'planar_yaw', 'pose_to_matrix', 'quaternion_to_yaw', 'relative_pose', 'rigid', 'segment_one',
+    'segment_table', 'sinc', 'transform_points', 'wrap_angle', 'yaw_to_quaternion',
 ]
 
 ORTHONORMAL_TOLERANCE = 1e-6
@@ -316,17 +317,6 @@ Segment = tuple[float, float, float, float, float, float, float]
 """One row of ``segment_table`` as Python floats: ``(x_a, y_a, th_a, dx, dy, d, sinc(d/2))``."""
 
 
-def interpolate_one(pose_a: tuple[float, float, float], pose_b: tuple[float, float, float],
-                    fraction: float, rule: str = 'arc') -> tuple[float, float, float]:
-    """``interpolate`` for one pair of poses as Python floats, with ``math`` (no numpy).
-
-    ``along_one(segment_one(pose_a, pose_b), fraction, rule)``: the same formulas and
-    branches as ``interpolate`` (the frame graph's one-stamp lookup runs these: numpy's
-    per-call overhead is most of the time at one stamp).
-    """
-    return along_one(segment_one(pose_a, pose_b), fraction, rule)
-
-
 def segment_one(pose_a: tuple[float, float, float],
                 pose_b: tuple[float, float, float]) -> Segment:
     """``segment_table`` of one pair of poses, on Python floats."""
@@ -360,6 +350,34 @@ def _sinc_one(u: float) -> float:
         u2 = u * u
         return 1.0 - u2 / 6.0 + u2 * u2 / 120.0
     return math.sin(u) / u
+
+
+Rigid = tuple[Any, Any]
+"""A rigid transform ``A2B`` as complex numbers ``(q, t)``: ``q = cos th + 1j sin th``,
+``t = x + 1j y``; a point ``p`` (complex) maps to ``q p + t``, the complex form of
+``[R t; 0 1]``. Python complex for one transform, ``(M,)`` complex arrays for M: one
+composition code for both (the frame graph's chains: a few multiplications instead of a 3x3
+matrix product per link and stamp)."""
+RIGID_IDENTITY: Rigid = (1.0 + 0.0j, 0.0j)
+
+
+def rigid(x: float, y: float, theta: float) -> Rigid:
+    """The ``Rigid`` of one pose (m, m, rad)."""
+    return complex(math.cos(theta), math.sin(theta)), complex(x, y)
+
+
+def compose_rigid(B2C: Rigid, A2B: Rigid) -> Rigid:
+    """``A2C = B2C @ A2B``: ``(q1 q2, q1 t2 + t1)``."""
+    q1, t1 = B2C
+    q2, t2 = A2B
+    return q1 * q2, q1 * t2 + t1
+
+
+def invert_rigid(A2B: Rigid) -> Rigid:
+    """``B2A``: ``(conj q, -conj(q) t)``, the complex form of ``[R^T, -R^T t]``."""
+    q, t = A2B
+    qi = q.conjugate()
+    return qi, -(qi * t)
 
 
 def transform_points(A2B: ArrayLike, points_A: ArrayLike, check: bool = True) -> Array:

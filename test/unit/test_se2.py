@@ -293,10 +293,24 @@ def test_exp_log_batches() -> None:
 
 @settings(max_examples=200)
 @given(poses, poses, st.floats(0.0, 1.0), st.sampled_from(['arc', 'linear']))
-def test_interpolate_one_is_interpolate(a: tuple, b: tuple, f: float, rule: str) -> None:
+def test_along_one_is_interpolate(a: tuple, b: tuple, f: float, rule: str) -> None:
     # The scalar twin (the frame graph's one-stamp path) against the array formula.
-    got = se2.interpolate_one(tuple(map(float, a)), tuple(map(float, b)), f, rule)
+    got = se2.along_one(se2.segment_one(tuple(map(float, a)), tuple(map(float, b))), f, rule)
     assert_allclose(got, se2.interpolate(a, b, f, rule), rtol=1e-15, atol=1e-13)
+
+
+@given(poses, poses)
+def test_rigid_composes_and_inverts_as_the_matrices(a: tuple, b: tuple) -> None:
+    def matrix(r: se2.Rigid) -> np.ndarray:
+        (q, t) = r
+        return np.array([[q.real, -q.imag, t.real], [q.imag, q.real, t.imag], [0, 0, 1]])
+
+    A, B = se2.rigid(*map(float, a)), se2.rigid(*map(float, b))
+    assert_allclose(matrix(A), se2.pose_to_matrix(*a), rtol=0, atol=1e-15)
+    assert_allclose(matrix(se2.compose_rigid(A, B)),
+                    se2.pose_to_matrix(*a) @ se2.pose_to_matrix(*b), rtol=0, atol=1e-9)
+    assert_allclose(matrix(se2.invert_rigid(A)), se2.invert(se2.pose_to_matrix(*a)),
+                    rtol=0, atol=1e-9)
 
 
 @given(poses, poses, st.sampled_from(['arc', 'linear']))
@@ -320,4 +334,4 @@ def test_interpolate_rule_is_checked() -> None:
     with pytest.raises(ValueError, match='rule must be one of'):
         se2.interpolate([0, 0, 0], [1, 0, 0], 0.5, 'cubic')
     with pytest.raises(ValueError, match='rule must be one of'):
-        se2.interpolate_one((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 0.5, 'cubic')
+        se2.along_one(se2.segment_one((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), 0.5, 'cubic')
