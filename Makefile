@@ -13,16 +13,12 @@ PYTEST_ARGS ?=
 # own, so workers never meet); the ones marked `realtime` (they measure rates or latency on the
 # wall clock) run after them, alone, so no other test takes their CPU. WORKERS=0: one process.
 # --dist loadgroup: the tests of an xdist_group (test_demo's, sharing one demo run) on one worker.
-# 4 workers on 2 cores: many tests wait on the wall clock (discovery, a node's start), and with 3
-# all of them waited at once often enough to leave 15 % of the CPU idle. Parallel part on this
-# 2-core machine, same tree, one after the other: 3 workers 175.7 s, 4 workers 158.6 s, 5
-# workers 146.5 s (the CPU then full: 1.97 cores), each run all passed; 4 keeps some headroom
-# for the tests' own timing on a loaded machine.
+# 4 workers on 2 cores: many tests wait on the wall clock (discovery, a node's start), so fewer
+# leave the CPU idle, and more leave no headroom for the tests' own timing (docs/performance.md).
 WORKERS ?= 4
 # The test runs start some 290 Python processes (nodes, tools) and five pytest processes.
 # With PYTHONDONTWRITEBYTECODE set in the environment, each of them compiles the package's
-# and the tests' modules again (pytest's collection alone: 5.4 s of CPU against 2.1 s with
-# cached bytecode). The test targets unset it: bytecode goes to the usual __pycache__
+# and the tests' modules again (docs/performance.md). The test targets unset it: bytecode goes to the usual __pycache__
 # folders (git-ignored), as a pip or colcon install of the package would have it. And one
 # OpenBLAS thread (unless set), as every tool of the package sets for itself (entry.py).
 PYTEST := env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=$${OPENBLAS_NUM_THREADS:-1} python -m pytest

@@ -168,13 +168,13 @@ def point_cloud(points: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud2
     layout (each cloud gets its own list): treat them as read-only. ``data`` is set as an
     ``array.array('B')``: the generated setter copies it at C speed in every mode, where it
     walks ``bytes`` element by element in Python under ``ROS_PYTHON_CHECK_FIELDS=1`` (and a
-    memoryview or a numpy array always): 0.4 us against 350 us for a 361-point cloud.
+    memoryview or a numpy array always), a thousand times slower (docs/performance.md).
     """
     if points.dtype.names is None or points.ndim != 1:
         raise ValueError('points must be a 1-D structured array (one named field per '
                          f'PointField), got dtype {points.dtype} and shape {points.shape}')
     msg = PointCloud2()
-    stamp = msg.header.stamp  # filled in place: a new Header and Time cost 1.5 us more
+    stamp = msg.header.stamp  # filled in place: cheaper than a new Header and Time
     stamp.sec, stamp.nanosec = divmod(int(stamp_ns), SECOND_NS)
     msg.header.frame_id = frame_id
     msg.height = 1
@@ -234,7 +234,7 @@ def occupancy_grid(values: NDArray[np.int8], resolution: float, origin: NDArray[
     ``stamp_ns``). ``data`` is set as an ``array.array('b')`` filled from the array's buffer:
     the generated setter takes it as it is when ``ROS_PYTHON_CHECK_FIELDS=1`` and copies it
     at C speed otherwise, where it walks a numpy array element by element in Python (and
-    refuses it, and ``bytes``, under the checks): 5 us against 6 ms for 10^5 cells.
+    refuses it, and ``bytes``, under the checks; docs/performance.md).
     """
     grid = np.asarray(values)
     if grid.dtype != np.int8 or grid.ndim != 2:

@@ -19,15 +19,18 @@ __all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'GENERATOR', 'MISSING_HINT', 'run_mai
 BLAS_THREADS = {'OPENBLAS_NUM_THREADS': '1'}
 """Set for each tool before it imports numpy, unless the environment sets them already. The
 nodes do numpy on small arrays, one process per node: numpy's OpenBLAS thread pool (a thread
-per core) gives them nothing, and starting it cost 0.13 s of CPU per process (``import numpy``
-0.30 -> 0.17 s, a ``diffdrive_sim`` import 0.53 -> 0.39 s, medians of 12 here)."""
+per core) gives them nothing and costs every process its start (docs/performance.md)."""
 
 GENERATOR = 'rosidl_generator_py.generate_py_impl'
 """The message code generator. ``rosidl_generator_py``'s ``__init__`` imports it when it can
-(with rosidl_parser, lark and empy: 0.04-0.06 s of CPU per process here, medians of 12) and
-goes on without it when it cannot (its ``except ImportError``, for installs without the
-generator's dependencies). A tool runs generated message code and never generates any:
-``run_main`` has it take that branch."""
+(with rosidl_parser, lark and empy) and goes on without it when it cannot (its ``except
+ImportError``, for installs without the generator's dependencies). A tool runs generated
+message code and never generates any: ``run_main`` has it take that branch.
+
+A workaround (docs/performance.md has its cost): rclpy's ``Node()`` reaches the generator
+through its type-description service, in every process. It goes, with
+``_import_without_generator``, once ``rosidl_generator_py`` imports ``generate_py_impl``
+lazily (docs/performance.md names the upstream threads)."""
 
 EXIT_MISSING = 2
 """Exit status of a tool that cannot start: a Python package it needs is missing."""

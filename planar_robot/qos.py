@@ -19,8 +19,8 @@ SENSOR = qos_profile_sensor_data
 
 STATE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                    history=HistoryPolicy.KEEP_LAST)
-"""Odometry and joint states: reliable, keep last 1000 (20 s at 50 Hz: on a clock 50x
-faster than real time, 0.4 s of wall time for a slow reader to catch up without a loss)."""
+"""Odometry and joint states: reliable, keep last 1000 (20 s at 50 Hz: on a clock many times
+faster than real time, a slow reader still catches up without a loss)."""
 
 COMMAND = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
@@ -41,7 +41,7 @@ TF = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
 """``/tf``: tf2's dynamic broadcaster and listener QoS (reliable, volatile) but keep last 1000
 instead of 100 (depth is no matching rule: tf2's nodes interoperate): on a clock 20x faster a
 50 Hz robot sends 1000 links a second, and a listener 0.1 s behind would lose samples (the
-arcs between the ones left are not the robot's: a map went from precision 1.0 to 0.61)."""
+arcs between the ones left are not the robot's: the survey's map loses its precision)."""
 
 TF_STATIC = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL,

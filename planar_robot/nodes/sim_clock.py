@@ -21,11 +21,10 @@ Paused (``paused:=true``, or ``~/set_paused``, ``std_srvs/SetBool``) it republis
 time every ``REPUBLISH`` s of wall time, so late joiners know it, and checks no more often
 than that; resumed, it goes on from there.
 
-It spins rclpy's EventsExecutor (``EXECUTOR``; ``PLANAR_ROBOT_EXECUTOR=single`` or an rclpy
-without it: the SingleThreadedExecutor): its timers are on the steady clock, and at 1000
-messages a second it costs 13 % of a core instead of 51 % (measured with ``/proc`` CPU
-times, nothing subscribed). Paused, ticking every ``REPUBLISH / 2`` s, it costs 1.5 %
-(46 % when it ticked at its running rate).
+It spins rclpy's EventsExecutor (``EXECUTOR``; the SingleThreadedExecutor where rclpy has
+none): its timers are on the steady clock, and it costs a fraction of the CPU the
+SingleThreadedExecutor's cycles do at a high rate; paused, it ticks every ``REPUBLISH / 2`` s,
+not at its running rate (``bench/bench_sim_clock.py``; docs/performance.md).
 """
 
 from __future__ import annotations
