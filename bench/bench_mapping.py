@@ -62,13 +62,13 @@ import rclpy  # noqa: E402
 
 from planar_robot import adapters  # noqa: E402
 from planar_robot.frames import FrameGraph  # noqa: E402
+from planar_robot.lab.map_score import score_map  # noqa: E402
 from planar_robot.nodes.scan_to_map import ScanToMap  # noqa: E402
 from planar_robot.occupancy import (  # noqa: E402
     MapConfig,
     OccupancyMap,
     logodds_to_occupancy,
     scan_rays,
-    score_map,
 )
 from planar_robot.room import Room, load_room  # noqa: E402
 from planar_robot.scan import angle_increment_for, beam_angles  # noqa: E402

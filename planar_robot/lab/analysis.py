@@ -11,7 +11,7 @@ go into the scenario's entry of ``report.json`` (``report.py`` renders the known
   was given, from the configured start pose; aligned on the first ``/wheel_cmd`` stamp) and
   the final pose against ``kinematics.simulate``;
 - ``map``: the last recorded ``/map`` against the room the laser saw (``laser_sim``'s
-  ``room_file``, default the installed ``data/room.yaml``): ``occupancy.score_map``'s
+  ``room_file``, default the installed ``data/room.yaml``): ``map_score.score_map``'s
   precision and recalls, ``recall_hits`` over the true hit points of every scan the map
   holds (``true_hit_points``: each beam ray-cast in the room from the laser's pose at its
   time, from the recorded frame links: the simulator's exact pose). Independent of the map
@@ -37,10 +37,11 @@ from planar_robot._typing import SECOND_NS, Array
 from planar_robot.frames import FrameError
 from planar_robot.lab import bagdata, plot_bag
 from planar_robot.lab.errors import DemoError, ScenarioError
+from planar_robot.lab.map_score import score_map
 from planar_robot.lab.run import Run
 from planar_robot.lab.scenario import Scenario, share_dir
 from planar_robot.laser import LaserSpec, cast_scan, measure
-from planar_robot.occupancy import MapConfig, OccupancyMap, config_from, scan_rays, score_map
+from planar_robot.occupancy import MapConfig, OccupancyMap, config_from, scan_rays
 from planar_robot.projection import beam_stamps, project_scan
 from planar_robot.room import Room, load_room
 from planar_robot.scan import beam_angles

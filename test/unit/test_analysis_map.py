@@ -14,7 +14,8 @@ from rosbags.typesys import Stores, get_typestore
 from planar_robot import kinematics
 from planar_robot.lab import analysis, bagdata
 from planar_robot.lab.errors import DemoError
-from planar_robot.occupancy import MapConfig, OccupancyMap, scan_rays, score_map
+from planar_robot.lab.map_score import score_map
+from planar_robot.occupancy import MapConfig, OccupancyMap, scan_rays
 from planar_robot.room import Room, box_segments, cast_rays
 from planar_robot.scan import beam_angles
 from planar_robot.se2 import pose_to_matrix, yaw_to_quaternion

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 
+from planar_robot.lab.map_score import score_map
 from planar_robot.occupancy import (
     MapConfig,
     MapConfigError,
@@ -16,7 +17,6 @@ from planar_robot.occupancy import (
     chain_cells,
     logodds_to_occupancy,
     scan_rays,
-    score_map,
 )
 from planar_robot.room import Room, box_segments
 from planar_robot.scan import angle_increment_for, beam_angles
