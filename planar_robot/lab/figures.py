@@ -386,7 +386,8 @@ def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
     fig.canvas.draw()
     fig.set_layout_engine('none')
     # Blitting: everything that stays is drawn once; each frame draws only what moves on
-    # a copy of it (about 10x faster than a full draw per frame, the same pixels).
+    # a copy of it, the same pixels. Ours and not matplotlib's FuncAnimation: saved with
+    # PillowWriter it draws the whole figure for every frame (bench/bench_figures.py).
     # (in the order a full draw takes them: by zorder, then as added)
     moving = sorted([*([trail_pts, scan] if clouds else []), trail, robot, heading],
                     key=lambda a: a.get_zorder()) + [ax.title]
