@@ -16,7 +16,8 @@ from mcap.writer import Writer
 
 from planar_robot.bag import metadata as meta
 from planar_robot.bag.errors import BagReadError, EmptyFileError
-from planar_robot.bag.reader import EMPTY_FILE, McapFile, bag_files, merge_topics
+from planar_robot.bag.mcap_file import EMPTY_FILE, McapFile
+from planar_robot.bag.reader import bag_files, merge_topics
 from planar_robot.bag.writer import COMPRESSIONS, PROFILE
 
 

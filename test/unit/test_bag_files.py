@@ -38,8 +38,9 @@ from zstandard import ZstdError
 from planar_robot.bag import qos_yaml
 from planar_robot.bag.errors import BagReadError, BagWriteError
 from planar_robot.bag.info_cli import main as info_main
+from planar_robot.bag.mcap_file import McapFile
 from planar_robot.bag.metadata import NO_TIME, read_metadata
-from planar_robot.bag.reader import BagReader, McapFile, read_all
+from planar_robot.bag.reader import BagReader, read_all
 from planar_robot.bag.repair import repair_bag
 from planar_robot.bag.repair_cli import main as repair_main
 from planar_robot.bag.writer import BagWriter, WriterOptions
@@ -478,7 +479,7 @@ def test_a_bug_is_raised_not_reported_as_damage(tmp_path: Path,
         raise KeyError('a bug')
 
     monkeypatch.setattr('mcap.reader.breakup_chunk', buggy)
-    monkeypatch.setattr('planar_robot.bag.reader.breakup_chunk', buggy)
+    monkeypatch.setattr('planar_robot.bag.mcap_file.breakup_chunk', buggy)
     with BagReader(tmp_path / 'bag') as bag:
         with pytest.raises(KeyError, match='a bug'):
             list(bag.messages())
