@@ -9,10 +9,10 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from planar_robot.actions import load_actions
+from planar_robot.domains import claim_domain_id
 from planar_robot.lab import bagdata
 from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, default_config_dir
-from planar_robot.processes import claim_domain_id
 from planar_robot.testing.reference import lab_pose_at
 
 FACTORS = (1.0, 10.0, 50.0)

@@ -17,7 +17,7 @@ LAYER_OF = {
                     CORE),
     **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live'], ROS),
     'nodes': NODES,
-    **dict.fromkeys(['bag', 'lab', 'testing', 'processes', 'entry'], TOOLS),
+    **dict.fromkeys(['bag', 'lab', 'testing', 'processes', 'domains', 'entry'], TOOLS),
 }
 """Each top-level module or subpackage of ``planar_robot`` -> its layer (DESIGN.md)."""
 NAMES = ('pure core', 'ROS layer', 'nodes', 'tools')
