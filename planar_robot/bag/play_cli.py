@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
+from pathlib import Path
 import signal
 import sys
 import time
@@ -28,7 +29,8 @@ def parser() -> argparse.ArgumentParser:
                     'record -s mcap`) with the recorded timing. A damaged bag is played as '
                     'far as it is readable; then what was lost is reported and the exit '
                     'status is 1.')
-    p.add_argument('bag', help='bag directory or .mcap file')
+    p.add_argument('bag', nargs='?', help='bag directory or .mcap file (before or after the '
+                                          'options)')
     p.add_argument('-r', '--rate', type=float, default=1.0, help='speed factor (default 1)')
     p.add_argument('-l', '--loop', action='store_true', help='play again and again')
     p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
@@ -48,6 +50,29 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                    help='wait up to S seconds until every played topic has a subscriber')
     return p
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    """``argv`` (without ``--ros-args``) parsed; the bag may come before or after the options.
+
+    ``--topics`` and ``--remap`` take one or more values, so a bag named after them is taken
+    as their last value (argparse's rule). Without a bag of its own, the bag is that last
+    value when it is one: a ``--remap`` value without ``:=``, or a ``--topics`` value that
+    is an existing file or directory (a topic list keeps at least one topic). Exits 2 with
+    the usage when there is no bag.
+    """
+    p = parser()
+    args = p.parse_args(argv)
+    if args.bag is None:
+        if args.remap and ':=' not in args.remap[-1]:
+            args.bag = args.remap.pop()
+        elif args.topics and len(args.topics) > 1 and Path(args.topics[-1]).exists():
+            args.bag = args.topics.pop()
+        else:
+            hint = (f' (the last --topics value, {args.topics[-1]!r}, is no file or directory)'
+                    if args.topics else '')
+            p.error(f'the following arguments are required: bag{hint}')
+    return args
 
 
 def _remaps(items: list[str]) -> dict[str, str]:
@@ -90,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if '--ros-args' in argv:
         i = argv.index('--ros-args')
         argv, ros_args = argv[:i], argv[i:]
-    args = parser().parse_args(argv)
+    args = parse_args(argv)
 
     from planar_robot.bag.errors import BagReadError
     from planar_robot.bag.player import Player, PlayOptions
