@@ -118,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
 
     from planar_robot.bag.errors import BagReadError
-    from planar_robot.bag.player import Player, PlayOptions
+    from planar_robot.bag.player import Player, PlayOptions, ack_warning
     from planar_robot.bag.reader import BagReader
 
     try:
@@ -174,8 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 time.sleep(0.01)
         known = len(bag.problems)
         stats = player.play(lambda: stop.requested)
-        if not stats.stopped and not player.wait_for_acks():
-            say('warning: some reliable subscribers did not acknowledge every message')
+        late = {} if stats.stopped else player.wait_for_acks()
+        if late:
+            say(f'warning: {ack_warning(late)}')
         say(f'played {stats.published} messages on {len(stats.per_topic)} topics'
             + (f', {stats.clock_messages} /clock' if options.clock else '')
             + (' (stopped)' if stats.stopped else ''))

@@ -45,6 +45,8 @@ new participant's initial announcements go unanswered it waits for a periodic an
 SETTLE_S = 0.1
 """How long the matched graph must stay unchanged before playing starts (see wait_for_matches)."""
 POLL_S = 0.005
+ACK_TIMEOUT_S = 2.0
+"""Default bound of the wait, after the last message, for the reliable subscribers' acks."""
 
 
 @dataclass
@@ -232,20 +234,30 @@ class Player:
                 return view
             time.sleep(POLL_S)
 
-    def wait_for_acks(self, timeout: float = 2.0) -> bool:
+    def wait_for_acks(self, timeout: float = ACK_TIMEOUT_S) -> dict[str, list[str]]:
         """Wait up to ``timeout`` s until every reliable subscriber has acknowledged all.
 
         Exiting right after the last publish would otherwise lose the samples still in
-        flight to reliable readers. True when everything was acknowledged in time.
+        flight to reliable readers. Returns the played topics not acknowledged in time, each
+        with the reliable subscribers the graph shows on it (full node names; DDS does not
+        say which of them is behind): empty when everything was acknowledged.
         """
         from rclpy.duration import Duration
 
         deadline = time.monotonic() + timeout
-        done = True
-        for pub in self.publishers.values():
+        late: dict[str, list[str]] = {}
+        for name, pub in self.publishers.items():
             left = max(0.0, deadline - time.monotonic())
-            done &= pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
-        return done
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                late[name] = self._reliable_subscribers(pub.topic_name)
+        return late
+
+    def _reliable_subscribers(self, topic: str) -> list[str]:
+        """Full names of the nodes with a reliable subscription to ``topic``, once each."""
+        names = (f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                 for info in self.node.get_subscriptions_info_by_topic(topic)
+                 if info.qos_profile.reliability == ReliabilityPolicy.RELIABLE)
+        return list(dict.fromkeys(names))
 
     def close(self) -> None:
         """Destroy the publishers (the node stays the caller's)."""
@@ -304,6 +316,14 @@ class Player:
                 message = ahead.get()
             if clock_period:
                 self._publish_clock(bag_time(time.perf_counter_ns()), stats)
+
+
+def ack_warning(late: dict[str, list[str]], timeout: float = ACK_TIMEOUT_S) -> str:
+    """The line for ``Player.wait_for_acks``'s topics: which topics, which subscribers."""
+    topics = '; '.join(f'{topic} (reliable subscribers: {", ".join(subs) or "none shown"})'
+                       for topic, subs in sorted(late.items()))
+    return (f'some reliable subscribers did not acknowledge every message within '
+            f'{timeout:g} s: {topics}')
 
 
 class _ReadAhead:
