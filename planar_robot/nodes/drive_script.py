@@ -7,7 +7,9 @@ this node itself: ROS parameters cannot hold a list of rows, so do not pass it a
 ``--params-file``.
 
 Once ``wheel_cmd`` has ``min_subscribers`` subscribers (and the radius is known, see below)
-it picks one start time ``t0 = now + start_delay`` (node clock), logs ``t0_ns=<ns>``, and
+it picks one start time ``t0 = now + start_delay`` (node clock; or ``start_at``, when set
+and still at least ``lead_time`` ahead: drivers given one ``start_at`` start on one stamp,
+as ``lab.launch.py`` starts several robots), logs ``t0_ns=<ns>``, and
 publishes ``sensor_msgs/JointState`` on ``wheel_cmd`` (QoS COMMAND): action i is stamped
 from ``t0 + sum of earlier durations`` and streamed every ``1 / stream_rate`` s within its
 interval (keep that shorter than the simulator's ``cmd_timeout``), then one zero command is
@@ -93,6 +95,9 @@ class DriveScript(Node):
         self.start_delay = declare(self, 'start_delay', 0.5,
                                    'from ready to the first action (s)', read_only=True,
                                    min_value=0.0, max_value=3600.0)
+        self.start_at = declare(self, 'start_at', 0.0,
+                                'the first action at this time of the node clock (s; 0: '
+                                'start_delay after ready)', read_only=True, min_value=0.0)
         self.lead = declare(self, 'lead_time', 0.5,
                             "send each command this long before its stamp (s); below the "
                             "simulator's look_ahead", read_only=True, min_value=0.0,
@@ -179,7 +184,17 @@ class DriveScript(Node):
             return
         if self._pub.get_subscription_count() < self.min_subscribers:
             return
-        t0 = self.get_clock().now().nanoseconds + round(self.start_delay * SECOND_NS)
+        now = self.get_clock().now().nanoseconds
+        t0 = now + round(self.start_delay * SECOND_NS)
+        if self.start_at:
+            start_ns = round(self.start_at * SECOND_NS)
+            if now + self.lead_ns <= start_ns:
+                t0 = start_ns
+            else:
+                self.get_logger().warning(
+                    f'start_at {self.start_at!r} s is less than lead_time ahead of now '
+                    f'({now / SECOND_NS:.3f} s) when ready: starting start_delay from now '
+                    'instead, out of step with drivers given the same start_at')
         self._stamps, self._speeds = command_schedule(self.actions, t0, self.period_ns)
         self._joint_speeds = self._speeds / self.radius
         self.get_logger().info(

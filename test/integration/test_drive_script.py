@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 import re
 import subprocess
+import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
@@ -177,3 +178,38 @@ def test_bad_parameter_exits_2_naming_it(ros_env: dict[str, str]) -> None:
     status, output = run_to_exit(ros_env, '-p', 'stream_rate:=0.0')
     assert status == 2, output
     assert "error: parameter 'stream_rate'" in output
+
+
+def test_drivers_given_one_start_at_start_on_one_stamp(spawn: Any, node: Any, spin: Any,
+                                                       tmp_path: Path) -> None:
+    """Two drivers started one after the other (as launch starts robots): one first stamp."""
+    path = tmp_path / 'actions.yaml'
+    path.write_text('actions: [[0.2, 0.1, 0.3]]\n')
+    start_at = math.ceil(time.time()) + 2 * STARTUP / 3  # a whole second: exact in ns
+    commands = {ns: collect(node, JointState, f'{ns}/wheel_cmd', COMMAND)
+                for ns in ('/robot1', '/robot2')}
+    drivers = []
+    for ns in commands:
+        drivers.append(spawn('drive_script', namespace=ns, params={
+            'actions_file': str(path), 'start_at': float(start_at)}))
+        wait_for(lambda d=drivers[-1]: 'waiting for' in d.output, STARTUP, spin=spin)
+    wait_for(lambda: all(d.popen.poll() is not None for d in drivers), 2 * STARTUP, spin=spin)
+    assert [d.popen.returncode for d in drivers] == [0, 0], [d.output for d in drivers]
+    assert [t0_of(d.output) for d in drivers] == [int(start_at) * S] * 2
+    firsts = [adapters.stamp_to_ns(c[0].header.stamp) for c in commands.values()]
+    assert firsts == [int(start_at) * S] * 2
+    assert all('start_at' not in d.output for d in drivers)  # no warning
+
+
+def test_a_start_at_already_past_starts_start_delay_from_ready(ros_env: dict[str, str],
+                                                                node: Any,
+                                                                tmp_path: Path) -> None:
+    path = tmp_path / 'actions.yaml'
+    path.write_text('actions: [[0.2, 0.1, 0.2]]\n')
+    collect(node, JointState, 'wheel_cmd', COMMAND)  # the subscriber it waits for
+    before = time.time_ns()
+    status, output = run_to_exit(ros_env, '-p', 'start_at:=1.0', '-p', 'start_delay:=0.25',
+                                 '-p', f'actions_file:={path}')
+    assert status == 0, output
+    assert 'start_at 1.0 s is less than lead_time ahead of now' in output, output
+    assert t0_of(output) > before + S // 4
