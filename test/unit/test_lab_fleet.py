@@ -133,3 +133,44 @@ def test_launch_file_starts_n_namespaced_robots(tmp_path: Path) -> None:
     # A scenario without a driver needs no folder.
     sensing = launch.plan(ROOT, 'sensing', robots=2)
     assert {s['namespace'] for s in sensing} == {'/robot1', '/robot2'}
+
+
+def test_launch_file_starts_every_robots_driver_on_one_stamp(tmp_path: Path) -> None:
+    launch = _launch_module()
+    steps = launch.plan(ROOT, 'survey', robots=2, work_dir=tmp_path, now=lambda: 1000.25)
+    drivers = [s['parameters'][0] for s in steps if s['role'] == 'driver']
+    # 10 processes: 3 + 1 s each after 1000.25 s, up to the next whole second.
+    assert len(steps) == 10 and launch.fleet_start_at(1000.25, 10) == 1014.0
+    assert [d['start_at'] for d in drivers] == [1014.0, 1014.0]
+    later = launch.plan(ROOT, 'survey', robots=2, work_dir=tmp_path, now=lambda: 1000.25,
+                        start_after=30.0)
+    assert [s['parameters'][0]['start_at'] for s in later if s['role'] == 'driver'] == [
+        1031.0, 1031.0]
+    with pytest.raises(ValueError, match='start_after must be a number of seconds >= 0'):
+        launch.plan(ROOT, 'survey', robots=2, work_dir=tmp_path, start_after=-1.0)
+    assert not any('start_at' in s['parameters'][0] for s in steps if s['role'] == 'node')
+    alone = launch.plan(ROOT, 'survey', now=lambda: 1000.25)
+    assert all('start_at' not in str(p) for s in alone for p in s['parameters'])
+
+
+@pytest.mark.parametrize(('scenario', 'robots', 'actions_file', 'error'), [
+    ('locomotion', 9, '', r'robots must be an integer in 1\.\.8, got 9'),  # before a folder
+    ('locomotion', 0, '', r'robots must be an integer in 1\.\.8, got 0'),
+    ('locomotion', 2, '/no/such/actions.yaml', r'/no/such/actions\.yaml'),
+    ('sensing', 2, '', None),  # nothing drives: nothing to mirror
+    ('locomotion', 1, '', None),  # one robot drives the scenario's own actions
+])
+def test_launch_file_makes_no_folder_it_does_not_need(scenario: str, robots: int,
+                                                      actions_file: str,
+                                                      error: str | None) -> None:
+    launch = _launch_module()
+
+    def work_dir() -> Path:
+        raise AssertionError('a folder was made')
+
+    if error is None:
+        assert launch.plan(ROOT, scenario, robots=robots, work_dir=work_dir)
+    else:
+        with pytest.raises(ValueError, match=error):
+            launch.plan(ROOT, scenario, robots=robots, actions_file=actions_file,
+                        work_dir=work_dir)

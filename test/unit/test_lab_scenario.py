@@ -102,9 +102,16 @@ def test_node_params_robot_file_then_the_scenario() -> None:
 def test_launch_file_runs_what_the_config_says(name: str) -> None:
     launch, raw = _launch_module(), _section(name)
     steps = launch.plan(ROOT, name, record=True, bag='/tmp/b')
+    # The recorder without a pseudo-terminal: its progress is plain lines, not one line
+    # rewritten in place (launch would gather every rewrite into one line of its log).
     assert steps[0] == {'executable': 'bag_record', 'namespace': '', 'parameters': [],
-                        'arguments': ['-o', '/tmp/b']}
+                        'arguments': ['-o', '/tmp/b'], 'role': 'recorder',
+                        'emulate_tty': False}
     assert {step['namespace'] for step in steps} == {''}
+    assert all(step['emulate_tty'] for step in steps[1:])
+    assert [step['role'] for step in steps[1:]] == (
+        ['node'] * len(raw['nodes']) + (['driver'] if raw['driver'] else []))
+    assert launch.end_after(ROOT, name) == (raw['settle'] if raw['driver'] else None)
     names = [s['executable'] for s in steps[1:]]
     assert names == raw['nodes'] + ([raw['driver']] if raw['driver'] else [])
     files = [str(CONFIG / 'robot.yaml'), str(CONFIG / f'{name}.yaml')]
