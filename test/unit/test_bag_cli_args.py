@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import pytest
 
 from planar_robot.bag import play_cli
+from planar_robot.bag.status import StatusLine
 
 
 @pytest.fixture
@@ -47,3 +49,28 @@ def test_bag_play_without_a_bag_is_a_usage_error(bag: str,
     with pytest.raises(SystemExit) as exc:
         play_cli.parse_args(['--topics', bag])  # one value: a topic, not the bag
     assert exc.value.code == 2
+
+
+class _Stream(io.StringIO):
+    def __init__(self, tty: bool) -> None:
+        super().__init__()
+        self.tty = tty
+
+    def isatty(self) -> bool:
+        return self.tty
+
+
+@pytest.mark.parametrize('tty', [True, False])
+def test_bag_record_progress_is_rewritten_in_place_on_a_terminal_only(tty: bool) -> None:
+    """On anything but a terminal (a pipe, a file, launch without emulate_tty): plain lines."""
+    stream = _Stream(tty)
+    status = StatusLine(stream, period=5.0, tty_period=0.2)
+    for i in range(3):
+        status.show(f'recording: {i} msgs', force=True)
+    status.end()
+    if tty:
+        assert stream.getvalue() == ('\rrecording: 0 msgs\rrecording: 1 msgs'
+                                     '\rrecording: 2 msgs\n')
+    else:
+        assert stream.getvalue() == 'recording: 0 msgs\nrecording: 1 msgs\nrecording: 2 msgs\n'
+    assert status.period == (0.2 if tty else 5.0)
