@@ -32,7 +32,7 @@ PYTEST := env -u PYTHONDONTWRITEBYTECODE OPENBLAS_NUM_THREADS=$${OPENBLAS_NUM_TH
 help:
 	@echo 'make demo    run the lab end to end (bags, figures, report under runs/)'
 	@echo 'make test    set up, lint, run every test'
-	@echo 'make setup   create .venv, install pinned requirements, build tf2_msgs if missing, colcon-build the package'
+	@echo 'make setup   create .venv, install pinned requirements, build tf2_msgs if missing or outdated, colcon-build the package'
 	@echo 'make bench   run the benchmarks in bench/ (figures printed, nothing asserted)'
 	@echo 'make reliability  the long reliability suite'
 

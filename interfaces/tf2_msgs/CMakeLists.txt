@@ -23,5 +23,34 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TFMessage.msg"
   DEPENDENCIES geometry_msgs)
 
+# Installed with a RUNPATH relative to where each file lands ($ORIGIN), so the libraries and
+# the Python extensions load whatever LD_LIBRARY_PATH the process has (a process started from
+# another environment's ROS tools keeps that one's): the libraries find their siblings in lib/,
+# the extensions in <python dir>/tf2_msgs find lib/ up from there.
+file(RELATIVE_PATH _ext2lib "${CMAKE_INSTALL_PREFIX}/${PYTHON_INSTALL_DIR}/${PROJECT_NAME}"
+  "${CMAKE_INSTALL_PREFIX}/lib")
+get_property(_built DIRECTORY PROPERTY BUILDSYSTEM_TARGETS)
+foreach(_target IN LISTS _built)
+  get_target_property(_type ${_target} TYPE)
+  if(_type STREQUAL "MODULE_LIBRARY")
+    set_target_properties(${_target} PROPERTIES INSTALL_RPATH "$ORIGIN/${_ext2lib}")
+  elseif(_type STREQUAL "SHARED_LIBRARY")
+    set_target_properties(${_target} PROPERTIES INSTALL_RPATH "$ORIGIN")
+  endif()
+endforeach()
+
+# The rmw loads a message's C type support library by its bare name (dlopen), which finds it
+# on LD_LIBRARY_PATH or already loaded: the extension rclpy imports (<pkg>_s__rosidl_typesupport_c)
+# needs them, so that importing it loads them through the RUNPATH above.
+set(_ext "${PROJECT_NAME}_s__rosidl_typesupport_c")
+foreach(_impl rosidl_typesupport_fastrtps_c rosidl_typesupport_introspection_c)
+  if(TARGET ${_ext} AND TARGET ${PROJECT_NAME}__${_impl})
+    target_link_libraries(${_ext} PRIVATE ${PROJECT_NAME}__${_impl})
+  endif()
+endforeach()
+if(TARGET ${_ext})
+  target_link_options(${_ext} PRIVATE "LINKER:--no-as-needed")
+endif()
+
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()
