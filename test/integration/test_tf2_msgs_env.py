@@ -51,7 +51,7 @@ def foreign_env(ros_env: dict[str, str], tmp_path: Path) -> dict[str, str]:
             '_ROS_WHEELS_BOOTSTRAP_COMPLETE': '1'}
 
 
-PUBLISHER = '''
+PUBLISHER = """
 import rclpy
 from tf2_msgs.msg import TFMessage
 rclpy.init()
@@ -60,7 +60,7 @@ node.create_publisher(TFMessage, '/tf', 10)
 print('publisher created')
 node.destroy_node()
 rclpy.shutdown()
-'''
+"""
 
 
 def test_a_tf_message_publisher_is_created(foreign_env: dict[str, str]) -> None:
