@@ -229,7 +229,7 @@ class LaserSim(Node):
                        'grid restarts, waiting scans and dynamic links are dropped')
             self.grid.reset()
             self._pending.clear()
-            self.graph.clear(keep_static=True)  # the mount stays
+            self.frames.clear()  # the mount stays
         if not self.grid.started:
             if not self._connected(now):
                 return

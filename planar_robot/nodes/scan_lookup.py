@@ -10,7 +10,9 @@ that can never be looked up (bad fields, older than every sample of the chain) i
 once. Every scan looked up goes to the node's handler with its transforms (``ScanFrames``);
 a handler refusing it raises ``BadScan`` (dropped the same way, with its reason). A clock
 jumping back (a /clock reset, a looping bag's clock) or changing source clears the dynamic
-links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept).
+links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept); a ``/tf``
+message or a scan that DDS received before the jump but the executor takes after it is
+dropped too (``FrameListener.received_before_clear``): it is of the old time line.
 ``subscribe()`` makes the node's ``scan`` subscription (SENSOR QoS, its depth raised to
 ``queue_size``: a node that falls behind a fast clock holds that many scans instead of losing
 all but 5) and logs each change of its matched publishers (``/scan: 1 publisher matched``):
@@ -26,9 +28,9 @@ frame id is used as it comes), all read-only.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from rclpy.clock import ClockChange, JumpThreshold, TimeJump
@@ -166,7 +168,7 @@ class ScanLookup:
         qos = QoSProfile(history=SENSOR.history, depth=max(SENSOR.depth, self.params.queue_size),
                          reliability=SENSOR.reliability, durability=SENSOR.durability)
         sub = self._node.create_subscription(
-            LaserScan, topic, self.add, qos,
+            LaserScan, topic, self._on_scan, qos,
             event_callbacks=SubscriptionEventCallbacks(matched=matched))
         return sub
 
@@ -191,9 +193,20 @@ class ScanLookup:
         """Scans waiting for their transforms."""
         return len(self._pending)
 
-    def add(self, msg: LaserScan) -> None:
-        """Queue the scan and try everything pending (the ``scan`` subscription's callback)."""
-        self._pending.append(_Pending(msg, self._node.get_clock().now().nanoseconds))
+    def _on_scan(self, msg: LaserScan, info: Mapping[str, Any]) -> None:
+        self.add(msg, info)
+
+    def add(self, msg: LaserScan, info: Mapping[str, Any] | None = None) -> None:
+        """Queue the scan and try everything pending (the ``scan`` subscription's callback).
+
+        ``info``: the scan's ``MessageInfo``; one received before the last clock jump is
+        dropped.
+        """
+        item = _Pending(msg, self._node.get_clock().now().nanoseconds)
+        if info is not None and self.frames.received_before_clear(info):
+            self._drop(item, 'before the jump', 'received before the clock jumped')
+            return
+        self._pending.append(item)
         if len(self._pending) > self.params.queue_size:
             old = self._pending.popleft()
             self._drop(old, 'queue full', f'the queue is full ({self.params.queue_size} scans '

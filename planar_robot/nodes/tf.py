@@ -6,11 +6,20 @@ library): ``FrameBroadcaster`` (``/tf``, reliable, keep last 100), ``StaticFrame
 tf2's static broadcaster keeps them, so a late joiner gets them all) and ``FrameListener``
 (both topics into a ``FrameGraph``). Topic names are absolute, as tf2 uses them, and
 remappable (``--ros-args -r /tf:=/robot1/tf``).
+
+A clock jump clears the listener (``clear()``) while ``/tf`` messages of the old time line
+may be in the reader's queue, received but not taken yet: tf2_ros' Buffer then stores them
+in the cleared buffer. Here a ``/tf`` message whose DDS reception time (``MessageInfo``,
+system clock) precedes the last ``clear()`` is dropped, and ``received_before_clear`` lets
+the node drop its other inputs (scans) the same way. A sample of the new time line that was
+received before the node saw the jump goes too: the next ones take its place.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
+import time
+from typing import Any
 
 from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
@@ -62,6 +71,7 @@ class FrameListener:
     empty or self-referencing id) with a throttled warning; a 3D one (a wheel turning on its
     axle: its rotation is not about z) once per link, at info level, since the graph is planar.
     A sample older than the link's history restarts it (a looping bag, a /clock reset).
+    A ``/tf`` message received before the last ``clear()`` is dropped (``stale`` counts them).
     """
 
     def __init__(self, node: Node, graph: FrameGraph, *,
@@ -72,9 +82,12 @@ class FrameListener:
         self._on_update = on_update
         self._warn = ThrottledWarnings(node.get_logger())
         self._not_planar: set[tuple[str, str]] = set()
-        """The latest static link per child frame (re-added by ``clear``)."""
+        self._cleared_ns = 0
+        """System time of the last ``clear()``, ns (the clock of DDS reception times)."""
+        self.stale = 0
+        """``/tf`` messages dropped as received before a ``clear()``."""
         self._subs = [
-            node.create_subscription(TFMessage, topic, lambda m: self._on_tf(m, False), TF),
+            node.create_subscription(TFMessage, topic, self._on_dynamic, TF),
             node.create_subscription(TFMessage, static_topic, lambda m: self._on_tf(m, True),
                                      TF_STATIC_LISTENER),
         ]
@@ -85,6 +98,23 @@ class FrameListener:
         For a clock that jumped back: the history is from another time line.
         """
         self.graph.clear(keep_static=True)
+        self._cleared_ns = time.time_ns()
+
+    def received_before_clear(self, info: Mapping[str, Any]) -> bool:
+        """Whether a message with ``info`` (rclpy's ``MessageInfo``) came before the last clear.
+
+        Its ``received_timestamp`` is the DDS reception time on the system clock; an rmw that
+        gives none (0) cannot tell, and the message is kept.
+        """
+        return 0 < info['received_timestamp'] < self._cleared_ns
+
+    def _on_dynamic(self, msg: TFMessage, info: Mapping[str, Any]) -> None:
+        if self.received_before_clear(info):
+            self.stale += 1
+            self._node.get_logger().debug(
+                f'dropped a /tf message received before the clock jumped ({self.stale} so far)')
+            return
+        self._on_tf(msg, False)
 
     def _on_tf(self, msg: TFMessage, static: bool) -> None:
         for link in msg.transforms:
