@@ -106,24 +106,31 @@ class ThrottledWarnings:
 
     Kinds are input and problem (``wheel_cmd:StaleCommandError``), so a flood of one kind
     does not hide another. Wall time (monotonic): a paused /clock cannot mute them.
+    ``warn=False`` logs at info level, for what is normal in the moment (a node's start),
+    throttled apart: info lines of a kind never hold back its first warning.
     """
 
     def __init__(self, logger: Any, period: float = THROTTLE) -> None:
         self._logger = logger
         self._period = period
-        self._last: dict[str, float] = {}
-        self._held: dict[str, int] = {}
+        self._last: dict[tuple[str, bool], float] = {}
+        self._held: dict[tuple[str, bool], int] = {}
 
-    def __call__(self, kind: str, text: str) -> None:
+    def __call__(self, kind: str, text: str, *, warn: bool = True) -> None:
         """Log ``text`` as a warning unless one of ``kind`` was logged within the period."""
         now = time.monotonic()
-        if now - self._last.get(kind, -math.inf) < self._period:
-            self._held[kind] = self._held.get(kind, 0) + 1
+        key = (kind, warn)
+        if now - self._last.get(key, -math.inf) < self._period:
+            self._held[key] = self._held.get(key, 0) + 1
             return
-        self._last[kind] = now
-        held = self._held.pop(kind, 0)
-        self._logger.warning(text + (f' ({held} more like it since the last one)' if held
-                                     else ''))
+        self._last[key] = now
+        held = self._held.pop(key, 0)
+        text += f' ({held} more like it since the last one)' if held else ''
+        # Two calls: rclpy's logger refuses two severities from one line of code.
+        if warn:
+            self._logger.warning(text)
+        else:
+            self._logger.info(text)
 
 
 def declare(node: Node, name: str, default: Any, description: str, *,

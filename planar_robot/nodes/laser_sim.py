@@ -14,7 +14,8 @@ Scheduling, all on the node clock (``use_sim_time`` works):
 - A timer at ``scan_rate`` issues scans stamped on a grid of ``1 / scan_rate`` from the first
   (``laser.ScanGrid``): the stamps do not follow the timer's jitter. The grid starts at the
   first tick at which the chain ``global_frame <- frame_id`` exists (until then, a throttled
-  warning names what is missing once ``wait_timeout`` has passed).
+  line names what is missing once ``wait_timeout`` has passed: at info level until the
+  chain has first existed, as at a start; a warning when it is gone after a clock jump).
 - A scan stamped T can only be cast once the chain covers its last beam,
   ``T + (beams - 1) * time_increment``: it waits in a queue (``queue_size`` at most), tried
   again whenever frame links arrive and at each tick, and is published as soon as it can be
@@ -193,6 +194,7 @@ class LaserSim(Node):
         self._pending: deque[_Pending] = deque()
         self._dropped = 0
         self._warn = ThrottledWarnings(self.get_logger())
+        self._chain_started = False
         self._started_ns = self._now_ns()
 
         self._scan_pub = self.create_publisher(LaserScan, 'scan', SENSOR)
@@ -240,6 +242,7 @@ class LaserSim(Node):
             span = self.graph.time_range(self.base_frame)
             first = now if span is None else max(span[0], now - self.wait_ns)
             self.grid.start(-(-first // period) * period)
+            self._chain_started = True
         due, skipped = self.grid.due(now, self.queue_size)
         if skipped:
             self._warn('skipped', f'the clock leapt {skipped} scan periods ahead: those '
@@ -262,7 +265,7 @@ class LaserSim(Node):
         except FrameError as exc:
             if now - self._started_ns >= self.wait_ns:
                 self._warn('no chain', f'no scans yet: no transform {self.global_frame!r} <- '
-                           f'{self.frame_id!r}: {exc}')
+                           f'{self.frame_id!r}: {exc}', warn=self._chain_started)
             return False
         return True
 

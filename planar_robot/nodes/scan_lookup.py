@@ -7,8 +7,11 @@ time_increment``) when ``time_increment`` != 0. A scan whose chain is not covere
 a bounded queue, retried whenever a frame arrives and on a timer, for up to ``wait_timeout``
 s (node clock); then it is dropped with a throttled warning naming the missing link. A scan
 that can never be looked up (bad fields, older than every sample of the chain) is dropped at
-once. Every scan looked up goes to the node's handler with its transforms (``ScanFrames``);
-a handler refusing it raises ``BadScan`` (dropped the same way, with its reason). A clock
+once. Until the chain has started (the first scan looked up), drops for want of frames (no
+transform yet, older than every sample, the queue full) are a node's normal start, logged
+at info level; after it, and for bad scans always, at warning level. Every scan looked up
+goes to the node's handler with its transforms (``ScanFrames``); a handler refusing it
+raises ``BadScan`` (dropped the same way, with its reason). A clock
 jumping back (a /clock reset, a looping bag's clock) or changing source clears the dynamic
 links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept); a ``/tf``
 message or a scan that DDS received before the jump but the executor takes after it is
@@ -49,8 +52,8 @@ from planar_robot.nodes.tf import FrameListener
 from planar_robot.projection import beam_stamps
 from planar_robot.qos import SENSOR
 
-__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames', 'ScanLookup',
-           'declare_lookup_parameters']
+__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'OlderThanChain',
+           'ScanFrames', 'ScanLookup', 'declare_lookup_parameters']
 
 RETRY_PERIOD = 0.05
 MATCHED = '{topic}: {count} publisher{s} matched'
@@ -60,6 +63,10 @@ MATCHED = '{topic}: {count} publisher{s} matched'
 
 class BadScan(ValueError):
     """A scan that can never be used; the message says why (it ends the log line)."""
+
+
+class OlderThanChain(BadScan):
+    """A scan stamped before every sample of its chain (at a start: the frames came later)."""
 
 
 @dataclass(frozen=True)
@@ -149,6 +156,8 @@ class ScanLookup:
         self._handle = handle
         self._pending: deque[_Pending] = deque()
         self._dropped = 0
+        self._started = False
+        """Whether a scan has been looked up (the chain has started): drops warn from then on."""
         self._warn = ThrottledWarnings(node.get_logger())
         self.frames = FrameListener(node, self.graph, on_update=self.process)
         self._timer = node.create_timer(RETRY_PERIOD, self.process)
@@ -204,13 +213,14 @@ class ScanLookup:
         """
         item = _Pending(msg, self._node.get_clock().now().nanoseconds)
         if info is not None and self.frames.received_before_clear(info):
-            self._drop(item, 'before the jump', 'received before the clock jumped')
+            self._drop(item, 'before the jump', 'received before the clock jumped',
+                       transient=True)
             return
         self._pending.append(item)
         if len(self._pending) > self.params.queue_size:
             old = self._pending.popleft()
             self._drop(old, 'queue full', f'the queue is full ({self.params.queue_size} scans '
-                       f'waiting); last error: {old.error or "none"}')
+                       f'waiting); last error: {old.error or "none"}', transient=True)
         self.process()
 
     def process(self) -> None:
@@ -221,6 +231,9 @@ class ScanLookup:
         for item in self._pending:
             try:
                 frames = self.lookup(item.msg)
+            except OlderThanChain as exc:
+                self._drop(item, 'too old', str(exc), transient=True)
+                continue
             except BadScan as exc:
                 self._drop(item, 'bad', str(exc))
                 continue
@@ -229,10 +242,11 @@ class ScanLookup:
                 if now - item.received_ns >= wait_ns:
                     self._drop(item, 'no transform', f'no transform '
                                f'{self.params.global_frame!r} <- {self.frame_of(item.msg)!r} '
-                               f'after {wait_ns / SECOND_NS:g} s: {exc}')
+                               f'after {wait_ns / SECOND_NS:g} s: {exc}', transient=True)
                 else:
                     waiting.append(item)
                 continue
+            self._started = True
             try:
                 self._handle(item.msg, frames)
             except BadScan as exc:
@@ -255,7 +269,7 @@ class ScanLookup:
         except ExtrapolationError as exc:
             span = self.graph.time_range(exc.child)
             if span is not None and int(np.min(stamps)) < span[0]:
-                raise BadScan(f'older than every sample of the chain: {exc}') from None
+                raise OlderThanChain(f'older than every sample of the chain: {exc}') from None
             raise
         except FrameError:
             raise
@@ -276,8 +290,10 @@ class ScanLookup:
         self.frames.clear()
         self._pending.clear()
 
-    def _drop(self, item: _Pending, kind: str, reason: str) -> None:
+    def _drop(self, item: _Pending, kind: str, reason: str, *, transient: bool = False) -> None:
+        """Count and log a dropped scan; ``transient`` ones at info level until the start."""
         self._dropped += 1
         stamp = adapters.stamp_to_ns(item.msg.header.stamp) / SECOND_NS
         self._warn(kind, f'dropped the scan stamped {stamp:.3f} s '
-                   f'({self._dropped} dropped so far): {reason}')
+                   f'({self._dropped} dropped so far): {reason}',
+                   warn=self._started or not transient)

@@ -238,9 +238,45 @@ def test_the_mount_reaches_a_late_joiner(spawn: Any, node: Any, spin: Any) -> No
     parent, child, _, pose = adapters.transform_to_pose(links[0])
     assert (parent, child) == ('chassis', 'lidar')
     assert_allclose(pose, [0.25, -0.1, 3.0], atol=1e-12)
-    # No robot yet: no scans, and a warning that says what is missing.
+    # No robot yet: no scans, and a line that says what is missing (info: a start).
     wait_for(lambda: 'no scans yet' in proc.output, STARTUP, spin=spin)
-    assert "no transform 'odom' <- 'lidar': unknown frame 'odom'" in proc.output
+    line = next(line for line in proc.output.splitlines() if 'no scans yet' in line)
+    assert line.startswith('[INFO]')
+    assert "no transform 'odom' <- 'lidar': unknown frame 'odom'" in line
+
+
+def test_no_scans_after_a_jump_back_is_a_warning(spawn: Any, node: Any, spin: Any) -> None:
+    """The chain existed, the clock jumps back, no frames come: no longer a start."""
+    scans = collect(node, LaserScan, 'scan', SENSOR)
+    clock_pub = node.create_publisher(Clock, '/clock', 10)
+    proc = spawn('laser_sim', '--ros-args', '-p', 'use_sim_time:=true',
+                 '-p', 'time_increment:=0.0', '-p', 'wait_timeout:=0.3')
+    frames_pub, _ = frame_publishers(node)
+    wait_for(lambda: frames_pub.get_subscription_count() > 0
+             and clock_pub.get_subscription_count() > 0, STARTUP, spin=spin)
+    pose = np.array(compose(ROOM2ODOM, START_IN_ROOM))
+    sim = [1000 * S]
+    frames = [True]
+
+    def tick() -> None:  # 5 ms of simulated time per 5 ms of wall time
+        sim[0] += 5_000_000
+        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim[0])))
+        if frames[0] and sim[0] % 20_000_000 == 0:
+            frames_pub.publish(tf_of(adapters.pose_to_transform(pose, 'odom', 'base_link',
+                                                                sim[0])))
+
+    node.create_timer(0.005, tick)
+    def no_scans_yet(level: str) -> list[str]:
+        return [line for line in proc.output.splitlines()
+                if 'no scans yet' in line and line.startswith(f'[{level}]')]
+
+    wait_for(lambda: len(scans) >= 2, STARTUP, spin=spin)
+    assert not no_scans_yet('WARN')  # a tick before the first frame says so at info level
+    frames[0] = False
+    sim[0] = 900 * S
+    wait_for(lambda: no_scans_yet('WARN'), STARTUP, spin=spin)
+    assert 'time jumped back' in proc.output
+    assert "unknown frame 'odom'" in no_scans_yet('WARN')[0]
 
 
 def test_sim_time_stamps_scans_on_the_simulated_clock(spawn: Any, node: Any,

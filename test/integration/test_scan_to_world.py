@@ -215,23 +215,68 @@ def test_2_a_burst_of_queue_size_scans_is_all_projected(spawn: Any, node: Any,
                     atol=POINT_TOL, rtol=0)
 
 
-def test_3_no_frames_drops_with_a_warning_then_recovers(spawn: Any, node: Any,
-                                                        spin: Any) -> None:
+def drops(proc: Any, level: str, what: str = '') -> list[str]:
+    """The node's log lines at ``level`` (INFO, WARN) about a dropped scan (saying ``what``)."""
+    return [line for line in proc.output.splitlines()
+            if line.startswith(f'[{level}]') and 'dropped the scan' in line and what in line]
+
+
+def test_3_no_frames_drops_at_info_until_the_chain_starts_then_warns(spawn: Any, node: Any,
+                                                                     spin: Any) -> None:
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     proc = spawn('scan_to_world', '--ros-args', '-p', 'wait_timeout:=0.3')
     spawn('scan_replayer')  # scans at 10 Hz and the mount; nobody publishes odom -> base_link
-    # The missing frame, by name (a scan that beat the latched mount may name 'laser').
-    wait_for(lambda: "unknown frame 'odom'" in proc.output, STARTUP, spin=spin)
-    warning = next(line for line in proc.output.splitlines() if "unknown frame 'odom'" in line)
-    assert 'WARN' in warning and 'dropped the scan' in warning and 'after 0.3 s' in warning
+    # The missing frame, by name (a scan that beat the latched mount may name 'laser'); a
+    # start (the chain never seen yet): info, no warning.
+    wait_for(lambda: drops(proc, 'INFO', "unknown frame 'odom'"), STARTUP, spin=spin)
+    assert 'after 0.3 s' in drops(proc, 'INFO', "unknown frame 'odom'")[0]
+    assert not drops(proc, 'WARN')
     assert not clouds and proc.popen.poll() is None
     # Frames arrive: the node, still running, projects the scans again.
     frames_pub, _ = frame_publishers(node)
-    node.create_timer(0.02, lambda: frames_pub.publish(link(
+    timer = node.create_timer(0.02, lambda: frames_pub.publish(link(
         LAB_ROBOT, 'odom', 'base_link', now_ns(node))))
     wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
     assert proc.popen.poll() is None
     assert all(m.width == 361 for m in clouds)
+    # The frames stop after the chain has started: the scans past them drop with a warning.
+    assert not drops(proc, 'WARN')
+    node.destroy_timer(timer)
+    wait_for(lambda: drops(proc, 'WARN', 'after the last sample'), STARTUP, spin=spin)
+    assert 'after 0.3 s' in drops(proc, 'WARN', 'after the last sample')[0]
+
+
+def test_3_a_scan_older_than_the_chain_is_info_at_the_start_a_warning_after(
+        spawn: Any, node: Any, spin: Any) -> None:
+    clouds = collect(node, PointCloud2, 'cloud', SENSOR)
+    proc, scan_pub, frames_pub, static_pub = start_world(spawn, node, spin)
+    t0 = now_ns(node)
+    static_pub.publish(link(LAB_MOUNT, 'base_link', 'laser', t0))
+    send(frames_pub, [link(LAB_ROBOT, 'odom', 'base_link', t0 + k * 10**8)
+                      for k in range(11)], spin, times=2)
+    ranges = np.full(361, 2.0)
+
+    def drop_of(scan: LaserScan, level: str) -> list[str]:
+        """Send ``scan`` every 0.2 s until the node logs its drop at ``level``."""
+        stamp = f'dropped the scan stamped {adapters.stamp_to_ns(scan.header.stamp) / 1e9:.3f}'
+        sent = [-math.inf]
+
+        def logged() -> list[str]:
+            if time.monotonic() - sent[0] > 0.2:
+                scan_pub.publish(scan)
+                sent[0] = time.monotonic()
+            return [line for line in drops(proc, level, 'older than every sample')
+                    if stamp in line]
+
+        return wait_for(logged, STARTUP, spin=spin)
+
+    # A scan from before the chain's first sample, as at a start (the scanner came up first).
+    drop_of(lab_scan(t0 - 10**8, ranges), 'INFO')
+    assert not drops(proc, 'WARN')
+    publish_until_cloud(scan_pub, lab_scan(t0 + 5 * 10**8, ranges), clouds, spin)
+    # The chain has started: the same kind of scan is now worth a warning.
+    drop_of(lab_scan(t0 - 2 * 10**8, ranges), 'WARN')
+    assert proc.exited() is None
 
 
 def test_3_the_wait_queue_is_bounded(spawn: Any, node: Any, spin: Any) -> None:
