@@ -189,6 +189,8 @@ class Command(NamedTuple):
     """Whether the speed limit scaled it down."""
     late_ns: int = 0
     """How long after its stamp it was applied (on arrival; 0: at its stamp), ns."""
+    asked: tuple[float, float] = (0.0, 0.0)
+    """(left, right) rim speeds asked for, before the speed limit, m/s."""
 
 
 Speeds = tuple[float, float]
@@ -337,7 +339,7 @@ class DriveModel:
         insort(self._events, (at_ns, self._seq, vl, vr))
         self._regenerate(self._find(at_ns, restart=True))
         return Command(at_ns, limited_l, limited_r, (limited_l, limited_r) != (vl, vr),
-                       at_ns - stamp_ns)
+                       at_ns - stamp_ns, (vl, vr))
 
     def command_wheel(self, side: str, speed: float, now_ns: int) -> Command:
         """Set one wheel's rim speed (m/s) at ``now_ns``; the other keeps its current target."""

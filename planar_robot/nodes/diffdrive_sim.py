@@ -95,6 +95,7 @@ from planar_robot.nodes.common import (
     require,
     run,
 )
+from planar_robot.nodes.episodes import EpisodeWarnings
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
@@ -189,6 +190,7 @@ class DiffDriveSim(Node):
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
         self._warn = ThrottledWarnings(self.get_logger())
+        self._over_limit = EpisodeWarnings(self.get_logger())
         self._last: DriveState | None = None
         """The last state published (stamps only increase)."""
         self._retry: Timer | None = None
@@ -308,10 +310,21 @@ class DiffDriveSim(Node):
         if cmd.late_ns > SECOND_NS / self._settings.rate:
             self._warn(f'{kind}_late', f'{kind} applied on arrival, {cmd.late_ns / SECOND_NS:.6f} '
                        f's after its stamp (more than one tick, {1 / self._settings.rate:g} s)')
-        if cmd.limited:
-            self._warn(f'{kind}_limit', f'{kind} scaled down to max_wheel_speed '
-                       f'({self._settings.config.max_wheel_speed:g} m/s): '
-                       f'({cmd.v_left:.4g}, {cmd.v_right:.4g}) m/s')
+        if cmd.limited or self._over_limit.active(kind):
+            self._limit_episode(cmd, kind)
+
+    def _limit_episode(self, cmd: Command, kind: str) -> None:
+        """One warning per episode of ``kind`` commands above ``max_wheel_speed``."""
+        limit = self._settings.config.max_wheel_speed
+        if not cmd.limited:
+            self._over_limit.clear(kind, f'{kind} within max_wheel_speed ({limit:g} m/s) again')
+        elif self._over_limit.active(kind):
+            self._over_limit.hit(kind, '')
+        else:
+            self._over_limit.hit(kind, (
+                f'{kind} asks for wheel speeds ({cmd.asked[0]:.4g}, {cmd.asked[1]:.4g}) m/s, '
+                f'above max_wheel_speed ({limit:g} m/s): scaled down to ({cmd.v_left:.4g}, '
+                f'{cmd.v_right:.4g}) m/s, and so is every {kind} until one is within it'))
 
     # -- outputs -------------------------------------------------------------------------
 
