@@ -15,7 +15,9 @@ Inputs (relative names, remappable; QoS COMMAND):
   rewritten); older ones are dropped. A driver that stamps its commands and sends them a
   little ahead (``drive_script``) gets an exact run whatever the DDS latency.
 - ``cmd_vel`` (``geometry_msgs/TwistStamped``, as Jazzy's diff_drive_controller; plain
-  ``Twist`` with ``cmd_vel_stamped:=false``, applied on arrival): inverse kinematics.
+  ``Twist`` with ``cmd_vel_stamped:=false``, applied on arrival): inverse kinematics. A
+  publisher of the other type on it (the graph shows it; DDS never matches the two) gets one
+  warning naming its node, its type and ``cmd_vel_stamped``.
 
 Non-finite, out-of-window or malformed commands are dropped with a throttled warning; with
 ``max_wheel_speed`` a too-fast command is scaled down (both wheels, same factor).
@@ -96,6 +98,7 @@ from planar_robot.nodes.common import (
     run,
 )
 from planar_robot.nodes.episodes import EpisodeWarnings
+from planar_robot.nodes.foreign_types import ForeignTypeWatch
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
@@ -147,6 +150,8 @@ FIXED = (
           read_only=True),
 )
 """Frame ids, joint names and the cmd_vel type: read-only."""
+CMD_VEL_TYPES = {True: 'geometry_msgs/msg/TwistStamped', False: 'geometry_msgs/msg/Twist'}
+"""The type ``cmd_vel`` is taken as, by ``cmd_vel_stamped``."""
 MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
 """Parameters that are fields of ``DriveConfig`` under the same names."""
 
@@ -217,10 +222,16 @@ class DiffDriveSim(Node):
         self._stamped_subs = [draining_subscription(
             self, JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND, **commands)]
         if stamped:
-            self._stamped_subs.append(draining_subscription(
-                self, TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND, **commands))
+            cmd_vel = draining_subscription(
+                self, TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND, **commands)
+            self._stamped_subs.append(cmd_vel)
         else:
-            draining_subscription(self, Twist, 'cmd_vel', self.on_cmd_vel, COMMAND, **commands)
+            cmd_vel = draining_subscription(self, Twist, 'cmd_vel', self.on_cmd_vel, COMMAND,
+                                            **commands)
+        self._cmd_vel_types = ForeignTypeWatch(  # a plain Twist teleop is no silent no-op
+            self, cmd_vel.topic_name, CMD_VEL_TYPES[stamped],
+            f'restart {self.get_name()} with -p cmd_vel_stamped:={str(not stamped).lower()} '
+            'to take it (the parameter cmd_vel_stamped, read-only)')
         self.create_service(Empty, '~/reset', self.on_reset)
         self._timer = self.create_timer(1.0 / self._settings.rate, self.publish_state)
         self.add_on_set_parameters_callback(self._validate_parameters)

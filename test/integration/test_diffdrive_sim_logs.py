@@ -5,10 +5,14 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
+import pytest
+import rclpy
+from rclpy.context import Context
 from rclpy.duration import Duration
 
 from planar_robot.nodes.common import THROTTLE
+from planar_robot.nodes.foreign_types import PERIOD
 from planar_robot.qos import COMMAND
 from planar_robot.testing.fixtures import start_sim, wait_for
 
@@ -58,3 +62,34 @@ def test_speed_limit_warns_once_per_episode_with_the_speeds_asked_for(
     wait_for(lambda: proc.output.count(LIMIT) == 2, STARTUP, spin=spin)
     assert 'asks for wheel speeds (-2, -2) m/s' in proc.output
     assert odoms  # the sim kept publishing throughout
+
+
+@pytest.mark.parametrize(('stamped', 'foreign'), [(True, Twist), (False, TwistStamped)])
+def test_a_cmd_vel_publisher_of_the_other_type_gets_one_warning_naming_it(
+        spawn: Any, node: Any, spin: Any, domain_id: int, stamped: bool,
+        foreign: type) -> None:
+    proc, _ = start_sim(spawn, node, spin, START, f'cmd_vel_stamped:={str(stamped).lower()}',
+                        timeout=STARTUP)
+    # The foreign publisher is a node of its own in a participant of its own (one participant
+    # cannot have a topic with two types), as teleop_twist_keyboard would be.
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    teleop = rclpy.create_node('teleop', namespace='/pilot', context=context)
+    try:
+        pub = teleop.create_publisher(foreign, '/cmd_vel', COMMAND)
+        pub.publish(foreign())
+        expected = ('/pilot/teleop publishes geometry_msgs/msg/'
+                    f'{foreign.__name__} on /cmd_vel, which this node takes as '
+                    f'geometry_msgs/msg/{"TwistStamped" if stamped else "Twist"}')
+        wait_for(lambda: expected in proc.output, STARTUP, spin=spin)
+        assert f'-p cmd_vel_stamped:={str(not stamped).lower()}' in proc.output
+        assert pub.get_subscription_count() == 0  # DDS matched nothing: the reason to warn
+        # A publisher of the expected type is no foreigner; the warning is not repeated.
+        fine = node.create_publisher(TwistStamped if stamped else Twist, '/cmd_vel', COMMAND)
+        wait_for(lambda: fine.get_subscription_count() == 1, STARTUP, spin=spin)
+        deadline = time.monotonic() + 2.5 * PERIOD  # two more looks at the graph
+        wait_for(lambda: time.monotonic() >= deadline, 5.0, spin=spin)
+        assert proc.output.count(' publishes ') == 1
+    finally:
+        teleop.destroy_node()
+        context.try_shutdown()

@@ -1,0 +1,62 @@
+"""Publishers of another type on a node's input topic: one warning each, from the graph.
+
+DDS matches a publisher and a subscription only when their types agree, so a publisher of
+another type on the same topic (``geometry_msgs/msg/Twist`` from teleop_twist_keyboard where
+``diffdrive_sim`` takes ``TwistStamped``) reaches nothing, and neither side hears a word
+unless it has rclpy's incompatible-type event handler (which the hot-path subscriptions leave
+out: ``common.NO_SUBSCRIPTION_EVENTS``). The graph (``get_publishers_info_by_topic``) shows
+the publisher with its node and type: ``ForeignTypeWatch`` looks at it on a steady timer and
+warns once per publishing node and type, naming what would make them meet.
+"""
+
+from __future__ import annotations
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+PERIOD = 1.0
+"""Seconds of wall time between two looks at the graph."""
+
+
+class ForeignTypeWatch:
+    """Warns once per (node, type) publishing on ``topic`` with a type other than ``expected``.
+
+    ``topic``: the subscription's resolved name (``sub.topic_name``); ``expected``: its full
+    type name (``geometry_msgs/msg/TwistStamped``); ``hint``: what makes them meet, appended to
+    the warning (e.g. ``start diffdrive_sim with -p cmd_vel_stamped:=false``). The timer runs
+    on the steady clock, so a paused simulated clock does not stop it.
+    """
+
+    def __init__(self, node: Node, topic: str, expected: str, hint: str,
+                 period: float = PERIOD) -> None:
+        self._node = node
+        self.topic = topic
+        self.expected = expected
+        self._hint = hint
+        self.warned: set[tuple[str, str]] = set()
+        """(node's full name, type) already warned about."""
+        self._timer = node.create_timer(period, self.check,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def check(self) -> None:
+        """Look at the topic's publishers now; warn about each new foreign (node, type)."""
+        for info in self._node.get_publishers_info_by_topic(self.topic):
+            if info.topic_type == self.expected:
+                continue
+            name = _full_name(info.node_namespace, info.node_name)
+            if (name, info.topic_type) in self.warned:
+                continue
+            self.warned.add((name, info.topic_type))
+            self._node.get_logger().warning(
+                f'{name} publishes {info.topic_type} on {self.topic}, which this node takes '
+                f'as {self.expected}: none of its messages arrive; {self._hint}')
+
+    def destroy(self) -> None:
+        """Stop looking."""
+        self._node.destroy_timer(self._timer)
+
+
+def _full_name(namespace: str, name: str) -> str:
+    if not name:
+        return '(a publisher without a node name)'
+    return f'{namespace.rstrip("/")}/{name}'
