@@ -31,6 +31,7 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-psutil</test_depend>
+  <test_depend>urdfdom_py</test_depend>  <!-- urdf_parser_py: test_robot_model -->
 
   <export>
     <build_type>ament_python</build_type>

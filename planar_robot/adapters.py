@@ -10,7 +10,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import TransformStamped, Twist
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from sensor_msgs.msg import JointState, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
@@ -41,6 +41,18 @@ def pose_to_transform(pose: NDArray[np.float64], parent: str, child: str,
     q = yaw_to_quaternion(pose[2])
     msg.transform.rotation.z = float(q[2])
     msg.transform.rotation.w = float(q[3])
+    return msg
+
+
+def transform(translation: ArrayLike, rotation: ArrayLike, parent: str, child: str,
+              stamp_ns: int) -> TransformStamped:
+    """A 3D link: ``translation`` (3,) m and ``rotation`` (4,) quaternion [x, y, z, w]."""
+    msg = TransformStamped()
+    msg.header = header(parent, stamp_ns)
+    msg.child_frame_id = child
+    t, q = msg.transform.translation, msg.transform.rotation
+    t.x, t.y, t.z = np.asarray(translation, dtype=np.float64).tolist()
+    q.x, q.y, q.z, q.w = np.asarray(rotation, dtype=np.float64).tolist()
     return msg
 
 

@@ -32,6 +32,12 @@ MAP = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 """Maps (``map``, ``map_metadata``) as map_server offers them: reliable, transient-local, the
 last one only, so a late RViz or Foxglove gets the current map."""
 
+ROBOT_DESCRIPTION = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                               history=HistoryPolicy.KEEP_LAST)
+"""``robot_description`` (the URDF) as robot_state_publisher offers it: reliable,
+transient-local, the last one only, so RViz or Foxglove connecting at any time gets it."""
+
 TF = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 """``/tf``: tf2's dynamic broadcaster and listener QoS (reliable, volatile) but keep last 1000

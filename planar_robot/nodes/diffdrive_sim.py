@@ -29,8 +29,10 @@ interpolate); each sample on all three topics with one stamp (the node clock's n
 change's stamp; ``use_sim_time`` works): ``odom`` (``nav_msgs/Odometry``, pose in
 ``odom_frame`` *at the stamp*, twist in ``base_frame``, covariance diagonals from parameters)
 and ``joint_states`` (wheel angles and speeds), QoS STATE; and ``odom_frame -> base_frame``
-on ``/tf`` (``tf2_msgs/TFMessage``, tf2's QoS). The wheel links come, as on any ROS robot,
-from ``joint_states`` through robot_state_publisher and the robot's URDF, not from here.
+on ``/tf`` (``tf2_msgs/TFMessage``, tf2's QoS), with the two wheel links of that stamp. The
+robot's URDF, from this node's geometry, on ``robot_description`` (transient local, once):
+``nodes.robot_model``, which says why here and not in a robot_state_publisher of our own
+(``publish_robot_model:=false`` leaves both to a real one).
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
@@ -99,6 +101,7 @@ from planar_robot.nodes.common import (
 )
 from planar_robot.nodes.episodes import EpisodeWarnings
 from planar_robot.nodes.foreign_types import ForeignTypeWatch
+from planar_robot.nodes.robot_model import RobotModelPublisher
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
@@ -213,6 +216,11 @@ class DiffDriveSim(Node):
         commands = {'event_callbacks': NO_SUBSCRIPTION_EVENTS, 'limit': COMMAND.depth}
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE, **quiet_pub)
         self._tf = FrameBroadcaster(self)
+        self._robot = RobotModelPublisher(  # robot_description, and the wheel links on /tf
+            self, frame_prefix=self.get_parameter('frame_prefix').value,
+            base_frame=self.get_parameter('base_frame').value, joints=tuple(self.joints),
+            wheel_separation=self._settings.config.wheel_separation,
+            wheel_radius=self._settings.config.wheel_radius)
         self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE, **quiet_pub)
         # commands drained: a queued backlog costs its callbacks, not an executor cycle each
         draining_subscription(self, Float64, 'wheel_left/velocity',
@@ -432,7 +440,8 @@ class DiffDriveSim(Node):
             state.pose, state.v, state.w, self.odom_frame, self.base_frame, state.stamp_ns,
             s.pose_variance, s.twist_variance))
         self._tf.send([adapters.pose_to_transform(state.pose, self.odom_frame, self.base_frame,
-                                                  state.stamp_ns)])
+                                                  state.stamp_ns),
+                       *self._robot.wheel_links(state.wheel_angles, state.stamp_ns)])
         self._joints_pub.publish(adapters.joint_state(
             self.joints, state.wheel_angles, state.wheel_speeds / s.config.wheel_radius,
             state.stamp_ns))

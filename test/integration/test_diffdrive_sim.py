@@ -198,8 +198,10 @@ def test_5_executable_resolved_as_ros2_run_starts_and_publishes(
     assert_allclose(adapters.odometry_to_pose(odom)[1], START, atol=1e-15)
     assert_allclose(np.diag(np.reshape(odom.pose.covariance, (6, 6))),
                     [0.001, 0.001, 0.001, 0.001, 0.001, 0.01])
-    # /tf: odom -> base_link at every odom stamp, with the odom pose.
-    by_stamp = {adapters.stamp_to_ns(f.header.stamp): f for f in links}
+    # /tf: odom -> base_link at every odom stamp, with the odom pose (and the wheels' links).
+    by_stamp = {adapters.stamp_to_ns(f.header.stamp): f for f in links
+                if f.child_frame_id == 'base_link'}
+    links = [f for f in links if f.child_frame_id == 'base_link']
     assert len(by_stamp) == len(links)
     for m in odoms[:20]:
         parent, child, _, pose = adapters.transform_to_pose(

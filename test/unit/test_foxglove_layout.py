@@ -46,6 +46,14 @@ def test_the_3d_panel_is_fixed_in_odom_with_cloud_and_scan() -> None:
                for f in ('odom', 'base_link', 'laser'))
 
 
+def test_the_3d_panel_draws_the_robot_model_diffdrive_sim_publishes() -> None:
+    three_d = next(v for k, v in LAYOUT['configById'].items() if k.startswith('3D!'))
+    # Foxglove's 3D panel reads a URDF from /robot_description (std_msgs/String), hidden
+    # unless the layout shows it; diffdrive_sim publishes it there when not namespaced
+    # (test/integration/test_robot_model.py reads it back).
+    assert three_d['topics']['/robot_description'] == {'visible': True, 'displayMode': 'visual'}
+
+
 def test_the_plot_paths_are_odometry_fields() -> None:
     plot = next(v for k, v in LAYOUT['configById'].items() if k.startswith('Plot!'))
     values = [p['value'] for p in plot['paths']]
