@@ -73,6 +73,14 @@ from std_srvs.srv import Empty
 
 from planar_robot import adapters
 from planar_robot._typing import SECOND_NS
+from planar_robot.drift import (
+    MAX_BIAS,
+    MAX_NOISE,
+    MAX_SEED,
+    DeadReckoning,
+    OdometryErrors,
+    OdometryErrorsError,
+)
 from planar_robot.drive_model import (
     Command,
     CommandError,
@@ -146,8 +154,27 @@ FIXED = (
           read_only=True),
 )
 """Frame ids, joint names and the cmd_vel type: read-only."""
+ODOMETRY_ERRORS = (
+    Param('world_frame', 'map', "frame of ground_truth (the room's world; no frame_prefix)",
+          read_only=True),
+    Param('odom_left_radius_error', 0.0, 'the odometry believes the left wheel radius is '
+          'wheel_radius * (1 + this)', read_only=True, min_value=-MAX_BIAS, max_value=MAX_BIAS),
+    Param('odom_right_radius_error', 0.0, 'the odometry believes the right wheel radius is '
+          'wheel_radius * (1 + this)', read_only=True, min_value=-MAX_BIAS, max_value=MAX_BIAS),
+    Param('odom_separation_error', 0.0, 'the odometry believes the wheel separation is '
+          'wheel_separation * (1 + this)', read_only=True, min_value=-MAX_BIAS,
+          max_value=MAX_BIAS),
+    Param('odom_wheel_noise', 0.0, "standard deviation of each wheel's believed travel over "
+          'one publish period, as a fraction of that travel (0 = none)', read_only=True,
+          min_value=0.0, max_value=MAX_NOISE),
+    Param('odom_noise_seed', 0, 'seed of odom_wheel_noise: grid step k draws from (seed, k)',
+          read_only=True, min_value=0, max_value=MAX_SEED, integer=True),
+)
+"""The odometry's error model (``planar_robot.drift``; all 0: exact) and the truth's frame."""
 MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
 """Parameters that are fields of ``DriveConfig`` under the same names."""
+_EXACT = np.zeros(6)
+"""Covariance diagonal of ground truth."""
 
 
 class _Settings:
@@ -188,6 +215,8 @@ class DiffDriveSim(Node):
         self._settings = _Settings(values)
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
+        self._belief = self._declare_odometry_errors()
+        """The drifting odometry (None: exact, the estimate is the truth)."""
         self._warn = ThrottledWarnings(self.get_logger())
         self._last: DriveState | None = None
         """The last state published (stamps only increase)."""
@@ -207,6 +236,7 @@ class DiffDriveSim(Node):
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE, **quiet_pub)
         self._tf = FrameBroadcaster(self)
         self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE, **quiet_pub)
+        self._truth_pub = self.create_publisher(Odometry, 'ground_truth', STATE, **quiet_pub)
         # commands drained: a queued backlog costs its callbacks, not an executor cycle each
         draining_subscription(self, Float64, 'wheel_left/velocity',
                               lambda m: self.on_wheel('left', m), COMMAND, **commands)
@@ -246,6 +276,24 @@ class DiffDriveSim(Node):
         require(self.joints[0] != self.joints[1], 'right_wheel_joint',
                 f'must differ from left_wheel_joint ({self.joints[0]!r})')
         return values, bool(fixed['cmd_vel_stamped'])
+
+    def _declare_odometry_errors(self) -> DeadReckoning | None:
+        """Declare ``ODOMETRY_ERRORS``; the odometry's dead reckoning (None when exact)."""
+        values = declare_all(self, ODOMETRY_ERRORS)
+        self.world_frame = values['world_frame']
+        require(bool(self.world_frame) and self.world_frame != self.base_frame, 'world_frame',
+                f'must be a frame id other than base_frame, got {self.world_frame!r}')
+        try:
+            errors = OdometryErrors(
+                values['odom_left_radius_error'], values['odom_right_radius_error'],
+                values['odom_separation_error'], values['odom_wheel_noise'],
+                values['odom_noise_seed'])
+        except OdometryErrorsError as exc:
+            raise ConfigError(f'parameter {exc.field!r}: {exc.detail}') from None
+        if errors.exact:
+            return None
+        return DeadReckoning(errors, self._settings.config.wheel_separation, self._period_ns,
+                             self._settings.initial_pose, self._model.start_ns)
 
     # -- commands ------------------------------------------------------------------------
 
@@ -332,6 +380,7 @@ class DiffDriveSim(Node):
             # Created on a simulated clock before its first /clock, which starts later than
             # look_ahead: start there (no command accepted at time 0 can be meant for then).
             self._model.reset(self._settings.initial_pose, now)
+            self._reset_belief(now)
         after = self._model.start_ns - 1 if self._last is None else self._last.stamp_ns
         stamps = [now]
         if self.get_clock().ros_time_is_active:
@@ -393,6 +442,8 @@ class DiffDriveSim(Node):
         last = self._last if self._last is not None else self._model.state_at(
             self._model.start_ns)
         self._model.continue_from(last, now)
+        if self._belief is not None:
+            self._belief.continue_at(now)
         self._newest_cmd_ns = None
         why = why or f'time jumped back {(last.stamp_ns - now) / SECOND_NS:.3f} s'
         self._warn('time', f'{why}: going on from the last published pose '
@@ -401,14 +452,24 @@ class DiffDriveSim(Node):
             self.publish(self._model.state_at(now))
 
     def publish(self, state: DriveState) -> None:
-        """Publish one state on odom, /tf and joint_states, all with its stamp."""
+        """Publish one state on odom, /tf, joint_states and ground_truth, all with its stamp.
+
+        ``odom`` and ``/tf`` carry the odometry's estimate, ``ground_truth`` the true pose.
+        """
         self._last = state
         s = self._settings
+        if self._belief is None:
+            pose, v, w = state.pose, state.v, state.w
+        else:
+            pose, v, w = self._belief.sample(state.stamp_ns, state.wheel_speeds)
         self._odom_pub.publish(adapters.odometry(
-            state.pose, state.v, state.w, self.odom_frame, self.base_frame, state.stamp_ns,
+            pose, v, w, self.odom_frame, self.base_frame, state.stamp_ns,
             s.pose_variance, s.twist_variance))
-        self._tf.send([adapters.pose_to_transform(state.pose, self.odom_frame, self.base_frame,
+        self._tf.send([adapters.pose_to_transform(pose, self.odom_frame, self.base_frame,
                                                   state.stamp_ns)])
+        self._truth_pub.publish(adapters.odometry(
+            state.pose, state.v, state.w, self.world_frame, self.base_frame, state.stamp_ns,
+            _EXACT, _EXACT))
         self._joints_pub.publish(adapters.joint_state(
             self.joints, state.wheel_angles, state.wheel_speeds / s.config.wheel_radius,
             state.stamp_ns))
@@ -416,9 +477,14 @@ class DiffDriveSim(Node):
     def on_reset(self, request: Empty.Request, response: Empty.Response) -> Empty.Response:
         """Back to ``initial_pose`` with the wheels at rest; pending commands dropped."""
         self._model.reset(self._settings.initial_pose, self._now_ns())
+        self._reset_belief(self._model.start_ns)
         self._newest_cmd_ns = None
         self.get_logger().info(f'reset to {self._settings.initial_pose.tolist()}')
         return response
+
+    def _reset_belief(self, stamp_ns: int) -> None:
+        if self._belief is not None:
+            self._belief.reset(self._settings.initial_pose, stamp_ns)
 
     # -- parameters ----------------------------------------------------------------------
 
@@ -440,6 +506,8 @@ class DiffDriveSim(Node):
         if new.config != old.config:
             self._model.reconfigure(new.config, self._now_ns())
         if new.rate != old.rate:
+            if self._belief is not None:
+                self._belief.period_ns = self._period_ns
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / new.rate, self.publish_state)
         self.get_logger().info('parameters set: ' + ', '.join(

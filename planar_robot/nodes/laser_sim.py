@@ -1,9 +1,13 @@
 """laser_sim: a simulated laser scanner in a known room, each beam cast from its own time's pose.
 
 Ray-casts the room of ``room_file`` (walls and boxes, ``planar_robot.room``) from the laser's
-pose at each beam's time, ``stamp + i * time_increment``, looked up in a frame graph fed by
-``/tf`` and ``/tf_static`` (``global_frame <- frame_id``; the laser's own mount
-``base_frame -> frame_id`` is in it from the start), and publishes ``sensor_msgs/LaserScan``
+pose at each beam's time, ``stamp + i * time_increment``, looked up in a frame graph
+(``global_frame <- frame_id``; the laser's own mount ``base_frame -> frame_id`` is in it from
+the start) fed, with ``pose_source`` ``tf``, by ``/tf`` and ``/tf_static``; with
+``ground_truth``, by the simulator's true pose (``nav_msgs/Odometry`` on ``ground_truth``,
+QoS STATE, ``diffdrive_sim``'s): the room stays put when the odometry drifts, and the room is
+placed in the truth's frame (``global_frame`` '' = that frame). Between two samples the pose
+follows the arc, as on ``/tf``. It publishes ``sensor_msgs/LaserScan``
 on ``scan`` (QoS SENSOR, frame ``frame_id``). The mount goes out once on ``/tf_static``
 (transient local, so late joiners get it), as scan_replayer sends it. What a beam reports
 follows REP-117 (``planar_robot.laser``): its range, ``+inf`` when nothing is within
@@ -36,6 +40,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 import math
 
+from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -67,7 +72,7 @@ from planar_robot.nodes.common import (
     run,
 )
 from planar_robot.nodes.tf import FrameListener, StaticFrameBroadcaster
-from planar_robot.qos import SENSOR
+from planar_robot.qos import SENSOR, STATE
 from planar_robot.room import load_room
 
 DEFAULT_ROOM = 'data/room.yaml'
@@ -75,6 +80,7 @@ MAX_RATE = 1000.0
 WALL_TICK = 0.02
 """s of wall time between two looks at what is due besides the node clock's timer."""
 RUNTIME = ('range_noise_stddev', 'dropout_probability')
+POSE_SOURCES = ('tf', 'ground_truth')
 """The parameters that may change while the node runs."""
 
 
@@ -97,8 +103,15 @@ class LaserSim(Node):
         room_file = declare(self, 'room_file', installed_file(DEFAULT_ROOM),
                             'room YAML (walls and boxes) the laser sees', read_only=True)
         global_frame = declare(self, 'global_frame', '',
-                               "frame the room is placed in; '' = the room file's frame",
+                               "frame the room is placed in; '' = the room file's frame "
+                               "(pose_source tf) or ground truth's (ground_truth)",
                                read_only=True)
+        self.pose_source = declare(self, 'pose_source', 'tf',
+                                   "where the laser's pose comes from: 'tf' (/tf, /tf_static) "
+                                   "or 'ground_truth' (the true pose on ground_truth)",
+                                   read_only=True)
+        require(self.pose_source in POSE_SOURCES, 'pose_source',
+                f'must be one of {list(POSE_SOURCES)}, got {self.pose_source!r}')
         self.frame_id = declare(self, 'frame_id', 'laser', 'frame of the scans (the laser)',
                                 read_only=True)
         base_frame = declare(self, 'base_frame', 'base_link', 'frame the laser is mounted on',
@@ -178,7 +191,10 @@ class LaserSim(Node):
             room = load_room(room_file)
         except ValueError as exc:
             raise ConfigError(f"parameter 'room_file': {exc}") from None
-        self.global_frame = prefix + (global_frame or room.frame)
+        self._truth = self.pose_source == 'ground_truth'
+        self.global_frame = (prefix + global_frame if global_frame
+                             else '' if self._truth else prefix + room.frame)
+        """'' until the first ground truth names it (ground_truth, no global_frame)."""
         require(self.global_frame not in (self.frame_id, base_frame), 'global_frame',
                 f'must differ from frame_id and base_frame, got {self.global_frame!r}')
 
@@ -199,7 +215,11 @@ class LaserSim(Node):
         self._static_tf = StaticFrameBroadcaster(self)
         self._static_tf.send([adapters.pose_to_transform(mount_pose, base_frame, self.frame_id,
                                                          self._started_ns)])
-        self.frames = FrameListener(self, self.graph, on_update=self.process)
+        if self._truth:
+            self._truth_sub = self.create_subscription(Odometry, 'ground_truth',
+                                                       self.on_truth, STATE)
+        else:
+            self.frames = FrameListener(self, self.graph, on_update=self.process)
         self._timer = self.create_timer(1.0 / rate, self.tick)
         # ... and on the wall clock: a simulated clock held until this node's scans come out
         # (sim_clock's keep_up_with) fires no timer of its own.
@@ -253,8 +273,29 @@ class LaserSim(Node):
                        'waiting for frames)')
         self.process()
 
+    def on_truth(self, msg: Odometry) -> None:
+        """A true pose of the base into the graph (``world -> base_frame``); cast what it can."""
+        world, child = msg.header.frame_id, msg.child_frame_id
+        try:
+            stamp_ns, pose = adapters.odometry_to_pose(msg)
+            restarted = self.graph.set_transform(world, child, stamp_ns, pose)
+        except (FrameError, ValueError) as exc:
+            self._warn('bad truth', f'ignored ground truth {world!r} -> {child!r}: {exc}')
+            return
+        if restarted:
+            self._warn('restart', f'time went backwards on ground truth {world!r} -> '
+                       f'{child!r}: its history restarts')
+        if not self.global_frame:
+            self.global_frame = world
+        self.process()
+
     def _connected(self, now: int) -> bool:
         """Whether the chain ``global_frame <- frame_id`` exists (at some time)."""
+        if not self.global_frame:
+            if now - self._started_ns >= self.wait_ns:
+                self._warn('no chain', 'no scans yet: no ground truth on '
+                           f'{self._truth_sub.topic_name!r}')
+            return False
         try:
             self.graph.lookup(self.global_frame, self.frame_id, now)
         except ExtrapolationError:

@@ -1,0 +1,226 @@
+"""Odometry that errs: dead reckoning from wheels it mismeasures (numpy only, no ROS).
+
+A differential-drive base's odometry counts each wheel's turns, multiplies them by the wheel
+radius it *believes* and integrates the arcs with the wheel separation it believes. The true
+base moves with the true wheels (``drive_model``); the odometry's estimate drifts from it.
+
+Systematic part (Borenstein's UMBmark errors): the believed radii are ``r (1 + e_left)`` and
+``r (1 + e_right)``, the believed separation ``b' = b (1 + e_sep)``. A wheel that truly rolls
+``d`` is believed to roll ``d (1 + e)``.
+
+Random part: time is cut on the publish grid, steps ``[k T, (k + 1) T)`` (``T`` = the sim's
+publish period, ns, ``k = stamp // T``). Over step ``k`` each wheel's believed travel gets
+zero-mean Gaussian noise proportional to its true travel, ``sigma z_k d`` with ``z_k`` a
+standard normal per wheel drawn from ``(seed, k)`` alone (``step_normals``: a counter-based
+SplitMix64 stream, then Box-Muller), so a run is the same whatever the clock's pace and
+whichever stamps are sampled. Within a step the believed wheel speeds are the true ones
+times ``f = 1 + e + sigma z_k``: piecewise constant, so the estimate is again a chain of
+exact ICC arcs, with travels ``(d_l f_l, d_r f_r)`` and separation ``b'``
+(``kinematics.diffdrive`` with the travels as speeds over 1 s)::
+
+    dtheta = (d_r f_r - d_l f_l) / b'     ds = (d_r f_r + d_l f_l) / 2
+    x' = x + ds sinc(dtheta / 2) cos(theta + dtheta / 2)      (and sin for y)
+
+The noise's variance, for the tests' closed forms: a straight run of N whole steps, each wheel
+``d`` per step, no bias. The heading is linear in the z's, so exactly
+``theta_N ~ Normal(0, 2 N (sigma d / b')^2)``. To first order in the (small) heading, the
+lateral offset is ``y_N = d sum_j (N - j + 1/2) dtheta_j`` (j = 1..N) and the distance
+``x_N = sum_j ds_j``, so ``Var y_N = 2 (sigma d^2 / b')^2 (N^3 / 3 - N / 12)``,
+``Var x_N = N (sigma d)^2 / 2`` and ``Cov(y_N, theta_N) = 2 (sigma d / b')^2 d N^2 / 2``.
+The noise's statistics depend on the grid: at a finer ``T`` the same route has more, smaller
+steps and drifts less.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from planar_robot._typing import Array
+from planar_robot.kinematics import diffdrive, wheels_to_body
+from planar_robot.se2 import check_pose, wrap_angle
+
+__all__ = ['MAX_BIAS', 'MAX_NOISE', 'MAX_SEED', 'DeadReckoning', 'OdometryErrors',
+           'OdometryErrorsError', 'believed_arcs', 'step_normals']
+
+MAX_BIAS = 0.5
+"""Largest |fraction| a believed radius or separation may be off (beyond, it is not odometry)."""
+MAX_NOISE = 1.0
+"""Largest per-step noise, as a fraction of the step's travel."""
+MAX_SEED = 2**63 - 1
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+
+
+class OdometryErrorsError(ValueError):
+    """An invalid error model; the message names the field."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f'{field}: {message}')
+        self.field = field
+        self.detail = message
+
+
+@dataclass(frozen=True)
+class OdometryErrors:
+    """What the odometry gets wrong (fractions; 0 everywhere: exact odometry)."""
+
+    left_radius: float = 0.0
+    """Believed left wheel radius is ``r (1 + left_radius)``."""
+    right_radius: float = 0.0
+    """Believed right wheel radius is ``r (1 + right_radius)``."""
+    separation: float = 0.0
+    """Believed wheel separation is ``b (1 + separation)``."""
+    wheel_noise: float = 0.0
+    """Standard deviation of a wheel's travel error over one grid step, as a fraction of that
+    step's travel (Gaussian, zero mean)."""
+    seed: int = 0
+    """Seed of the noise: step k's draws are a function of (seed, k) only."""
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ``OdometryErrorsError`` naming the first bad one."""
+        for name in ('left_radius', 'right_radius', 'separation'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and abs(value) <= MAX_BIAS):
+                raise OdometryErrorsError(name, f'must be a fraction in [-{MAX_BIAS}, '
+                                          f'{MAX_BIAS}], got {value}')
+        if not (math.isfinite(self.wheel_noise) and 0.0 <= self.wheel_noise <= MAX_NOISE):
+            raise OdometryErrorsError('wheel_noise', f'must be in [0, {MAX_NOISE}], got '
+                                      f'{self.wheel_noise}')
+        if not (isinstance(self.seed, (int, np.integer)) and 0 <= self.seed <= MAX_SEED):
+            raise OdometryErrorsError('seed', f'must be an integer in [0, 2**63 - 1], got '
+                                      f'{self.seed!r}')
+
+    @property
+    def exact(self) -> bool:
+        """Whether the odometry is exact (no bias, no noise): the estimate is the truth."""
+        return (self.left_radius == 0.0 and self.right_radius == 0.0
+                and self.separation == 0.0 and self.wheel_noise == 0.0)
+
+    def believed_separation(self, wheel_separation: float) -> float:
+        """``b (1 + separation)``, m."""
+        return wheel_separation * (1.0 + self.separation)
+
+    def factors(self, steps: ArrayLike) -> Array:
+        """``(..., 2)`` [left, right] believed/true travel ratios over grid steps ``steps``.
+
+        ``1 + e + wheel_noise * z`` with ``z = step_normals(seed, steps)``.
+        """
+        k = np.asarray(steps, dtype=np.int64)
+        bias = 1.0 + np.array([self.left_radius, self.right_radius])
+        if self.wheel_noise == 0.0:
+            return np.broadcast_to(bias, k.shape + (2,)).copy()
+        return bias + self.wheel_noise * step_normals(self.seed, k)
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64's output function of uint64 states ``x`` (wrapping arithmetic)."""
+    z = x
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    return z ^ (z >> np.uint64(31))
+
+
+def step_normals(seed: int, steps: ArrayLike) -> Array:
+    """``(..., 2)`` independent standard normals [left, right] for grid steps ``steps`` (>= 0).
+
+    Element ``2 k + j`` of SplitMix64's stream from state ``mix(seed)`` gives uniform ``u_j``
+    (53 bits, in (0, 1)); Box-Muller turns ``(u_0, u_1)`` into two normals. A function of
+    ``(seed, k)`` alone: integer arithmetic, the same on every machine (the floats to the
+    platform's ``log``, ``cos`` and ``sin``).
+    """
+    k = np.asarray(steps, dtype=np.int64)
+    if np.any(k < 0):
+        raise ValueError(f'grid steps must be >= 0, got {k.min()}')
+    flat = np.atleast_1d(k).astype(np.uint64).ravel()
+    with np.errstate(over='ignore'):
+        state = _splitmix64(np.array([seed], dtype=np.uint64) * _GOLDEN + _GOLDEN)
+        index = np.stack([2 * flat, 2 * flat + np.uint64(1)], axis=-1)
+        bits = _splitmix64(state + (index + np.uint64(1)) * _GOLDEN)
+    u = ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+    radius = np.sqrt(-2.0 * np.log(u[:, 0]))
+    angle = 2.0 * np.pi * u[:, 1]
+    z = np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=-1)
+    return z.reshape(k.shape + (2,))
+
+
+def believed_arcs(pose0: ArrayLike, travel_left: ArrayLike, travel_right: ArrayLike,
+                  separation: float) -> Array:
+    """``(N + 1, 3)`` poses through N consecutive arcs of wheel travels ``(N,)`` each, m.
+
+    ``pose0`` [x, y, theta] (m, m, rad); each arc is ``diffdrive`` with the travels as
+    speeds over 1 s and wheel separation ``separation``. Heading first (a sum), then each
+    arc's chord from its start heading, summed: one vectorized pass.
+    """
+    p = check_pose(pose0, 'pose0')
+    dl = np.asarray(travel_left, dtype=np.float64).reshape(-1)
+    dr = np.asarray(travel_right, dtype=np.float64).reshape(-1)
+    _, turn = wheels_to_body(dl, dr, separation)
+    heading = p[2] + np.concatenate([[0.0], np.cumsum(turn)])
+    local = np.zeros((len(dl), 3))
+    local[:, 2] = heading[:-1]
+    chords = diffdrive(local, dl, dr, 1.0, separation)[:, :2]
+    xy = p[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(chords, axis=0)])
+    return np.column_stack([xy, wrap_angle(heading)])
+
+
+class DeadReckoning:
+    """The odometry's estimate, sampled along the true wheels' piecewise-constant speeds.
+
+    ``sample(stamp, speeds)`` integrates the speeds held since the previous sample up to
+    ``stamp``, cut at the grid steps, and holds ``speeds`` from there (the caller samples at
+    every speed change, as ``diffdrive_sim`` publishes).
+    """
+
+    def __init__(self, errors: OdometryErrors, wheel_separation: float, period_ns: int,
+                 pose0: ArrayLike, stamp_ns: int) -> None:
+        self.errors = errors
+        self.separation = errors.believed_separation(wheel_separation)
+        self.period_ns = int(period_ns)
+        if self.period_ns <= 0:
+            raise ValueError(f'period_ns must be > 0, got {period_ns}')
+        self.reset(pose0, stamp_ns)
+
+    def reset(self, pose0: ArrayLike, stamp_ns: int) -> None:
+        """Start again at ``pose0`` (odometry frame) at ``stamp_ns``, the wheels at rest."""
+        self.pose = check_pose(pose0, 'pose0').astype(np.float64).copy()
+        self.stamp_ns = int(stamp_ns)
+        self.speeds = np.zeros(2)
+
+    def continue_at(self, stamp_ns: int) -> None:
+        """Go on from the current estimate at ``stamp_ns`` as if no time had passed."""
+        self.stamp_ns = int(stamp_ns)
+
+    def sample(self, stamp_ns: int, wheel_speeds: ArrayLike) -> tuple[Array, float, float]:
+        """The estimate at ``stamp_ns``: ``(pose (3,), v m/s, w rad/s)``; then hold the speeds.
+
+        ``wheel_speeds`` [left, right] true rim speeds (m/s) from ``stamp_ns`` on. The twist is
+        the believed one there. A stamp before the previous one (a clock jump back) moves
+        nothing: the estimate goes on from where it was.
+        """
+        stamp_ns = int(stamp_ns)
+        if stamp_ns > self.stamp_ns and np.any(self.speeds != 0.0):
+            starts = self._cuts(self.stamp_ns, stamp_ns)
+            dt = np.diff(np.append(starts, stamp_ns)) / 1e9
+            f = self.errors.factors(starts // self.period_ns)
+            travel = self.speeds * dt[:, None] * f
+            self.pose = believed_arcs(self.pose, travel[:, 0], travel[:, 1],
+                                      self.separation)[-1]
+        self.stamp_ns = max(self.stamp_ns, stamp_ns)
+        self.speeds = np.asarray(wheel_speeds, dtype=np.float64).reshape(2).copy()
+        f = self.errors.factors(stamp_ns // self.period_ns)
+        v, w = wheels_to_body(self.speeds[0] * f[0], self.speeds[1] * f[1], self.separation)
+        return self.pose.copy(), float(v), float(w)
+
+    def _cuts(self, start_ns: int, end_ns: int) -> np.ndarray:
+        """Starts of the pieces of ``[start_ns, end_ns)`` cut at the grid stamps, ns."""
+        period = self.period_ns
+        first = start_ns // period + 1
+        last = -(-end_ns // period)  # grid stamps strictly before end_ns
+        grid = np.arange(first, last, dtype=np.int64) * period
+        return np.concatenate([[start_ns], grid]).astype(np.int64)
