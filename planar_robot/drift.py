@@ -126,21 +126,24 @@ def _splitmix64(x: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
-def step_normals(seed: int, steps: ArrayLike) -> Array:
+def step_normals(seed: ArrayLike, steps: ArrayLike) -> Array:
     """``(..., 2)`` independent standard normals [left, right] for grid steps ``steps`` (>= 0).
 
     Element ``2 k + j`` of SplitMix64's stream from state ``mix(seed)`` gives uniform ``u_j``
     (53 bits, in (0, 1)); Box-Muller turns ``(u_0, u_1)`` into two normals. A function of
     ``(seed, k)`` alone: integer arithmetic, the same on every machine (the floats to the
-    platform's ``log``, ``cos`` and ``sin``).
+    platform's ``log``, ``cos`` and ``sin``). ``seed`` (in [0, 2**63)) broadcasts against
+    ``steps`` (many runs at once).
     """
-    k = np.asarray(steps, dtype=np.int64)
-    if np.any(k < 0):
-        raise ValueError(f'grid steps must be >= 0, got {k.min()}')
-    flat = np.atleast_1d(k).astype(np.uint64).ravel()
+    s, k = np.broadcast_arrays(np.asarray(seed, dtype=np.int64),
+                               np.asarray(steps, dtype=np.int64))
+    if np.any(k < 0) or np.any(s < 0):
+        raise ValueError(f'seeds and grid steps must be >= 0, got {s.min()}, {k.min()}')
+    flat_k = np.atleast_1d(k).astype(np.uint64).ravel()
+    flat_s = np.atleast_1d(s).astype(np.uint64).ravel()
     with np.errstate(over='ignore'):
-        state = _splitmix64(np.array([seed], dtype=np.uint64) * _GOLDEN + _GOLDEN)
-        index = np.stack([2 * flat, 2 * flat + np.uint64(1)], axis=-1)
+        state = _splitmix64(flat_s * _GOLDEN + _GOLDEN)[:, None]
+        index = np.stack([2 * flat_k, 2 * flat_k + np.uint64(1)], axis=-1)
         bits = _splitmix64(state + (index + np.uint64(1)) * _GOLDEN)
     u = ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
     radius = np.sqrt(-2.0 * np.log(u[:, 0]))
@@ -151,22 +154,24 @@ def step_normals(seed: int, steps: ArrayLike) -> Array:
 
 def believed_arcs(pose0: ArrayLike, travel_left: ArrayLike, travel_right: ArrayLike,
                   separation: float) -> Array:
-    """``(N + 1, 3)`` poses through N consecutive arcs of wheel travels ``(N,)`` each, m.
+    """``(..., N + 1, 3)`` poses through N consecutive arcs of wheel travels ``(..., N)``, m.
 
     ``pose0`` [x, y, theta] (m, m, rad); each arc is ``diffdrive`` with the travels as
     speeds over 1 s and wheel separation ``separation``. Heading first (a sum), then each
-    arc's chord from its start heading, summed: one vectorized pass.
+    arc's chord from its start heading, summed: one vectorized pass (leading axes: many
+    runs at once).
     """
     p = check_pose(pose0, 'pose0')
-    dl = np.asarray(travel_left, dtype=np.float64).reshape(-1)
-    dr = np.asarray(travel_right, dtype=np.float64).reshape(-1)
+    dl, dr = np.broadcast_arrays(np.atleast_1d(np.asarray(travel_left, dtype=np.float64)),
+                                 np.atleast_1d(np.asarray(travel_right, dtype=np.float64)))
     _, turn = wheels_to_body(dl, dr, separation)
-    heading = p[2] + np.concatenate([[0.0], np.cumsum(turn)])
-    local = np.zeros((len(dl), 3))
-    local[:, 2] = heading[:-1]
-    chords = diffdrive(local, dl, dr, 1.0, separation)[:, :2]
-    xy = p[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(chords, axis=0)])
-    return np.column_stack([xy, wrap_angle(heading)])
+    lead = dl.shape[:-1]
+    heading = p[2] + np.concatenate([np.zeros(lead + (1,)), np.cumsum(turn, axis=-1)], axis=-1)
+    local = np.zeros(dl.shape + (3,))
+    local[..., 2] = heading[..., :-1]
+    chords = diffdrive(local, dl, dr, 1.0, separation)[..., :2]
+    xy = p[:2] + np.concatenate([np.zeros(lead + (1, 2)), np.cumsum(chords, axis=-2)], axis=-2)
+    return np.concatenate([xy, wrap_angle(heading)[..., None]], axis=-1)
 
 
 class DeadReckoning:

@@ -454,7 +454,8 @@ class DiffDriveSim(Node):
     def publish(self, state: DriveState) -> None:
         """Publish one state on odom, /tf, joint_states and ground_truth, all with its stamp.
 
-        ``odom`` and ``/tf`` carry the odometry's estimate, ``ground_truth`` the true pose.
+        ``odom`` and ``/tf`` carry the odometry's estimate, ``ground_truth`` the true pose (when
+        it has a subscriber).
         """
         self._last = state
         s = self._settings
@@ -467,9 +468,10 @@ class DiffDriveSim(Node):
             s.pose_variance, s.twist_variance))
         self._tf.send([adapters.pose_to_transform(pose, self.odom_frame, self.base_frame,
                                                   state.stamp_ns)])
-        self._truth_pub.publish(adapters.odometry(
-            state.pose, state.v, state.w, self.world_frame, self.base_frame, state.stamp_ns,
-            _EXACT, _EXACT))
+        if self._truth_pub.get_subscription_count():  # a message costs ~1/4 of a sample
+            self._truth_pub.publish(adapters.odometry(
+                state.pose, state.v, state.w, self.world_frame, self.base_frame, state.stamp_ns,
+                _EXACT, _EXACT))
         self._joints_pub.publish(adapters.joint_state(
             self.joints, state.wheel_angles, state.wheel_speeds / s.config.wheel_radius,
             state.stamp_ns))
