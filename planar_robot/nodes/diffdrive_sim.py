@@ -32,6 +32,13 @@ from ``joint_states`` through robot_state_publisher and the robot's URDF, not fr
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
+Odometry that errs (``planar_robot.drift``, parameters in ``nodes.odometry_errors``; off by
+default): ``odom`` and ``/tf`` carry the estimate of an odometry that believes other wheel radii
+and separation and mismeasures each wheel's travel per publish period (seeded noise on the
+``publish_rate`` grid); the true pose moves with the true wheels and goes out on
+``ground_truth`` (``nav_msgs/Odometry`` in ``world_frame``, zero covariance, QoS STATE, when it
+has a subscriber), as Stage and Gazebo's p3d publish it. Off, the estimate is the truth.
+
 On a simulated clock with ``command_lockstep`` (the demo sets it), while ``wheel_cmd`` or
 ``cmd_vel`` has a publisher, odometry waits at the newest stamped command received: a driver
 that streams its commands ahead (``drive_script``) then never has one applied late, however
@@ -73,14 +80,6 @@ from std_srvs.srv import Empty
 
 from planar_robot import adapters
 from planar_robot._typing import SECOND_NS
-from planar_robot.drift import (
-    MAX_BIAS,
-    MAX_NOISE,
-    MAX_SEED,
-    DeadReckoning,
-    OdometryErrors,
-    OdometryErrorsError,
-)
 from planar_robot.drive_model import (
     Command,
     CommandError,
@@ -103,6 +102,7 @@ from planar_robot.nodes.common import (
     require,
     run,
 )
+from planar_robot.nodes.odometry_errors import declare_odometry_errors
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 
@@ -154,23 +154,6 @@ FIXED = (
           read_only=True),
 )
 """Frame ids, joint names and the cmd_vel type: read-only."""
-ODOMETRY_ERRORS = (
-    Param('world_frame', 'map', "frame of ground_truth (the room's world; no frame_prefix)",
-          read_only=True),
-    Param('odom_left_radius_error', 0.0, 'the odometry believes the left wheel radius is '
-          'wheel_radius * (1 + this)', read_only=True, min_value=-MAX_BIAS, max_value=MAX_BIAS),
-    Param('odom_right_radius_error', 0.0, 'the odometry believes the right wheel radius is '
-          'wheel_radius * (1 + this)', read_only=True, min_value=-MAX_BIAS, max_value=MAX_BIAS),
-    Param('odom_separation_error', 0.0, 'the odometry believes the wheel separation is '
-          'wheel_separation * (1 + this)', read_only=True, min_value=-MAX_BIAS,
-          max_value=MAX_BIAS),
-    Param('odom_wheel_noise', 0.0, "standard deviation of each wheel's believed travel over "
-          'one publish period, as a fraction of that travel (0 = none)', read_only=True,
-          min_value=0.0, max_value=MAX_NOISE),
-    Param('odom_noise_seed', 0, 'seed of odom_wheel_noise: grid step k draws from (seed, k)',
-          read_only=True, min_value=0, max_value=MAX_SEED, integer=True),
-)
-"""The odometry's error model (``planar_robot.drift``; all 0: exact) and the truth's frame."""
 MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
 """Parameters that are fields of ``DriveConfig`` under the same names."""
 _EXACT = np.zeros(6)
@@ -215,8 +198,10 @@ class DiffDriveSim(Node):
         self._settings = _Settings(values)
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
-        self._belief = self._declare_odometry_errors()
-        """The drifting odometry (None: exact, the estimate is the truth)."""
+        self.world_frame, self._belief = declare_odometry_errors(
+            self, self.base_frame, self._settings.config.wheel_separation, self._period_ns,
+            self._settings.initial_pose, self._model.start_ns)
+        """The truth's frame; the drifting odometry (None: exact, the estimate is the truth)."""
         self._warn = ThrottledWarnings(self.get_logger())
         self._last: DriveState | None = None
         """The last state published (stamps only increase)."""
@@ -276,24 +261,6 @@ class DiffDriveSim(Node):
         require(self.joints[0] != self.joints[1], 'right_wheel_joint',
                 f'must differ from left_wheel_joint ({self.joints[0]!r})')
         return values, bool(fixed['cmd_vel_stamped'])
-
-    def _declare_odometry_errors(self) -> DeadReckoning | None:
-        """Declare ``ODOMETRY_ERRORS``; the odometry's dead reckoning (None when exact)."""
-        values = declare_all(self, ODOMETRY_ERRORS)
-        self.world_frame = values['world_frame']
-        require(bool(self.world_frame) and self.world_frame != self.base_frame, 'world_frame',
-                f'must be a frame id other than base_frame, got {self.world_frame!r}')
-        try:
-            errors = OdometryErrors(
-                values['odom_left_radius_error'], values['odom_right_radius_error'],
-                values['odom_separation_error'], values['odom_wheel_noise'],
-                values['odom_noise_seed'])
-        except OdometryErrorsError as exc:
-            raise ConfigError(f'parameter {exc.field!r}: {exc.detail}') from None
-        if errors.exact:
-            return None
-        return DeadReckoning(errors, self._settings.config.wheel_separation, self._period_ns,
-                             self._settings.initial_pose, self._model.start_ns)
 
     # -- commands ------------------------------------------------------------------------
 

@@ -7,11 +7,17 @@ many seeds against the moments derived in the module's docstring.
 from __future__ import annotations
 
 import math
+from pathlib import Path
+import re
+import subprocess
+import sys
 
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+import yaml
 
+from planar_robot.actions import load_actions
 from planar_robot.drift import (
     DeadReckoning,
     OdometryErrors,
@@ -297,3 +303,24 @@ def test_with_a_radius_bias_the_mean_heading_is_the_biased_closed_form() -> None
     var = 2 * N_STEPS * (SIGMA * d / SEP) ** 2  # the noise scales the true travel
     assert abs(mean) > 10 * math.sqrt(var / SEEDS)  # the bias shows
     assert within_mean(theta, mean, var) and within_variance(theta, var)
+
+
+# -- the route tool --------------------------------------------------------------------------
+
+def test_the_survey_drifts_as_the_readme_says() -> None:
+    """tools/drift_on_route.py against the lab's R form with the believed geometry, by hand."""
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, str(root / 'tools' / 'drift_on_route.py'), 'survey',
+                           '--left', '0.01', '--right', '-0.01', '--separation', '0.02'],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    end = float(re.search(r'dead reckoning ends ([0-9.]+) m', done.stdout).group(1))
+    actions = load_actions(root / 'config' / 'survey_actions.yaml')
+    pose0 = yaml.safe_load((root / 'config' / 'survey.yaml').read_text())[
+        'diffdrive_sim']['ros__parameters']['initial_pose']
+    t = float(actions[:, 2].sum())
+    truth = lab_pose_at(pose0, actions, SEP, t)
+    believed = lab_pose_at(pose0, biased([tuple(a) for a in actions], 0.01, -0.01),
+                           SEP * 1.02, t)
+    assert end == pytest.approx(math.hypot(*(believed[:2] - truth[:2])), abs=0.0005)
+    assert end >= 0.3
