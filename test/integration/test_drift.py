@@ -11,11 +11,13 @@ import math
 from pathlib import Path
 import re
 import shutil
+import subprocess
 from typing import Any
 
 from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
+import pytest
 from sensor_msgs.msg import LaserScan
 from test_laser_sim import expected_ranges  # the hand-written per-beam reference
 import yaml
@@ -27,7 +29,7 @@ from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, default_config_dir
 from planar_robot.processes import claim_domain_id
 from planar_robot.qos import SENSOR, STATE
-from planar_robot.testing.fixtures import collect, collect_links, wait_for
+from planar_robot.testing.fixtures import collect, collect_links, executable, wait_for
 from planar_robot.testing.reference import lab_pose_at
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,6 +76,24 @@ def drive(spawn: Any, spin: Any, tmp_path: Path) -> int:
     wait_for(lambda: driver.exited() is not None, STARTUP + 10, spin=spin)
     assert driver.exited() == 0, driver.output
     return int(re.search(r't0_ns=(\d+)', driver.output).group(1))
+
+
+@pytest.mark.parametrize(('executable_name', 'param', 'value'), [
+    ('diffdrive_sim', 'odom_left_radius_error', '0.7'),
+    ('diffdrive_sim', 'odom_separation_error', '-0.6'),
+    ('diffdrive_sim', 'odom_wheel_noise', '-0.1'),
+    ('diffdrive_sim', 'odom_wheel_noise', '.nan'),
+    ('diffdrive_sim', 'odom_noise_seed', '-3'),
+    ('diffdrive_sim', 'world_frame', 'base_link'),
+    ('diffdrive_sim', 'world_frame', "''"),
+    ('laser_sim', 'pose_source', 'odom'),
+])
+def test_a_bad_error_model_parameter_exits_2_naming_it(
+        ros_env: dict[str, str], executable_name: str, param: str, value: str) -> None:
+    done = subprocess.run([executable(executable_name), '--ros-args', '-p', f'{param}:={value}'],
+                          env=ros_env, capture_output=True, text=True, timeout=STARTUP)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert f"error: parameter '{param}'" in done.stdout + done.stderr
 
 
 def test_odometry_is_the_biased_closed_form_and_ground_truth_the_true_one(
