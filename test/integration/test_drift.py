@@ -19,6 +19,8 @@ import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 from sensor_msgs.msg import LaserScan
+from std_msgs.msg import Float64
+from std_srvs.srv import Empty
 from test_laser_sim import expected_ranges  # the hand-written per-beam reference
 import yaml
 
@@ -28,7 +30,7 @@ from planar_robot.lab import bagdata
 from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, default_config_dir
 from planar_robot.processes import claim_domain_id
-from planar_robot.qos import SENSOR, STATE
+from planar_robot.qos import COMMAND, SENSOR, STATE
 from planar_robot.testing.fixtures import collect, collect_links, executable, wait_for
 from planar_robot.testing.reference import lab_pose_at
 
@@ -133,6 +135,30 @@ def test_odometry_is_the_biased_closed_form_and_ground_truth_the_true_one(
     assert odoms[k].twist.twist.linear.x == (vl + vr) / 2
     assert math.isclose(odoms[k].twist.twist.angular.z, (vr - vl) / b, abs_tol=1e-12)
     assert truths[-1].pose.covariance.tolist() == [0.0] * 36
+
+
+def test_reset_brings_estimate_and_truth_back_to_the_initial_pose(
+        spawn: Any, node: Any, spin: Any) -> None:
+    odoms = collect(node, Odometry, 'odom', STATE)
+    truths = collect(node, Odometry, 'ground_truth', STATE)
+    spawn('diffdrive_sim', params={'initial_pose': list(START), 'cmd_timeout': 0.0,
+                                   'odom_separation_error': 0.2, 'odom_wheel_noise': 0.1})
+    right = node.create_publisher(Float64, 'wheel_right/velocity', COMMAND)
+    wait_for(lambda: right.get_subscription_count() > 0 and truths, STARTUP, spin=spin)
+    right.publish(Float64(data=0.5))
+    wait_for(lambda: error(adapters.odometry_to_pose(truths[-1])[1], np.array(START)) > 0.05,
+             STARTUP, spin=spin)
+    assert error(adapters.odometry_to_pose(odoms[-1])[1],
+                 adapters.odometry_to_pose(truths[-1])[1]) > 1e-3  # drifting
+    client = node.create_client(Empty, 'diffdrive_sim/reset')
+    wait_for(client.service_is_ready, STARTUP, spin=spin)
+    future = client.call_async(Empty.Request())
+    wait_for(future.done, STARTUP, spin=spin)
+    n, m = len(odoms), len(truths)
+    wait_for(lambda: len(odoms) > n + 5 and len(truths) > m + 5, 5.0, spin=spin)
+    for msgs in (odoms[n + 1:], truths[m + 1:]):
+        later = [adapters.odometry_to_pose(msg)[1] for msg in msgs]
+        assert_allclose(later, np.tile(START, (len(later), 1)), atol=1e-15)
 
 
 def test_laser_sim_casts_from_the_truth_when_the_odometry_drifts(
