@@ -196,6 +196,8 @@ class DeadReckoning:
         self.pose = check_pose(pose0, 'pose0').astype(np.float64).copy()
         self.stamp_ns = int(stamp_ns)
         self.speeds = np.zeros(2)
+        self._step: tuple[int, int, Array] | None = None
+        """(grid period, step, its factors): the last step's, reused within the step."""
 
     def continue_at(self, stamp_ns: int) -> None:
         """Go on from the current estimate at ``stamp_ns`` as if no time had passed."""
@@ -212,15 +214,24 @@ class DeadReckoning:
         if stamp_ns > self.stamp_ns and np.any(self.speeds != 0.0):
             starts = self._cuts(self.stamp_ns, stamp_ns)
             dt = np.diff(np.append(starts, stamp_ns)) / 1e9
-            f = self.errors.factors(starts // self.period_ns)
+            if len(starts) == 1:  # within one step (a sample on every grid stamp)
+                f = self._factors(int(starts[0]) // self.period_ns)[None, :]
+            else:
+                f = self.errors.factors(starts // self.period_ns)
             travel = self.speeds * dt[:, None] * f
             self.pose = believed_arcs(self.pose, travel[:, 0], travel[:, 1],
                                       self.separation)[-1]
         self.stamp_ns = max(self.stamp_ns, stamp_ns)
         self.speeds = np.asarray(wheel_speeds, dtype=np.float64).reshape(2).copy()
-        f = self.errors.factors(stamp_ns // self.period_ns)
+        f = self._factors(stamp_ns // self.period_ns)
         v, w = wheels_to_body(self.speeds[0] * f[0], self.speeds[1] * f[1], self.separation)
         return self.pose.copy(), float(v), float(w)
+
+    def _factors(self, step: int) -> Array:
+        """``errors.factors(step)``, (2,), drawn once per step."""
+        if self._step is None or self._step[:2] != (self.period_ns, step):
+            self._step = (self.period_ns, step, self.errors.factors(step))
+        return self._step[2]
 
     def _cuts(self, start_ns: int, end_ns: int) -> np.ndarray:
         """Starts of the pieces of ``[start_ns, end_ns)`` cut at the grid stamps, ns."""
