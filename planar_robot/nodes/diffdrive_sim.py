@@ -36,6 +36,13 @@ robot's URDF, from this node's geometry, on ``robot_description`` (transient loc
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
+Odometry that errs (``planar_robot.drift``, parameters in ``nodes.odometry_errors``; off by
+default): ``odom`` and ``/tf`` carry the estimate of an odometry that believes other wheel radii
+and separation and mismeasures each wheel's travel per publish period (seeded noise on the
+``publish_rate`` grid); the true pose moves with the true wheels and goes out on
+``ground_truth`` (``nav_msgs/Odometry`` in ``world_frame``, zero covariance, QoS STATE, when it
+has a subscriber), as Stage and Gazebo's p3d publish it. Off, the estimate is the truth.
+
 On a simulated clock with ``command_lockstep`` (the demo sets it), while ``wheel_cmd`` or
 ``cmd_vel`` has a publisher, odometry waits at the newest stamped command received: a driver
 that streams its commands ahead (``drive_script``) then never has one applied late, however
@@ -100,6 +107,7 @@ from planar_robot.nodes.common import (
 )
 from planar_robot.nodes.episodes import EpisodeWarnings
 from planar_robot.nodes.foreign_types import ForeignTypeWatch
+from planar_robot.nodes.odometry_errors import declare_odometry_errors
 from planar_robot.nodes.robot_model import RobotModelPublisher
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
@@ -157,6 +165,8 @@ CMD_VEL_TYPES = {True: 'geometry_msgs/msg/TwistStamped', False: 'geometry_msgs/m
 """The type ``cmd_vel`` is taken as, by ``cmd_vel_stamped``."""
 MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
 """Parameters that are fields of ``DriveConfig`` under the same names."""
+_EXACT = np.zeros(6)
+"""Covariance diagonal of ground truth."""
 
 
 class _Settings:
@@ -197,6 +207,10 @@ class DiffDriveSim(Node):
         self._settings = _Settings(values)
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
+        self.world_frame, self._belief = declare_odometry_errors(
+            self, self.base_frame, self._settings.config.wheel_separation, self._period_ns,
+            self._settings.initial_pose, self._model.start_ns)
+        """The truth's frame; the drifting odometry (None: exact, the estimate is the truth)."""
         self._warn = ThrottledWarnings(self.get_logger())
         self._over_limit = EpisodeWarnings(self.get_logger())
         self._last: DriveState | None = None
@@ -222,6 +236,7 @@ class DiffDriveSim(Node):
             wheel_separation=self._settings.config.wheel_separation,
             wheel_radius=self._settings.config.wheel_radius)
         self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE, **quiet_pub)
+        self._truth_pub = self.create_publisher(Odometry, 'ground_truth', STATE, **quiet_pub)
         # commands drained: a queued backlog costs its callbacks, not an executor cycle each
         draining_subscription(self, Float64, 'wheel_left/velocity',
                               lambda m: self.on_wheel('left', m), COMMAND, **commands)
@@ -364,6 +379,7 @@ class DiffDriveSim(Node):
             # Created on a simulated clock before its first /clock, which starts later than
             # look_ahead: start there (no command accepted at time 0 can be meant for then).
             self._model.reset(self._settings.initial_pose, now)
+            self._reset_belief(now)
         after = self._model.start_ns - 1 if self._last is None else self._last.stamp_ns
         stamps = [now]
         if self.get_clock().ros_time_is_active:
@@ -425,6 +441,8 @@ class DiffDriveSim(Node):
         last = self._last if self._last is not None else self._model.state_at(
             self._model.start_ns)
         self._model.continue_from(last, now)
+        if self._belief is not None:
+            self._belief.continue_at(now)
         self._newest_cmd_ns = None
         why = why or f'time jumped back {(last.stamp_ns - now) / SECOND_NS:.3f} s'
         self._warn('time', f'{why}: going on from the last published pose '
@@ -433,15 +451,27 @@ class DiffDriveSim(Node):
             self.publish(self._model.state_at(now))
 
     def publish(self, state: DriveState) -> None:
-        """Publish one state on odom, /tf and joint_states, all with its stamp."""
+        """Publish one state on odom, /tf, joint_states and ground_truth, all with its stamp.
+
+        ``odom`` and ``/tf`` carry the odometry's estimate, ``ground_truth`` the true pose (when
+        it has a subscriber).
+        """
         self._last = state
         s = self._settings
+        if self._belief is None:
+            pose, v, w = state.pose, state.v, state.w
+        else:
+            pose, v, w = self._belief.sample(state.stamp_ns, state.wheel_speeds)
         self._odom_pub.publish(adapters.odometry(
-            state.pose, state.v, state.w, self.odom_frame, self.base_frame, state.stamp_ns,
+            pose, v, w, self.odom_frame, self.base_frame, state.stamp_ns,
             s.pose_variance, s.twist_variance))
-        self._tf.send([adapters.pose_to_transform(state.pose, self.odom_frame, self.base_frame,
+        self._tf.send([adapters.pose_to_transform(pose, self.odom_frame, self.base_frame,
                                                   state.stamp_ns),
                        *self._robot.wheel_links(state.wheel_angles, state.stamp_ns)])
+        if self._truth_pub.get_subscription_count():  # a message costs ~1/4 of a sample
+            self._truth_pub.publish(adapters.odometry(
+                state.pose, state.v, state.w, self.world_frame, self.base_frame, state.stamp_ns,
+                _EXACT, _EXACT))
         self._joints_pub.publish(adapters.joint_state(
             self.joints, state.wheel_angles, state.wheel_speeds / s.config.wheel_radius,
             state.stamp_ns))
@@ -449,9 +479,14 @@ class DiffDriveSim(Node):
     def on_reset(self, request: Empty.Request, response: Empty.Response) -> Empty.Response:
         """Back to ``initial_pose`` with the wheels at rest; pending commands dropped."""
         self._model.reset(self._settings.initial_pose, self._now_ns())
+        self._reset_belief(self._model.start_ns)
         self._newest_cmd_ns = None
         self.get_logger().info(f'reset to {self._settings.initial_pose.tolist()}')
         return response
+
+    def _reset_belief(self, stamp_ns: int) -> None:
+        if self._belief is not None:
+            self._belief.reset(self._settings.initial_pose, stamp_ns)
 
     # -- parameters ----------------------------------------------------------------------
 
@@ -473,6 +508,8 @@ class DiffDriveSim(Node):
         if new.config != old.config:
             self._model.reconfigure(new.config, self._now_ns())
         if new.rate != old.rate:
+            if self._belief is not None:
+                self._belief.period_ns = self._period_ns
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / new.rate, self.publish_state)
         self.get_logger().info('parameters set: ' + ', '.join(

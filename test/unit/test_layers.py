@@ -13,7 +13,8 @@ PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
 CORE, ROS, NODES, TOOLS = range(4)
 LAYER_OF = {
     **dict.fromkeys(['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room',
-                     'laser', 'drive_model', 'params_file', 'actions', 'occupancy', 'sim_time'],
+                     'laser', 'drive_model', 'drift', 'robot_model', 'params_file', 'actions',
+                     'occupancy', 'sim_time'],
                     CORE),
     **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live'], ROS),
     'nodes': NODES,
