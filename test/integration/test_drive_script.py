@@ -294,7 +294,7 @@ def test_a_start_at_already_past_starts_start_delay_from_ready(ros_env: dict[str
     path.write_text('actions: [[0.2, 0.1, 0.2]]\n')
     collect(node, JointState, 'wheel_cmd', COMMAND)  # the subscriber it waits for
     before = time.time_ns()
-    status, output = run_to_exit(ros_env, '-p', 'target_node:=*', '-p', 'start_at:=1.0',
+    status, output = run_to_exit(ros_env, '-p', "target_node:='*'", '-p', 'start_at:=1.0',
                                  '-p', 'start_delay:=0.25',
                                  '-p', f'actions_file:={path}')
     assert status == 0, output
