@@ -32,6 +32,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from PIL import Image
 import pytest
 from rosbags.typesys import Stores, get_typestore
+from urdf_parser_py.urdf import URDF
 import yaml
 
 from planar_robot import kinematics, se2
@@ -298,6 +299,33 @@ def _locomotion(lab_run: dict[str, Any]) -> dict[str, Any]:
         'pose0': _params('locomotion.yaml', 'diffdrive_sim')['initial_pose'],
         'sep': _params('robot.yaml', 'diffdrive_sim')['wheel_separation'],
     }
+
+
+@LAB
+def test_every_bag_holds_the_robot_model_and_its_wheels_turn_with_the_joints(
+        lab_run: dict[str, Any]) -> None:
+    sep = _params('robot.yaml', 'diffdrive_sim')['wheel_separation']
+    radius = _params('robot.yaml', 'diffdrive_sim')['wheel_radius']
+    for name in lab_run['report']['scenarios']:
+        msgs = _messages(lab_run['dir'] / 'bags' / name)
+        # once, though the recorder subscribed after the simulator published it (latched)
+        (description,) = [m for t, _, m in msgs if t == '/robot_description']
+        joints = {j.name: j for j in URDF.from_xml_string(description.data).joints}
+        assert joints['left_wheel_joint'].origin.xyz == [0.0, sep / 2, radius]
+        assert joints['right_wheel_joint'].origin.xyz == [0.0, -sep / 2, radius]
+    msgs = _messages(lab_run['dir'] / 'bags' / 'locomotion')
+    wheels = {(tr.child_frame_id, _stamp(tr)): tr.transform.rotation
+              for t, _, m in msgs if t == '/tf' for tr in m.transforms
+              if tr.child_frame_id.endswith('_wheel')}
+    states = [m for t, _, m in msgs if t == '/joint_states']
+    assert len(states) > 100
+    for m in states:  # the wheel link at each joint_states stamp: turned by its angle about y
+        for side, angle in zip(('left', 'right'), m.position):
+            q = wheels[(f'{side}_wheel', _stamp(m))]
+            assert (q.x, q.z) == (0.0, 0.0)
+            assert (q.y, q.w) == pytest.approx((math.sin(angle / 2), math.cos(angle / 2)),
+                                               abs=1e-15)  # one formula, one double: ~1 ulp
+    assert max(abs(m.position[0]) for m in states) > 2 * math.pi  # the wheels did turn
 
 
 @LAB
@@ -779,7 +807,14 @@ def test_two_robots_share_one_bag_with_their_own_topics_and_frames(
     assert '/tf' in topics and not {'/odom', '/wheel_cmd', '/joint_states'} & topics
     links = {(tr.header.frame_id, tr.child_frame_id)
              for t, _, m in msgs if t == '/tf' for tr in m.transforms}
-    assert links == {(f'{n}/odom', f'{n}/base_link') for n in ROBOT_NAMES}
+    assert links == {(f'{n}/{parent}', f'{n}/{child}') for n in ROBOT_NAMES
+                     for parent, child in (('odom', 'base_link'), ('base_link', 'left_wheel'),
+                                           ('base_link', 'right_wheel'))}
+    for name in ROBOT_NAMES:  # each robot's model in its namespace, its links prefixed
+        (description,) = [m for t, _, m in msgs if t == f'/{name}/robot_description']
+        robot = URDF.from_xml_string(description.data)
+        assert sorted(link.name for link in robot.links) == sorted(
+            f'{name}/{link}' for link in ('base_link', 'left_wheel', 'right_wheel', 'laser'))
     for name in ROBOT_NAMES:
         odom = [m for t, _, m in msgs if t == f'/{name}/odom']
         assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {

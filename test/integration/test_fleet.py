@@ -88,7 +88,10 @@ def test_two_namespaced_robots_share_tf_with_their_own_frames_in_one_bag(
     mounts = {(tr.header.frame_id, tr.child_frame_id) for t, m in msgs if t == '/tf_static'
               for tr in m.transforms}
     assert mounts == {(f'{n}/base_link', f'{n}/laser') for n in ROBOTS}
-    assert {(p, c) for p, c, _, _ in links} == {(f'{n}/odom', f'{n}/base_link') for n in ROBOTS}
+    assert {(p, c) for p, c, _, _ in links} == {  # each robot's pose and its wheels
+        (f'{n}/{parent}', f'{n}/{child}') for n in ROBOTS
+        for parent, child in (('odom', 'base_link'), ('base_link', 'left_wheel'),
+                              ('base_link', 'right_wheel'))}
     for name, robot in ROBOTS.items():
         odom = [m for t, m in msgs if t == f'/{name}/odom']
         assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {
