@@ -29,7 +29,13 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from planar_robot import adapters
-from planar_robot.nodes.common import ConfigError, Param, declare_all, require
+from planar_robot.nodes.common import (
+    NO_PUBLISHER_EVENTS,
+    ConfigError,
+    Param,
+    declare_all,
+    require,
+)
 from planar_robot.qos import ROBOT_DESCRIPTION
 from planar_robot.robot_model import (
     RobotGeometry,
@@ -94,7 +100,8 @@ class RobotModelPublisher:
         self.description = urdf(self.geometry)
         """The URDF text published."""
         if self.enabled:
-            self._pub = node.create_publisher(String, TOPIC, ROBOT_DESCRIPTION)
+            self._pub = node.create_publisher(String, TOPIC, ROBOT_DESCRIPTION,
+                                              event_callbacks=NO_PUBLISHER_EVENTS)
             self._pub.publish(String(data=self.description))
 
     def wheel_links(self, angles: ArrayLike, stamp_ns: int) -> list[TransformStamped]:
