@@ -10,14 +10,15 @@ B. a listener's side (scan_to_world, laser_sim, scan_to_map): the CDR bytes dese
    callback on a real node (the planar link into a ``FrameGraph``; the wheel links tried and
    left out, logged once), with and without the wheels.
 
-Prints microseconds per message (best of several repeats: the machine is shared) and the
-ratios; asserts nothing. Run: ``source setup.bash && python bench/bench_robot_model.py``.
+Prints microseconds of CPU per message (best of several repeats) and the ratios; asserts
+nothing. Run: ``source setup.bash && python bench/bench_robot_model.py``.
 No DDS traffic: the node is never spun (a private domain id, loopback, all the same).
 """
 
 from __future__ import annotations
 
 import os
+import time
 import timeit
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -37,6 +38,8 @@ from planar_robot.testing.fixtures import claim_domain_id  # noqa: E402
 PERIOD_NS = 20_000_000
 """50 Hz, the simulator's default rate."""
 REPEAT, NUMBER = 7, 500
+OFFSETS = wheel_offsets(RobotGeometry(0.5, 0.05))
+"""The lab robot's axles in base_link (computed once, as the publisher does)."""
 
 
 def links(k: int, wheels: bool) -> list:
@@ -44,17 +47,21 @@ def links(k: int, wheels: bool) -> list:
     stamp = k * PERIOD_NS
     out = [adapters.pose_to_transform(np.array([0.01 * k, 0.002 * k, 0.003 * k]), 'odom',
                                       'base_link', stamp)]
-    if wheels:
-        offsets = wheel_offsets(RobotGeometry(0.5, 0.05))
-        q = axle_rotation([0.2 * k, 0.3 * k])
-        out += [adapters.transform(offsets[0], q[0], 'base_link', 'left_wheel', stamp),
-                adapters.transform(offsets[1], q[1], 'base_link', 'right_wheel', stamp)]
+    if wheels:  # as RobotModelPublisher.wheel_links builds them
+        q = axle_rotation(np.array([0.2 * k, 0.3 * k]))
+        out += [adapters.transform(OFFSETS[0], q[0], 'base_link', 'left_wheel', stamp),
+                adapters.transform(OFFSETS[1], q[1], 'base_link', 'right_wheel', stamp)]
     return out
 
 
 def best(fn, number: int = NUMBER) -> float:
-    """Best of ``REPEAT`` repeats, microseconds per call."""
-    return min(timeit.repeat(fn, number=number, repeat=REPEAT)) / number * 1e6
+    """Best of ``REPEAT`` repeats, microseconds of this process's CPU per call.
+
+    CPU time, not wall time: on a shared machine the wall clock also counts the time the
+    process waited for a core.
+    """
+    return min(timeit.repeat(fn, number=number, repeat=REPEAT,
+                             timer=time.process_time)) / number * 1e6
 
 
 def measure(node: object, wheels: bool) -> tuple[float, float]:
@@ -83,7 +90,7 @@ def main() -> int:
             node.destroy_node()
         finally:
             context.try_shutdown()
-    print('per /tf message (us, best of 7 x 500)   sim: build + serialize   listener: '
+    print('per /tf message (us of CPU, best of 7 x 500)   sim: build + serialize   listener: '
           'deserialize + FrameListener')
     for wheels, send, receive in rows:
         label = 'odom -> base_link + 2 wheel links' if wheels else 'odom -> base_link only'
