@@ -7,15 +7,16 @@ published once on ``robot_description`` (``std_msgs/String``, reliable, transien
 viewer connecting later gets it), relative, so a namespaced robot has its own; and
 ``wheel_links(angles, stamp)`` gives the two wheel links (continuous joints) for the node to
 send on ``/tf`` with its other links of that stamp. The laser's fixed joint is in the URDF
-only: ``/tf_static`` gets it from the laser's own node, as tf2 wants one publisher per link.
+only: ``/tf_static`` gets it from the laser's own node, so that each link has one publisher
+(two that disagree would make tf2 flip between them).
 
 Why the simulator and not a robot_state_publisher of the package's own: the geometry is the
 simulator's parameters, so the drawing cannot disagree with the motion; the wheel links go in
 the ``/tf`` message that carries ``odom -> base_link`` at the same stamp (no second message
 per sample for every ``/tf`` listener, no process more per robot); and every way of starting
 the simulator (the lab, the launch file, a fleet, a test) gets the model. On a ROS install
-whose robot_state_publisher should do it, ``publish_robot_model:=false`` and give it this
-URDF and ``joint_states``.
+whose robot_state_publisher should do it: ``publish_robot_model:=false``, and give it the
+URDF (``robot_model.urdf`` of the same geometry) and this node's ``joint_states``.
 """
 
 from __future__ import annotations
