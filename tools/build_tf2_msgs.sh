@@ -7,15 +7,15 @@
 # by rename, so processes running on the old ones keep them.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
-venv=$(cd "${1:?usage: build_tf2_msgs.sh VENV}" && pwd)
+venv=$(cd "${1:?usage: build_tf2_msgs.sh VENV}" && pwd -P)
 py="$venv/bin/python"
 stamp="$venv/.tf2_msgs.stamp"
 sources=$(cd "$root" && find interfaces/tf2_msgs tools/build_tf2_msgs.sh -type f | LC_ALL=C sort \
   | xargs sha256sum | sha256sum | cut -d' ' -f1)
-# Where tf2_msgs imports from ('' if nowhere), and whether that is this venv's build, current.
+# Whether tf2_msgs imports and is a ROS install's own or this venv's build of these sources.
 up_to_date() {
   local where
-  where=$("$py" -c 'import tf2_msgs.msg, os; print(os.path.dirname(tf2_msgs.__file__))' \
+  where=$("$py" -c 'import tf2_msgs.msg, os; print(os.path.realpath(tf2_msgs.__file__))' \
     2>/dev/null) || return 1
   case "$where" in
     "$venv"/*) [[ -f "$stamp" && "$(cat "$stamp")" == "$sources" ]] ;;
