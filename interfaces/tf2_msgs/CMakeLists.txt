@@ -39,9 +39,9 @@ foreach(_target IN LISTS _built)
   endif()
 endforeach()
 
-# The rmw loads a message's C type support library by its bare name (dlopen), which finds it
-# on LD_LIBRARY_PATH or already loaded: the extension rclpy imports (<pkg>_s__rosidl_typesupport_c)
-# needs them, so that importing it loads them through the RUNPATH above.
+# The rmw loads a message's C type support library by its bare name (dlopen), found on
+# LD_LIBRARY_PATH or among the libraries already loaded: the extension rclpy imports
+# (<pkg>_s__rosidl_typesupport_c) needs them, so importing it loads them through its RUNPATH.
 set(_ext "${PROJECT_NAME}_s__rosidl_typesupport_c")
 foreach(_impl rosidl_typesupport_fastrtps_c rosidl_typesupport_introspection_c)
   if(TARGET ${_ext} AND TARGET ${PROJECT_NAME}__${_impl})
