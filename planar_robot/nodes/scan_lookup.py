@@ -5,15 +5,15 @@
 at each scan's stamp, interpolated between pose samples, and per beam (``stamp + i *
 time_increment``) when ``time_increment`` != 0. A scan whose chain is not covered yet waits in
 a bounded queue, retried whenever a frame arrives and on a timer, for up to ``wait_timeout``
-s (node clock); then it is dropped with a throttled warning naming the missing link. A scan
+s (node clock); then it is dropped with a throttled line naming the missing link. A scan
 that can never be looked up (bad fields, older than every sample of the chain) is dropped at
 once. Until the chain has started (the first scan looked up), drops for want of frames (no
 transform yet, older than every sample, the queue full) are a node's normal start, logged
 at info level; after it, and for bad scans always, at warning level. Every scan looked up
 goes to the node's handler with its transforms (``ScanFrames``); a handler refusing it
-raises ``BadScan`` (dropped the same way, with its reason). A clock
-jumping back (a /clock reset, a looping bag's clock) or changing source clears the dynamic
-links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept); a ``/tf``
+raises ``BadScan`` (dropped the same way, with its reason). A clock jumping back (a /clock
+reset, a looping bag's clock) or changing source clears the dynamic links and the waiting
+scans, as tf2_ros' Buffer does (the static mount is kept); a ``/tf``
 message or a scan that DDS received before the jump but the executor takes after it is
 dropped too (``FrameListener.received_before_clear``): it is of the old time line.
 ``subscribe()`` makes the node's ``scan`` subscription (SENSOR QoS, its depth raised to
@@ -206,7 +206,7 @@ class ScanLookup:
         self.add(msg, info)
 
     def add(self, msg: LaserScan, info: Mapping[str, Any] | None = None) -> None:
-        """Queue the scan and try everything pending (the ``scan`` subscription's callback).
+        """Queue the scan and try everything pending (what the ``scan`` subscription calls).
 
         ``info``: the scan's ``MessageInfo``; one received before the last clock jump is
         dropped.
