@@ -3,10 +3,12 @@
 The frame chain is ``scan_lookup.ScanLookup`` (shared with ``scan_to_map``): a frame graph
 fed by ``/tf`` and ``/tf_static``, ``global_frame <- laser`` looked up at the scan's stamp
 (per beam when ``time_increment`` != 0), a bounded queue of scans waiting for their
-transforms (``wait_timeout``), drops with throttled warnings naming the missing link; a
-clock jumping back clears the dynamic frames and the waiting scans (the mount is kept). The
-cloud (QoS SENSOR, frame ``global_frame``, the scan's stamp) holds the valid beams only: x,
-y, z float32 [, intensity float32], index uint32.
+transforms (``wait_timeout``), drops with throttled lines naming the missing link (info
+until the chain has started, warnings after); a clock jumping back clears the dynamic
+frames and the waiting scans (the mount is kept), and drops the frames and scans received
+before the jump but taken after it. The cloud (QoS SENSOR, frame ``global_frame``, the
+scan's stamp) holds the valid beams only: x, y, z float32 [, intensity float32], index
+uint32.
 """
 
 from __future__ import annotations
