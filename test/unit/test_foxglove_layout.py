@@ -50,7 +50,7 @@ def test_the_3d_panel_draws_the_robot_model_diffdrive_sim_publishes() -> None:
     three_d = next(v for k, v in LAYOUT['configById'].items() if k.startswith('3D!'))
     # Foxglove's 3D panel reads a URDF from /robot_description (std_msgs/String), hidden
     # unless the layout shows it; diffdrive_sim publishes it there when not namespaced
-    # (test/integration/test_robot_model.py reads it back).
+    # (test/integration/test_robot_model_topics.py reads it back).
     assert three_d['topics']['/robot_description'] == {'visible': True, 'displayMode': 'visual'}
 
 
