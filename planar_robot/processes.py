@@ -22,20 +22,11 @@ import threading
 import time
 from typing import IO, Any
 
-from planar_robot.domains import (  # noqa: F401 (re-exported: the claims' old home)
-    DOMAIN_IDS,
-    LOCK_DIR,
-    claim_domain_id,
-    claim_domain_ids,
-)
+from planar_robot._typing import STACKS_SIGNAL
 
 PACKAGE = 'planar_robot'
 STOP_TIMEOUT = 10.0
 """Seconds a process gets to exit after SIGINT before it is killed."""
-STACKS_SIGNAL = signal.SIGUSR1
-"""The package's nodes print every thread's Python stack to their log on this signal
-(``faulthandler``, registered by ``nodes.common.run``): ``kill -USR1 <pid>`` shows where a
-node is. ``Process.stop`` sends it to a process that does not exit in time, before SIGKILL."""
 STACKS_WAIT = 1.0
 """Seconds ``Process.stop`` gives the stacks to be written before it kills."""
 

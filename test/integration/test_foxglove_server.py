@@ -26,8 +26,8 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from planar_robot import adapters
-from planar_robot.bag.types import TF_TYPE, message_definition
 from planar_robot.graph import TopicFilter
+from planar_robot.msgtypes import TF_TYPE, message_definition
 from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args
 from planar_robot.qos import LATCHED, SENSOR, TF_STATIC_LISTENER
 from planar_robot.room import load_room
@@ -124,7 +124,9 @@ def test_a_late_client_sees_the_lab_scene(spawn: Any, node: Any, spin: Any) -> N
                         LAB_ROBOT[:2], rtol=0, atol=EXACT)
         assert abs(yaw_diff(2.0 * math.atan2(q.z, q.w), LAB_ROBOT[2])) <= EXACT
 
-        (parent, child, *robot), = links(channels[FRAMES], first(client, FRAMES).data)
+        (parent, child, *robot), *wheels = links(channels[FRAMES], first(client, FRAMES).data)
+        assert [w[:2] for w in wheels] == [('base_link', 'left_wheel'),
+                                           ('base_link', 'right_wheel')]
         assert (parent, child) == ('odom', 'base_link')
         assert_allclose(robot[:2], LAB_ROBOT[:2], rtol=0, atol=EXACT)
         assert abs(yaw_diff(robot[2], LAB_ROBOT[2])) <= EXACT

@@ -12,11 +12,9 @@ import sys
 import pytest
 
 from planar_robot import processes
-from planar_robot.domains import domain_ids
+from planar_robot.domains import claim_domain_id, claim_domain_ids, domain_ids
 from planar_robot.processes import (
     Process,
-    claim_domain_id,
-    claim_domain_ids,
     domain_env,
     executable,
     netns_exec,
@@ -27,7 +25,7 @@ from planar_robot.testing.fixtures import process_alive, wait_for
 
 HOLD = """
 import sys, time
-from planar_robot.processes import claim_domain_ids
+from planar_robot.domains import claim_domain_ids
 with claim_domain_ids(int(sys.argv[1])) as ids:
     print(' '.join(map(str, ids)), flush=True)
     sys.stdin.readline()
