@@ -104,7 +104,7 @@ SIM_PARAMETERS = {'use_sim_time': True, 'command_lockstep': True, 'look_ahead': 
 scenario's files; ``command_lockstep`` and ``look_ahead`` are ``diffdrive_sim``'s,
 ``wait_timeout`` and ``queue_size`` the scan nodes')."""
 DRIVER_SIM_TIME = ('-p', 'use_sim_time:=true')
-"""The driver's (its own ``wait_timeout`` is for its subscribers, in wall time)."""
+"""The driver's (its ``ready_timeout`` is in wall time)."""
 LIVE = 'foxglove_server'
 LAYOUT = 'foxglove_layout.json'
 """The Foxglove layout in the config folder."""

@@ -22,9 +22,10 @@ interval (keep that shorter than the simulator's ``cmd_timeout``), then one zero
 stamped at the end. Each message is sent ``lead_time`` s before its stamp (keep it below the
 simulator's ``look_ahead``), so it is waiting in the simulator when its stamp comes: the run
 is exact for any latency below ``lead_time`` (the simulator applies a later one on arrival,
-and warns). The first message is stamped exactly ``t0``. The node exits
-0 once the last stamp is due (on a simulated clock: once the last command is sent and
-acknowledged), 1 if it was not ready within ``wait_timeout`` s.
+and warns). The first message is stamped exactly ``t0``. The node exits 0 once the last
+stamp is due (on a simulated clock: once the last command is sent and acknowledged), 1 if it
+was not ready within ``ready_timeout`` s of wall time (a simulated clock may not run before
+the driver is ready).
 
 ``use_sim_time:=true``: every stamp and ``lead_time`` is in sim time; the node checks what is
 due every ``TICK`` s of wall time, so it gets ready on a paused clock too (t0 = the paused
@@ -124,9 +125,10 @@ class DriveScript(Node):
                          "node to wait for: '' = the simulator (a wheel_cmd subscriber that "
                          "publishes odom beside it), a node name, or '*' (any subscribers)",
                          read_only=True)
-        self.wait_timeout = declare(self, 'wait_timeout', 30.0,
-                                    'give up waiting for subscribers / the radius after (s)',
-                                    read_only=True, min_value=0.0)
+        self.ready_timeout = declare(self, 'ready_timeout', 30.0,
+                                     'give up waiting for the target node, subscribers and the '
+                                     'radius after this many wall seconds',
+                                     read_only=True, min_value=0.0)
         require(target in ('', ANY_TARGET) or NODE_NAME.fullmatch(target) is not None,
                 'target_node', f"not a node name, '' or '{ANY_TARGET}': {target!r}")
         require(bool(actions_file), 'actions_file',
@@ -221,11 +223,11 @@ class DriveScript(Node):
             self.exit_status = 0
 
     def _wait(self) -> None:
-        if time.monotonic() - self._wait_started > self.wait_timeout:
+        if time.monotonic() - self._wait_started > self.ready_timeout:
             shown = sorted(graph.node_of(info) for info in
                            self.get_subscriptions_info_by_topic(self._pub.topic_name))
             self.get_logger().error(
-                f'gave up after {self.wait_timeout:g} s waiting for {self._target_text()}: '
+                f'gave up after {self.ready_timeout:g} s waiting for {self._target_text()}: '
                 f'{self._pub.get_subscription_count()} wheel_cmd subscriber(s) of '
                 f'{self.min_subscribers} matched, subscribed: {", ".join(shown) or "none"}'
                 + (f'; {self.radius_from} wheel_radius not read' if self._radius_client

@@ -223,9 +223,9 @@ def test_a_named_target_node_is_waited_for(spawn: Any, node: Any, spin: Any,
 
 def test_without_its_simulator_it_gives_up_naming_what_it_waited_for(
         ros_env: dict[str, str], node: Any) -> None:
-    """A listener is not the simulator: status 1 after ``wait_timeout``, the listener named."""
+    """A listener is not the simulator: status 1 after ``ready_timeout``, the listener named."""
     collect(node, JointState, 'wheel_cmd', COMMAND)
-    status, output = run_to_exit(ros_env, '-p', 'wait_timeout:=2.0')
+    status, output = run_to_exit(ros_env, '-p', 'ready_timeout:=2.0')
     assert status == 1, output
     assert ('gave up after 2 s waiting for the simulator (a /wheel_cmd subscriber that '
             'publishes /odom): 1 wheel_cmd subscriber(s) of 1 matched, subscribed: '
@@ -252,7 +252,7 @@ def test_bad_actions_file_exits_2_naming_it(ros_env: dict[str, str], tmp_path: P
 
 
 def test_no_subscriber_gives_up_with_status_1(ros_env: dict[str, str]) -> None:
-    status, output = run_to_exit(ros_env, '-p', 'wait_timeout:=1.0')
+    status, output = run_to_exit(ros_env, '-p', 'ready_timeout:=1.0')
     assert status == 1, output
     assert '0 wheel_cmd subscriber(s) of 1' in output
 
