@@ -14,10 +14,12 @@ import shutil
 import subprocess
 from typing import Any
 
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Float64
 from std_srvs.srv import Empty
@@ -30,7 +32,7 @@ from planar_robot.lab import bagdata
 from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, default_config_dir
 from planar_robot.processes import claim_domain_id
-from planar_robot.qos import COMMAND, SENSOR, STATE
+from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE
 from planar_robot.testing.fixtures import collect, collect_links, executable, wait_for
 from planar_robot.testing.reference import lab_pose_at
 
@@ -159,6 +161,47 @@ def test_reset_brings_estimate_and_truth_back_to_the_initial_pose(
     for msgs in (odoms[n + 1:], truths[m + 1:]):
         later = [adapters.odometry_to_pose(msg)[1] for msg in msgs]
         assert_allclose(later, np.tile(START, (len(later), 1)), atol=1e-15)
+
+
+def test_a_clock_jumping_back_keeps_estimate_and_truth_where_they_were(
+        spawn: Any, node: Any, spin: Any) -> None:
+    """/clock goes 100 s back under a robot driving straight at 1 m/s, its odometry turning."""
+    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
+    sim_t = [1000 * S]
+
+    def advance() -> None:  # 10 ms of sim time per 5 ms of wall time
+        sim_t[0] += 10_000_000
+        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
+
+    node.create_timer(0.005, advance)
+    odoms = collect(node, Odometry, 'odom', STATE)
+    truths = collect(node, Odometry, 'ground_truth', STATE)
+    spawn('diffdrive_sim', params={'initial_pose': list(START), 'use_sim_time': True,
+                                   'cmd_timeout': 0.0, 'odom_left_radius_error': 0.1})
+    cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
+    wait_for(lambda: cmd_vel.get_subscription_count() > 0 and truths, STARTUP, spin=spin)
+    t1 = sim_t[0] + S // 2
+    msg = TwistStamped()
+    msg.header = adapters.header('base_link', t1)
+    msg.twist.linear.x = 1.0
+    cmd_vel.publish(msg)
+    wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + S
+             and adapters.stamp_to_ns(truths[-1].header.stamp) > t1 + S, STARTUP, spin=spin)
+    sim_t[0] -= 100 * S
+    wait_for(lambda: all(sum(adapters.stamp_to_ns(m.header.stamp) < 1000 * S for m in msgs) > 20
+                         for msgs in (odoms, truths)), STARTUP, spin=spin)
+    route = [(1.0, 1.0, 1000.0)]
+    for msgs, believed in ((odoms, True), (truths, False)):
+        stamps, poses = stamps_poses(msgs)
+        first = int(np.argmax(stamps < 1000 * S))  # the first sample after the jump
+        jumped = int(stamps[first])
+        assert error(poses[first], poses[first - 1]) < EXACT  # where it was
+        plan = [(1.1, 1.0, 1000.0)] if believed else route
+        moved = lab_pose_at(START, plan, SEP, (stamps[:first] - t1) / S)
+        assert error(poses[:first], moved) < EXACT
+        going_on = lab_pose_at(poses[first - 1], plan, SEP, (stamps[first:] - jumped) / S)
+        assert error(poses[first:], going_on) < EXACT
+    assert error(stamps_poses(odoms)[1][-1], stamps_poses(truths)[1][-1]) > 0.01  # drifted
 
 
 def test_laser_sim_casts_from_the_truth_when_the_odometry_drifts(
