@@ -15,7 +15,9 @@ Inputs (relative names, remappable; QoS COMMAND):
   rewritten); older ones are dropped. A driver that stamps its commands and sends them a
   little ahead (``drive_script``) gets an exact run whatever the DDS latency.
 - ``cmd_vel`` (``geometry_msgs/TwistStamped``, as Jazzy's diff_drive_controller; plain
-  ``Twist`` with ``cmd_vel_stamped:=false``, applied on arrival): inverse kinematics.
+  ``Twist`` with ``cmd_vel_stamped:=false``, applied on arrival): inverse kinematics. A
+  publisher of the other type on it (the graph shows it; DDS never matches the two) gets one
+  warning naming its node, its type and ``cmd_vel_stamped``.
 
 Non-finite, out-of-window or malformed commands are dropped with a throttled warning; with
 ``max_wheel_speed`` a too-fast command is scaled down (both wheels, same factor).
@@ -27,8 +29,10 @@ interpolate); each sample on all three topics with one stamp (the node clock's n
 change's stamp; ``use_sim_time`` works): ``odom`` (``nav_msgs/Odometry``, pose in
 ``odom_frame`` *at the stamp*, twist in ``base_frame``, covariance diagonals from parameters)
 and ``joint_states`` (wheel angles and speeds), QoS STATE; and ``odom_frame -> base_frame``
-on ``/tf`` (``tf2_msgs/TFMessage``, tf2's QoS). The wheel links come, as on any ROS robot,
-from ``joint_states`` through robot_state_publisher and the robot's URDF, not from here.
+on ``/tf`` (``tf2_msgs/TFMessage``, tf2's QoS), with the two wheel links of that stamp. The
+robot's URDF, from this node's geometry, on ``robot_description`` (transient local, once):
+``nodes.robot_model``, which says why here and not in a robot_state_publisher of our own
+(``publish_robot_model:=false`` leaves both to a real one).
 Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
 pending commands dropped.
 
@@ -98,13 +102,16 @@ from planar_robot.nodes.common import (
     ThrottledWarnings,
     declare_all,
     declare_frame_prefix,
-    draining_subscription,
     require,
     run,
 )
+from planar_robot.nodes.episodes import EpisodeWarnings
+from planar_robot.nodes.foreign_types import ForeignTypeWatch
 from planar_robot.nodes.odometry_errors import declare_odometry_errors
+from planar_robot.nodes.robot_model import RobotModelPublisher
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
+from planar_robot.subscriptions import draining_subscription
 
 MAX_RATE = 10_000.0
 HOLD_RETRY = 0.005
@@ -154,6 +161,8 @@ FIXED = (
           read_only=True),
 )
 """Frame ids, joint names and the cmd_vel type: read-only."""
+CMD_VEL_TYPES = {True: 'geometry_msgs/msg/TwistStamped', False: 'geometry_msgs/msg/Twist'}
+"""The type ``cmd_vel`` is taken as, by ``cmd_vel_stamped``."""
 MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
 """Parameters that are fields of ``DriveConfig`` under the same names."""
 _EXACT = np.zeros(6)
@@ -203,6 +212,7 @@ class DiffDriveSim(Node):
             self._settings.initial_pose, self._model.start_ns)
         """The truth's frame; the drifting odometry (None: exact, the estimate is the truth)."""
         self._warn = ThrottledWarnings(self.get_logger())
+        self._over_limit = EpisodeWarnings(self.get_logger())
         self._last: DriveState | None = None
         """The last state published (stamps only increase)."""
         self._retry: Timer | None = None
@@ -220,6 +230,11 @@ class DiffDriveSim(Node):
         commands = {'event_callbacks': NO_SUBSCRIPTION_EVENTS, 'limit': COMMAND.depth}
         self._odom_pub = self.create_publisher(Odometry, 'odom', STATE, **quiet_pub)
         self._tf = FrameBroadcaster(self)
+        self._robot = RobotModelPublisher(  # robot_description, and the wheel links on /tf
+            self, frame_prefix=self.get_parameter('frame_prefix').value,
+            base_frame=self.get_parameter('base_frame').value, joints=tuple(self.joints),
+            wheel_separation=self._settings.config.wheel_separation,
+            wheel_radius=self._settings.config.wheel_radius)
         self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE, **quiet_pub)
         self._truth_pub = self.create_publisher(Odometry, 'ground_truth', STATE, **quiet_pub)
         # commands drained: a queued backlog costs its callbacks, not an executor cycle each
@@ -230,10 +245,16 @@ class DiffDriveSim(Node):
         self._stamped_subs = [draining_subscription(
             self, JointState, 'wheel_cmd', self.on_wheel_cmd, COMMAND, **commands)]
         if stamped:
-            self._stamped_subs.append(draining_subscription(
-                self, TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND, **commands))
+            cmd_vel = draining_subscription(
+                self, TwistStamped, 'cmd_vel', self.on_cmd_vel_stamped, COMMAND, **commands)
+            self._stamped_subs.append(cmd_vel)
         else:
-            draining_subscription(self, Twist, 'cmd_vel', self.on_cmd_vel, COMMAND, **commands)
+            cmd_vel = draining_subscription(self, Twist, 'cmd_vel', self.on_cmd_vel, COMMAND,
+                                            **commands)
+        self._cmd_vel_types = ForeignTypeWatch(  # a plain Twist teleop is no silent no-op
+            self, cmd_vel.topic_name, CMD_VEL_TYPES[stamped],
+            f'restart {self.get_name()} with -p cmd_vel_stamped:={str(not stamped).lower()} '
+            'to take it (the parameter cmd_vel_stamped, read-only)')
         self.create_service(Empty, '~/reset', self.on_reset)
         self._timer = self.create_timer(1.0 / self._settings.rate, self.publish_state)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -323,10 +344,21 @@ class DiffDriveSim(Node):
         if cmd.late_ns > SECOND_NS / self._settings.rate:
             self._warn(f'{kind}_late', f'{kind} applied on arrival, {cmd.late_ns / SECOND_NS:.6f} '
                        f's after its stamp (more than one tick, {1 / self._settings.rate:g} s)')
-        if cmd.limited:
-            self._warn(f'{kind}_limit', f'{kind} scaled down to max_wheel_speed '
-                       f'({self._settings.config.max_wheel_speed:g} m/s): '
-                       f'({cmd.v_left:.4g}, {cmd.v_right:.4g}) m/s')
+        if cmd.limited or self._over_limit.active(kind):
+            self._limit_episode(cmd, kind)
+
+    def _limit_episode(self, cmd: Command, kind: str) -> None:
+        """One warning per episode of ``kind`` commands above ``max_wheel_speed``."""
+        limit = self._settings.config.max_wheel_speed
+        if not cmd.limited:
+            self._over_limit.clear(kind, f'{kind} within max_wheel_speed ({limit:g} m/s) again')
+        elif self._over_limit.active(kind):
+            self._over_limit.hit(kind, '')
+        else:
+            self._over_limit.hit(kind, (
+                f'{kind} asks for wheel speeds ({cmd.asked[0]:.4g}, {cmd.asked[1]:.4g}) m/s, '
+                f'above max_wheel_speed ({limit:g} m/s): scaled down to ({cmd.v_left:.4g}, '
+                f'{cmd.v_right:.4g}) m/s, and so is every {kind} until one is within it'))
 
     # -- outputs -------------------------------------------------------------------------
 
@@ -434,7 +466,8 @@ class DiffDriveSim(Node):
             pose, v, w, self.odom_frame, self.base_frame, state.stamp_ns,
             s.pose_variance, s.twist_variance))
         self._tf.send([adapters.pose_to_transform(pose, self.odom_frame, self.base_frame,
-                                                  state.stamp_ns)])
+                                                  state.stamp_ns),
+                       *self._robot.wheel_links(state.wheel_angles, state.stamp_ns)])
         if self._truth_pub.get_subscription_count():  # a message costs ~1/4 of a sample
             self._truth_pub.publish(adapters.odometry(
                 state.pose, state.v, state.w, self.world_frame, self.base_frame, state.stamp_ns,

@@ -7,10 +7,15 @@ time_increment``) when ``time_increment`` != 0. A scan whose chain is not covere
 a bounded queue, retried whenever a frame arrives and on a timer, for up to ``wait_timeout``
 s (node clock); then it is dropped with a throttled warning naming the missing link. A scan
 that can never be looked up (bad fields, older than every sample of the chain) is dropped at
-once. Every scan looked up goes to the node's handler with its transforms (``ScanFrames``);
-a handler refusing it raises ``BadScan`` (dropped the same way, with its reason). A clock
+once. Until the chain has started (the first scan looked up), drops for want of frames (no
+transform yet, older than every sample, the queue full) are a node's normal start, logged
+at info level; after it, and for bad scans always, at warning level. Every scan looked up
+goes to the node's handler with its transforms (``ScanFrames``); a handler refusing it
+raises ``BadScan`` (dropped the same way, with its reason). A clock
 jumping back (a /clock reset, a looping bag's clock) or changing source clears the dynamic
-links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept).
+links and the waiting scans, as tf2_ros' Buffer does (the static mount is kept); a ``/tf``
+message or a scan that DDS received before the jump but the executor takes after it is
+dropped too (``FrameListener.received_before_clear``): it is of the old time line.
 ``subscribe()`` makes the node's ``scan`` subscription (SENSOR QoS, its depth raised to
 ``queue_size``: a node that falls behind a fast clock holds that many scans instead of losing
 all but 5) and logs each change of its matched publishers (``/scan: 1 publisher matched``):
@@ -26,9 +31,9 @@ frame id is used as it comes), all read-only.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from rclpy.clock import ClockChange, JumpThreshold, TimeJump
@@ -47,17 +52,21 @@ from planar_robot.nodes.tf import FrameListener
 from planar_robot.projection import beam_stamps
 from planar_robot.qos import SENSOR
 
-__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames', 'ScanLookup',
-           'declare_lookup_parameters']
+__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'OlderThanChain',
+           'ScanFrames', 'ScanLookup', 'declare_lookup_parameters']
 
 RETRY_PERIOD = 0.05
+"""Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
 MATCHED = '{topic}: {count} publisher{s} matched'
 """The info line ``subscribe()`` logs when the scan subscription's matched publishers change."""
-"""Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
 
 
 class BadScan(ValueError):
     """A scan that can never be used; the message says why (it ends the log line)."""
+
+
+class OlderThanChain(BadScan):
+    """A scan stamped before every sample of its chain (at a start: the frames came later)."""
 
 
 @dataclass(frozen=True)
@@ -147,6 +156,8 @@ class ScanLookup:
         self._handle = handle
         self._pending: deque[_Pending] = deque()
         self._dropped = 0
+        self._started = False
+        """Whether a scan has been looked up (the chain has started): drops warn from then on."""
         self._warn = ThrottledWarnings(node.get_logger())
         self.frames = FrameListener(node, self.graph, on_update=self.process)
         self._timer = node.create_timer(RETRY_PERIOD, self.process)
@@ -166,7 +177,7 @@ class ScanLookup:
         qos = QoSProfile(history=SENSOR.history, depth=max(SENSOR.depth, self.params.queue_size),
                          reliability=SENSOR.reliability, durability=SENSOR.durability)
         sub = self._node.create_subscription(
-            LaserScan, topic, self.add, qos,
+            LaserScan, topic, self._on_scan, qos,
             event_callbacks=SubscriptionEventCallbacks(matched=matched))
         return sub
 
@@ -191,13 +202,25 @@ class ScanLookup:
         """Scans waiting for their transforms."""
         return len(self._pending)
 
-    def add(self, msg: LaserScan) -> None:
-        """Queue the scan and try everything pending (the ``scan`` subscription's callback)."""
-        self._pending.append(_Pending(msg, self._node.get_clock().now().nanoseconds))
+    def _on_scan(self, msg: LaserScan, info: Mapping[str, Any]) -> None:
+        self.add(msg, info)
+
+    def add(self, msg: LaserScan, info: Mapping[str, Any] | None = None) -> None:
+        """Queue the scan and try everything pending (the ``scan`` subscription's callback).
+
+        ``info``: the scan's ``MessageInfo``; one received before the last clock jump is
+        dropped.
+        """
+        item = _Pending(msg, self._node.get_clock().now().nanoseconds)
+        if info is not None and self.frames.received_before_clear(info):
+            self._drop(item, 'before the jump', 'received before the clock jumped',
+                       transient=True)
+            return
+        self._pending.append(item)
         if len(self._pending) > self.params.queue_size:
             old = self._pending.popleft()
             self._drop(old, 'queue full', f'the queue is full ({self.params.queue_size} scans '
-                       f'waiting); last error: {old.error or "none"}')
+                       f'waiting); last error: {old.error or "none"}', transient=True)
         self.process()
 
     def process(self) -> None:
@@ -208,6 +231,9 @@ class ScanLookup:
         for item in self._pending:
             try:
                 frames = self.lookup(item.msg)
+            except OlderThanChain as exc:
+                self._drop(item, 'too old', str(exc), transient=True)
+                continue
             except BadScan as exc:
                 self._drop(item, 'bad', str(exc))
                 continue
@@ -216,10 +242,11 @@ class ScanLookup:
                 if now - item.received_ns >= wait_ns:
                     self._drop(item, 'no transform', f'no transform '
                                f'{self.params.global_frame!r} <- {self.frame_of(item.msg)!r} '
-                               f'after {wait_ns / SECOND_NS:g} s: {exc}')
+                               f'after {wait_ns / SECOND_NS:g} s: {exc}', transient=True)
                 else:
                     waiting.append(item)
                 continue
+            self._started = True
             try:
                 self._handle(item.msg, frames)
             except BadScan as exc:
@@ -242,7 +269,7 @@ class ScanLookup:
         except ExtrapolationError as exc:
             span = self.graph.time_range(exc.child)
             if span is not None and int(np.min(stamps)) < span[0]:
-                raise BadScan(f'older than every sample of the chain: {exc}') from None
+                raise OlderThanChain(f'older than every sample of the chain: {exc}') from None
             raise
         except FrameError:
             raise
@@ -263,8 +290,10 @@ class ScanLookup:
         self.frames.clear()
         self._pending.clear()
 
-    def _drop(self, item: _Pending, kind: str, reason: str) -> None:
+    def _drop(self, item: _Pending, kind: str, reason: str, *, transient: bool = False) -> None:
+        """Count and log a dropped scan; ``transient`` ones at info level until the start."""
         self._dropped += 1
         stamp = adapters.stamp_to_ns(item.msg.header.stamp) / SECOND_NS
         self._warn(kind, f'dropped the scan stamped {stamp:.3f} s '
-                   f'({self._dropped} dropped so far): {reason}')
+                   f'({self._dropped} dropped so far): {reason}',
+                   warn=self._started or not transient)

@@ -8,7 +8,7 @@ from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 
-from planar_robot.bag.types import typestore
+from planar_robot.msgtypes import typestore
 
 ROOT = Path(__file__).resolve().parents[2]
 LAYOUT = json.loads((ROOT / 'config' / 'foxglove_layout.json').read_text())
@@ -44,6 +44,14 @@ def test_the_3d_panel_is_fixed_in_odom_with_cloud_and_scan() -> None:
     assert all(three_d['topics'][t]['visible'] for t in ('/cloud', '/scan'))
     assert all(three_d['transforms'][f'frame:{f}']['visible']
                for f in ('odom', 'base_link', 'laser'))
+
+
+def test_the_3d_panel_draws_the_robot_model_diffdrive_sim_publishes() -> None:
+    three_d = next(v for k, v in LAYOUT['configById'].items() if k.startswith('3D!'))
+    # Foxglove's 3D panel reads a URDF from /robot_description (std_msgs/String), hidden
+    # unless the layout shows it; diffdrive_sim publishes it there when not namespaced
+    # (test/integration/test_robot_model.py reads it back).
+    assert three_d['topics']['/robot_description'] == {'visible': True, 'displayMode': 'visual'}
 
 
 def test_the_plot_paths_are_odometry_fields() -> None:
