@@ -52,8 +52,9 @@ def test_sim_endpoints_carry_no_qos_event_handlers(ros_context: Any) -> None:
         with_events = sorted(e.topic_name for e in endpoints if e.event_handlers)
         assert with_events == ['/parameter_events']
         assert sorted(e.topic_name for e in endpoints) == [
-            '/cmd_vel', '/ground_truth', '/joint_states', '/odom', '/parameter_events', '/tf',
-            '/wheel_cmd', '/wheel_left/velocity', '/wheel_right/velocity']
+            '/cmd_vel', '/ground_truth', '/joint_states', '/odom', '/parameter_events',
+            '/robot_description', '/tf', '/wheel_cmd', '/wheel_left/velocity',
+            '/wheel_right/velocity']
         assert len(list(sim.waitables)) == 2
         # every command subscription also takes what is queued behind (a backlog in one cycle)
         drained = sorted(s.topic_name for s in sim.subscriptions

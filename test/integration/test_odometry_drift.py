@@ -27,11 +27,11 @@ from test_laser_sim import expected_ranges  # the hand-written per-beam referenc
 import yaml
 
 from planar_robot import adapters
+from planar_robot.domains import claim_domain_id
 from planar_robot.drift import DeadReckoning, OdometryErrors
 from planar_robot.lab import bagdata
 from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, default_config_dir
-from planar_robot.processes import claim_domain_id
 from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE
 from planar_robot.testing.fixtures import collect, collect_links, executable, wait_for
 from planar_robot.testing.reference import lab_pose_at
