@@ -230,8 +230,9 @@ class LaserSim(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         s = self.spec
+        where = repr(self.global_frame) if self.global_frame else "ground truth's frame"
         self.get_logger().info(
-            f'{room_file}: {room.segments.shape[0]} segments in {self.global_frame!r}; '
+            f'{room_file}: {room.segments.shape[0]} segments in {where}; '
             f'{s.beams} beams {s.angle_min:.4f} .. {s.angle_max:.4f} rad, '
             f'{s.range_min:g} .. {s.range_max:g} m, {rate:g} Hz, time_increment '
             f'{s.time_increment:.6g} s; mount {base_frame} -> {self.frame_id} = '
