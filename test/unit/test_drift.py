@@ -242,12 +242,13 @@ SPEED = 0.5
 def straight_ends(el: float = 0.0, er: float = 0.0, seeds: int = SEEDS) -> np.ndarray:
     """End poses (seeds, 3) of a straight run of N_STEPS whole grid steps, one per seed.
 
-    All seeds at once: each wheel's believed travel d (1 + e + SIGMA z) per step
+    Each seed's per-step factors from the model, the arcs of all seeds integrated at once
     (``test_many_seeds_at_once_are_dead_reckoning_seed_by_seed`` ties it to the node's path).
     """
     d = SPEED * T / S
-    z = step_normals(np.arange(seeds)[:, None], np.arange(N_STEPS)[None, :])
-    travel = d * (1.0 + np.array([el, er]) + SIGMA * z)
+    steps = np.arange(N_STEPS)
+    travel = d * np.stack([OdometryErrors(el, er, 0.0, SIGMA, seed).factors(steps)
+                           for seed in range(seeds)])
     return believed_arcs((0.0, 0.0, 0.0), travel[..., 0], travel[..., 1], SEP)[:, -1]
 
 
