@@ -11,9 +11,10 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
 CORE = ['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room', 'laser',
-        'drive_model', 'params_file', 'actions', 'occupancy']
+        'drive_model', 'params_file', 'actions', 'occupancy', 'map_io']
 ALLOWED = {'numpy', 'planar_robot', '__future__'} | set(sys.stdlib_module_names)
-FILE_FORMATS = {'room': {'yaml'}, 'params_file': {'yaml'}, 'actions': {'yaml'}}
+FILE_FORMATS = {'room': {'yaml'}, 'params_file': {'yaml'}, 'actions': {'yaml'},
+                'map_io': {'yaml'}}
 """Modules that read a file format: the parser they need, nothing of ROS."""
 
 
