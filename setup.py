@@ -33,6 +33,7 @@ setup(
             'sim_clock = planar_robot.entry:sim_clock',
             'scan_to_world = planar_robot.entry:scan_to_world',
             'scan_to_map = planar_robot.entry:scan_to_map',
+            'localizer = planar_robot.entry:localizer',
             'foxglove_server = planar_robot.entry:foxglove_server',
             'bag_record = planar_robot.entry:bag_record',
             'bag_play = planar_robot.entry:bag_play',

@@ -7,7 +7,7 @@ from collections.abc import Iterable
 import functools
 
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import TransformStamped, Twist
+from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped, Twist
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
 import numpy as np
 from numpy.typing import NDArray
@@ -88,6 +88,47 @@ def odometry_to_pose(msg: Odometry) -> tuple[int, NDArray[np.float64]]:
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     return (stamp_to_ns(msg.header.stamp),
             np.array([p.x, p.y, float(quaternion_to_yaw([q.x, q.y, q.z, q.w]))]))
+
+
+PLANAR_COVARIANCE = (0, 1, 5)
+"""Rows (and columns) of x, y and yaw in a message's 6 x 6 covariance (x y z roll pitch yaw)."""
+
+
+def pose_with_covariance(pose: NDArray[np.float64], covariance: NDArray[np.float64],
+                         frame_id: str, stamp_ns: int) -> PoseWithCovarianceStamped:
+    """``geometry_msgs/PoseWithCovarianceStamped`` of a planar pose and its ``(3, 3)`` covariance.
+
+    ``covariance`` over ``[x, y, theta]`` goes to the 6 x 6 matrix's x, y and yaw rows and
+    columns; z, roll and pitch stay 0, as AMCL sends them.
+    """
+    msg = PoseWithCovarianceStamped()
+    msg.header = header(frame_id, stamp_ns)
+    msg.pose.pose.position.x = float(pose[0])
+    msg.pose.pose.position.y = float(pose[1])
+    q = yaw_to_quaternion(pose[2])
+    msg.pose.pose.orientation.z = float(q[2])
+    msg.pose.pose.orientation.w = float(q[3])
+    full = np.zeros((6, 6))
+    full[np.ix_(PLANAR_COVARIANCE, PLANAR_COVARIANCE)] = np.asarray(covariance, dtype=np.float64)
+    msg.pose.covariance = full.ravel()
+    return msg
+
+
+def pose_with_covariance_to_pose(msg: PoseWithCovarianceStamped) -> tuple[
+        str, int, NDArray[np.float64], NDArray[np.float64]]:
+    """``(frame_id, stamp_ns, [x, y, theta], (3, 3) covariance)`` of a planar pose message.
+
+    Raises ``ValueError`` when the orientation is not a rotation about z alone or a value is
+    not finite (RViz's and Foxglove's initial poses are planar).
+    """
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    yaw = planar_yaw([q.x, q.y, q.z, q.w])
+    pose = np.array([p.x, p.y, yaw])
+    if not np.all(np.isfinite(pose)):
+        raise ValueError(f'the pose is not finite: {pose.tolist()}')
+    cov = np.asarray(msg.pose.covariance, dtype=np.float64).reshape(6, 6)
+    return (msg.header.frame_id, stamp_to_ns(msg.header.stamp), pose,
+            cov[np.ix_(PLANAR_COVARIANCE, PLANAR_COVARIANCE)].copy())
 
 
 def joint_state(names: list[str], positions: NDArray[np.float64],

@@ -11,10 +11,11 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
 CORE = ['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room', 'laser',
-        'drive_model', 'params_file', 'actions', 'occupancy', 'map_io']
+        'drive_model', 'params_file', 'actions', 'occupancy', 'map_io',
+        'localization']
 ALLOWED = {'numpy', 'planar_robot', '__future__'} | set(sys.stdlib_module_names)
 FILE_FORMATS = {'room': {'yaml'}, 'params_file': {'yaml'}, 'actions': {'yaml'},
-                'map_io': {'yaml'}}
+                'map_io': {'yaml'}, 'localization': {'yaml'}}
 """Modules that read a file format: the parser they need, nothing of ROS."""
 
 

@@ -1,0 +1,482 @@
+"""Scan matching against a map: the robot's correction ``odom2map`` by Gauss-Newton (numpy only).
+
+The method: iterative closest line (point-to-line ICP) with the association precomputed on
+a grid. Why this one: the lab's world is a room of straight walls and boxes, known exactly
+(``data/room.yaml``). Matching scan points to those lines is exact: a point on a wall has
+residual 0 whatever the grid, so the estimate is limited by the ranges, not by a map's cell
+size (a likelihood field on a 0.05 m grid, or a particle filter's spread, is not; AMCL's
+results are several cm). A particle filter would also solve a global lost-robot problem,
+which the issue does not pose: the start pose is given (a parameter or ``/initialpose``),
+off by up to 0.5 m and 20 deg, inside the basin of ICP with a shrinking gate. Gauss-Newton
+with the association looked up per point (one array index) is a few vectorized operations
+per iteration, far from the 200 scans/s the node needs.
+
+``MatchField``: a grid over the map (cell side ``resolution``, the lower-left corner of cell
+``(0, 0)`` at ``lo``), holding for each cell up to two *constraint lines* ``n . p = c`` (``n``
+a unit normal or zero) and the distance of the cell's centre to the map:
+
+- from a room's segments (``from_segments``): the segment nearest to the cell's centre, one
+  line through it (``n`` its normal, ``c = n . a``; the second line zero). A point's residual
+  is then its distance to that segment's line, signed;
+- from an occupancy grid (``from_grid``, a map_server map): the nearest occupied cell centre
+  ``q`` (jump flooding, ``log2`` passes over 3 x 3 neighbours), two lines ``x = q_x`` and
+  ``y = q_y``: point-to-point, limited by the map's cells.
+
+``match(field, points_odom, odom2map)``: the scan's points in ``odom`` (``(M, 2)``, m), the
+current estimate ``odom2map`` ``[x, y, theta]``; per iteration, each point ``p = R p_o + t`` is
+looked up in its cell, every line ``j`` of it gives the residual ``r = n_j . p - c_j`` and the
+Jacobian row ``[n_jx, n_jy, n_j . (R' p_o)]`` (``R' p_o = perp(p - t)``), and points farther
+from the map than the gate are left out. The gate shrinks from ``gate_max`` by halves to
+``gate_min`` over the iterations (far points first pull the estimate into the basin, then
+only close ones refine it); each residual is weighted by Cauchy's ``1 / (1 + (r / s)^2)``
+(``s = robust_scale``). The step solves ``H d = -g`` with ``H = J' W J``, ``g = J' W r`` and
+``odom2map += d``, until the step is below ``tolerance`` at the final gate.
+
+The covariance of ``odom2map`` is ``sigma^2 H^-1`` with ``sigma^2`` the weighted residual
+variance (floored at ``sigma_min^2``); ``pose_covariance`` moves it to ``base_link``'s pose in
+``map`` (the Jacobian of ``odom2map`` composed with the fixed ``base2odom``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import functools
+import math
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+import yaml
+
+from planar_robot._typing import Array
+from planar_robot.map_io import is_map_yaml, load_map
+from planar_robot.room import load_room
+
+__all__ = ['MatchConfig', 'MatchField', 'MatchResult', 'field_from_file', 'match',
+           'match_reference', 'pose_covariance', 'search']
+
+@dataclass(frozen=True)
+class MatchField:
+    """Constraint lines per cell of a grid over the map (module docstring)."""
+
+    lo: Array
+    """``(2,)`` lower-left corner of cell (0, 0), map frame, m."""
+    resolution: float
+    """Cell side, m."""
+    normals: Array
+    """``(H, W, 2, 2)`` two unit normals (or zeros) per cell, ``[j, i, line, xy]``."""
+    offsets: Array
+    """``(H, W, 2)`` ``c`` of each line ``n . p = c``, m."""
+    distance: Array
+    """``(H, W)`` distance (m) of each cell's centre to the map."""
+
+    @functools.cached_property
+    def flat_normals(self) -> Array:
+        """``(H W, L, 2)`` the used lines' normals, cells flat (row-major)."""
+        lines = 1 if not np.any(self.normals[..., 1, :]) else 2
+        return np.ascontiguousarray(self.normals[..., :lines, :].reshape(-1, lines, 2))
+
+    @functools.cached_property
+    def flat_offsets(self) -> Array:
+        """``(H W, L)`` the used lines' offsets."""
+        lines = self.flat_normals.shape[1]
+        return np.ascontiguousarray(self.offsets[..., :lines].reshape(-1, lines))
+
+    @functools.cached_property
+    def flat_distance(self) -> Array:
+        """``(H W,)`` the cells' distances, flat."""
+        return np.ascontiguousarray(self.distance.reshape(-1))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)``: cells along y, along x."""
+        return (int(self.distance.shape[0]), int(self.distance.shape[1]))
+
+    def centres(self) -> Array:
+        """``(H, W, 2)`` the cells' centres, m."""
+        h, w = self.shape
+        jj, ii = np.mgrid[0:h, 0:w]
+        return self.lo + (np.stack([ii, jj], axis=-1) + 0.5) * self.resolution
+
+    @classmethod
+    def from_segments(cls, segments: ArrayLike, resolution: float = 0.02,
+                      margin: float = 1.0) -> MatchField:
+        """A field over ``(K, 2, 2)`` segments (m), ``margin`` m beyond their bounding box."""
+        seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
+        if seg.shape[0] == 0 or not np.all(np.isfinite(seg)):
+            raise ValueError('segments must be a non-empty finite (K, 2, 2) array')
+        if not (resolution > 0.0 and math.isfinite(resolution)):
+            raise ValueError(f'resolution must be positive, got {resolution}')
+        lo = seg.reshape(-1, 2).min(axis=0) - margin
+        hi = seg.reshape(-1, 2).max(axis=0) + margin
+        w, h = (int(v) for v in np.ceil((hi - lo) / resolution))
+        empty = cls(lo, float(resolution), np.zeros((h, w, 2, 2)), np.zeros((h, w, 2)),
+                    np.zeros((h, w)))
+        centres = empty.centres().reshape(-1, 2)
+        e = seg[:, 1] - seg[:, 0]
+        n = np.stack([-e[:, 1], e[:, 0]], axis=-1) / np.linalg.norm(e, axis=-1)[:, None]
+        c = np.sum(n * seg[:, 0], axis=-1)
+        nearest = np.zeros(centres.shape[0], dtype=np.intp)
+        dist2 = np.full(centres.shape[0], np.inf)
+        for k in range(seg.shape[0]):  # K passes over the cells: no (cells, K) temporaries
+            d = centres - seg[k, 0]
+            u = np.clip((d @ e[k]) / float(e[k] @ e[k]), 0.0, 1.0)
+            d -= u[:, None] * e[k]
+            d2 = np.einsum('ij,ij->i', d, d)
+            closer = d2 < dist2
+            nearest[closer] = k
+            dist2[closer] = d2[closer]
+        dist = np.sqrt(dist2)
+        normals = np.zeros((centres.shape[0], 2, 2))
+        normals[:, 0] = n[nearest]
+        offsets = np.zeros((centres.shape[0], 2))
+        offsets[:, 0] = c[nearest]
+        return cls(lo, float(resolution), normals.reshape(h, w, 2, 2), offsets.reshape(h, w, 2),
+                   dist.reshape(h, w))
+
+    @classmethod
+    def from_grid(cls, values: ArrayLike, resolution: float, origin: ArrayLike,
+                  occupied_above: int = 50) -> MatchField:
+        """A field over an occupancy grid ``(H, W)`` (row 0 the bottom), occupied above a value.
+
+        Cells whose value exceeds ``occupied_above`` are the map.
+
+        ``origin`` ``[x, y, yaw]``: cell (0, 0)'s corner; the yaw must be 0 (map_server's
+        maps are axis-aligned; a rotated one is refused).
+        """
+        v = np.asarray(values)
+        o = np.asarray(origin, dtype=np.float64).reshape(-1)
+        if v.ndim != 2 or v.size == 0:
+            raise ValueError(f'grid values must be a non-empty (H, W) array, got {v.shape}')
+        if o.size == 3 and o[2] != 0.0:
+            raise ValueError(f'a map origin with a yaw ({o[2]} rad) is not supported')
+        occupied = v > occupied_above
+        if not occupied.any():
+            raise ValueError('the map has no occupied cell to match against')
+        nearest = _jump_flood(occupied)
+        h, w = v.shape
+        lo = o[:2]
+        q = lo + (np.stack([nearest % w, nearest // w], axis=-1) + 0.5) * resolution
+        empty = cls(lo, float(resolution), np.zeros((h, w, 2, 2)), np.zeros((h, w, 2)),
+                    np.zeros((h, w)))
+        distance = np.linalg.norm(empty.centres() - q, axis=-1)
+        normals = np.zeros((h, w, 2, 2))
+        normals[..., 0, 0] = 1.0
+        normals[..., 1, 1] = 1.0
+        return cls(lo, float(resolution), normals, q.copy(), distance)
+
+    def cells(self, points: Array) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+        """``(j, i, inside)`` of ``(M, 2)`` map points (indices clipped where not inside)."""
+        f = np.floor((points - self.lo) / self.resolution)
+        h, w = self.shape
+        inside = (f[:, 0] >= 0) & (f[:, 0] < w) & (f[:, 1] >= 0) & (f[:, 1] < h)
+        i = np.clip(f[:, 0], 0, w - 1).astype(np.intp)
+        j = np.clip(f[:, 1], 0, h - 1).astype(np.intp)
+        return j, i, inside
+
+
+def _jump_flood(occupied: NDArray[np.bool_]) -> NDArray[np.intp]:
+    """``(H, W)`` flat index of the nearest ``occupied`` cell to each cell (jump flooding)."""
+    h, w = occupied.shape
+    jj, ii = np.mgrid[0:h, 0:w]
+    best = np.where(occupied, jj * w + ii, -1)
+    step = 1 << max(int(math.ceil(math.log2(max(h, w)))) - 1, 0)
+    steps = []
+    while step >= 1:
+        steps.append(step)
+        step //= 2
+    for s in steps + [1]:  # one extra pass of 1 fixes most of the flood's rare misses
+        for dj in (-s, 0, s):
+            for di in (-s, 0, s):
+                if dj == 0 and di == 0:
+                    continue
+                cand = np.full((h, w), -1)
+                ys = slice(max(dj, 0), h + min(dj, 0))
+                yd = slice(max(-dj, 0), h + min(-dj, 0))
+                xs = slice(max(di, 0), w + min(di, 0))
+                xd = slice(max(-di, 0), w + min(-di, 0))
+                cand[yd, xd] = best[ys, xs]
+                ok = cand >= 0
+                d_cand = np.where(ok, (cand // w - jj) ** 2 + (cand % w - ii) ** 2, np.inf)
+                d_best = np.where(best >= 0, (best // w - jj) ** 2 + (best % w - ii) ** 2,
+                                  np.inf)
+                best = np.where(d_cand < d_best, cand, best)
+    return best
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    """The matcher's settings (module docstring)."""
+
+    gate_max: float = 1.0
+    """Points farther than this from the map (m) are left out at the first iteration."""
+    gate_min: float = 0.1
+    """The gate's final value, m."""
+    robust_scale: float = 0.05
+    """``s`` of the Cauchy weight, m."""
+    iterations: int = 30
+    """Gauss-Newton iterations per scan at most."""
+    tolerance: float = 1e-7
+    """Stop once a step moves less than this (m, and rad) at the final gate."""
+    min_points: int = 20
+    """Fewer points within the gate: no estimate."""
+    sigma_min: float = 0.002
+    """Floor of the residual standard deviation in the covariance, m."""
+
+    def __post_init__(self) -> None:
+        """Check every field; ``ValueError`` names the first bad one."""
+        for name in ('gate_max', 'gate_min', 'robust_scale', 'tolerance', 'sigma_min'):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a positive number, got {value!r}')
+        if self.gate_min > self.gate_max:
+            raise ValueError(f'gate_min ({self.gate_min}) must not exceed gate_max '
+                             f'({self.gate_max})')
+        if self.iterations < 1 or self.min_points < 3:
+            raise ValueError('iterations must be >= 1 and min_points >= 3')
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    """One scan's match."""
+
+    odom2map: Array
+    """``(3,)`` ``[x, y, theta]`` the estimate (the input when ``ok`` is False)."""
+    covariance: Array
+    """``(3, 3)`` of ``odom2map``'s ``[x, y, theta]`` (m^2, rad^2)."""
+    inliers: int
+    """Points within the final gate."""
+    iterations: int
+    """Gauss-Newton steps made."""
+    rms: float
+    """RMS residual of the inliers at the estimate, m."""
+    ok: bool
+    """False when too few points were within the gate (the estimate is unchanged)."""
+
+
+def _gate(k: int, config: MatchConfig) -> float:
+    return max(config.gate_min, config.gate_max * 0.5 ** k)
+
+
+def _final_iteration(config: MatchConfig) -> int:
+    """The first iteration at the final gate."""
+    if config.gate_max <= config.gate_min:
+        return 0
+    return int(math.ceil(math.log2(config.gate_max / config.gate_min)))
+
+
+class _Linear(NamedTuple):
+    J: Array
+    """``(R, 3)`` Jacobian rows of the used lines."""
+    r: Array
+    """``(R,)`` residuals, m."""
+    w: Array
+    """``(R,)`` Cauchy weights."""
+    count: int
+    """Points within the gate."""
+
+
+def _linearize(field: MatchField, po: Array, x: Array, gate: float, scale: float) -> _Linear:
+    """Residuals and Jacobian of the points ``po`` (odom) within ``gate`` at ``odom2map = x``."""
+    c, s = math.cos(x[2]), math.sin(x[2])
+    rel = po @ np.array([[c, s], [-s, c]])               # R p_o, (M, 2)
+    p = rel + x[:2]
+    f = np.floor((p - field.lo) * (1.0 / field.resolution))
+    h, w = field.shape
+    inside = (f[:, 0] >= 0) & (f[:, 0] < w) & (f[:, 1] >= 0) & (f[:, 1] < h)
+    flat = (f[inside, 1] * w + f[inside, 0]).astype(np.intp)
+    near = field.flat_distance[flat] <= gate
+    flat = flat[near]
+    p = p[inside][near]
+    rel = rel[inside][near]
+    n = field.flat_normals[flat]                          # (m, L, 2)
+    r = n[..., 0] * p[:, None, 0] + n[..., 1] * p[:, None, 1] - field.flat_offsets[flat]
+    dtheta = n[..., 1] * rel[:, None, 0] - n[..., 0] * rel[:, None, 1]
+    J = np.stack([n[..., 0], n[..., 1], dtheta], axis=-1).reshape(-1, 3)
+    r = r.reshape(-1)
+    wt = 1.0 / (1.0 + (r * (1.0 / scale)) ** 2)
+    return _Linear(J, r, wt, int(flat.size))
+
+
+def match(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLike,
+          config: MatchConfig = MatchConfig()) -> MatchResult:
+    """Refine ``odom2map`` so that ``points_odom`` (``(M, 2)``, m) lie on the map's lines."""
+    po = np.asarray(points_odom, dtype=np.float64).reshape(-1, 2)
+    po = po[np.all(np.isfinite(po), axis=1)]
+    x0 = np.array(odom2map, dtype=np.float64).reshape(3)
+    x = x0.copy()
+    final = _final_iteration(config)
+    steps = 0
+    for k in range(config.iterations):
+        lin = _linearize(field, po, x, _gate(k, config), config.robust_scale)
+        if lin.count < config.min_points:
+            return MatchResult(x0, np.eye(3), lin.count, steps, math.nan, False)
+        Jw = lin.J * lin.w[:, None]
+        try:
+            d = -np.linalg.solve(Jw.T @ lin.J, Jw.T @ lin.r)
+        except np.linalg.LinAlgError:
+            return MatchResult(x0, np.eye(3), lin.count, steps, math.nan, False)
+        x += d
+        steps += 1
+        if k >= final and abs(d[0]) + abs(d[1]) + abs(d[2]) < config.tolerance:
+            break
+    return _result(field, po, x, x0, config, steps)
+
+
+def _result(field: MatchField, po: Array, x: Array, x0: Array, config: MatchConfig,
+            steps: int) -> MatchResult:
+    """Residuals, covariance and inliers at the estimate ``x`` (final gate)."""
+    lin = _linearize(field, po, x, config.gate_min, config.robust_scale)
+    if lin.count < config.min_points:
+        return MatchResult(x0, np.eye(3), lin.count, steps, math.nan, False)
+    used = np.any(lin.J[:, :2] != 0.0, axis=1)
+    J, r, w = lin.J[used], lin.r[used], lin.w[used]
+    sigma2 = max(float(np.sum(w * r * r) / max(r.size - 3, 1)), config.sigma_min ** 2)
+    try:
+        cov = sigma2 * np.linalg.inv((J * w[:, None]).T @ J)
+    except np.linalg.LinAlgError:
+        return MatchResult(x0, np.eye(3), lin.count, steps, math.nan, False)
+    x = x.copy()
+    x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
+    return MatchResult(x, cov, lin.count, steps, float(np.sqrt(np.mean(r * r))), True)
+
+
+def search(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLike, pivot: ArrayLike,
+           radius: float, angle: float, step: float = 0.1,
+           angle_step: float = math.radians(2.0), sigma: float = 0.1) -> Array:
+    """The best ``odom2map`` on a grid of corrections around ``odom2map`` (correlative search).
+
+    Candidates turn the scan about ``pivot`` (``(2,)``, the robot's position in ``map``, m)
+    by ``-angle..angle`` in ``angle_step`` (rad) and shift it by ``-radius..radius`` in
+    ``step`` (m) along x and y; each scores ``sum exp(-d^2 / (2 sigma^2))`` over the points,
+    ``d`` the distance of their cell to the map (outside the field: 0). Returns the best
+    candidate's ``[x, y, theta]``: a start for ``match`` within its basin.
+    """
+    po = np.asarray(points_odom, dtype=np.float64).reshape(-1, 2)
+    po = po[np.all(np.isfinite(po), axis=1)]
+    x0 = np.asarray(odom2map, dtype=np.float64).reshape(3)
+    c0 = np.asarray(pivot, dtype=np.float64).reshape(2)
+    c, s = math.cos(x0[2]), math.sin(x0[2])
+    p = po @ np.array([[c, s], [-s, c]]) + x0[:2] - c0     # the scan in map, about the pivot
+    score_of = np.exp(-field.flat_distance ** 2 / (2.0 * sigma * sigma))
+    score_of = np.append(score_of, 0.0)                      # index -1: outside
+    shifts = np.arange(-radius, radius + 0.5 * step, step)
+    angles = np.arange(-angle, angle + 0.5 * angle_step, angle_step)
+    h, w = field.shape
+    best = (-1.0, 0.0, 0.0, 0.0)
+    for a in angles:
+        ca, sa = math.cos(a), math.sin(a)
+        q = p @ np.array([[ca, sa], [-sa, ca]]) + c0        # (M, 2)
+        f = (q - field.lo) * (1.0 / field.resolution)        # (M, 2) in cells
+        fx = np.floor(f[:, 0][None, :] + shifts[:, None] / field.resolution)  # (S, M)
+        fy = np.floor(f[:, 1][None, :] + shifts[:, None] / field.resolution)
+        ok_x = (fx >= 0) & (fx < w)
+        ok_y = (fy >= 0) & (fy < h)
+        # (Sy, Sx, M) flat indices; -1 (the appended 0 score) outside
+        flat = np.where(ok_y[:, None, :] & ok_x[None, :, :],
+                        fy[:, None, :] * w + fx[None, :, :], -1).astype(np.intp)
+        scores = score_of[flat].sum(axis=-1)
+        jy, jx = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        if scores[jy, jx] > best[0]:
+            best = (float(scores[jy, jx]), float(a), float(shifts[jx]), float(shifts[jy]))
+    _, a, dx, dy = best
+    # the correction: turn by a about the pivot, then shift: applied to odom2map
+    ca, sa = math.cos(a), math.sin(a)
+    t = x0[:2] - c0
+    t = np.array([ca * t[0] - sa * t[1], sa * t[0] + ca * t[1]]) + c0 + [dx, dy]
+    return np.array([t[0], t[1], math.atan2(math.sin(x0[2] + a), math.cos(x0[2] + a))])
+
+
+def match_reference(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLike,
+                    config: MatchConfig = MatchConfig()) -> MatchResult:
+    """``match`` with a per-point Python loop (the benchmark's and the tests' reference).
+
+    The same iterations, gates, weights and stop rule, accumulated one point at a time.
+    """
+    pts = [(float(a), float(b)) for a, b in np.asarray(points_odom, dtype=np.float64)
+           .reshape(-1, 2) if math.isfinite(a) and math.isfinite(b)]
+    x = [float(v) for v in np.asarray(odom2map, dtype=np.float64).reshape(3)]
+    final = _final_iteration(config)
+    h, w_cells = field.shape
+    lo_x, lo_y = float(field.lo[0]), float(field.lo[1])
+    res = field.resolution
+    steps = 0
+    for k in range(config.iterations):
+        gate = _gate(k, config)
+        c, s = math.cos(x[2]), math.sin(x[2])
+        H = [[0.0] * 3 for _ in range(3)]
+        g = [0.0] * 3
+        count = 0
+        for ox, oy in pts:
+            rx, ry = c * ox - s * oy, s * ox + c * oy
+            px, py = rx + x[0], ry + x[1]
+            i, j = math.floor((px - lo_x) / res), math.floor((py - lo_y) / res)
+            if not (0 <= i < w_cells and 0 <= j < h) or field.distance[j, i] > gate:
+                continue
+            count += 1
+            for line in range(2):
+                nx, ny = field.normals[j, i, line]
+                r = nx * px + ny * py - field.offsets[j, i, line]
+                row = (nx, ny, -nx * ry + ny * rx)
+                wt = 1.0 / (1.0 + (r / config.robust_scale) ** 2)
+                for a in range(3):
+                    g[a] += wt * row[a] * r
+                    for b in range(3):
+                        H[a][b] += wt * row[a] * row[b]
+        if count < config.min_points:
+            return MatchResult(np.asarray(odom2map, dtype=np.float64).reshape(3), np.eye(3),
+                               count, steps, math.nan, False)
+        try:
+            d = -np.linalg.solve(np.array(H), np.array(g))
+        except np.linalg.LinAlgError:
+            break
+        x = [x[0] + d[0], x[1] + d[1], x[2] + d[2]]
+        steps += 1
+        if k >= final and abs(d[0]) + abs(d[1]) + abs(d[2]) < config.tolerance:
+            break
+    x0 = np.asarray(odom2map, dtype=np.float64).reshape(3)
+    return _result(field, np.array(pts).reshape(-1, 2), np.array(x), x0, config, steps)
+
+
+def pose_covariance(odom2map: ArrayLike, covariance: ArrayLike, base_in_map: ArrayLike) -> Array:
+    """``(3, 3)`` covariance of ``base_link``'s ``[x, y, theta]`` in ``map``.
+
+    ``base2map = odom2map @ base2odom`` with ``base2odom`` known: a change ``d`` of
+    ``odom2map``'s ``[x, y, theta]`` moves the base by ``[dx - dth (y_b - y), dy + dth (x_b -
+    x), dth]``, ``(x_b, y_b)`` the base's position in ``map``.
+    """
+    t = np.asarray(odom2map, dtype=np.float64).reshape(3)
+    b = np.asarray(base_in_map, dtype=np.float64).reshape(-1)
+    A = np.array([[1.0, 0.0, -(b[1] - t[1])], [0.0, 1.0, b[0] - t[0]], [0.0, 0.0, 1.0]])
+    return A @ np.asarray(covariance, dtype=np.float64) @ A.T
+
+
+def field_from_file(path: str | os.PathLike[str], resolution: float = 0.02) -> tuple[
+        MatchField, str]:
+    """The field of a map file and a line describing it.
+
+    A map_server YAML (it has an ``image`` key: ``map_io.load_map``) gives a point field at
+    its own resolution; a room file (``room.load_room``) a line field at ``resolution`` m.
+    Raises ``ValueError`` naming the file.
+    """
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text(encoding='utf-8'))
+    except OSError as exc:
+        raise ValueError(f'{p}: cannot be read: {exc.strerror or exc}') from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f'{p}: not valid YAML: {exc}') from None
+    if is_map_yaml(doc):
+        grid = load_map(p)
+        try:
+            field = MatchField.from_grid(grid.values, grid.resolution, grid.origin)
+        except ValueError as exc:
+            raise ValueError(f'{p}: {exc}') from None
+        return field, (f'map {p.name}: {grid.width} x {grid.height} cells of '
+                       f'{grid.resolution:g} m, matched point to point')
+    room = load_room(p)
+    field = MatchField.from_segments(room.segments, resolution)
+    return field, (f'room {room.name!r} ({p.name}): {room.segments.shape[0]} segments, '
+                   f'matched point to line')
