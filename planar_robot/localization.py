@@ -15,12 +15,14 @@ per iteration, far from the 200 scans/s the node needs.
 ``(0, 0)`` at ``lo``), holding for each cell up to two *constraint lines* ``n . p = c`` (``n``
 a unit normal or zero) and the distance of the cell's centre to the map:
 
-- from a room's segments (``from_segments``): the segment nearest to the cell's centre, one
-  line through it (``n`` its normal, ``c = n . a``; the second line zero). A point's residual
-  is then its distance to that segment's line, signed;
-- from an occupancy grid (``from_grid``, a map_server map): the nearest occupied cell centre
-  ``q`` (jump flooding, ``log2`` passes over 3 x 3 neighbours), two lines ``x = q_x`` and
-  ``y = q_y``: point-to-point, limited by the map's cells.
+- from a room's segments (``from_segments``): the two segments nearest to the cell's centre
+  and their lines (``n`` the normal, ``c = n . a``). A point uses the line of the one of the
+  two it is nearer to (near a corner, a cell's nearest segment is not always the point's),
+  and its residual is its signed distance to that line: 0 for a point on a wall;
+- from an occupancy grid (``from_grid``, a map_server map): the nearest occupied cell
+  (jump flooding, ``log2`` passes over 3 x 3 neighbours) and the line fitted to the occupied
+  cells around it (through their centroid, along their principal axis): point-to-line
+  again, limited by the map's cells.
 
 ``match(field, points_odom, odom2map)``: the scan's points in ``odom`` (``(M, 2)``, m), the
 current estimate ``odom2map`` ``[x, y, theta]``; per iteration, each point ``p = R p_o + t`` is
@@ -71,6 +73,17 @@ class MatchField:
     """``(H, W, 2)`` ``c`` of each line ``n . p = c``, m."""
     distance: Array
     """``(H, W)`` distance (m) of each cell's centre to the map."""
+    segments: Array | None = None
+    """A segment field's ``(K, 2, 2)`` segments (m); None for a grid field."""
+    candidates: NDArray[np.intp] | None = None
+    """A segment field's ``(H, W, 2)`` two segments nearest to each cell's centre."""
+
+    @functools.cached_property
+    def flat_candidates(self) -> NDArray[np.intp]:
+        """``(H W, 2)`` a segment field's candidates, cells flat."""
+        if self.candidates is None:
+            raise ValueError('a grid field has no candidate segments')
+        return np.ascontiguousarray(self.candidates.reshape(-1, 2))
 
     @functools.cached_property
     def flat_normals(self) -> Array:
@@ -118,23 +131,24 @@ class MatchField:
         e = seg[:, 1] - seg[:, 0]
         n = np.stack([-e[:, 1], e[:, 0]], axis=-1) / np.linalg.norm(e, axis=-1)[:, None]
         c = np.sum(n * seg[:, 0], axis=-1)
-        nearest = np.zeros(centres.shape[0], dtype=np.intp)
-        dist2 = np.full(centres.shape[0], np.inf)
+        best = np.zeros((centres.shape[0], 2), dtype=np.intp)
+        dist2 = np.full((centres.shape[0], 2), np.inf)
         for k in range(seg.shape[0]):  # K passes over the cells: no (cells, K) temporaries
             d = centres - seg[k, 0]
             u = np.clip((d @ e[k]) / float(e[k] @ e[k]), 0.0, 1.0)
             d -= u[:, None] * e[k]
             d2 = np.einsum('ij,ij->i', d, d)
-            closer = d2 < dist2
-            nearest[closer] = k
-            dist2[closer] = d2[closer]
-        dist = np.sqrt(dist2)
-        normals = np.zeros((centres.shape[0], 2, 2))
-        normals[:, 0] = n[nearest]
-        offsets = np.zeros((centres.shape[0], 2))
-        offsets[:, 0] = c[nearest]
+            first = d2 < dist2[:, 0]
+            second = ~first & (d2 < dist2[:, 1])
+            best[first, 1], dist2[first, 1] = best[first, 0], dist2[first, 0]
+            best[first, 0], dist2[first, 0] = k, d2[first]
+            best[second, 1], dist2[second, 1] = k, d2[second]
+        if seg.shape[0] == 1:
+            best[:, 1] = 0
+        normals = n[best]                                    # (cells, 2, 2)
+        offsets = c[best]
         return cls(lo, float(resolution), normals.reshape(h, w, 2, 2), offsets.reshape(h, w, 2),
-                   dist.reshape(h, w))
+                   np.sqrt(dist2[:, 0]).reshape(h, w), seg, best.reshape(h, w, 2))
 
     @classmethod
     def from_grid(cls, values: ArrayLike, resolution: float, origin: ArrayLike,
@@ -162,10 +176,12 @@ class MatchField:
         empty = cls(lo, float(resolution), np.zeros((h, w, 2, 2)), np.zeros((h, w, 2)),
                     np.zeros((h, w)))
         distance = np.linalg.norm(empty.centres() - q, axis=-1)
+        line_n, line_c = _local_lines(occupied, resolution, lo)
         normals = np.zeros((h, w, 2, 2))
-        normals[..., 0, 0] = 1.0
-        normals[..., 1, 1] = 1.0
-        return cls(lo, float(resolution), normals, q.copy(), distance)
+        normals[..., 0, :] = line_n.reshape(-1, 2)[nearest]
+        offsets = np.zeros((h, w, 2))
+        offsets[..., 0] = line_c.reshape(-1)[nearest]
+        return cls(lo, float(resolution), normals, offsets, distance)
 
     def cells(self, points: Array) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
         """``(j, i, inside)`` of ``(M, 2)`` map points (indices clipped where not inside)."""
@@ -175,6 +191,39 @@ class MatchField:
         i = np.clip(f[:, 0], 0, w - 1).astype(np.intp)
         j = np.clip(f[:, 1], 0, h - 1).astype(np.intp)
         return j, i, inside
+
+
+LINE_WINDOW = 2
+"""Cells on each side of an occupied cell whose occupied cells its local line is fitted to."""
+
+
+def _local_lines(occupied: NDArray[np.bool_], resolution: float, lo: Array) -> tuple[Array,
+                                                                                    Array]:
+    """``(H, W, 2)`` normals and ``(H, W)`` offsets of the line fitted around each cell.
+
+    The line through the centroid of the occupied cells' centres within ``LINE_WINDOW``
+    cells, along their principal axis (the normal: the axis of least spread).
+    """
+    h, w = occupied.shape
+    jj, ii = np.mgrid[0:h, 0:w].astype(np.float64)
+    m = occupied.astype(np.float64)
+    sums = np.zeros((6, h, w))                        # n, x, y, xx, xy, yy
+    terms = np.stack([m, m * ii, m * jj, m * ii * ii, m * ii * jj, m * jj * jj])
+    r = LINE_WINDOW
+    for dj in range(-r, r + 1):
+        for di in range(-r, r + 1):
+            ys, yd = slice(max(dj, 0), h + min(dj, 0)), slice(max(-dj, 0), h + min(-dj, 0))
+            xs, xd = slice(max(di, 0), w + min(di, 0)), slice(max(-di, 0), w + min(-di, 0))
+            sums[:, yd, xd] += terms[:, ys, xs]
+    count = np.maximum(sums[0], 1.0)
+    mx, my = sums[1] / count, sums[2] / count
+    sxx = sums[3] / count - mx * mx
+    sxy = sums[4] / count - mx * my
+    syy = sums[5] / count - my * my
+    phi = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)      # the major axis
+    normals = np.stack([-np.sin(phi), np.cos(phi)], axis=-1)
+    centroid = lo + (np.stack([mx, my], axis=-1) + 0.5) * resolution
+    return normals, np.sum(normals * centroid, axis=-1)
 
 
 def _jump_flood(occupied: NDArray[np.bool_]) -> NDArray[np.intp]:
@@ -190,7 +239,7 @@ def _jump_flood(occupied: NDArray[np.bool_]) -> NDArray[np.intp]:
     for s in steps + [1]:  # one extra pass of 1 fixes most of the flood's rare misses
         for dj in (-s, 0, s):
             for di in (-s, 0, s):
-                if dj == 0 and di == 0:
+                if (dj == 0 and di == 0) or abs(dj) >= h or abs(di) >= w:
                     continue
                 cand = np.full((h, w), -1)
                 ys = slice(max(dj, 0), h + min(dj, 0))
@@ -292,12 +341,29 @@ def _linearize(field: MatchField, po: Array, x: Array, gate: float, scale: float
     p = p[inside][near]
     rel = rel[inside][near]
     n = field.flat_normals[flat]                          # (m, L, 2)
-    r = n[..., 0] * p[:, None, 0] + n[..., 1] * p[:, None, 1] - field.flat_offsets[flat]
+    offsets = field.flat_offsets[flat]
+    if field.segments is not None:
+        n, offsets = _nearer_line(field, flat, p, n, offsets)
+    r = n[..., 0] * p[:, None, 0] + n[..., 1] * p[:, None, 1] - offsets
     dtheta = n[..., 1] * rel[:, None, 0] - n[..., 0] * rel[:, None, 1]
     J = np.stack([n[..., 0], n[..., 1], dtheta], axis=-1).reshape(-1, 3)
     r = r.reshape(-1)
     wt = 1.0 / (1.0 + (r * (1.0 / scale)) ** 2)
     return _Linear(J, r, wt, int(flat.size))
+
+
+def _nearer_line(field: MatchField, flat: NDArray[np.intp], p: Array, n: Array,
+                 offsets: Array) -> tuple[Array, Array]:
+    """Per point, the line (``(m, 1, 2)``, ``(m, 1)``) of its cell's candidate nearer to it."""
+    seg = field.segments[field.flat_candidates[flat]]     # (m, 2, 2 ends, 2)
+    a = seg[:, :, 0]
+    e = seg[:, :, 1] - a
+    d = p[:, None, :] - a
+    u = np.clip(np.sum(d * e, axis=-1) / np.sum(e * e, axis=-1), 0.0, 1.0)
+    d -= u[..., None] * e
+    pick = (np.sum(d * d, axis=-1)[:, 1] < np.sum(d * d, axis=-1)[:, 0]).astype(np.intp)
+    rows = np.arange(flat.size)
+    return n[rows, pick][:, None, :], offsets[rows, pick][:, None]
 
 
 def match(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLike,
@@ -416,7 +482,17 @@ def match_reference(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLi
             if not (0 <= i < w_cells and 0 <= j < h) or field.distance[j, i] > gate:
                 continue
             count += 1
-            for line in range(2):
+            lines = [0, 1]
+            if field.segments is not None:   # the candidate segment nearer to the point
+                near = []
+                for k in field.candidates[j, i]:
+                    (ax, ay), (bx, by) = field.segments[k]
+                    ex, ey = bx - ax, by - ay
+                    u = min(max(((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey), 0.0),
+                            1.0)
+                    near.append((px - ax - u * ex) ** 2 + (py - ay - u * ey) ** 2)
+                lines = [1 if near[1] < near[0] else 0]
+            for line in lines:
                 nx, ny = field.normals[j, i, line]
                 r = nx * px + ny * py - field.offsets[j, i, line]
                 row = (nx, ny, -nx * ry + ny * rx)
