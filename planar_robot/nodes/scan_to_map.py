@@ -15,18 +15,32 @@ one (a fixed map is also sent, all unknown, at the first tick); frame ``global_f
 stamp and ``map_load_time`` the latest stamp among the integrated scans. The service ``~/map``
 (``nav_msgs/srv/GetMap``; ``/scan_to_map/map`` for the default node name, as map_server's
 ``/map_server/map``) returns the current map at any time.
+
+Saving, in nav2 map_saver's format (``planar_robot.map_io``: ``<save_path>.yaml`` + ``.pgm``,
+trinary, ``occupied_thresh`` / ``free_thresh``): the service ``~/save_map``
+(``std_srvs/Trigger``; its response says what was written, or why nothing was) saves the
+current map to ``save_path`` (a parameter that may change at run time, so a run can be saved
+under several names), and with ``save_on_exit`` the node saves it once more when it stops
+(``finish()``, which ``nodes.common.run`` calls after spinning, before the node is destroyed).
+A failed save (no map yet, a folder that does not exist) keeps any file already there.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from nav_msgs.msg import MapMetaData, OccupancyGrid
 from nav_msgs.srv import GetMap
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
+from std_srvs.srv import Trigger
 
 from planar_robot import adapters
+from planar_robot.map_io import FREE_THRESH, OCCUPIED_THRESH, GridMap, MapFileError, save_map
 from planar_robot.nodes.common import ConfigError, declare, require, run
 from planar_robot.nodes.scan_lookup import (
     BadScan,
@@ -87,8 +101,8 @@ def declare_map_config(node: Node) -> MapConfig:
 class ScanToMap(Node):
     """LaserScan in, OccupancyGrid in the global frame out (latched, at a rate, on demand)."""
 
-    def __init__(self) -> None:
-        super().__init__('scan_to_map')
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('scan_to_map', **kwargs)
         params = declare_lookup_parameters(self)
         self.global_frame = params.global_frame
         self.config = declare_map_config(self)
@@ -99,6 +113,24 @@ class ScanToMap(Node):
                        read_only=True, min_value=0.0, max_value=MAX_RATE)
         require(rate > 0.0, 'publish_rate', f'must be positive (the map is also on the '
                 f'~/map service), got {rate}')
+        self.save_path = declare(self, 'save_path', '',
+                                 'where ~/save_map and save_on_exit write the map: '
+                                 '<save_path>.yaml + .pgm (nav2 map_saver format)')
+        self.save_on_exit = declare(self, 'save_on_exit', False,
+                                    'save the map to save_path when the node stops',
+                                    read_only=True)
+        self.occupied_thresh = declare(self, 'occupied_thresh', OCCUPIED_THRESH,
+                                       'saved maps: cells >= 100 x this are occupied',
+                                       read_only=True, min_value=0.0, max_value=1.0)
+        self.free_thresh = declare(self, 'free_thresh', FREE_THRESH,
+                                   'saved maps: cells <= 100 x this are free', read_only=True,
+                                   min_value=0.0, max_value=1.0)
+        require(self.free_thresh < self.occupied_thresh, 'free_thresh',
+                f'must be below occupied_thresh ({self.occupied_thresh}), got '
+                f'{self.free_thresh}')
+        require(bool(self.save_path) or not self.save_on_exit, 'save_on_exit',
+                'needs a save_path')
+        self.add_on_set_parameters_callback(self._check_save_path)
         self.map = OccupancyMap(self.config)
         self.stamp_ns = 0
         """The latest stamp among the integrated scans (ns; 0 before the first)."""
@@ -107,6 +139,7 @@ class ScanToMap(Node):
         self._map_pub = self.create_publisher(OccupancyGrid, 'map', MAP)
         self._meta_pub = self.create_publisher(MapMetaData, 'map_metadata', MAP)
         self.create_service(GetMap, '~/map', self.on_get_map)
+        self.create_service(Trigger, '~/save_map', self.on_save_map)
         # The frame chain, the wait queue and its drops: shared with scan_to_world.
         # After a clock jump back the map stays (the room did not move); its stamp follows
         # the scans of the new time line.
@@ -159,6 +192,58 @@ class ScanToMap(Node):
         """``~/map``: the current map (0 x 0 for a growing map before the first scan)."""
         response.map = self.grid()
         return response
+
+
+    def _check_save_path(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == 'save_path':
+                if p.type_ != Parameter.Type.STRING:
+                    return SetParametersResult(successful=False,
+                                               reason='save_path must be a string')
+                if not p.value and self.save_on_exit:
+                    return SetParametersResult(successful=False,
+                                               reason='save_on_exit needs a save_path')
+                self.save_path = p.value
+        return SetParametersResult(successful=True)
+
+    def save(self) -> str:
+        """Write the current map to ``save_path``; the line saying what was written.
+
+        Raises ``MapFileError`` (nothing written, earlier files kept) when it cannot.
+        """
+        if not self.save_path:
+            raise MapFileError('no save_path set (ros2 param set <node> save_path PATH)')
+        m = self.map
+        if m.width == 0 or m.height == 0:
+            raise MapFileError('the map is empty: no scan integrated yet')
+        grid = GridMap(m.occupancy(), m.resolution, np.array([*m.origin, 0.0]))
+        yaml_path, image_path = save_map(self.save_path, grid,
+                                         occupied_thresh=self.occupied_thresh,
+                                         free_thresh=self.free_thresh)
+        return (f'saved {yaml_path} and {image_path.name} ({m.width} x {m.height} cells, '
+                f'{self.integrated} scans)')
+
+    def on_save_map(self, request: Trigger.Request, response: Trigger.Response
+                    ) -> Trigger.Response:
+        """``~/save_map``: save to ``save_path``; the response says what happened."""
+        try:
+            response.message = self.save()
+            response.success = True
+            self.get_logger().info(response.message)
+        except MapFileError as exc:
+            response.success = False
+            response.message = f'map not saved: {exc}'
+            self.get_logger().warning(response.message)
+        return response
+
+    def finish(self) -> None:
+        """After spinning: save the map if ``save_on_exit`` (a failure is logged, not raised)."""
+        if not self.save_on_exit:
+            return
+        try:
+            self.get_logger().info(self.save())
+        except MapFileError as exc:
+            self.get_logger().error(f'map not saved at exit: {exc}')
 
 
 def main(args: Sequence[str] | None = None) -> int:

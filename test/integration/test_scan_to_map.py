@@ -12,10 +12,14 @@ from nav_msgs.srv import GetMap
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
+from std_srvs.srv import Trigger
 
 from planar_robot import adapters, kinematics
+from planar_robot.map_io import load_map
 from planar_robot.nodes.scan_lookup import LookupParameters, ScanLookup
+from planar_robot.nodes.scan_to_map import ScanToMap
 from planar_robot.occupancy import MapConfig, OccupancyMap, scan_rays
 from planar_robot.qos import MAP, SENSOR
 from planar_robot.room import cast_rays, load_room
@@ -318,3 +322,87 @@ def test_4_clear_forgets_the_dynamic_links_and_the_queue_not_the_mount(node: Any
     lookup.graph.set_transform('odom', 'base_link', t0 + 6 * 10**8, LAB_ROBOT)
     lookup.add(scan_msg(t0 + 6 * 10**8, np.full(BEAMS, 2.0)))
     assert handled == [t0 + 10**8, t0 + 6 * 10**8]
+
+
+def call_save_map(node: Any, spin: Any) -> Any:
+    client = node.create_client(Trigger, '/scan_to_map/save_map')
+    wait_for(client.service_is_ready, STARTUP, spin=spin)
+    future = client.call_async(Trigger.Request())
+    wait_for(future.done, STARTUP, spin=spin)
+    return future.result()
+
+
+def trinary(values: np.ndarray) -> np.ndarray:
+    """What a saved map reloads as, by map_io's rules at the defaults (0.65, 0.196)."""
+    return np.where(values < 0, -1, np.where(values <= 20, 0, np.where(values >= 65, 100, -1)))
+
+
+def lab_scan(node: Any, static_pub: Any, frames_pub: Any, spin: Any) -> LaserScan:
+    """The lab's scan from the lab pose, its frames sent; the message to publish."""
+    room = load_room(ROOT / 'data' / 'room.yaml')
+    t0 = now_ns(node)
+    static_pub.publish(link(LAB_MOUNT, 'base_link', 'laser', t0))
+    send(frames_pub, [link(LAB_ROBOT, 'odom', 'base_link', t0 + k * 100_000_000)
+                      for k in range(3)], spin, times=2)
+    laser2odom = pose_to_matrix(*LAB_ROBOT) @ pose_to_matrix(*LAB_MOUNT)
+    ranges = room.cast(laser2odom, beam_angles(BEAMS, -math.pi / 2, math.pi / (BEAMS - 1)))
+    return scan_msg(t0 + 100_000_000, ranges)
+
+
+def test_5_save_map_writes_what_get_map_serves_in_map_server_format(
+        spawn: Any, node: Any, spin: Any, tmp_path: Path) -> None:
+    maps = collect(node, OccupancyGrid, 'map', MAP)
+    target = tmp_path / 'maps' / 'lab'
+    proc, scan_pub, frames_pub, static_pub = start_map(spawn, node, spin, '-p',
+                                                       f'save_path:={target}')
+    # before any scan, and into a folder that does not exist: refused, said, nothing written
+    empty = call_save_map(node, spin)
+    assert not empty.success and 'the map is empty' in empty.message
+    msg = lab_scan(node, static_pub, frames_pub, spin)
+    scan_pub.publish(msg)
+    map_with_stamp(maps, adapters.stamp_to_ns(msg.header.stamp), spin)
+    missing = call_save_map(node, spin)
+    assert not missing.success and 'does not exist' in missing.message
+    assert not (tmp_path / 'maps').exists()
+    target.parent.mkdir()
+    done = call_save_map(node, spin)
+    assert done.success, done.message
+    assert f'saved {target}.yaml and lab.pgm' in done.message
+    served = call_get_map(node, spin)
+    values, res, origin = adapters.occupancy_grid_arrays(served)
+    saved = load_map(f'{target}.yaml')
+    assert_array_equal(saved.values, trinary(values))
+    assert saved.resolution == 0.05
+    assert_allclose(saved.origin, [*origin, 0.0], rtol=0, atol=1e-12)
+    assert (saved.values == 100).sum() > 100 and (saved.values == 0).sum() > 1000
+    assert 'map not saved' in proc.output
+
+
+def test_6_finish_saves_at_exit_when_asked(ros_context: Any, node: Any, tmp_path: Path) -> None:
+    """What ``nodes.common.run`` calls after spinning: ``finish()``, on a node in this process."""
+    target = tmp_path / 'at_exit'
+    overrides = [Parameter('save_path', value=str(target)),
+                 Parameter('save_on_exit', value=True)]
+    mapper = ScanToMap(context=ros_context, parameter_overrides=overrides)
+    try:
+        t0 = now_ns(node)
+        mapper.graph.set_transform('base_link', 'laser', t0, LAB_MOUNT, static=True)
+        mapper.graph.set_transform('odom', 'base_link', t0, LAB_ROBOT)
+        mapper.graph.set_transform('odom', 'base_link', t0 + 10**8, LAB_ROBOT)
+        room = load_room(ROOT / 'data' / 'room.yaml')
+        laser2odom = pose_to_matrix(*LAB_ROBOT) @ pose_to_matrix(*LAB_MOUNT)
+        ranges = room.cast(laser2odom, beam_angles(BEAMS, -math.pi / 2, math.pi / (BEAMS - 1)))
+        mapper.lookup.add(scan_msg(t0 + 5 * 10**7, ranges))
+        assert mapper.integrated == 1
+        assert not target.with_suffix('.yaml').exists()
+        mapper.finish()
+        saved = load_map(target.with_suffix('.yaml'))
+        assert_array_equal(saved.values, trinary(mapper.map.occupancy()))
+        # without save_on_exit, finish() writes nothing
+        quiet = ScanToMap(context=ros_context, parameter_overrides=[
+            Parameter('save_path', value=str(tmp_path / 'quiet'))])
+        quiet.finish()
+        quiet.destroy_node()
+        assert not (tmp_path / 'quiet.yaml').exists()
+    finally:
+        mapper.destroy_node()
