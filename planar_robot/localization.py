@@ -77,6 +77,10 @@ class MatchField:
     """A segment field's ``(K, 2, 2)`` segments (m); None for a grid field."""
     candidates: NDArray[np.intp] | None = None
     """A segment field's ``(H, W, 2)`` two segments nearest to each cell's centre."""
+    ambiguous: NDArray[np.bool_] | None = None
+    """A segment field's ``(H, W)``: cells where a point may be nearer to the second
+    candidate (their distances differ by at most the cell's diagonal; elsewhere the first
+    is every point's nearer, by the triangle inequality)."""
 
     @functools.cached_property
     def flat_candidates(self) -> NDArray[np.intp]:
@@ -87,15 +91,19 @@ class MatchField:
 
     @functools.cached_property
     def flat_normals(self) -> Array:
-        """``(H W, L, 2)`` the used lines' normals, cells flat (row-major)."""
-        lines = 1 if not np.any(self.normals[..., 1, :]) else 2
-        return np.ascontiguousarray(self.normals[..., :lines, :].reshape(-1, lines, 2))
+        """``(H W, 2)`` the first line's normal per cell, cells flat (row-major)."""
+        return np.ascontiguousarray(self.normals[..., 0, :].reshape(-1, 2))
 
     @functools.cached_property
     def flat_offsets(self) -> Array:
-        """``(H W, L)`` the used lines' offsets."""
-        lines = self.flat_normals.shape[1]
-        return np.ascontiguousarray(self.offsets[..., :lines].reshape(-1, lines))
+        """``(H W,)`` the first line's offset per cell."""
+        return np.ascontiguousarray(self.offsets[..., 0].reshape(-1))
+
+    @functools.cached_property
+    def flat_ambiguous(self) -> NDArray[np.bool_] | None:
+        """``(H W,)`` ``ambiguous``, cells flat (None for a grid field)."""
+        return None if self.ambiguous is None else np.ascontiguousarray(
+            self.ambiguous.reshape(-1))
 
     @functools.cached_property
     def flat_distance(self) -> Array:
@@ -147,8 +155,11 @@ class MatchField:
             best[:, 1] = 0
         normals = n[best]                                    # (cells, 2, 2)
         offsets = c[best]
+        dist = np.sqrt(dist2)
+        ambiguous = dist[:, 1] - dist[:, 0] <= resolution * math.sqrt(2.0) * (1.0 + 1e-9)
         return cls(lo, float(resolution), normals.reshape(h, w, 2, 2), offsets.reshape(h, w, 2),
-                   np.sqrt(dist2[:, 0]).reshape(h, w), seg, best.reshape(h, w, 2))
+                   dist[:, 0].reshape(h, w), seg, best.reshape(h, w, 2),
+                   ambiguous.reshape(h, w))
 
     @classmethod
     def from_grid(cls, values: ArrayLike, resolution: float, origin: ArrayLike,
@@ -334,36 +345,36 @@ def _linearize(field: MatchField, po: Array, x: Array, gate: float, scale: float
     p = rel + x[:2]
     f = np.floor((p - field.lo) * (1.0 / field.resolution))
     h, w = field.shape
-    inside = (f[:, 0] >= 0) & (f[:, 0] < w) & (f[:, 1] >= 0) & (f[:, 1] < h)
-    flat = (f[inside, 1] * w + f[inside, 0]).astype(np.intp)
+    idx = np.flatnonzero((f[:, 0] >= 0) & (f[:, 0] < w) & (f[:, 1] >= 0) & (f[:, 1] < h))
+    flat = (f[idx, 1] * w + f[idx, 0]).astype(np.intp)
     near = field.flat_distance[flat] <= gate
-    flat = flat[near]
-    p = p[inside][near]
-    rel = rel[inside][near]
-    n = field.flat_normals[flat]                          # (m, L, 2)
+    idx, flat = idx[near], flat[near]
+    p, rel = p[idx], rel[idx]
+    n = field.flat_normals[flat]                          # (m, 2)
     offsets = field.flat_offsets[flat]
-    if field.segments is not None:
-        n, offsets = _nearer_line(field, flat, p, n, offsets)
-    r = n[..., 0] * p[:, None, 0] + n[..., 1] * p[:, None, 1] - offsets
-    dtheta = n[..., 1] * rel[:, None, 0] - n[..., 0] * rel[:, None, 1]
-    J = np.stack([n[..., 0], n[..., 1], dtheta], axis=-1).reshape(-1, 3)
-    r = r.reshape(-1)
+    if field.flat_ambiguous is not None:
+        some = np.flatnonzero(field.flat_ambiguous[flat])
+        if some.size:
+            n[some], offsets[some] = _nearer_line(field, flat[some], p[some])
+    r = n[:, 0] * p[:, 0] + n[:, 1] * p[:, 1] - offsets
+    J = np.stack([n[:, 0], n[:, 1], n[:, 1] * rel[:, 0] - n[:, 0] * rel[:, 1]], axis=-1)
     wt = 1.0 / (1.0 + (r * (1.0 / scale)) ** 2)
     return _Linear(J, r, wt, int(flat.size))
 
 
-def _nearer_line(field: MatchField, flat: NDArray[np.intp], p: Array, n: Array,
-                 offsets: Array) -> tuple[Array, Array]:
-    """Per point, the line (``(m, 1, 2)``, ``(m, 1)``) of its cell's candidate nearer to it."""
-    seg = field.segments[field.flat_candidates[flat]]     # (m, 2, 2 ends, 2)
+def _nearer_line(field: MatchField, flat: NDArray[np.intp], p: Array) -> tuple[Array, Array]:
+    """``(m, 2)`` normals, ``(m,)`` offsets: per point, its cell's nearer candidate's line."""
+    seg = field.segments[field.flat_candidates[flat]]     # (m, 2 candidates, 2 ends, 2)
     a = seg[:, :, 0]
     e = seg[:, :, 1] - a
     d = p[:, None, :] - a
     u = np.clip(np.sum(d * e, axis=-1) / np.sum(e * e, axis=-1), 0.0, 1.0)
     d -= u[..., None] * e
-    pick = (np.sum(d * d, axis=-1)[:, 1] < np.sum(d * d, axis=-1)[:, 0]).astype(np.intp)
+    d2 = np.sum(d * d, axis=-1)
+    pick = (d2[:, 1] < d2[:, 0]).astype(np.intp)
     rows = np.arange(flat.size)
-    return n[rows, pick][:, None, :], offsets[rows, pick][:, None]
+    cells = field.normals.reshape(-1, 2, 2)[flat]
+    return cells[rows, pick], field.offsets.reshape(-1, 2)[flat][rows, pick]
 
 
 def match(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLike,

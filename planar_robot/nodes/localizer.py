@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
+from typing import Any
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
@@ -61,8 +62,8 @@ __all__ = ['Localizer', 'main']
 class Localizer(Node):
     """LaserScan + odometry in, ``map -> odom`` and the pose in ``map`` out, one per scan."""
 
-    def __init__(self) -> None:
-        super().__init__('localizer')
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('localizer', **kwargs)
         params = declare_lookup_parameters(self)
         self.odom_frame = params.global_frame
         prefix = self.get_parameter('frame_prefix').value
