@@ -16,6 +16,8 @@ go into the scenario's entry of ``report.json`` (``report.py`` renders the known
   holds (``true_hit_points``: each beam ray-cast in the room from the laser's pose at its
   time, from the recorded frame links: the simulator's exact pose). Independent of the map
   and of the recorded ranges and clouds.
+- ``localization``: the localized and the dead-reckoned base against ground truth
+  (``lab/localization.py``), and its figure;
 - ``survey``: every cloud point's distance to the nearest segment of the room laser_sim
   scanned, as recorded (scan_to_world, arc interpolation) and with the bag's scans
   re-projected through the bag's links under both rules (arc, tf2's linear); each scan
@@ -35,7 +37,7 @@ import numpy as np
 from planar_robot import se2
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.frames import FrameError
-from planar_robot.lab import bagdata, plot_bag
+from planar_robot.lab import bagdata, localization, plot_bag
 from planar_robot.lab.errors import DemoError, ScenarioError
 from planar_robot.lab.runner import Run
 from planar_robot.lab.scenario import Scenario, share_dir
@@ -465,6 +467,7 @@ def analyse_survey(data: bagdata.BagData, run: Run) -> dict[str, Any]:
 
 
 ANALYSES: dict[str, Analysis] = {
+    'localization': localization.analyse_localization,
     'locomotion': analyse_locomotion,
     'map': analyse_map,
     'sensing': analyse_sensing,
@@ -473,7 +476,7 @@ ANALYSES: dict[str, Analysis] = {
 """The analyses a scenario's ``lab_scenario.analyses`` may name."""
 NEEDS_DRIVER = frozenset({'locomotion'})
 """Analyses that compare what a driver drove."""
-NEEDS_NODE = {'survey': LASER}
+NEEDS_NODE = {'survey': LASER, 'localization': 'localizer'}
 """Analyses that need a node in the scenario."""
 
 
@@ -517,6 +520,7 @@ def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
     if len(run.robots) <= 1:
         if run.actions_file is not None:
             result['actions_file'] = str(run.actions_file)
+            result['speedup'] = run.speedup
         result.update(_analyse_robot(data, run, max_frames, figures_dir,
                                      run.scenario.figure_prefix))
         return result
@@ -555,4 +559,7 @@ def _analyse_robot(data: bagdata.BagData, run: Run, max_frames: int, figures_dir
     rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames, room,
                                    '' if room_file is None else str(room_file), prefix)
     result['figures'] = {name: str(path) for name, path in rendered.files.items()}
+    if 'localization' in run.scenario.analyses:
+        result['figures'].update({name: str(path) for name, path in localization.render(
+            data, run, figures_dir, prefix, room).items()})
     return result

@@ -181,7 +181,50 @@ def _survey_summary(name: str, s: Entry) -> list[str]:
             f'{d["linear"]["max_m"]:.2e} m{times}']
 
 
+def _error_row(label: str, e: Entry) -> str:
+    if not e.get('samples'):
+        return f'| {label} | 0 | | | | | | |'
+    return (f'| {label} | {e["samples"]} | {e["rms_m"]:.4f} | {e["max_m"]:.4f} | '
+            f'{e["final_m"]:.4f} | {e["rms_deg"]:.3f} | {e["max_deg"]:.3f} | '
+            f'{e["final_deg"]:.3f} |')
+
+
+def _localization_section(s: Entry) -> list[str]:
+    m = s['localization']
+    g = m['goals']
+    lines = [f'Localization against ground truth (`/ground_truth`, in `{m["map_frame"]}`): '
+             f'the localized base is `{m["map_frame"]} -> {m["odom_frame"]}` (the localizer, '
+             "on `/tf`, at each scan's stamp) composed with the odometry at that stamp; dead "
+             'reckoning is the odometry alone (which starts at the truth).', '',
+             '| estimate | samples | RMS m | worst m | final m | RMS deg | worst deg | '
+             'final deg |', '|---|---:|---:|---:|---:|---:|---:|---:|',
+             _error_row('localized, whole run', m['localized'])]
+    if 'localized_after_settle' in m:
+        lines.append(_error_row(f'localized, after {m["settle_s"]:g} s of driving',
+                                m['localized_after_settle']))
+    lines.append(_error_row('dead reckoning (odom)', m['dead_reckoning']))
+    first = m['first_correction']
+    lines += ['', f'First correction (after the start pose given off): '
+              f'{first["position_m"]:.4f} m, {first["heading_deg"]:.3f} deg from the truth.',
+              f'Goals: localized RMS <= {g["rms_m"]:g} m and {g["rms_deg"]:g} deg, worst <= '
+              f'{g["max_m"]:g} m and {g["max_deg"]:g} deg, while dead reckoning drifts >= '
+              f'{g["drift_m"]:g} m: {"met" if m["met"] else "NOT met"}.', '']
+    return lines
+
+
+def _localization_summary(name: str, s: Entry) -> list[str]:
+    m = s['localization']
+    loc, dr = m['localized'], m['dead_reckoning']
+    if not loc.get('samples'):
+        return [f'{name}: nothing localized']
+    return [f'{name}: localized RMS {loc["rms_m"]:.4f} m {loc["rms_deg"]:.3f} deg, worst '
+            f'{loc["max_m"]:.4f} m {loc["max_deg"]:.3f} deg; dead reckoning worst '
+            f'{dr["max_m"]:.3f} m, final {dr["final_m"]:.3f} m '
+            f'(goals {"met" if m["met"] else "NOT met"})']
+
+
 SECTIONS: dict[str, Callable[[Entry], list[str]]] = {
+    'localization': _localization_section,
     'locomotion': _locomotion_section,
     'sensing': _sensing_section,
     'survey': _survey_section,
@@ -189,6 +232,7 @@ SECTIONS: dict[str, Callable[[Entry], list[str]]] = {
 }
 """Markdown lines of each analysis's results, by analysis name."""
 SUMMARIES: dict[str, Callable[[str, Entry], list[str]]] = {
+    'localization': _localization_summary,
     'locomotion': _locomotion_summary,
     'sensing': _sensing_summary,
     'survey': _survey_summary,

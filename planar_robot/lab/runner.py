@@ -77,7 +77,7 @@ factor K, so 0.5 s would be 25 ms at 20x): a node that falls behind on /tf catch
 instead of dropping scans."""
 SCAN_QUEUE = 100
 """The scan nodes' ``queue_size`` on the clock (10 s of scans at 10 Hz)."""
-SCAN_CONSUMERS = ('scan_to_world', 'scan_to_map')
+SCAN_CONSUMERS = ('scan_to_world', 'scan_to_map', 'localizer')
 MATCH_SETTLE_S = 0.1
 """s after the scan consumers matched before the clock runs: the publisher's side of a match
 follows the subscriber's by a few ms (measured up to 6 ms here)."""
@@ -333,6 +333,8 @@ def _clock_args(run: Run, factor: float) -> list[str]:
     gates = [f'{r.robot.topic("/odom")}:{ODOM_LEAD:g}' for r in run.robots]
     if '/cloud' in run.scenario.topics:
         gates += [f'{r.robot.topic("/cloud")}:{CLOUD_LEAD:g}' for r in run.robots]
+    if '/pose' in run.scenario.topics:   # the localizer's: a scan waiting is never timed out
+        gates += [f'{r.robot.topic("/pose")}:{CLOUD_LEAD:g}' for r in run.robots]
     args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
             '-p', f'max_rate:={clock_rate(factor)!r}', '-p', f'gate_timeout:={GATE_TIMEOUT!r}']
     end = _end_s(run)
