@@ -59,7 +59,7 @@ def _config_with_survey(tmp_path: Path) -> Path:
     return config
 
 
-SHIPPED = ['sensing', 'locomotion', 'survey']
+SHIPPED = ['sensing', 'locomotion', 'survey', 'localization']
 
 
 def test_the_shipped_scenarios_in_their_order() -> None:
@@ -121,13 +121,13 @@ def test_launch_file_runs_what_the_config_says(name: str) -> None:
         mine = launch.plan(ROOT, name, actions_file='/my/actions.yaml')
         assert mine[-1]['parameters'][2]['actions_file'] == '/my/actions.yaml'
     with pytest.raises(ValueError, match="scenario must be one of sensing, locomotion, survey, "
-                                         "got 'x'"):
+                                         "localization, got 'x'"):
         launch.plan(ROOT, 'x')
 
 
 def test_a_third_scenario_is_a_config_file(tmp_path: Path) -> None:
     config = _config_with_survey(tmp_path)
-    assert available(config) == ('sensing', 'locomotion', 'survey')
+    assert available(config) == ('sensing', 'locomotion', 'survey', 'localization')
     survey = Scenario.load(config, 'survey')
     assert survey.nodes == ('diffdrive_sim', 'laser_sim', 'scan_to_world', 'scan_to_map')
     assert survey.actions_file == config / 'survey_actions.yaml'
@@ -146,8 +146,8 @@ def test_an_analysis_the_demo_does_not_know_is_refused(tmp_path: Path) -> None:
     config = _config_with_survey(tmp_path)
     path = config / 'survey.yaml'
     path.write_text(SURVEY.replace('analyses: [locomotion]', 'analyses: [locomotion, nope]'))
-    with pytest.raises(ScenarioError, match=r"analyses: unknown 'nope' \(known: locomotion, "
-                                            r'map, sensing, survey\)'):
+    with pytest.raises(ScenarioError, match=r"analyses: unknown 'nope' \(known: localization, "
+                                            r'locomotion, map, sensing, survey\)'):
         analysis.check(Scenario.load(config, 'survey'))
     path.write_text(SURVEY.replace('driver: drive_script', "driver: ''")
                     .replace('    actions_file: survey_actions.yaml\n', '')
