@@ -103,6 +103,19 @@ def test_save_then_load_round_trips_trinary(tmp_path: Path) -> None:
     assert_array_equal(load_map(tmp_path / 'again.yaml').values, back.values)
 
 
+def test_an_independent_reader_sees_the_same_image(tmp_path: Path) -> None:
+    """Pillow (the figures' dependency) reads the saved PGM: the same pixels, rows flipped."""
+    from PIL import Image
+
+    grid = _grid(np.random.default_rng(8))
+    _, pgm = save_map(tmp_path / 'm', grid)
+    with Image.open(pgm) as image:
+        assert image.format == 'PPM' and image.mode == 'L'
+        assert image.size == (grid.width, grid.height)
+        assert_array_equal(np.asarray(image), grid_to_pixels(grid.values))
+        assert_array_equal(np.asarray(image)[-1], grid_to_pixels(grid.values[:1])[0])
+
+
 def test_raw_round_trip_is_exact(tmp_path: Path) -> None:
     grid = _grid(np.random.default_rng(2))
     save_map(tmp_path / 'raw', grid, mode='raw')
