@@ -1,7 +1,7 @@
 """The lab end to end: ``lab_demo`` on the live nodes, checked from its bags.
 
-One demo run (the three scenarios; locomotion and survey sped up 4x: the same arcs in 4 s
-and 2.75 s) is shared by the tests of this module. Every expectation is computed here,
+One demo run (the four scenarios; locomotion, survey and localization sped up 4x: the same
+arcs in 4 s and 2.75 s) is shared by the tests of this module. Every expectation is computed here,
 independently of the demo: the bags are read with the mcap library and rosbags' CDR
 deserializer (not ``bagdata``), the closed form with the lab's own formulas (the R = v / w
 step, the mount composed by hand, each beam at ``angle_min + i * angle_increment``, each ray
@@ -47,7 +47,7 @@ SPEEDUP = 4.0
 FACTOR = 10.0
 """The demo's --real-time-factor here: robot time 10x faster than real time, same results."""
 MAX_FRAMES = 12
-DEMO_TIMEOUT = 150.0
+DEMO_TIMEOUT = 240.0
 """s: a hang guard for the subprocess, not a timing claim."""
 SCHED_S = 0.25
 """s of wall time: how far a loaded 2-core machine may delay one process's delivery behind
@@ -207,7 +207,7 @@ def _beams(ranges: np.ndarray, angle_min: float, angle_increment: float, range_m
 # -- the run --------------------------------------------------------------------------------
 
 
-SCENARIOS = ['sensing', 'locomotion', 'survey']
+SCENARIOS = ['sensing', 'locomotion', 'survey', 'localization']
 
 
 @LAB
@@ -223,7 +223,7 @@ def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
     report = lab_run['report']['scenarios']
     assert list(report) == SCENARIOS
     ids = {s['domain_id'] for s in report.values()}
-    assert len(ids) == 3 and ids <= set(range(1, 101))
+    assert len(ids) == len(SCENARIOS) and ids <= set(range(1, 101))
     cloud = report['sensing']['cloud']
     assert (f'sensing: cloud of {cloud["points"]} points, max error vs closed form '
             f'{cloud["max_error_m"]:.2e} m') in out
@@ -239,7 +239,9 @@ def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
 FIGURES = {'sensing': {'scan_laser', 'positions', 'scan_global'},
            'locomotion': {'trajectory', 'motion'},
            'survey': {'scan_laser', 'positions', 'scan_global', 'trajectory', 'motion',
-                      'clouds', 'map', 'map_growth'}}
+                      'clouds', 'map', 'map_growth'},
+           'localization': {'scan_laser', 'positions', 'scan_global', 'trajectory', 'motion',
+                            'trajectories', 'localization'}}
 
 
 @LAB
@@ -952,3 +954,50 @@ def test_monitor_is_a_context_manager() -> None:
         with pytest.raises(RuntimeError, match='not open'):
             monitor.spin(0.0)
         monitor.close()  # a second close does nothing
+
+
+# -- localization ---------------------------------------------------------------------------
+
+
+def _pose_of(msg: Any) -> np.ndarray:
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return np.array([p.x, p.y, _yaw(q)])
+
+
+@LAB
+def test_localization_is_the_bags_against_ground_truth(lab_run: dict[str, Any]) -> None:
+    """The localized base against ground truth, from the bag by hand; the goals at 4x speed.
+
+    Every map -> odom link on /tf, composed with /odom at its stamp, against /ground_truth
+    at that stamp (the scans' 10 Hz grid is on the odometry's 50 Hz grid: no interpolation).
+    """
+    msgs = _messages(lab_run['dir'] / 'bags' / 'localization')
+    odom = {_stamp(m): _pose_of(m) for t, _, m in msgs if t == '/odom'}
+    truth = {_stamp(m): _pose_of(m) for t, _, m in msgs if t == '/ground_truth'}
+    links = {}
+    for t, _, m in msgs:
+        if t == '/tf':
+            for link in m.transforms:
+                if (link.header.frame_id, link.child_frame_id) == ('map', 'odom'):
+                    r = link.transform.rotation
+                    links[_stamp(link)] = np.array([link.transform.translation.x,
+                                                    link.transform.translation.y, _yaw(r)])
+    assert len(links) > 20 and set(links) <= set(odom) and set(links) <= set(truth)
+    errors = []
+    for stamp, odom2map in sorted(links.items()):
+        base = _compose(odom2map, odom[stamp])
+        e = base - truth[stamp]
+        errors.append((math.hypot(e[0], e[1]), abs(math.degrees(float(_wrap(e[2]))))))
+    err = np.array(errors)
+    loc = lab_run['report']['scenarios']['localization']['localization']
+    assert loc['localized']['samples'] == len(links)
+    assert loc['localized']['rms_m'] == pytest.approx(float(np.sqrt(np.mean(err[:, 0] ** 2))),
+                                                      abs=SAME)
+    assert loc['localized']['max_m'] == pytest.approx(float(err[:, 0].max()), abs=SAME)
+    assert loc['localized']['max_deg'] == pytest.approx(float(err[:, 1].max()), abs=1e-9)
+    drift = max(math.hypot(*(odom[k][:2] - truth[k][:2])) for k in odom if k in truth)
+    assert loc['dead_reckoning']['max_m'] == pytest.approx(drift, abs=SAME)
+    assert drift >= 0.3                              # there was something to correct
+    assert err[:, 0].max() <= 0.05 and err[:, 1].max() <= 1.5
+    assert np.sqrt(np.mean(err[:, 0] ** 2)) <= 0.02 and np.sqrt(np.mean(err[:, 1] ** 2)) <= 0.5
+    assert loc['met'] is True and 'localization: localized RMS' in lab_run['stdout']
