@@ -237,9 +237,10 @@ def test_demo_says_where_everything_is(lab_run: dict[str, Any]) -> None:
 
 
 FIGURES = {'sensing': {'scan_laser', 'positions', 'scan_global'},
-           'locomotion': {'trajectory', 'motion'},
+           # every bag holds /odom and /ground_truth (two odometries): 'trajectories' too
+           'locomotion': {'trajectory', 'motion', 'trajectories'},
            'survey': {'scan_laser', 'positions', 'scan_global', 'trajectory', 'motion',
-                      'clouds', 'map', 'map_growth'},
+                      'clouds', 'map', 'map_growth', 'trajectories'},
            'localization': {'scan_laser', 'positions', 'scan_global', 'trajectory', 'motion',
                             'trajectories', 'localization'}}
 
@@ -933,7 +934,7 @@ def test_live_port_in_use_exits_2_before_anything_starts(
     (['--locomotion-speedup', 'nan'], '--locomotion-speedup must be in (0, 16]'),
     (['--max-frames', '1'], '--max-frames must be >= 2'),
     (['--scenario', 'nope'],
-     "--scenario must be one of sensing, locomotion, survey, all, got 'nope'"),
+     "--scenario must be one of sensing, locomotion, survey, localization, all, got 'nope'"),
 ])
 def test_bad_options_exit_2(argv: list[str], needle: str, tmp_path: Path,
                             capsys: pytest.CaptureFixture[str]) -> None:
