@@ -41,7 +41,8 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.experimental.events_executor import EventsExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from planar_robot.processes import claim_domain_id, domain_env, executable  # noqa: E402
+from planar_robot.domains import claim_domain_id  # noqa: E402
+from planar_robot.processes import domain_env, executable  # noqa: E402
 
 RATE = 50.0
 """Hz: diffdrive_sim's default publish_rate."""
