@@ -137,7 +137,12 @@ def test_initialpose_restarts_it(spawn: Any, node: Any, spin: Any) -> None:
     wait_for(lambda: pub.get_subscription_count() > 0, STARTUP, spin=spin)
     guess = ROBOT_IN_MAP + [-0.2, 0.3, -0.2]
     pub.publish(adapters.pose_with_covariance(guess, np.eye(3) * 0.1, 'map', now_ns(node)))
-    wait_for(lambda: 'restarting at the next scan' in proc.output, STARTUP, spin=spin)
+
+    def restarted() -> bool:   # the odometry and the scans go on meanwhile, as on a robot
+        scans(1)
+        return 'restarting at the next scan' in proc.output
+
+    wait_for(restarted, STARTUP, spin=spin)
     scans(3)
     right = corrections(links)[max(corrections(links))]
     assert_allclose(right[:2], ODOM2MAP[:2], rtol=0, atol=1e-4)
