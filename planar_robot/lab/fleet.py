@@ -130,10 +130,23 @@ def fleet(scenario: Scenario, count: int = 1) -> tuple[Robot, ...]:
     return tuple(robots)
 
 
+LOCALIZER = 'localizer'
+
+
 def node_parameters(scenario: Scenario, robot: Robot, node: str,
                     extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Every parameter ``node`` of ``robot`` gets: the scenario's, the robot's, ``extra``."""
-    return {**scenario.node_params(node), **robot.overrides(node), **(extra or {})}
+    """Every parameter ``node`` of ``robot`` gets: the scenario's, the robot's, ``extra``.
+
+    A localizer's ``initial_pose`` (in the shared ``map``) moves with its robot: by the
+    robot's offset from the scenario's start (the robots stand side by side, same heading).
+    """
+    params = {**scenario.node_params(node), **robot.overrides(node), **(extra or {})}
+    if node == LOCALIZER and robot.name and 'initial_pose' in params:
+        shift = np.asarray(robot.pose) - start_pose(scenario)
+        pose = np.asarray(params['initial_pose'], dtype=np.float64)
+        params['initial_pose'] = [float(pose[0] + shift[0]), float(pose[1] + shift[1]),
+                                  float(pose[2])]
+    return params
 
 
 def params_document(scenario: Scenario, robot: Robot, nodes: Iterable[str],

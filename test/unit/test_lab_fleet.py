@@ -13,7 +13,7 @@ import pytest
 
 from planar_robot import kinematics, params_file, se2
 from planar_robot.actions import load_actions
-from planar_robot.lab.fleet import SPACING, fleet, params_document, write_params
+from planar_robot.lab.fleet import SPACING, fleet, node_parameters, params_document, write_params
 from planar_robot.lab.scenario import Scenario
 from planar_robot.room import load_room
 
@@ -174,3 +174,19 @@ def test_launch_file_makes_no_folder_it_does_not_need(scenario: str, robots: int
         with pytest.raises(ValueError, match=error):
             launch.plan(ROOT, scenario, robots=robots, actions_file=actions_file,
                         work_dir=work_dir)
+
+
+def test_each_localizer_starts_where_its_robot_stands() -> None:
+    """The localization scenario: robot k's localizer start moves with robot k."""
+    scenario = Scenario.load(CONFIG, 'localization')
+    given = np.asarray(scenario.node_params('localizer')['initial_pose'])
+    start = np.asarray(scenario.node_params('diffdrive_sim')['initial_pose'])
+    robots = fleet(scenario, 3)
+    for r in robots:
+        got = np.asarray(node_parameters(scenario, r, 'localizer')['initial_pose'])
+        # the same offset from the robot's own start as the scenario's from its start
+        assert_allclose(got - [*r.pose[:2], 0.0], given - [*start[:2], 0.0], rtol=0,
+                        atol=1e-12)
+    assert node_parameters(scenario, robots[0], 'localizer')['initial_pose'] == list(given)
+    alone = fleet(scenario)[0]
+    assert node_parameters(scenario, alone, 'localizer')['initial_pose'] == list(given)
