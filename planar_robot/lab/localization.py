@@ -13,6 +13,7 @@ given over the run (every link) and from 3 s after the first wheel command on (t
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from pathlib import Path
 from typing import Any
@@ -103,6 +104,18 @@ def tracks(data: bagdata.BagData, map_frame: str, odom_frame: str, base_frame: s
     return Track(stamps, localized, poses_at(truth, stamps)), reckoned
 
 
+def _with_truth(data: bagdata.BagData, run: Run) -> bagdata.BagData:
+    """``data`` holding the robot's ground truth (read again from the bag when missing).
+
+    One robot's view of a fleet's bag holds that robot's odometry only.
+    """
+    topic = run.robot.topic(TRUTH_TOPIC)
+    if topic in data.odoms or topic not in data.types:
+        return data
+    truth = bagdata.load(run.bag, odom_topic=topic).odom
+    return data if truth is None else replace(data, odoms={**data.odoms, topic: truth})
+
+
 def _frames(run: Run) -> tuple[str, str, str]:
     """``(map, odom, base)`` frames of the run's (first) robot, as the localizer has them."""
     params = run.scenario.node_params('localizer')
@@ -115,7 +128,7 @@ def _frames(run: Run) -> tuple[str, str, str]:
 def analyse_localization(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     """The ``localization`` entry of the scenario's report (module docstring)."""
     map_frame, odom_frame, base_frame = _frames(run)
-    localized, reckoned = tracks(data, map_frame, odom_frame, base_frame,
+    localized, reckoned = tracks(_with_truth(data, run), map_frame, odom_frame, base_frame,
                                  run.robot.topic(TRUTH_TOPIC))
     out: dict[str, Any] = {'map_frame': map_frame, 'odom_frame': odom_frame,
                            'localized': localized.stats(),
@@ -140,7 +153,7 @@ def render(data: bagdata.BagData, run: Run, figures_dir: Path, prefix: str,
     from planar_robot.lab.localization_figure import render_localization
 
     map_frame, odom_frame, base_frame = _frames(run)
-    localized, reckoned = tracks(data, map_frame, odom_frame, base_frame,
+    localized, reckoned = tracks(_with_truth(data, run), map_frame, odom_frame, base_frame,
                                  run.robot.topic(TRUTH_TOPIC))
     t0 = int(reckoned.stamps_ns[0]) if reckoned.stamps_ns.size else 0
     path = render_localization(
