@@ -39,13 +39,8 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from planar_robot import adapters  # noqa: E402
-from planar_robot.localization import (  # noqa: E402
-    MatchConfig,
-    MatchField,
-    match,
-    match_reference,
-    search,
-)
+from planar_robot.localization import MatchConfig, match, match_reference, search  # noqa: E402
+from planar_robot.match_field import MatchField  # noqa: E402
 from planar_robot.projection import project_scan  # noqa: E402
 from planar_robot.room import load_room  # noqa: E402
 from planar_robot.scan import angle_increment_for, beam_angles  # noqa: E402

@@ -11,14 +11,13 @@ import pytest
 
 from planar_robot.localization import (
     MatchConfig,
-    MatchField,
-    field_from_file,
     match,
     match_reference,
     pose_covariance,
     search,
 )
 from planar_robot.map_io import GridMap, save_map
+from planar_robot.match_field import MatchField, field_from_file
 from planar_robot.projection import project_scan
 from planar_robot.room import load_room
 from planar_robot.scan import angle_increment_for
