@@ -14,7 +14,7 @@ CORE, ROS, NODES, TOOLS = range(4)
 LAYER_OF = {
     **dict.fromkeys(['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room',
                      'laser', 'drive_model', 'drift', 'robot_model', 'params_file', 'actions',
-                     'occupancy', 'sim_time'],
+                     'occupancy', 'map_io', 'match_field', 'localization', 'sim_time'],
                     CORE),
     **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live'], ROS),
     'nodes': NODES,
@@ -64,7 +64,7 @@ def test_every_module_has_a_layer() -> None:
 @pytest.mark.parametrize('path', modules(), ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_imports_point_down(path: Path) -> None:
     own = unit(path)
-    if own == '__init__':
+    if own not in LAYER_OF:  # __init__, or a new module (test_every_module_has_a_layer fails)
         return
     bad = [f'{other} ({NAMES[LAYER_OF[other]]})' for other in sorted(package_imports(path))
            if other in LAYER_OF and (LAYER_OF[other] > LAYER_OF[own] or (own, other) in APART)]
