@@ -23,7 +23,7 @@ import numpy as np
 from planar_robot import se2
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.lab import bagdata
-from planar_robot.lab.runner import Run
+from planar_robot.lab.run import Run
 from planar_robot.room import Room
 
 __all__ = ['GOALS', 'SETTLE_S', 'Track', 'analyse_localization', 'poses_at', 'render',
