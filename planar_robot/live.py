@@ -15,7 +15,7 @@ replay cannot be logged to the new client alone (``LiveServer.on_subscribe``).
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 import logging
 import os
@@ -25,7 +25,17 @@ import threading
 from typing import Any, Protocol
 
 import foxglove
-from foxglove.websocket import Capability, ChannelView, Client, ClientChannel, StatusLevel
+from foxglove.websocket import (
+    AssetHandler,
+    Capability,
+    ChannelView,
+    Client,
+    ClientChannel,
+    ConnectionGraph,
+    Parameter,
+    Service,
+    StatusLevel,
+)
 
 from planar_robot.bag.types import MESSAGE_ENCODING, SCHEMA_ENCODING
 
@@ -112,6 +122,19 @@ class RosSide(Protocol):
         """No client publishes on ``topic`` any more."""
 
 
+class RosParameters(Protocol):
+    """What the server needs from the ROS graph to let clients get and set parameters."""
+
+    subscribed: set[str]
+    """The parameter names clients follow (``/parameter_events`` updates are sent for them)."""
+
+    def get(self, names: list[str]) -> list[Parameter]:
+        """The values of ``names`` (``/node.param``); every node's parameters if empty."""
+
+    def set(self, parameters: list[Parameter]) -> tuple[list[Parameter], list[str]]:
+        """Set ``parameters``; the values after the set and each refusal's text."""
+
+
 @dataclass
 class _ClientTopic:
     topic: str
@@ -128,6 +151,24 @@ class ServerOptions:
     """0: a free port, chosen by the system (``LiveServer.port``)."""
     client_topics: frozenset[str] | None = None
     """Full topic names a client may publish on; None: client publishing is off."""
+    graph: bool = False
+    """Parameters (get and set, when ``writable``) and the connection graph, answered by
+    ``LiveServer.parameters`` and ``publish_graph``."""
+    time: bool = False
+    """The server sends the ROS time (``broadcast_time``): a simulated clock's."""
+    assets: AssetHandler | None = None
+    """Fetches a client's asset URI (bytes, or None: not found)."""
+
+    @property
+    def writable(self) -> bool:
+        """Clients may change the graph: publish, set parameters, call services."""
+        return self.client_topics is not None
+
+    def capabilities(self) -> list[Capability]:
+        """The capabilities the server advertises."""
+        return ([Capability.ClientPublish, Capability.Services] if self.writable else []) + (
+            [Capability.Parameters, Capability.ConnectionGraph] if self.graph else []) + (
+            [Capability.Time] if self.time else [])
 
 
 class LiveServer:
@@ -149,14 +190,17 @@ class LiveServer:
         self._client_lock = threading.Lock()
         self._refused: set[tuple[int, int]] = set()
         self.forwarded = 0
-        publish = options.client_topics is not None
-        if publish and ros is None:
+        self.parameters: RosParameters | None = None
+        """Set by the ROS side when ``options.graph``: answers parameter requests."""
+        self.graph_subscribed = False
+        """True while a client follows the connection graph (``publish_graph`` then)."""
+        if options.client_topics is not None and ros is None:
             raise ValueError('client publishing needs a RosSide')
         try:
             self._server = foxglove.start_server(
                 name=SERVER_NAME, host=options.address, port=options.port,
-                capabilities=[Capability.ClientPublish] if publish else [],
-                server_listener=self, supported_encodings=[MESSAGE_ENCODING],
+                capabilities=options.capabilities(), server_listener=self,
+                supported_encodings=[MESSAGE_ENCODING], asset_handler=options.assets,
                 context=self._context)
         except RuntimeError as exc:
             raise LiveServerError(_start_error(options, str(exc))) from None
@@ -200,6 +244,26 @@ class LiveServer:
         else:
             channel.log(data, log_time=log_time)
         self.forwarded += 1
+
+    def add_services(self, services: list[Service]) -> None:
+        """Advertise ``services`` to clients."""
+        self._server.add_services(services)
+
+    def remove_services(self, names: list[str]) -> None:
+        """Withdraw the services named."""
+        self._server.remove_services(names)
+
+    def broadcast_time(self, stamp_ns: int) -> None:
+        """Tell clients the ROS time (``options.time``)."""
+        self._server.broadcast_time(stamp_ns)
+
+    def publish_graph(self, graph: ConnectionGraph) -> None:
+        """Send the connection graph to the clients that follow it."""
+        self._server.publish_connection_graph(graph)
+
+    def publish_parameters(self, parameters: list[Parameter]) -> None:
+        """Send changed values to the clients that follow them."""
+        self._server.publish_parameter_values(parameters)
 
     def close(self) -> None:
         """Stop the server (clients are disconnected) and close the channels."""
@@ -288,6 +352,47 @@ class LiveServer:
         self.ros.publish(target.topic, data)
         target.messages += 1
 
+    def on_get_parameters(self, client: Client, param_names: list[str],
+                          request_id: str | None = None) -> list[Parameter]:
+        """A client asks for parameters (all of them if ``param_names`` is empty)."""
+        return [] if self.parameters is None else self.parameters.get(list(param_names))
+
+    def on_set_parameters(self, client: Client, parameters: list[Parameter],
+                          request_id: str | None = None) -> list[Parameter]:
+        """A client sets parameters: each refusal goes back as a warning with the node's reason."""
+        if self.parameters is None:
+            return []
+        if not self.options.writable:
+            text = (f'client {client.id} may not set parameters: a read-only view '
+                    '(client_publish is off)')
+            self.log.warning(text)
+            self._server.publish_status(text, StatusLevel.Warning)
+            return self.parameters.get([p.name for p in parameters])
+        values, refused = self.parameters.set(list(parameters))
+        for reason in refused:
+            text = f'client {client.id} could not set {reason}'
+            self.log.warning(text)
+            self._server.publish_status(text, StatusLevel.Warning)
+        return values
+
+    def on_parameters_subscribe(self, param_names: list[str]) -> None:
+        """Clients follow ``param_names`` now."""
+        if self.parameters is not None:
+            self.parameters.subscribed.update(param_names)
+
+    def on_parameters_unsubscribe(self, param_names: list[str]) -> None:
+        """No client follows ``param_names`` any more."""
+        if self.parameters is not None:
+            self.parameters.subscribed.difference_update(param_names)
+
+    def on_connection_graph_subscribe(self) -> None:
+        """The first client follows the graph (sent by the ROS side's next poll)."""
+        self.graph_subscribed = True
+
+    def on_connection_graph_unsubscribe(self) -> None:
+        """No client follows the graph any more."""
+        self.graph_subscribed = False
+
     def clients_publishing(self) -> list[str]:
         """Topics clients publish on now."""
         with self._client_lock:
@@ -345,57 +450,3 @@ def _start_error(options: ServerOptions, sdk_text: str) -> str:
     if 'os error 99' in sdk_text:
         return f'cannot listen on {where}: {options.address} is not an address of this computer'
     return f'cannot listen on {where}: {sdk_text}'
-
-
-SDK_LOGGERS = {'foxglove': logging.INFO, 'tungstenite': logging.WARNING}
-"""The SDK's Python loggers (Rust ``log`` records) and the lowest level forwarded of each."""
-
-
-class SdkLogs:
-    """The SDK's log records sent to a ROS logger instead of stderr, until ``close``.
-
-    ``active()`` false (the ROS context shut down by Ctrl-C): warnings go to stderr, the rest
-    is dropped.
-    """
-
-    def __init__(self, logger: Any, active: Callable[[], bool] = lambda: True) -> None:
-        self.handler = _RosLogHandler(logger, active)
-        for name, level in SDK_LOGGERS.items():
-            sdk = logging.getLogger(name)
-            sdk.setLevel(level)
-            sdk.addHandler(self.handler)
-            sdk.propagate = False
-
-    def close(self) -> None:
-        """Stop forwarding (before the ROS context goes: rosout would refuse the records)."""
-        for name in SDK_LOGGERS:
-            sdk = logging.getLogger(name)
-            sdk.removeHandler(self.handler)
-            sdk.setLevel(logging.WARNING)
-            sdk.propagate = True
-
-
-class _RosLogHandler(logging.Handler):
-    """A ``logging`` handler writing to a ROS logger (rclpy's ``RcutilsLogger``)."""
-
-    HINT = f' (a client must offer the WebSocket subprotocol {SUBPROTOCOL})'
-
-    def __init__(self, logger: Any, active: Callable[[], bool]) -> None:
-        super().__init__(logging.DEBUG)
-        self.logger = logger
-        self.active = active
-
-    def emit(self, record: logging.LogRecord) -> None:
-        if not self.active():  # the ROS context is gone (Ctrl-C): its logger would complain
-            if record.levelno >= logging.WARNING:
-                logging.lastResort.handle(record)
-            return
-        text = record.getMessage()
-        if 'handshake failed' in text:
-            text += self.HINT
-        if record.levelno >= logging.ERROR:
-            self.logger.error(text)
-        elif record.levelno >= logging.WARNING:
-            self.logger.warning(text)
-        else:
-            self.logger.info(text)

@@ -9,6 +9,7 @@ from functools import cache, lru_cache
 import importlib
 import os
 from pathlib import Path
+import re
 from typing import Any
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -39,6 +40,47 @@ def _msg_file(msgtype: str) -> Path | None:
     return None
 
 
+_SRV_SEPARATOR = re.compile(r'^---[ \t]*$\n?', re.MULTILINE)
+SERVICE_PARTS = ('_Request', '_Response')
+"""Suffixes of a service's two message types (``std_srvs/srv/Empty_Request``), as rosidl
+names them."""
+
+
+def _msg_text(msgtype: str) -> str | None:
+    """The ``.msg`` text of ``msgtype``; a service's part is its ``.srv`` file's half."""
+    path = _msg_file(msgtype)
+    if path is not None:
+        return path.read_text()
+    pkg, kind, name = msgtype.split('/')
+    part = next((s for s in SERVICE_PARTS if name.endswith(s)), None)
+    if kind != 'srv' or part is None:
+        return None
+    for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
+        srv = Path(prefix) / 'share' / pkg / 'srv' / f'{name.removesuffix(part)}.srv'
+        if srv.is_file():
+            request, response = _SRV_SEPARATOR.split(srv.read_text(), maxsplit=1)
+            return request if part == '_Request' else response
+    return None
+
+
+EMPTY_MEMBER = 'uint8 structure_needs_at_least_one_member\n'
+"""What rosidl puts in a message with no field (its CDR holds that one byte)."""
+
+
+def _parse_msg(text: str, msgtype: str) -> dict[str, Any]:
+    """Rosbags field definitions of ``.msg`` ``text`` named ``msgtype`` (or a service's part).
+
+    A service's part is parsed as ``pkg/msg/Type_Request`` (so that its relative field types
+    name ``pkg/msg/...``, as rosidl resolves them) and filed under its own name.
+    """
+    pkg, kind, name = msgtype.split('/')
+    parsed = get_types_from_msg(text, f'{pkg}/msg/{name}')
+    consts, fields = parsed.pop(f'{pkg}/msg/{name}', ([], []))
+    parsed[msgtype] = (consts, fields) if fields else get_types_from_msg(
+        EMPTY_MEMBER, msgtype.replace('/srv/', '/msg/')).popitem()[1]
+    return parsed
+
+
 def _referenced_types(fielddef: Any) -> list[str]:
     """Complex type names referenced by one parsed field definition (nested in arrays)."""
     names: list[str] = []
@@ -56,7 +98,8 @@ def _referenced_types(fielddef: Any) -> list[str]:
 def ensure_type(msgtype: str) -> None:
     """Make ``msgtype`` (and its dependencies) known to the typestore; raise ``UnknownTypeError``.
 
-    Types missing from the Jazzy store are read from installed ``.msg`` files.
+    Types missing from the Jazzy store are read from installed ``.msg`` files (a service's
+    ``_Request`` / ``_Response`` from its ``.srv`` file).
     """
     store = typestore()
     if msgtype in store.fielddefs:
@@ -69,10 +112,10 @@ def ensure_type(msgtype: str) -> None:
         name = pending.pop()
         if name in store.fielddefs or name in found:
             continue
-        path = _msg_file(name) if name.count('/') == 2 else None
-        if path is None:
+        text = _msg_text(name) if name.count('/') == 2 else None
+        if text is None:
             raise UnknownTypeError(f'no definition of {name!r} (needed by {msgtype!r})')
-        types = get_types_from_msg(path.read_text(), name)
+        types = _parse_msg(text, name)
         found.update(types)
         for _consts, fields in types.values():
             for _fname, fdef in fields:

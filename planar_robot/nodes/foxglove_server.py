@@ -9,8 +9,13 @@ are) and follows them when they change. Transient-local topics (``/tf_static``,
 ``frames_static``, ``/map``) reach clients that connect late: their newest messages are kept
 and sent again when a client subscribes.
 
-With ``client_publish:=true`` a client may publish (Foxglove's Teleop panel) on the topics in
-``client_topics`` only; an advertise of any other topic is refused with a log line naming it.
+Clients get what foxglove_bridge gives them: the graph's parameters (``/node.param``, get
+and set through each node's own services: ``nodes.foxglove_params``), its services and the
+connection graph (``nodes.foxglove_graph``), the time of a simulated clock (``/clock``, with
+``use_sim_time:=true``) and ``package://`` assets (``live_assets``). A client may publish
+(Foxglove's Teleop panel) on the topics in ``client_topics`` only, as CDR of a type this
+Python can load; anything else is refused with a status message and a log line naming it.
+``client_publish:=false`` makes a read-only view: no publishing, no service, no parameter set.
 
 ``address`` defaults to loopback: nothing outside this computer gets in unless you say so
 (``-p address:=0.0.0.0``). A port in use (or an address not of this computer) stops the node
@@ -40,17 +45,15 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.subscription import Subscription
+from rosgraph_msgs.msg import Clock as ClockMsg
 
+from planar_robot import adapters
 from planar_robot.bag.ros_qos import subscription_qos
 from planar_robot.bag.types import UnknownTypeError, import_message_class, message_definition
 from planar_robot.graph import TopicDiscovery, TopicFilter, TopicOffer
-from planar_robot.live import (
-    ClientPublishRefused,
-    LiveServer,
-    LiveServerError,
-    SdkLogs,
-    ServerOptions,
-)
+from planar_robot.live import ClientPublishRefused, LiveServer, LiveServerError, ServerOptions
+from planar_robot.live_assets import package_asset
+from planar_robot.live_logs import SdkLogs
 from planar_robot.nodes.common import (
     NO_SUBSCRIPTION_EVENTS,
     ConfigError,
@@ -61,13 +64,18 @@ from planar_robot.nodes.common import (
     run,
     spin,
 )
-from planar_robot.qos import COMMAND
+from planar_robot.nodes.foxglove_calls import RosCalls
+from planar_robot.nodes.foxglove_graph import GraphKey, ServiceBridge, connection_graph
+from planar_robot.nodes.foxglove_params import ParameterBridge
+from planar_robot.qos import CLOCK, COMMAND
 
 NODE_NAME = 'foxglove_server'
 DEPTH = 100
 """Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
 EXECUTOR = 'events'
 """The executor the node spins unless ``PLANAR_ROBOT_EXECUTOR`` says otherwise (docstring)."""
+CLIENT_TOPICS = ['cmd_vel', 'initialpose', 'goal_pose', 'clicked_point']
+"""What Foxglove's panels publish on: Teleop (``cmd_vel``), the 3D panel's pose tools."""
 READY = 'open {url} in Foxglove'
 """The start line's text (``{url}`` filled in), logged once the server listens."""
 READY_PATTERN = re.compile(r'open (ws://\S+) in Foxglove')
@@ -133,13 +141,20 @@ class FoxgloveServer(Node):
                          read_only=True)
         exclude = declare(self, 'exclude', '', 'regex of topics never to serve; empty: none',
                           read_only=True)
-        client_publish = declare(self, 'client_publish', False,
-                                 'let clients publish, on client_topics only', read_only=True)
-        client_topics = declare(self, 'client_topics', ['cmd_vel'],
+        client_publish = declare(self, 'client_publish', True,
+                                 'let clients change the graph: publish on client_topics, set '
+                                 'parameters, call services (false: a read-only view)',
+                                 read_only=True)
+        client_topics = declare(self, 'client_topics', CLIENT_TOPICS,
                                 'the topics a client may publish on (with client_publish)',
                                 read_only=True)
         period = declare(self, 'discovery_period', 0.5, 'seconds between graph polls',
                          read_only=True, min_value=0.05, max_value=60.0)
+        timeout = declare(self, 'call_timeout', 5.0,
+                          "seconds a client's parameter request or service call may wait for "
+                          'the node that answers it', read_only=True, min_value=0.1,
+                          max_value=300.0)
+        sim_time = bool(self.get_parameter('use_sim_time').value)
         _check_address(address)
         topic_filter = TopicFilter(regex=_compile('topics', topics),
                                    exclude=_compile('exclude', exclude))
@@ -158,11 +173,20 @@ class FoxgloveServer(Node):
             skip=lambda name, reason: self.get_logger().warning(f'not serving {name}: {reason}'))
         self._sdk_logs = SdkLogs(self.get_logger(), active=self.context.ok)
         try:
-            self.live = LiveServer(ServerOptions(address, port, allowed), ros=self,
-                                   log=self.get_logger())
+            self.live = LiveServer(
+                ServerOptions(address, port, allowed, graph=True, time=sim_time,
+                              assets=package_asset), ros=self, log=self.get_logger())
         except LiveServerError as exc:
             self._sdk_logs.close()
             raise ConfigError(str(exc)) from None
+        calls = RosCalls(self)
+        self.live.parameters = ParameterBridge(self, calls, timeout, self.live.publish_parameters)
+        self.service_bridge = ServiceBridge(
+            self, calls, timeout, self.live.add_services, self.live.remove_services,
+            TopicFilter()) if allowed is not None else None
+        self._graph: GraphKey | None = None
+        if sim_time:
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK)
         if address != 'localhost' and not ipaddress.ip_address(address).is_loopback:
             self.get_logger().warning(f'listening on {address}: other computers can connect')
         self.discover()
@@ -178,6 +202,18 @@ class FoxgloveServer(Node):
             self._serve(offer)
         for topic in self.bridged.values():
             self._follow(topic, self.discovery.publishers(topic.name))
+        if self.service_bridge is not None:
+            self.service_bridge.poll()
+        if self.live.graph_subscribed:
+            key, graph = connection_graph(self)
+            if key != self._graph:
+                self.live.publish_graph(graph)
+                self._graph = key
+        else:
+            self._graph = None  # the next subscriber gets it in full
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self.live.broadcast_time(adapters.stamp_to_ns(msg.clock))
 
     def _serve(self, offer: TopicOffer) -> None:
         cls = import_message_class(offer.type)

@@ -6,7 +6,13 @@ The spec (foxglove/ws-protocol ``docs/spec.md``): after the handshake the server
 (``subscriptions``: ``id``, ``channelId``) and gets binary Message Data frames: opcode ``0x01``,
 uint32 subscription id, uint64 log time (ns), payload (all little-endian). With the
 ``clientPublish`` capability a client ``advertise``-s channels and sends binary frames of
-opcode ``0x01``, uint32 client channel id, payload.
+opcode ``0x01``, uint32 client channel id, payload. With ``parameters``: ``getParameters`` /
+``setParameters`` (``id``) answered by ``parameterValues``; with ``services``:
+``advertiseServices`` and binary calls (opcode ``0x02``: uint32 service id, uint32 call id,
+uint32 encoding length, encoding, payload) answered by opcode ``0x03`` (same layout) or a JSON
+``serviceCallFailure``; with ``connectionGraph``: ``connectionGraphUpdate``; with ``time``:
+binary opcode ``0x02`` frames (uint64 ns); ``fetchAsset`` (``requestId``) is answered by opcode
+``0x04`` (uint32 request id, uint8 status 0 ok / 1 error, uint32 error length, error, data).
 
 A reader thread takes every frame as it arrives and stamps it (``time.time_ns``), so latency
 figures do not depend on when the test looks.
@@ -39,8 +45,15 @@ from planar_robot.live import SUBPROTOCOL
 
 MESSAGE_DATA = 0x01
 TIME = 0x02
+SERVICE_CALL_RESPONSE = 0x03
+FETCH_ASSET_RESPONSE = 0x04
+SERVICE_CALL_REQUEST = 0x02
+"""A client's opcode (the server's 0x02 is TIME)."""
 _DATA_HEADER = struct.Struct('<BIQ')
 _CLIENT_DATA_HEADER = struct.Struct('<BI')
+_TIME = struct.Struct('<BQ')
+_SERVICE_HEADER = struct.Struct('<BIII')
+_ASSET_HEADER = struct.Struct('<BIBI')
 POLL = 0.01
 """Seconds between two checks of a ``wait`` predicate when no frame comes."""
 RESUBSCRIBE = 3
@@ -79,8 +92,20 @@ class FoxgloveClient:
         """Subscription id -> channel id, for the subscriptions sent."""
         self.resubscribed: dict[int, int] = {}
         """Channel id -> times its subscription was sent again (see the module docstring)."""
+        self.services: dict[int, dict[str, Any]] = {}
+        """Advertised services by id."""
+        self.parameter_values: dict[str, list[dict[str, Any]]] = {}
+        """``parameterValues`` answers by request id (``''``: updates of followed ones)."""
+        self.service_responses: dict[int, tuple[str, bytes] | str] = {}
+        """Call id -> ``(encoding, payload)``, or the failure's message."""
+        self.graph_updates: list[dict[str, Any]] = []
+        self.times: list[int] = []
+        """Server times received (ns)."""
+        self.assets: dict[int, tuple[bytes, str]] = {}
+        """Request id -> ``(data, error)``."""
         self._next_subscription = 1
         self._next_client_channel = 1
+        self._next_call = 1
         self._changed = threading.Condition()
         self.closed = False
         self._reader = threading.Thread(target=self._read, name='foxglove-client', daemon=True)
@@ -109,6 +134,18 @@ class FoxgloveClient:
             _, sub, log_time = _DATA_HEADER.unpack_from(frame)
             self.messages.append(Received(self._topics.get(sub, ''), sub, log_time,
                                           frame[_DATA_HEADER.size:], received_ns))
+        elif frame[0] == TIME:
+            self.times.append(_TIME.unpack_from(frame)[1])
+        elif frame[0] == SERVICE_CALL_RESPONSE:
+            _, _sid, call, n = _SERVICE_HEADER.unpack_from(frame)
+            start = _SERVICE_HEADER.size
+            self.service_responses[call] = (frame[start:start + n].decode(),
+                                            frame[start + n:])
+        elif frame[0] == FETCH_ASSET_RESPONSE:
+            _, request, status, n = _ASSET_HEADER.unpack_from(frame)
+            start = _ASSET_HEADER.size
+            error = frame[start:start + n].decode()
+            self.assets[request] = (frame[start + n:], error if status else '')
 
     def _on_json(self, msg: dict[str, Any]) -> None:
         op = msg.get('op')
@@ -120,6 +157,18 @@ class FoxgloveClient:
         elif op == 'unadvertise':
             for cid in msg['channelIds']:
                 self.channels.pop(cid, None)
+        elif op == 'advertiseServices':
+            for service in msg['services']:
+                self.services[service['id']] = service
+        elif op == 'unadvertiseServices':
+            for sid in msg['serviceIds']:
+                self.services.pop(sid, None)
+        elif op == 'parameterValues':
+            self.parameter_values.setdefault(msg.get('id') or '', []).extend(msg['parameters'])
+        elif op == 'serviceCallFailure':
+            self.service_responses[msg['callId']] = msg['message']
+        elif op == 'connectionGraphUpdate':
+            self.graph_updates.append(msg)
         elif op == 'status':
             self.statuses.append(msg)
             refused = _UNKNOWN_CHANNEL.fullmatch(msg.get('message', ''))
@@ -200,6 +249,56 @@ class FoxgloveClient:
     def publish(self, channel_id: int, data: bytes) -> None:
         """Send one message on a client channel."""
         self.ws.send(_CLIENT_DATA_HEADER.pack(MESSAGE_DATA, channel_id) + data)
+
+    def get_parameters(self, *names: str, timeout: float = 10.0) -> list[dict[str, Any]]:
+        """The server's ``parameterValues`` for ``names`` (all parameters if none)."""
+        return self._parameters({'op': 'getParameters', 'parameterNames': list(names)},
+                                timeout)
+
+    def set_parameters(self, parameters: list[dict[str, Any]],
+                       timeout: float = 10.0) -> list[dict[str, Any]]:
+        """Set ``parameters`` (``name``, ``value``, ``type``); the values the server returns."""
+        return self._parameters({'op': 'setParameters', 'parameters': parameters}, timeout)
+
+    def _parameters(self, request: dict[str, Any], timeout: float) -> list[dict[str, Any]]:
+        with self._changed:
+            rid = f'r{self._next_call}'
+            self._next_call += 1
+        self.ws.send(json.dumps({**request, 'id': rid}))
+        return self.wait(lambda: self.parameter_values.get(rid), timeout)
+
+    def follow_parameters(self, *names: str) -> None:
+        """Subscribe to updates of ``names`` (in ``parameter_values['']``)."""
+        self.ws.send(json.dumps({'op': 'subscribeParameterUpdates',
+                                 'parameterNames': list(names)}))
+
+    def service(self, name: str, timeout: float = 10.0) -> dict[str, Any]:
+        """The advertised service ``name`` (waits for it)."""
+        return self.wait(lambda: next((s for s in self.services.values()
+                                       if s['name'] == name), None), timeout)
+
+    def call_service(self, name: str, payload: bytes, encoding: str = 'cdr',
+                     timeout: float = 10.0) -> tuple[str, bytes] | str:
+        """Call service ``name``: ``(encoding, response)``, or the failure's message."""
+        sid = self.service(name, timeout)['id']
+        with self._changed:
+            call = self._next_call
+            self._next_call += 1
+        self.ws.send(_SERVICE_HEADER.pack(SERVICE_CALL_REQUEST, sid, call, len(encoding))
+                     + encoding.encode() + payload)
+        return self.wait(lambda: self.service_responses.get(call), timeout)
+
+    def follow_graph(self) -> None:
+        """Subscribe to connection graph updates (in ``graph_updates``)."""
+        self.ws.send(json.dumps({'op': 'subscribeConnectionGraph'}))
+
+    def fetch_asset(self, uri: str, timeout: float = 10.0) -> tuple[bytes, str]:
+        """``(data, error)`` of asset ``uri`` (error empty when found)."""
+        with self._changed:
+            request = self._next_call
+            self._next_call += 1
+        self.ws.send(json.dumps({'op': 'fetchAsset', 'uri': uri, 'requestId': request}))
+        return self.wait(lambda: self.assets.get(request), timeout)
 
     def close(self) -> None:
         """Close the connection and wait for the reader."""
