@@ -38,15 +38,20 @@ class RosCalls:
     def __init__(self, node: Node, period: float = POLL) -> None:
         self._queue: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
         self._thread: int | None = None
+        self._later: list[Callable[[], None]] = []
+        """Jobs to run again at the next poll (``NOT_YET``), on the executor thread only."""
         node.create_timer(period, self._drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _drain(self) -> None:
         self._thread = threading.get_ident()
+        later, self._later = self._later, []
         while True:
             try:
                 job = self._queue.get_nowait()
             except queue.Empty:
-                return
+                break
+            job()
+        for job in later:
             job()
 
     def call(self, work: Callable[[], Any], timeout: float, what: str) -> Any:
@@ -74,7 +79,7 @@ class RosCalls:
                 done.set()
                 return
             if value is NOT_YET:
-                self._queue.put(job)
+                self._later.append(job)
                 return
             futures = [value] if isinstance(value, Future) else value
             if isinstance(futures, list) and futures and all(

@@ -213,10 +213,14 @@ class ParameterBridge:
             wanted = {n: [] for n in nodes}
         if not wanted:
             return []
+        unlisted = [n for n, p in wanted.items() if not p]
         lists = self._ask(wanted, lambda c, n: c.list.call_async(ListParameters.Request()),
-                          'list_parameters', only=[n for n, p in wanted.items() if not p])
-        for node, names_of in lists.items():
-            wanted[node] = list(names_of.result.names)
+                          'list_parameters', only=unlisted)
+        for node in unlisted:
+            if node in lists:
+                wanted[node] = list(lists[node].result.names)
+            else:
+                del wanted[node]  # it did not answer (logged)
         values = self._ask(wanted, lambda c, n: c.get.call_async(
             GetParameters.Request(names=wanted[n])), 'get_parameters')
         out = []
@@ -250,6 +254,9 @@ class ParameterBridge:
             answer = answers.get(node)
             if answer is None:
                 answer = CallTimeout(f'{node}/{service} is not available')
+            if isinstance(answer, CallTimeout):
+                answer = CallTimeout(f'{node}/{service} did not answer within '
+                                     f'{self.timeout:g} s')
             if isinstance(answer, BaseException):
                 self.node.get_logger().warning(f'parameters of {node}: {answer}')
                 continue

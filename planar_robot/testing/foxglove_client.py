@@ -331,3 +331,23 @@ def decode_with_schema(channel: dict[str, Any], data: bytes) -> Any:
         raise ValueError(f'not a ros2msg/cdr channel: {channel}')
     store = _schema_store(channel['schemaName'], channel['schema'])
     return store.deserialize_cdr(data, channel['schemaName'])
+
+
+def start_server(spawn: Callable[..., Any], *params: str,
+                 timeout: float = 15.0) -> tuple[Any, str]:
+    """``foxglove_server`` on a free port (``port:=0``) via the ``spawn`` fixture, ``params``
+    more ``name:=value``; the process and the URL it prints once it listens.
+    """
+    from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args
+    from planar_robot.testing.fixtures import wait_for
+
+    proc = spawn('foxglove_server', *server_args(0, '127.0.0.1', *params))
+
+    def ready() -> str | None:
+        if proc.exited() is not None:
+            raise AssertionError(f'foxglove_server exited {proc.exited()}:\n{proc.tail()}')
+        found = READY_PATTERN.search(proc.output)
+        return found.group(1) if found else None
+
+    return proc, wait_for(ready, timeout)
+

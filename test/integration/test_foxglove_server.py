@@ -28,12 +28,16 @@ from tf2_msgs.msg import TFMessage
 from planar_robot import adapters
 from planar_robot.bag.types import TF_TYPE, message_definition
 from planar_robot.graph import TopicFilter
-from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args
 from planar_robot.qos import LATCHED, SENSOR, TF_STATIC_LISTENER
 from planar_robot.room import load_room
 from planar_robot.scan import load_scan
 from planar_robot.testing.fixtures import wait_for
-from planar_robot.testing.foxglove_client import FoxgloveClient, Received, decode_with_schema
+from planar_robot.testing.foxglove_client import (
+    FoxgloveClient,
+    Received,
+    decode_with_schema,
+    start_server,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
@@ -66,19 +70,6 @@ def links(channel: dict[str, Any], data: bytes) -> list[tuple[str, str, float, f
 
 def yaw_diff(a: float, b: float) -> float:
     return math.remainder(a - b, 2.0 * math.pi)
-
-
-def start_server(spawn: Any, *params: str) -> tuple[Any, str]:
-    """foxglove_server on a free port (``port:=0``); the process and the URL it prints."""
-    proc = spawn('foxglove_server', *server_args(0, '127.0.0.1', *params))
-
-    def ready() -> str | None:
-        if proc.exited() is not None:
-            raise AssertionError(f'foxglove_server exited {proc.exited()}:\n{proc.tail()}')
-        found = READY_PATTERN.search(proc.output)
-        return found.group(1) if found else None
-
-    return proc, wait_for(ready, STARTUP)
 
 
 def first(client: FoxgloveClient, topic: str, after_ns: int = 0) -> Received:
