@@ -260,7 +260,9 @@ def test_a_client_drives_cmd_vel_and_only_cmd_vel(spawn: Any, node: Any, spin: A
     node.create_subscription(Twist, 'cmd_vel', commands.append, 10)
     proc, url = start_server(spawn, 'client_publish:=true', "client_topics:=['cmd_vel']")
     with FoxgloveClient(url) as client:
-        assert client.wait(lambda: client.server_info)['capabilities'] == ['clientPublish']
+        assert client.wait(lambda: client.server_info)['capabilities'] == [
+            'clientPublish', 'services', 'parameters', 'parametersSubscribe', 'connectionGraph',
+            'assets']
         refused = client.advertise('/odom', 'nav_msgs/msg/Odometry')
         cid = client.advertise('cmd_vel', 'geometry_msgs/msg/Twist')
         msg = Twist()

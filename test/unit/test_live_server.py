@@ -187,7 +187,8 @@ def test_without_client_publish_the_sdk_refuses_an_advertise(server: LiveServer)
 
 def test_a_client_publishes_on_an_allowed_topic(publishing: LiveServer, ros: FakeRos) -> None:
     with FoxgloveClient(publishing.url) as client:
-        assert client.wait(lambda: client.server_info)['capabilities'] == ['clientPublish']
+        assert client.wait(lambda: client.server_info)['capabilities'] == [
+            'clientPublish', 'services']
         cid = client.advertise('cmd_vel', TWIST)
         client.wait(lambda: publishing.clients_publishing() == ['/cmd_vel'])
         assert ros.open == {'/cmd_vel': TWIST}
@@ -299,3 +300,37 @@ def test_connections_have_nagle_off(server: LiveServer) -> None:
             assert accepted_socket_nodelay(client.ws.socket.getsockname()) == 0
     finally:
         plain.close()
+
+
+def test_the_sdk_does_not_answer_a_client_close(server: LiveServer) -> None:
+    """foxglove-sdk 0.30.3 (upstream, not ours): a client's Close frame gets no Close back.
+
+    RFC 6455 5.5.1 asks for one; the SDK's poller (``connected_client/poller.rs``) breaks out
+    of its read loop on Close and drops the connection, so a browser sees code 1006. When
+    this fails, the SDK answers: delete the note in the README's Foxglove section.
+    """
+    import base64
+    import struct
+
+    with socket.create_connection(('127.0.0.1', server.port), timeout=10.0) as sock:
+        key = base64.b64encode(os.urandom(16)).decode()
+        sock.sendall((f'GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n'
+                      f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
+                      f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {SUBPROTOCOL}'
+                      '\r\n\r\n').encode())
+        mask, code = os.urandom(4), struct.pack('!H', 1000)
+        sock.sendall(bytes([0x88, 0x80 | len(code)]) + mask
+                     + bytes(b ^ mask[i % 4] for i, b in enumerate(code)))
+        data = b''
+        while chunk := sock.recv(65536):  # the server closes the TCP connection
+            data += chunk
+    frames, body = [], data.split(b'\r\n\r\n', 1)[1]
+    while body:
+        opcode, size, start = body[0] & 0x0F, body[1] & 0x7F, 2
+        if size == 126:
+            size, start = struct.unpack('!H', body[2:4])[0], 4
+        elif size == 127:
+            size, start = struct.unpack('!Q', body[2:10])[0], 10
+        frames.append(opcode)
+        body = body[start + size:]
+    assert frames and 0x8 not in frames  # text frames (serverInfo...), no Close
