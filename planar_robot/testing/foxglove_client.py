@@ -335,8 +335,9 @@ def decode_with_schema(channel: dict[str, Any], data: bytes) -> Any:
 
 def start_server(spawn: Callable[..., Any], *params: str,
                  timeout: float = 15.0) -> tuple[Any, str]:
-    """``foxglove_server`` on a free port (``port:=0``) via the ``spawn`` fixture, ``params``
-    more ``name:=value``; the process and the URL it prints once it listens.
+    """``foxglove_server`` on a free port via the ``spawn`` fixture; the process and its URL.
+
+    ``params`` are more ``name:=value``; returns once the server printed that it listens.
     """
     from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args
     from planar_robot.testing.fixtures import wait_for

@@ -34,7 +34,7 @@ def field_type(msgtype: str, path: list[str]) -> str:
 def test_every_panel_in_the_layout_is_configured() -> None:
     placed = panels(LAYOUT['layout'])
     assert sorted(placed) == sorted(LAYOUT['configById'])
-    assert {p.split('!')[0] for p in placed} == {'3D', 'Plot', 'RosOut'}
+    assert {p.split('!')[0] for p in placed} == {'3D', 'Plot', 'RosOut', 'Teleop'}
 
 
 def test_the_3d_panel_is_fixed_in_odom_with_cloud_and_scan() -> None:
@@ -59,6 +59,22 @@ def test_the_plot_paths_are_odometry_fields() -> None:
 def test_the_log_panel_shows_rosout() -> None:
     log = next(v for k, v in LAYOUT['configById'].items() if k.startswith('RosOut!'))
     assert log['topicToRender'] == '/rosout'
+
+
+def test_the_teleop_panel_drives_the_sim_within_its_command_timeout() -> None:
+    """Plain Twist on /cmd_vel (the sim with cmd_vel_stamped:=false), often enough.
+
+    A held button must not be stopped by the sim's cmd_timeout between two messages.
+    """
+    from planar_robot.nodes.diffdrive_sim import PARAMETERS
+    from planar_robot.nodes.foxglove_server import CLIENT_TOPICS
+
+    teleop = next(v for k, v in LAYOUT['configById'].items() if k.startswith('Teleop!'))
+    assert teleop['topic'] == '/cmd_vel' and teleop['topic'][1:] in CLIENT_TOPICS
+    cmd_timeout = next(p.default for p in PARAMETERS if p.name == 'cmd_timeout')
+    assert 1.0 / teleop['publishRate'] < cmd_timeout
+    fields = {teleop[b]['field'] for b in ('upButton', 'downButton', 'leftButton', 'rightButton')}
+    assert fields == {'linear-x', 'angular-z'}  # what a differential drive can do
 
 
 def test_the_layout_is_installed() -> None:
