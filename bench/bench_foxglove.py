@@ -10,13 +10,14 @@ channel, WebSocket), loopback TCP and the client's parsing (a Python reader thre
 each frame on arrival; it shares this process's GIL with nothing else).
 
 Figures: latency p50 / p99 / max per topic and over all; the server's CPU (user + system,
-psutil) idle, under the load with no client, and with one client subscribed to everything:
-per message forwarded and in % of one core. Goal: p99 < 5 ms, < 5 % of a core. Asserts
-nothing. About 50 s. The machine is shared: the figures are preliminary, and the CPU other
-processes took during the run is printed beside them. The server spins the EventsExecutor
-unless ``PLANAR_ROBOT_EXECUTOR=single`` is set (for the comparison). Run: ``source
-setup.bash && python bench/bench_foxglove.py [--seconds 20]``. DDS stays on loopback, on a
-private domain id.
+psutil) idle, under the load with no client, with one client subscribed to everything (per
+message forwarded and in % of one core), and with that client also publishing a Twist on
+``/cmd_vel`` at 20 Hz (Foxglove's Teleop panel), with the count the server published on ROS.
+Goal: p99 < 5 ms, < 5 % of a core. Asserts nothing. About 75 s. The machine is shared: the
+figures are preliminary, and the CPU other processes took during the run is printed beside
+them. The server spins the EventsExecutor unless ``PLANAR_ROBOT_EXECUTOR=single`` is set (for
+the comparison). Run: ``source setup.bash && python bench/bench_foxglove.py [--seconds 20]``.
+DDS stays on loopback, on a private domain id.
 """
 
 from __future__ import annotations
@@ -25,11 +26,13 @@ import argparse
 import math
 import os
 from pathlib import Path
+import re
 import signal
 import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -59,6 +62,9 @@ STAMP = struct.Struct('<iI')
 def stamp_at(topic: str) -> int:
     """CDR offset of the first header stamp (a TFMessage's first link's, after its length)."""
     return 8 if topic == FRAMES else 4
+TELEOP_HZ = 20.0
+"""How often the client publishes a command (Foxglove's Teleop panel: its publish rate)."""
+PUBLISHED = re.compile(r'stopped publishing /cmd_vel \((\d+) messages\)')
 SETTLE = 2.0
 """Seconds of load before a measurement starts (discovery, first messages)."""
 
@@ -171,7 +177,7 @@ def main() -> None:
             url = found.group(1)
             ps = psutil.Process(server.popen.pid)
             idle = measure(ps, min(5.0, args.seconds))
-            total = SETTLE + 2 * args.seconds + SETTLE + 10
+            total = 3 * SETTLE + 3 * args.seconds + 20
             load = subprocess.Popen([sys.executable, __file__, '--publish', str(total)],
                                     env=env, stdout=subprocess.DEVNULL)
             while not all(f'serving {t} ' in server.output for t in [*RATES, FRAMES_STATIC]):
@@ -188,12 +194,71 @@ def main() -> None:
                 n0 = len(client.messages)
                 with_client = measure(ps, args.seconds)
                 got = [m for m in client.messages[n0:] if m.received_ns >= start_ns]
+                publishing, sent = measure_publishing(client, ps, args.seconds)
+            published = wait_published(server)
         finally:
             if load is not None:
                 load.send_signal(signal.SIGINT)
                 load.wait(timeout=15)
             server.stop()
     report(got, idle, no_client, with_client, args.seconds)
+    report_publishing(publishing, sent, published)
+
+
+def measure_publishing(client: FoxgloveClient, server: psutil.Process,
+                       seconds: float) -> tuple[tuple[float, float, float], int]:
+    """The server's CPU while ``client`` also publishes a Twist on /cmd_vel at ``TELEOP_HZ``.
+
+    As Foxglove's Teleop panel does; returns the measurement and the messages sent.
+    """
+    from geometry_msgs.msg import Twist
+    from rclpy.serialization import serialize_message
+
+    command = Twist()
+    command.linear.x = 0.3
+    data = serialize_message(command)
+    cid = client.advertise('/cmd_vel', 'geometry_msgs/msg/Twist')
+    stop = threading.Event()
+    sent = [0]
+
+    def teleop() -> None:
+        start = time.monotonic()
+        while not stop.is_set():
+            client.publish(cid, data)
+            sent[0] += 1
+            stop.wait(max(0.0, start + sent[0] / TELEOP_HZ - time.monotonic()))
+
+    thread = threading.Thread(target=teleop, daemon=True)
+    thread.start()
+    time.sleep(SETTLE)
+    try:
+        figures = measure(server, seconds)
+    finally:
+        stop.set()
+        thread.join()
+    client.unadvertise(cid)
+    return figures, sent[0]
+
+
+def wait_published(server: Process) -> int | None:
+    """The messages the server says it published for the client (its unadvertise line)."""
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        found = PUBLISHED.search(server.output)
+        if found:
+            return int(found.group(1))
+        time.sleep(0.05)
+    return None
+
+
+def report_publishing(figures: tuple[float, float, float], sent: int,
+                      published: int | None) -> None:
+    """The CPU with the client publishing, and whether every message reached ROS."""
+    cpu, wall, others = figures
+    print(f'{f"load, client + {TELEOP_HZ:.0f} Hz cmd_vel":<27} {100 * cpu / wall:7.2f} '
+          f'{"":>8}   {others:.2f}')
+    print(f'client published {sent} Twist on /cmd_vel, the server published '
+          f'{published if published is not None else "?"} on ROS')
 
 
 def report(got: list, idle: tuple[float, float, float], no_client: tuple[float, float, float],

@@ -67,7 +67,7 @@ from planar_robot.nodes.common import (
 from planar_robot.nodes.foxglove_calls import RosCalls
 from planar_robot.nodes.foxglove_graph import GraphKey, ServiceBridge, connection_graph
 from planar_robot.nodes.foxglove_params import ParameterBridge
-from planar_robot.qos import CLOCK, COMMAND
+from planar_robot.qos import COMMAND, SENSOR
 
 NODE_NAME = 'foxglove_server'
 DEPTH = 100
@@ -186,7 +186,8 @@ class FoxgloveServer(Node):
             TopicFilter()) if allowed is not None else None
         self._graph: GraphKey | None = None
         if sim_time:
-            self.create_subscription(ClockMsg, '/clock', self._on_clock, CLOCK)
+            # best effort (as rclpy's own use_sim_time subscription): matches every publisher
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, SENSOR)
         if address != 'localhost' and not ipaddress.ip_address(address).is_loopback:
             self.get_logger().warning(f'listening on {address}: other computers can connect')
         self.discover()
