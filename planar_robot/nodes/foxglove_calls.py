@@ -20,7 +20,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 
-POLL = 0.05
+POLL = 0.1
 """Seconds between two looks at the queue (the latency a call adds, at most)."""
 
 
