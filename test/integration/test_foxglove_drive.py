@@ -12,7 +12,9 @@ import re
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
-from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.msg import Parameter as RosParameter
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Empty, Trigger
@@ -217,3 +219,25 @@ def test_the_topic_graph_and_the_sim_time(spawn: Any, node: Any, spin: Any) -> N
             return client.times
 
         assert wait_for(ticked, STARTUP)[-1] == 42_000_000_123
+
+
+def test_a_followed_parameter_is_sent_when_the_node_changes_it(spawn: Any, node: Any,
+                                                               spin: Any) -> None:
+    """Set by someone else (the test node, through the sim's own service): the client hears."""
+    start_sim(spawn, node, spin, (0.0, 0.0, 0.0))
+    _, url = start_server(spawn)
+    setter = node.create_client(SetParameters, '/diffdrive_sim/set_parameters')
+    wait_for(setter.service_is_ready, STARTUP, spin=spin)
+    with FoxgloveClient(url) as client:
+        client.wait(lambda: client.server_info)
+        client.follow_parameters('/diffdrive_sim.max_wheel_speed')
+
+        def heard() -> Any:
+            future = setter.call_async(SetParameters.Request(parameters=[RosParameter(
+                name='max_wheel_speed', value=ParameterValue(
+                    type=ParameterType.PARAMETER_DOUBLE, double_value=0.9))]))
+            wait_for(future.done, STARTUP, spin=spin)
+            return client.parameter_values.get('')
+
+        assert wait_for(heard, STARTUP) == [
+            {'name': '/diffdrive_sim.max_wheel_speed', 'type': 'float64', 'value': 0.9}]
