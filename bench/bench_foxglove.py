@@ -40,13 +40,14 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
+from planar_robot.domains import claim_domain_id  # noqa: E402
 from planar_robot.nodes.common import executor_kind  # noqa: E402
 from planar_robot.nodes.foxglove_server import (  # noqa: E402
     EXECUTOR,
     READY_PATTERN,
     server_args,
 )
-from planar_robot.processes import Process, claim_domain_id, domain_env  # noqa: E402
+from planar_robot.processes import Process, domain_env  # noqa: E402
 from planar_robot.testing.foxglove_client import FoxgloveClient  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -56,7 +56,8 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 
 from planar_robot import adapters  # noqa: E402
 from planar_robot.bag.reader import BagReader  # noqa: E402
-from planar_robot.processes import claim_domain_id, domain_env, executable  # noqa: E402
+from planar_robot.domains import claim_domain_id  # noqa: E402
+from planar_robot.processes import domain_env, executable  # noqa: E402
 from planar_robot.qos import STATE  # noqa: E402
 
 PUBLISHER = Path(__file__).resolve().parents[1] / 'test' / 'reliability' / 'load_publisher.py'

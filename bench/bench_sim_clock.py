@@ -21,10 +21,10 @@ import tempfile
 import numpy as np
 
 from planar_robot.actions import load_actions
+from planar_robot.domains import claim_domain_id
 from planar_robot.lab import bagdata
 from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, default_config_dir
-from planar_robot.processes import claim_domain_id
 from planar_robot.testing.reference import lab_pose_at
 
 EXACT = 1e-9

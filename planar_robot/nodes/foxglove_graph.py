@@ -20,7 +20,8 @@ from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
-from planar_robot.bag.types import (
+from planar_robot.graph import TopicFilter
+from planar_robot.msgtypes import (
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
     SERVICE_PARTS,
@@ -28,7 +29,6 @@ from planar_robot.bag.types import (
     import_message_class,
     message_definition,
 )
-from planar_robot.graph import TopicFilter
 from planar_robot.nodes.foxglove_calls import NOT_YET, POLL, RosCalls
 
 CDR_HEADER = 4

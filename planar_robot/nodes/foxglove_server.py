@@ -48,12 +48,11 @@ from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from planar_robot import adapters
-from planar_robot.bag.ros_qos import subscription_qos
-from planar_robot.bag.types import UnknownTypeError, import_message_class, message_definition
 from planar_robot.graph import TopicDiscovery, TopicFilter, TopicOffer
 from planar_robot.live import ClientPublishRefused, LiveServer, LiveServerError, ServerOptions
 from planar_robot.live_assets import package_asset
 from planar_robot.live_logs import SdkLogs
+from planar_robot.msgtypes import UnknownTypeError, import_message_class, message_definition
 from planar_robot.nodes.common import (
     NO_SUBSCRIPTION_EVENTS,
     ConfigError,
@@ -67,7 +66,7 @@ from planar_robot.nodes.common import (
 from planar_robot.nodes.foxglove_calls import RosCalls
 from planar_robot.nodes.foxglove_graph import GraphKey, ServiceBridge, connection_graph
 from planar_robot.nodes.foxglove_params import ParameterBridge
-from planar_robot.qos import COMMAND, SENSOR
+from planar_robot.qos import COMMAND, SENSOR, subscription_qos
 
 NODE_NAME = 'foxglove_server'
 DEPTH = 100

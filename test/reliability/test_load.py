@@ -36,7 +36,8 @@ from sensor_msgs.msg import PointCloud2
 
 from planar_robot import adapters
 from planar_robot.bag.reader import BagReader
-from planar_robot.processes import Process, claim_domain_ids, domain_env
+from planar_robot.domains import claim_domain_ids
+from planar_robot.processes import Process, domain_env
 from planar_robot.qos import SENSOR, STATE
 from planar_robot.testing.fixtures import collect, wait_for
 

@@ -15,7 +15,6 @@ import pytest
 from rosbags.typesys import Stores, get_typestore
 from websockets.exceptions import InvalidStatus
 
-from planar_robot.bag.types import message_definition
 from planar_robot.live import (
     MAX_KEEP,
     SUBPROTOCOL,
@@ -27,6 +26,7 @@ from planar_robot.live import (
     listening_sockets,
     url,
 )
+from planar_robot.msgtypes import message_definition
 from planar_robot.testing.fixtures import wait_for
 from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
 
@@ -318,10 +318,13 @@ def test_the_sdk_does_not_answer_a_client_close(server: LiveServer) -> None:
                       f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
                       f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {SUBPROTOCOL}'
                       '\r\n\r\n').encode())
+        data = b''
+        while b'\r\n\r\n' not in data:  # the handshake's answer, then the Close
+            data += sock.recv(65536)
+        assert data.startswith(b'HTTP/1.1 101 '), data
         mask, code = os.urandom(4), struct.pack('!H', 1000)
         sock.sendall(bytes([0x88, 0x80 | len(code)]) + mask
                      + bytes(b ^ mask[i % 4] for i, b in enumerate(code)))
-        data = b''
         while chunk := sock.recv(65536):  # the server closes the TCP connection
             data += chunk
     frames, body = [], data.split(b'\r\n\r\n', 1)[1]
