@@ -115,7 +115,9 @@ def test_a_late_client_sees_the_lab_scene(spawn: Any, node: Any, spin: Any) -> N
                         LAB_ROBOT[:2], rtol=0, atol=EXACT)
         assert abs(yaw_diff(2.0 * math.atan2(q.z, q.w), LAB_ROBOT[2])) <= EXACT
 
-        (parent, child, *robot), = links(channels[FRAMES], first(client, FRAMES).data)
+        (parent, child, *robot), *wheels = links(channels[FRAMES], first(client, FRAMES).data)
+        assert [w[:2] for w in wheels] == [('base_link', 'left_wheel'),
+                                           ('base_link', 'right_wheel')]
         assert (parent, child) == ('odom', 'base_link')
         assert_allclose(robot[:2], LAB_ROBOT[:2], rtol=0, atol=EXACT)
         assert abs(yaw_diff(robot[2], LAB_ROBOT[2])) <= EXACT
