@@ -67,8 +67,7 @@ class RosCalls:
         waiting: list[Future] = []
 
         def finish(_: Future) -> None:
-            if all(f.done() for f in waiting) and not done.is_set():
-                box['value'] = box.get('value', waiting)
+            if all(f.done() for f in waiting):
                 done.set()
 
         def job() -> None:
