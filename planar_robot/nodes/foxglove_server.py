@@ -64,7 +64,12 @@ from planar_robot.nodes.common import (
     spin,
 )
 from planar_robot.nodes.foxglove_calls import RosCalls
-from planar_robot.nodes.foxglove_graph import GraphKey, ServiceBridge, connection_graph
+from planar_robot.nodes.foxglove_graph import (
+    GraphKey,
+    ServiceBridge,
+    connection_graph,
+    full_node_name,
+)
 from planar_robot.nodes.foxglove_params import ParameterBridge
 from planar_robot.qos import COMMAND, SENSOR, subscription_qos
 
@@ -293,8 +298,11 @@ class FoxgloveServer(Node):
         graph = dict(self.get_topic_names_and_types()).get(topic, [])
         other = [t for t in graph if t != msgtype]
         if other:
-            raise ClientPublishRefused(f'{topic} is {", ".join(other)} on the ROS graph, '
-                                       f'not {msgtype}')
+            users = sorted({full_node_name(i.node_name, i.node_namespace) for i in (
+                *self.get_publishers_info_by_topic(topic),
+                *self.get_subscriptions_info_by_topic(topic)) if i.topic_type in other})
+            raise ClientPublishRefused(f'{topic} is {", ".join(other)} on the ROS graph '
+                                       f'({", ".join(users)}), not {msgtype}')
         self._client_publishers[topic] = self.create_publisher(cls, topic, COMMAND)
 
     def publish(self, topic: str, data: bytes) -> None:

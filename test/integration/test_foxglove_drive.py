@@ -82,7 +82,8 @@ def test_a_client_published_twist_stamped_moves_the_robot(spawn: Any, node: Any,
             'clientPublish', 'parameters', 'services', 'connectionGraph'}
         client.advertise('/cmd_vel', TWIST)
         refusal = client.wait(lambda: client.statuses)[0]['message']
-        assert f'/cmd_vel is {TWIST_STAMPED} on the ROS graph, not {TWIST}' in refusal
+        assert (f'/cmd_vel is {TWIST_STAMPED} on the ROS graph (/diffdrive_sim), not {TWIST}'
+                in refusal)
         cid = client.advertise('/cmd_vel', TWIST_STAMPED)
         odom = drive_until_moved(client, cid, node, spin, odoms, stamped=True)
         assert abs(odom.pose.pose.position.y) <= EXACT  # straight ahead along x
