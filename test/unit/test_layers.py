@@ -16,7 +16,8 @@ LAYER_OF = {
                      'laser', 'drive_model', 'drift', 'robot_model', 'params_file', 'actions',
                      'occupancy', 'sim_time'],
                     CORE),
-    **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live'], ROS),
+    **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live',
+                     'live_assets', 'live_logs'], ROS),
     'nodes': NODES,
     **dict.fromkeys(['bag', 'lab', 'testing', 'processes', 'domains', 'entry'], TOOLS),
 }
