@@ -6,7 +6,9 @@ another thread, ``create_client`` (``Node._wake_executor``), ``Executor.create_t
 (``RuntimeError: Guard conditions not supported``). So a client's request to another node
 (parameters, services) is queued here and run by a timer on the executor's thread; the SDK's
 thread waits for the result (a rclpy ``Future`` is waited for until it completes) up to a
-timeout. Publishing (client publish) needs none of this: publishers are not held.
+timeout. Publishing (client publish) needs none of this: publishers are not held. No rclpy
+issue reports this yet (github.com/ros2/rclpy/issues); once ``call_async`` from another thread
+works with the EventsExecutor, call the clients directly and delete this module.
 """
 
 from __future__ import annotations

@@ -307,7 +307,8 @@ def test_the_sdk_does_not_answer_a_client_close(server: LiveServer) -> None:
 
     RFC 6455 5.5.1 asks for one; the SDK's poller (``connected_client/poller.rs``) breaks out
     of its read loop on Close and drops the connection, so a browser sees code 1006. When
-    this fails, the SDK answers: delete the note in the README's Foxglove section.
+    this fails, the SDK answers: delete the note in the README's Foxglove section. No upstream
+    issue found for it (github.com/foxglove/foxglove-sdk/issues).
     """
     import base64
     import struct
