@@ -240,5 +240,6 @@ def test_a_followed_parameter_is_sent_when_the_node_changes_it(spawn: Any, node:
             wait_for(future.done, STARTUP, spin=spin)
             return client.parameter_values.get('')
 
-        assert wait_for(heard, STARTUP) == [
+        updates = wait_for(heard, STARTUP)  # one per set heard (the first may come late)
+        assert updates == len(updates) * [
             {'name': '/diffdrive_sim.max_wheel_speed', 'type': 'float64', 'value': 0.9}]
