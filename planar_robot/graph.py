@@ -111,6 +111,11 @@ UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
 placeholder, until the other participant's ``ros_discovery_info`` arrives)."""
 
 
+def full_name(name: str, namespace: str) -> str:
+    """A node's fully qualified name: ``/namespace/name`` (``/name`` in the root namespace)."""
+    return f'{namespace.rstrip("/")}/{name}'
+
+
 def node_of(info: Any) -> str | None:
     """The fully qualified name (``/ns/name``) of an endpoint's node, None while unknown.
 
@@ -118,7 +123,7 @@ def node_of(info: Any) -> str | None:
     """
     if info.node_name == UNKNOWN_NODE_NAME:
         return None
-    return f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+    return full_name(info.node_name, info.node_namespace)
 
 
 def subscriptions_for(node: Node, topic: str, offered: QoSProfile) -> list[Any]:

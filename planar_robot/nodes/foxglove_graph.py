@@ -20,7 +20,7 @@ from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
-from planar_robot.graph import TopicFilter
+from planar_robot.graph import TopicFilter, full_name, node_of
 from planar_robot.msgtypes import (
     MESSAGE_ENCODING,
     SCHEMA_ENCODING,
@@ -38,11 +38,6 @@ GraphKey = tuple[tuple[tuple[str, tuple[str, ...]], ...], ...]
 
 class ServiceCallFailed(RuntimeError):
     """A client's service call that cannot be forwarded or was not answered; names the service."""
-
-
-def full_node_name(name: str, namespace: str) -> str:
-    """``/namespace/name`` (``/name`` in the root namespace)."""
-    return f'{namespace.rstrip("/")}/{name}'
 
 
 def service_schema(srv_type: str) -> ServiceSchema:
@@ -145,15 +140,18 @@ class ServiceBridge:
         return serialize_message(response)
 
 
+def known_nodes(endpoints: Any) -> tuple[str, ...]:
+    """The full names of the endpoints' nodes, sorted; those not named yet are left out."""
+    return tuple(sorted({name for info in endpoints if (name := node_of(info)) is not None}))
+
+
 def connection_graph(node: Node) -> tuple[GraphKey, foxglove.websocket.ConnectionGraph]:
     """The graph's publishers, subscribers and service providers (full node names)."""
     published: list[tuple[str, tuple[str, ...]]] = []
     subscribed: list[tuple[str, tuple[str, ...]]] = []
     for topic, _ in node.get_topic_names_and_types():
-        pubs = tuple(sorted({full_node_name(i.node_name, i.node_namespace)
-                             for i in node.get_publishers_info_by_topic(topic)}))
-        subs = tuple(sorted({full_node_name(i.node_name, i.node_namespace)
-                             for i in node.get_subscriptions_info_by_topic(topic)}))
+        pubs = known_nodes(node.get_publishers_info_by_topic(topic))
+        subs = known_nodes(node.get_subscriptions_info_by_topic(topic))
         if pubs:
             published.append((topic, pubs))
         if subs:
@@ -161,7 +159,7 @@ def connection_graph(node: Node) -> tuple[GraphKey, foxglove.websocket.Connectio
     providers: dict[str, set[str]] = defaultdict(set)
     for name, namespace in node.get_node_names_and_namespaces():
         for service, _ in node.get_service_names_and_types_by_node(name, namespace):
-            providers[service].add(full_node_name(name, namespace))
+            providers[service].add(full_name(name, namespace))
     services = [(s, tuple(sorted(p))) for s, p in sorted(providers.items())]
     graph = foxglove.websocket.ConnectionGraph()
     for topic, ids in published:

@@ -68,7 +68,7 @@ from planar_robot.nodes.foxglove_graph import (
     GraphKey,
     ServiceBridge,
     connection_graph,
-    full_node_name,
+    known_nodes,
 )
 from planar_robot.nodes.foxglove_params import ParameterBridge
 from planar_robot.qos import COMMAND, SENSOR, subscription_qos
@@ -298,11 +298,12 @@ class FoxgloveServer(Node):
         graph = dict(self.get_topic_names_and_types()).get(topic, [])
         other = [t for t in graph if t != msgtype]
         if other:
-            users = sorted({full_node_name(i.node_name, i.node_namespace) for i in (
-                *self.get_publishers_info_by_topic(topic),
-                *self.get_subscriptions_info_by_topic(topic)) if i.topic_type in other})
+            users = known_nodes(i for i in (*self.get_publishers_info_by_topic(topic),
+                                            *self.get_subscriptions_info_by_topic(topic))
+                                if i.topic_type in other)
             raise ClientPublishRefused(f'{topic} is {", ".join(other)} on the ROS graph '
-                                       f'({", ".join(users)}), not {msgtype}')
+                                       f'({", ".join(users) or "nodes not named yet"}), '
+                                       f'not {msgtype}')
         self._client_publishers[topic] = self.create_publisher(cls, topic, COMMAND)
 
     def publish(self, topic: str, data: bytes) -> None:

@@ -82,8 +82,9 @@ def test_a_client_published_twist_stamped_moves_the_robot(spawn: Any, node: Any,
             'clientPublish', 'parameters', 'services', 'connectionGraph'}
         client.advertise('/cmd_vel', TWIST)
         refusal = client.wait(lambda: client.statuses)[0]['message']
-        assert (f'/cmd_vel is {TWIST_STAMPED} on the ROS graph (/diffdrive_sim), not {TWIST}'
-                in refusal)
+        # the node is named once discovery has its name (under load it may not have it yet)
+        assert any(f'/cmd_vel is {TWIST_STAMPED} on the ROS graph ({who}), not {TWIST}'
+                   in refusal for who in ('/diffdrive_sim', 'nodes not named yet')), refusal
         cid = client.advertise('/cmd_vel', TWIST_STAMPED)
         odom = drive_until_moved(client, cid, node, spin, odoms, stamped=True)
         assert abs(odom.pose.pose.position.y) <= EXACT  # straight ahead along x
