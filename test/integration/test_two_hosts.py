@@ -243,11 +243,12 @@ def test_graph_over_two_hosts(case: str, hosts: netns.HostPair, start: Callable[
     assert_array_equal(in_window(b_stamps['/cloud'], t0, t1), in_window(b_stamps['/scan'], t0,
                                                                          t1))
 
-    for msg in got_b['/tf']:
-        for link in msg.transforms:
-            parent, child, _, pose = adapters.transform_to_pose(link)
-            assert (parent, child) == ('odom', 'base_link')
-            assert_allclose(pose, LAB_ROBOT, rtol=0, atol=POSE_TOL)
+    for msg in got_b['/tf']:  # each: the robot, then its two wheels (the robot model)
+        links = [(t.header.frame_id, t.child_frame_id) for t in msg.transforms]
+        assert links == [('odom', 'base_link'), ('base_link', 'left_wheel'),
+                         ('base_link', 'right_wheel')]
+        _, _, _, pose = adapters.transform_to_pose(msg.transforms[0])
+        assert_allclose(pose, LAB_ROBOT, rtol=0, atol=POSE_TOL)
     (mount,) = [link for msg in got_b['/tf_static'] for link in msg.transforms]
     parent, child, _, pose = adapters.transform_to_pose(mount)
     assert (parent, child) == ('base_link', 'laser')
