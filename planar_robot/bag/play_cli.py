@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
-import signal
 import sys
 import time
-from types import FrameType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -75,14 +73,6 @@ def _say_matches(say: Callable[[str], None], report: MatchReport, timeout: float
         say(f'no subscriber on the played topics after {report.waited_s:.1f} s; playing')
 
 
-class _Stop:
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``bag_play``; 0 when all played, 1 for a damaged bag, 2 for bad usage."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -116,16 +106,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    stop = _Stop()
+    from planar_robot.shutdown import STOP
+
+    STOP.install()  # the stop policy (planar_robot.shutdown); a player owns nothing to finish
+    stop = STOP
     rclpy.init(args=['bag_play', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    # The handlers are not restored: a second Ctrl-C while the bag is finished (launch
-    # forwards one, impatient users press again) only repeats the stop request, and once all
-    # is done the signals are ignored (the interpreter's exit takes ~0.1 s, a signal there
-    # would kill the process: exit -2 instead of 0).
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, stop)
     node = rclpy.create_node('bag_play', enable_rosout=False, start_parameter_services=False)
     player = None
+    code = EXIT_DAMAGED  # the status a forced exit in the teardown gives, until known
     try:
         for problem in bag.problems:
             say(f'warning: {problem}')
@@ -164,15 +152,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                 + (f' of {expected} indexed' if expected > stats.published else '')
                 + f'); lost: {"; ".join(bag.problems)}')
             return EXIT_DAMAGED
-        return EXIT_OK
+        code = EXIT_OK
+        return code
     finally:
         if player is not None:
             player.close()
         bag.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
+        with STOP.teardown(code):
+            node.destroy_node()
+            rclpy.try_shutdown()
+        STOP.done()
 
 
 if __name__ == '__main__':

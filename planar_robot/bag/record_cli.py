@@ -7,14 +7,13 @@ from collections.abc import Sequence
 import datetime
 import gc
 import re
-import signal
 import sys
 import time
-from types import FrameType
 
 from planar_robot.bag.errors import BagWriteError
 from planar_robot.bag.status import StatusLine, human_bytes
 from planar_robot.bag.writer import COMPRESSIONS, WriterOptions
+from planar_robot.shutdown import STOP
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -63,16 +62,6 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-class _Stop:
-    """Set by SIGINT/SIGTERM: the main loop finishes the bag."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.signal = signum
-
-
 def _status(writer_count: int, size: int, rate: float, topics: int, output: str) -> str:
     return (f'recording {output}: {topics} topics, {writer_count} msgs, '
             f'{human_bytes(size)}, {rate:.0f} msg/s')
@@ -104,14 +93,8 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return EXIT_USAGE
 
-    stop = _Stop()
+    STOP.install()  # the stop policy (planar_robot.shutdown): the bag is finished first
     rclpy.init(args=['bag_record', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    # The handlers are not restored: a second Ctrl-C while the bag is finished (launch
-    # forwards one, impatient users press again) only repeats the stop request, and once all
-    # is done the signals are ignored (the interpreter's exit takes ~0.1 s, a signal there
-    # would kill the process: exit -2 instead of 0).
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, stop)
     node = rclpy.create_node('bag_record', enable_rosout=False,
                              start_parameter_services=False)
     executor = SingleThreadedExecutor()
@@ -125,6 +108,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
     writer = BagWriter(output, options, custom_data={'recorder': 'planar_robot bag_record'})
     code = EXIT_OK
     try:
+        STOP.hold()  # until the bag is closed (or repaired), a forced exit says it is not
         writer.open()
         recorder = Recorder(node, writer, rec_options, log=say,
                             warn=lambda msg: say(f'warning: {msg}'))
@@ -134,7 +118,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         last_count, last_time, rate = 0, started, 0.0
         try:
             flowing = False
-            while stop.signal is None:
+            while not STOP.requested:
                 if flowing:  # let a batch build, then take it whole (see bag/recorder.py)
                     time.sleep(recorder.batch_window())
                     flowing = recorder.drain_all() > 0
@@ -172,11 +156,12 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
                 print(f'error: could not repair {output} now ({rexc}); free space and run '
                       f'`bag_repair {output}`', file=sys.stderr)
     finally:
-        executor.shutdown(timeout_sec=0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
+        STOP.release()
+        with STOP.teardown(code):
+            executor.shutdown(timeout_sec=0)
+            node.destroy_node()
+            rclpy.try_shutdown()
+        STOP.done()
     return code
 
 

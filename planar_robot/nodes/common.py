@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
-import faulthandler
+import contextlib
 import importlib.util
 import math
 import os
 from pathlib import Path
-import signal
 import sys
-import threading
 import time
 from typing import Any, NamedTuple, TypeVar
 
@@ -27,7 +25,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
-from planar_robot.processes import STACKS_SIGNAL
+from planar_robot.shutdown import STOP
 
 EXIT_CONFIG = 2
 """Exit status of a node refused to start for a bad configuration."""
@@ -195,53 +193,13 @@ def require(condition: bool, name: str, message: str) -> None:
 
 SPIN_PERIOD = 0.05
 """Seconds a spin loop blocks at most: how soon a signal or a finished node is noticed."""
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 N = TypeVar('N', bound=Node)
 
 
-class StopSignals:
-    """SIGINT and SIGTERM as a flag: the first asks the spin loop to end, the rest are ignored.
-
-    Nothing is raised from a handler, so a second Ctrl-C (``ros2 launch`` forwards one more
-    after the terminal's) cannot interrupt ``destroy_node`` half way, and after a signal
-    SIGINT/SIGTERM stay ignored through the interpreter's exit (which would otherwise restore
-    the default action: death by signal, exit -2). rclpy's own handlers are not installed
-    (``SignalHandlerOptions.NO``): they shut the context down from another thread, racing a
-    callback that is publishing ("publisher's context is invalid"); the spin loop notices the
-    flag within ``SPIN_PERIOD`` instead, and the context is shut down after it.
-    """
-
-    def __init__(self) -> None:
-        self.received: int | None = None
-        self._previous: dict[int, Any] = {}
-
-    def install(self) -> None:
-        """Handle SIGINT/SIGTERM from now on (main thread only; elsewhere: nothing)."""
-        if threading.current_thread() is not threading.main_thread():
-            return
-        self.received = None
-        self._previous = {sig: signal.signal(sig, self._on_signal) for sig in SIGNALS}
-
-    def _on_signal(self, signum: int, _frame: Any) -> None:
-        if self.received is None:
-            self.received = signum
-
-    def finish(self) -> None:
-        """After a signal: ignore further ones until the process exits; else restore."""
-        for sig, previous in self._previous.items():
-            signal.signal(sig, signal.SIG_IGN if self.received is not None else previous)
-        self._previous = {}
-
-
-STOP = StopSignals()
-"""The process's one instance (signals are per process): ``run`` installs and finishes it;
-another main (a CLI) may do the same around its own loop."""
-
-
 def stop_requested() -> bool:
-    """Whether SIGINT or SIGTERM arrived since ``run`` started."""
-    return STOP.received is not None
+    """Whether SIGINT or SIGTERM arrived since ``run`` started (``shutdown.STOP``)."""
+    return STOP.requested
 
 
 EXECUTOR_VARIABLE = 'PLANAR_ROBOT_EXECUTOR'
@@ -316,15 +274,17 @@ def spin_on(node: Node, default: str, done: Callable[[], int | None] | None = No
 
 def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
         spin: Callable[[N], int] = spin) -> int:
-    """Init, build the node, ``spin`` it; return its status (0 after Ctrl-C or SIGTERM).
+    """Init, build the node, ``spin`` it, finish it, tear down; its status (0 after a signal).
 
-    A ``ConfigError`` (or a ``ValueError`` from the core) while building the node prints
-    ``error: ...`` and returns ``EXIT_CONFIG``; so does a command line rcl refuses (a bad
-    ``-p`` rule, a missing or malformed ``--params-file``). Signals never raise (see
-    ``StopSignals``): a second SIGINT during shutdown is ignored, and the process exits 0.
+    The stop is ``planar_robot.shutdown``'s: signals never raise; a node that owns something
+    that must not be lost (a bag, a map file) defines ``finish(self) -> None``, called once
+    after spinning ends (also after an error), before ``destroy_node`` and rclpy's shutdown;
+    that teardown is bounded (``shutdown.TEARDOWN_TIMEOUT``). A ``ConfigError`` (or a
+    ``ValueError`` from the core) while building the node prints ``error: ...`` and returns
+    ``EXIT_CONFIG``; so does a command line rcl refuses (a bad ``-p`` rule, a missing or
+    malformed ``--params-file``).
     """
     STOP.install()
-    faulthandler.register(STACKS_SIGNAL, all_threads=True)  # where it is, on demand
     try:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -332,19 +292,28 @@ def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
             print(f'error: bad ROS arguments: {exc}', file=sys.stderr, flush=True)
             return EXIT_CONFIG
         node: N | None = None
+        status = 0
         try:
             node = make_node()
-            return spin(node)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            return 0
+            with STOP.holding() if hasattr(node, 'finish') else contextlib.nullcontext():
+                try:
+                    status = spin(node)
+                except (KeyboardInterrupt, ExternalShutdownException):
+                    status = 0
+                finally:
+                    if hasattr(node, 'finish'):
+                        node.finish()
+            return status
         except ValueError as exc:
             if node is not None:
                 raise
             print(f'error: {exc}', file=sys.stderr, flush=True)
+            status = EXIT_CONFIG
             return EXIT_CONFIG
         finally:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+            with STOP.teardown(status):
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
     finally:
-        STOP.finish()
+        STOP.done()
