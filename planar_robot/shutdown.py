@@ -98,7 +98,6 @@ class StopPolicy:
         self._leaving = threading.Lock()
         self._wake_fd = -1
         self._installed = False
-        self._previous: dict[int, object] = {}
 
     @property
     def requested(self) -> bool:
@@ -122,22 +121,20 @@ class StopPolicy:
                              daemon=True).start()
             self._installed = True
         # The C handler behind any Python one writes the signal's number to the wakeup fd.
-        self._previous = {sig: signal.signal(sig, _no_op) for sig in SIGNALS}
+        for sig in SIGNALS:
+            signal.signal(sig, _no_op)
         signal.set_wakeup_fd(self._wake_fd, warn_on_full_buffer=False)
 
     def done(self) -> None:
-        """At the end of ``main``: after a stop, SIGINT/SIGTERM ignored until the process exits.
+        """At the end of ``main``: SIGINT/SIGTERM ignored until the process exits.
 
-        (The interpreter's finalization would restore their default action: death by signal,
-        exit -2.) With no stop, the handlers from before ``install`` come back.
+        The interpreter's finalization would restore their default action, and a signal
+        then (``ros2 launch`` stopping a node that just ended by itself) would turn its exit
+        status into -2. The backstop covers that exit if it was armed.
         """
-        if threading.current_thread() is not threading.main_thread() or not self._previous:
-            return
-        for sig, previous in self._previous.items():
-            signal.signal(sig, signal.SIG_IGN if self.requested else previous)  # type: ignore[arg-type]
-        if not self.requested:
-            signal.set_wakeup_fd(-1)
-        self._previous = {}
+        if threading.current_thread() is threading.main_thread() and self._installed:
+            for sig in SIGNALS:
+                signal.signal(sig, signal.SIG_IGN)
 
     def hold(self) -> None:
         """From now on the process owns something open (a bag): a forced exit says so."""
@@ -146,6 +143,22 @@ class StopPolicy:
     def release(self) -> None:
         """What ``hold`` announced is closed (one ``release`` per ``hold``)."""
         self._held = max(0, self._held - 1)
+
+    def exit(self, status: int) -> None:
+        """End the process now with ``status``, its stop done: stdio flushed, then ``os._exit``.
+
+        Called once what it owns is finished and the DDS teardown is over. The interpreter's
+        own exit would then only garbage-collect (rclpy's context, Fast DDS's singletons),
+        which with several nodes stopping at once took seconds, past ``ros2 launch``'s SIGTERM
+        on a loaded machine (docs/reliability.md, "Stopping"). From a thread other than the
+        main one (an in-process caller): nothing, the caller returns.
+        """
+        if threading.current_thread() is not threading.main_thread() or not self._installed:
+            return
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                stream.flush()
+        os._exit(status)
 
     @contextlib.contextmanager
     def holding(self) -> Iterator[None]:

@@ -162,6 +162,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             node.destroy_node()
             rclpy.try_shutdown()
         STOP.done()
+        if sys.exc_info()[0] is None:  # not after an exception: its traceback follows
+            STOP.exit(code)
 
 
 if __name__ == '__main__':

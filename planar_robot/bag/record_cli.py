@@ -162,6 +162,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
             node.destroy_node()
             rclpy.try_shutdown()
         STOP.done()
+    STOP.exit(code)
     return code
 
 

@@ -303,17 +303,17 @@ def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
                 finally:
                     if hasattr(node, 'finish'):
                         node.finish()
-            return status
         except ValueError as exc:
             if node is not None:
                 raise
             print(f'error: {exc}', file=sys.stderr, flush=True)
             status = EXIT_CONFIG
-            return EXIT_CONFIG
         finally:
             with STOP.teardown(status):
                 if node is not None:
                     node.destroy_node()
                 rclpy.try_shutdown()
+        STOP.exit(status)  # not after an exception: its traceback and exit 1 follow
+        return status
     finally:
         STOP.done()
