@@ -283,7 +283,7 @@ class FoxgloveServer(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of ``foxglove_server``; returns the exit status.
 
-    ``common.run`` handles Ctrl-C: a second one while the server closes is ignored.
+    ``common.run`` handles Ctrl-C (``planar_robot.shutdown``: the stop, its bound).
     """
     return run(FoxgloveServer, args, spin=_spin)
 

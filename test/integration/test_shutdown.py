@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 import re
 import signal
+import subprocess
 import sys
 import time
 from typing import Any
@@ -198,3 +199,54 @@ def test_a_forced_exit_with_the_bag_still_open_exits_130(ros_env: dict[str, str]
     assert status == 128 + signal.SIGINT, proc.output
     assert len(lines) == 1 and '(os._exit 130, with what it owns still open): SIGINT' \
         in lines[0], proc.output
+
+
+OWNER = '''\
+"""A node that owns something: run() calls its finish() before the DDS teardown."""
+import sys
+
+from rclpy.node import Node
+
+from planar_robot.nodes.common import run
+
+
+class Owner(Node):
+    def __init__(self):
+        super().__init__('owner')
+        self.get_logger().info('owner up')
+
+    def finish(self):
+        print(f'finish: context ok {self.context.ok()}, node alive {self.handle is not None}',
+              flush=True)
+
+    def destroy_node(self):
+        print('destroy_node', flush=True)
+        super().destroy_node()
+
+
+sys.exit(run(Owner))
+'''
+
+
+def test_finish_runs_once_before_the_dds_teardown(ros_env: dict[str, str],
+                                                    tmp_path: Path) -> None:
+    script = tmp_path / 'owner.py'
+    script.write_text(OWNER)
+    proc = subprocess.Popen([sys.executable, str(script)], env=ros_env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    try:
+        lines: list[str] = []
+        while not any('owner up' in line for line in lines):
+            line = proc.stdout.readline()  # type: ignore[union-attr]
+            assert line, ''.join(lines)
+            lines.append(line)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=TEARDOWN_TIMEOUT + MARGIN)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    events = [line for line in out.splitlines() if line.startswith(('finish', 'destroy'))]
+    assert proc.returncode == 0, out
+    assert events == ['finish: context ok True, node alive True', 'destroy_node'], out
