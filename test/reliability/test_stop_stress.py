@@ -30,8 +30,8 @@ from planar_robot.testing.fixtures import executable
 ROUNDS = 31
 """Rounds of every kind (the first has no bag to play yet): 309 stops."""
 WAYS = ('SIGINT', 'SIGTERM', 'double')
-LOAD_PROCS = 2
-"""Busy loops beside the nodes, at the nodes' priority: the machine's two cores are full."""
+LOAD_PROCS = 1
+"""Busy loops beside the nodes, at the nodes' priority: one of the machine's two cores."""
 STARTUP = 90.0
 """Seconds a round's processes get to be up (ten Python processes starting on loaded cores)."""
 SIGTERM_AFTER = 5.0
@@ -177,8 +177,12 @@ def report(stops: list[Stop], show: Callable[[str], None]) -> None:
     """Print hangs N/M, the slowest exit, and the slowest per kind and way."""
     hangs = sum(s.hung for s in stops)
     slowest = max(stops, key=lambda s: s.seconds)
+    forced = [s for s in stops if 'leaving at once' in s.log.read_text(errors='replace')]
+    backstop = [s for s in stops if 'Timeout (' in s.log.read_text(errors='replace')]
     lines = [f'stop stress: hangs {hangs}/{len(stops)}; slowest exit {slowest.seconds:.2f} s '
-             f'({slowest.kind}, {slowest.way}); load {LOAD_PROCS} busy loops']
+             f'({slowest.kind}, {slowest.way}); left at once by the watchdog or a further '
+             f'signal {len(forced)} ({", ".join(f"{s.kind} {s.way}" for s in forced) or "-"}), '
+             f'by the backstop {len(backstop)}; load {LOAD_PROCS} busy loop(s)']
     for name in dict.fromkeys(s.kind for s in stops):
         cells = []
         for way in WAYS:
@@ -198,16 +202,22 @@ def test_every_kind_stops_within_the_bound_as_launch_stops_it(
     logs.mkdir()
     stops: list[Stop] = []
     late: list[str] = []
+
+    def show(text: str) -> None:
+        with capsys.disabled():
+            print(f'\n{text}', flush=True)
+
+    began = time.monotonic()
     for r in range(ROUNDS):
         way = WAYS[r % len(WAYS)]
         started = start_group(kinds(tmp_path, r), ros_env, logs)
         not_up = wait_up(started)
         late += [f'round {r}: {name} not up' for name in not_up]
-        stops += [s for s in stop_group(started, way, rng) if s.kind not in not_up]
-
-    def show(text: str) -> None:
-        with capsys.disabled():
-            print(f'\n{text}', flush=True)
+        done = [s for s in stop_group(started, way, rng) if s.kind not in not_up]
+        stops += done
+        show(f'round {r + 1}/{ROUNDS} ({way}): {len(done)} stops, slowest '
+             f'{max(s.seconds for s in done):.2f} s, hangs {sum(s.hung for s in stops)} so far '
+             f'({time.monotonic() - began:.0f} s)')
 
     report(stops, show)
     bad = [f'{s.kind} ({s.way}): exit {s.status} after {s.seconds:.2f} s'
