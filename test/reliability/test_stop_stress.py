@@ -215,9 +215,9 @@ def test_every_kind_stops_within_the_bound_as_launch_stops_it(
         late += [f'round {r}: {name} not up' for name in not_up]
         done = [s for s in stop_group(started, way, rng) if s.kind not in not_up]
         stops += done
-        show(f'round {r + 1}/{ROUNDS} ({way}): {len(done)} stops, slowest '
-             f'{max(s.seconds for s in done):.2f} s, hangs {sum(s.hung for s in stops)} so far '
-             f'({time.monotonic() - began:.0f} s)')
+        slowest = max((s.seconds for s in done), default=0.0)
+        show(f'round {r + 1}/{ROUNDS} ({way}): {len(done)} stops, slowest {slowest:.2f} s, '
+             f'hangs {sum(s.hung for s in stops)} so far ({time.monotonic() - began:.0f} s)')
 
     report(stops, show)
     bad = [f'{s.kind} ({s.way}): exit {s.status} after {s.seconds:.2f} s'
