@@ -9,7 +9,8 @@ One policy for every node (``nodes.common.run``) and the bag CLIs (``bag_record`
 2. What the process owns that must not be lost (a bag being written, a map file: a node's
    ``finish()``) is finished while ``STOP.holding()`` says so, before any DDS teardown.
 3. The DDS teardown (``destroy_node``, rclpy's shutdown) runs under ``STOP.teardown(status)``:
-   if it has not ended within ``TEARDOWN_TIMEOUT``, the process leaves at once.
+   if it has not ended within ``TEARDOWN_TIMEOUT``, or ``STOP_TIMEOUT`` after the first signal,
+   the process leaves at once.
 4. A further signal within ``GRACE`` of the first is the same stop (``ros2 launch`` forwards
    the terminal's Ctrl-C to a process that got it already; an impatient user presses twice);
    one later than that makes the process leave at once, in any phase.
@@ -25,8 +26,9 @@ thread, between two bytecodes, and the main thread may be stuck in C (Fast DDS's
 teardown spinning in ``DomainParticipant::set_listener``; eProsima/Fast-DDS#6513). The
 interpreter's C handler still writes each signal's number to ``signal.set_wakeup_fd``, which
 the watchdog reads. When the stuck C code holds the GIL (rclpy's ``Node.destroy`` does not
-release it), no Python thread runs at all: ``BACKSTOP`` later, faulthandler's C watchdog
-prints every thread's stack and exits 1 (``EXIT_BACKSTOP``).
+release it, and one such teardown was met in a subscription's ``destroy``), no Python thread
+runs at all: ``BACKSTOP`` later, faulthandler's C watchdog prints every thread's stack and
+exits 1 (``EXIT_BACKSTOP``).
 """
 
 from __future__ import annotations
@@ -51,13 +53,17 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 GRACE = 1.0
 """Seconds after the first signal in which another one is the same stop, not a second one."""
 TEARDOWN_TIMEOUT = 3.0
-"""Seconds the DDS teardown may take before the process leaves at once (``os._exit``).
-
-Under ``ros2 launch`` (SIGINT, SIGTERM 5 s later, SIGKILL 5 s after that) the process is
-gone before the SIGTERM."""
-BACKSTOP = 1.0
-"""Seconds after ``TEARDOWN_TIMEOUT`` at which faulthandler's C thread ends the process, for a
-teardown stuck in C code that holds the GIL (then the watchdog thread cannot run)."""
+"""Seconds the DDS teardown may take before the process leaves at once (``os._exit``)."""
+STOP_TIMEOUT = 3.5
+"""Seconds after the first signal by which the teardown must be over (never less than
+``MIN_TEARDOWN`` once it starts): with ``BACKSTOP``, the process is gone 4 s after the signal
+unless what it owns took longer to finish, before ``ros2 launch``'s SIGTERM (5 s after its
+SIGINT, then SIGKILL 5 s later)."""
+MIN_TEARDOWN = 0.5
+"""Seconds a teardown gets at least, however late its ``finish()`` ended."""
+BACKSTOP = 0.5
+"""Seconds after the teardown's deadline at which faulthandler's C thread ends the process,
+for a teardown stuck in C code that holds the GIL (then the watchdog thread cannot run)."""
 EXIT_BACKSTOP = 1
 """Exit status after the backstop (faulthandler's ``_exit(1)``, not chosen here)."""
 STACK_FRAMES = 4
@@ -95,6 +101,7 @@ class StopPolicy:
         self._held = 0
         self._status = 0
         self._deadline: float | None = None
+        self._teardown_at = 0.0
         self._leaving = threading.Lock()
         self._wake_fd = -1
         self._installed = False
@@ -171,17 +178,23 @@ class StopPolicy:
 
     @contextlib.contextmanager
     def teardown(self, status: int) -> Iterator[None]:
-        """The DDS teardown: the process leaves with ``status`` if it lasts ``TEARDOWN_TIMEOUT``.
+        """The DDS teardown: the process leaves with ``status`` if it lasts too long.
 
-        Also arms faulthandler's backstop (``BACKSTOP`` later, exit 1). Nested uses keep the
-        first deadline.
+        Too long: ``TEARDOWN_TIMEOUT``, or past ``STOP_TIMEOUT`` after the first signal (but
+        ``MIN_TEARDOWN`` at least). Also arms faulthandler's backstop (``BACKSTOP`` later,
+        exit 1). Nested uses keep the first deadline.
         """
         if self._deadline is not None or not self._installed:
             yield
             return
         self._status = status
-        self._deadline = time.monotonic() + TEARDOWN_TIMEOUT
-        faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT + BACKSTOP, exit=True)
+        now = time.monotonic()
+        deadline = now + TEARDOWN_TIMEOUT
+        if self.signum is not None:
+            deadline = min(deadline, max(self._first_at + STOP_TIMEOUT, now + MIN_TEARDOWN))
+        self._deadline = deadline
+        self._teardown_at = now
+        faulthandler.dump_traceback_later(deadline - now + BACKSTOP, exit=True)
         self._wake()
         try:
             yield
@@ -206,7 +219,13 @@ class StopPolicy:
                     if signum != _WAKE:
                         self._on_signal(signum)
             elif deadline is not None and self._deadline == deadline:
-                self._leave(f'the DDS teardown did not end within {TEARDOWN_TIMEOUT:g} s')
+                self._leave(f'the DDS teardown did not end in time ({self._bound(deadline)})')
+
+    def _bound(self, deadline: float) -> str:
+        """Which bound ``deadline`` was, for the forced-exit line."""
+        if self.signum is not None and abs(deadline - self._first_at - STOP_TIMEOUT) < 1e-6:
+            return f'{STOP_TIMEOUT:g} s after {signal.Signals(self.signum).name}'
+        return f'it began {deadline - self._teardown_at:.1f} s before'
 
     def _on_signal(self, signum: int) -> None:
         now = time.monotonic()

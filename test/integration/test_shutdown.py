@@ -144,8 +144,8 @@ def test_a_teardown_that_hangs_ends_at_the_watchdog_with_status_0(
     assert status == 0, log  # nothing it owns was open: the bag was closed before
     assert took >= TEARDOWN_TIMEOUT, log
     assert len(lines) == 1, log
-    assert f'(os._exit 0): the DDS teardown did not end within {TEARDOWN_TIMEOUT:g} s' \
-        in lines[0] and 'main thread in faults.py:' in lines[0] and ' hang < ' in lines[0], log
+    assert '(os._exit 0): the DDS teardown did not end in time (' in lines[0], log
+    assert 'main thread in faults.py:' in lines[0] and ' hang < ' in lines[0], log
     if name == 'bag_record':
         assert 'finished: 0 messages' in log
         assert read_metadata(tmp_path / 'bag')['message_count'] == 0  # a complete bag
@@ -161,7 +161,7 @@ def test_a_teardown_stuck_holding_the_gil_ends_at_the_backstop(
         proc.stop()
     log = proc.output
     assert status == EXIT_BACKSTOP, log
-    assert 'Timeout (0:00:04)!' in log and 'in hang' in log, log  # faulthandler's dump
+    assert re.search(r'^Timeout \(0:00:0\d', log, re.M) and 'in hang' in log, log  # faulthandler
 
 
 def test_a_further_signal_after_the_grace_leaves_at_once(ros_env: dict[str, str],
