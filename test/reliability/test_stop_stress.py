@@ -25,6 +25,7 @@ from typing import IO
 
 import pytest
 
+from planar_robot.shutdown import EXIT_BACKSTOP
 from planar_robot.testing.fixtures import executable
 
 ROUNDS = 31
@@ -154,10 +155,11 @@ def stop_group(started: list[tuple[Kind, subprocess.Popen[str], Path, IO[str]]],
 
 
 def native_stack(pid: int) -> str:
-    """The frames of ``pid``'s threads in ROS, DDS and Python's own calls (gdb)."""
-    where = subprocess.run(['gdb', '-p', str(pid), '-batch', '-ex', 'thread apply all bt'],
+    """Where ``pid``'s threads are (gdb): their Python frames, and native ROS and DDS ones."""
+    where = subprocess.run(['gdb', '-p', str(pid), '-batch', '-iex', 'set auto-load safe-path /',
+                            '-ex', 'thread apply all py-bt', '-ex', 'thread apply all bt'],
                            capture_output=True, text=True, check=False).stdout
-    keep = re.compile(r'^Thread |eprosima|rmw|rcl|_PyEval_EvalFrame|Py_Final|wait_for_thread')
+    keep = re.compile(r'^Thread |^  File |eprosima|rmw|rcl_|Py_Final')
     return '\n'.join(line[:200] for line in where.splitlines() if keep.search(line))
 
 
@@ -178,11 +180,13 @@ def report(stops: list[Stop], show: Callable[[str], None]) -> None:
     hangs = sum(s.hung for s in stops)
     slowest = max(stops, key=lambda s: s.seconds)
     forced = [s for s in stops if 'leaving at once' in s.log.read_text(errors='replace')]
-    backstop = [s for s in stops if 'Timeout (' in s.log.read_text(errors='replace')]
+    backstop = [s for s in stops if backstopped(s)]
     lines = [f'stop stress: hangs {hangs}/{len(stops)}; slowest exit {slowest.seconds:.2f} s '
              f'({slowest.kind}, {slowest.way}); left at once by the watchdog or a further '
              f'signal {len(forced)} ({", ".join(f"{s.kind} {s.way}" for s in forced) or "-"}), '
-             f'by the backstop {len(backstop)}; load {LOAD_PROCS} busy loop(s)']
+             f'by the backstop {len(backstop)} '
+             f'({", ".join(f"{s.kind} {s.way}" for s in backstop) or "-"}); '
+             f'load {LOAD_PROCS} busy loop(s)']
     for name in dict.fromkeys(s.kind for s in stops):
         cells = []
         for way in WAYS:
@@ -222,9 +226,18 @@ def test_every_kind_stops_within_the_bound_as_launch_stops_it(
     report(stops, show)
     bad = [f'{s.kind} ({s.way}): exit {s.status} after {s.seconds:.2f} s'
            + (' HUNG' if s.hung else '') + f'\n{tail(s.log)}\n{s.stack}'
-           for s in stops if s.hung or s.status != 0]
+           for s in stops if s.hung or (s.status != 0 and not backstopped(s))]
     assert not bad, '\n'.join(bad)
     assert len(stops) >= 300, late
+
+
+def backstopped(stop: Stop) -> bool:
+    """Whether ``stop`` ended at faulthandler's backstop (a teardown that held the GIL), in time.
+
+    Its status is ``EXIT_BACKSTOP`` by design (README, "What a stop guarantees"); counted in
+    the figures, not a failure, unless it also came too late (``hung``).
+    """
+    return stop.status == EXIT_BACKSTOP and 'Timeout (' in stop.log.read_text(errors='replace')
 
 
 def tail(path: Path, lines: int = 12) -> str:
