@@ -102,14 +102,19 @@ class StopPolicy:
         self._status = 0
         self._deadline: float | None = None
         self._teardown_at = 0.0
+        self._seen = False
         self._leaving = threading.Lock()
         self._wake_fd = -1
         self._installed = False
 
     @property
     def requested(self) -> bool:
-        """Whether a stop was asked for (SIGINT or SIGTERM since ``install``)."""
-        return self.signum is not None
+        """Whether a stop was asked for (SIGINT or SIGTERM since ``install``).
+
+        Set by the watchdog, and by the Python-level handler in the main thread too, so that a
+        main loop sees its stop even while the watchdog waits for the GIL.
+        """
+        return self.signum is not None or self._seen
 
     def install(self) -> None:
         """Take SIGINT/SIGTERM over and start the watchdog (main thread only; else nothing).
@@ -120,6 +125,7 @@ class StopPolicy:
             return
         faulthandler.register(STACKS_SIGNAL, all_threads=True)
         self.signum, self.repeats, self._held, self._status = None, 0, 0, 0
+        self._seen = False
         self._deadline = None
         if not self._installed:
             read_fd, self._wake_fd = os.pipe()
@@ -129,7 +135,7 @@ class StopPolicy:
             self._installed = True
         # The C handler behind any Python one writes the signal's number to the wakeup fd.
         for sig in SIGNALS:
-            signal.signal(sig, _no_op)
+            signal.signal(sig, self._on_python_signal)
         signal.set_wakeup_fd(self._wake_fd, warn_on_full_buffer=False)
 
     def done(self) -> None:
@@ -227,6 +233,13 @@ class StopPolicy:
             return f'{STOP_TIMEOUT:g} s after {signal.Signals(self.signum).name}'
         return f'it began {deadline - self._teardown_at:.1f} s before'
 
+    def _on_python_signal(self, _signum: int, _frame: FrameType | None) -> None:
+        """The Python-level handler (main thread): the stop flag, nothing more.
+
+        The watchdog, which reads every signal from the wakeup fd, decides the rest.
+        """
+        self._seen = True
+
     def _on_signal(self, signum: int) -> None:
         now = time.monotonic()
         if self.signum is None:
@@ -251,10 +264,6 @@ class StopPolicy:
         with contextlib.suppress(OSError):
             os.write(sys.__stderr__.fileno() if sys.__stderr__ else 2, line.encode())
         os._exit(status)
-
-
-def _no_op(_signum: int, _frame: FrameType | None) -> None:
-    """The Python-level handler: none needed, the watchdog reads the wakeup fd."""
 
 
 STOP = StopPolicy()
