@@ -266,8 +266,14 @@ class Player:
         """Play the bag (repeatedly with ``loop``) until done or ``stop()``; return stats."""
         stats = PlayStats()
         while True:
+            published = stats.published
             self._play_once(stats, stop)
             if stats.stopped or not self.options.loop or not self.publishers:
+                return stats
+            if stats.published == published:  # a pass with nothing to play: so are the next
+                return stats
+            if stop():
+                stats.stopped = True
                 return stats
 
     def _play_once(self, stats: PlayStats, stop: Callable[[], bool]) -> None:

@@ -250,3 +250,18 @@ def test_finish_runs_once_before_the_dds_teardown(ros_env: dict[str, str],
     events = [line for line in out.splitlines() if line.startswith(('finish', 'destroy'))]
     assert proc.returncode == 0, out
     assert events == ['finish: context ok True, node alive True', 'destroy_node'], out
+
+
+def test_bag_play_loop_of_a_bag_with_no_messages_ends(spawn: Any, tmp_path: Path) -> None:
+    """``--loop`` over a bag whose topics have no message: one pass, then the end.
+
+    It spun forever instead (each pass returned at once, no pass checked the stop), ignoring
+    Ctrl-C: the stop stress's bag_play hangs.
+    """
+    from planar_robot.bag.writer import BagWriter
+
+    with BagWriter(tmp_path / 'bag') as writer:
+        writer.add_topic('/quiet', 'std_msgs/msg/Float64', [])
+    play = spawn('bag_play', str(tmp_path / 'bag'), '--loop', '--match-timeout', '0')
+    assert play.wait(STARTUP) == 0, play.output
+    assert 'played 0 messages' in play.output, play.output
