@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import signal
-
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['SECOND_NS', 'STACKS_SIGNAL', 'TIME_MAX_NS', 'Array', 'IntArray', 'seconds',
+__all__ = ['SECOND_NS', 'TIME_MAX_NS', 'Array', 'IntArray', 'seconds',
            'stamp_to_ns']
 
 Array = NDArray[np.float64]
@@ -18,10 +16,6 @@ SECOND_NS = 1_000_000_000
 """Nanoseconds in a second: ROS time is integer nanoseconds."""
 TIME_MAX_NS = 2**63 - 1
 """The latest time an int64 of nanoseconds holds (rosbag2's ``time_point::max``)."""
-STACKS_SIGNAL = signal.SIGUSR1
-"""The package's executables print every thread's Python stack to their log on this signal
-(``faulthandler``, registered by ``nodes.common.run``): ``kill -USR1 <pid>`` shows where one
-is. ``processes.Process.stop`` sends it to a process that does not exit in time."""
 
 
 def stamp_to_ns(stamp: object) -> int:

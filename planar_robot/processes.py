@@ -22,7 +22,7 @@ import threading
 import time
 from typing import IO, Any
 
-from planar_robot._typing import STACKS_SIGNAL
+from planar_robot.shutdown import STACKS_SIGNAL
 
 PACKAGE = 'planar_robot'
 STOP_TIMEOUT = 10.0
