@@ -42,7 +42,8 @@ NODES = {
     'diffdrive_sim': ([], 'late commands'),
     'scan_replayer': ([], 'mount base_link -> laser'),
     'scan_to_world': ([], 'projecting scans'),
-    'drive_script': (['-p', 'start_delay:=0.0'], 't0_ns='),  # streaming to the test node
+    # streaming to the test node: any wheel_cmd subscriber will do (no simulator here)
+    'drive_script': (['-p', 'start_delay:=0.0', '-p', "target_node:='*'"], 't0_ns='),
 }
 
 
