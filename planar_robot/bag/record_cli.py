@@ -57,8 +57,6 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--use-sim-time', action='store_true',
                    help='log times from /clock (a simulated clock): the bag replays at the '
                         "simulated pace (rosbag2's flag)")
-    p.add_argument('--repair', metavar='DIR',
-                   help='do not record: repair the bag DIR left by a killed recorder')
     return p
 
 
@@ -174,9 +172,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         i = argv.index('--ros-args')
         argv, ros_args = argv[:i], argv[i:]
     args = parser().parse_args(argv)
-    if args.repair:
-        from planar_robot.bag.repair_cli import main as repair_main
-        return repair_main([args.repair])
     return _record(args, ros_args)
 
 

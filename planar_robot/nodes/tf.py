@@ -1,7 +1,7 @@
 """Frame links on the ROS standard topics ``/tf`` and ``/tf_static`` (``tf2_msgs/TFMessage``).
 
 The parts tf2_ros gives a C++ or Python node, over the package's own ``FrameGraph`` (no tf2
-library): ``FrameBroadcaster`` (``/tf``, reliable, keep last 100), ``StaticFrameBroadcaster``
+library): ``FrameBroadcaster`` (``/tf``, ``qos.TF``), ``StaticFrameBroadcaster``
 (``/tf_static``: one transient-local message holding every static link the node has sent, as
 tf2's static broadcaster keeps them, so a late joiner gets them all) and ``FrameListener``
 (both topics into a ``FrameGraph``). Topic names are absolute, as tf2 uses them, and
@@ -144,8 +144,3 @@ class FrameListener:
             self._warn('restart', f'time went backwards on {parent!r} -> {child!r}: '
                        'its history restarts')
 
-    def unregister(self) -> None:
-        """Destroy the subscriptions."""
-        for sub in self._subs:
-            self._node.destroy_subscription(sub)
-        self._subs = []

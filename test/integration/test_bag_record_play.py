@@ -247,7 +247,7 @@ def test_sigkill_then_repair_gives_a_prefix(node: Any, spin: Any, spawn: Any, ro
             rec.kill()
             assert rec.wait(STARTUP) == -signal.SIGKILL
     assert not (bag / 'metadata.yaml').exists()
-    repair = spawn('bag_record', '--repair', str(bag))
+    repair = spawn('bag_repair', str(bag))
     assert repair.wait(STARTUP) == 0, repair.output
     values = float_values(bag)
     assert 0 < len(values) <= n
