@@ -75,7 +75,6 @@ def measure(node: object, wheels: bool) -> tuple[float, float]:
     listener._on_tf(deserialize_message(data[0], TFMessage), False)
     feed = iter(data[1:])
     receive = best(lambda: listener._on_tf(deserialize_message(next(feed), TFMessage), False))
-    listener.unregister()
     return send, receive
 
 
