@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 import yaml
 
+from planar_robot import yaml_file
 from planar_robot._typing import Array
 
 __all__ = ['FREE_THRESH', 'MODES', 'OCCUPIED_THRESH', 'GridMap', 'MapFileError',
@@ -253,12 +254,7 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
     Raises ``MapFileError`` naming the file and the key or the image's problem.
     """
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise MapFileError(f'{p}: cannot be read: {exc.strerror or exc}') from None
-    except yaml.YAMLError as exc:
-        raise MapFileError(f'{p}: not valid YAML: {exc}') from None
+    doc = yaml_file.load(p, MapFileError)
     if not isinstance(doc, dict):
         raise MapFileError(f'{p}: expected a mapping with image, resolution, origin, ...')
     image = _key(doc, 'image', p)

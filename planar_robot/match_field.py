@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-import yaml
 
+from planar_robot import yaml_file
 from planar_robot._typing import Array
 from planar_robot.map_io import is_map_yaml, load_map
 from planar_robot.room import load_room
@@ -253,13 +253,7 @@ def field_from_file(path: str | os.PathLike[str], resolution: float = 0.02) -> t
     Raises ``ValueError`` naming the file.
     """
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise ValueError(f'{p}: cannot be read: {exc.strerror or exc}') from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f'{p}: not valid YAML: {exc}') from None
-    if is_map_yaml(doc):
+    if is_map_yaml(yaml_file.load(p)):
         grid = load_map(p)
         try:
             field = MatchField.from_grid(grid.values, grid.resolution, grid.origin)

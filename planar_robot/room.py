@@ -40,8 +40,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-import yaml
 
+from planar_robot import yaml_file
 from planar_robot._typing import Array
 from planar_robot.se2 import pose_to_matrix, transform_points
 
@@ -258,12 +258,7 @@ def load_room(path: str | os.PathLike[str]) -> Room:
     Raises ``ValueError`` naming the file and the offending entry (``walls[2]``, ...).
     """
     p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise ValueError(f'{p}: cannot be read: {exc.strerror or exc}') from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f'{p}: not valid YAML: {exc}') from None
+    doc = yaml_file.load(p)
     if not isinstance(doc, dict):
         raise ValueError(f'{p}: expected a mapping with walls and boxes')
     segments: list[Array] = []
