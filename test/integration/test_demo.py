@@ -48,6 +48,10 @@ SPEEDUP = 4.0
 FACTOR = 10.0
 """The demo's --real-time-factor here: robot time 10x faster than real time, same results."""
 MAX_FRAMES = 12
+LOCOMOTION_SAMPLES = 255
+"""/odom and /joint_states messages in the locomotion bag: one at each 50 Hz stamp j * 0.02 s,
+j = 1..255, to the clock's end at 0.5 + 16 s / SPEEDUP + 0.5 + 0.1 = 5.1 s (the recorder listens
+before the clock starts); each speed change (0.5 s + k * 0.5 s) is on that grid: none more."""
 DEMO_TIMEOUT = 240.0
 """s: a hang guard for the subprocess, not a timing claim."""
 SCHED_S = 0.25
@@ -291,7 +295,9 @@ def _locomotion(lab_run: dict[str, Any]) -> dict[str, Any]:
     msgs = _messages(lab_run['dir'] / 'bags' / 'locomotion')
     odom = sorted((m for t, _, m in msgs if t == '/odom'), key=_stamp)
     cmds = [m for t, _, m in msgs if t == '/wheel_cmd']
-    assert len(odom) > 100 and cmds
+    # drive_script: 10 commands at 20 Hz for each of the six 0.5 s actions, 20 for the 1 s one,
+    # one zero at the end: 6 * 10 + 20 + 1.
+    assert len(odom) == LOCOMOTION_SAMPLES and len(cmds) == 81
     stamps = np.array([_stamp(m) for m in odom])
     t0 = min(_stamp(m) for m in cmds)
     return {
@@ -321,14 +327,18 @@ def test_every_bag_holds_the_robot_model_and_its_wheels_turn_with_the_joints(
               for t, _, m in msgs if t == '/tf' for tr in m.transforms
               if tr.child_frame_id.endswith('_wheel')}
     states = [m for t, _, m in msgs if t == '/joint_states']
-    assert len(states) > 100
+    assert len(states) == LOCOMOTION_SAMPLES
     for m in states:  # the wheel link at each joint_states stamp: turned by its angle about y
         for side, angle in zip(('left', 'right'), m.position):
             q = wheels[(f'{side}_wheel', _stamp(m))]
             assert (q.x, q.z) == (0.0, 0.0)
             assert (q.y, q.w) == pytest.approx((math.sin(angle / 2), math.cos(angle / 2)),
                                                abs=1e-15)  # one formula, one double: ~1 ulp
-    assert max(abs(m.position[0]) for m in states) > 2 * math.pi  # the wheels did turn
+    # The left wheel only rolls forward: its largest angle is its last, 7.8 m (the sum of
+    # v_left * t over the lab's actions, sped up or not) over the 0.05 m radius, 156 rad.
+    left = _lab_actions()[:, 0] @ _lab_actions()[:, 2] / radius
+    assert left == pytest.approx(156.0, abs=1e-12)
+    assert max(abs(m.position[0]) for m in states) == pytest.approx(left, abs=1e-12)
 
 
 @LAB
@@ -359,7 +369,7 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
     # test's other workers: one odometry can come before the /clock message that caused it,
     # or after later ones; each is within a scheduling allowance (SCHED_S of wall time).
     period = FACTOR / clock_rate(FACTOR)
-    assert len(late) > 100
+    assert len(late) == LOCOMOTION_SAMPLES
     assert 0.0 <= float(np.median(late)) <= ODOM_LEAD + period, np.percentile(late, [0, 50, 100])
     assert -SCHED_S * FACTOR <= min(late) and max(late) <= ODOM_LEAD + period + SCHED_S * FACTOR
 
