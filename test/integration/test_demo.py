@@ -634,7 +634,11 @@ def test_survey_clouds_lie_on_the_walls_and_the_report_is_the_bags(
     sv, s = _survey(lab_run), lab_run['report']['scenarios']['survey']['survey']
     md = lab_run['markdown']
     scans, clouds = sv['scans'], sv['clouds']
-    assert len(clouds) >= 20 and s['clouds'] == len(clouds) and s['scans'] == len(scans)
+    # Scan k is stamped k / 10 s and cast once the poses cover its last beam, k / 10 + 360 / 3610
+    # s; the clock ends at 0.5 + 11 s / SPEEDUP + 1.5 + 0.1 = 4.85 s, the last pose at 4.84 s
+    # (50 Hz): k = 1..47, a cloud each.
+    assert len(scans) == len(clouds) == 47
+    assert s['clouds'] == len(clouds) and s['scans'] == len(scans)
     assert s['noise'] == {'range_noise_stddev': 0.0, 'dropout_probability': 0.0}
     # The clouds as recorded: every point of every scan on a wall, while the robot drove.
     recorded = _wall_distance(np.concatenate([_cloud_xy_index(c)[0] for c in clouds]))
@@ -646,7 +650,7 @@ def test_survey_clouds_lie_on_the_walls_and_the_report_is_the_bags(
     assert s['goal_met'] is True and 'a segment: met.' in md
     moving = [c for c in clouds if sv['t0'] <= _stamp(c) <= sv['t0'] + sv['fast'][:, 2].sum()
               * 1e9]
-    assert len(moving) >= 20  # 2.75 s of driving at 10 Hz
+    assert len(moving) == 28  # stamped k / 10 s within [0.5, 0.5 + 11 s / SPEEDUP]: k = 5..32
     # The scans re-projected with tf2's rule, written here: farther off, by the chord error.
     stamps, poses = sv['tf_stamps'], sv['tf_poses']
     linear, used = [], 0
@@ -1028,7 +1032,10 @@ def test_localization_is_the_bags_against_ground_truth(lab_run: dict[str, Any]) 
                     r = link.transform.rotation
                     links[_stamp(link)] = np.array([link.transform.translation.x,
                                                     link.transform.translation.y, _yaw(r)])
-    assert len(links) > 20 and set(links) <= set(odom) and set(links) <= set(truth)
+    # One link per scan: scan k (k / 10 s) is cast once the true poses cover its last beam, k /
+    # 10 + 360 / 3610 s; the clock ends at 0.5 + 11 s / SPEEDUP + 0.5 + 0.1 = 3.85 s, the last
+    # pose at 3.84 s (50 Hz): k = 1..37.
+    assert len(links) == 37 and set(links) <= set(odom) and set(links) <= set(truth)
     errors = []
     for stamp, odom2map in sorted(links.items()):
         base = _compose(odom2map, odom[stamp])
