@@ -470,7 +470,9 @@ def test_every_cloud_is_the_lab_projection_of_its_scan(lab_run: dict[str, Any]) 
                         [rep['angle_min'], increment, rep['range_min'], rep['range_max']],
                         rtol=0, atol=1e-7)  # float32 fields
     index, angles = _beams(row, rep['angle_min'], increment, rep['range_min'], rep['range_max'])
-    assert index.size > 300
+    # 361 beams (-pi/2 .. pi/2, 0.5 deg apart), every range (0.50 .. 11.32 m, the room's) within
+    # [range_min, range_max] = [0.02, 30] m: all valid.
+    assert index.size == row.size == 361
     with_scan = 0
     for cloud in clouds:
         stamp = _stamp(cloud)
@@ -488,7 +490,8 @@ def test_every_cloud_is_the_lab_projection_of_its_scan(lab_run: dict[str, Any]) 
         assert_array_equal(cloud_index, own_index)
         assert_allclose(xy, _expected_cloud(sens['laser2odom'], ranges, own_angles, own_index),
                         atol=FLOAT32_M, rtol=0)
-    # The demo counted min_clouds clouds once the recorder listened to /scan and /cloud.
+    # The demo counted min_clouds clouds once the recorder listened to /scan and /cloud. At
+    # least: it pauses the clock when it has seen them, on the wall clock; more may come.
     assert with_scan >= _params('sensing.yaml', 'lab_scenario')['min_clouds']
 
 
@@ -520,6 +523,7 @@ def test_sensing_report_is_recomputed_from_the_bag(lab_run: dict[str, Any]) -> N
             if (tr.header.frame_id, tr.child_frame_id) == ('odom', rep['base_frame'])]
     mount = [tr.transform for tr in sens['tf_static']
              if (tr.header.frame_id, tr.child_frame_id) == (rep['base_frame'], rep['frame_id'])]
+    # Not a fixed count: 50 Hz until the demo paused the clock, on the wall clock (min_clouds).
     assert len(base) > 10 and len(mount) == 1
     base_poses = np.array([[b.translation.x, b.translation.y, _yaw(b.rotation)] for b in base])
     assert_array_equal(base_poses, np.repeat(base_poses[:1], len(base_poses), axis=0))
