@@ -100,6 +100,8 @@ def test_two_namespaced_robots_share_tf_with_their_own_frames_in_one_bag(
         # recorded from the moment the recorder subscribed to each).
         tf = {s: tr for p, _, s, tr in links if p == f'{name}/odom'}
         both = [m for m in odom if min(tf) <= _stamp(m) <= max(tf)]
+        # Not exact: on the wall clock the count depends on when the recorder subscribed and
+        # when it was stopped; 50 is 1 s at 50 Hz, of a drive of 1.5 s + start_delay 1.0 s.
         assert len(both) >= 50
         for m in both:
             tr = tf[_stamp(m)]
@@ -116,7 +118,7 @@ def test_two_namespaced_robots_share_tf_with_their_own_frames_in_one_bag(
         assert abs(wrap(_yaw(last.orientation) - end[2])) <= 1e-9
         # Its clouds, in its own odom frame, lie on the room's walls while it drives.
         clouds = [m for t, m in msgs if t == f'/{name}/cloud']
-        assert len(clouds) >= 10
+        assert len(clouds) >= 10  # not exact either (wall clock): 1 s of scans at 10 Hz
         assert {m.header.frame_id for m in clouds} == {f'{name}/odom'}
         assert {m.header.frame_id for t, m in msgs if t == f'/{name}/scan'} == {f'{name}/laser'}
         for m in clouds:
@@ -124,4 +126,6 @@ def test_two_namespaced_robots_share_tf_with_their_own_frames_in_one_bag(
                 {'names': ['x', 'y'], 'formats': ['<f4', '<f4'], 'offsets': [0, 4],
                  'itemsize': m.point_step}), count=m.width)
             xy = np.stack([data['x'], data['y']], axis=-1).astype(np.float64)
-            assert xy.shape[0] > 300 and np.max(ROOM.distance(xy)) <= ON_A_WALL
+            # laser_sim's default 361 beams, all valid: the room is closed (11.55 x 8.66 m, every
+            # ray hits within its 14.4 m diagonal < range_max 30 m), no wall within 0.02 m.
+            assert xy.shape[0] == 361 and np.max(ROOM.distance(xy)) <= ON_A_WALL
