@@ -48,6 +48,10 @@ SPEEDUP = 4.0
 FACTOR = 10.0
 """The demo's --real-time-factor here: robot time 10x faster than real time, same results."""
 MAX_FRAMES = 12
+LOCOMOTION_SAMPLES = 255
+"""/odom and /joint_states messages in the locomotion bag: one at each 50 Hz stamp j * 0.02 s,
+j = 1..255, to the clock's end at 0.5 + 16 s / SPEEDUP + 0.5 + 0.1 = 5.1 s (the recorder listens
+before the clock starts); each speed change (0.5 s + k * 0.5 s) is on that grid: none more."""
 DEMO_TIMEOUT = 240.0
 """s: a hang guard for the subprocess, not a timing claim."""
 SCHED_S = 0.25
@@ -291,7 +295,9 @@ def _locomotion(lab_run: dict[str, Any]) -> dict[str, Any]:
     msgs = _messages(lab_run['dir'] / 'bags' / 'locomotion')
     odom = sorted((m for t, _, m in msgs if t == '/odom'), key=_stamp)
     cmds = [m for t, _, m in msgs if t == '/wheel_cmd']
-    assert len(odom) > 100 and cmds
+    # drive_script: 10 commands at 20 Hz for each of the six 0.5 s actions, 20 for the 1 s one,
+    # one zero at the end: 6 * 10 + 20 + 1.
+    assert len(odom) == LOCOMOTION_SAMPLES and len(cmds) == 81
     stamps = np.array([_stamp(m) for m in odom])
     t0 = min(_stamp(m) for m in cmds)
     return {
@@ -321,14 +327,18 @@ def test_every_bag_holds_the_robot_model_and_its_wheels_turn_with_the_joints(
               for t, _, m in msgs if t == '/tf' for tr in m.transforms
               if tr.child_frame_id.endswith('_wheel')}
     states = [m for t, _, m in msgs if t == '/joint_states']
-    assert len(states) > 100
+    assert len(states) == LOCOMOTION_SAMPLES
     for m in states:  # the wheel link at each joint_states stamp: turned by its angle about y
         for side, angle in zip(('left', 'right'), m.position):
             q = wheels[(f'{side}_wheel', _stamp(m))]
             assert (q.x, q.z) == (0.0, 0.0)
             assert (q.y, q.w) == pytest.approx((math.sin(angle / 2), math.cos(angle / 2)),
                                                abs=1e-15)  # one formula, one double: ~1 ulp
-    assert max(abs(m.position[0]) for m in states) > 2 * math.pi  # the wheels did turn
+    # The left wheel only rolls forward: its largest angle is its last, 7.8 m (the sum of
+    # v_left * t over the lab's actions, sped up or not) over the 0.05 m radius, 156 rad.
+    left = _lab_actions()[:, 0] @ _lab_actions()[:, 2] / radius
+    assert left == pytest.approx(156.0, abs=1e-12)
+    assert max(abs(m.position[0]) for m in states) == pytest.approx(left, abs=1e-12)
 
 
 @LAB
@@ -359,7 +369,7 @@ def test_the_run_is_on_the_simulated_clock(lab_run: dict[str, Any]) -> None:
     # test's other workers: one odometry can come before the /clock message that caused it,
     # or after later ones; each is within a scheduling allowance (SCHED_S of wall time).
     period = FACTOR / clock_rate(FACTOR)
-    assert len(late) > 100
+    assert len(late) == LOCOMOTION_SAMPLES
     assert 0.0 <= float(np.median(late)) <= ODOM_LEAD + period, np.percentile(late, [0, 50, 100])
     assert -SCHED_S * FACTOR <= min(late) and max(late) <= ODOM_LEAD + period + SCHED_S * FACTOR
 
@@ -460,7 +470,9 @@ def test_every_cloud_is_the_lab_projection_of_its_scan(lab_run: dict[str, Any]) 
                         [rep['angle_min'], increment, rep['range_min'], rep['range_max']],
                         rtol=0, atol=1e-7)  # float32 fields
     index, angles = _beams(row, rep['angle_min'], increment, rep['range_min'], rep['range_max'])
-    assert index.size > 300
+    # 361 beams (-pi/2 .. pi/2, 0.5 deg apart), every range (0.50 .. 11.32 m, the room's) within
+    # [range_min, range_max] = [0.02, 30] m: all valid.
+    assert index.size == row.size == 361
     with_scan = 0
     for cloud in clouds:
         stamp = _stamp(cloud)
@@ -478,7 +490,8 @@ def test_every_cloud_is_the_lab_projection_of_its_scan(lab_run: dict[str, Any]) 
         assert_array_equal(cloud_index, own_index)
         assert_allclose(xy, _expected_cloud(sens['laser2odom'], ranges, own_angles, own_index),
                         atol=FLOAT32_M, rtol=0)
-    # The demo counted min_clouds clouds once the recorder listened to /scan and /cloud.
+    # The demo counted min_clouds clouds once the recorder listened to /scan and /cloud. At
+    # least: it pauses the clock when it has seen them, on the wall clock; more may come.
     assert with_scan >= _params('sensing.yaml', 'lab_scenario')['min_clouds']
 
 
@@ -510,6 +523,7 @@ def test_sensing_report_is_recomputed_from_the_bag(lab_run: dict[str, Any]) -> N
             if (tr.header.frame_id, tr.child_frame_id) == ('odom', rep['base_frame'])]
     mount = [tr.transform for tr in sens['tf_static']
              if (tr.header.frame_id, tr.child_frame_id) == (rep['base_frame'], rep['frame_id'])]
+    # Not a fixed count: 50 Hz until the demo paused the clock, on the wall clock (min_clouds).
     assert len(base) > 10 and len(mount) == 1
     base_poses = np.array([[b.translation.x, b.translation.y, _yaw(b.rotation)] for b in base])
     assert_array_equal(base_poses, np.repeat(base_poses[:1], len(base_poses), axis=0))
@@ -624,7 +638,11 @@ def test_survey_clouds_lie_on_the_walls_and_the_report_is_the_bags(
     sv, s = _survey(lab_run), lab_run['report']['scenarios']['survey']['survey']
     md = lab_run['markdown']
     scans, clouds = sv['scans'], sv['clouds']
-    assert len(clouds) >= 20 and s['clouds'] == len(clouds) and s['scans'] == len(scans)
+    # Scan k is stamped k / 10 s and cast once the poses cover its last beam, k / 10 + 360 / 3610
+    # s; the clock ends at 0.5 + 11 s / SPEEDUP + 1.5 + 0.1 = 4.85 s, the last pose at 4.84 s
+    # (50 Hz): k = 1..47, a cloud each.
+    assert len(scans) == len(clouds) == 47
+    assert s['clouds'] == len(clouds) and s['scans'] == len(scans)
     assert s['noise'] == {'range_noise_stddev': 0.0, 'dropout_probability': 0.0}
     # The clouds as recorded: every point of every scan on a wall, while the robot drove.
     recorded = _wall_distance(np.concatenate([_cloud_xy_index(c)[0] for c in clouds]))
@@ -636,7 +654,7 @@ def test_survey_clouds_lie_on_the_walls_and_the_report_is_the_bags(
     assert s['goal_met'] is True and 'a segment: met.' in md
     moving = [c for c in clouds if sv['t0'] <= _stamp(c) <= sv['t0'] + sv['fast'][:, 2].sum()
               * 1e9]
-    assert len(moving) >= 20  # 2.75 s of driving at 10 Hz
+    assert len(moving) == 28  # stamped k / 10 s within [0.5, 0.5 + 11 s / SPEEDUP]: k = 5..32
     # The scans re-projected with tf2's rule, written here: farther off, by the chord error.
     stamps, poses = sv['tf_stamps'], sv['tf_poses']
     linear, used = [], 0
@@ -1018,7 +1036,10 @@ def test_localization_is_the_bags_against_ground_truth(lab_run: dict[str, Any]) 
                     r = link.transform.rotation
                     links[_stamp(link)] = np.array([link.transform.translation.x,
                                                     link.transform.translation.y, _yaw(r)])
-    assert len(links) > 20 and set(links) <= set(odom) and set(links) <= set(truth)
+    # One link per scan: scan k (k / 10 s) is cast once the true poses cover its last beam, k /
+    # 10 + 360 / 3610 s; the clock ends at 0.5 + 11 s / SPEEDUP + 0.5 + 0.1 = 3.85 s, the last
+    # pose at 3.84 s (50 Hz): k = 1..37.
+    assert len(links) == 37 and set(links) <= set(odom) and set(links) <= set(truth)
     errors = []
     for stamp, odom2map in sorted(links.items()):
         base = _compose(odom2map, odom[stamp])
