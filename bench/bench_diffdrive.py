@@ -37,7 +37,8 @@ from rclpy.experimental.events_executor import EventsExecutor
 from std_msgs.msg import Float64
 
 from planar_robot import adapters, drive_model
-from planar_robot.drive_model import DriveConfig, DriveModel
+from planar_robot.drive_config import DriveConfig
+from planar_robot.drive_model import DriveModel
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.testing.fixtures import claim_domain_id, executable
 

@@ -42,7 +42,6 @@ entering it.
 from __future__ import annotations
 
 from bisect import bisect_left, bisect_right, insort
-from dataclasses import dataclass
 import math
 from typing import NamedTuple
 
@@ -50,33 +49,30 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planar_robot._typing import SECOND_NS, Array
-from planar_robot.kinematics import SERIES_BELOW, check_actions, diffdrive, wheels_to_body
+from planar_robot.drive_config import DriveConfig, DriveModelError
+from planar_robot.drive_config import DriveConfigError as DriveConfigError  # for diffdrive_sim
+from planar_robot.drive_pieces import (
+    AT_REST,
+    Event,
+    Hold,
+    Speeds,
+    integrate,
+    integrate_few,
+    limit,
+    schedule,
+)
+from planar_robot.kinematics import check_actions, diffdrive, wheels_to_body
 from planar_robot.se2 import check_pose, wrap_angle
 
 __all__ = [
-    'Command', 'CommandError', 'DriveConfig', 'DriveConfigError', 'DriveModel', 'DriveModelError',
-    'DriveState', 'FutureCommandError', 'MAX_SPEED', 'NonFiniteCommandError',
-    'StaleCommandError', 'StampOutOfRangeError', 'TooFastCommandError', 'command_schedule',
+    'Command', 'CommandError', 'DriveModel', 'DriveState', 'FutureCommandError', 'MAX_SPEED',
+    'NonFiniteCommandError', 'StaleCommandError', 'StampOutOfRangeError', 'TooFastCommandError',
+    'command_schedule',
 ]
 
-MAX_RAMP_STEPS = 100_000
-"""Most staircase steps a full-range ramp (-max to +max wheel speed) may take."""
 MAX_SPEED = 299_792_458.0
 """m/s, the speed of light: a faster wheel speed is garbage, not a command. Refusing it keeps
 the integration finite (1e308 m/s is a finite float whose ICC arc overflows to inf/NaN)."""
-
-
-class DriveModelError(ValueError):
-    """Base of the drive model's errors."""
-
-
-class DriveConfigError(DriveModelError):
-    """An invalid drive configuration; the message names the field."""
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(f'{field}: {message}')
-        self.field = field
-        self.detail = message
 
 
 class CommandError(DriveModelError):
@@ -101,62 +97,6 @@ class FutureCommandError(CommandError):
 
 class StampOutOfRangeError(DriveModelError):
     """A query for a stamp older than the oldest kept state."""
-
-
-@dataclass(frozen=True)
-class DriveConfig:
-    """Geometry and command handling of the simulated base (SI units: m, s)."""
-
-    wheel_separation: float = 0.5
-    """Distance between the wheels' contact points, m (> 0)."""
-    wheel_radius: float = 0.05
-    """Wheel radius, m (> 0): converts rim speed to joint speed for the joint angles."""
-    cmd_timeout: float = 0.5
-    """Silence after the latest command's stamp that stops the wheels, s (0 disables)."""
-    max_wheel_speed: float = 0.0
-    """Largest wheel rim speed, m/s (0 disables)."""
-    max_wheel_acceleration: float = 0.0
-    """Largest wheel rim acceleration, m/s^2 (0 disables; needs ``max_wheel_speed``)."""
-    acceleration_step: float = 0.001
-    """Duration of one staircase step of an acceleration-limited ramp, s (> 0)."""
-    look_ahead: float = 1.0
-    """How far in the future a command may be stamped, s (>= 0)."""
-    look_back: float = 0.0
-    """Re-integration window, s (>= 0): a command stamped up to this late is integrated from its
-    stamp (rewriting states already given); 0 (default, causal): late commands apply on arrival."""
-
-    def __post_init__(self) -> None:
-        """Validate every field; raise ``DriveConfigError`` naming the first bad one."""
-        for name in ('wheel_separation', 'wheel_radius', 'acceleration_step'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise DriveConfigError(name, f'must be a finite number > 0, got {value}')
-        for name in ('cmd_timeout', 'max_wheel_speed', 'max_wheel_acceleration', 'look_ahead',
-                     'look_back'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise DriveConfigError(name, f'must be a finite number >= 0, got {value}')
-        if self.max_wheel_acceleration > 0.0:
-            if self.max_wheel_speed <= 0.0:
-                raise DriveConfigError('max_wheel_acceleration',
-                                       'an acceleration limit needs max_wheel_speed > 0')
-            steps = 2.0 * self.max_wheel_speed / (self.max_wheel_acceleration
-                                                  * self.acceleration_step)
-            if steps > MAX_RAMP_STEPS:
-                raise DriveConfigError(
-                    'acceleration_step',
-                    f'a full ramp would take {steps:.0f} steps (at most {MAX_RAMP_STEPS}): '
-                    'raise acceleration_step or max_wheel_acceleration')
-
-    @property
-    def timeout_ns(self) -> int:
-        """``cmd_timeout`` in integer nanoseconds (0: disabled)."""
-        return round(self.cmd_timeout * SECOND_NS)
-
-    @property
-    def step_ns(self) -> int:
-        """``acceleration_step`` in integer nanoseconds (at least 1)."""
-        return max(1, round(self.acceleration_step * SECOND_NS))
 
 
 class DriveState(NamedTuple):
@@ -193,25 +133,6 @@ class Command(NamedTuple):
     """(left, right) rim speeds asked for, before the speed limit, m/s."""
 
 
-Speeds = tuple[float, float]
-"""(left, right) rim speeds, m/s."""
-_ZERO: Speeds = (0.0, 0.0)
-
-
-class _Hold(NamedTuple):
-    """What the timeline holds through a piece (and what a restart continues from)."""
-
-    speeds: Speeds
-    """Rim speeds in effect: the command, or the acceleration staircase's current step, m/s."""
-    target: Speeds
-    """Commanded rim speeds after the speed limit (zero after a timeout), m/s."""
-    last_cmd_ns: int | None
-    """Stamp of the latest command applied (None: none since the origin), ns."""
-
-
-_AT_REST = _Hold(_ZERO, _ZERO, None)
-
-
 class _Segment(NamedTuple):
     """One piece of the timeline: constant wheel speeds from ``start_ns`` to the next start."""
 
@@ -221,7 +142,7 @@ class _Segment(NamedTuple):
     """(3,) [x, y, theta] of the base at ``start_ns`` in the odometry frame, m, m, rad."""
     wheel_angles: Array
     """(2,) [left, right] joint angles at ``start_ns``, rad."""
-    hold: _Hold
+    hold: Hold
     """Speeds, target and latest command through the piece."""
     restart: bool
     """Whether it starts at a command or timeout stamp (or the origin): the schedule can be
@@ -374,11 +295,11 @@ class DriveModel:
         a = np.asarray(wheel_angles, dtype=np.float64)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f'wheel_angles must be 2 finite angles, got {a.tolist()}')
-        self._events: list[tuple[int, int, float, float]] = []
-        self._origin = _AT_REST  # the hold entering the first segment
+        self._events: list[Event] = []
+        self._origin = AT_REST  # the hold entering the first segment
         self._origin_ns = int(stamp_ns)  # the timeline's start (forget keeps it)
         pose0 = np.array([p[0], p[1], float(wrap_angle(p[2]))])
-        self._segments = [_Segment(int(stamp_ns), pose0, a.copy(), _AT_REST, True)]
+        self._segments = [_Segment(int(stamp_ns), pose0, a.copy(), AT_REST, True)]
 
     def reconfigure(self, config: DriveConfig, now_ns: int) -> None:
         """Use ``config`` from ``now_ns`` on; commands stamped at ``now_ns`` or later are kept.
@@ -389,7 +310,7 @@ class DriveModel:
         state = self.state_at(now_ns)
         entering = self._hold_entering(now_ns)
         self._config = config
-        self._origin = _Hold(entering.speeds, self._limit(entering.target), entering.last_cmd_ns)
+        self._origin = Hold(entering.speeds, self._limit(entering.target), entering.last_cmd_ns)
         del self._events[:bisect_left(self._events, (now_ns,))]
         self._origin_ns = now_ns
         self._segments = [_Segment(now_ns, state.pose, state.wheel_angles, self._origin, True)]
@@ -407,7 +328,7 @@ class DriveModel:
         stamp_ns = int(stamp_ns)
         hold = self._segments[self._find(max(int(state.stamp_ns), self.start_ns))].hold
         shift = stamp_ns - int(state.stamp_ns)
-        self._origin = _Hold((float(state.wheel_speeds[0]), float(state.wheel_speeds[1])),
+        self._origin = Hold((float(state.wheel_speeds[0]), float(state.wheel_speeds[1])),
                              hold.target,
                              None if hold.last_cmd_ns is None else hold.last_cmd_ns + shift)
         self._origin_ns = stamp_ns
@@ -434,14 +355,9 @@ class DriveModel:
         return k
 
     def _limit(self, speeds: Speeds) -> Speeds:
-        vmax = self._config.max_wheel_speed
-        peak = max(abs(speeds[0]), abs(speeds[1]))
-        if vmax <= 0.0 or peak <= vmax:
-            return speeds
-        scale = vmax / peak
-        return (speeds[0] * scale, speeds[1] * scale)
+        return limit(speeds, self._config.max_wheel_speed)
 
-    def _hold_entering(self, stamp_ns: int) -> _Hold:
+    def _hold_entering(self, stamp_ns: int) -> Hold:
         """The hold just before ``stamp_ns`` (before the commands stamped there)."""
         k = self._find(stamp_ns)
         if self._segments[k].start_ns < stamp_ns:
@@ -456,143 +372,24 @@ class DriveModel:
         seg = self._segments[r]
         entering = self._segments[r - 1].hold if r else self._origin
         events = self._events[bisect_left(self._events, (seg.start_ns,)):]
-        starts, holds, restarts = self._schedule(seg.start_ns, entering, events)
+        cfg = self._config
+        starts, holds, restarts = schedule(
+            seg.start_ns, entering, events, timeout_ns=cfg.timeout_ns, step_ns=cfg.step_ns,
+            dv=cfg.max_wheel_acceleration * cfg.acceleration_step,
+            max_wheel_speed=cfg.max_wheel_speed)
         if len(starts) <= FEW_PIECES:  # a command in a stream: numpy's call overhead dominates
-            poses, angles = self._integrate_few(seg.pose, seg.wheel_angles, starts,
-                                                [h.speeds for h in holds])
+            poses, angles = integrate_few(seg.pose, seg.wheel_angles, starts,
+                                          [h.speeds for h in holds], cfg.wheel_separation,
+                                          cfg.wheel_radius)
         else:
             speeds = np.array([h.speeds for h in holds], dtype=np.float64).reshape(-1, 2)
-            poses, angles = self._integrate(seg.pose, seg.wheel_angles, starts, speeds)
+            poses, angles = integrate(seg.pose, seg.wheel_angles, starts, speeds,
+                                      cfg.wheel_separation, cfg.wheel_radius)
         self._segments[r:] = [_Segment(t, pose, ang, hold, rs) for t, pose, ang, hold, rs
                               in zip(starts, poses, angles, holds, restarts)]
 
-    def _schedule(self, t: int, entering: _Hold, events: list[tuple[int, int, float, float]],
-                  ) -> tuple[list[int], list[_Hold], list[bool]]:
-        """Segment starts, holds and restart flags from ``t`` on (``events`` stamped >= t).
-
-        At each command or timeout stamp: the commands stamped there (the later arrival wins),
-        then the timeout; then constant speed, or the staircase toward the target.
-        """
-        cfg = self._config
-        timeout_ns, step_ns = cfg.timeout_ns, cfg.step_ns
-        dv = cfg.max_wheel_acceleration * cfg.acceleration_step
-        speed, target, last = entering
-        starts: list[int] = []
-        holds: list[_Hold] = []
-        restarts: list[bool] = []
-        i, n = 0, len(events)
-        while True:
-            while i < n and events[i][0] == t:
-                target = self._limit((events[i][2], events[i][3]))
-                last = t
-                i += 1
-            if timeout_ns and last is not None and last + timeout_ns <= t:
-                target = _ZERO
-            t_event = events[i][0] if i < n else None
-            t_timeout = (last + timeout_ns if timeout_ns and last is not None and target != _ZERO
-                         else None)
-            t_next = min((x for x in (t_event, t_timeout) if x is not None), default=None)
-            k = 0
-            while True:
-                speed = target if dv <= 0.0 else _step(speed, target, dv)
-                starts.append(t + k * step_ns)
-                holds.append(_Hold(speed, target, last))
-                restarts.append(k == 0)
-                k += 1
-                if speed == target or (t_next is not None and t + k * step_ns >= t_next):
-                    break
-            if t_next is None:
-                break
-            t = t_next
-        return starts, holds, restarts
-
-    def _integrate(self, pose0: Array, angles0: Array, starts: list[int],
-                   speeds: Array) -> tuple[Array, Array]:
-        """States (M, 3) and (M, 2) at each piece start, from ``pose0``/``angles0`` at the first.
-
-        Heading first (a sum of ``w dt``), then each piece's chord from its start heading
-        (``diffdrive`` from the origin), summed: one vectorized pass, same arithmetic as
-        chaining ``diffdrive`` piece by piece.
-        """
-        cfg = self._config
-        m = len(starts)
-        if m == 1:
-            return pose0[None, :].copy(), angles0[None, :].copy()
-        dt = np.diff(np.asarray(starts, dtype=np.int64)) / SECOND_NS
-        vl, vr = speeds[:-1, 0], speeds[:-1, 1]
-        _, w = wheels_to_body(vl, vr, cfg.wheel_separation)
-        heading = pose0[2] + np.concatenate([[0.0], np.cumsum(w * dt)])
-        local = np.zeros((m - 1, 3))
-        local[:, 2] = heading[:-1]
-        chords = diffdrive(local, vl, vr, dt, cfg.wheel_separation)[:, :2]
-        xy = pose0[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(chords, axis=0)])
-        poses = np.column_stack([xy, wrap_angle(heading)])
-        turns = np.concatenate([np.zeros((1, 2)), np.cumsum(speeds[:-1] * dt[:, None], axis=0)])
-        return poses, angles0 + turns / cfg.wheel_radius
-
-    def _integrate_few(self, pose0: Array, angles0: Array, starts: list[int],
-                       speeds: list[Speeds]) -> tuple[list[Array], list[Array]]:
-        """``_integrate`` on Python floats, for a few pieces (a command in a stream).
-
-        The same operations in the same order (``cumsum`` adds in sequence, ``np.sin`` and
-        ``np.cos`` as in ``diffdrive``), so the same bits, without numpy's per-call cost on
-        arrays of two or three pieces (bench/bench_diffdrive.py, C).
-        """
-        if len(starts) == 1:
-            return [pose0.copy()], [angles0.copy()]
-        cfg = self._config
-        sep, radius = cfg.wheel_separation, cfg.wheel_radius
-        x0, y0, h0 = float(pose0[0]), float(pose0[1]), float(pose0[2])
-        a0l, a0r = float(angles0[0]), float(angles0[1])
-        if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(h0)):
-            check_pose(pose0)  # raises as diffdrive would
-        turn = sx = sy = tl = tr = 0.0
-        poses = [np.array([x0 + 0.0, y0 + 0.0, _wrap(h0 + 0.0)])]
-        angles = [np.array([a0l + 0.0 / radius, a0r + 0.0 / radius])]
-        for k in range(1, len(starts)):
-            dt = (starts[k] - starts[k - 1]) / SECOND_NS
-            vl, vr = speeds[k - 1]
-            v, w = 0.5 * (vr + vl), (vr - vl) / sep
-            heading = h0 + turn  # the piece's start heading, as _integrate's ``local``
-            half = 0.5 * w * dt
-            chord = v * dt * _sinc(half)
-            along = heading + half
-            cx = 0.0 + chord * float(np.cos(along))
-            cy = 0.0 + chord * float(np.sin(along))
-            turn = w * dt if k == 1 else turn + w * dt
-            sx, sy = (cx, cy) if k == 1 else (sx + cx, sy + cy)
-            tl, tr = (vl * dt, vr * dt) if k == 1 else (tl + vl * dt, tr + vr * dt)
-            poses.append(np.array([x0 + sx, y0 + sy, _wrap(h0 + turn)]))
-            angles.append(np.array([a0l + tl / radius, a0r + tr / radius]))
-        return poses, angles
-
-
 FEW_PIECES = 8
-"""Up to this many pieces a regeneration integrates on Python floats (``_integrate_few``)."""
-
-
-def _sinc(u: float) -> float:
-    """``se2.sinc`` of one float (same branches and operations)."""
-    if abs(u) < SERIES_BELOW:
-        u2 = u * u
-        return 1.0 - u2 / 6.0 + u2 * u2 / 120.0
-    return float(np.sin(u)) / u
-
-
-def _wrap(a: float) -> float:
-    """``se2.wrap_angle`` of one float (Python's float ``%`` is numpy's ``mod``)."""
-    if -math.pi < a <= math.pi:
-        return a
-    wrapped = math.pi - (math.pi - a) % (2.0 * math.pi)
-    return math.pi if wrapped <= -math.pi else wrapped
-
-
-def _step(speed: tuple[float, float], target: tuple[float, float],
-          dv: float) -> tuple[float, float]:
-    """One staircase step of each wheel toward its target, by at most ``dv`` m/s."""
-    return tuple(  # type: ignore[return-value]
-        t if abs(t - s) <= dv else (s + dv if t > s else s - dv)
-        for s, t in zip(speed, target))
+"""Up to this many pieces a regeneration integrates on Python floats (``integrate_few``)."""
 
 
 def command_schedule(actions: ArrayLike, t0_ns: int, period_ns: int,

@@ -36,7 +36,8 @@ from planar_robot.bag.reader import read_all
 from planar_robot.bag.repair_cli import main as repair_main
 from planar_robot.bag.ros_qos import offered_qos
 from planar_robot.bag.writer import BagWriter
-from planar_robot.drive_model import MAX_SPEED, DriveConfig, DriveModel, TooFastCommandError
+from planar_robot.drive_config import DriveConfig
+from planar_robot.drive_model import MAX_SPEED, DriveModel, TooFastCommandError
 from planar_robot.frames import FrameGraph
 from planar_robot.msgtypes import message_definition
 from planar_robot.projection import beam_stamps, cloud_array, project_scan

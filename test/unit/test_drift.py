@@ -25,7 +25,8 @@ from planar_robot.drift import (
     believed_arcs,
     step_normals,
 )
-from planar_robot.drive_model import DriveConfig, DriveModel
+from planar_robot.drive_config import DriveConfig
+from planar_robot.drive_model import DriveModel
 from planar_robot.kinematics import diffdrive
 from planar_robot.testing.reference import lab_pose_at
 

@@ -8,10 +8,10 @@ import numpy as np
 from numpy.testing import assert_allclose
 import pytest
 
+from planar_robot import drive_pieces
 from planar_robot import kinematics as k
+from planar_robot.drive_config import DriveConfig, DriveConfigError
 from planar_robot.drive_model import (
-    DriveConfig,
-    DriveConfigError,
     DriveModel,
     FutureCommandError,
     NonFiniteCommandError,
@@ -479,14 +479,13 @@ def test_speed_changes_include_each_step_of_a_ramp() -> None:
 @settings(max_examples=300, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_few_pieces_integrate_to_the_same_bits_as_the_vectorized_pass(seed: int) -> None:
-    """``_integrate_few`` (Python floats, a command in a stream) is ``_integrate``, bit for bit.
+    """``integrate_few`` (Python floats, a command in a stream) is ``integrate``, bit for bit.
 
     Pieces of any length, straight (the series branch of sinc), still, signed zeros, and
     headings that wrap.
     """
     rng = np.random.default_rng(seed)
-    model = DriveModel(DriveConfig(wheel_separation=float(rng.uniform(0.01, 3.0)),
-                                   wheel_radius=float(rng.uniform(0.01, 0.5))), LAB_START, T0)
+    wheels = float(rng.uniform(0.01, 3.0)), float(rng.uniform(0.01, 0.5))  # separation, radius
     m = int(rng.integers(1, 9))
     starts = [T0 + int(x) for x in np.cumsum(rng.integers(0, 2 * S, m))]
     speeds = rng.uniform(-2.0, 2.0, (m, 2))
@@ -498,8 +497,8 @@ def test_few_pieces_integrate_to_the_same_bits_as_the_vectorized_pass(seed: int)
     pose = np.array([rng.uniform(-1e3, 1e3), rng.choice([-0.0, rng.uniform(-5.0, 5.0)]),
                      rng.choice([np.pi, -np.pi + 1e-12, rng.uniform(-np.pi, np.pi)])])
     angles = np.array([rng.choice([-0.0, rng.uniform(-1e4, 1e4)]), rng.uniform(-10.0, 10.0)])
-    poses, turns = model._integrate(pose, angles, starts, speeds.copy())
-    few_poses, few_turns = model._integrate_few(pose, angles, starts,
-                                                [(float(a), float(b)) for a, b in speeds])
+    poses, turns = drive_pieces.integrate(pose, angles, starts, speeds.copy(), *wheels)
+    few_poses, few_turns = drive_pieces.integrate_few(
+        pose, angles, starts, [(float(a), float(b)) for a, b in speeds], *wheels)
     assert np.array(few_poses).tobytes() == poses.tobytes()
     assert np.array(few_turns).tobytes() == turns.tobytes()
