@@ -2,7 +2,7 @@
 
 *Precision* is the share of occupied cells (value > 50) whose centre is within one cell
 (``resolution``) of a room segment. The room's *boundary cells* are the cells of the segments'
-chains (rule 1 applied to each segment); a boundary cell is *seen* when it was observed (value
+chains (``cell_chains``); a boundary cell is *seen* when it was observed (value
 != -1). *Recall* is the share of seen boundary cells that are occupied; ``recall_one_cell`` the
 share that have an occupied cell in their 3 x 3 neighbourhood (the one-cell tolerance precision
 has: a wall oblique to the grid crosses two cells per column, and the thin side of such a cell
@@ -13,7 +13,7 @@ map and of the measured ranges), ``recall_hits`` is the share of the cells holdi
 true hit point that are occupied: the cells the laser saw of the walls, however thin the sliver
 of wall they hold (a cell outside the grid counts as not occupied).
 
-Cells, chains and values are ``planar_robot.occupancy``'s (its rule 1 gives a segment's chain).
+Cells and values are ``planar_robot.occupancy``'s, a segment's chain ``planar_robot.cell_chains``'.
 """
 
 from __future__ import annotations
@@ -26,9 +26,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planar_robot._typing import Array
-from planar_robot.occupancy import OCCUPIED_ABOVE, chain_cells
+from planar_robot.cell_chains import chain_cells
 
-__all__ = ['MapScore', 'RoomLike', 'score_map']
+__all__ = ['OCCUPIED_ABOVE', 'MapScore', 'RoomLike', 'score_map']
+
+OCCUPIED_ABOVE = 50
+"""A cell whose value exceeds this (p > 0.505) counts as occupied."""
 
 
 class RoomLike(Protocol):

@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
 CORE = ['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room', 'laser',
         'drive_config', 'drive_model', 'drive_pieces', 'drift', 'params_file', 'actions',
-        'occupancy', 'robot_model', 'map_io', 'match_field', 'localization']
+        'occupancy', 'cell_chains', 'robot_model', 'map_io', 'match_field', 'localization']
 ALLOWED = {'numpy', 'planar_robot', '__future__'} | set(sys.stdlib_module_names)
 FILE_FORMATS = {'room': {'yaml'}, 'params_file': {'yaml'}, 'actions': {'yaml'},
                 'map_io': {'yaml'}, 'match_field': {'yaml'}}

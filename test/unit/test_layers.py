@@ -13,8 +13,8 @@ PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
 CORE, ROS, NODES, TOOLS = range(4)
 LAYER_OF = {
     **dict.fromkeys(['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room',
-                     'laser', 'drive_config', 'drive_model', 'drive_pieces', 'drift',
-                     'robot_model', 'params_file', 'actions', 'occupancy', 'map_io',
+                     'laser', 'cell_chains', 'drive_config', 'drive_model', 'drive_pieces',
+                     'drift', 'robot_model', 'params_file', 'actions', 'occupancy', 'map_io',
                      'match_field', 'localization', 'sim_time'],
                     CORE),
     **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live',

@@ -7,14 +7,15 @@ import math
 
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
+from numpy.typing import ArrayLike
 import pytest
 
+from planar_robot.cell_chains import chain_cells
 from planar_robot.lab.map_score import score_map
 from planar_robot.occupancy import (
     MapConfig,
     MapConfigError,
     OccupancyMap,
-    chain_cells,
     logodds_to_occupancy,
     scan_rays,
 )
@@ -37,6 +38,11 @@ POSES = [(0.3137, 0.1021, 0.4), (-0.6123, 1.0417, -2.1), (1.6071, -0.5513, 2.9)]
 
 
 # ---------------------------------------------------------------- the slow reference
+
+
+def cell_of(m: OccupancyMap, points: ArrayLike) -> np.ndarray:
+    """``(M, 2)`` grid cells ``(i, j)`` of ``(M, 2)`` world points (may be outside the map)."""
+    return np.floor(m.lattice_coordinates(points)).astype(np.intp) - np.array(m.lattice_offset)
 
 def reference_chain(q0: tuple[float, float], q1: tuple[float, float]) -> list[tuple[int, int]]:
     """Amanatides-Woo, one cell at a time (next boundary crossing in x or in y, by t)."""
@@ -328,7 +334,7 @@ def test_every_chain_cell_but_the_hit_gets_exactly_one_miss_per_beam() -> None:
     m = OccupancyMap(config)
     start, end = np.array([0.05, 0.05]), np.array([2.37, 0.91])
     m.integrate(start, end[None])
-    cells = m.cell_of(np.array([start, end]))
+    cells = cell_of(m, np.array([start, end]))
     i0, j0 = m.lattice_offset
     beam, i, j = chain_cells([start / 0.1], [end / 0.1])
     assert i.size == abs(23 - 0) + abs(9 - 0) + 1
@@ -346,7 +352,7 @@ def test_a_cell_hit_in_a_scan_is_not_cleared_by_that_scan_but_is_by_the_next() -
     through = np.array([[1.55, 0.05]])       # passes through cell (5, 0)
     both = OccupancyMap(config)
     both.integrate([0.05, 0.05], np.concatenate([short, through]))
-    cell = tuple(both.cell_of(short)[0][::-1])
+    cell = tuple(cell_of(both, short)[0][::-1])
     assert_allclose(both.logodds[cell], 0.9, atol=1e-12)
     apart = OccupancyMap(config)
     apart.integrate([0.05, 0.05], short)
@@ -366,8 +372,8 @@ def test_log_odds_are_clamped_after_each_scan() -> None:
     for scan, (hit_value, free_value) in enumerate([(0.9, -0.3), (1.8, -0.6), (2.0, -0.9),
                                                     (2.0, -1.0), (2.0, -1.0)]):
         m.integrate([0.05, 0.05], ends)
-        hit_cell = tuple(m.cell_of(ends)[0][::-1])
-        free_cell = tuple(m.cell_of([[0.55, 0.05]])[0][::-1])
+        hit_cell = tuple(cell_of(m, ends)[0][::-1])
+        free_cell = tuple(cell_of(m, [[0.55, 0.05]])[0][::-1])
         assert_allclose(m.logodds[hit_cell], hit_value, atol=1e-12, err_msg=f'scan {scan}')
         assert_allclose(m.logodds[free_cell], free_value, atol=1e-12, err_msg=f'scan {scan}')
     # 11 beams ending in the free cell in one scan: -1.0 + 11 * 0.9, clamped to 2.0
@@ -408,7 +414,7 @@ def test_no_return_beams_mark_nothing_occupied_and_free_space_only_on_request() 
     only_free = OccupancyMap(MapConfig(resolution=RES))        # grows to hold every beam
     only_free.integrate(origins, endpoints, np.zeros_like(hit))
     assert only_free.hits.sum() == 0 and np.all(only_free.logodds <= 0.0)
-    end_cells = only_free.cell_of(endpoints[~hit])
+    end_cells = cell_of(only_free, endpoints[~hit])
     assert np.all(only_free.logodds[end_cells[:, 1], end_cells[:, 0]] < 0.0)
 
 
@@ -455,7 +461,7 @@ def test_cell_zero_is_at_the_origin_and_x_runs_fastest() -> None:
     values = m.occupancy()
     assert values.shape == (3, 5)
     assert np.flatnonzero(values.ravel() != -1).tolist() == [1 * 5 + 3]
-    assert_array_equal(m.cell_of(point[None]), [[3, 1]])
+    assert_array_equal(cell_of(m, point[None]), [[3, 1]])
     assert_allclose(m.origin, [2.0, -1.0], atol=0)
 
 
@@ -570,7 +576,7 @@ def test_one_noise_free_scan_occupies_exactly_the_cells_of_its_true_hit_points()
     score = score_map(values, m.resolution, m.origin, ROOM, seen_points=truth)
     # rule 3: a cell some beam ends in gets no miss from that scan, so each is occupied
     assert score.recall_hits == 1.0
-    cells = {tuple(c) for c in m.cell_of(truth[np.isfinite(truth[:, 0])]).tolist()}
+    cells = {tuple(c) for c in cell_of(m, truth[np.isfinite(truth[:, 0])]).tolist()}
     j, i = np.nonzero(values > 50)
     assert cells == set(zip(i.tolist(), j.tolist()))
     assert score.hit_cells == score.occupied == len(cells)
