@@ -1,11 +1,11 @@
-"""Benchmark: the motion GIF, drawn by blitting (``figures.render_animation``) vs FuncAnimation.
+"""Benchmark: the motion GIF, drawn by blitting (``animation.render_animation``) vs FuncAnimation.
 
 ``render_animation`` draws what stays once and, for each frame, only what moves on a copy of
 it. matplotlib's own ``FuncAnimation`` saved with ``PillowWriter`` (``blit`` does not apply when
 saving) draws the whole figure for every frame. Both draw the same scene: the survey-like
 motion (a 2 m circle in 11 s at 50 Hz), 110 scans of 361 points, the lab room, 60 frames.
 Times are the best of a few rounds of process CPU time; the ratio is what the hand-rolled
-blitting in ``figures.py`` is kept for.
+blitting in ``lab/animation.py`` is kept for.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.figure import Figure
 import numpy as np
 
-from planar_robot.lab import figures
+from planar_robot.lab import animation
 from planar_robot.room import load_room
 
 ROUNDS = 3
@@ -63,7 +63,7 @@ def func_animation(t: np.ndarray, poses: np.ndarray, scans: list, segments: np.n
     (robot,) = ax.plot([], [], 'o', ms=9.0, mec='k')
     heading = ax.quiver([poses[0, 0]], [poses[0, 1]], [1.0], [0.0], angles='xy',
                         scale_units='xy', scale=1.0 / 0.4, width=0.008)
-    frames = figures.animation_frames(t, FRAMES)
+    frames = animation.animation_frames(t, FRAMES)
 
     def draw(i: int) -> None:
         k = int(np.searchsorted(scan_t, t[i], side='right')) - 1
@@ -93,12 +93,12 @@ def main() -> None:
     t, poses, scans, segments = scene()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        blit = best_cpu(lambda: figures.render_animation(
+        blit = best_cpu(lambda: animation.render_animation(
             t, poses, out / 'blit.gif', max_frames=FRAMES, scans=scans, segments=segments))
         full = best_cpu(lambda: func_animation(t, poses, scans, segments, out / 'full.gif'))
     print(f'motion GIF, {FRAMES} frames, {len(scans)} scans of 361 points (best of {ROUNDS}, '
           'process CPU):')
-    print(f'  figures.render_animation (blitting)        {blit:6.2f} s')
+    print(f'  animation.render_animation (blitting)      {blit:6.2f} s')
     print(f'  FuncAnimation + PillowWriter (full draws)  {full:6.2f} s')
     print(f'  ratio: {full / blit:.1f}x')
 

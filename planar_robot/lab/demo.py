@@ -44,8 +44,8 @@ from typing import Any
 from planar_robot.bag.errors import BagError, UnknownTypeError
 from planar_robot.domains import DomainError, claim_domain_ids
 from planar_robot.lab import analysis, report
+from planar_robot.lab.animation import GIF_MAX_FRAMES
 from planar_robot.lab.errors import DemoError
-from planar_robot.lab.figures import GIF_MAX_FRAMES
 from planar_robot.lab.fleet import MAX_ROBOTS
 from planar_robot.lab.run import Run
 from planar_robot.lab.runner import Progress, RunOptions, run_scenario

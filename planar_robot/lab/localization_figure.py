@@ -1,7 +1,7 @@
 """The localization figure: truth, dead reckoning and localized paths, and their errors in time.
 
-Arrays in, a PNG out (matplotlib, Agg canvas, no pyplot), in the style of ``lab/figures.py``
-(whose room drawing and file helpers it uses): the left panel draws the room and the three
+Arrays in, a PNG out (matplotlib, Agg canvas, no pyplot), in the style of the lab's other figures
+(``lab/drawing``'s room drawing and file helpers): the left panel draws the room and the three
 paths in ``map``; the right panels the position error (m) and the heading error (deg) of the
 localized and the dead-reckoned base against the truth over time, with the goals as lines.
 """
@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planar_robot.lab.figures import DPI, ROBOT_COLOR, PathLike, _draw_room, _save, _segments
+from planar_robot.lab.drawing import DPI, ROBOT_COLOR, PathLike, check_segments, draw_room, save
 
 __all__ = ['DEAD_RECKONING_COLOR', 'LOCALIZED_COLOR', 'TRUTH_COLOR', 'render_localization']
 
@@ -44,7 +44,7 @@ def render_localization(truth: ArrayLike, reckoned: ArrayLike, localized: ArrayL
     ax.set_aspect('equal', adjustable='datalim')
     ax.grid(True, alpha=0.4)
     if segments is not None:
-        _draw_room(ax, _segments(segments))
+        draw_room(ax, check_segments(segments))
     styles = (('truth (ground_truth)', TRUTH_COLOR, '-', 2.2),
               ('dead reckoning (odom)', DEAD_RECKONING_COLOR, '--', 1.4),
               ('localized (map -> odom -> base_link)', LOCALIZED_COLOR, '-', 1.2))
@@ -78,4 +78,4 @@ def render_localization(truth: ArrayLike, reckoned: ArrayLike, localized: ArrayL
         axe.set_ylabel(f'{title} [{unit}]')
         axe.set_xlabel('time [s]')
         axe.legend(loc='best', fontsize='small')
-    return _save(fig, path)
+    return save(fig, path)

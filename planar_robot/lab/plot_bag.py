@@ -38,7 +38,7 @@ from planar_robot._typing import SECOND_NS, Array
 from planar_robot.actions import load_actions
 from planar_robot.bag.errors import BagError, UnknownTypeError
 from planar_robot.frames import FrameError
-from planar_robot.lab import figures
+from planar_robot.lab import animation, figures, map_figures
 from planar_robot.lab.bagdata import BagData, GridMap, Scan, load
 from planar_robot.room import Room, load_room
 
@@ -152,7 +152,7 @@ def _cloud_for(data: BagData, scan: Scan) -> Array | None:
 
 def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
                   motion: Motion | None = None,
-                  max_frames: int = figures.GIF_MAX_FRAMES, segments: Array | None = None,
+                  max_frames: int = animation.GIF_MAX_FRAMES, segments: Array | None = None,
                   prefix: str = '') -> None:
     """Trajectory (with the closed-form boundary poses), the clouds, the animation.
 
@@ -197,7 +197,7 @@ def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
     else:
         rendered.skipped['clouds'] = 'no PointCloud2 in the bag'
     moving = moving_span(odom.poses, odom.times())
-    rendered.files['motion'] = figures.render_animation(
+    rendered.files['motion'] = animation.render_animation(
         odom.times()[moving], odom.poses[moving], out_dir / f'{prefix}motion.gif',
         boundary_poses=boundary, global_frame=odom.frame_id, max_frames=max_frames,
         scans=scans or None, segments=segments)
@@ -219,13 +219,13 @@ def moving_span(poses: Array, times: Array, pad: float = 0.5) -> slice:
     return slice(lo, hi)
 
 
-def _image(grid: GridMap) -> figures.MapImage:
-    return figures.MapImage(grid.values, grid.resolution, grid.origin, grid.yaw,
+def _image(grid: GridMap) -> map_figures.MapImage:
+    return map_figures.MapImage(grid.values, grid.resolution, grid.origin, grid.yaw,
                             grid.stamp_ns / SECOND_NS)
 
 
 def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room | None = None,
-                   room_source: str = '', max_frames: int = figures.GIF_MAX_FRAMES,
+                   room_source: str = '', max_frames: int = animation.GIF_MAX_FRAMES,
                    prefix: str = '') -> None:
     """The last map (with the room's segments) and, from maps of 2 stamps or more, its growth."""
     if not data.maps:
@@ -234,7 +234,7 @@ def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room 
     last = data.maps[-1]
     segments = None if room is None else room.segments
     label = 'room walls' if room is None else f'room walls ({room.name})'
-    rendered.files['map'] = figures.render_map(
+    rendered.files['map'] = map_figures.render_map(
         _image(last), out_dir / f'{prefix}map.png', segments=segments, global_frame=last.frame_id,
         room_label=label)
     if room is not None:
@@ -242,7 +242,7 @@ def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room 
     if len({m.stamp_ns for m in data.maps}) < 2:
         rendered.skipped['map_growth'] = 'maps of a single stamp'
         return
-    rendered.files['map_growth'] = figures.render_map_growth(
+    rendered.files['map_growth'] = map_figures.render_map_growth(
         [_image(m) for m in data.maps], out_dir / f'{prefix}map_growth.gif', segments=segments,
         global_frame=last.frame_id, room_label=label, max_frames=max_frames)
 
@@ -280,7 +280,7 @@ def room_for(choice: str, data: BagData) -> tuple[Room | None, str]:
 
 
 def render_bag(data: BagData, out_dir: str | os.PathLike[str], motion: Motion | None = None,
-               max_frames: int = figures.GIF_MAX_FRAMES, room: Room | None = None,
+               max_frames: int = animation.GIF_MAX_FRAMES, room: Room | None = None,
                room_source: str = '', prefix: str = '') -> Rendered:
     """Every figure ``data`` allows, written under ``out_dir`` (file names after ``prefix``).
 
@@ -306,8 +306,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--initial-pose', type=float, nargs=3, metavar=('X', 'Y', 'THETA'),
                    help='start pose of the closed form (default: the first recorded pose)')
     p.add_argument('--wheel-separation', type=float, default=0.5, help='m (default 0.5)')
-    p.add_argument('--max-frames', type=int, default=figures.GIF_MAX_FRAMES,
-                   help=f'animation frames at most (default {figures.GIF_MAX_FRAMES})')
+    p.add_argument('--max-frames', type=int, default=animation.GIF_MAX_FRAMES,
+                   help=f'animation frames at most (default {animation.GIF_MAX_FRAMES})')
     p.add_argument('--room', default=ROOM_AUTO, metavar='FILE|auto|none',
                    help='room YAML drawn under the clouds and the animation and over the maps; '
                         "auto (default): the installed data/room.yaml when its frame is the "

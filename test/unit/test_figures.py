@@ -13,7 +13,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from planar_robot import kinematics, se2
-from planar_robot.lab import bagdata, figures, plot_bag
+from planar_robot.lab import animation, bagdata, drawing, figures, plot_bag
 
 LAB_ACTIONS = [[0.1, 0.5, 2.0], [0.5, 0.1, 2.0], [0.2, 0.2, 2.0], [1.0, 0.0, 4.0],
                [0.4, 0.4, 2.0], [0.2, -0.2, 2.0], [0.5, 0.5, 2.0]]
@@ -56,13 +56,13 @@ def test_scan_laser_writes_png_and_ignores_invalid_beams(tmp_path: Path,
     assert a.shape[0] > 300 and a.shape[1] > 300
     # NaN rows are invalid beams: not drawn, not counted in the legend.
     assert_array_equal(a, b)
-    assert _has_color(a, figures.POINT_COLOR) and _has_color(a, figures.LASER_COLOR)
+    assert _has_color(a, drawing.POINT_COLOR) and _has_color(a, drawing.LASER_COLOR)
 
 
 def test_positions_shows_robot_and_laser(tmp_path: Path) -> None:
     laser = se2.matrix_to_pose(se2.pose_to_matrix(*BASE) @ se2.pose_to_matrix(*MOUNT))
     px = _pixels(figures.render_positions(BASE, laser, tmp_path / 'positions.png'))
-    assert _has_color(px, figures.ROBOT_COLOR) and _has_color(px, figures.LASER_COLOR)
+    assert _has_color(px, drawing.ROBOT_COLOR) and _has_color(px, drawing.LASER_COLOR)
 
 
 def test_scan_global_differs_when_the_robot_moves(tmp_path: Path,
@@ -74,7 +74,7 @@ def test_scan_global_differs_when_the_robot_moves(tmp_path: Path,
     moved = BASE + [0.0, 0.0, 0.5]
     b = _pixels(figures.render_scan_global(pts, moved, laser, tmp_path / 'b.png'))
     assert a.shape == b.shape and np.any(a != b)
-    for color in (figures.POINT_COLOR, figures.ROBOT_COLOR, figures.LASER_COLOR):
+    for color in (drawing.POINT_COLOR, drawing.ROBOT_COLOR, drawing.LASER_COLOR):
         assert _has_color(a, color)
 
 
@@ -84,9 +84,9 @@ def test_trajectory_with_closed_form_overlay(tmp_path: Path) -> None:
     plain = _pixels(figures.render_trajectory(traj.poses, tmp_path / 'plain.png'))
     overlaid = _pixels(figures.render_trajectory(traj.poses, tmp_path / 'overlay.png',
                                                  boundary_poses=boundary))
-    assert _has_color(overlaid, figures.CLOSED_FORM_COLOR)
-    assert not _has_color(plain, figures.CLOSED_FORM_COLOR)
-    for color in ('tab:green', figures.ROBOT_COLOR, figures.POINT_COLOR):
+    assert _has_color(overlaid, drawing.CLOSED_FORM_COLOR)
+    assert not _has_color(plain, drawing.CLOSED_FORM_COLOR)
+    for color in ('tab:green', drawing.ROBOT_COLOR, drawing.POINT_COLOR):
         assert _has_color(plain, color)
 
 
@@ -123,7 +123,7 @@ def test_moving_span_trims_rest_to_the_padding() -> None:
 def test_animation_frames_are_subsampled_evenly(samples: int, max_frames: int,
                                                 expected: int) -> None:
     t = np.linspace(0.0, 16.0, samples)
-    idx = figures.animation_frames(t, max_frames)
+    idx = animation.animation_frames(t, max_frames)
     assert idx.size == expected
     assert idx[0] == 0 and idx[-1] == samples - 1
     if expected > 2:
@@ -133,7 +133,7 @@ def test_animation_frames_are_subsampled_evenly(samples: int, max_frames: int,
 
 def test_animation_gif_has_the_subsampled_frames(tmp_path: Path) -> None:
     traj = kinematics.simulate([0.0, 0.0, np.pi / 4], LAB_ACTIONS, 0.5, dt=0.02)
-    out = figures.render_animation(traj.times, traj.poses, tmp_path / 'motion.gif',
+    out = animation.render_animation(traj.times, traj.poses, tmp_path / 'motion.gif',
                                    max_frames=12, fps=5.0)
     with Image.open(out) as im:
         assert im.format == 'GIF'
@@ -158,7 +158,7 @@ def test_poses_must_be_finite_and_times_must_match(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match='finite'):
         figures.render_trajectory(poses, tmp_path / 'x.png')
     with pytest.raises(ValueError, match='times'):
-        figures.render_animation(np.arange(4.0), np.zeros((5, 3)), tmp_path / 'x.gif')
+        animation.render_animation(np.arange(4.0), np.zeros((5, 3)), tmp_path / 'x.gif')
 
 
 # -- bagdata and plot_bag on a bag written by rosbags' own writer (no project writer code) --
@@ -338,8 +338,8 @@ def test_plot_bag_renders_every_figure_from_the_bag(lab_bag: tuple, tmp_path: Pa
         assert _pixels(out / name).shape[0] > 300
     with Image.open(out / 'motion.gif') as im:
         assert im.n_frames == 8
-    assert _has_color(_pixels(out / 'trajectory.png'), figures.CLOSED_FORM_COLOR)
-    assert not _has_color(_pixels(out / 'clouds.png'), figures.ROOM_COLOR)  # no --room
+    assert _has_color(_pixels(out / 'trajectory.png'), drawing.CLOSED_FORM_COLOR)
+    assert not _has_color(_pixels(out / 'clouds.png'), drawing.ROOM_COLOR)  # no --room
 
 
 def test_plot_bag_draws_the_room_and_prefixes_the_files(lab_bag: tuple, tmp_path: Path,
@@ -355,7 +355,7 @@ def test_plot_bag_draws_the_room_and_prefixes_the_files(lab_bag: tuple, tmp_path
     assert names == {f'run1_{n}' for n in ('scan_laser.png', 'positions.png',
                                             'scan_global.png', 'trajectory.png', 'clouds.png',
                                             'motion.gif')}
-    assert _has_color(_pixels(out / 'run1_clouds.png'), figures.ROOM_COLOR)
+    assert _has_color(_pixels(out / 'run1_clouds.png'), drawing.ROOM_COLOR)
     assert str(out / 'run1_clouds.png') in capsys.readouterr().out
 
 
@@ -372,9 +372,9 @@ def test_clouds_are_coloured_by_time_over_the_room(tmp_path: Path) -> None:
     px = _pixels(figures.render_clouds(scans, poses, tmp_path / 'clouds.png', segments=room))
     # The first cloud in viridis' first colour, the last in its last, the room in grey.
     assert _has_color(px, '#440154', tol=12) and _has_color(px, '#fde725', tol=12)
-    assert _has_color(px, figures.ROOM_COLOR) and _has_color(px, figures.ROBOT_COLOR)
+    assert _has_color(px, drawing.ROOM_COLOR) and _has_color(px, drawing.ROBOT_COLOR)
     bare = _pixels(figures.render_clouds(scans, poses, tmp_path / 'bare.png'))
-    assert not _has_color(bare, figures.ROOM_COLOR)
+    assert not _has_color(bare, drawing.ROOM_COLOR)
     with pytest.raises(ValueError, match='in time order'):
         figures.render_clouds(scans[::-1], poses, tmp_path / 'x.png')
     with pytest.raises(ValueError, match=r'segments must have shape \(K, 2, 2\)'):
@@ -386,7 +386,7 @@ def test_the_animation_shows_each_scan_as_the_robot_sweeps_it(tmp_path: Path) ->
     poses = np.stack([t, np.zeros_like(t), np.zeros_like(t)], axis=-1)
     scans = [(0.3 + 0.1 * k, _sweep(k)) for k in range(6)]  # nothing before t = 0.3 s
     room = np.array([[[-5.0, -1.0], [5.0, -1.0]]])
-    out = figures.render_animation(t, poses, tmp_path / 'sweep.gif', max_frames=11,
+    out = animation.render_animation(t, poses, tmp_path / 'sweep.gif', max_frames=11,
                                    scans=scans, segments=room)
     frames = []
     with Image.open(out) as im:
@@ -395,8 +395,8 @@ def test_the_animation_shows_each_scan_as_the_robot_sweeps_it(tmp_path: Path) ->
             im.seek(i)
             frames.append(np.asarray(im.convert('RGB')))
     # The legend shows both markers in every frame: count the pixels beyond the first frame's.
-    scan_px = np.array([_count(f, figures.SCAN_COLOR) for f in frames])
-    trail_px = np.array([_count(f, figures.TRAIL_COLOR, tol=6) for f in frames])
+    scan_px = np.array([_count(f, animation.SCAN_COLOR) for f in frames])
+    trail_px = np.array([_count(f, animation.TRAIL_COLOR, tol=6) for f in frames])
     scan_px -= scan_px[0]
     trail_px -= trail_px[0]
     # Frames about every 0.1 s: no scan before 0.3 s, one from then on; the ones swept before

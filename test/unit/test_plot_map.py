@@ -13,7 +13,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from planar_robot.lab import bagdata, figures, plot_bag
+from planar_robot.lab import bagdata, drawing, map_figures, plot_bag
 from planar_robot.se2 import yaw_to_quaternion
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -119,7 +119,7 @@ def test_plot_bag_draws_the_map_with_the_room_over_it(tmp_path: Path,
     assert str(out / 'map_growth.gif') in printed
     assert 'scan_laser   skipped: no LaserScan' in printed
     px = _pixels(out / 'map.png')
-    for color in (figures.ROOM_COLOR, figures.MAP_UNKNOWN_COLOR, 'black', 'white'):
+    for color in (drawing.ROOM_COLOR, map_figures.MAP_UNKNOWN_COLOR, 'black', 'white'):
         assert _has_color(px, color), color
     with Image.open(out / 'map_growth.gif') as im:
         assert im.format == 'GIF' and im.n_frames == 3
@@ -130,8 +130,8 @@ def test_plot_bag_draws_the_map_with_the_room_over_it(tmp_path: Path,
     # --room none: the same map without the walls
     assert plot_bag.main([str(bag), '-o', str(tmp_path / 'bare'), '--room', 'none']) == 0
     bare = _pixels(tmp_path / 'bare' / 'map.png')
-    assert not _has_color(bare, figures.ROOM_COLOR)
-    assert _has_color(bare, figures.MAP_UNKNOWN_COLOR)
+    assert not _has_color(bare, drawing.ROOM_COLOR)
+    assert _has_color(bare, map_figures.MAP_UNKNOWN_COLOR)
 
 
 @pytest.mark.parametrize(('frame', 'drawn'), [('odom', True), ('map', False)])
@@ -143,7 +143,7 @@ def test_the_default_room_is_the_installed_one_in_its_frame_only(
     assert plot_bag.main([str(bag), '-o', str(tmp_path / 'figs')]) == 0
     printed = capsys.readouterr().out
     assert (f'(room: {installed})' in printed) is drawn
-    assert _has_color(_pixels(tmp_path / 'figs' / 'map.png'), figures.ROOM_COLOR) is drawn
+    assert _has_color(_pixels(tmp_path / 'figs' / 'map.png'), drawing.ROOM_COLOR) is drawn
 
 
 def test_a_bag_without_maps_skips_them(tmp_path: Path,
@@ -166,10 +166,10 @@ def test_a_bad_room_file_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[
 
 
 def test_map_colours_and_corners() -> None:
-    rgb = figures.map_rgb(np.array([[-1, 0, 50, 100]], dtype=np.int8))
-    assert_allclose(rgb[0], [to_rgb(figures.MAP_UNKNOWN_COLOR), [1.0] * 3, [0.5] * 3,
+    rgb = map_figures.map_rgb(np.array([[-1, 0, 50, 100]], dtype=np.int8))
+    assert_allclose(rgb[0], [to_rgb(map_figures.MAP_UNKNOWN_COLOR), [1.0] * 3, [0.5] * 3,
                              [0.0] * 3], atol=1e-12)
-    grid = figures.MapImage(np.zeros((2, 4), dtype=np.int8), 0.5, np.array([1.0, -1.0]),
+    grid = map_figures.MapImage(np.zeros((2, 4), dtype=np.int8), 0.5, np.array([1.0, -1.0]),
                             math.pi / 2)
     # 2 m along the grid's x (now world +y), 1 m along its y (now world -x)
     assert_allclose(grid.corners(), [[1.0, -1.0], [1.0, 1.0], [0.0, 1.0], [0.0, -1.0]],
@@ -179,11 +179,11 @@ def test_map_colours_and_corners() -> None:
 def test_a_rotated_map_is_drawn_turned(tmp_path: Path) -> None:
     values = np.full((20, 40), 0, dtype=np.int8)
     values[:, :5] = 100
-    straight = figures.render_map(figures.MapImage(values, 0.1, np.zeros(2)),
+    straight = map_figures.render_map(map_figures.MapImage(values, 0.1, np.zeros(2)),
                                   tmp_path / 'a.png')
-    turned = figures.render_map(figures.MapImage(values, 0.1, np.zeros(2), math.pi / 2),
+    turned = map_figures.render_map(map_figures.MapImage(values, 0.1, np.zeros(2), math.pi / 2),
                                 tmp_path / 'b.png')
     a, b = _pixels(straight), _pixels(turned)
     assert a.shape == b.shape and np.any(a != b)
     with pytest.raises(ValueError, match='resolution'):
-        figures.render_map(figures.MapImage(values, 0.0, np.zeros(2)), tmp_path / 'c.png')
+        map_figures.render_map(map_figures.MapImage(values, 0.0, np.zeros(2)), tmp_path / 'c.png')
