@@ -4,12 +4,8 @@
 processes from the installed executables (``lib/planar_robot/<exe>``, found as ``ros2 run``
 finds them; ``planar_robot.processes``):
 
-0. ``sim_clock``, paused at 0 s, at ``real_time_factor``: every node runs with
-   ``use_sim_time:=true`` and the recorder with ``--use-sim-time``. The clock keeps up with
-   each robot's ``odom`` (at most ``ODOM_LEAD`` s ahead of its newest odometry), and
-   ``diffdrive_sim`` runs in ``command_lockstep``: while a driver publishes, its odometry
-   waits at the newest command received. So every command is applied at its stamp and a
-   run is the same at any factor (the factor is how fast, not what happens);
+0. ``sim_clock``, paused at 0 s, every node on it (``lockstep``: its gates, the nodes'
+   sim-time parameters, a run the same at any factor);
 1. ``bag_record`` into ``<run>/bags/<scenario>``; then the scenario's nodes, each given
    ``--params-file robot.yaml --params-file <scenario>.yaml``;
 2. with them the driver, if any, with its actions (sped up ``speedup`` times: the same
@@ -18,7 +14,7 @@ finds them; ``planar_robot.processes``):
    paused clock. Once the recorder is subscribed to the scenario's topics and every driver's
    first command is out, the clock starts (without a driver: once the recorder is); the run
    waits for the drivers to finish plus ``settle`` s of odometry (sim time; the clock stops
-   there, ``_end_s``); then for ``min_clouds`` clouds, if any;
+   there, ``lockstep.end_s``); then for ``min_clouds`` clouds, if any;
 3. stops everything (SIGINT, the recorder first) and checks every exit status.
 
 Several robots (``RunOptions.robots``, ``fleet``): robot k's nodes and driver run in
@@ -48,63 +44,28 @@ from planar_robot._typing import SECOND_NS
 from planar_robot.actions import load_actions, speed_up, write_actions
 from planar_robot.lab.errors import DemoError
 from planar_robot.lab.fleet import fleet, write_params
+from planar_robot.lab.lockstep import (
+    CLOCK,
+    DRIVER_SIM_TIME,
+    END_MARGIN,
+    clock_args,
+    end_s,
+    sim_params,
+)
 from planar_robot.lab.monitor import Monitor
 from planar_robot.lab.run import RobotRun, Run
 from planar_robot.lab.scenario import Scenario, default_config_dir
 from planar_robot.nodes.scan_lookup import MATCHED
 from planar_robot.processes import Process, domain_env
 
-__all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RunOptions', 'clock_rate', 'run_scenario',
-           'wait_until']
+__all__ = ['LAYOUT', 'LIVE', 'RECORDER', 'Progress', 'RunOptions', 'run_scenario', 'wait_until']
 
 RECORDER = 'bag_record'
-CLOCK = 'sim_clock'
-ODOM_LEAD = 0.3
-"""s of sim time the clock may run ahead of the newest odometry (of each robot): below the
-``wait_timeout`` (0.5 s) the scan nodes wait for the frame chain with."""
-LOOK_AHEAD = 3.0
-"""diffdrive_sim's ``look_ahead`` on the clock (s): in lockstep its clock may trail the
-driver's by up to ``ODOM_LEAD`` plus a tick, so a command sent ``lead_time`` ahead can be
-stamped up to about ``lead_time + ODOM_LEAD`` past its now."""
-CLOUD_LEAD = 0.45
-"""s of sim time the clock may run ahead of the newest cloud (scenarios that record clouds).
-Above a scan period plus its sweep (0.1 + 0.1 s: the first scan, at 0.1 s, is cast and
-projected before the clock is held), below the scan nodes' ``wait_timeout`` (0.5 s by
-default): a scan waiting for its frames is never timed out by a clock that ran ahead (the
-clock stays within 0.45 s of the scan before it, so within 0.35 s of its own stamp)."""
-SCAN_WAIT = 5.0
-"""The scan nodes' ``wait_timeout`` on the clock (s of sim time: 1/K of it in wall time at
-factor K, so 0.5 s would be 25 ms at 20x): a node that falls behind on /tf catches up
-instead of dropping scans."""
-SCAN_QUEUE = 100
-"""The scan nodes' ``queue_size`` on the clock (10 s of scans at 10 Hz)."""
 SCAN_CONSUMERS = ('scan_to_world', 'scan_to_map', 'localizer')
 """Nodes that subscribe to the scans: the clock starts once they have."""
 MATCH_SETTLE_S = 0.1
 """s after the scan consumers matched before the clock runs: the publisher's side of a match
 follows the subscriber's by a few ms."""
-GATE_TIMEOUT = 3.0
-"""Wall seconds the gates may hold the clock still (a lost first scan: nothing would come)."""
-CLOCK_RATE = 250.0
-"""/clock messages per wall second at most (each advances factor / rate s)."""
-CLOCK_ADVANCE = 0.01
-"""s of sim time a /clock message advances at least: at factors below
-``CLOCK_RATE * CLOCK_ADVANCE`` (2.5) the clock sends fewer messages (100 a second at factor
-1; gazebo_ros sends 10), each a whole number of ``step``s as always. Every node on the clock
-handles each message (a Python callback): at factor 1 a 250 Hz clock cost the locomotion run
-19.7 s of its nodes' CPU and 5.6 s of the runner's, a 100 Hz one 14.1 s and 3.7 s, the same
-odometry."""
-DEFAULT_DELAY = 0.5
-"""drive_script's default ``start_delay`` (s)."""
-END_MARGIN = 0.1
-"""s of sim time the clock runs past ``settle`` before it stops (a driven scenario)."""
-SIM_PARAMETERS = {'use_sim_time': True, 'command_lockstep': True, 'look_ahead': LOOK_AHEAD,
-                  'wait_timeout': SCAN_WAIT, 'queue_size': SCAN_QUEUE}
-"""Every node's parameters on the clock, in a parameters file given last (it wins over the
-scenario's files; ``command_lockstep`` and ``look_ahead`` are ``diffdrive_sim``'s,
-``wait_timeout`` and ``queue_size`` the scan nodes')."""
-DRIVER_SIM_TIME = ('-p', 'use_sim_time:=true')
-"""The driver's (its ``ready_timeout`` is in wall time)."""
 LIVE = 'foxglove_server'
 LAYOUT = 'foxglove_layout.json'
 """The Foxglove layout in the config folder."""
@@ -171,7 +132,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
               robots=[RobotRun(robot) for robot in fleet(scenario, options.robots)])
     run.bag.parent.mkdir(parents=True, exist_ok=True)
     _prepare(run, run_dir / 'params', options)
-    sim_args = _sim_params(run, run_dir / 'params')
+    sim_args = sim_params(run, run_dir / 'params')
     env = domain_env(domain_id)
     started = time.monotonic()
     say(f'{tag}: {scenario.description} (ROS_DOMAIN_ID={domain_id}, loopback only)')
@@ -194,7 +155,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                     children.append(Process(name, [*_node_args(run, r), *sim_args], env,
                                             run.log_dir / r.robot.name, log_name=f'{name}.log',
                                             label=r.robot.label(name)))
-            clock = Process(CLOCK, _clock_args(run, options.real_time_factor), env, run.log_dir,
+            clock = Process(CLOCK, clock_args(run, options.real_time_factor), env, run.log_dir,
                             log_name=f'{CLOCK}.log')
             children.append(clock)
             # The drivers at once: each waits for every wheel_cmd subscriber (the recorder's
@@ -229,7 +190,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                     + (' (the fewest of a robot)' if len(run.robots) > 1 else ''))
                 if clock.exited() is None:
                     monitor.set_paused(True)  # done: time stands still while all stops
-            end = _end_s(run)
+            end = end_s(run)
             at_end = end is not None and clock.exited() == 0  # it stops there
             run.sim_s = end if at_end else monitor.now_ns() / SECOND_NS
             run.drive_wall_s = monitor.drive_wall_s
@@ -251,67 +212,6 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
     say(f'{tag}: done in {run.wall_s:.1f} s of wall time, {run.sim_s:.1f} s of sim time '
         f'(real_time_factor {run.real_time_factor:g}), bag {run.bag}')
     return run
-
-
-def _sim_params(run: Run, params_dir: Path) -> list[str]:
-    """``--params-file`` of ``SIM_PARAMETERS`` for every node (written to ``params_dir``).
-
-    One section per node under its full name (a scenario file's ``<node>:`` section would
-    win over a ``/**`` one), given after the scenario's files (the later file wins).
-    """
-    import yaml
-
-    names = [f'{r.robot.namespace.rstrip("/")}/{node}' for r in run.robots
-             for node in run.scenario.nodes]
-    path = params_dir / f'{run.scenario.name}_sim_time.yaml'
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text('# lab_demo: every node on sim_clock (planar_robot/lab/runner.py)\n'
-                    + yaml.safe_dump({name: {'ros__parameters': dict(SIM_PARAMETERS)}
-                                      for name in names}), encoding='utf-8')
-    return ['--params-file', str(path)]
-
-
-def clock_rate(factor: float) -> float:
-    """sim_clock's ``max_rate`` at ``factor``: ``CLOCK_RATE``, fewer below factor 2.5.
-
-    Each message then advances at least ``CLOCK_ADVANCE`` s of sim time (0: as fast as the
-    gates allow, at ``CLOCK_RATE``); never below 1 message a second (``max_rate``'s bound).
-    """
-    if factor <= 0.0:
-        return CLOCK_RATE
-    return max(1.0, min(CLOCK_RATE, factor / CLOCK_ADVANCE))
-
-
-def _clock_args(run: Run, factor: float) -> list[str]:
-    """``sim_clock``'s arguments: paused at 0, ``factor``, the gates (see the module doc)."""
-    gates = [f'{r.robot.topic("/odom")}:{ODOM_LEAD:g}' for r in run.robots]
-    if '/cloud' in run.scenario.topics:
-        gates += [f'{r.robot.topic("/cloud")}:{CLOUD_LEAD:g}' for r in run.robots]
-    if '/pose' in run.scenario.topics:   # the localizer's: a scan waiting is never timed out
-        gates += [f'{r.robot.topic("/pose")}:{CLOUD_LEAD:g}' for r in run.robots]
-    args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
-            '-p', f'max_rate:={clock_rate(factor)!r}', '-p', f'gate_timeout:={GATE_TIMEOUT!r}']
-    end = _end_s(run)
-    if end is not None:
-        args += ['-p', f'duration:={end!r}']
-    return [*args, '-p', 'keep_up_with:=[' + ', '.join(repr(g) for g in gates) + ']']
-
-
-def _end_s(run: Run) -> float | None:
-    """Where a driven scenario's clock stops, s (None: no driver).
-
-    The drivers' start (the paused clock's 0 plus ``start_delay``), the longest drive,
-    ``settle`` and ``END_MARGIN``.
-
-    So the run ends at the same sim time at any factor (what the robot did at rest, what the
-    laser saw meanwhile: the same).
-    """
-    scenario = run.scenario
-    if not scenario.driver:
-        return None
-    start = float(scenario.node_params(scenario.driver).get('start_delay', DEFAULT_DELAY))
-    longest = max(float(r.actions[:, 2].sum()) for r in run.robots if r.actions is not None)
-    return start + longest + scenario.settle + END_MARGIN
 
 
 def _start_clock(run: Run, monitor: Monitor, children: list[Process], say: Progress) -> None:
@@ -425,7 +325,7 @@ def _drive(run: Run, monitor: Monitor, children: list[Process], drivers: list[Pr
     wait_until(monitor, children, lambda: all(d.exited() is not None for d in drivers),
                longest / max(run.real_time_factor, 1.0) + STARTUP_TIMEOUT,
                f'{" and ".join(names)} to finish', ended)
-    end = _end_s(run)
+    end = end_s(run)
     assert end is not None
     until = min(monitor.now_ns() + round(scenario.settle * SECOND_NS),
                 round((end - END_MARGIN) * SECOND_NS))

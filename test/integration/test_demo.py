@@ -38,8 +38,8 @@ import yaml
 from planar_robot import kinematics, se2
 from planar_robot.domains import claim_domain_id, domain_ids
 from planar_robot.lab import demo, plot_bag, report
+from planar_robot.lab.lockstep import ODOM_LEAD, clock_rate
 from planar_robot.lab.monitor import Monitor
-from planar_robot.lab.runner import ODOM_LEAD, clock_rate
 from planar_robot.room import load_room
 from planar_robot.testing.fixtures import wait_for
 from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema

@@ -15,7 +15,7 @@ import yaml
 from planar_robot.actions import load_actions
 from planar_robot.lab import analysis, report
 from planar_robot.lab.errors import ScenarioError
-from planar_robot.lab.runner import clock_rate
+from planar_robot.lab.lockstep import clock_rate
 from planar_robot.lab.scenario import Scenario, available
 from planar_robot.room import load_room
 
