@@ -15,12 +15,8 @@ replay cannot be logged to the new client alone (``LiveServer.on_subscribe``).
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterator
 from dataclasses import dataclass
 import logging
-import os
-from pathlib import Path
-import socket
 import threading
 from typing import Any, Protocol
 
@@ -37,6 +33,7 @@ from foxglove.websocket import (
     StatusLevel,
 )
 
+from planar_robot.live_nodelay import set_listener_nodelay
 from planar_robot.msgtypes import MESSAGE_ENCODING, SCHEMA_ENCODING
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
@@ -206,7 +203,7 @@ class LiveServer:
             raise LiveServerError(_start_error(options, str(exc))) from None
         self.port = self._server.port
         self.url = url(options.address, self.port)
-        self.nodelay = set_listener_nodelay(self.port)
+        self.nodelay = set_listener_nodelay(self.port)  # a workaround: live_nodelay.py
         if not self.nodelay:
             self.log.warning('could not turn off Nagle on the listening socket: small '
                              'messages may wait up to ~40 ms (delayed ACKs)')
@@ -397,49 +394,6 @@ class LiveServer:
         """Topics clients publish on now."""
         with self._client_lock:
             return sorted({c.topic for c in self._client_channels.values()})
-
-
-def listening_sockets(port: int) -> Iterator[socket.socket]:
-    """This process's TCP sockets listening on ``port`` (Linux ``/proc``), as duplicates.
-
-    Each is a ``dup`` of the descriptor: options set on it apply to the socket, and closing it
-    leaves the original open.
-    """
-    fd_dir = Path('/proc/self/fd')
-    if not fd_dir.is_dir():
-        return
-    for entry in fd_dir.iterdir():
-        try:
-            if not os.readlink(entry).startswith('socket:'):
-                continue
-            dup = socket.socket(fileno=os.dup(int(entry.name)))
-        except OSError:  # closed meanwhile, or not a socket we may use
-            continue
-        try:
-            listening = (dup.type == socket.SOCK_STREAM
-                         and dup.getsockopt(socket.SOL_SOCKET, socket.SO_ACCEPTCONN)
-                         and dup.family in (socket.AF_INET, socket.AF_INET6)
-                         and dup.getsockname()[1] == port)
-        except OSError:
-            listening = False
-        if listening:
-            yield dup
-        dup.close()
-
-
-def set_listener_nodelay(port: int) -> bool:
-    """Turn Nagle's algorithm off on the sockets listening on ``port``; True if one was found.
-
-    foxglove-sdk 0.30 leaves it on for its connections: a small message sent while the
-    previous one is unacknowledged then waits for the client's delayed ACK (~40 ms; measured
-    here: p99 27 ms, max 47 ms for 50 Hz small messages, against 2 ms with it off). Linux
-    copies ``TCP_NODELAY`` from a listening socket to the connections it accepts.
-    """
-    found = False
-    for listener in listening_sockets(port):
-        listener.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        found = True
-    return found
 
 
 def _start_error(options: ServerOptions, sdk_text: str) -> str:

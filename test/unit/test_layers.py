@@ -18,7 +18,7 @@ LAYER_OF = {
                      'match_field', 'localization', 'sim_time'],
                     CORE),
     **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live',
-                     'live_assets', 'live_logs', 'shutdown'], ROS),
+                     'live_assets', 'live_logs', 'live_nodelay', 'shutdown'], ROS),
     'nodes': NODES,
     **dict.fromkeys(['bag', 'lab', 'testing', 'processes', 'domains', 'entry'], TOOLS),
 }

@@ -23,9 +23,9 @@ from planar_robot.live import (
     LiveServer,
     LiveServerError,
     ServerOptions,
-    listening_sockets,
     url,
 )
+from planar_robot.live_nodelay import listening_sockets
 from planar_robot.msgtypes import message_definition
 from planar_robot.testing.fixtures import wait_for
 from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
