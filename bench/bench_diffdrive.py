@@ -13,7 +13,9 @@ B. Command -> odom latency at 1000 Hz and 50 Hz: a ``wheel_left/velocity`` comma
    applied -> received (the wait for the next tick, up to one period, and the hop back).
 C. The model alone (no DDS): ``DriveModel.state_at`` and ``command`` + ``forget`` per call;
    and per command of a 1 kHz stream applied on arrival (as test_load.py sends), with the
-   few-pieces path on Python floats (the default) and with every regeneration vectorized.
+   few-pieces path on Python floats (the default), with that path calling se2's array
+   ``sinc`` and ``wrap_angle`` instead of its float ones, and with every regeneration
+   vectorized.
 
 Prints figures and ratios (goals: holds 1 kHz; p99 latency < 2 ms on loopback); asserts
 nothing. Run: ``source setup.bash && python bench/bench_diffdrive.py`` (about a minute).
@@ -36,7 +38,7 @@ from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from std_msgs.msg import Float64
 
-from planar_robot import adapters, drive_model
+from planar_robot import adapters, drive_model, drive_pieces, se2
 from planar_robot.drive_config import DriveConfig
 from planar_robot.drive_model import DriveModel
 from planar_robot.qos import COMMAND, STATE
@@ -154,12 +156,17 @@ def model_costs() -> tuple[float, float]:
     return state * 1e6, cmd * 1e6
 
 
-def stream_cost(few: int) -> float:
+def stream_cost(few: int, se2_math: bool = False) -> float:
     """Microseconds per command of a 1 kHz stream arriving 0.3 ms late (a 50 Hz tick included).
 
-    ``few``: ``drive_model.FEW_PIECES`` for the run (0: every regeneration vectorized).
+    ``few``: ``drive_model.FEW_PIECES`` for the run (0: every regeneration vectorized);
+    ``se2_math``: the float path with ``se2.sinc`` and ``se2.wrap_angle`` (same bits).
     """
-    saved, drive_model.FEW_PIECES = drive_model.FEW_PIECES, few
+    saved = drive_model.FEW_PIECES, drive_pieces._sinc, drive_pieces._wrap
+    drive_model.FEW_PIECES = few
+    if se2_math:
+        drive_pieces._sinc = lambda u: float(se2.sinc(u))
+        drive_pieces._wrap = lambda a: float(se2.wrap_angle(a))
     try:
         model = DriveModel(DriveConfig(), [0.0, 0.0, 0.0], 0)
         now = [S]
@@ -175,7 +182,7 @@ def stream_cost(few: int) -> float:
         n = 5000
         return min(timeit.repeat(command, number=n, repeat=3)) / n * 1e6
     finally:
-        drive_model.FEW_PIECES = saved
+        drive_model.FEW_PIECES, drive_pieces._sinc, drive_pieces._wrap = saved
 
 
 def main() -> None:
@@ -212,8 +219,10 @@ def main() -> None:
     state_us, command_us = model_costs()
     print('C. model alone (no DDS, hot loop)')
     print(f'   state_at {state_us:.1f} us/call; command + forget {command_us:.1f} us/call')
-    print(f'   1 kHz stream on arrival: {stream_cost(drive_model.FEW_PIECES):.1f} us/command '
-          f'(few-pieces path), {stream_cost(0):.1f} us/command (vectorized)')
+    few = drive_model.FEW_PIECES
+    print(f'   1 kHz stream on arrival: {stream_cost(few):.1f} us/command (few-pieces path), '
+          f'{stream_cost(few, se2_math=True):.1f} us/command (that path with se2.sinc and '
+          f'se2.wrap_angle), {stream_cost(0):.1f} us/command (vectorized)')
 
 
 if __name__ == '__main__':
