@@ -11,11 +11,12 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'planar_robot'
 CORE = ['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room', 'laser',
-        'drive_model', 'drift', 'params_file', 'actions', 'occupancy', 'robot_model',
-        'map_io', 'match_field', 'localization']
+        'drive_config', 'drive_model', 'drive_pieces', 'drift', 'params_file', 'actions',
+        'occupancy', 'cell_chains', 'robot_model', 'map_io', 'match_field', 'localization',
+        'yaml_file']
 ALLOWED = {'numpy', 'planar_robot', '__future__'} | set(sys.stdlib_module_names)
-FILE_FORMATS = {'room': {'yaml'}, 'params_file': {'yaml'}, 'actions': {'yaml'},
-                'map_io': {'yaml'}, 'match_field': {'yaml'}}
+FILE_FORMATS = {'yaml_file': {'yaml'}, 'params_file': {'yaml'}, 'actions': {'yaml'},
+                'map_io': {'yaml'}}
 """Modules that read a file format: the parser they need, nothing of ROS."""
 
 
