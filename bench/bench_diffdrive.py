@@ -3,8 +3,8 @@
 A. Achieved vs requested ``publish_rate`` at 50, 200 and 1000 Hz: odom messages received
    over a window, rate from their stamps, and the largest stamp gap; with the sim's CPU
    share (user + system time of its process / wall time) at each rate. The sim spins its
-   default SingleThreadedExecutor; rclpy's EventsExecutor is run too at 50 and 1000 Hz
-   (``PLANAR_ROBOT_EXECUTOR=events``) for comparison.
+   SingleThreadedExecutor (its choice); rclpy's EventsExecutor is run too at 50 and 1000 Hz
+   (``bench/executor_launch.py``) for comparison.
 B. Command -> odom latency at 1000 Hz and 50 Hz: a ``wheel_left/velocity`` command with a
    unique speed is published at a random phase of the sim's tick, and the time until the
    first odom carrying it is received here. That odom is the sample the sim publishes at the
@@ -28,6 +28,7 @@ import time
 import timeit
 from typing import Any
 
+from executor_launch import prefix
 from nav_msgs.msg import Odometry
 import numpy as np
 import psutil
@@ -38,6 +39,7 @@ from std_msgs.msg import Float64
 
 from planar_robot import adapters, drive_model
 from planar_robot.drive_model import DriveConfig, DriveModel
+from planar_robot.nodes.diffdrive_sim import EXECUTOR
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.testing.fixtures import claim_domain_id, executable
 
@@ -80,9 +82,9 @@ class Bench:
     def start(self, rate: float, executor: str) -> subprocess.Popen:
         """Start the sim at ``rate`` Hz with ``executor`` (events or single); wait for it."""
         proc = subprocess.Popen(
-            [executable('diffdrive_sim'), '--ros-args', '-p', f'publish_rate:={rate}',
-             '-p', 'cmd_timeout:=0.0', '--log-level', 'warn'],
-            env=dict(self.env, PLANAR_ROBOT_EXECUTOR=executor))
+            [*prefix(executor, EXECUTOR), executable('diffdrive_sim'), '--ros-args', '-p',
+             f'publish_rate:={rate}', '-p', 'cmd_timeout:=0.0', '--log-level', 'warn'],
+            env=self.env)
         self.odoms.clear()
         if not self.spin_until(lambda: len(self.odoms) > 10 and self.left
                                .get_subscription_count() > 0, 20.0):

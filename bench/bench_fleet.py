@@ -2,7 +2,8 @@
 
 A. N processes (N = 1, 2, 4, 8, ...): each robot is its own ``diffdrive_sim`` process in its
    own namespace (``--ros-args -r __ns:=/robotK``), at the default 50 Hz, with its default
-   executor (the SingleThreadedExecutor; ``--executor events`` for rclpy's EventsExecutor).
+   executor (the SingleThreadedExecutor; ``--executor events`` for rclpy's EventsExecutor,
+   through ``bench/executor_launch.py``).
 B. N robots in one process: N ``DiffDriveSim`` nodes (``namespace=/robotK``) in one
    executor, run by this script in a child process (``--one-process N``).
 
@@ -33,6 +34,7 @@ import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
+from executor_launch import prefix  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
@@ -42,6 +44,7 @@ from rclpy.experimental.events_executor import EventsExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from planar_robot.domains import claim_domain_id  # noqa: E402
+from planar_robot.nodes.diffdrive_sim import EXECUTOR  # noqa: E402
 from planar_robot.processes import domain_env, executable  # noqa: E402
 
 RATE = 50.0
@@ -201,12 +204,12 @@ def stop_all(procs: Sequence[subprocess.Popen]) -> None:
 def start_robots(robots: int, mode: str, env: dict[str, str],
                  executor: str) -> list[subprocess.Popen]:
     """The robots as processes: one each (mode A) or all in one (mode B)."""
-    env = dict(env, PLANAR_ROBOT_EXECUTOR=executor)
     if mode == 'B':
         return [subprocess.Popen([sys.executable, __file__, '--one-process', str(robots),
                                   '--executor', executor], env=env)]
-    return [subprocess.Popen([executable('diffdrive_sim'), '--ros-args', '-r',
-                              f'__ns:={namespace(k + 1)}', '--log-level', 'warn'], env=env)
+    return [subprocess.Popen([*prefix(executor, EXECUTOR), executable('diffdrive_sim'),
+                              '--ros-args', '-r', f'__ns:={namespace(k + 1)}', '--log-level',
+                              'warn'], env=env)
             for k in range(robots)]
 
 
@@ -247,8 +250,8 @@ def holes_line(s: Step) -> str:
             f'of {len(together)} robots')
 
 
-def one_process(robots: int) -> int:
-    """Mode B's child: ``robots`` DiffDriveSim nodes in one executor until SIGINT."""
+def one_process(robots: int, kind: str) -> int:
+    """Mode B's child: ``robots`` DiffDriveSim nodes in one executor of ``kind`` until SIGINT."""
     from rclpy.executors import SingleThreadedExecutor
 
     from planar_robot.nodes.diffdrive_sim import DiffDriveSim
@@ -258,7 +261,7 @@ def one_process(robots: int) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _: stop.append(signum))
     nodes = [DiffDriveSim(namespace=namespace(k + 1)) for k in range(robots)]
-    if os.environ.get('PLANAR_ROBOT_EXECUTOR') == 'events':
+    if kind == 'events':
         executor = EventsExecutor()
     else:
         executor = SingleThreadedExecutor()
@@ -288,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--one-process', type=int, metavar='N', help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.one_process:
-        return one_process(args.one_process)
+        return one_process(args.one_process, args.executor)
     print(f'machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} '
           '(shared: figures are preliminary)')
     print(f'robots at {RATE:g} Hz, executor {args.executor}, window {args.window:g} s; CPU in '

@@ -15,8 +15,9 @@ message forwarded and in % of one core), and with that client also publishing a 
 ``/cmd_vel`` at 20 Hz (Foxglove's Teleop panel), with the count the server published on ROS.
 Goal: p99 < 5 ms, < 5 % of a core. Asserts nothing. About 75 s. The machine is shared: the
 figures are preliminary, and the CPU other processes took during the run is printed beside
-them. The server spins the EventsExecutor unless ``PLANAR_ROBOT_EXECUTOR=single`` is set (for
-the comparison). Run: ``source setup.bash && python bench/bench_foxglove.py [--seconds 20]``.
+them. The server spins the EventsExecutor (its choice); ``--executor single`` runs it on the
+SingleThreadedExecutor (``bench/executor_launch.py``) for the comparison. Run: ``source
+setup.bash && python bench/bench_foxglove.py [--seconds 20] [--executor single]``.
 DDS stays on loopback, on a private domain id.
 """
 
@@ -37,6 +38,7 @@ import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
+from executor_launch import KINDS, prefix  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
@@ -159,6 +161,8 @@ def main() -> None:
     """Start the server and the load, measure, print."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=20.0, help='each measurement (s)')
+    parser.add_argument('--executor', choices=KINDS, default=EXECUTOR,
+                        help=f"the server's executor (default {EXECUTOR}, its choice)")
     parser.add_argument('--publish', type=float, metavar='S', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.publish is not None:
@@ -167,7 +171,8 @@ def main() -> None:
     logs = Path(tempfile.mkdtemp(prefix='bench_foxglove_'))
     with claim_domain_id() as did:
         env = domain_env(did)
-        server = Process('foxglove_server', server_args(0), env, logs)
+        server = Process('foxglove_server', server_args(0), env, logs,
+                         prefix=prefix(args.executor, EXECUTOR))
         load: subprocess.Popen[str] | None = None
         try:
             deadline = time.monotonic() + 20
@@ -202,7 +207,7 @@ def main() -> None:
                 load.send_signal(signal.SIGINT)
                 load.wait(timeout=15)
             server.stop()
-    report(got, idle, no_client, with_client, args.seconds)
+    report(got, idle, no_client, with_client, args.seconds, args.executor)
     report_publishing(publishing, sent, published)
 
 
@@ -263,11 +268,11 @@ def report_publishing(figures: tuple[float, float, float], sent: int,
 
 
 def report(got: list, idle: tuple[float, float, float], no_client: tuple[float, float, float],
-           with_client: tuple[float, float, float], seconds: float) -> None:
+           with_client: tuple[float, float, float], seconds: float, executor: str) -> None:
     """Print the latency table and the CPU figures."""
     print(f'foxglove_server, lab load: {", ".join(f"{t} {r:.0f} Hz" for t, r in RATES.items())}'
           f', {FRAMES_STATIC} once; one client, {seconds:.0f} s per measurement')
-    print(f'server executor: {executor_kind(EXECUTOR)} (PLANAR_ROBOT_EXECUTOR=single|events)')
+    print(f'server executor: {executor_kind(executor)} (--executor single|events)')
     print(f'\n{"latency publish -> client":<27} {"msgs":>6} {"expected":>8}   '
           f'{"p50":>7} {"p99":>7} {"max":>7}')
     every: list[float] = []

@@ -2,8 +2,8 @@
 
 A. diffdrive_sim fed 1 kHz ``wheel_cmd``, 1 kHz ``wheel_left/right`` Float64 pairs, and
    both at once (3000 msg/s, beyond the goal of test_load.py), for each executor of the
-   sim's spin loop (the SingleThreadedExecutor, the default; rclpy's EventsExecutor with
-   ``PLANAR_ROBOT_EXECUTOR=events``): odom rate, ticks missed, largest stamp gap, sim CPU
+   sim's spin loop (the SingleThreadedExecutor, its choice; rclpy's EventsExecutor through
+   ``bench/executor_launch.py``): odom rate, ticks missed, largest stamp gap, sim CPU
    share, the publisher's largest lateness. ``--busy 1`` adds a busy-loop process taking
    one CPU (contention, as another test run or a build would).
 B. bag_record fed 10k msg/s (Float64 5000 + 3000/s, Odometry 2000/s) for 10 s by publishers
@@ -57,11 +57,13 @@ from rclpy.serialization import deserialize_message  # noqa: E402
 from planar_robot import adapters  # noqa: E402
 from planar_robot.bag.reader import BagReader  # noqa: E402
 from planar_robot.domains import claim_domain_id  # noqa: E402
+from planar_robot.nodes.diffdrive_sim import EXECUTOR  # noqa: E402
 from planar_robot.processes import domain_env, executable  # noqa: E402
 from planar_robot.qos import STATE  # noqa: E402
 
 PUBLISHER = Path(__file__).resolve().parents[1] / 'test' / 'reliability' / 'load_publisher.py'
 sys.path.insert(0, str(PUBLISHER.parent))
+from executor_launch import prefix  # noqa: E402
 from load_publisher import speeds, step_lags  # noqa: E402
 
 S = 1_000_000_000
@@ -99,8 +101,8 @@ def sim_run(executor: str, kinds: str) -> None:
         node.create_subscription(
             Odometry, 'odom', lambda m: stamps.append(adapters.stamp_to_ns(m.header.stamp)),
             STATE)
-        sim = subprocess.Popen([executable('diffdrive_sim'), '--ros-args', '--log-level',
-                                'warn'], env={**env, 'PLANAR_ROBOT_EXECUTOR': executor})
+        sim = subprocess.Popen([*prefix(executor, EXECUTOR), executable('diffdrive_sim'),
+                                '--ros-args', '--log-level', 'warn'], env=env)
         try:
             cpu, ev = _drive_sim(spinner, sim, lambda: len(stamps), env,
                                  ['--duration', str(SIM_SECONDS), '--kinds', kinds])
@@ -153,9 +155,9 @@ def stall_run(executor: str, seconds: float) -> dict[str, float]:
             Odometry, 'odom', lambda m: odoms.append((adapters.stamp_to_ns(m.header.stamp),
                                                       m.twist.twist.linear.x,
                                                       m.twist.twist.angular.z)), STATE)
-        sim = subprocess.Popen([executable('diffdrive_sim'), '--ros-args', '-p',
-                                f'wheel_separation:={separation}', '--log-level', 'error'],
-                               env={**env, 'PLANAR_ROBOT_EXECUTOR': executor})
+        sim = subprocess.Popen([*prefix(executor, EXECUTOR), executable('diffdrive_sim'),
+                                '--ros-args', '-p', f'wheel_separation:={separation}',
+                                '--log-level', 'error'], env=env)
         try:
             cpu, ev = _drive_sim(spinner, sim, lambda: len(odoms), env,
                                  ['--duration', str(seconds), '--kinds', 'wheel_cmd',

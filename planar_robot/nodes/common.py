@@ -6,7 +6,6 @@ from collections.abc import Callable, Iterable, Sequence
 import contextlib
 import importlib.util
 import math
-import os
 from pathlib import Path
 import sys
 import time
@@ -172,25 +171,15 @@ def stop_requested() -> bool:
     return STOP.requested
 
 
-EXECUTOR_VARIABLE = 'PLANAR_ROBOT_EXECUTOR'
-"""Environment variable naming the executor a node spins: ``events`` or ``single``."""
+def executor_kind(kind: str, warn: Callable[[str], Any] | None = None) -> str:
+    """The executor a node that chose ``kind`` (``'events'`` or ``'single'``) spins.
 
-
-def executor_kind(default: str, warn: Callable[[str], Any] | None = None) -> str:
-    """``'events'`` (rclpy's EventsExecutor) or ``'single'`` (SingleThreadedExecutor).
-
-    ``PLANAR_ROBOT_EXECUTOR`` when it is one of them, else ``default``; ``'single'`` where this
-    rclpy has no ``rclpy.experimental.events_executor`` (it came with Jazzy's later releases).
-    ``warn`` (e.g. a node logger's ``warning``) is told when the variable's value is not one of
-    them, or asks for an EventsExecutor this rclpy does not have.
+    ``'events'`` is rclpy's EventsExecutor, ``'single'`` the SingleThreadedExecutor; ``'single'``
+    where this rclpy has no ``rclpy.experimental.events_executor`` (it came with Jazzy's later
+    releases), and ``warn`` (e.g. a node logger's ``warning``) is told so.
     """
-    asked = os.environ.get(EXECUTOR_VARIABLE)
-    kind = default if asked is None else asked
     if kind not in ('events', 'single'):
-        if warn is not None:
-            warn(f'{EXECUTOR_VARIABLE}={asked!r} is neither events nor single; spinning the '
-                 f'default ({default})')
-        kind = default
+        raise ValueError(f'executor {kind!r} is neither events nor single')
     if kind == 'events' and importlib.util.find_spec('rclpy.experimental.events_executor') \
             is None:
         if warn is not None:
@@ -231,14 +220,14 @@ def spin(node: Node, *, executor: Executor | None = None,
     return 0
 
 
-def spin_on(node: Node, default: str, done: Callable[[], int | None] | None = None) -> int:
-    """``spin`` with the executor ``executor_kind(default)`` names; a warning if it falls back.
+def spin_on(node: Node, kind: str, done: Callable[[], int | None] | None = None) -> int:
+    """``spin`` on the executor ``executor_kind(kind)`` names; a warning if it falls back.
 
-    ``default``: ``'events'`` or ``'single'``, the node's choice unless ``PLANAR_ROBOT_EXECUTOR``
-    says otherwise. (``spin_once`` in a loop, as ``spin`` does: this rclpy's
-    ``EventsExecutor.spin()`` never runs the timers.)
+    ``kind``: ``'events'`` or ``'single'``, the node's choice (its module's ``EXECUTOR``).
+    (``spin_once`` in a loop, as ``spin`` does: this rclpy's ``EventsExecutor.spin()`` never
+    runs the timers.)
     """
-    kind = executor_kind(default, warn=node.get_logger().warning)
+    kind = executor_kind(kind, warn=node.get_logger().warning)
     return spin(node, executor=make_executor(kind, node), done=done)
 
 

@@ -113,6 +113,9 @@ from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.subscriptions import draining_subscription
 
+EXECUTOR = 'single'
+"""The SingleThreadedExecutor takes a due odom tick before queued commands in each wait; the
+EventsExecutor, in arrival order, lets a backlog stall odom (docs/reliability.md, 1 kHz stall)."""
 MAX_RATE = 10_000.0
 HOLD_RETRY = 0.005
 """s of wall time between two looks while odometry waits for a command (lockstep)."""
@@ -522,16 +525,8 @@ class DiffDriveSim(Node):
 
 
 def spin(node: Node) -> int:
-    """Spin ``node`` (``common.spin``) with a ``SingleThreadedExecutor``; the status.
-
-    ``PLANAR_ROBOT_EXECUTOR=events`` picks rclpy's EventsExecutor instead (if this rclpy has
-    it): about 25 % of a core at 1 kHz ``wheel_cmd`` against 65-80 %, but it runs callbacks
-    in arrival order, so on a busy machine a backlog of commands delays the odom timer by the
-    whole backlog (odom stamp gaps of 0.34-2.5 s with other processes loading both cores,
-    against 54-142 ms for the SingleThreadedExecutor, which takes a due timer before the
-    subscriptions in each wait; docs/reliability.md, bench/bench_load.py section D).
-    """
-    return common.spin_on(node, 'single')
+    """Spin ``node`` (``common.spin_on``) on ``EXECUTOR``; the status."""
+    return common.spin_on(node, EXECUTOR)
 
 
 def main(args: Sequence[str] | None = None) -> int:

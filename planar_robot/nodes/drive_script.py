@@ -32,9 +32,9 @@ the driver is ready).
 due every ``TICK`` s of wall time, so it gets ready on a paused clock too (t0 = the paused
 time + ``start_delay``: the same at any pace).
 
-It spins rclpy's EventsExecutor (``EXECUTOR``; ``PLANAR_ROBOT_EXECUTOR=single`` or an rclpy
-without it: the SingleThreadedExecutor): its only timer is on the steady clock, and the
-200 Hz tick costs it 3 % of a core instead of 14 % (waiting for subscribers, measured).
+It spins rclpy's EventsExecutor (``EXECUTOR``; an rclpy without it: the SingleThreadedExecutor):
+its only timer is on the steady clock, and the 200 Hz tick costs it 3 % of a core instead of
+14 % (waiting for subscribers, measured).
 
 Joint speeds are rim speeds over ``wheel_radius``, which must equal the simulator's: pass
 both nodes the same ``config/robot.yaml`` (its ``/**`` section sets ``wheel_radius`` for every
@@ -75,7 +75,7 @@ DEFAULT_ACTIONS = 'config/lab_actions.yaml'
 TICK = 0.005
 """Seconds between checks of what is due to be sent."""
 EXECUTOR = 'events'
-"""The executor the node spins unless ``PLANAR_ROBOT_EXECUTOR`` says otherwise (docstring)."""
+"""The EventsExecutor: the steady-clock tick costs a fifth of the other's CPU (docstring)."""
 EXIT_NO_SUBSCRIBER = 1
 ANY_TARGET = '*'
 """``target_node`` for "any subscribers": only ``min_subscribers`` counts."""

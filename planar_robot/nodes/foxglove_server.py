@@ -25,9 +25,8 @@ The node spins rclpy's EventsExecutor (``rclpy.experimental``): under the lab's 
 half the CPU of the SingleThreadedExecutor, whose every wait rebuilds its wait set in Python
 (bench/bench_foxglove.py: 3.7 % of a core with a client against 7.8 %). A message's log time
 is then the callback's ``time.time_ns()`` (that executor calls each callback as its message
-arrives and cannot pass the MessageInfo), not DDS's reception time. ``PLANAR_ROBOT_EXECUTOR=
-single`` (or an rclpy without the EventsExecutor) spins the SingleThreadedExecutor and logs
-the reception time.
+arrives and cannot pass the MessageInfo), not DDS's reception time. On an rclpy without the
+EventsExecutor it spins the SingleThreadedExecutor and logs the reception time.
 """
 
 from __future__ import annotations
@@ -77,7 +76,7 @@ NODE_NAME = 'foxglove_server'
 DEPTH = 100
 """Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
 EXECUTOR = 'events'
-"""The executor the node spins unless ``PLANAR_ROBOT_EXECUTOR`` says otherwise (docstring)."""
+"""The EventsExecutor: half the SingleThreadedExecutor's CPU under the lab's load (docstring)."""
 CLIENT_TOPICS = ['cmd_vel', 'initialpose', 'goal_pose', 'clicked_point']
 """What Foxglove's panels publish on: Teleop (``cmd_vel``), the 3D panel's pose tools."""
 READY = 'open {url} in Foxglove'

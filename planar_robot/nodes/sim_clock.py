@@ -55,7 +55,7 @@ from planar_robot.sim_time import (
 REPUBLISH = 0.05
 """Seconds of wall time between two messages of a paused or held clock."""
 EXECUTOR = 'events'
-"""The executor the node spins unless ``PLANAR_ROBOT_EXECUTOR`` says otherwise (docstring)."""
+"""The EventsExecutor: steady-clock timers at a fraction of the other's CPU (docstring)."""
 END_LINGER = 0.5
 """Seconds of wall time the end time is republished before the node exits (a best-effort
 reader that missed one message still gets it)."""

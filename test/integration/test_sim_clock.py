@@ -13,7 +13,6 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 
 from planar_robot import adapters
-from planar_robot.nodes.common import EXECUTOR_VARIABLE
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.testing.fixtures import collect, wait_for
 from planar_robot.testing.reference import lab_pose_at
@@ -55,18 +54,16 @@ def test_clock_runs_on_its_step_grid_to_its_end_and_exits_0(spawn: Any, node: An
     assert 'reached the end, 7 s' in proc.output
 
 
-@pytest.mark.parametrize('executor', ['events', 'single'])  # its default, and the other
-def test_paused_clock_holds_its_time_until_resumed(spawn: Any, node: Any, spin: Any,
-                                                   executor: str) -> None:
+def test_paused_clock_holds_its_time_until_resumed(spawn: Any, node: Any, spin: Any) -> None:
     clocks = collect(node, Clock, '/clock', COMMAND)  # reliable, deep: every time
     proc = spawn('sim_clock', '--ros-args', '-p', 'paused:=true', '-p', 'start:=2.5',
-                 '-p', 'real_time_factor:=10.0', env={EXECUTOR_VARIABLE: executor})
+                 '-p', 'real_time_factor:=10.0')
     wait_for(lambda: len(clocks) >= 5, STARTUP, spin=spin)  # republished while paused
     assert set(clock_ns(clocks).tolist()) == {2_500_000_000}
     assert 'running at 2.500000000 s' in set_paused(node, spin, False)
     wait_for(lambda: clock_ns(clocks)[-1] > 3 * S, STARTUP, spin=spin)
     assert np.all(np.diff(clock_ns(clocks)) >= 0)
-    assert 'EventsExecutor' not in proc.output and 'neither events' not in proc.output
+    assert 'EventsExecutor' not in proc.output  # spun on its own choice, no fallback
 
 
 def test_keep_up_gate_holds_the_clock_at_the_newest_stamp_plus_lead(
