@@ -59,19 +59,16 @@ The motion model is ``planar_robot.drive_model`` (exact ICC arcs between command
 zero-order hold, ``cmd_timeout``, optional speed and acceleration limits). Geometry, frame
 ids, joint names and the cmd_vel type are read-only; the other parameters can be changed at
 run time (validated; a change applies from that moment on). A bad value at start exits with
-status 2 and a message naming the parameter.
+status 2 and a message naming the parameter. The parameter table and its validation are
+``nodes.diffdrive_params``; the messages of a sample, ``nodes.diffdrive_outputs``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-import dataclasses
-import math
 from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockChange, ClockType, JumpThreshold, TimeJump
 from rclpy.duration import Duration
@@ -84,120 +81,30 @@ from std_srvs.srv import Empty
 
 from planar_robot import adapters
 from planar_robot._typing import SECOND_NS
-from planar_robot.drive_model import (
-    Command,
-    CommandError,
-    DriveConfig,
-    DriveConfigError,
-    DriveModel,
-    DriveState,
-)
+from planar_robot.drive_model import Command, CommandError, DriveModel, DriveState
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
 from planar_robot.nodes import common
-from planar_robot.nodes.common import (
-    NO_PUBLISHER_EVENTS,
-    NO_SUBSCRIPTION_EVENTS,
-    ConfigError,
-    Param,
-    ThrottledWarnings,
-    declare_all,
-    declare_frame_prefix,
-    require,
-    run,
+from planar_robot.nodes.common import NO_SUBSCRIPTION_EVENTS, ConfigError, ThrottledWarnings, run
+from planar_robot.nodes.diffdrive_outputs import DriveOutputs
+from planar_robot.nodes.diffdrive_params import (
+    CMD_VEL_TYPES,
+    PARAMETERS,
+    Settings,
+    declare_parameters,
 )
 from planar_robot.nodes.episodes import EpisodeWarnings
 from planar_robot.nodes.foreign_types import ForeignTypeWatch
 from planar_robot.nodes.odometry_errors import declare_odometry_errors
-from planar_robot.nodes.robot_model import RobotModelPublisher
-from planar_robot.nodes.tf import FrameBroadcaster
-from planar_robot.qos import COMMAND, STATE
+from planar_robot.qos import COMMAND
 from planar_robot.subscriptions import draining_subscription
 
 EXECUTOR = 'single'
 """The SingleThreadedExecutor takes a due odom tick before queued commands in each wait; the
 EventsExecutor, in arrival order, lets a backlog stall odom (docs/reliability.md, 1 kHz stall)."""
-MAX_RATE = 10_000.0
 HOLD_RETRY = 0.005
 """s of wall time between two looks while odometry waits for a command (lockstep)."""
 MAX_CATCH_UP = 10_000
 """Most grid samples one tick publishes after a simulated clock jumped ahead."""
-DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
-DEFAULT_TWIST_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
-PARAMETERS = (
-    Param('wheel_separation', 0.5, 'distance between the wheels (m), > 0', read_only=True,
-          min_value=0.0),
-    Param('wheel_radius', 0.05, 'wheel radius (m), > 0: converts wheel_cmd rad/s to m/s',
-          read_only=True, min_value=0.0),
-    Param('publish_rate', 50.0, 'odom, /tf and joint_states per second (Hz)', min_value=0.0,
-          max_value=MAX_RATE),
-    Param('initial_pose', [0.0, 0.0, 0.0],
-          'start and reset pose [x m, y m, theta rad] in odom_frame'),
-    Param('cmd_timeout', 0.5, 'stop the wheels this long after the latest command (s); '
-          '0 disables', min_value=0.0, max_value=3600.0),
-    Param('max_wheel_speed', 0.0, 'largest wheel rim speed (m/s), 0 = no limit; faster '
-          'commands are scaled down', min_value=0.0),
-    Param('max_wheel_acceleration', 0.0,
-          'largest wheel rim acceleration (m/s^2), 0 = no limit; needs max_wheel_speed',
-          min_value=0.0),
-    Param('acceleration_step', 0.001, 'step of the acceleration-limited staircase (s)',
-          min_value=0.0, max_value=1.0),
-    Param('look_ahead', 1.0, 'how far ahead a wheel_cmd/cmd_vel may be stamped (s)',
-          min_value=0.0, max_value=60.0),
-    Param('look_back', 0.0, 're-integration window (s): a wheel_cmd/cmd_vel stamped up to this '
-          'late is integrated from its stamp, rewriting published odometry; 0: a late one '
-          'takes effect on arrival (causal)', min_value=0.0, max_value=10.0),
-    Param('command_lockstep', False, 'on a simulated clock: while stamped commands have a '
-          'publisher, odometry never passes the newest one received (the sim waits for its '
-          'driver, which must stream ahead or exit)'),
-    Param('pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
-          'odom pose variances (x y z roll pitch yaw)'),
-    Param('twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
-          'odom twist variances (vx vy vz wx wy wz)'),
-)
-"""The run-time settings (validated together by ``_Settings``; all but geometry changeable)."""
-FIXED = (
-    Param('odom_frame', 'odom', 'odometry (global) frame id', read_only=True),
-    Param('base_frame', 'base_link', 'robot frame id', read_only=True),
-    Param('left_wheel_joint', 'left_wheel_joint', 'left wheel joint name', read_only=True),
-    Param('right_wheel_joint', 'right_wheel_joint', 'right wheel joint name', read_only=True),
-    Param('cmd_vel_stamped', True, 'cmd_vel is TwistStamped (true) or plain Twist (false)',
-          read_only=True),
-)
-"""Frame ids, joint names and the cmd_vel type: read-only."""
-CMD_VEL_TYPES = {True: 'geometry_msgs/msg/TwistStamped', False: 'geometry_msgs/msg/Twist'}
-"""The type ``cmd_vel`` is taken as, by ``cmd_vel_stamped``."""
-MODEL_PARAMETERS = tuple(f.name for f in dataclasses.fields(DriveConfig))
-"""Parameters that are fields of ``DriveConfig`` under the same names."""
-_EXACT = np.zeros(6)
-"""Covariance diagonal of ground truth."""
-
-
-class _Settings:
-    """The validated run-time settings read from a mapping of parameter values."""
-
-    def __init__(self, values: dict[str, Any]) -> None:
-        try:
-            self.config = DriveConfig(**{name: float(values[name]) for name in MODEL_PARAMETERS})
-        except DriveConfigError as exc:
-            raise ConfigError(f'parameter {exc.field!r}: {exc.detail}') from None
-        self.rate = float(values['publish_rate'])
-        self.lockstep = bool(values['command_lockstep'])
-        require(math.isfinite(self.rate) and 0.0 < self.rate <= MAX_RATE, 'publish_rate',
-                f'must be in (0, {MAX_RATE:g}] Hz, got {self.rate}')
-        self.initial_pose = _finite_array(values, 'initial_pose', 3, '[x m, y m, theta rad]')
-        self.pose_variance = _finite_array(values, 'pose_covariance_diagonal', 6,
-                                           'six variances (x y z roll pitch yaw)', nonneg=True)
-        self.twist_variance = _finite_array(values, 'twist_covariance_diagonal', 6,
-                                            'six variances (vx vy vz wx wy wz)', nonneg=True)
-
-
-def _finite_array(values: dict[str, Any], name: str, size: int, what: str,
-                  nonneg: bool = False) -> np.ndarray:
-    a = np.asarray(list(values[name]), dtype=np.float64)
-    require(a.shape == (size,) and bool(np.all(np.isfinite(a))), name,
-            f'expected {what}: {size} finite numbers, got {list(values[name])}')
-    require(not nonneg or bool(np.all(a >= 0.0)), name, f'must be >= 0, got {a.tolist()}')
-    return a
 
 
 class DiffDriveSim(Node):
@@ -206,8 +113,9 @@ class DiffDriveSim(Node):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to ``Node`` (``namespace``, ``context``, ``parameter_overrides``...)."""
         super().__init__('diffdrive_sim', **kwargs)
-        values, stamped = self._declare_parameters()
-        self._settings = _Settings(values)
+        values, fixed = declare_parameters(self)
+        self.odom_frame, self.base_frame, self.joints, stamped = fixed
+        self._settings = Settings(values)
         self._model = DriveModel(self._settings.config, self._settings.initial_pose,
                                  self._now_ns())
         self.world_frame, self._belief = declare_odometry_errors(
@@ -223,23 +131,16 @@ class DiffDriveSim(Node):
         """Stamp of the newest stamped command accepted (``command_lockstep``)."""
         # As tf2_ros' Buffer does: a clock jumping back (or changing source) is reported by the
         # clock itself (a /clock reset, a looping bag); the base goes on from its last state.
+        # rcl reports jumps of ROS time only: publish_state's now < last check is the one that
+        # sees a system clock stepping back, and this callback acts before any new-time command.
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
                           on_clock_change=True), post_callback=self._on_time_jump)
 
         # the hot path's endpoints without rclpy's default QoS event handlers (16 waitables in
         # every executor wait at 1 kHz commands; common.NO_PUBLISHER_EVENTS says why)
-        quiet_pub = {'event_callbacks': NO_PUBLISHER_EVENTS}
         commands = {'event_callbacks': NO_SUBSCRIPTION_EVENTS, 'limit': COMMAND.depth}
-        self._odom_pub = self.create_publisher(Odometry, 'odom', STATE, **quiet_pub)
-        self._tf = FrameBroadcaster(self)
-        self._robot = RobotModelPublisher(  # robot_description, and the wheel links on /tf
-            self, frame_prefix=self.get_parameter('frame_prefix').value,
-            base_frame=self.get_parameter('base_frame').value, joints=tuple(self.joints),
-            wheel_separation=self._settings.config.wheel_separation,
-            wheel_radius=self._settings.config.wheel_radius)
-        self._joints_pub = self.create_publisher(JointState, 'joint_states', STATE, **quiet_pub)
-        self._truth_pub = self.create_publisher(Odometry, 'ground_truth', STATE, **quiet_pub)
+        self._outputs = DriveOutputs(self, fixed, self.world_frame, self._settings)
         # commands drained: a queued backlog costs its callbacks, not an executor cycle each
         draining_subscription(self, Float64, 'wheel_left/velocity',
                               lambda m: self.on_wheel('left', m), COMMAND, **commands)
@@ -269,22 +170,6 @@ class DiffDriveSim(Node):
             f'cmd_timeout {cfg.cmd_timeout:g} s, look_ahead {cfg.look_ahead:g} s, late commands '
             + ('on arrival' if cfg.look_back == 0.0 else
                f're-integrated up to look_back {cfg.look_back:g} s'))
-
-    def _declare_parameters(self) -> tuple[dict[str, Any], bool]:
-        """Declare ``PARAMETERS`` and ``FIXED``; the settings' values and ``cmd_vel_stamped``."""
-        values = declare_all(self, PARAMETERS)
-        fixed = declare_all(self, FIXED)
-        prefix = declare_frame_prefix(self)
-        self.odom_frame = prefix + fixed['odom_frame']
-        self.base_frame = prefix + fixed['base_frame']
-        self.joints = [fixed['left_wheel_joint'], fixed['right_wheel_joint']]
-        require(bool(fixed['odom_frame']) and bool(fixed['base_frame'])
-                and self.odom_frame != self.base_frame, 'base_frame',
-                f'odom_frame and base_frame must be distinct non-empty ids, got '
-                f'{self.odom_frame!r}, {self.base_frame!r}')
-        require(self.joints[0] != self.joints[1], 'right_wheel_joint',
-                f'must differ from left_wheel_joint ({self.joints[0]!r})')
-        return values, bool(fixed['cmd_vel_stamped'])
 
     # -- commands ------------------------------------------------------------------------
 
@@ -454,30 +339,13 @@ class DiffDriveSim(Node):
             self.publish(self._model.state_at(now))
 
     def publish(self, state: DriveState) -> None:
-        """Publish one state on odom, /tf, joint_states and ground_truth, all with its stamp.
-
-        ``odom`` and ``/tf`` carry the odometry's estimate, ``ground_truth`` the true pose (when
-        it has a subscriber).
-        """
+        """Publish one state (``DriveOutputs``): the odometry's estimate and the truth."""
         self._last = state
-        s = self._settings
         if self._belief is None:
-            pose, v, w = state.pose, state.v, state.w
+            estimate = (state.pose, state.v, state.w)
         else:
-            pose, v, w = self._belief.sample(state.stamp_ns, state.wheel_speeds)
-        self._odom_pub.publish(adapters.odometry(
-            pose, v, w, self.odom_frame, self.base_frame, state.stamp_ns,
-            s.pose_variance, s.twist_variance))
-        self._tf.send([adapters.pose_to_transform(pose, self.odom_frame, self.base_frame,
-                                                  state.stamp_ns),
-                       *self._robot.wheel_links(state.wheel_angles, state.stamp_ns)])
-        if self._truth_pub.get_subscription_count():  # a message costs ~1/4 of a sample
-            self._truth_pub.publish(adapters.odometry(
-                state.pose, state.v, state.w, self.world_frame, self.base_frame, state.stamp_ns,
-                _EXACT, _EXACT))
-        self._joints_pub.publish(adapters.joint_state(
-            self.joints, state.wheel_angles, state.wheel_speeds / s.config.wheel_radius,
-            state.stamp_ns))
+            estimate = self._belief.sample(state.stamp_ns, state.wheel_speeds)
+        self._outputs.publish(state, estimate, self._settings)
 
     def on_reset(self, request: Empty.Request, response: Empty.Response) -> Empty.Response:
         """Back to ``initial_pose`` with the wheels at rest; pending commands dropped."""
@@ -493,10 +361,10 @@ class DiffDriveSim(Node):
 
     # -- parameters ----------------------------------------------------------------------
 
-    def _candidate(self, params: list[Parameter]) -> _Settings:
+    def _candidate(self, params: list[Parameter]) -> Settings:
         values = {p.name: self.get_parameter(p.name).value for p in PARAMETERS}
         values.update({p.name: p.value for p in params if p.name in values})
-        return _Settings(values)
+        return Settings(values)
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         try:

@@ -74,7 +74,7 @@ def test_the_teleop_panel_drives_the_sim_within_its_command_timeout() -> None:
 
     A held button must not be stopped by the sim's cmd_timeout between two messages.
     """
-    from planar_robot.nodes.diffdrive_sim import PARAMETERS
+    from planar_robot.nodes.diffdrive_params import PARAMETERS
     from planar_robot.nodes.foxglove_server import CLIENT_TOPICS
 
     teleop = next(v for k, v in LAYOUT['configById'].items() if k.startswith('Teleop!'))
