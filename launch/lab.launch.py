@@ -47,11 +47,11 @@ import tempfile
 import time
 from typing import Any
 
+from planar_robot import PACKAGE
 from planar_robot.actions import load_actions, write_actions
 from planar_robot.lab.fleet import fleet, node_parameters
 from planar_robot.lab.scenario import Scenario, available
 
-PACKAGE = 'planar_robot'
 RECORDER = 'bag_record'
 START_LEAD_S = 3.0
 START_PER_PROCESS_S = 1.0

@@ -14,6 +14,8 @@ import importlib
 import os
 import sys
 
+from planar_robot import PACKAGE
+
 __all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'GENERATOR', 'MISSING_HINT', 'run_main']
 
 BLAS_THREADS = {'OPENBLAS_NUM_THREADS': '1'}
@@ -93,7 +95,7 @@ def _requirements_file() -> str:
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        return f'{get_package_share_directory("planar_robot")}/requirements-workspace.txt'
+        return f'{get_package_share_directory(PACKAGE)}/requirements-workspace.txt'
     except (ImportError, LookupError):
         return 'requirements-workspace.txt'
 

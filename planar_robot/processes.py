@@ -22,9 +22,9 @@ import threading
 import time
 from typing import IO, Any
 
+from planar_robot import PACKAGE
 from planar_robot.shutdown import STACKS_SIGNAL
 
-PACKAGE = 'planar_robot'
 STOP_TIMEOUT = 10.0
 """Seconds a process gets to exit after SIGINT before it is killed."""
 STACKS_WAIT = 1.0

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from planar_robot import kinematics, se2
+from planar_robot import PACKAGE, kinematics, se2
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.actions import load_actions
 from planar_robot.bag.errors import BagError, UnknownTypeError
@@ -254,7 +254,7 @@ def installed_room() -> Path | None:
     except ImportError:
         return None
     try:
-        path = Path(get_package_share_directory('planar_robot')) / INSTALLED_ROOM
+        path = Path(get_package_share_directory(PACKAGE)) / INSTALLED_ROOM
     except PackageNotFoundError:
         return None
     return path if path.is_file() else None

@@ -31,13 +31,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-from planar_robot import params_file
+from planar_robot import PACKAGE, params_file
 from planar_robot.lab.errors import ScenarioError
 
-__all__ = ['PACKAGE', 'ROBOT_FILE', 'SECTION', 'Scenario', 'available', 'default_config_dir',
+__all__ = ['ROBOT_FILE', 'SECTION', 'Scenario', 'available', 'default_config_dir',
            'share_dir']
 
-PACKAGE = 'planar_robot'
 SECTION = 'lab_scenario'
 ROBOT_FILE = 'robot.yaml'
 DEFAULT_ORDER = 100

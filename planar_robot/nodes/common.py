@@ -23,6 +23,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from planar_robot import PACKAGE
 from planar_robot.shutdown import STOP
 
 EXIT_CONFIG = 2
@@ -43,8 +44,6 @@ incompatible endpoint on both sides, and DDS matches nothing either way."""
 class ConfigError(ValueError):
     """A configuration a node refuses to start with; the message names the parameter."""
 
-
-PACKAGE = 'planar_robot'
 
 
 def installed_file(relative: str) -> str:

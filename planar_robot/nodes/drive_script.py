@@ -57,11 +57,10 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from planar_robot import adapters, graph
+from planar_robot import PACKAGE, adapters, graph
 from planar_robot.actions import load_actions
 from planar_robot.drive_model import SECOND_NS, command_schedule
 from planar_robot.nodes.common import (
-    PACKAGE,
     ConfigError,
     declare,
     installed_file,

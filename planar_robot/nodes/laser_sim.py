@@ -49,7 +49,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
 
-from planar_robot import adapters
+from planar_robot import PACKAGE, adapters
 from planar_robot._typing import SECOND_NS
 from planar_robot.frames import ExtrapolationError, FrameError, FrameGraph
 from planar_robot.laser import (
@@ -63,7 +63,6 @@ from planar_robot.laser import (
     scan_rng,
 )
 from planar_robot.nodes.common import (
-    PACKAGE,
     ConfigError,
     ThrottledWarnings,
     declare,

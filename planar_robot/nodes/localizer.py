@@ -33,12 +33,11 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
-from planar_robot import adapters
+from planar_robot import PACKAGE, adapters
 from planar_robot._typing import Array
 from planar_robot.localization import MatchConfig, match, pose_covariance, search
 from planar_robot.match_field import field_from_file
 from planar_robot.nodes.common import (
-    PACKAGE,
     ConfigError,
     ThrottledWarnings,
     declare,

@@ -20,9 +20,8 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
-from planar_robot import adapters
+from planar_robot import PACKAGE, adapters
 from planar_robot.nodes.common import (
-    PACKAGE,
     ConfigError,
     declare,
     declare_frame_prefix,
