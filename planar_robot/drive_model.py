@@ -50,7 +50,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.drive_config import DriveConfig, DriveModelError
-from planar_robot.drive_config import DriveConfigError as DriveConfigError  # for diffdrive_sim
 from planar_robot.drive_pieces import (
     AT_REST,
     Event,
