@@ -66,12 +66,17 @@ class FrameLoopError(FrameError):
 
 
 class ExtrapolationError(FrameError):
-    """A stamp outside a dynamic link's samples by more than the tolerance."""
+    """A stamp outside a dynamic link's samples by more than the tolerance.
 
-    def __init__(self, message: str, parent: str, child: str) -> None:
+    ``before``: the earliest stamp asked precedes the link's first sample (the history
+    will never cover it; a stamp past the last sample may be covered once newer ones come).
+    """
+
+    def __init__(self, message: str, parent: str, child: str, before: bool = False) -> None:
         super().__init__(message)
         self.parent = parent
         self.child = child
+        self.before = before
 
 
 @dataclass
@@ -282,14 +287,6 @@ class FrameGraph:
         out[:, 2, 2] = 1.0
         return out
 
-    def can_transform(self, target: str, source: str, stamp_ns: ArrayLike) -> bool:
-        """True when ``lookup`` would succeed."""
-        try:
-            self.lookup(target, source, stamp_ns)
-        except FrameError:
-            return False
-        return True
-
     def _relative(self, up: tuple[_Step, ...], down: tuple[_Step, ...],
                   at: Callable[[_Link, Any], Rigid], stamps: Any) -> Rigid:
         """``source2target = target2common^-1 source2common``: dynamic links ``at(stamps)``."""
@@ -349,7 +346,8 @@ class FrameGraph:
         raise ExtrapolationError(
             f'{link.parent!r} -> {link.child!r} is unknown at {seconds(bad)} s: '
             f'{seconds(abs(bad - (lo if bad < lo else hi)))} s {side} sample '
-            f'(samples cover {seconds(lo)} s .. {seconds(hi)} s)', link.parent, link.child)
+            f'(samples cover {seconds(lo)} s .. {seconds(hi)} s)', link.parent, link.child,
+            before=first < lo)
 
 
 def _chain(steps: tuple[_Step, ...], at: Callable[[_Link, Any], Rigid], stamps: Any) -> Rigid:

@@ -108,14 +108,31 @@ def test_extrapolation_refused_beyond_tolerance() -> None:
     g = lab_graph()
     with pytest.raises(ExtrapolationError, match='after the last') as info:
         g.lookup('odom', 'laser', 2 * S + 1)
-    assert (info.value.parent, info.value.child) == ('odom', 'base_link')
-    with pytest.raises(ExtrapolationError, match='before the first'):
+    assert (info.value.parent, info.value.child, info.value.before) == (
+        'odom', 'base_link', False)
+    with pytest.raises(ExtrapolationError, match='before the first') as info:
         g.lookup('odom', 'laser', -1)
+    assert info.value.before
+    with pytest.raises(ExtrapolationError, match='before the first') as info:
+        g.lookup('odom', 'laser', np.array([-1, 2 * S + 1]))  # past both ends
+    assert info.value.before
     tolerant = FrameGraph(tolerance_ns=1000)
     tolerant.set_transform('odom', 'base_link', 0, [1.0, 2.0, 0.0])
     assert_allclose(matrix_to_pose(tolerant.lookup('odom', 'base_link', 1000)), [1, 2, 0],
                     rtol=0, atol=1e-15)
-    assert not tolerant.can_transform('odom', 'base_link', 1001)
+    with pytest.raises(ExtrapolationError, match='after the last') as info:
+        tolerant.lookup('odom', 'base_link', 1001)
+    assert not info.value.before
+    with pytest.raises(ExtrapolationError, match='before the first') as info:
+        tolerant.lookup('odom', 'base_link', -1001)
+    assert info.value.before
+    # Within the tolerance before the first sample, past it after the last: "before" still
+    # says the history starts later than the earliest stamp asked.
+    later = FrameGraph(tolerance_ns=1000)
+    later.set_transform('odom', 'base_link', 10, [1.0, 2.0, 0.0])
+    with pytest.raises(ExtrapolationError, match='after the last') as info:
+        later.lookup('odom', 'base_link', np.array([5, 2000]))
+    assert info.value.before
 
 
 def test_unknown_and_disconnected_frames() -> None:
@@ -125,8 +142,8 @@ def test_unknown_and_disconnected_frames() -> None:
     g.set_transform('world', 'other', 0, [0, 0, 0], static=True)
     with pytest.raises(ConnectivityError, match="'other' and 'odom' are not connected"):
         g.lookup('odom', 'other', 0)
-    assert not g.can_transform('odom', 'other', 0)
-    assert not g.can_transform('odom', 'other', np.array([0, 1]))
+    with pytest.raises(ConnectivityError):
+        g.lookup('odom', 'other', np.array([0, 1]))
 
 
 def test_loops_are_refused() -> None:
