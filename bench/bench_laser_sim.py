@@ -117,7 +117,7 @@ def bench(name: str, room_file: Path, start: tuple[float, float, float],
         try:
             node = LaserSim()
             feed(node.graph, start)
-            pending = _Pending(0, stamp, stamp, int(stamps[-1]))
+            pending = _Pending(0, stamp)
             sent = np.asarray(node.scan(pending).ranges, dtype=np.float64)
             checks = {
                 'A one pose vs E (at the stamp)': np.max(np.abs(

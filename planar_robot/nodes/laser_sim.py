@@ -21,13 +21,16 @@ Scheduling, all on the node clock (``use_sim_time`` works):
   line names what is missing once ``wait_timeout`` has passed: at info level until the
   chain has first existed, as at a start; a warning when it is gone after a clock jump).
 - A scan stamped T can only be cast once the chain covers its last beam,
-  ``T + (beams - 1) * time_increment``: it waits in a queue (``queue_size`` at most), tried
+  ``T + (beams - 1) * time_increment``: it waits in a queue (``queue_size`` at most; the
+  core's ``scan_chain.FrameQueue``, as ``scan_lookup``'s scans wait), tried
   again whenever frame links arrive and at each tick, and is published as soon as it can be
   cast (as a real laser publishes after its sweep). One not castable ``wait_timeout`` s after
   its sweep ended, or older than the chain's samples, is dropped with a throttled warning
   naming the missing link.
-- Time going backwards (a bag looping, ``/clock`` reset) restarts the grid, empties the queue
-  and forgets the dynamic links.
+- Time going backwards (a bag looping, ``/clock`` reset; the clock's jump callback, as in
+  ``scan_lookup``) or the clock changing source restarts the grid, empties the queue and
+  forgets the dynamic links; so does the system clock stepping back behind the last scan's
+  stamp (rcl reports no jump for it).
 
 ``range_noise_stddev`` and ``dropout_probability`` may change at run time (scan k's noise is
 drawn from ``default_rng([seed, k])``, k counted from the grid's start); every other
@@ -36,7 +39,6 @@ parameter is read-only. A bad value at start exits with status 2 naming the para
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 import math
@@ -62,6 +64,7 @@ from planar_robot.laser import (
     scan_intensities,
     scan_rng,
 )
+from planar_robot.nodes.clock_jumps import on_jump_back
 from planar_robot.nodes.common import (
     PACKAGE,
     ConfigError,
@@ -75,6 +78,7 @@ from planar_robot.nodes.common import (
 from planar_robot.nodes.tf import FrameListener, StaticFrameBroadcaster
 from planar_robot.qos import SENSOR, STATE
 from planar_robot.room import load_room
+from planar_robot.scan_chain import EXPIRED, FULL, TOO_OLD, FrameQueue, lookup_scan
 
 DEFAULT_ROOM = 'data/room.yaml'
 MAX_RATE = 1000.0
@@ -85,15 +89,11 @@ POSE_SOURCES = ('tf', 'ground_truth')
 """The parameters that may change while the node runs."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Pending:
     index: int
     """k: the scan's number on the grid (its noise stream)."""
     stamp_ns: int
-    first_ns: int
-    """The earliest beam time (ns)."""
-    end_ns: int
-    """The latest beam time (ns): the chain must cover it."""
 
 
 class LaserSim(Node):
@@ -158,8 +158,8 @@ class LaserSim(Node):
         wait = declare(self, 'wait_timeout', 0.5,
                        's a scan may wait for its frames after its sweep before it is dropped',
                        read_only=True, min_value=0.0, max_value=60.0)
-        self.queue_size = declare(self, 'queue_size', 20, 'scans waiting for frames, at most',
-                                  read_only=True, min_value=1, max_value=10000, integer=True)
+        queue_size = declare(self, 'queue_size', 20, 'scans waiting for frames, at most',
+                             read_only=True, min_value=1, max_value=10000, integer=True)
         history = declare(self, 'buffer_length', 10.0, 'frame history kept (s)',
                           read_only=True, min_value=0.1, max_value=3600.0)
 
@@ -207,7 +207,8 @@ class LaserSim(Node):
         self.graph = FrameGraph(history_ns=int(round(history * SECOND_NS)))
         self.graph.set_transform(base_frame, self.frame_id, 0, mount_pose, static=True)
         self.grid = ScanGrid(rate)
-        self._pending: deque[_Pending] = deque()
+        self._queue: FrameQueue[_Pending] = FrameQueue(queue_size, self.wait_ns)
+        """Scans issued, waiting for the chain to cover their sweep (from its end)."""
         self._dropped = 0
         self._warn = ThrottledWarnings(self.get_logger())
         self._chain_started = False
@@ -223,6 +224,7 @@ class LaserSim(Node):
         else:
             self.frames = FrameListener(self, self.graph, on_update=self.process)
         self._timer = self.create_timer(1.0 / rate, self.tick)
+        self._jump_handle = on_jump_back(self, self._on_time_jump)
         # ... and on the wall clock: a simulated clock held until this node's scans come out
         # (sim_clock's keep_up_with) fires no timer of its own.
         self._wall_timer = self.create_timer(WALL_TICK, self.tick,
@@ -247,12 +249,8 @@ class LaserSim(Node):
         if now <= 0:
             return  # use_sim_time and no /clock yet
         last = self.grid.last_ns
-        if last is not None and now < last:
-            self._warn('time', f'time jumped back {(last - now) / SECOND_NS:.3f} s: the scan '
-                       'grid restarts, waiting scans and dynamic links are dropped')
-            self.grid.reset()
-            self._pending.clear()
-            self.frames.clear()  # the mount stays
+        if last is not None and now < last:  # the system clock stepped back: rcl reports no jump
+            self._on_time_jump(f'time jumped back {(last - now) / SECOND_NS:.3f} s')
         if not self.grid.started:
             if not self._connected(now):
                 return
@@ -264,18 +262,27 @@ class LaserSim(Node):
             first = now if span is None else max(span[0], now - self.wait_ns)
             self.grid.start(-(-first // period) * period)
             self._chain_started = True
-        due, skipped = self.grid.due(now, self.queue_size)
+        due, skipped = self.grid.due(now, self._queue.size)
         if skipped:
             self._warn('skipped', f'the clock leapt {skipped} scan periods ahead: those '
                        'scans are skipped')
-        lo, hi = self._sweep
         for index, stamp in due:
-            self._pending.append(_Pending(index, stamp, stamp + lo, stamp + hi))
-        while len(self._pending) > self.queue_size:
-            old = self._pending.popleft()
-            self._drop(old, 'queue full', f'the queue is full ({self.queue_size} scans '
-                       'waiting for frames)')
+            pushed = self._queue.push(_Pending(index, stamp), stamp + self._sweep[1])
+            if pushed is not None:
+                self._drop(pushed[0], FULL, f'the queue is full ({self._queue.size} scans '
+                           'waiting for frames)')
         self.process()
+
+    def _on_time_jump(self, what: str) -> None:
+        """The clock went back or changed source (``what``): restart the grid, drop the rest."""
+        self._warn('time', f'{what}: the scan grid restarts, waiting scans and dynamic links '
+                   'are dropped')
+        self.grid.reset()
+        self._queue.clear()
+        if self._truth:
+            self.graph.clear(keep_static=True)  # the mount stays
+        else:
+            self.frames.clear()  # the mount stays; /tf received before the jump is dropped
 
     def on_truth(self, msg: Odometry) -> None:
         """A true pose of the base into the graph (``world -> base_frame``); cast what it can."""
@@ -313,33 +320,25 @@ class LaserSim(Node):
 
     def process(self) -> None:
         """Publish the waiting scans the chain covers, oldest first; drop the expired ones."""
-        now = self._now_ns()
-        while self._pending:
-            item = self._pending[0]
-            try:
-                msg = self.scan(item)
-            except FrameError as exc:
-                if isinstance(exc, ExtrapolationError):
-                    span = self.graph.time_range(exc.child)
-                    if span is not None and item.first_ns < span[0]:
-                        self._pending.popleft()
-                        self._drop(item, 'too old', f'older than every sample: {exc}')
-                        continue
-                if now - item.end_ns < self.wait_ns:
-                    return  # the later scans end later: none of them can be cast either
-                self._pending.popleft()
-                self._drop(item, 'no transform', f'no transform {self.global_frame!r} <- '
-                           f'{self.frame_id!r} {self.wait_ns / SECOND_NS:g} s after its sweep: '
-                           f'{exc}')
-                continue
-            self._pending.popleft()
-            self._scan_pub.publish(msg)
+        self._queue.process(self._now_ns(), self.scan, self._publish, self._dropped_by_queue)
+
+    def _publish(self, item: _Pending, msg: LaserScan) -> None:
+        self._scan_pub.publish(msg)
+
+    def _dropped_by_queue(self, item: _Pending, kind: str, exc: Exception) -> None:
+        if kind == TOO_OLD:
+            self._drop(item, kind, f'older than every sample: {exc}')
+        elif kind == EXPIRED:
+            self._drop(item, kind, f'no transform {self.global_frame!r} <- {self.frame_id!r} '
+                       f'{self.wait_ns / SECOND_NS:g} s after its sweep: {exc}')
+        else:
+            self._drop(item, kind, str(exc))
 
     def scan(self, item: _Pending) -> LaserScan:
         """The scan ``item``: each beam cast from its time's pose; ``FrameError`` until then."""
         s = self.spec
-        stamps = s.beam_stamps(item.stamp_ns) if s.time_increment != 0.0 else item.stamp_ns
-        laser2world = self.graph.lookup(self.global_frame, self.frame_id, stamps)
+        laser2world = lookup_scan(self.graph, self.global_frame, self.frame_id, item.stamp_ns,
+                                  s.beams, s.time_increment)
         rng = (scan_rng(self.seed, item.index)
                if s.range_noise_stddev > 0.0 or s.dropout_probability > 0.0 else None)
         ranges = measure(cast_scan(self.caster, laser2world, s), s, rng)

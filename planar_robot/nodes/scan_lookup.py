@@ -5,13 +5,14 @@
 at each scan's stamp, interpolated between pose samples, and per beam (``stamp + i *
 time_increment``) when ``time_increment`` != 0. A scan whose chain is not covered yet waits in
 a bounded queue, retried whenever a frame arrives and on a timer, for up to ``wait_timeout``
-s (node clock); then it is dropped with a throttled line naming the missing link. A scan
-that can never be looked up (bad fields, older than every sample of the chain) is dropped at
-once. Until the chain has started (the first scan looked up), drops for want of frames (no
-transform yet, older than every sample, the queue full) are a node's normal start, logged
-at info level; after it, and for bad scans always, at warning level. Every scan looked up
-goes to the node's handler with its transforms (``ScanFrames``); a handler refusing it
-raises ``BadScan`` (dropped the same way, with its reason). A clock jumping back (a /clock
+s (node clock; the core's ``scan_chain.FrameQueue``); then it is dropped with a throttled
+line naming the missing link. A scan that can never be looked up (bad fields, older than
+every sample of the chain) is dropped at once. Until the chain has started (the first scan
+looked up), drops for want of frames (no transform yet, older than every sample, the queue
+full) are a node's normal start, logged at info level; after it, and for bad scans always,
+at warning level. Every scan looked up goes to the node's handler with its transforms
+(``ScanFrames``); a handler refusing it raises ``BadScan`` (dropped the same way, with its
+reason). A clock jumping back (a /clock
 reset, a looping bag's clock) or changing source clears the dynamic links and the waiting
 scans, as tf2_ros' Buffer does (the static mount is kept); a ``/tf``
 message or a scan that DDS received before the jump but the executor takes after it is
@@ -30,14 +31,10 @@ frame id is used as it comes), all read-only.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-import numpy as np
-from rclpy.clock import ClockChange, JumpThreshold, TimeJump
-from rclpy.duration import Duration
 from rclpy.event_handler import QoSSubscriptionMatchedInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -46,14 +43,23 @@ from sensor_msgs.msg import LaserScan
 
 from planar_robot import adapters
 from planar_robot._typing import SECOND_NS, Array
-from planar_robot.frames import ExtrapolationError, FrameError, FrameGraph
+from planar_robot.frames import FrameError, FrameGraph
+from planar_robot.nodes.clock_jumps import on_jump_back
 from planar_robot.nodes.common import ThrottledWarnings, declare, declare_frame_prefix, require
 from planar_robot.nodes.tf import FrameListener
-from planar_robot.projection import beam_stamps
 from planar_robot.qos import SENSOR
+from planar_robot.scan_chain import (
+    BAD,
+    EXPIRED,
+    FULL,
+    TOO_OLD,
+    FrameQueue,
+    NeverReady,
+    lookup_scan,
+)
 
-__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'OlderThanChain',
-           'ScanFrames', 'ScanLookup', 'declare_lookup_parameters']
+__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames', 'ScanLookup',
+           'declare_lookup_parameters']
 
 RETRY_PERIOD = 0.05
 """Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
@@ -61,12 +67,8 @@ MATCHED = '{topic}: {count} publisher{s} matched'
 """The info line ``subscribe()`` logs when the scan subscription's matched publishers change."""
 
 
-class BadScan(ValueError):
+class BadScan(NeverReady):
     """A scan that can never be used; the message says why (it ends the log line)."""
-
-
-class OlderThanChain(BadScan):
-    """A scan stamped before every sample of its chain (at a start: the frames came later)."""
 
 
 @dataclass(frozen=True)
@@ -131,13 +133,6 @@ class ScanFrames(NamedTuple):
     rigid by construction (the frame graph's)."""
 
 
-@dataclass
-class _Pending:
-    msg: LaserScan
-    received_ns: int
-    error: str = ''
-
-
 class ScanLookup:
     """Scans in (``add``), each handed with its transforms to ``handle`` once they are known.
 
@@ -154,7 +149,7 @@ class ScanLookup:
         self.graph = FrameGraph(history_ns=params.history_ns)
         self._node = node
         self._handle = handle
-        self._pending: deque[_Pending] = deque()
+        self._queue: FrameQueue[LaserScan] = FrameQueue(params.queue_size, params.wait_ns)
         self._dropped = 0
         self._started = False
         """Whether a scan has been looked up (the chain has started): drops warn from then on."""
@@ -163,9 +158,7 @@ class ScanLookup:
         self._timer = node.create_timer(RETRY_PERIOD, self.process)
         self._on_clear = on_clear
         # As tf2_ros' Buffer does: after a jump back the frames are from another time line.
-        self._jump_handle = node.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
-                          on_clock_change=True), post_callback=self.on_time_jump)
+        self._jump_handle = on_jump_back(node, self.on_time_jump)
 
     def subscribe(self, topic: str = 'scan') -> Subscription:
         """The node's scan subscription into ``add``; each change of its matches is logged."""
@@ -181,13 +174,10 @@ class ScanLookup:
             event_callbacks=SubscriptionEventCallbacks(matched=matched))
         return sub
 
-    def on_time_jump(self, jump: TimeJump) -> None:
-        """The clock jumped back or changed source: clear the dynamic frames and the queue."""
-        dropped = len(self._pending)
+    def on_time_jump(self, what: str) -> None:
+        """The clock jumped back or changed source (``what``): clear the frames and the queue."""
+        dropped = len(self._queue)
         self.clear()
-        what = ('the clock changed source' if jump.clock_change in (
-            ClockChange.ROS_TIME_ACTIVATED, ClockChange.ROS_TIME_DEACTIVATED)
-            else f'time jumped back {-jump.delta.nanoseconds / SECOND_NS:.3f} s')
         self._warn('time', f'{what}: dynamic frames cleared, {dropped} waiting scan(s) dropped')
         if self._on_clear is not None:
             self._on_clear()
@@ -200,7 +190,7 @@ class ScanLookup:
     @property
     def pending(self) -> int:
         """Scans waiting for their transforms."""
-        return len(self._pending)
+        return len(self._queue)
 
     def _on_scan(self, msg: LaserScan, info: Mapping[str, Any]) -> None:
         self.add(msg, info)
@@ -211,66 +201,50 @@ class ScanLookup:
         ``info``: the scan's ``MessageInfo``; one received before the last clock jump is
         dropped.
         """
-        item = _Pending(msg, self._node.get_clock().now().nanoseconds)
+        now = self._node.get_clock().now().nanoseconds
         if info is not None and self.frames.received_before_clear(info):
-            self._drop(item, 'before the jump', 'received before the clock jumped',
-                       transient=True)
+            self._drop(msg, 'before the jump', 'received before the clock jumped')
             return
-        self._pending.append(item)
-        if len(self._pending) > self.params.queue_size:
-            old = self._pending.popleft()
-            self._drop(old, 'queue full', f'the queue is full ({self.params.queue_size} scans '
-                       f'waiting); last error: {old.error or "none"}', transient=True)
+        pushed = self._queue.push(msg, now)
+        if pushed is not None:
+            old, error = pushed
+            self._drop(old, FULL, f'the queue is full ({self.params.queue_size} scans '
+                       f'waiting); last error: {error or "none"}')
         self.process()
 
     def process(self) -> None:
         """Hand on every pending scan whose chain is covered; drop the expired ones."""
-        now = self._node.get_clock().now().nanoseconds
-        waiting: deque[_Pending] = deque()
-        wait_ns = self.params.wait_ns
-        for item in self._pending:
-            try:
-                frames = self.lookup(item.msg)
-            except OlderThanChain as exc:
-                self._drop(item, 'too old', str(exc), transient=True)
-                continue
-            except BadScan as exc:
-                self._drop(item, 'bad', str(exc))
-                continue
-            except FrameError as exc:
-                item.error = str(exc)
-                if now - item.received_ns >= wait_ns:
-                    self._drop(item, 'no transform', f'no transform '
-                               f'{self.params.global_frame!r} <- {self.frame_of(item.msg)!r} '
-                               f'after {wait_ns / SECOND_NS:g} s: {exc}', transient=True)
-                else:
-                    waiting.append(item)
-                continue
-            self._started = True
-            try:
-                self._handle(item.msg, frames)
-            except BadScan as exc:
-                self._drop(item, 'bad', str(exc))
-        self._pending = waiting
+        self._queue.process(self._node.get_clock().now().nanoseconds, self.lookup, self._ready,
+                            self._dropped_by_queue)
+
+    def _ready(self, msg: LaserScan, frames: ScanFrames) -> None:
+        self._started = True
+        try:
+            self._handle(msg, frames)
+        except BadScan as exc:
+            self._drop(msg, BAD, str(exc))
+
+    def _dropped_by_queue(self, msg: LaserScan, kind: str, exc: Exception) -> None:
+        if kind == TOO_OLD:
+            self._drop(msg, kind, f'older than every sample of the chain: {exc}')
+        elif kind == EXPIRED:
+            self._drop(msg, kind, f'no transform {self.params.global_frame!r} <- '
+                       f'{self.frame_of(msg)!r} after {self.params.wait_ns / SECOND_NS:g} s: '
+                       f'{exc}')
+        else:
+            self._drop(msg, kind, str(exc))
 
     def lookup(self, msg: LaserScan) -> ScanFrames:
         """The scan's arrays and transforms; ``FrameError`` while the chain does not cover it.
 
-        Raises ``BadScan`` for a scan that never can be looked up: bad fields, or older than
-        every sample of the chain.
+        ``ExtrapolationError`` with ``before``: the scan is older than every sample of the
+        chain (it never will be covered). Raises ``BadScan`` for bad fields.
         """
         ranges, intensities = adapters.scan_arrays(msg)
         stamp_ns = adapters.stamp_to_ns(msg.header.stamp)
         try:
-            stamps = (beam_stamps(stamp_ns, ranges.size, msg.time_increment)
-                      if msg.time_increment != 0.0 else stamp_ns)
-            laser2global = self.graph.lookup(self.params.global_frame, self.frame_of(msg),
-                                             stamps)
-        except ExtrapolationError as exc:
-            span = self.graph.time_range(exc.child)
-            if span is not None and int(np.min(stamps)) < span[0]:
-                raise OlderThanChain(f'older than every sample of the chain: {exc}') from None
-            raise
+            laser2global = lookup_scan(self.graph, self.params.global_frame, self.frame_of(msg),
+                                       stamp_ns, ranges.size, msg.time_increment)
         except FrameError:
             raise
         except ValueError as exc:
@@ -288,12 +262,15 @@ class ScanLookup:
         messages are not sent again.
         """
         self.frames.clear()
-        self._pending.clear()
+        self._queue.clear()
 
-    def _drop(self, item: _Pending, kind: str, reason: str, *, transient: bool = False) -> None:
-        """Count and log a dropped scan; ``transient`` ones at info level until the start."""
+    def _drop(self, msg: LaserScan, kind: str, reason: str) -> None:
+        """Count and log a dropped scan; bad ones warn, the others at info level until the start.
+
+        Until a scan has been looked up, a drop for want of frames is a node's normal start.
+        """
         self._dropped += 1
-        stamp = adapters.stamp_to_ns(item.msg.header.stamp) / SECOND_NS
+        stamp = adapters.stamp_to_ns(msg.header.stamp) / SECOND_NS
         self._warn(kind, f'dropped the scan stamped {stamp:.3f} s '
                    f'({self._dropped} dropped so far): {reason}',
-                   warn=self._started or not transient)
+                   warn=self._started or kind == BAD)

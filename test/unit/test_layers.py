@@ -14,7 +14,8 @@ CORE, ROS, NODES, TOOLS = range(4)
 LAYER_OF = {
     **dict.fromkeys(['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room',
                      'laser', 'drive_model', 'drift', 'robot_model', 'params_file', 'actions',
-                     'occupancy', 'map_io', 'match_field', 'localization', 'sim_time'],
+                     'occupancy', 'map_io', 'match_field', 'localization', 'sim_time',
+                     'scan_chain'],
                     CORE),
     **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live',
                      'live_assets', 'live_logs', 'shutdown'], ROS),

@@ -1,0 +1,39 @@
+"""Clock jumps a node acts on: its clock going back or changing source, as tf2_ros watches them.
+
+rcl reports a ROS-time jump (a ``/clock`` reset, a looping bag's clock) and a change of
+source (sim time switched on or off) to the clock's jump callbacks; a system clock stepping
+back it does not report (a node that must see that compares its stamps itself).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from rclpy.clock import ClockChange, JumpHandle, JumpThreshold, TimeJump
+from rclpy.duration import Duration
+from rclpy.node import Node
+
+from planar_robot._typing import SECOND_NS
+
+__all__ = ['describe', 'on_jump_back']
+
+
+def describe(jump: TimeJump) -> str:
+    """``'the clock changed source'`` or ``'time jumped back 1.250 s'``."""
+    if jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED, ClockChange.ROS_TIME_DEACTIVATED):
+        return 'the clock changed source'
+    return f'time jumped back {-jump.delta.nanoseconds / SECOND_NS:.3f} s'
+
+
+def on_jump_back(node: Node, callback: Callable[[str], None]) -> JumpHandle:
+    """Call ``callback(describe(jump))`` after ``node``'s clock jumps back or changes source.
+
+    As tf2_ros' Buffer registers it (any jump back, however small). Keep the handle: the
+    callback lives as long as it does.
+    """
+    def post(jump: TimeJump) -> None:
+        callback(describe(jump))
+
+    return node.get_clock().create_jump_callback(
+        JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                      on_clock_change=True), post_callback=post)
