@@ -44,7 +44,7 @@ from planar_robot.lab.run import Run
 from planar_robot.lab.scenario import Scenario, share_dir
 from planar_robot.laser import LaserSpec, cast_scan, measure
 from planar_robot.occupancy import MapConfig, OccupancyMap, config_from, scan_rays
-from planar_robot.projection import beam_stamps, project_scan
+from planar_robot.projection import project_scan
 from planar_robot.room import Room, load_room
 from planar_robot.scan import beam_angles
 
@@ -181,18 +181,12 @@ def true_hit_points(data: bagdata.BagData, room: Room, global_frame: str,
     graph = data.frame_graph(tolerance_ns=0)   # the true pose: no holding past the samples
     points: list[Array] = []
     used = skipped = 0
-    for scan in data.scans:
-        if until_ns is not None and scan.stamp_ns > until_ns:
-            continue
-        n = scan.ranges.size
-        stamps = (beam_stamps(scan.stamp_ns, n, scan.time_increment)
-                  if scan.time_increment != 0.0 else scan.stamp_ns)
-        try:
-            laser2global = graph.lookup(global_frame, scan.frame_id, stamps)
-        except FrameError:
+    scans = (s for s in data.scans if until_ns is None or s.stamp_ns <= until_ns)
+    for scan, laser2global in bagdata.scan_frames(graph, scans, global_frame):
+        if laser2global is None:
             skipped += 1
             continue
-        angles = beam_angles(n, scan.angle_min, scan.angle_increment)
+        angles = beam_angles(scan.ranges.size, scan.angle_min, scan.angle_increment)
         points.append(room.hit_points(laser2global, angles, scan.range_min, scan.range_max))
         used += 1
     return (np.concatenate(points) if points else np.zeros((0, 2))), used, skipped
@@ -250,20 +244,14 @@ def rebuild_map(data: bagdata.BagData, config: MapConfig, global_frame: str, unt
     graph = data.frame_graph(tolerance_ns=0)
     grid = OccupancyMap(config)
     rng = np.random.default_rng(seed)
-    for scan in data.scans:
-        if scan.stamp_ns > until_ns:
-            continue
-        n = scan.ranges.size
-        stamps = (beam_stamps(scan.stamp_ns, n, scan.time_increment)
-                  if scan.time_increment != 0.0 else scan.stamp_ns)
-        try:
-            laser2global = graph.lookup(global_frame, scan.frame_id, stamps)
-        except FrameError:
+    scans = (s for s in data.scans if s.stamp_ns <= until_ns)
+    for scan, laser2global in bagdata.scan_frames(graph, scans, global_frame):
+        if laser2global is None:
             continue
         ranges = scan.ranges
         if noise_m > 0.0:
             finite = np.isfinite(ranges)
-            ranges = np.where(finite, ranges + rng.normal(0.0, noise_m, n), ranges)
+            ranges = np.where(finite, ranges + rng.normal(0.0, noise_m, ranges.size), ranges)
         grid.integrate(*scan_rays(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
                                   scan.range_max, laser2global, check=False))
     return grid
@@ -344,12 +332,8 @@ def reproject(data: bagdata.BagData, scans: list[bagdata.Scan], world: str,
     graph = data.frame_graph(tolerance_ns=0, interpolation=rule)
     points: list[Array] = []
     missed = 0
-    for scan in scans:
-        stamps = (beam_stamps(scan.stamp_ns, scan.ranges.size, scan.time_increment)
-                  if scan.time_increment != 0.0 else scan.stamp_ns)
-        try:
-            laser2world = graph.lookup(world, scan.frame_id, stamps)
-        except FrameError:
+    for scan, laser2world in bagdata.scan_frames(graph, scans, world):
+        if laser2world is None:
             missed += 1
             continue
         pts, _ = project_scan(scan.ranges, scan.angle_min, scan.angle_increment,

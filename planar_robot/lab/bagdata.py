@@ -11,6 +11,7 @@ and the mcap library directly, as independent readers.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -23,14 +24,15 @@ from planar_robot import scan as scan_core
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.bag.errors import BagError
 from planar_robot.bag.reader import BagReader
-from planar_robot.frames import FrameGraph
+from planar_robot.frames import FrameError, FrameGraph
 from planar_robot.msgtypes import decode
+from planar_robot.scan_chain import lookup_scan
 from planar_robot.se2 import NonPlanarRotationError, planar_yaw, quaternion_to_yaw
 
 __all__ = [
     'CLOUD', 'JOINT_STATE', 'MAP', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData',
     'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'cloud_fields',
-    'frame_graph', 'load', 'pick_topic', 'topic_counts',
+    'frame_graph', 'load', 'pick_topic', 'scan_frames', 'topic_counts',
 ]
 
 
@@ -421,3 +423,19 @@ def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10,
     for link in sorted(links, key=lambda k: k.stamp_ns):
         graph.set_transform(link.parent, link.child, link.stamp_ns, link.pose, static=link.static)
     return graph
+
+
+def scan_frames(graph: FrameGraph, scans: Iterable[Scan],
+                target: str) -> Iterator[tuple[Scan, Array | None]]:
+    """Each scan with its ``laser2target`` at its beam times (``scan_chain.lookup_scan``).
+
+    ``(3, 3)``, or ``(N, 3, 3)`` when the scan has a ``time_increment``; None where
+    ``graph`` does not cover the scan.
+    """
+    for scan in scans:
+        try:
+            laser2target = lookup_scan(graph, target, scan.frame_id, scan.stamp_ns,
+                                       scan.ranges.size, scan.time_increment)
+        except FrameError:
+            laser2target = None
+        yield scan, laser2target
