@@ -1,4 +1,9 @@
-"""The only place that converts between core values (numpy) and ROS messages."""
+"""The only place that converts between core values (numpy) and ROS messages.
+
+The readers of message fields (``transform_to_pose``, ``odometry_to_pose``, ``scan_arrays``,
+``point_cloud_array``) live in ``msgfields``, without rclpy, for rosbags messages too; they
+are re-exported here.
+"""
 
 from __future__ import annotations
 
@@ -15,13 +20,21 @@ from sensor_msgs.msg import JointState, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
-from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
-from planar_robot.se2 import planar_yaw, quaternion_to_yaw, yaw_to_quaternion
+from planar_robot._typing import stamp_to_ns
+from planar_robot.msgfields import (  # noqa: F401 (re-exported: the readers of message fields)
+    POINT_FIELD_DTYPES,
+    odometry_to_pose,
+    point_cloud_array,
+    scan_arrays,
+    sec_nanosec,
+    transform_to_pose,
+)
+from planar_robot.se2 import planar_yaw, yaw_to_quaternion
 
 
 def ns_to_stamp(ns: int) -> TimeMsg:
     """Integer nanoseconds as a ``builtin_interfaces/Time``."""
-    sec, nanosec = divmod(int(ns), SECOND_NS)
+    sec, nanosec = sec_nanosec(ns)
     return TimeMsg(sec=sec, nanosec=nanosec)
 
 
@@ -56,18 +69,6 @@ def transform(translation: ArrayLike, rotation: ArrayLike, parent: str, child: s
     return msg
 
 
-def transform_to_pose(msg: TransformStamped) -> tuple[str, str, int, NDArray[np.float64]]:
-    """``(parent, child, stamp_ns, pose)`` of a planar ``TransformStamped`` (z dropped).
-
-    Raises ``ValueError`` when the rotation is not about z alone (a 3D link such as a wheel
-    on its axle has no planar pose) or not a finite quaternion.
-    """
-    t, r = msg.transform.translation, msg.transform.rotation
-    yaw = planar_yaw([r.x, r.y, r.z, r.w])
-    return (msg.header.frame_id, msg.child_frame_id, stamp_to_ns(msg.header.stamp),
-            np.array([t.x, t.y, yaw]))
-
-
 def tf_message(transforms: Iterable[TransformStamped]) -> TFMessage:
     """A ``tf2_msgs/TFMessage`` carrying ``transforms``."""
     return TFMessage(transforms=list(transforms))
@@ -93,13 +94,6 @@ def odometry(pose: NDArray[np.float64], v: float, w: float, frame_id: str, child
     msg.twist.twist.angular.z = float(w)
     msg.twist.covariance = np.diag(np.asarray(twist_variance, dtype=np.float64)).ravel()
     return msg
-
-
-def odometry_to_pose(msg: Odometry) -> tuple[int, NDArray[np.float64]]:
-    """``(stamp_ns, [x, y, theta])`` of an ``Odometry`` message."""
-    p, q = msg.pose.pose.position, msg.pose.pose.orientation
-    return (stamp_to_ns(msg.header.stamp),
-            np.array([p.x, p.y, float(quaternion_to_yaw([q.x, q.y, q.z, q.w]))]))
 
 
 PLANAR_COVARIANCE = (0, 1, 5)
@@ -194,24 +188,7 @@ def laser_scan(ranges: NDArray[np.float64], frame_id: str, stamp_ns: int, angle_
     return msg
 
 
-def scan_arrays(msg: LaserScan) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """``(ranges, intensities or None)`` of a ``LaserScan`` as float64 arrays.
-
-    Intensities are None unless there is one per range (REP-117 allows none at all).
-    """
-    ranges = np.asarray(msg.ranges, dtype=np.float64)
-    if len(msg.intensities) != ranges.size:
-        return ranges, None
-    return ranges, np.asarray(msg.intensities, dtype=np.float64)
-
-
-_NP_TO_FIELD = {
-    np.dtype(np.int8): PointField.INT8, np.dtype(np.uint8): PointField.UINT8,
-    np.dtype(np.int16): PointField.INT16, np.dtype(np.uint16): PointField.UINT16,
-    np.dtype(np.int32): PointField.INT32, np.dtype(np.uint32): PointField.UINT32,
-    np.dtype(np.float32): PointField.FLOAT32, np.dtype(np.float64): PointField.FLOAT64,
-}
-_FIELD_TO_NP = {v: k for k, v in _NP_TO_FIELD.items()}
+_NP_TO_FIELD = {dtype: datatype for datatype, dtype in POINT_FIELD_DTYPES.items()}
 
 
 def point_cloud(points: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud2:
@@ -228,7 +205,7 @@ def point_cloud(points: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud2
                          f'PointField), got dtype {points.dtype} and shape {points.shape}')
     msg = PointCloud2()
     stamp = msg.header.stamp  # filled in place: cheaper than a new Header and Time
-    stamp.sec, stamp.nanosec = divmod(int(stamp_ns), SECOND_NS)
+    stamp.sec, stamp.nanosec = sec_nanosec(stamp_ns)
     msg.header.frame_id = frame_id
     msg.height = 1
     msg.width = width = points.shape[0]
@@ -249,18 +226,6 @@ def _point_fields(dtype: np.dtype) -> tuple[PointField, ...]:
                  for name in dtype.names)
 
 
-def point_cloud_array(msg: PointCloud2) -> np.ndarray:
-    """The structured numpy array of an unorganized little-endian ``PointCloud2``."""
-    dtype = np.dtype({
-        'names': [f.name for f in msg.fields],
-        'formats': [_FIELD_TO_NP[f.datatype].newbyteorder('>' if msg.is_bigendian else '<')
-                    for f in msg.fields],
-        'offsets': [f.offset for f in msg.fields],
-        'itemsize': msg.point_step,
-    })
-    return np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)
-
-
 def map_metadata(resolution: float, width: int, height: int, origin: NDArray[np.float64],
                  stamp_ns: int) -> MapMetaData:
     """``nav_msgs/MapMetaData`` of a ``width`` x ``height`` grid of ``resolution`` m cells.
@@ -269,7 +234,7 @@ def map_metadata(resolution: float, width: int, height: int, origin: NDArray[np.
     not rotated: identity orientation); ``map_load_time``: ``stamp_ns``.
     """
     info = MapMetaData()
-    info.map_load_time.sec, info.map_load_time.nanosec = divmod(int(stamp_ns), SECOND_NS)
+    info.map_load_time.sec, info.map_load_time.nanosec = sec_nanosec(stamp_ns)
     info.resolution = float(resolution)
     info.width = int(width)
     info.height = int(height)
@@ -296,30 +261,10 @@ def occupancy_grid(values: NDArray[np.int8], resolution: float, origin: NDArray[
     height, width = grid.shape
     msg = OccupancyGrid()
     stamp = msg.header.stamp
-    stamp.sec, stamp.nanosec = divmod(int(stamp_ns), SECOND_NS)
+    stamp.sec, stamp.nanosec = sec_nanosec(stamp_ns)
     msg.header.frame_id = frame_id
     msg.info = map_metadata(resolution, width, height, origin, stamp_ns)
     data = array.array('b')
     data.frombytes(np.ascontiguousarray(grid))
     msg.data = data
     return msg
-
-
-def occupancy_grid_arrays(msg: OccupancyGrid) -> tuple[NDArray[np.int8], float, Array]:
-    """``(values (height, width) int8, resolution m, origin (2,) m)`` of an ``OccupancyGrid``.
-
-    Raises ``ValueError`` when ``data`` does not hold ``width * height`` cells or the grid's
-    origin is rotated (the project's grids never are).
-    """
-    info = msg.info
-    width, height = int(info.width), int(info.height)
-    values = np.frombuffer(msg.data, dtype=np.int8) if isinstance(msg.data, array.array) \
-        else np.asarray(msg.data, dtype=np.int8)
-    if values.size != width * height:
-        raise ValueError(f'OccupancyGrid data holds {values.size} cells, not width x height = '
-                         f'{width} x {height}')
-    q = info.origin.orientation
-    if (q.x, q.y, q.z) != (0.0, 0.0, 0.0):
-        raise ValueError(f'OccupancyGrid origin is rotated ({q.x}, {q.y}, {q.z}, {q.w})')
-    origin = np.array([info.origin.position.x, info.origin.position.y])
-    return values.reshape(height, width).copy(), float(info.resolution), origin

@@ -1,8 +1,9 @@
 """Read a project bag back into arrays: poses, scans, clouds, maps, links, commands.
 
 Reads through the package's one bag reader (``planar_robot.bag.reader.BagReader``: MCAP bag
-directories and lone files, ours and ``ros2 bag record``'s) and decodes with rosbags' Jazzy
-typestore (``msgtypes.decode``); no rclpy. Topics are found by message type (so remapped or
+directories and lone files, ours and ``ros2 bag record``'s), decodes with rosbags' Jazzy
+typestore (``msgtypes.decode``) and reads the fields with the nodes' readers (``msgfields``);
+no rclpy. Topics are found by message type (so remapped or
 namespaced recordings work); when several topics carry one type the conventional name wins
 (``/odom``, ``/scan``, ``/cloud``, ``/map``). Stamps are int nanoseconds from the message
 headers; poses are ``[x, y, theta]``. The tests read every bag the project writes with rosbags
@@ -25,14 +26,21 @@ from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.bag.errors import BagError
 from planar_robot.bag.reader import BagReader
 from planar_robot.frames import FrameError, FrameGraph
+from planar_robot.msgfields import (
+    grid_arrays,
+    odometry_to_pose,
+    point_cloud_array,
+    scan_arrays,
+    transform_to_pose,
+)
 from planar_robot.msgtypes import decode
 from planar_robot.scan_chain import lookup_scan
-from planar_robot.se2 import NonPlanarRotationError, planar_yaw, quaternion_to_yaw
+from planar_robot.se2 import NonPlanarRotationError
 
 __all__ = [
     'CLOUD', 'JOINT_STATE', 'MAP', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData',
-    'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'cloud_fields',
-    'frame_graph', 'load', 'pick_topic', 'scan_frames', 'topic_counts',
+    'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'frame_graph',
+    'load', 'pick_topic', 'scan_frames', 'topic_counts',
 ]
 
 
@@ -44,9 +52,6 @@ TF = 'tf2_msgs/msg/TFMessage'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 MAP = 'nav_msgs/msg/OccupancyGrid'
 PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud', MAP: '/map'}
-
-# sensor_msgs/PointField datatypes (INT8 = 1 .. FLOAT64 = 8) as numpy scalar types.
-_FIELD_DTYPES = {1: 'i1', 2: 'u1', 3: 'i2', 4: 'u2', 5: 'i4', 6: 'u4', 7: 'f4', 8: 'f8'}
 
 
 class BagDataError(BagError, ValueError):
@@ -236,66 +241,42 @@ def _stamp(header: Any) -> int:
     return stamp_to_ns(header.stamp)
 
 
-def _yaw(q: Any) -> float:
-    return float(quaternion_to_yaw([q.x, q.y, q.z, q.w]))
-
-
 def _scan(msg: Any) -> Scan:
-    return Scan(_stamp(msg.header), msg.header.frame_id,
-                np.asarray(msg.ranges, dtype=np.float64), float(msg.angle_min),
-                float(msg.angle_increment), float(msg.range_min), float(msg.range_max),
-                float(msg.time_increment))
-
-
-def cloud_fields(msg: Any, wanted: tuple[str, ...] = ('x', 'y', 'index')) -> np.ndarray:
-    """The ``wanted`` fields present in a ``PointCloud2`` as a structured array (x, y needed)."""
-    names = [f.name for f in msg.fields]
-    if 'x' not in names or 'y' not in names:
-        raise BagDataError(f'PointCloud2 without x and y fields (fields: {names})')
-    order = '>' if msg.is_bigendian else '<'
-    chosen = [f for f in msg.fields if f.name in wanted]
-    dtype = np.dtype({
-        'names': [f.name for f in chosen],
-        'formats': [order + _FIELD_DTYPES[int(f.datatype)] for f in chosen],
-        'offsets': [int(f.offset) for f in chosen],
-        'itemsize': int(msg.point_step),
-    })
-    data = np.asarray(msg.data, dtype=np.uint8).tobytes()
-    return np.frombuffer(data, dtype=dtype, count=int(msg.width) * int(msg.height))
+    return Scan(_stamp(msg.header), msg.header.frame_id, scan_arrays(msg)[0],
+                float(msg.angle_min), float(msg.angle_increment), float(msg.range_min),
+                float(msg.range_max), float(msg.time_increment))
 
 
 def _cloud(msg: Any) -> Cloud:
-    arr = cloud_fields(msg)
+    names = [f.name for f in msg.fields]
+    if 'x' not in names or 'y' not in names:
+        raise BagDataError(f'PointCloud2 without x and y fields (fields: {names})')
+    try:
+        arr = point_cloud_array(msg, ('x', 'y', 'index'))
+    except ValueError as exc:
+        raise BagDataError(f'PointCloud2 stamped {_stamp(msg.header)} ns: {exc}') from None
     xy = np.stack([arr['x'], arr['y']], axis=-1).astype(np.float64)
     index = arr['index'].astype(np.int64) if 'index' in arr.dtype.names else None
     return Cloud(_stamp(msg.header), msg.header.frame_id, xy, index)
 
 
 def _grid_map(msg: Any) -> GridMap:
-    info = msg.info
-    width, height = int(info.width), int(info.height)
-    values = np.asarray(msg.data, dtype=np.int8)
-    if values.size != width * height:
-        raise BagDataError(f'OccupancyGrid stamped {_stamp(msg.header)} ns holds {values.size} '
-                           f'cells, not width x height = {width} x {height}')
-    q = info.origin.orientation
-    return GridMap(_stamp(msg.header), msg.header.frame_id, values.reshape(height, width),
-                   float(info.resolution),
-                   np.array([info.origin.position.x, info.origin.position.y]),
-                   _yaw(q) if (q.x, q.y, q.z) != (0.0, 0.0, 0.0) else 0.0)
+    try:
+        values, resolution, origin, yaw = grid_arrays(msg)
+    except ValueError as exc:
+        raise BagDataError(f'OccupancyGrid stamped {_stamp(msg.header)} ns: {exc}') from None
+    return GridMap(_stamp(msg.header), msg.header.frame_id, values, resolution, origin, yaw)
 
 
 def _links(transforms: list[Any], static: bool) -> list[Link]:
     """The planar links of ``TransformStamped`` messages; 3D ones (wheels on axles) left out."""
     out = []
     for msg in transforms:
-        t, r = msg.transform.translation, msg.transform.rotation
         try:
-            yaw = planar_yaw([r.x, r.y, r.z, r.w])
+            parent, child, stamp_ns, pose = transform_to_pose(msg)
         except NonPlanarRotationError:
             continue
-        out.append(Link(_stamp(msg.header), msg.header.frame_id, msg.child_frame_id,
-                        np.array([t.x, t.y, yaw]), static))
+        out.append(Link(stamp_ns, parent, child, pose, static))
     return out
 
 
@@ -373,10 +354,10 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
                 continue
             msg = decode(message.data, types[topic])
             if topic in odom_samples:
-                p, q = msg.pose.pose.position, msg.pose.pose.orientation
                 stamps, poses, frames = odom_samples[topic]
-                stamps.append(_stamp(msg.header))
-                poses.append(np.array([p.x, p.y, _yaw(q)]))
+                stamp_ns, pose = odometry_to_pose(msg)
+                stamps.append(stamp_ns)
+                poses.append(pose)
                 frames[0] = (msg.header.frame_id, msg.child_frame_id)
             elif topic == topics['scan']:
                 data.scans.append(_scan(msg))

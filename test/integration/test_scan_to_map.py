@@ -33,6 +33,7 @@ from planar_robot.testing.fixtures import (
     tf_of,
     wait_for,
 )
+from planar_robot.testing.messages import occupancy_grid_arrays
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0
@@ -109,7 +110,7 @@ def start_map(spawn: Any, node: Any, spin: Any, *args: str) -> tuple[Any, Any, A
 
 
 def grid_values(msg: OccupancyGrid) -> np.ndarray:
-    values, _, _ = adapters.occupancy_grid_arrays(msg)
+    values, _, _ = occupancy_grid_arrays(msg)
     return values
 
 
@@ -184,7 +185,7 @@ def test_1_a_known_scan_gives_the_cores_map_cell_by_cell(spawn: Any, node: Any, 
     # The pure core fed the same scan (as received: float32) through the true poses.
     received = np.asarray(msg.ranges, dtype=np.float64)
     core = expected_map(config, msg, received, laser2odom if moving else laser2odom[0])
-    values, res, origin = adapters.occupancy_grid_arrays(got)
+    values, res, origin = occupancy_grid_arrays(got)
     assert got.header.frame_id == 'odom'
     assert (got.info.width, got.info.height) == (core.width, core.height)
     assert res == f32(0.05)   # MapMetaData.resolution is a float32
@@ -252,7 +253,7 @@ def test_2_a_scan_waiting_for_frames_is_integrated_once_they_arrive(spawn: Any, 
     assert got.header.frame_id == 'map'
     laser2map = pose_to_matrix(0.3, 0.0, 0.0) @ pose_to_matrix(*LAB_MOUNT)  # x at t0 + 0.3 s
     core = expected_map(MapConfig(), msg, np.asarray(msg.ranges, dtype=np.float64), laser2map)
-    values, _, origin = adapters.occupancy_grid_arrays(got)
+    values, _, origin = occupancy_grid_arrays(got)
     assert_allclose(origin, core.origin, rtol=0, atol=1e-12)
     assert_array_equal(values, core.occupancy())
     # the laser (at x = 0.5 m, looking back along -x) saw the circle of 2 m around it: the
@@ -369,7 +370,7 @@ def test_5_save_map_writes_what_get_map_serves_in_map_server_format(
     assert done.success, done.message
     assert f'saved {target}.yaml and lab.pgm' in done.message
     served = call_get_map(node, spin)
-    values, res, origin = adapters.occupancy_grid_arrays(served)
+    values, res, origin = occupancy_grid_arrays(served)
     saved = load_map(f'{target}.yaml')
     assert_array_equal(saved.values, trinary(values))
     assert saved.resolution == 0.05

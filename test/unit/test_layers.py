@@ -17,7 +17,7 @@ LAYER_OF = {
                      'occupancy', 'map_io', 'match_field', 'localization', 'sim_time',
                      'scan_chain'],
                     CORE),
-    **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live',
+    **dict.fromkeys(['adapters', 'msgfields', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live',
                      'live_assets', 'live_logs', 'shutdown'], ROS),
     'nodes': NODES,
     **dict.fromkeys(['bag', 'lab', 'testing', 'processes', 'domains', 'entry'], TOOLS),

@@ -10,6 +10,7 @@ from numpy.testing import assert_array_equal
 import pytest
 
 from planar_robot import adapters
+from planar_robot.testing.messages import occupancy_grid_arrays
 
 STAMP_NS = 1_700_000_123_456_789_012
 
@@ -43,7 +44,7 @@ def test_occupancy_grid_is_row_major_x_fastest(check_fields: str) -> None:
     assert msg.header.frame_id == 'odom'
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_123, 456_789_012)
     assert msg.info.map_load_time == msg.header.stamp
-    back, resolution, origin = adapters.occupancy_grid_arrays(msg)
+    back, resolution, origin = occupancy_grid_arrays(msg)
     assert_array_equal(back, values)
     assert back.dtype == np.int8 and resolution == msg.info.resolution
     assert_array_equal(origin, [-1.25, 2.5])
@@ -66,7 +67,7 @@ def test_a_non_contiguous_view_is_copied_in_row_major_order(check_fields: str) -
 def test_an_empty_map_is_a_zero_by_zero_grid() -> None:
     msg = adapters.occupancy_grid(np.zeros((0, 0), dtype=np.int8), 0.05, np.zeros(2), 'map', 5)
     assert (msg.info.width, msg.info.height, len(msg.data)) == (0, 0, 0)
-    assert adapters.occupancy_grid_arrays(msg)[0].shape == (0, 0)
+    assert occupancy_grid_arrays(msg)[0].shape == (0, 0)
 
 
 @pytest.mark.parametrize('bad', [np.zeros((2, 2), dtype=np.int16), np.zeros(4, dtype=np.int8),
@@ -80,11 +81,11 @@ def test_reading_back_refuses_a_short_grid_and_a_rotated_origin() -> None:
     msg = adapters.occupancy_grid(grid(), 0.05, np.zeros(2), 'odom', 0)
     msg.info.width = 6
     with pytest.raises(ValueError, match='holds 15 cells, not width x height = 6 x 3'):
-        adapters.occupancy_grid_arrays(msg)
+        occupancy_grid_arrays(msg)
     msg.info.width = 5
     msg.info.origin.orientation.z, msg.info.origin.orientation.w = 0.6, 0.8
     with pytest.raises(ValueError, match='rotated'):
-        adapters.occupancy_grid_arrays(msg)
+        occupancy_grid_arrays(msg)
 
 
 def test_map_metadata_fields() -> None:
