@@ -12,7 +12,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from planar_robot import kinematics
-from planar_robot.lab import analysis, bagdata
+from planar_robot.lab import bagdata, map_analysis
 from planar_robot.lab.errors import DemoError
 from planar_robot.lab.map_score import score_map
 from planar_robot.occupancy import MapConfig, OccupancyMap, scan_rays
@@ -145,7 +145,7 @@ def test_the_final_map_is_scored_over_the_true_hit_points_of_its_scans(
     path, m, truth = survey_bag
     data = bagdata.load(path)
     assert len(data.maps) == 2 and len(data.scans) == 15
-    got = analysis.score_final_map(data, ROOM)['map']
+    got = map_analysis.score_final_map(data, ROOM)['map']
     assert (got['scans_scored'], got['scans_without_frames']) == (10, 1)
     assert (got['width'], got['height']) == (m.width, m.height)
     final = data.maps[-1]
@@ -164,7 +164,7 @@ def test_true_hit_points_follow_the_moving_laser_beam_by_beam(
     path, _, _ = survey_bag
     data = bagdata.load(path)
     ns, ranges, T = scan_at(3)
-    points, used, skipped = analysis.true_hit_points(data, ROOM, 'odom', until_ns=ns)
+    points, used, skipped = map_analysis.true_hit_points(data, ROOM, 'odom', until_ns=ns)
     assert (used, skipped) == (4, 1)                  # scans 0..3; 'nowhere' has no frames
     seen = points[3 * BEAMS:]
     heading = np.arctan2(T[:, 1, 0], T[:, 0, 0]) + beam_angles(BEAMS, ANGLE_MIN, INC)
@@ -182,7 +182,7 @@ def test_no_map_or_a_rotated_one_is_refused(tmp_path: Path,
     path, m, _ = survey_bag
     data = bagdata.load(path)
     with pytest.raises(DemoError, match='no OccupancyGrid recorded'):
-        analysis.score_final_map(bagdata.BagData(data.path, data.counts, data.types,
+        map_analysis.score_final_map(bagdata.BagData(data.path, data.counts, data.types,
                                                  data.start_ns, data.end_ns), ROOM)
     turned = tmp_path / 'turned'
     with Writer(turned, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
@@ -190,4 +190,4 @@ def test_no_map_or_a_rotated_one_is_refused(tmp_path: Path,
         writer.write(conn, T0_NS, STORE.serialize_cdr(_grid(m, T0_NS, yaw=0.5),
                                                       'nav_msgs/msg/OccupancyGrid'))
     with pytest.raises(DemoError, match='rotated'):
-        analysis.score_final_map(bagdata.load(turned), ROOM)
+        map_analysis.score_final_map(bagdata.load(turned), ROOM)
