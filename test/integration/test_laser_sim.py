@@ -279,6 +279,35 @@ def test_no_scans_after_a_jump_back_is_a_warning(spawn: Any, node: Any, spin: An
     assert "unknown frame 'odom'" in no_scans_yet('WARN')[0]
 
 
+def test_a_jump_back_on_ground_truth_restarts_the_scans(spawn: Any, node: Any,
+                                                        spin: Any) -> None:
+    """pose_source ground_truth has no /tf listener: a jump back clears its graph and goes on."""
+    scans = collect(node, LaserScan, 'scan', SENSOR)
+    clock_pub = node.create_publisher(Clock, '/clock', 10)
+    truth_pub = node.create_publisher(Odometry, 'ground_truth', STATE)
+    proc = spawn('laser_sim', '--ros-args', '-p', 'use_sim_time:=true',
+                 '-p', 'pose_source:=ground_truth', '-p', 'time_increment:=0.0')
+    wait_for(lambda: truth_pub.get_subscription_count() > 0
+             and clock_pub.get_subscription_count() > 0, STARTUP, spin=spin)
+    pose = np.array(START_IN_ROOM)
+    sim = [1000 * S]
+
+    def tick() -> None:  # 5 ms of simulated time per 5 ms of wall time
+        sim[0] += 5_000_000
+        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim[0])))
+        if sim[0] % 20_000_000 == 0:
+            truth_pub.publish(adapters.odometry(pose, 0.0, 0.0, 'room', 'base_link', sim[0],
+                                                np.zeros(6), np.zeros(6)))
+
+    node.create_timer(0.005, tick)
+    wait_for(lambda: len(scans) >= 2, STARTUP, spin=spin)
+    sim[0] = 900 * S
+    wait_for(lambda: 'time jumped back' in proc.output, STARTUP, spin=spin)
+    wait_for(lambda: any(900 * S <= adapters.stamp_to_ns(m.header.stamp) < 1000 * S
+                         for m in scans), STARTUP, spin=spin)
+    assert proc.exited() is None, proc.output
+
+
 def test_sim_time_stamps_scans_on_the_simulated_clock(spawn: Any, node: Any,
                                                       spin: Any) -> None:
     """An instantaneous laser (time_increment 0) on /clock, dropping a quarter of its beams."""
