@@ -39,9 +39,11 @@ parameter is read-only. A bad value at start exits with status 2 naming the para
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 import math
+import time
+from typing import Any
 
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -208,6 +210,8 @@ class LaserSim(Node):
         self.graph.set_transform(base_frame, self.frame_id, 0, mount_pose, static=True)
         self.grid = ScanGrid(rate)
         self._queue: FrameQueue[_Pending] = FrameQueue(queue_size, self.wait_ns)
+        self._cleared_ns = 0
+        """System time (ns) of the last clock jump: ground truth received before it is void."""
         """Scans issued, waiting for the chain to cover their sweep (from its end)."""
         self._dropped = 0
         self._warn = ThrottledWarnings(self.get_logger())
@@ -281,11 +285,18 @@ class LaserSim(Node):
         self._queue.clear()
         if self._truth:
             self.graph.clear(keep_static=True)  # the mount stays
+            self._cleared_ns = time.time_ns()
         else:
             self.frames.clear()  # the mount stays; /tf received before the jump is dropped
 
-    def on_truth(self, msg: Odometry) -> None:
-        """A true pose of the base into the graph (``world -> base_frame``); cast what it can."""
+    def on_truth(self, msg: Odometry, info: Mapping[str, Any]) -> None:
+        """A true pose of the base into the graph (``world -> base_frame``); cast what it can.
+
+        One DDS received before the last clock jump is of the old time line: dropped, as
+        ``FrameListener`` drops such ``/tf`` messages (``received_before_clear``).
+        """
+        if 0 < info['received_timestamp'] < self._cleared_ns:
+            return
         world, child = msg.header.frame_id, msg.child_frame_id
         try:
             stamp_ns, pose = adapters.odometry_to_pose(msg)
