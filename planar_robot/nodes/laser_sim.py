@@ -210,9 +210,9 @@ class LaserSim(Node):
         self.graph.set_transform(base_frame, self.frame_id, 0, mount_pose, static=True)
         self.grid = ScanGrid(rate)
         self._queue: FrameQueue[_Pending] = FrameQueue(queue_size, self.wait_ns)
+        """Scans issued, waiting for the chain to cover their sweep (from its end)."""
         self._cleared_ns = 0
         """System time (ns) of the last clock jump: ground truth received before it is void."""
-        """Scans issued, waiting for the chain to cover their sweep (from its end)."""
         self._dropped = 0
         self._warn = ThrottledWarnings(self.get_logger())
         self._chain_started = False
