@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['SECOND_NS', 'TIME_MAX_NS', 'Array', 'IntArray', 'seconds',
+__all__ = ['SECOND_NS', 'TIME_MAX_NS', 'Array', 'IntArray', 'sec_nanosec', 'seconds',
            'stamp_to_ns']
 
 Array = NDArray[np.float64]
@@ -21,6 +21,11 @@ TIME_MAX_NS = 2**63 - 1
 def stamp_to_ns(stamp: object) -> int:
     """A ``builtin_interfaces/Time`` (rclpy or rosbags message: ``sec``, ``nanosec``) as ns."""
     return int(stamp.sec) * SECOND_NS + int(stamp.nanosec)  # type: ignore[attr-defined]
+
+
+def sec_nanosec(ns: int) -> tuple[int, int]:
+    """Integer nanoseconds as ``builtin_interfaces/Time``'s ``(sec, nanosec)``."""
+    return divmod(int(ns), SECOND_NS)
 
 
 def seconds(ns: int) -> str:

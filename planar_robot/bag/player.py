@@ -25,6 +25,7 @@ from rclpy.qos import (
     qos_check_compatible,
 )
 
+from planar_robot._typing import sec_nanosec
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import ros_qos
 from planar_robot.bag.metadata import TopicInfo
@@ -270,9 +271,8 @@ class Player:
 
     def _publish_clock(self, bag_ns: int, stats: PlayStats) -> None:
         assert self._clock_pub is not None and self._clock_cls is not None
-        sec, nanosec = divmod(int(bag_ns), 1_000_000_000)
         msg = self._clock_cls()
-        msg.clock.sec, msg.clock.nanosec = sec, nanosec
+        msg.clock.sec, msg.clock.nanosec = sec_nanosec(bag_ns)
         self._clock_pub.publish(msg)
         stats.clock_messages += 1
 

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import yaml
 
-from planar_robot._typing import SECOND_NS
+from planar_robot._typing import sec_nanosec
 
 if TYPE_CHECKING:  # rosbags' types (of its rosbag2 reader, imported where a profile is parsed)
     from rosbags.rosbag2.metadata import QosDict, QosTimeDict
@@ -19,7 +19,7 @@ if TYPE_CHECKING:  # rosbags' types (of its rosbag2 reader, imported where a pro
 
 def duration(ns: int) -> QosTimeDict:
     """A duration in integer nanoseconds as rosbag2's ``{sec, nsec}``."""
-    sec, nsec = divmod(int(ns), SECOND_NS)
+    sec, nsec = sec_nanosec(ns)
     return {'sec': sec, 'nsec': nsec}
 
 

@@ -15,12 +15,12 @@ and ``launch/lab.launch.py`` both read it through ``Scenario.load``::
         actions_file: lab_actions.yaml # the driver's actions, relative to <config> (with a driver)
         settle: 0.5                    # s of odometry kept after the driver finishes
         min_clouds: 10                 # or: record until this many clouds are published
-        analyses: [locomotion]         # what lab_demo computes from the bag (lab/analysis.py)
+        analyses: [locomotion]         # what lab_demo computes (lab.analysis.ANALYSES)
         figure_prefix: survey_         # put before its figures' file names (default '')
 
 A scenario ends when its driver has finished (plus ``settle``) and ``min_clouds`` clouds have
 been published; it needs at least one of the two. Adding a scenario is adding such a file
-(and, for a new kind of check, an analysis in ``lab/analysis.py``).
+(and, for a new kind of check, an analysis named in ``lab.analysis.ANALYSES``).
 """
 
 from __future__ import annotations

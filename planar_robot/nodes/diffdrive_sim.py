@@ -70,8 +70,7 @@ from typing import Any
 
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockChange, ClockType, JumpThreshold, TimeJump
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
@@ -84,6 +83,7 @@ from planar_robot._typing import SECOND_NS
 from planar_robot.drive_model import Command, CommandError, DriveModel, DriveState
 from planar_robot.kinematics import body_to_wheels, wheel_linear_speed
 from planar_robot.nodes import common
+from planar_robot.nodes.clock_jumps import SOURCE_CHANGED, on_jump_back
 from planar_robot.nodes.common import NO_SUBSCRIPTION_EVENTS, ConfigError, ThrottledWarnings, run
 from planar_robot.nodes.diffdrive_outputs import DriveOutputs
 from planar_robot.nodes.diffdrive_params import (
@@ -133,9 +133,7 @@ class DiffDriveSim(Node):
         # clock itself (a /clock reset, a looping bag); the base goes on from its last state.
         # rcl reports jumps of ROS time only: publish_state's now < last check is the one that
         # sees a system clock stepping back, and this callback acts before any new-time command.
-        self._jump_handle = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
-                          on_clock_change=True), post_callback=self._on_time_jump)
+        self._jump_handle = on_jump_back(self, self._on_time_jump)
 
         # the hot path's endpoints without rclpy's default QoS event handlers (16 waitables in
         # every executor wait at 1 kHz commands; common.NO_PUBLISHER_EVENTS says why)
@@ -316,14 +314,13 @@ class DiffDriveSim(Node):
     def _period_ns(self) -> int:
         return round(SECOND_NS / self._settings.rate)
 
-    def _on_time_jump(self, jump: TimeJump) -> None:
+    def _on_time_jump(self, why: str) -> None:
         """The clock jumped back or changed source: go on from the last published state."""
         now = self._now_ns()
-        switched = jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED,
-                                         ClockChange.ROS_TIME_DEACTIVATED)
+        switched = why == SOURCE_CHANGED
         if switched or now < (self._model.start_ns if self._last is None
                               else self._last.stamp_ns):
-            self._continue_after_jump(now, 'the clock changed source' if switched else '')
+            self._continue_after_jump(now, why if switched else '')
 
     def _continue_after_jump(self, now: int, why: str = '') -> None:
         last = self._last if self._last is not None else self._model.state_at(

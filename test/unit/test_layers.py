@@ -15,10 +15,10 @@ LAYER_OF = {
     **dict.fromkeys(['_typing', 'se2', 'frames', 'kinematics', 'scan', 'projection', 'room',
                      'laser', 'cell_chains', 'drive_config', 'drive_model', 'drive_pieces',
                      'drift', 'robot_model', 'params_file', 'actions', 'occupancy', 'map_io',
-                     'match_field', 'localization', 'sim_time', 'yaml_file'],
+                     'match_field', 'localization', 'sim_time', 'yaml_file', 'scan_chain'],
                     CORE),
-    **dict.fromkeys(['adapters', 'qos', 'graph', 'msgtypes', 'subscriptions', 'live',
-                     'live_assets', 'live_logs', 'live_nodelay', 'shutdown'], ROS),
+    **dict.fromkeys(['adapters', 'msgfields', 'qos', 'graph', 'msgtypes', 'subscriptions',
+                     'live', 'live_assets', 'live_logs', 'live_nodelay', 'shutdown'], ROS),
     'nodes': NODES,
     **dict.fromkeys(['bag', 'lab', 'testing', 'processes', 'domains', 'entry'], TOOLS),
 }
