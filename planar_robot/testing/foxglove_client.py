@@ -265,7 +265,8 @@ class FoxgloveClient:
             rid = f'r{self._next_call}'
             self._next_call += 1
         self.ws.send(json.dumps({**request, 'id': rid}))
-        return self.wait(lambda: self.parameter_values.get(rid), timeout)
+        self.wait(lambda: rid in self.parameter_values, timeout)  # an empty answer is one too
+        return self.parameter_values[rid]
 
     def follow_parameters(self, *names: str) -> None:
         """Subscribe to updates of ``names`` (in ``parameter_values['']``)."""

@@ -63,6 +63,20 @@ def drive_until_moved(client: FoxgloveClient, cid: int, node: Any, spin: Any,
     return wait_for(moved, STARTUP)
 
 
+def server_knows_the_sim(client: FoxgloveClient) -> None:
+    """Wait until the server's graph has the sim's /cmd_vel subscription and its services."""
+    client.follow_graph()
+
+    def known() -> bool:
+        subscribed = {t['name']: t['subscriberIds'] for u in client.graph_updates
+                      for t in u['subscribedTopics']}
+        services = {s['name'] for u in client.graph_updates for s in u['advertisedServices']}
+        return ('/diffdrive_sim' in subscribed.get('/cmd_vel', [])
+                and '/diffdrive_sim/list_parameters' in services)
+
+    client.wait(known, STARTUP)
+
+
 def param_value(node: Any, spin: Any, target: str, name: str) -> Any:
     """``name``'s value as ``target``'s own get_parameters service answers (the ROS side)."""
     client = node.create_client(GetParameters, f'{target}/get_parameters')
@@ -80,6 +94,8 @@ def test_a_client_published_twist_stamped_moves_the_robot(spawn: Any, node: Any,
     with FoxgloveClient(url) as client:
         assert set(client.wait(lambda: client.server_info)['capabilities']) >= {
             'clientPublish', 'parameters', 'services', 'connectionGraph'}
+        # the refusal needs the server to know the sim's subscription
+        server_knows_the_sim(client)
         client.advertise('/cmd_vel', TWIST)
         refusal = client.wait(lambda: client.statuses)[0]['message']
         # the node is named once discovery has its name (under load it may not have it yet)
@@ -122,6 +138,7 @@ def test_a_parameter_set_through_the_server_changes_the_node(spawn: Any, node: A
     start_sim(spawn, node, spin, (0.0, 0.0, 0.0))
     proc, url = start_server(spawn)
     with FoxgloveClient(url) as client:
+        server_knows_the_sim(client)  # else the list may be the test node's alone
         # the test node does not spin: its parameters time out (5 s), the sim's are listed
         listed = {p['name']: p for p in client.get_parameters(timeout=2 * STARTUP)}
         assert listed['/diffdrive_sim.max_wheel_speed'] == {
