@@ -111,6 +111,10 @@ UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
 placeholder, until the other participant's ``ros_discovery_info`` arrives)."""
 
 
+NOT_NAMED_YET = '(a node not named yet)'
+"""How a log names an endpoint's node that discovery has not named yet."""
+
+
 def full_name(name: str, namespace: str) -> str:
     """A node's fully qualified name: ``/namespace/name`` (``/name`` in the root namespace)."""
     return f'{namespace.rstrip("/")}/{name}'

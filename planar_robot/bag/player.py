@@ -30,6 +30,7 @@ from planar_robot.bag import metadata as meta
 from planar_robot.bag import ros_qos
 from planar_robot.bag.metadata import TopicInfo
 from planar_robot.bag.reader import BagMessage, BagReader
+from planar_robot.graph import NOT_NAMED_YET, node_of
 from planar_robot.msgtypes import import_message_class
 from planar_robot.qos import as_discovered
 
@@ -257,7 +258,7 @@ class Player:
 
     def _reliable_subscribers(self, topic: str) -> list[str]:
         """Full names of the nodes with a reliable subscription to ``topic``, once each."""
-        names = (f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+        names = (node_of(info) or NOT_NAMED_YET
                  for info in self.node.get_subscriptions_info_by_topic(topic)
                  if info.qos_profile.reliability == ReliabilityPolicy.RELIABLE)
         return list(dict.fromkeys(names))

@@ -14,8 +14,9 @@ from planar_robot.bag.player import Player, PlayOptions, ack_warning
 from planar_robot.bag.reader import BagReader
 from planar_robot.bag.ros_qos import offered_qos
 from planar_robot.bag.writer import BagWriter
+from planar_robot.graph import node_of
 from planar_robot.qos import COMMAND, STATE
-from planar_robot.testing.fixtures import collect
+from planar_robot.testing.fixtures import collect, wait_for
 
 STARTUP = 20.0
 """Seconds allowed for a process to start and be matched (discovery alone ~2.5 s)."""
@@ -47,6 +48,8 @@ def test_the_unacknowledged_topic_and_its_subscriber_are_named(
         try:
             report = player.wait_for_matches(STARTUP, every_topic=True)
             assert report.ready, report
+            wait_for(lambda: [node_of(i) for i in node.get_subscriptions_info_by_topic(STALLED)]
+                     == ['/diffdrive_sim'], STARTUP)  # discovery has named it
             os.kill(sim.popen.pid, signal.SIGSTOP)  # matched, then it stops answering
             try:
                 stats = player.play()

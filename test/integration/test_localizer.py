@@ -143,10 +143,21 @@ def test_initialpose_restarts_it(spawn: Any, node: Any, spin: Any) -> None:
         return 'restarting at the next scan' in proc.output
 
     wait_for(restarted, STARTUP, spin=spin)
+    # corrections of scans matched before the restart may still be on their way (a loaded
+    # machine): the newest one is right once the restart has reached the scans
+    def right() -> bool:
+        scans(1)
+        newest = corrections(links)[max(corrections(links))]
+        return (np.linalg.norm(newest[:2] - ODOM2MAP[:2]) <= 1e-4
+                and abs(wrap_angle(newest[2] - ODOM2MAP[2])) < 1e-4)
+
+    wait_for(right, STARTUP, spin=spin)
+    first_right = max(corrections(links))
     scans(3)
-    right = corrections(links)[max(corrections(links))]
-    assert_allclose(right[:2], ODOM2MAP[:2], rtol=0, atol=1e-4)
-    assert abs(wrap_angle(right[2] - ODOM2MAP[2])) < 1e-4
+    for stamp, pose in corrections(links).items():  # and it stays right
+        if stamp >= first_right:
+            assert_allclose(pose[:2], ODOM2MAP[:2], rtol=0, atol=1e-4)
+            assert abs(wrap_angle(pose[2] - ODOM2MAP[2])) < 1e-4
     # an initial pose in another frame is refused, said, and changes nothing
     pub.publish(adapters.pose_with_covariance(guess, np.eye(3), 'odom', now_ns(node)))
     wait_for(lambda: "ignored an initial pose in 'odom'" in proc.output, STARTUP, spin=spin)
