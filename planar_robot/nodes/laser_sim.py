@@ -46,7 +46,6 @@ import time
 from typing import Any
 
 from nav_msgs.msg import Odometry
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -71,11 +70,11 @@ from planar_robot.nodes.common import (
     ConfigError,
     ThrottledWarnings,
     declare,
-    declare_frame_prefix,
     installed_file,
     require,
     run,
 )
+from planar_robot.nodes.laser_mount import declare_laser_mount
 from planar_robot.nodes.tf import FrameListener, StaticFrameBroadcaster
 from planar_robot.qos import SENSOR, STATE
 from planar_robot.room import load_room
@@ -114,12 +113,9 @@ class LaserSim(Node):
                                    read_only=True)
         require(self.pose_source in POSE_SOURCES, 'pose_source',
                 f'must be one of {list(POSE_SOURCES)}, got {self.pose_source!r}')
-        self.frame_id = declare(self, 'frame_id', 'laser', 'frame of the scans (the laser)',
-                                read_only=True)
-        base_frame = declare(self, 'base_frame', 'base_link', 'frame the laser is mounted on',
-                             read_only=True)
-        mount = declare(self, 'mount', [0.2, 0.0, math.pi],
-                        'laser pose [x m, y m, yaw rad] in base_frame', read_only=True)
+        laser = declare_laser_mount(self)
+        self.frame_id, base_frame, mount_pose = laser.frame_id, laser.base_frame, laser.pose
+        prefix = laser.prefix
         rate = declare(self, 'scan_rate', 10.0, 'scans per second (Hz)', read_only=True,
                        min_value=0.0, max_value=MAX_RATE)
         beams = declare(self, 'beams', 361, 'beams per scan', read_only=True, min_value=2,
@@ -164,16 +160,7 @@ class LaserSim(Node):
         history = declare(self, 'buffer_length', 10.0, 'frame history kept (s)',
                           read_only=True, min_value=0.1, max_value=3600.0)
 
-        require(bool(self.frame_id), 'frame_id', 'must be a frame id, got an empty one')
-        require(bool(base_frame) and base_frame != self.frame_id, 'base_frame',
-                f'must be a frame id other than frame_id ({self.frame_id!r}), got '
-                f'{base_frame!r}')
-        prefix = declare_frame_prefix(self)
-        self.frame_id, base_frame = prefix + self.frame_id, prefix + base_frame
         self.base_frame = base_frame
-        mount_pose = np.asarray(mount, dtype=np.float64)
-        require(mount_pose.shape == (3,) and bool(np.all(np.isfinite(mount_pose))), 'mount',
-                f'expected [x, y, yaw], three finite numbers, got {list(mount)}')
         require(math.isfinite(time_increment), 'time_increment', 'must be finite')
         sweep = (beams - 1) * abs(time_increment)
         require(sweep <= 1.0 / rate + 1e-12, 'time_increment',

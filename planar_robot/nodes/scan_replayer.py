@@ -16,7 +16,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 import math
 
-import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
@@ -24,11 +23,11 @@ from planar_robot import PACKAGE, adapters
 from planar_robot.nodes.common import (
     ConfigError,
     declare,
-    declare_frame_prefix,
     installed_file,
     require,
     run,
 )
+from planar_robot.nodes.laser_mount import declare_laser_mount
 from planar_robot.nodes.tf import StaticFrameBroadcaster
 from planar_robot.qos import SENSOR
 from planar_robot.scan import ScanFileError, angle_increment_for, load_scan
@@ -49,12 +48,8 @@ class ScanReplayer(Node):
                             read_only=True)
         rate = declare(self, 'publish_rate', 10.0, 'scans per second (Hz); 0 publishes once',
                        read_only=True, min_value=0.0, max_value=MAX_RATE)
-        self.frame_id = declare(self, 'frame_id', 'laser', 'frame of the scans (the laser)',
-                                read_only=True)
-        base_frame = declare(self, 'base_frame', 'base_link', 'frame the laser is mounted on',
-                             read_only=True)
-        mount = declare(self, 'mount', [0.2, 0.0, math.pi],
-                        'laser pose [x m, y m, yaw rad] in base_frame', read_only=True)
+        laser = declare_laser_mount(self)
+        self.frame_id, base_frame, mount_pose = laser.frame_id, laser.base_frame, laser.pose
         self.angle_min = declare(self, 'angle_min', -math.pi / 2,
                                  'angle of the first beam (rad, laser frame)', read_only=True)
         angle_max = declare(self, 'angle_max', math.pi / 2,
@@ -69,20 +64,11 @@ class ScanReplayer(Node):
             self, 'time_increment', 0.0,
             'time between beams (s); 0: every beam at the stamp (an instantaneous scan)',
             read_only=True)
-        require(bool(self.frame_id), 'frame_id', 'must be a frame id, got an empty one')
-        require(bool(base_frame) and base_frame != self.frame_id, 'base_frame',
-                f'must be a frame id other than frame_id ({self.frame_id!r}), got '
-                f'{base_frame!r}')
-        prefix = declare_frame_prefix(self)
-        self.frame_id, base_frame = prefix + self.frame_id, prefix + base_frame
         require(bool(scan_file), 'scan_file',
                 f'no default: {PACKAGE} is not installed (run `make setup`); set it')
         require(self.range_max > self.range_min, 'range_max',
                 f'must exceed range_min ({self.range_min}), got {self.range_max}')
         require(math.isfinite(self.time_increment), 'time_increment', 'must be finite')
-        mount_pose = np.asarray(mount, dtype=np.float64)
-        require(mount_pose.shape == (3,) and bool(np.all(np.isfinite(mount_pose))), 'mount',
-                f'expected [x, y, yaw], three finite numbers, got {list(mount)}')
         try:
             self.scans = load_scan(scan_file)
         except ScanFileError as exc:
