@@ -158,12 +158,14 @@ class Localizer(Node):
                                      check=False)
         except ValueError as exc:
             raise BadScan(f'bad scan: {exc}') from None
-        guess = self.odom2map
-        if self._start is not None:
-            guess = matrix_to_pose(compose(pose_to_matrix(*self._start), invert(base2odom)))
+        if self._start is not None:  # the start is the estimate until a scan matches
+            self.odom2map = matrix_to_pose(compose(pose_to_matrix(*self._start),
+                                                   invert(base2odom)))
             self._start = None
             self._lost = True
+        guess = self.odom2map
         if self._lost and (self.search_radius > 0.0 or self.search_angle > 0.0):
+            # around the start or the last match, not the last search: a lost estimate stays
             base_in_map = compose(pose_to_matrix(*guess), base2odom)[:2, 2]
             guess = search(self.field, points, guess, base_in_map, self.search_radius,
                            self.search_angle)
@@ -171,7 +173,6 @@ class Localizer(Node):
         if not result.ok:
             self.failed += 1
             self._lost = True
-            self.odom2map = guess
             self._warn('match', f'scan stamped {frames.stamp_ns / 1e9:.3f} s not matched: '
                        f'{result.inliers} points near the map (min_points '
                        f'{self.config.min_points}); the correction is kept')

@@ -133,6 +133,13 @@ def test_initialpose_restarts_it(spawn: Any, node: Any, spin: Any) -> None:
     wait_for(lambda: scans(2) or True, STARTUP, spin=spin)
     wrong = corrections(links)[max(corrections(links))]
     assert np.linalg.norm(wrong[:2] - ODOM2MAP[:2]) > 0.5
+    # no scan matches there, and a lost estimate stays at the start: it does not wander
+    base2odom = invert(pose_to_matrix(*ODOM2MAP)) @ pose_to_matrix(*ROBOT_IN_MAP)
+    at_start = matrix_to_pose(pose_to_matrix(*(ROBOT_IN_MAP + [3.0, 2.0, 1.5]))
+                              @ invert(base2odom))
+    for pose in corrections(links).values():
+        assert_allclose(pose[:2], at_start[:2], rtol=0, atol=1e-9)
+        assert abs(wrap_angle(pose[2] - at_start[2])) < 1e-9
     pub = node.create_publisher(PoseWithCovarianceStamped, 'initialpose', COMMAND)
     wait_for(lambda: pub.get_subscription_count() > 0, STARTUP, spin=spin)
     guess = ROBOT_IN_MAP + [-0.2, 0.3, -0.2]
