@@ -363,3 +363,36 @@ def collect_links(node: Any, static: bool = False) -> list[Any]:
                              lambda m: links.extend(m.transforms),
                              TF_STATIC_LISTENER if static else TF)
     return links
+
+
+@dataclasses.dataclass
+class TickingClock:
+    """``/clock`` from a test's node: ``step_ns`` of sim time each ``period`` s of wall time.
+
+    ``ns`` is the time of the last tick; set it back (``clock.ns -= 100 * SECOND_NS``) and the
+    next tick is that far back: a clock reset, a looping bag.
+    """
+
+    ns: int
+    step_ns: int
+
+    def tick(self, publisher: Any) -> None:
+        """Advance by one step and publish it."""
+        from rosgraph_msgs.msg import Clock
+
+        from planar_robot import adapters
+
+        self.ns += self.step_ns
+        publisher.publish(Clock(clock=adapters.ns_to_stamp(self.ns)))
+
+
+def ticking_clock(node: Any, start_ns: int, step_ns: int, period: float) -> TickingClock:
+    """A ``TickingClock`` from ``start_ns``, published on ``/clock`` by a timer of ``node``."""
+    from rosgraph_msgs.msg import Clock
+
+    from planar_robot.qos import LATCHED
+
+    clock = TickingClock(start_ns, step_ns)
+    publisher = node.create_publisher(Clock, '/clock', LATCHED)
+    node.create_timer(period, lambda: clock.tick(publisher))
+    return clock

@@ -16,16 +16,22 @@ from numpy.testing import assert_allclose
 import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Empty
 
 from planar_robot import adapters, kinematics
-from planar_robot.qos import COMMAND, LATCHED, STATE
+from planar_robot.qos import COMMAND, STATE
 from planar_robot.se2 import wrap_angle
 from planar_robot.testing import fixtures
-from planar_robot.testing.fixtures import collect, collect_links, executable, now_ns, wait_for
+from planar_robot.testing.fixtures import (
+    collect,
+    collect_links,
+    executable,
+    now_ns,
+    ticking_clock,
+    wait_for,
+)
 from planar_robot.testing.reference import lab_pose_at, lab_step
 
 STARTUP = 15.0
@@ -317,19 +323,13 @@ def test_runtime_parameter_changes_are_validated_or_refused(
 
 def test_use_sim_time_follows_clock(spawn: Any, node: Any, spin: Any) -> None:
     """With use_sim_time the stamps are /clock's and commands are timed in it, exactly."""
-    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
-    sim_t = [1000 * S]
-
-    def advance() -> None:  # 10 ms of sim time per 5 ms of wall time: twice real time
-        sim_t[0] += 10_000_000
-        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
-
-    node.create_timer(0.005, advance)
+    # /clock from 1000 s, 10 ms of sim time per 5 ms of wall time: twice real time
+    clock = ticking_clock(node, 1000 * S, 10_000_000, 0.005)
     _, odoms = start_sim(spawn, node, spin, 'use_sim_time:=true', 'publish_rate:=50.0',
                          'cmd_timeout:=0.0', 'look_ahead:=5.0')
     cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
     wait_for(matched(cmd_vel), STARTUP, spin=spin)
-    t1 = sim_t[0] + S
+    t1 = clock.ns + S
     for stamp, v in ((t1, 0.3), (t1 + 2 * S, 0.0)):
         msg = TwistStamped()
         msg.header = adapters.header('base_link', stamp)
@@ -339,7 +339,7 @@ def test_use_sim_time_follows_clock(spawn: Any, node: Any, spin: Any) -> None:
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + 3 * S, STARTUP,
              spin=spin)
     stamps, poses = stamps_poses(odoms[n:])
-    assert stamps.min() > 1000 * S and stamps.max() <= sim_t[0]
+    assert stamps.min() > 1000 * S and stamps.max() <= clock.ns
     expected = lab_pose_at(START, [[0.3, 0.3, 2.0]], 0.5, (stamps - t1) / S)
     assert pose_error(poses, expected) < EXACT
     assert_allclose(poses[-1, :2], np.array(START[:2]) + 0.6 * np.array(
@@ -408,26 +408,20 @@ def test_late_wheel_cmd_takes_effect_on_arrival_and_odometry_stays_causal(
 def test_clock_jumping_back_keeps_the_moving_robot_where_it_was(
         spawn: Any, node: Any, spin: Any) -> None:
     """/clock goes 100 s back under a robot driving at 1 m/s: it goes on from its last pose."""
-    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
-    sim_t = [1000 * S]
-
-    def advance() -> None:  # 10 ms of sim time per 5 ms of wall time
-        sim_t[0] += 10_000_000
-        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
-
-    node.create_timer(0.005, advance)
+    # /clock from 1000 s, 10 ms of sim time per 5 ms of wall time
+    clock = ticking_clock(node, 1000 * S, 10_000_000, 0.005)
     joints = collect(node, JointState, 'joint_states', STATE)
     proc, odoms = start_sim(spawn, node, spin, 'use_sim_time:=true', 'cmd_timeout:=0.0')
     cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
     wait_for(matched(cmd_vel), STARTUP, spin=spin)
-    t1 = sim_t[0] + S // 2
+    t1 = clock.ns + S // 2
     msg = TwistStamped()
     msg.header = adapters.header('base_link', t1)
     msg.twist.linear.x = 1.0
     cmd_vel.publish(msg)
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + S, STARTUP, spin=spin)
-    sim_t[0] -= 100 * S  # the next /clock is 100 s back
-    back = sim_t[0]  # after the jump /clock says back + k * 10 ms, k = 1, 2, ...
+    clock.ns -= 100 * S  # the next /clock is 100 s back
+    back = clock.ns  # after the jump /clock says back + k * 10 ms, k = 1, 2, ...
     wait_for(lambda: sum(adapters.stamp_to_ns(m.header.stamp) < 1000 * S for m in odoms) > 20,
              STARTUP, spin=spin)
     stamps, poses = stamps_poses(odoms)

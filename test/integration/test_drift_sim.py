@@ -19,7 +19,6 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Float64
 from std_srvs.srv import Empty
@@ -32,8 +31,14 @@ from planar_robot.drift import DeadReckoning, OdometryErrors
 from planar_robot.lab import bagdata
 from planar_robot.lab.runner import Progress, RunOptions, run_scenario
 from planar_robot.lab.scenario import Scenario, default_config_dir
-from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE
-from planar_robot.testing.fixtures import collect, collect_links, executable, wait_for
+from planar_robot.qos import COMMAND, SENSOR, STATE
+from planar_robot.testing.fixtures import (
+    collect,
+    collect_links,
+    executable,
+    ticking_clock,
+    wait_for,
+)
 from planar_robot.testing.reference import lab_pose_at
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -166,28 +171,22 @@ def test_reset_brings_estimate_and_truth_back_to_the_initial_pose(
 def test_a_clock_jumping_back_keeps_estimate_and_truth_where_they_were(
         spawn: Any, node: Any, spin: Any) -> None:
     """/clock goes 100 s back under a robot driving straight at 1 m/s, its odometry turning."""
-    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
-    sim_t = [1000 * S]
-
-    def advance() -> None:  # 10 ms of sim time per 5 ms of wall time
-        sim_t[0] += 10_000_000
-        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
-
-    node.create_timer(0.005, advance)
+    # /clock from 1000 s, 10 ms of sim time per 5 ms of wall time
+    clock = ticking_clock(node, 1000 * S, 10_000_000, 0.005)
     odoms = collect(node, Odometry, 'odom', STATE)
     truths = collect(node, Odometry, 'ground_truth', STATE)
     spawn('diffdrive_sim', params={'initial_pose': list(START), 'use_sim_time': True,
                                    'cmd_timeout': 0.0, 'odom_left_radius_error': 0.1})
     cmd_vel = node.create_publisher(TwistStamped, 'cmd_vel', COMMAND)
     wait_for(lambda: cmd_vel.get_subscription_count() > 0 and truths, STARTUP, spin=spin)
-    t1 = sim_t[0] + S // 2
+    t1 = clock.ns + S // 2
     msg = TwistStamped()
     msg.header = adapters.header('base_link', t1)
     msg.twist.linear.x = 1.0
     cmd_vel.publish(msg)
     wait_for(lambda: adapters.stamp_to_ns(odoms[-1].header.stamp) > t1 + S
              and adapters.stamp_to_ns(truths[-1].header.stamp) > t1 + S, STARTUP, spin=spin)
-    sim_t[0] -= 100 * S
+    clock.ns -= 100 * S
     wait_for(lambda: all(sum(adapters.stamp_to_ns(m.header.stamp) < 1000 * S for m in msgs) > 20
                          for msgs in (odoms, truths)), STARTUP, spin=spin)
     route = [(1.0, 1.0, 1000.0)]

@@ -26,7 +26,6 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, LaserScan, PointCloud2
 from std_msgs.msg import Float64
 
@@ -41,7 +40,7 @@ from planar_robot.drive_model import MAX_SPEED, DriveModel, TooFastCommandError
 from planar_robot.frames import FrameGraph
 from planar_robot.msgtypes import message_definition
 from planar_robot.projection import beam_stamps, cloud_array, project_scan
-from planar_robot.qos import COMMAND, LATCHED, SENSOR, STATE, TF, TF_STATIC
+from planar_robot.qos import COMMAND, SENSOR, STATE, TF, TF_STATIC
 from planar_robot.scan import load_scan
 from planar_robot.se2 import pose_to_matrix
 from planar_robot.testing import fixtures
@@ -51,6 +50,7 @@ from planar_robot.testing.fixtures import (
     frame_publishers,
     now_ns,
     tf_of,
+    ticking_clock,
     wait_for,
 )
 
@@ -552,14 +552,8 @@ def test_bad_links_and_malformed_scans_are_dropped_unknown_frames_named(spawn: A
 
 def test_a_clock_reset_is_survived(spawn: Any, node: Any, spin: Any) -> None:
     """/clock jumps 100 s back under the whole system: it restarts and projects again."""
-    clock_pub = node.create_publisher(Clock, '/clock', LATCHED)
-    sim_t = [1000 * S]
-
-    def advance() -> None:  # 10 ms of sim time per 10 ms of wall time
-        sim_t[0] += 10_000_000
-        clock_pub.publish(Clock(clock=adapters.ns_to_stamp(sim_t[0])))
-
-    node.create_timer(0.01, advance)
+    # /clock from 1000 s, 10 ms of sim time per 10 ms of wall time
+    clock = ticking_clock(node, 1000 * S, 10_000_000, 0.01)
     clouds = collect(node, PointCloud2, 'cloud', SENSOR)
     sim = spawn('diffdrive_sim', '--ros-args', '-p', 'use_sim_time:=true',
                 '-p', f'initial_pose:={list(LAB_ROBOT)}')
@@ -575,7 +569,7 @@ def test_a_clock_reset_is_survived(spawn: Any, node: Any, spin: Any) -> None:
     wait_for(lambda: len(clouds) >= 3, STARTUP, spin=spin)
     assert all(adapters.stamp_to_ns(m.header.stamp) > 1000 * S for m in clouds)
     n = len(clouds)
-    sim_t[0] -= 100 * S  # the reset: about 1003 s -> 903 s
+    clock.ns -= 100 * S  # the reset: about 1003 s -> 903 s
     wait_for(lambda: len(clouds) > n + 3
              and adapters.stamp_to_ns(clouds[-1].header.stamp) < 1000 * S, STARTUP, spin=spin)
     after = [m for m in clouds[n:] if adapters.stamp_to_ns(m.header.stamp) < 1000 * S]
