@@ -2,8 +2,9 @@
 
 Each robot is ``diffdrive_sim`` + ``laser_sim`` + ``scan_to_world`` + ``drive_script`` in
 ``/robotK`` with ``frame_prefix:=robotK/``; ``/tf`` and ``/tf_static`` are shared, as tf2
-expects. One ``bag_record`` records everything; the bag is read back with the mcap library
-and rosbags' typestore (not the project's reader).
+expects. One ``bag_record`` records everything, all on ``sim_clock`` in lockstep (as the lab
+runs), so the counts are exact; the bag is read back with the mcap library and rosbags'
+typestore (not the project's reader).
 """
 
 from __future__ import annotations
@@ -11,20 +12,36 @@ from __future__ import annotations
 import math
 from pathlib import Path
 import signal
+import time
 from typing import Any
 
 from mcap.reader import make_reader
 import numpy as np
 from numpy.testing import assert_allclose
 from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import JointState
 
+from planar_robot.lab.lockstep import CLOUD_LEAD, LOOK_AHEAD, ODOM_LEAD, SCAN_QUEUE, SCAN_WAIT
+from planar_robot.qos import COMMAND
 from planar_robot.room import load_room
-from planar_robot.testing.fixtures import wait_for
+from planar_robot.testing.fixtures import collect, wait_for
 from planar_robot.testing.reference import lab_pose_at, wrap
 
 ROOT = Path(__file__).resolve().parents[2]
 STORE = get_typestore(Stores.ROS2_JAZZY)
-STARTUP = 20.0
+STARTUP = 30.0
+START_S = 0.5
+"""s of sim time: each driver's start_delay (and lead_time), from the paused clock's 0."""
+END_S = START_S + 1.5 + 0.5 + 0.1
+"""s: the clock's end, the longest drive (1.5 s) plus 0.5 s at rest and a margin."""
+ODOM_SAMPLES = 130
+"""Each robot's /odom (and odom -> base_link on /tf): one at each 50 Hz stamp j * 0.02 s,
+j = 1..130, to the clock's end at 2.6 s; every speed change (0.5, 1.5, 2.0 s) is on that grid."""
+COMMANDS = 31
+"""drive_script at 20 Hz: 20 commands for the 1 s action, 10 for the 0.5 s one, a final zero."""
+SCANS = 25
+"""laser_sim at 10 Hz: a scan at each k * 0.1 s whose sweep (0.1 s) is over by the clock's end,
+k = 1..25; scan_to_world projects each into a cloud."""
 ROOM = load_room(ROOT / 'data' / 'room.yaml')
 ROBOTS = {
     # both inside the lab room (data/room.yaml), clear of its boxes; odom frame = the room's
@@ -57,24 +74,48 @@ def _messages(bag: Path) -> list[tuple[str, Any]]:
 
 
 def test_two_namespaced_robots_share_tf_with_their_own_frames_in_one_bag(
-        spawn: Any, tmp_path: Path) -> None:
+        spawn: Any, sim_clock: Any, node: Any, spin: Any, tmp_path: Path) -> None:
+    # On sim_clock, as the lab runs (planar_robot/lab/lockstep.py): paused at 0 until the
+    # recorder and the drivers are ready, gates on each robot's odom and cloud, the simulator
+    # in command_lockstep, the clock's end at END_S: the counts below are exact.
+    gates = [f'/{n}/odom:{ODOM_LEAD:g}' for n in ROBOTS] + [
+        f'/{n}/cloud:{CLOUD_LEAD:g}' for n in ROBOTS]
+    clock = sim_clock(1.0, step=0.01, paused=True, duration=END_S, keep_up_with=gates,
+                      max_rate=100.0, gate_timeout=3.0)
     bag = tmp_path / 'fleet'
-    recorder = spawn('bag_record', '-o', str(bag), '--polling-interval', '0.1',
+    recorder = spawn('bag_record', '-o', str(bag), '--polling-interval', '0.1', '--use-sim-time',
                      '--status-interval', '0.5', '-x', '^/(rosout|parameter_events)$')
-    drivers = []
+    drivers, consumers = [], []
+    first_cmds = [collect(node, JointState, f'/{name}/wheel_cmd', COMMAND) for name in ROBOTS]
     for name, robot in ROBOTS.items():
         ns = ['--ros-args', '-r', f'__ns:=/{name}', '-p', f'frame_prefix:={name}/']
-        spawn('diffdrive_sim', *ns, '-p', f'initial_pose:={robot["pose"]}')
-        spawn('laser_sim', *ns)
-        spawn('scan_to_world', *ns)
+        lookup = ['-p', f'wait_timeout:={SCAN_WAIT}', '-p', f'queue_size:={SCAN_QUEUE}']
+        spawn('diffdrive_sim', *ns, '-p', f'initial_pose:={robot["pose"]}',
+              '-p', 'command_lockstep:=true', '-p', f'look_ahead:={LOOK_AHEAD}')
+        spawn('laser_sim', *ns, *lookup)
+        consumers.append((name, spawn('scan_to_world', *ns, *lookup)))
         actions = tmp_path / f'{name}.yaml'
         actions.write_text(f'actions: {robot["actions"]}\n')
+        # The sim, the recorder and this test's node; the first command goes out on the
+        # paused clock (start_delay = lead_time), so its start is picked at 0 + START_S.
         drivers.append(spawn('drive_script', *ns, '-p', f'actions_file:={actions}',
-                             '-p', 'min_subscribers:=2', '-p', 'start_delay:=1.0'))
-    wait_for(lambda: all(d.exited() is not None for d in drivers), STARTUP + 10.0)
+                             '-p', 'min_subscribers:=3', '-p', f'start_delay:={START_S}',
+                             '-p', f'lead_time:={START_S}'))
+    topics = [f'/{n}/{t}' for n in ROBOTS for t in ('odom', 'cloud', 'scan', 'wheel_cmd')]
+    wait_for(lambda: all(f'recording {t}' in recorder.output for t in topics), STARTUP,
+             spin=spin)
+    wait_for(lambda: all(first_cmds), STARTUP, spin=spin)
+    for name, consumer in consumers:  # a best-effort scan sent before the match is lost
+        wait_for(lambda c=consumer, t=f'/{name}/scan: 1 publisher matched': t in c.output,
+                 STARTUP, spin=spin)
+    clock.resume()
+    wait_for(lambda: clock.process.exited() is not None and all(
+        d.exited() is not None for d in drivers), STARTUP + END_S, spin=spin)
     assert [d.exited() for d in drivers] == [0, 0], [d.output for d in drivers]
-    wait_for(lambda: 'recording /robot2/cloud' in recorder.output
-             and 'recording /robot1/cloud' in recorder.output, STARTUP)
+    assert clock.process.exited() == 0, clock.process.output
+    deadline = time.monotonic() + 0.5  # the recorder takes its messages in 0.1 s batches
+    while time.monotonic() < deadline:
+        spin(0.05)
     assert recorder.stop(signal.SIGINT) == 0, recorder.output
 
     msgs = _messages(bag)
@@ -100,9 +141,8 @@ def test_two_namespaced_robots_share_tf_with_their_own_frames_in_one_bag(
         # recorded from the moment the recorder subscribed to each).
         tf = {s: tr for p, _, s, tr in links if p == f'{name}/odom'}
         both = [m for m in odom if min(tf) <= _stamp(m) <= max(tf)]
-        # Not exact: on the wall clock the count depends on when the recorder subscribed and
-        # when it was stopped; 50 is 1 s at 50 Hz, of a drive of 1.5 s + start_delay 1.0 s.
-        assert len(both) >= 50
+        assert len(odom) == len(both) == ODOM_SAMPLES
+        assert len([m for t, m in msgs if t == f'/{name}/wheel_cmd']) == COMMANDS
         for m in both:
             tr = tf[_stamp(m)]
             got = [tr.translation.x, tr.translation.y, _yaw(tr.rotation)]
@@ -118,7 +158,7 @@ def test_two_namespaced_robots_share_tf_with_their_own_frames_in_one_bag(
         assert abs(wrap(_yaw(last.orientation) - end[2])) <= 1e-9
         # Its clouds, in its own odom frame, lie on the room's walls while it drives.
         clouds = [m for t, m in msgs if t == f'/{name}/cloud']
-        assert len(clouds) >= 10  # not exact either (wall clock): 1 s of scans at 10 Hz
+        assert len(clouds) == len([m for t, m in msgs if t == f'/{name}/scan']) == SCANS
         assert {m.header.frame_id for m in clouds} == {f'{name}/odom'}
         assert {m.header.frame_id for t, m in msgs if t == f'/{name}/scan'} == {f'{name}/laser'}
         for m in clouds:
