@@ -1,66 +1,10 @@
 """diffdrive_sim: a differential-drive base driver, simulated exactly from its wheel commands.
 
-Inputs (relative names, remappable; QoS COMMAND):
-
-- ``wheel_left/velocity``, ``wheel_right/velocity`` (``std_msgs/Float64``, rim speed m/s):
-  applied on arrival; the other wheel keeps its current command.
-- ``wheel_cmd`` (``sensor_msgs/JointState``, rad/s for ``left_wheel_joint`` and
-  ``right_wheel_joint``, times ``wheel_radius``): applied **at its header stamp** (zero stamp:
-  now). A command stamped up to ``look_ahead`` s ahead waits for its stamp. A late one takes
-  effect on arrival, so odometry and ``/tf`` are causal (nothing published is contradicted
-  later); one more than a tick late gets a throttled warning saying how late, one
-  ``cmd_timeout`` or more late (it has expired) is dropped. Opt-in, ``look_back`` > 0: a
-  command up to ``look_back`` s late is integrated from its stamp instead, re-integrating
-  from the last state before it (odometry already published for later stamps is then
-  rewritten); older ones are dropped. A driver that stamps its commands and sends them a
-  little ahead (``drive_script``) gets an exact run whatever the DDS latency.
-- ``cmd_vel`` (``geometry_msgs/TwistStamped``, as Jazzy's diff_drive_controller; plain
-  ``Twist`` with ``cmd_vel_stamped:=false``, applied on arrival): inverse kinematics. A
-  publisher of the other type on it (the graph shows it; DDS never matches the two) gets one
-  warning naming its node, its type and ``cmd_vel_stamped``.
-
-Non-finite, out-of-window or malformed commands are dropped with a throttled warning; with
-``max_wheel_speed`` a too-fast command is scaled down (both wheels, same factor).
-
-Outputs at ``publish_rate`` Hz, and at each stamp where the wheel speeds change (a command's
-stamp, a timeout, a staircase step; published at the next tick, in stamp order), so that
-between two consecutive samples the motion is one arc (a constant twist, exact to
-interpolate); each sample on all three topics with one stamp (the node clock's now, or the
-change's stamp; ``use_sim_time`` works): ``odom`` (``nav_msgs/Odometry``, pose in
-``odom_frame`` *at the stamp*, twist in ``base_frame``, covariance diagonals from parameters)
-and ``joint_states`` (wheel angles and speeds), QoS STATE; and ``odom_frame -> base_frame``
-on ``/tf`` (``tf2_msgs/TFMessage``, tf2's QoS), with the two wheel links of that stamp. The
-robot's URDF, from this node's geometry, on ``robot_description`` (transient local, once):
-``nodes.robot_model``, which says why here and not in a robot_state_publisher of our own
-(``publish_robot_model:=false`` leaves both to a real one).
-Service ``~/reset`` (``std_srvs/Empty``): back to ``initial_pose``, wheels at rest and at 0 rad,
-pending commands dropped.
-
-Odometry that errs (``planar_robot.drift``, parameters in ``nodes.odometry_errors``; off by
-default): ``odom`` and ``/tf`` carry the estimate of an odometry that believes other wheel radii
-and separation and mismeasures each wheel's travel per publish period (seeded noise on the
-``publish_rate`` grid); the true pose moves with the true wheels and goes out on
-``ground_truth`` (``nav_msgs/Odometry`` in ``world_frame``, zero covariance, QoS STATE, when it
-has a subscriber), as Stage and Gazebo's p3d publish it. Off, the estimate is the truth.
-
-On a simulated clock with ``command_lockstep`` (the demo sets it), while ``wheel_cmd`` or
-``cmd_vel`` has a publisher, odometry waits at the newest stamped command received: a driver
-that streams its commands ahead (``drive_script``) then never has one applied late, however
-far behind this node's queue is, and a run is the same at any clock pace (a stamped command
-after the last sample applies at its stamp). The driver must keep streaming or exit.
-
-A clock that jumps back or changes source (a /clock reset, a looping bag's clock), reported
-by the clock's jump callback as tf2_ros' Buffer gets it: the base goes on from the last state
-it published (pose, wheel angles and speeds, the command in effect), as if no time had
-passed; commands pending in the old time are dropped, and a sample is published at the new
-time at once. Stamps only increase (one sample per stamp).
-
-The motion model is ``planar_robot.drive_model`` (exact ICC arcs between command stamps,
-zero-order hold, ``cmd_timeout``, optional speed and acceleration limits). Geometry, frame
-ids, joint names and the cmd_vel type are read-only; the other parameters can be changed at
-run time (validated; a change applies from that moment on). A bad value at start exits with
-status 2 and a message naming the parameter. The parameter table and its validation are
-``nodes.diffdrive_params``; the messages of a sample, ``nodes.diffdrive_outputs``.
+Topics, QoS, parameters and when a command applies (``look_ahead``, ``look_back``,
+``command_lockstep``, clock jumps): README.md, "Nodes" and "Faster than real time". A sample
+is also published at each wheel-speed change, so between two samples the motion is one arc,
+exact to interpolate. The motion is ``drive_model``'s; the parameters ``nodes.diffdrive_params``;
+a sample's messages ``nodes.diffdrive_outputs``; the odometry's errors ``nodes.odometry_errors``.
 """
 
 from __future__ import annotations
@@ -99,8 +43,9 @@ from planar_robot.qos import COMMAND
 from planar_robot.subscriptions import draining_subscription
 
 EXECUTOR = 'single'
-"""The SingleThreadedExecutor takes a due odom tick before queued commands in each wait; the
-EventsExecutor, in arrival order, lets a backlog stall odom (docs/reliability.md, 1 kHz stall)."""
+"""The SingleThreadedExecutor runs a due odom tick before queued commands; the EventsExecutor
+lets a backlog stall odom (docs/reliability.md, "The 1 kHz stall").
+"""
 HOLD_RETRY = 0.005
 """s of wall time between two looks while odometry waits for a command (lockstep)."""
 MAX_CATCH_UP = 10_000
@@ -111,7 +56,6 @@ class DiffDriveSim(Node):
     """Wheel commands in; odometry, the odom -> base link and wheel joint states out."""
 
     def __init__(self, **kwargs: Any) -> None:
-        """``kwargs`` go to ``Node`` (``namespace``, ``context``, ``parameter_overrides``...)."""
         super().__init__('diffdrive_sim', **kwargs)
         values, fixed = declare_parameters(self)
         self.odom_frame, self.base_frame, self.joints, stamped = fixed
@@ -129,14 +73,10 @@ class DiffDriveSim(Node):
         self._retry: Timer | None = None
         self._newest_cmd_ns: int | None = None
         """Stamp of the newest stamped command accepted (``command_lockstep``)."""
-        # As tf2_ros' Buffer does: a clock jumping back (or changing source) is reported by the
-        # clock itself (a /clock reset, a looping bag); the base goes on from its last state.
-        # rcl reports jumps of ROS time only: publish_state's now < last check is the one that
-        # sees a system clock stepping back, and this callback acts before any new-time command.
+        # As tf2_ros' Buffer; rcl reports no system clock stepping back: publish_state checks it
         self._jump_handle = on_jump_back(self, self._on_time_jump)
 
-        # the hot path's endpoints without rclpy's default QoS event handlers (16 waitables in
-        # every executor wait at 1 kHz commands; common.NO_PUBLISHER_EVENTS says why)
+        # no QoS event handlers on the hot path (common.NO_PUBLISHER_EVENTS says why)
         commands = {'event_callbacks': NO_SUBSCRIPTION_EVENTS, 'limit': COMMAND.depth}
         self._outputs = DriveOutputs(self, fixed, self.world_frame, self._settings)
         # commands drained: a queued backlog costs its callbacks, not an executor cycle each
@@ -210,11 +150,7 @@ class DiffDriveSim(Node):
         self._accepted(cmd, 'cmd_vel')
 
     def _command_now(self) -> int:
-        """Now, for a stamped command; in lockstep: just after the last sample.
-
-        Nothing after the last sample is published yet, so a command stamped there applies
-        at its stamp and odometry stays causal.
-        """
+        """Now, for a stamped command; in lockstep just after the last sample (none later sent)."""
         now = self._now_ns()
         if self._holding and self._last is not None:
             return min(now, self._last.stamp_ns + 1)
@@ -249,11 +185,10 @@ class DiffDriveSim(Node):
     # -- outputs -------------------------------------------------------------------------
 
     def publish_state(self) -> None:
-        """Publish odom, the odom -> base link and the joint states at now (and speed changes).
+        """Publish a sample at now, and one at each wheel-speed change since the last.
 
-        On a simulated clock: at each ``publish_rate`` grid stamp since the last sample
-        (a clock that advances several periods at once gets them all, at most
-        ``MAX_CATCH_UP``), so the stamps are the same whatever the clock's pace.
+        On a simulated clock, one at each ``publish_rate`` grid stamp since the last sample (at
+        most ``MAX_CATCH_UP``), so the stamps do not depend on the clock's pace.
         """
         now = self._now_ns()
         if self._last is not None and now <= self._last.stamp_ns:
@@ -262,8 +197,7 @@ class DiffDriveSim(Node):
             return  # a paused or repeated clock: no second sample at one stamp
         if self._last is None and self._model.start_ns == 0 \
                 and now > round(self._settings.config.look_ahead * SECOND_NS):
-            # Created on a simulated clock before its first /clock, which starts later than
-            # look_ahead: start there (no command accepted at time 0 can be meant for then).
+            # created before a first /clock later than look_ahead: start there
             self._model.reset(self._settings.initial_pose, now)
             self._reset_belief(now)
         after = self._model.start_ns - 1 if self._last is None else self._last.stamp_ns
@@ -285,8 +219,7 @@ class DiffDriveSim(Node):
                            f'at once: publishing the last {MAX_CATCH_UP} samples only')
                 first = grid // period - MAX_CATCH_UP + 1
             stamps = [k * period for k in range(first, grid // period + 1)] or [now]
-        # A sample at each stamp where the wheel speeds changed: every interval between two
-        # samples is one arc (a constant twist), exact to interpolate.
+        # a sample at each wheel-speed change: between two samples the motion is one arc
         for stamp in stamps:
             for change in self._model.speed_changes(after, stamp):
                 self.publish(self._model.state_at(change))
@@ -295,10 +228,7 @@ class DiffDriveSim(Node):
         self._model.forget(after)
 
     def _hold_retry(self, held: bool) -> None:
-        """While held, look again every ``HOLD_RETRY`` s of wall time.
-
-        A held clock (a gate on odom) would otherwise never fire the tick timer again.
-        """
+        """While held, look again every ``HOLD_RETRY`` s of wall time (a held clock ticks not)."""
         if held and self._retry is None:
             self._retry = self.create_timer(HOLD_RETRY, self.publish_state,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -389,14 +319,9 @@ class DiffDriveSim(Node):
         return self.get_clock().now().nanoseconds
 
 
-def spin(node: Node) -> int:
-    """Spin ``node`` (``common.spin_on``) on ``EXECUTOR``; the status."""
-    return common.spin_on(node, EXECUTOR)
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``diffdrive_sim --ros-args -p wheel_separation:=0.5 ...``."""
-    return run(DiffDriveSim, args, spin=spin)
+    return run(DiffDriveSim, args, spin=lambda node: common.spin_on(node, EXECUTOR))
 
 
 if __name__ == '__main__':
