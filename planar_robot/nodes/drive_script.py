@@ -1,45 +1,10 @@
 """drive_script: drive a list of timed wheel-speed actions through stamped ``wheel_cmd``.
 
-Reads ``actions_file`` (YAML, ``actions: [[v_left m/s, v_right m/s, duration s], ...]``,
-at the top level or under ``<node>: ros__parameters:``; default: the installed
-``share/planar_robot/config/lab_actions.yaml``, the lab's seven rows). The file is read by
-this node itself: ROS parameters cannot hold a list of rows, so do not pass it as
-``--params-file``.
-
-It waits for the node it drives, ``target_node``: by default the simulator, found in the ROS
-graph as a node that subscribes to ``wheel_cmd`` and publishes ``odom`` in ``wheel_cmd``'s
-namespace (any other listener, ``ros2 topic echo`` or a recorder, is not it); or the node
-named (a relative name is in this node's namespace); ``'*'``: any subscribers (quoted on a
-command line, ``-p "target_node:='*'"``: a bare ``*`` is no YAML). It logs the
-node it waited for. Ready means: that node's subscription is in the graph, ``wheel_cmd``
-matched every compatible subscription the graph shows (so the target's too), and at least
-``min_subscribers`` (and the radius is known, see below). Then it picks one start time
-``t0 = now + start_delay`` (node clock; or ``start_at``, when set and still at least
-``lead_time`` ahead: drivers given one ``start_at`` start on one stamp, as ``lab.launch.py``
-starts several robots), logs ``t0_ns=<ns>``, and
-publishes ``sensor_msgs/JointState`` on ``wheel_cmd`` (QoS COMMAND): action i is stamped
-from ``t0 + sum of earlier durations`` and streamed every ``1 / stream_rate`` s within its
-interval (keep that shorter than the simulator's ``cmd_timeout``), then one zero command is
-stamped at the end. Each message is sent ``lead_time`` s before its stamp (keep it below the
-simulator's ``look_ahead``), so it is waiting in the simulator when its stamp comes: the run
-is exact for any latency below ``lead_time`` (the simulator applies a later one on arrival,
-and warns). The first message is stamped exactly ``t0``. The node exits 0 once the last
-stamp is due (on a simulated clock: once the last command is sent and acknowledged), 1 if it
-was not ready within ``ready_timeout`` s of wall time (a simulated clock may not run before
-the driver is ready).
-
-``use_sim_time:=true``: every stamp and ``lead_time`` is in sim time; the node checks what is
-due every ``TICK`` s of wall time, so it gets ready on a paused clock too (t0 = the paused
-time + ``start_delay``: the same at any pace).
-
-It spins rclpy's EventsExecutor (``EXECUTOR``; an rclpy without it: the SingleThreadedExecutor):
-its only timer is on the steady clock, and the 200 Hz tick costs it 3 % of a core instead of
-14 % (waiting for subscribers, measured).
-
-Joint speeds are rim speeds over ``wheel_radius``, which must equal the simulator's: pass
-both nodes the same ``config/robot.yaml`` (its ``/**`` section sets ``wheel_radius`` for every
-node), or set ``wheel_radius_from`` to the simulator's node name (e.g. ``diffdrive_sim``)
-to read its ``wheel_radius`` parameter at start and use that.
+Parameters, the target it waits for and the exit statuses: README.md ("drive_script").
+``actions_file`` is read by this node (ROS parameters cannot hold a list of rows: it is no
+``--params-file``). Each command is sent ``lead_time`` before its stamp, so the run is exact
+for any latency below it. Ticks are on the steady clock: on a paused simulated clock the node
+still gets ready (t0 = the paused time + ``start_delay``, the same at any pace).
 """
 
 from __future__ import annotations
@@ -75,7 +40,7 @@ DEFAULT_ACTIONS = 'config/lab_actions.yaml'
 TICK = 0.005
 """Seconds between checks of what is due to be sent."""
 EXECUTOR = 'events'
-"""The EventsExecutor: the steady-clock tick costs a fifth of the other's CPU (docstring)."""
+"""The EventsExecutor: its only timer is on the steady clock, at a fifth of the other's CPU."""
 EXIT_NO_SUBSCRIBER = 1
 ANY_TARGET = '*'
 """``target_node`` for "any subscribers": only ``min_subscribers`` counts."""
@@ -141,13 +106,11 @@ class DriveScript(Node):
             self.actions = load_actions(actions_file)
         except ValueError as exc:
             raise ConfigError(f"parameter 'actions_file': {exc}") from None
-        self.actions_file = actions_file
         self.period_ns = max(1, round(SECOND_NS / rate))
         self.lead_ns = round(self.lead * SECOND_NS)
 
         self.exit_status: int | None = None
         self._stamps: np.ndarray | None = None
-        self._speeds: np.ndarray | None = None
         self._joint_speeds: np.ndarray | None = None
         self._next = 0
         self._wait_started = time.monotonic()
@@ -163,8 +126,7 @@ class DriveScript(Node):
         else:
             self.target = f'{self.get_namespace().rstrip("/")}/{target}'
         self.target_found: str | None = None
-        # Wall-clock ticks: on a paused simulated clock the node still gets ready (and picks
-        # t0 at the paused time); what is due is judged by the node clock.
+        # steady ticks (the module docstring says why); what is due is judged by the node clock
         self._timer = self.create_timer(TICK, self.tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -182,7 +144,7 @@ class DriveScript(Node):
                 f'{self._odom_topic})')
 
     def _find_target(self) -> str | None:
-        """The node waited for once it is ready (``'*'``: any), else None (module docstring)."""
+        """The node waited for once it is ready (``'*'``: any), else None."""
         matched = self._pub.get_subscription_count()
         if matched < self.min_subscribers:
             return None
@@ -214,8 +176,7 @@ class DriveScript(Node):
             self._next += 1
         sim_time = self.get_clock().ros_time_is_active
         if self._next == len(self._stamps) and (sim_time or now >= self._stamps[-1]):
-            # On a simulated clock, done once all is sent and delivered: a clock source
-            # that keeps behind the commands (sim_clock's keep_up_with) is released then.
+            # on a simulated clock, once delivered: sim_clock's keep_up_with is released then
             if not self._pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):
                 self.get_logger().warning(f'not every subscriber acknowledged the commands '
                                           f'within {ACK_TIMEOUT:g} s')
@@ -251,8 +212,8 @@ class DriveScript(Node):
                     f'start_at {self.start_at!r} s is less than lead_time ahead of now '
                     f'({now / SECOND_NS:.3f} s) when ready: starting start_delay from now '
                     'instead, out of step with drivers given the same start_at')
-        self._stamps, self._speeds = command_schedule(self.actions, t0, self.period_ns)
-        self._joint_speeds = self._speeds / self.radius
+        self._stamps, speeds = command_schedule(self.actions, t0, self.period_ns)
+        self._joint_speeds = speeds / self.radius
         self.get_logger().info(
             f'ready: {self._ready_text()}; t0_ns={t0} wheel_radius={self.radius!r} '
             f'lead_time={self.lead:g} s '
@@ -289,14 +250,10 @@ class DriveScript(Node):
         return True
 
 
-def spin_until_done(node: DriveScript) -> int:
-    """Spin ``node`` (``common.spin_on``, ``EXECUTOR``) until it is done; its exit status."""
-    return spin_on(node, EXECUTOR, done=lambda: node.exit_status)
-
-
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``drive_script --ros-args -p actions_file:=...``."""
-    return run(DriveScript, args, spin=spin_until_done)
+    return run(DriveScript, args,
+               spin=lambda node: spin_on(node, EXECUTOR, done=lambda: node.exit_status))
 
 
 if __name__ == '__main__':
