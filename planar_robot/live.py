@@ -1,15 +1,10 @@
 """A Foxglove WebSocket server for live topics: raw CDR in, one ``ros2msg`` channel per topic.
 
-No rclpy here: the ``foxglove_server`` node feeds ``LiveServer.forward`` with the CDR bytes it
-takes off DDS and implements ``RosSide`` for the topics a client may publish. Built on the
-Foxglove SDK (``foxglove-sdk``), whose server speaks the ``foxglove.sdk.v1`` WebSocket
-subprotocol of the Foxglove WebSocket protocol (a client must offer it).
-
-Late joiners of transient-local topics: per such topic the server keeps the newest messages
-(``LatchedStore``) and logs them again when a client subscribes. Two limits of the Python APIs
-shape this, both stated where they apply: rclpy 7.1 does not say which publisher sent a message
-(``LatchedStore``), and foxglove-sdk 0.30's Python ``Client`` carries no sink id, so the
-replay cannot be logged to the new client alone (``LiveServer.on_subscribe``).
+No rclpy here: the ``foxglove_server`` node feeds ``LiveServer.forward`` with the CDR it takes
+off DDS and implements ``RosSide``. Built on foxglove-sdk, whose server speaks the
+``foxglove.sdk.v1`` subprotocol. Two limits of the Python APIs shape the late joiners' replay:
+rclpy 7.1 names no publisher of a message (``LatchedStore``), and foxglove-sdk 0.30's
+``Client`` carries no sink id (``LiveServer.on_subscribe``).
 """
 
 from __future__ import annotations
@@ -37,14 +32,14 @@ from planar_robot.live_nodelay import set_listener_nodelay
 from planar_robot.msgtypes import MESSAGE_ENCODING, SCHEMA_ENCODING
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
-"""The WebSocket subprotocol the SDK's server accepts (``foxglove.websocket.v1`` is refused)."""
+"""The subprotocol the SDK's server accepts (``foxglove.websocket.v1`` is refused)."""
 MAX_KEEP = 100
 """Most messages kept per transient-local topic for late joiners."""
 SERVER_NAME = 'planar_robot foxglove_server'
 
 
 class LiveServerError(RuntimeError):
-    """The server could not start (port in use, address not on this computer...)."""
+    """The server could not start (port in use, address not on this computer)."""
 
 
 class ClientPublishRefused(ValueError):
@@ -60,12 +55,10 @@ def url(address: str, port: int) -> str:
 class LatchedStore:
     """The newest messages of each transient-local topic, for clients that subscribe late.
 
-    A late ROS subscriber gets each publisher's last message; rclpy 7.1 gives no publisher id
-    with a message (no ``publisher_gid`` in the message info), so per topic the store keeps the
-    newest ``keep`` messages, ``keep`` = its number of publishers. That is each publisher's last
-    message when each publishes once (tf2 static broadcasters, a map server); a publisher that
-    republishes pushes out the oldest message, which may be another publisher's.
-    Thread-safe: ``lock`` also orders a replay against live messages (see ``LiveServer``).
+    rclpy 7.1 gives no publisher id with a message, so per topic the store keeps the newest
+    ``keep`` messages, ``keep`` = its publishers: each one's last if each publishes once (static
+    frames, a map); one that republishes may push out another's. ``lock`` also orders a replay
+    against live messages.
     """
 
     def __init__(self) -> None:
@@ -97,17 +90,17 @@ class Log(Protocol):
     """A logger with ``info`` and ``warning`` (rclpy's node logger, ``logging.Logger``)."""
 
     def info(self, message: str) -> Any:
-        """Log ``message`` at INFO."""
+        """Log at INFO."""
 
     def warning(self, message: str) -> Any:
-        """Log ``message`` at WARNING."""
+        """Log at WARNING."""
 
 
 class RosSide(Protocol):
     """What the server needs from the ROS graph to let clients publish."""
 
     def resolve(self, topic: str) -> str:
-        """The full name of a client's topic name (relative ones in the node's namespace)."""
+        """The full name of a client's topic (relative ones in the node's namespace)."""
 
     def open_publisher(self, topic: str, msgtype: str) -> None:
         """Be ready to publish ``msgtype`` CDR on ``topic``; raise ``ClientPublishRefused``."""
@@ -149,10 +142,9 @@ class ServerOptions:
     client_topics: frozenset[str] | None = None
     """Full topic names a client may publish on; None: client publishing is off."""
     graph: bool = False
-    """Parameters (get and set, when ``writable``) and the connection graph, answered by
-    ``LiveServer.parameters`` and ``publish_graph``."""
+    """Parameters and the connection graph (``LiveServer.parameters``, ``publish_graph``)."""
     time: bool = False
-    """The server sends the ROS time (``broadcast_time``): a simulated clock's."""
+    """The server sends the ROS time (``broadcast_time``)."""
     assets: AssetHandler | None = None
     """Fetches a client's asset URI (bytes, or None: not found)."""
 
@@ -186,7 +178,6 @@ class LiveServer:
         self._client_channels: dict[tuple[int, int], _ClientTopic] = {}
         self._client_lock = threading.Lock()
         self._refused: set[tuple[int, int]] = set()
-        self.forwarded = 0
         self.parameters: RosParameters | None = None
         """Set by the ROS side when ``options.graph``: answers parameter requests."""
         self.graph_subscribed = False
@@ -211,10 +202,7 @@ class LiveServer:
     # -- topics ------------------------------------------------------------------------------
     def add_topic(self, topic: str, msgtype: str, definition: str, *,
                   latched_keep: int = 0) -> None:
-        """Advertise ``topic`` (``pkg/msg/Type``, its ``ros2msg`` text with dependencies).
-
-        ``latched_keep`` > 0: a transient-local topic, its newest messages kept for late joiners.
-        """
+        """Advertise ``topic`` (its ``ros2msg`` text); ``latched_keep`` > 0: transient local."""
         if topic in self._channels:
             raise ValueError(f'{topic} is advertised already')
         if latched_keep > 0:
@@ -226,11 +214,6 @@ class LiveServer:
         self._topic_of_channel[channel.id()] = topic
         self._channels[topic] = channel
 
-    @property
-    def topics(self) -> list[str]:
-        """The advertised topics."""
-        return list(self._channels)
-
     def forward(self, topic: str, data: bytes, log_time: int) -> None:
         """Send one CDR message of ``topic`` (received at ``log_time`` ns) to its subscribers."""
         channel = self._channels[topic]
@@ -240,7 +223,6 @@ class LiveServer:
                 channel.log(data, log_time=log_time)
         else:
             channel.log(data, log_time=log_time)
-        self.forwarded += 1
 
     def add_services(self, services: list[Service]) -> None:
         """Advertise ``services`` to clients."""
@@ -273,11 +255,9 @@ class LiveServer:
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         """A client subscribed: replay a transient-local topic's kept messages.
 
-        The SDK registers the subscription before this call, so the replay reaches the new
-        client. ``Channel.log`` can target one sink, but the Python ``Client`` has no sink id,
-        so the replay is logged to every subscriber of the channel: clients subscribed before
-        get those messages again (harmless for static frames and maps; a repeated line in a
-        log view). Under the store's lock, no live message of the topic overtakes the replay.
+        The Python ``Client`` has no sink id, so the replay goes to every subscriber of the
+        channel (harmless for static frames and maps). Under the store's lock, no live message
+        overtakes it.
         """
         topic = self._topic_of_channel.get(channel.id)
         if topic is None or not self.latched.tracks(topic):
@@ -293,7 +273,7 @@ class LiveServer:
         """Nothing to do: the SDK stops sending."""
 
     def on_client_advertise(self, client: Client, channel: ClientChannel) -> None:
-        """A client wants to publish: allowed only on ``client_topics``, as CDR of a ROS type."""
+        """A client wants to publish: only on ``client_topics``, as CDR of a ROS type."""
         key = (client.id, channel.id)
         try:
             topic = self._accept(channel)
