@@ -1,32 +1,13 @@
 """The frame chain for laser scans, shared by ``scan_to_world`` and ``scan_to_map``.
 
-``ScanLookup`` keeps a frame graph (core ``frames``) fed by ``/tf`` (dynamic links) and
-``/tf_static`` (the mount), as a tf2 listener would, and looks up ``global_frame <- laser``
-at each scan's stamp, interpolated between pose samples, and per beam (``stamp + i *
-time_increment``) when ``time_increment`` != 0. A scan whose chain is not covered yet waits in
-a bounded queue, retried whenever a frame arrives and on a timer, for up to ``wait_timeout``
-s (node clock; the core's ``scan_chain.FrameQueue``); then it is dropped with a throttled
-line naming the missing link. A scan that can never be looked up (bad fields, older than
-every sample of the chain) is dropped at once. Until the chain has started (the first scan
-looked up), drops for want of frames (no transform yet, older than every sample, the queue
-full) are a node's normal start, logged at info level; after it, and for bad scans always,
-at warning level. Every scan looked up goes to the node's handler with its transforms
-(``ScanFrames``); a handler refusing it raises ``BadScan`` (dropped the same way, with its
-reason). A clock jumping back (a /clock
-reset, a looping bag's clock) or changing source clears the dynamic links and the waiting
-scans, as tf2_ros' Buffer does (the static mount is kept); a ``/tf``
-message or a scan that DDS received before the jump but the executor takes after it is
-dropped too (``FrameListener.received_before_clear``): it is of the old time line.
-``subscribe()`` makes the node's ``scan`` subscription (SENSOR QoS, its depth raised to
-``queue_size``: a node that falls behind a fast clock holds that many scans instead of losing
-all but 5) and logs each change of its matched publishers (``/scan: 1 publisher matched``):
-a best-effort scan sent before the match is lost, so whoever starts the graph can wait for
-that line (``lab_demo`` does).
-
-The parameters (``declare_lookup_parameters``): ``global_frame`` (odom), ``sensor_frame``
-('' = each scan's frame), ``wait_timeout`` (0.5 s), ``queue_size`` (20), ``buffer_length``
-(10 s), ``frame_prefix`` ('': put before ``global_frame`` and ``sensor_frame``; a scan's own
-frame id is used as it comes), all read-only.
+``ScanLookup`` feeds a ``FrameGraph`` from ``/tf`` and ``/tf_static`` and looks up
+``global_frame <- laser`` at each scan's stamp (per beam when ``time_increment`` != 0). A scan
+not covered yet waits in a bounded queue (``scan_chain.FrameQueue``) up to ``wait_timeout``,
+then is dropped with a throttled line naming the missing link: at info level until the first
+scan is looked up (a node's normal start), as a warning after it and for bad scans always.
+A clock jumping back or changing source clears the dynamic links and the waiting scans, as
+tf2_ros' Buffer does; inputs DDS received before the jump are dropped too
+(``FrameListener.received_before_clear``): they are of the old time line.
 """
 
 from __future__ import annotations
@@ -73,27 +54,22 @@ class BadScan(NeverReady):
 
 @dataclass(frozen=True)
 class LookupParameters:
-    """The lookup's parameters, as declared on the node."""
+    """The parameters of those names on the node, with ``frame_prefix``; times in s."""
 
     global_frame: str
-    """Frame the scans are looked up in (the chain must reach it)."""
     sensor_frame: str
-    """The scans' frame; '' uses each scan's ``header.frame_id``."""
     wait_timeout: float
-    """How long a scan may wait for its transforms, s."""
     queue_size: int
-    """Scans waiting for transforms, at most."""
     buffer_length: float
-    """Frame history kept, s."""
 
     @property
     def wait_ns(self) -> int:
-        """``wait_timeout`` in ns."""
+        """``wait_timeout``, ns."""
         return int(round(self.wait_timeout * SECOND_NS))
 
     @property
     def history_ns(self) -> int:
-        """``buffer_length`` in ns."""
+        """``buffer_length``, ns."""
         return int(round(self.buffer_length * SECOND_NS))
 
 
@@ -123,23 +99,20 @@ class ScanFrames(NamedTuple):
     """A scan's arrays and its transforms into the global frame."""
 
     stamp_ns: int
-    """The scan's header stamp (beam 0's time), ns."""
+    """The header stamp (beam 0's time), ns."""
     ranges: Array
     """``(N,)`` ranges, m (float64 of the message's float32)."""
     intensities: Array | None
-    """``(N,)`` intensities, or None unless there is one per range."""
+    """``(N,)``, or None unless there is one per range."""
     laser2global: Array
-    """``(3, 3)`` for the whole scan (``time_increment == 0``) or ``(N, 3, 3)``, one per beam;
-    rigid by construction (the frame graph's)."""
+    """``(3, 3)`` for the scan (``time_increment == 0``) or ``(N, 3, 3)``, one per beam; rigid."""
 
 
 class ScanLookup:
     """Scans in (``add``), each handed with its transforms to ``handle`` once they are known.
 
-    ``handle(msg, frames)`` runs in the executor's thread, in arrival order of the scans that
-    became ready together; it may raise ``BadScan`` to drop the scan with a warning.
-    ``on_clear()`` runs after a clock jump cleared the lookup (the node forgets its own
-    time-line state there).
+    ``handle(msg, frames)`` runs on the executor's thread and may raise ``BadScan`` to drop the
+    scan; ``on_clear()`` runs after a clock jump cleared the lookup.
     """
 
     def __init__(self, node: Node, params: LookupParameters,
@@ -152,7 +125,7 @@ class ScanLookup:
         self._queue: FrameQueue[LaserScan] = FrameQueue(params.queue_size, params.wait_ns)
         self._dropped = 0
         self._started = False
-        """Whether a scan has been looked up (the chain has started): drops warn from then on."""
+        """Whether a scan has been looked up: drops warn from then on."""
         self._warn = ThrottledWarnings(node.get_logger())
         self.frames = FrameListener(node, self.graph, on_update=self.process)
         self._timer = node.create_timer(RETRY_PERIOD, self.process)
@@ -161,7 +134,11 @@ class ScanLookup:
         self._jump_handle = on_jump_back(node, self.on_time_jump)
 
     def subscribe(self, topic: str = 'scan') -> Subscription:
-        """The node's scan subscription into ``add``; each change of its matches is logged."""
+        """The ``scan`` subscription into ``add``, logging its matches (``MATCHED``).
+
+        Its depth is ``queue_size``: a node behind a fast clock holds that many scans, not 5. A
+        best-effort scan sent before the match is lost: a launcher waits for the line.
+        """
         def matched(info: QoSSubscriptionMatchedInfo) -> None:
             n = info.current_count
             self._node.get_logger().info(MATCHED.format(topic=sub.topic_name, count=n,
@@ -196,11 +173,7 @@ class ScanLookup:
         self.add(msg, info)
 
     def add(self, msg: LaserScan, info: Mapping[str, Any] | None = None) -> None:
-        """Queue the scan and try everything pending (what the ``scan`` subscription calls).
-
-        ``info``: the scan's ``MessageInfo``; one received before the last clock jump is
-        dropped.
-        """
+        """Queue the scan, try all pending; one DDS received before the last jump is dropped."""
         now = self._node.get_clock().now().nanoseconds
         if info is not None and self.frames.received_before_clear(info):
             self._drop(msg, 'before the jump', 'received before the clock jumped')
@@ -237,8 +210,8 @@ class ScanLookup:
     def lookup(self, msg: LaserScan) -> ScanFrames:
         """The scan's arrays and transforms; ``FrameError`` while the chain does not cover it.
 
-        ``ExtrapolationError`` with ``before``: the scan is older than every sample of the
-        chain (it never will be covered). Raises ``BadScan`` for bad fields.
+        ``ExtrapolationError`` with ``before``: older than every sample (it never will be covered).
+        ``BadScan`` for bad fields.
         """
         ranges, intensities = adapters.scan_arrays(msg)
         stamp_ns = adapters.stamp_to_ns(msg.header.stamp)
@@ -256,19 +229,12 @@ class ScanLookup:
         return self.params.sensor_frame or msg.header.frame_id
 
     def clear(self) -> None:
-        """Forget the dynamic links and every pending scan (a clock jump: old times are void).
-
-        The static links stay, as tf2's ``Buffer.clear()`` keeps them: their latched
-        messages are not sent again.
-        """
+        """Forget the dynamic links and every pending scan; the static links stay, as in tf2."""
         self.frames.clear()
         self._queue.clear()
 
     def _drop(self, msg: LaserScan, kind: str, reason: str) -> None:
-        """Count and log a dropped scan; bad ones warn, the others at info level until the start.
-
-        Until a scan has been looked up, a drop for want of frames is a node's normal start.
-        """
+        """Count and log a dropped scan (for want of frames: info level until the start)."""
         self._dropped += 1
         stamp = adapters.stamp_to_ns(msg.header.stamp) / SECOND_NS
         self._warn(kind, f'dropped the scan stamped {stamp:.3f} s '
