@@ -32,13 +32,12 @@ EXIT_CONFIG = 2
 
 NO_PUBLISHER_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 NO_SUBSCRIPTION_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
-"""``event_callbacks`` for an endpoint on a hot path: none of rclpy's default QoS event handlers.
+"""``event_callbacks`` for a hot-path endpoint: none of rclpy's default QoS event handlers.
 
-By default rclpy gives every publisher and subscription two (incompatible QoS, incompatible
-type: a warning each), and each is a waitable the executor adds to every wait set: at 1 kHz
-commands, 16 of them were most of ``diffdrive_sim``'s executor overhead (docs/reliability.md,
-"The 1 kHz stall"). The other end of the topic still warns: rclpy and rclcpp report an
-incompatible endpoint on both sides, and DDS matches nothing either way."""
+Each is a waitable in every wait set: at 1 kHz commands, 16 of them were most of
+``diffdrive_sim``'s executor overhead (docs/reliability.md, "The 1 kHz stall"). The other end
+still warns of an incompatible endpoint.
+"""
 
 
 class ConfigError(ValueError):
@@ -63,10 +62,9 @@ THROTTLE = 2.0
 class ThrottledWarnings:
     """Warnings at most once per ``period`` s of each kind, counting the ones held back.
 
-    Kinds are input and problem (``wheel_cmd:StaleCommandError``), so a flood of one kind
-    does not hide another. Wall time (monotonic): a paused /clock cannot mute them.
-    ``warn=False`` logs at info level, for what is normal in the moment (a node's start),
-    throttled apart: info lines of a kind never hold back its first warning.
+    Kinds are input and problem (``wheel_cmd:StaleCommandError``), so one kind's flood hides no
+    other. Wall time: a paused /clock cannot mute them. ``warn=False`` logs at info level,
+    throttled apart (for what is normal in the moment, a node's start).
     """
 
     def __init__(self, logger: Any, period: float = THROTTLE) -> None:
@@ -76,7 +74,7 @@ class ThrottledWarnings:
         self._held: dict[tuple[str, bool], int] = {}
 
     def __call__(self, kind: str, text: str, *, warn: bool = True) -> None:
-        """Log ``text`` as a warning unless one of ``kind`` was logged within the period."""
+        """Log ``text`` unless one of ``kind`` was logged within the period."""
         now = time.monotonic()
         key = (kind, warn)
         if now - self._last.get(key, -math.inf) < self._period:
@@ -85,7 +83,7 @@ class ThrottledWarnings:
         self._last[key] = now
         held = self._held.pop(key, 0)
         text += f' ({held} more like it since the last one)' if held else ''
-        # Two calls: rclpy's logger refuses two severities from one line of code.
+        # two calls: rclpy's logger refuses two severities from one line of code
         if warn:
             self._logger.warning(text)
         else:
@@ -95,7 +93,7 @@ class ThrottledWarnings:
 def declare(node: Node, name: str, default: Any, description: str, *,
             read_only: bool = False, min_value: float | None = None,
             max_value: float | None = None, integer: bool = False) -> Any:
-    """Declare ``name`` with a descriptor (and a range when bounds are given); return its value.
+    """Declare ``name`` with a descriptor (a range when bounds are given); its value.
 
     An override that violates the range or type raises ``ConfigError`` naming the parameter.
     """
@@ -139,12 +137,7 @@ def declare_all(node: Node, table: Iterable[Param]) -> dict[str, Any]:
 
 
 def declare_frame_prefix(node: Node) -> str:
-    """Declare ``frame_prefix`` (read-only) and return it, checked.
-
-    As robot_state_publisher's: put verbatim before every frame id the node publishes or
-    looks up (``robot1/`` gives ``robot1/odom``, ``robot1/base_link``), so that several
-    robots share ``/tf``. '' (the default) leaves the ids as configured.
-    """
+    """Declare ``frame_prefix`` (read-only, as robot_state_publisher's) and return it, checked."""
     prefix = declare(node, 'frame_prefix', '',
                      "put before every frame id this node publishes or looks up, e.g. "
                      "'robot1/' ('' = none)", read_only=True)
@@ -165,17 +158,10 @@ SPIN_PERIOD = 0.05
 N = TypeVar('N', bound=Node)
 
 
-def stop_requested() -> bool:
-    """Whether SIGINT or SIGTERM arrived since ``run`` started (``shutdown.STOP``)."""
-    return STOP.requested
-
-
 def executor_kind(kind: str, warn: Callable[[str], Any] | None = None) -> str:
     """The executor a node that chose ``kind`` (``'events'`` or ``'single'``) spins.
 
-    ``'events'`` is rclpy's EventsExecutor, ``'single'`` the SingleThreadedExecutor; ``'single'``
-    where this rclpy has no ``rclpy.experimental.events_executor`` (it came with Jazzy's later
-    releases), and ``warn`` (e.g. a node logger's ``warning``) is told so.
+    ``'single'`` where this rclpy has no ``rclpy.experimental.events_executor``; ``warn`` is told.
     """
     if kind not in ('events', 'single'):
         raise ValueError(f'executor {kind!r} is neither events nor single')
@@ -198,16 +184,15 @@ def make_executor(kind: str, node: Node) -> Executor:
 
 def spin(node: Node, *, executor: Executor | None = None,
          done: Callable[[], int | None] | None = None) -> int:
-    """Spin ``node`` until SIGINT/SIGTERM, shutdown, or ``done()`` gives a status; return it.
+    """Spin ``node`` until a signal, shutdown, or ``done()`` gives a status (0 after a signal).
 
-    A signal or a shutdown returns 0. ``executor`` (default: a ``SingleThreadedExecutor``
-    in the node's context) is shut down on return.
+    ``executor`` (default: a ``SingleThreadedExecutor`` in the node's context) is shut down.
     """
     if executor is None:
         executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while not stop_requested() and node.context.ok():
+        while not STOP.requested and node.context.ok():
             status = None if done is None else done()
             if status is not None:
                 return status
@@ -220,11 +205,9 @@ def spin(node: Node, *, executor: Executor | None = None,
 
 
 def spin_on(node: Node, kind: str, done: Callable[[], int | None] | None = None) -> int:
-    """``spin`` on the executor ``executor_kind(kind)`` names; a warning if it falls back.
+    """``spin`` on the executor ``executor_kind(kind)`` names.
 
-    ``kind``: ``'events'`` or ``'single'``, the node's choice (its module's ``EXECUTOR``).
-    (``spin_once`` in a loop, as ``spin`` does: this rclpy's ``EventsExecutor.spin()`` never
-    runs the timers.)
+    ``spin_once`` in a loop: this rclpy's ``EventsExecutor.spin()`` never runs the timers.
     """
     kind = executor_kind(kind, warn=node.get_logger().warning)
     return spin(node, executor=make_executor(kind, node), done=done)
@@ -234,13 +217,10 @@ def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
         spin: Callable[[N], int] = spin) -> int:
     """Init, build the node, ``spin`` it, finish it, tear down; its status (0 after a signal).
 
-    The stop is ``planar_robot.shutdown``'s: signals never raise; a node that owns something
-    that must not be lost (a bag, a map file) defines ``finish(self) -> None``, called once
-    after spinning ends (also after an error), before ``destroy_node`` and rclpy's shutdown;
-    that teardown is bounded (``shutdown.TEARDOWN_TIMEOUT``). A ``ConfigError`` (or a
-    ``ValueError`` from the core) while building the node prints ``error: ...`` and returns
-    ``EXIT_CONFIG``; so does a command line rcl refuses (a bad ``-p`` rule, a missing or
-    malformed ``--params-file``).
+    The stop is ``planar_robot.shutdown``'s. A node that owns something that must not be lost
+    defines ``finish()``, called once after spinning (also after an error), before the teardown.
+    A ``ConfigError`` (or a core ``ValueError``) while building the node, or a command line rcl
+    refuses, prints ``error: ...`` and returns ``EXIT_CONFIG``.
     """
     STOP.install()
     try:
