@@ -1,32 +1,11 @@
 """foxglove_server: the live ROS graph on a Foxglove WebSocket server (no ROS on the viewer).
 
-Open ``ws://127.0.0.1:8765`` in Foxglove (desktop or web: Open connection > Foxglove
-WebSocket). Every topic (``topics`` / ``exclude`` regexes) is discovered as it appears and
-advertised as one channel with its ``ros2msg`` schema (the full definition, dependencies
-included, as rosbag2 writes it); the CDR bytes go from DDS to the clients untouched. Each
-subscription's QoS matches the topic's publishers (reliable / transient local iff all of them
-are) and follows them when they change. Transient-local topics (``/tf_static``,
-``frames_static``, ``/map``) reach clients that connect late: their newest messages are kept
-and sent again when a client subscribes.
-
-Clients get what foxglove_bridge gives them: the graph's parameters (``/node.param``, get
-and set through each node's own services: ``nodes.foxglove_params``), its services and the
-connection graph (``nodes.foxglove_graph``), the time of a simulated clock (``/clock``, with
-``use_sim_time:=true``) and ``package://`` assets (``live_assets``). A client may publish
-(Foxglove's Teleop panel) on the topics in ``client_topics`` only, as CDR of a type this
-Python can load; anything else is refused with a status message and a log line naming it.
-``client_publish:=false`` makes a read-only view: no publishing, no service, no parameter set.
-
-``address`` defaults to loopback: nothing outside this computer gets in unless you say so
-(``-p address:=0.0.0.0``). A port in use (or an address not of this computer) stops the node
-at start with one line naming it and exit status 2.
-
-The node spins rclpy's EventsExecutor (``rclpy.experimental``): under the lab's load it costs
-half the CPU of the SingleThreadedExecutor, whose every wait rebuilds its wait set in Python
-(bench/bench_foxglove.py: 3.7 % of a core with a client against 7.8 %). A message's log time
-is then the callback's ``time.time_ns()`` (that executor calls each callback as its message
-arrives and cannot pass the MessageInfo), not DDS's reception time. On an rclpy without the
-EventsExecutor it spins the SingleThreadedExecutor and logs the reception time.
+What clients get and may do, and the parameters: README.md, "Watch and drive it in Foxglove".
+Topics are discovered as they appear; each is one channel with its ``ros2msg`` schema, the CDR
+bytes untouched, its subscription's QoS following the publishers'. Parameters:
+``nodes.foxglove_params``; services and the connection graph: ``nodes.foxglove_graph``.
+On the EventsExecutor a message's log time is the callback's ``time.time_ns()`` (it cannot
+pass the MessageInfo), not DDS's reception time.
 """
 
 from __future__ import annotations
@@ -76,26 +55,19 @@ NODE_NAME = 'foxglove_server'
 DEPTH = 100
 """Subscription queue depth: as deep as the project's latched publishers (``qos.LATCHED``)."""
 EXECUTOR = 'events'
-"""The EventsExecutor: half the SingleThreadedExecutor's CPU under the lab's load (docstring)."""
+"""The EventsExecutor: half the SingleThreadedExecutor's CPU under the lab's load."""
 CLIENT_TOPICS = ['cmd_vel', 'initialpose', 'goal_pose', 'clicked_point']
 """What Foxglove's panels publish on: Teleop (``cmd_vel``), the 3D panel's pose tools."""
 READY = 'open {url} in Foxglove'
-"""The start line's text (``{url}`` filled in), logged once the server listens."""
+"""The start line (``{url}`` filled in), logged once the server listens."""
 READY_PATTERN = re.compile(r'open (ws://\S+) in Foxglove')
-"""Finds the URL in the server's output (group 1): what a launcher waits for and shows."""
+"""Finds the URL in the server's output (group 1): what a launcher waits for."""
 
 
 def server_args(port: int = 8765, address: str = '127.0.0.1', *params: str) -> list[str]:
-    """The arguments of ``foxglove_server`` (after the executable) for ``port``, ``address``.
-
-    ``params`` are more ``name:=value`` parameters. For launchers (``lab_demo --live``): run
-    the executable with these in the graph's domain, wait for ``READY_PATTERN`` in its output,
-    show the URL.
-    """
-    args = ['--ros-args', '-p', f'port:={port}', '-p', f'address:={address}']
-    for param in params:
-        args += ['-p', param]
-    return args
+    """The arguments of ``foxglove_server`` after the executable; ``params``: ``name:=value``."""
+    return ['--ros-args', '-p', f'port:={port}', '-p', f'address:={address}',
+            *(arg for param in params for arg in ('-p', param))]
 
 
 @dataclass
@@ -133,7 +105,6 @@ class FoxgloveServer(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.executor_kind = executor_kind(EXECUTOR, warn=self.get_logger().warning)
-        """The executor ``main`` spins (``nodes.common.executor_kind``)."""
         address = declare(self, 'address', '127.0.0.1',
                           'IP address to listen on (127.0.0.1: this computer only; 0.0.0.0: '
                           'every interface)', read_only=True)
@@ -243,16 +214,14 @@ class FoxgloveServer(Node):
     def _subscribe(self, topic: _Bridged, cls: type) -> None:
         """A raw subscription forwarding to the channel.
 
-        No QoS event handlers: rclpy's default ones (incompatible QoS or type) are two more
-        waitables per topic in every executor wait, a quarter of the server's CPU under the lab
-        load, and cannot fire: the QoS asked is what every publisher offers or less, and a topic
-        of several types is not served.
+        No QoS event handlers: rclpy's two per topic, waitables in every wait, were a quarter of
+        the server's CPU under the lab load, and cannot fire (the QoS asked is what every
+        publisher offers or less; a topic of several types is not served).
         """
         forward, name = self.live.forward, topic.name
         callback: Callable[..., None]
         if self.executor_kind == 'events':
-            # rclpy's EventsExecutor cannot call a callback that takes the MessageInfo
-            # (SystemError); it calls each one as its message arrives, so now is the receipt.
+            # the EventsExecutor cannot pass the MessageInfo (SystemError); it calls on arrival
             def callback(raw: bytes) -> None:
                 forward(name, raw, time.time_ns())
         else:
@@ -325,15 +294,9 @@ class FoxgloveServer(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of ``foxglove_server``; returns the exit status.
-
-    ``common.run`` handles Ctrl-C (``planar_robot.shutdown``: the stop, its bound).
-    """
-    return run(FoxgloveServer, args, spin=_spin)
-
-
-def _spin(node: FoxgloveServer) -> int:
-    return spin(node, executor=make_executor(node.executor_kind, node))
+    """Entry point of ``foxglove_server``; returns the exit status."""
+    return run(FoxgloveServer, args,
+               spin=lambda node: spin(node, executor=make_executor(node.executor_kind, node)))
 
 
 if __name__ == '__main__':
