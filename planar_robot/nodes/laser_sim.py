@@ -1,40 +1,13 @@
 """laser_sim: a simulated laser scanner in a known room, each beam cast from its own time's pose.
 
-Ray-casts the room of ``room_file`` (walls and boxes, ``planar_robot.room``) from the laser's
-pose at each beam's time, ``stamp + i * time_increment``, looked up in a frame graph
-(``global_frame <- frame_id``; the laser's own mount ``base_frame -> frame_id`` is in it from
-the start) fed, with ``pose_source`` ``tf``, by ``/tf`` and ``/tf_static``; with
-``ground_truth``, by the simulator's true pose (``nav_msgs/Odometry`` on ``ground_truth``,
-QoS STATE, ``diffdrive_sim``'s): the room stays put when the odometry drifts, and the room is
-placed in the truth's frame (``global_frame`` '' = that frame). Between two samples the pose
-follows the arc, as on ``/tf``. It publishes ``sensor_msgs/LaserScan``
-on ``scan`` (QoS SENSOR, frame ``frame_id``). The mount goes out once on ``/tf_static``
-(transient local, so late joiners get it), as scan_replayer sends it. What a beam reports
-follows REP-117 (``planar_robot.laser``): its range, ``+inf`` when nothing is within
-``range_max``, ``-inf`` for a hit closer than ``range_min``, ``NaN`` for a dropped beam.
-
-Scheduling, all on the node clock (``use_sim_time`` works):
-
-- A timer at ``scan_rate`` issues scans stamped on a grid of ``1 / scan_rate`` from the first
-  (``laser.ScanGrid``): the stamps do not follow the timer's jitter. The grid starts at the
-  first tick at which the chain ``global_frame <- frame_id`` exists (until then, a throttled
-  line names what is missing once ``wait_timeout`` has passed: at info level until the
-  chain has first existed, as at a start; a warning when it is gone after a clock jump).
-- A scan stamped T can only be cast once the chain covers its last beam,
-  ``T + (beams - 1) * time_increment``: it waits in a queue (``queue_size`` at most; the
-  core's ``scan_chain.FrameQueue``, as ``scan_lookup``'s scans wait), tried
-  again whenever frame links arrive and at each tick, and is published as soon as it can be
-  cast (as a real laser publishes after its sweep). One not castable ``wait_timeout`` s after
-  its sweep ended, or older than the chain's samples, is dropped with a throttled warning
-  naming the missing link.
-- Time going backwards (a bag looping, ``/clock`` reset; the clock's jump callback, as in
-  ``scan_lookup``) or the clock changing source restarts the grid, empties the queue and
-  forgets the dynamic links; so does the system clock stepping back behind the last scan's
-  stamp (rcl reports no jump for it).
-
-``range_noise_stddev`` and ``dropout_probability`` may change at run time (scan k's noise is
-drawn from ``default_rng([seed, k])``, k counted from the grid's start); every other
-parameter is read-only. A bad value at start exits with status 2 naming the parameter.
+Topics and parameters: README.md ("laser_sim"). The laser's pose comes from a ``FrameGraph``
+(the mount ``base_frame -> frame_id`` in it from the start) fed by ``/tf`` or, with
+``pose_source`` ``ground_truth``, by the simulator's true pose, so the room stays put when the
+odometry drifts. Scans are stamped on a grid of ``1 / scan_rate`` (``laser.ScanGrid``) from the
+first tick the chain exists, not at the timer's jitter; a scan waits in a ``FrameQueue`` until
+the chain covers its last beam (as a real laser publishes after its sweep). A clock jumping
+back or changing source restarts the grid, empties the queue and forgets the dynamic links.
+Scan k's noise is drawn from ``default_rng([seed, k])``.
 """
 
 from __future__ import annotations
@@ -84,8 +57,8 @@ DEFAULT_ROOM = 'data/room.yaml'
 MAX_RATE = 1000.0
 WALL_TICK = 0.02
 """s of wall time between two looks at what is due besides the node clock's timer."""
-RUNTIME = ('range_noise_stddev', 'dropout_probability')
 POSE_SOURCES = ('tf', 'ground_truth')
+RUNTIME = ('range_noise_stddev', 'dropout_probability')
 """The parameters that may change while the node runs."""
 
 
@@ -196,7 +169,6 @@ class LaserSim(Node):
         self.graph.set_transform(base_frame, self.frame_id, 0, mount_pose, static=True)
         self.grid = ScanGrid(rate)
         self._queue: FrameQueue[_Pending] = FrameQueue(queue_size, self.wait_ns)
-        """Scans issued, waiting for the chain to cover their sweep (from its end)."""
         self._cleared_ns = 0
         """System time (ns) of the last clock jump: ground truth received before it is void."""
         self._dropped = 0
@@ -215,8 +187,7 @@ class LaserSim(Node):
             self.frames = FrameListener(self, self.graph, on_update=self.process)
         self._timer = self.create_timer(1.0 / rate, self.tick)
         self._jump_handle = on_jump_back(self, self._on_time_jump)
-        # ... and on the wall clock: a simulated clock held until this node's scans come out
-        # (sim_clock's keep_up_with) fires no timer of its own.
+        # and on the wall clock: a clock held until these scans come out fires no timer
         self._wall_timer = self.create_timer(WALL_TICK, self.tick,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -244,9 +215,8 @@ class LaserSim(Node):
         if not self.grid.started:
             if not self._connected(now):
                 return
-            # On the clock's 1 / scan_rate grid (k / scan_rate s) from the chain's first
-            # sample (or a wait_timeout ago): the same stamps whatever the moment this node
-            # saw it (a run on a simulated clock at any pace).
+            # k / scan_rate s from the chain's first sample (or a wait_timeout ago): the same
+            # stamps whenever this node saw it (a simulated clock at any pace)
             period = round(SECOND_NS / self.grid.rate_hz)
             span = self.graph.time_range(self.base_frame)
             first = now if span is None else max(span[0], now - self.wait_ns)
@@ -276,11 +246,7 @@ class LaserSim(Node):
             self.frames.clear()  # the mount stays; /tf received before the jump is dropped
 
     def on_truth(self, msg: Odometry, info: Mapping[str, Any]) -> None:
-        """A true pose of the base into the graph (``world -> base_frame``); cast what it can.
-
-        One DDS received before the last clock jump is of the old time line: dropped, as
-        ``FrameListener`` drops such ``/tf`` messages (``received_before_clear``).
-        """
+        """A true pose of the base into the graph; one received before the last jump is dropped."""
         if 0 < info['received_timestamp'] < self._cleared_ns:
             return
         world, child = msg.header.frame_id, msg.child_frame_id
