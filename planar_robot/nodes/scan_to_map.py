@@ -1,28 +1,8 @@
 """scan_to_map: integrate each ``LaserScan`` into a log-odds occupancy grid (``OccupancyGrid``).
 
-The frame chain is ``scan_lookup.ScanLookup``, shared with ``scan_to_world``: a frame graph
-fed by ``/tf`` and ``/tf_static``, ``global_frame <- laser`` looked up at the scan's stamp
-(per beam when ``time_increment`` != 0), a bounded queue of scans waiting for their
-transforms (``wait_timeout``), drops with throttled warnings. Each scan looked up becomes
-beams (``occupancy.scan_rays``: valid beams are returns; with ``free_no_return`` a beam with
-no return, ``+inf``, clears the cells up to ``range_max``) integrated at once into the map
-(``occupancy.OccupancyMap``: the rules, the clamps, fixed or growing, in its docstring).
-
-Publishes ``map`` (``nav_msgs/OccupancyGrid``) and ``map_metadata`` (``nav_msgs/MapMetaData``),
-both QoS MAP (reliable, transient local, depth 1, as map_server offers them: a late RViz or
-Foxglove gets the last map), at ``publish_rate`` whenever a scan was integrated since the last
-one (a fixed map is also sent, all unknown, at the first tick); frame ``global_frame``, header
-stamp and ``map_load_time`` the latest stamp among the integrated scans. The service ``~/map``
-(``nav_msgs/srv/GetMap``; ``/scan_to_map/map`` for the default node name, as map_server's
-``/map_server/map``) returns the current map at any time.
-
-Saving, in nav2 map_saver's format (``planar_robot.map_io``: ``<save_path>.yaml`` + ``.pgm``,
-trinary, ``occupied_thresh`` / ``free_thresh``): the service ``~/save_map``
-(``std_srvs/Trigger``; its response says what was written, or why nothing was) saves the
-current map to ``save_path`` (a parameter that may change at run time, so a run can be saved
-under several names), and with ``save_on_exit`` the node saves it once more when it stops
-(``finish()``, which ``nodes.common.run`` calls after spinning, before the node is destroyed).
-A failed save (no map yet, a folder that does not exist) keeps any file already there.
+Topics, services and parameters: README.md ("Nodes", "scan_to_map"). The frame chain is
+``scan_lookup.ScanLookup``'s; the map's rules are ``occupancy.OccupancyMap``'s; saving is
+``map_io``'s (nav2 map_saver's format; a failed save keeps any file already there).
 """
 
 from __future__ import annotations
@@ -41,7 +21,7 @@ from std_srvs.srv import Trigger
 
 from planar_robot import adapters
 from planar_robot.map_io import FREE_THRESH, OCCUPIED_THRESH, GridMap, MapFileError, save_map
-from planar_robot.nodes.common import ConfigError, declare, require, run
+from planar_robot.nodes.common import ConfigError, Param, declare, declare_all, require, run
 from planar_robot.nodes.scan_lookup import (
     BadScan,
     ScanFrames,
@@ -61,38 +41,32 @@ MAX_RATE = 100.0
 """Hz: the highest ``publish_rate``."""
 
 
-def declare_map_config(node: Node) -> MapConfig:
-    """Declare the map's parameters on ``node`` and return them checked as a ``MapConfig``.
+_D = MapConfig()
+MAP_PARAMETERS = (
+    Param('resolution', _D.resolution, 'cell side (m)', read_only=True, min_value=1e-4,
+          max_value=100.0),
+    Param('hit', _D.hit, "log-odds added to a beam's hit cell (> 0)", read_only=True,
+          min_value=0.0, max_value=100.0),
+    Param('miss', _D.miss, 'log-odds added to each cell a beam passes (< 0)', read_only=True,
+          min_value=-100.0, max_value=0.0),
+    Param('min_logodds', _D.min_logodds, "lower clamp of a cell's log-odds (< 0)",
+          read_only=True, min_value=-1000.0, max_value=0.0),
+    Param('max_logodds', _D.max_logodds, "upper clamp of a cell's log-odds (> 0)",
+          read_only=True, min_value=0.0, max_value=1000.0),
+    Param('size', [0.0, 0.0], 'fixed map [width m, height m] from origin; [0, 0]: the map grows',
+          read_only=True),
+    Param('origin', [0.0, 0.0], "[x m, y m] in global_frame: a fixed map's lower-left corner, "
+          'or a lattice point of a growing map', read_only=True),
+    Param('max_cells', _D.max_cells, 'largest map (cells, 13 bytes each); a scan growing it '
+          'beyond is dropped', read_only=True, min_value=1, max_value=10**9, integer=True),
+)
+"""The map's parameters, named as ``MapConfig``'s fields."""
 
-    The parameters are named as ``MapConfig``'s fields; ``size`` [0, 0] (the default) is a
-    growing map. Raises ``ConfigError`` naming the first bad parameter.
-    """
-    d = MapConfig()
-    resolution = declare(node, 'resolution', d.resolution, 'cell side (m)', read_only=True,
-                         min_value=1e-4, max_value=100.0)
-    hit = declare(node, 'hit', d.hit, "log-odds added to a beam's hit cell (> 0)",
-                  read_only=True, min_value=0.0, max_value=100.0)
-    miss = declare(node, 'miss', d.miss, 'log-odds added to each cell a beam passes (< 0)',
-                   read_only=True, min_value=-100.0, max_value=0.0)
-    min_logodds = declare(node, 'min_logodds', d.min_logodds,
-                          "lower clamp of a cell's log-odds (< 0)", read_only=True,
-                          min_value=-1000.0, max_value=0.0)
-    max_logodds = declare(node, 'max_logodds', d.max_logodds,
-                          "upper clamp of a cell's log-odds (> 0)", read_only=True,
-                          min_value=0.0, max_value=1000.0)
-    size = declare(node, 'size', [0.0, 0.0],
-                   'fixed map [width m, height m] from origin; [0, 0]: the map grows',
-                   read_only=True)
-    origin = declare(node, 'origin', [0.0, 0.0],
-                     "[x m, y m] in global_frame: a fixed map's lower-left corner, or a "
-                     "lattice point of a growing map", read_only=True)
-    max_cells = declare(node, 'max_cells', d.max_cells,
-                        'largest map (cells, 13 bytes each); a scan growing it beyond is dropped',
-                        read_only=True, min_value=1, max_value=10**9, integer=True)
+
+def declare_map_config(node: Node) -> MapConfig:
+    """Declare ``MAP_PARAMETERS``; the checked ``MapConfig`` (``ConfigError`` names a bad one)."""
     try:
-        return config_from({'resolution': resolution, 'hit': hit, 'miss': miss,
-                            'min_logodds': min_logodds, 'max_logodds': max_logodds,
-                            'size': size, 'origin': origin, 'max_cells': max_cells})
+        return config_from(declare_all(node, MAP_PARAMETERS))
     except MapConfigError as exc:
         hint = ' ([0, 0] for a growing map)' if exc.field == 'size' else ''
         raise ConfigError(f'parameter {exc.field!r}: {exc.detail}{hint}') from None
@@ -133,16 +107,14 @@ class ScanToMap(Node):
         self.add_on_set_parameters_callback(self._check_save_path)
         self.map = OccupancyMap(self.config)
         self.stamp_ns = 0
-        """The latest stamp among the integrated scans (ns; 0 before the first)."""
+        """The latest stamp among the integrated scans, ns (0 before the first)."""
         self.integrated = 0
         self._changed = self.config.size is not None
         self._map_pub = self.create_publisher(OccupancyGrid, 'map', MAP)
         self._meta_pub = self.create_publisher(MapMetaData, 'map_metadata', MAP)
         self.create_service(GetMap, '~/map', self.on_get_map)
         self.create_service(Trigger, '~/save_map', self.on_save_map)
-        # The frame chain, the wait queue and its drops: shared with scan_to_world.
-        # After a clock jump back the map stays (the room did not move); its stamp follows
-        # the scans of the new time line.
+        # after a clock jump the map stays (the room did not move); its stamp restarts
         self.lookup = ScanLookup(self, params, self.integrate, on_clear=self._restamp)
         self.graph = self.lookup.graph
         self.lookup.subscribe()
@@ -192,7 +164,6 @@ class ScanToMap(Node):
         """``~/map``: the current map (0 x 0 for a growing map before the first scan)."""
         response.map = self.grid()
         return response
-
 
     def _check_save_path(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
