@@ -1,25 +1,10 @@
 """localizer: the robot in ``map`` from laser scans, odometry and a map; ``map -> odom`` on /tf.
 
-The map is ``map_file``: a map_server YAML (+ PGM, ``planar_robot.map_io``) or a room file
-(``data/room.yaml``, walls and boxes as segments). Each scan is looked up in the odometry
-frame (``global_frame``, odom) through ``scan_lookup.ScanLookup`` (the frame chain,
-the wait queue and the drops of ``scan_to_world``), projected to points in odom (per beam
-when ``time_increment`` != 0), and matched against the map (``planar_robot.localization``:
-point-to-line Gauss-Newton, its module docstring says why) starting from the last correction
-``odom2map``. The node publishes, at the scan's stamp:
-
-- ``map -> odom`` on ``/tf`` (REP-105: ``map -> odom -> base_link``; the localizer owns only
-  the correction, the odometry keeps ``odom -> base_link``);
-- ``pose`` (``geometry_msgs/PoseWithCovarianceStamped``, frame ``map_frame``, QoS STATE):
-  ``base_link`` in ``map`` and its covariance, as AMCL's ``amcl_pose``.
-
-The start: ``initial_pose`` ``[x, y, theta]`` is ``base_link``'s pose in ``map`` at the first
-scan; a message on ``initialpose`` (RViz's "2D Pose Estimate", Foxglove's pose publish
-panel; frame ``map_frame`` or empty) restarts from its pose at the next scan. After a start
-(and after a scan that could not be matched) the first match is preceded by a correlative
-search within ``search_radius`` and ``search_angle`` of the start, so a start off by that
-much still converges. A scan that cannot be matched (too few points near the map) keeps the
-last correction and is reported with a throttled warning.
+Topics and parameters: README.md ("localizer", "The localizer: the robot in map"). Each scan,
+looked up in odom by ``scan_lookup.ScanLookup``, is matched against ``map_file`` (a map_server
+YAML or a room file) by ``localization.match`` from the last correction ``odom2map``; the node
+owns only that correction (REP-105: ``map -> odom -> base_link``). After a start or a scan not
+matched, a correlative search around the start or the last match comes first.
 """
 
 from __future__ import annotations
@@ -116,7 +101,7 @@ class Localizer(Node):
         except ValueError as exc:
             raise ConfigError(f'parameter {"map_file"!r}: {exc}') from None
         self.odom2map: Array = np.zeros(3)
-        """The current correction ``[x, y, theta]`` (odom's pose in map)."""
+        """The current correction ``[x m, y m, theta rad]`` (odom's pose in map)."""
         self._lost = True
         """Whether the next match starts with a search (after a start or a failure)."""
         self.matched = 0

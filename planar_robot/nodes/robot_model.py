@@ -1,22 +1,10 @@
 """A node's robot model on the graph: ``robot_description`` and the wheel links for ``/tf``.
 
-The part robot_state_publisher plays on a ROS robot, for a node that knows the robot's
-geometry and its wheel angles (``diffdrive_sim``): its parameters (``ROBOT_MODEL``) and the
-node's geometry make a ``robot_model.RobotGeometry``; the URDF (``robot_model.urdf``) is
-published once on ``robot_description`` (``std_msgs/String``, reliable, transient local: a
-viewer connecting later gets it), relative, so a namespaced robot has its own; and
-``wheel_links(angles, stamp)`` gives the two wheel links (continuous joints) for the node to
-send on ``/tf`` with its other links of that stamp. The laser's fixed joint is in the URDF
-only: ``/tf_static`` gets it from the laser's own node, so that each link has one publisher
-(two that disagree would make tf2 flip between them).
-
-Why the simulator and not a robot_state_publisher of the package's own: the geometry is the
-simulator's parameters, so the drawing cannot disagree with the motion; the wheel links go in
-the ``/tf`` message that carries ``odom -> base_link`` at the same stamp (no second message
-per sample for every ``/tf`` listener, no process more per robot); and every way of starting
-the simulator (the lab, the launch file, a fleet, a test) gets the model. On a ROS install
-whose robot_state_publisher should do it: ``publish_robot_model:=false``, and give it the
-URDF (``robot_model.urdf`` of the same geometry) and this node's ``joint_states``.
+What robot_state_publisher does, for ``diffdrive_sim`` (README.md, "The robot model"): the
+geometry is the simulator's parameters, so the drawing cannot disagree with the motion, and the
+wheel links ride in the ``/tf`` message of ``odom -> base_link`` (no second message per sample,
+no process more per robot). The laser's fixed joint is in the URDF only: ``/tf_static`` gets it
+from the laser's node, so each link has one publisher (two would make tf2 flip between them).
 """
 
 from __future__ import annotations
@@ -60,16 +48,14 @@ ROBOT_MODEL = (
     Param('laser_mount', [0.2, 0.0, math.pi], "laser link in base_frame [x m, y m, yaw rad] "
           "in the robot model: the laser node's mount", read_only=True),
 )
-"""Parameters of the robot model (read-only), declared by the node that publishes it."""
+"""The robot model's parameters (read-only), declared by the node that publishes it."""
 
 
 class RobotModelPublisher:
     """Declares ``ROBOT_MODEL`` on ``node``, publishes the URDF, builds the wheel links.
 
-    ``base_frame`` and the wheel ``joints`` are the node's (``base_frame`` without the prefix);
-    ``wheel_separation`` and ``wheel_radius`` in m. With ``publish_robot_model`` false it
-    publishes nothing and ``wheel_links`` is empty. Raises ``ConfigError`` naming a bad
-    parameter.
+    ``base_frame`` is without the prefix; lengths in m. With ``publish_robot_model`` false it
+    publishes nothing and ``wheel_links`` is empty. ``ConfigError`` names a bad parameter.
     """
 
     def __init__(self, node: Node, *, frame_prefix: str, base_frame: str,
@@ -99,7 +85,6 @@ class RobotModelPublisher:
         base, left, right, _ = self.geometry.links
         self._frames = (base, left, right)
         self.description = urdf(self.geometry)
-        """The URDF text published."""
         if self.enabled:
             self._pub = node.create_publisher(String, TOPIC, ROBOT_DESCRIPTION,
                                               event_callbacks=NO_PUBLISHER_EVENTS)

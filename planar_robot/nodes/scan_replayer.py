@@ -1,14 +1,8 @@
 """scan_replayer: publish the rows of a ``laserscan.dat`` file as ``sensor_msgs/LaserScan``.
 
-Publishes ``scan`` (QoS SENSOR, frame ``frame_id``) at ``publish_rate`` Hz, cycling through
-the rows of a multi-scan file, each stamped with the node clock's now (0 Hz: the first row
-once, as soon as a subscriber is matched, since best-effort messages are not kept); invalid
-beams (NaN, inf, negative) go out as they are. Publishes the laser mount
-``base_frame -> frame_id`` once on ``/tf_static`` (transient local, as
-``static_transform_publisher`` does, so late joiners get it).
-
-A missing, empty or malformed ``scan_file`` stops the node at start with exit status 2 and a
-message naming the file and the line and column of the problem.
+Topics and parameters: README.md ("Nodes", "scan_replayer"). Rows cycle, stamped with the node
+clock's now; invalid beams go out as they are. ``publish_rate`` 0: the first row once, when a
+subscriber is matched (best-effort messages are not kept).
 """
 
 from __future__ import annotations

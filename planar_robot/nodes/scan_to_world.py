@@ -1,13 +1,7 @@
 """scan_to_world: project each ``LaserScan`` into the global frame as a ``PointCloud2``.
 
-The frame chain is ``scan_lookup.ScanLookup`` (shared with ``scan_to_map``): a frame graph
-fed by ``/tf`` and ``/tf_static``, ``global_frame <- laser`` looked up at the scan's stamp
-(per beam when ``time_increment`` != 0), a bounded queue of scans waiting for their
-transforms (``wait_timeout``), drops with throttled lines naming the missing link (info
-until the chain has started, warnings after); a clock jumping back clears the dynamic
-frames and the waiting scans (the mount is kept), and drops the frames and scans received
-before the jump but taken after it. The cloud (QoS SENSOR, frame ``global_frame``, the
-scan's stamp) holds the valid beams only: x, y, z float32 [, intensity float32], index
+The frame chain is ``scan_lookup.ScanLookup``'s. The cloud (QoS SENSOR, frame ``global_frame``,
+the scan's stamp) holds the valid beams only: x, y, z float32 [, intensity float32], index
 uint32.
 """
 

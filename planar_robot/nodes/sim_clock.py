@@ -1,30 +1,8 @@
 """sim_clock: a simulated clock on ``/clock``, faster (or slower) than real time.
 
-Publishes ``rosgraph_msgs/Clock`` on ``/clock`` (QoS CLOCK) for nodes run with
-``use_sim_time:=true``: from ``start`` s, ``real_time_factor`` s of sim time per s of wall time
-(0: as fast as the ``keep_up_with`` gates allow), in whole ``step``s, at most ``max_rate``
-messages per wall second (each then advances several steps), until ``start + duration``
-(``duration`` 0: no end), where it stays ``END_LINGER`` s (republished) and exits 0. The
-pacing is ``planar_robot.sim_time.ClockPacer``.
-
-``keep_up_with`` (topics whose messages start with a ``std_msgs/Header``): ``'odom:0.05'``
-keeps the clock at most 0.05 s of sim time ahead of the newest ``odom`` stamp, so a simulator
-that falls behind holds the clock instead of being outrun; ``'wheel_cmd:-0.25'`` keeps it at
-least 0.25 s behind the newest command, so a driver that sends its commands ahead (like
-``drive_script``) always has them delivered before their stamps come. A gate holds only while
-its topic has publishers (a finished driver releases it). With gates, a run gives the same
-stamps and poses at any factor: the factor is how fast, not what happens. ``gate_timeout``
-passes over a gate that held the clock still that long with no new message (until its next
-one); the gates whose topics still advance keep holding.
-
-Paused (``paused:=true``, or ``~/set_paused``, ``std_srvs/SetBool``) it republishes the same
-time every ``REPUBLISH`` s of wall time, so late joiners know it, and checks no more often
-than that; resumed, it goes on from there.
-
-It spins rclpy's EventsExecutor (``EXECUTOR``; the SingleThreadedExecutor where rclpy has
-none): its timers are on the steady clock, and it costs a fraction of the CPU the
-SingleThreadedExecutor's cycles do at a high rate; paused, it ticks every ``REPUBLISH / 2`` s,
-not at its running rate (``bench/bench_sim_clock.py``; docs/performance.md).
+Parameters and the ``keep_up_with`` gates: README.md ("sim_clock", "Faster than real time").
+The pacing and the gates are ``sim_time``'s (``ClockPacer``, ``gates_limit``). Paused or held,
+it republishes the same time every ``REPUBLISH`` s of wall time, so late joiners know it.
 """
 
 from __future__ import annotations
@@ -55,10 +33,9 @@ from planar_robot.sim_time import (
 REPUBLISH = 0.05
 """Seconds of wall time between two messages of a paused or held clock."""
 EXECUTOR = 'events'
-"""The EventsExecutor: steady-clock timers at a fraction of the other's CPU (docstring)."""
+"""The EventsExecutor: steady-clock timers at a fraction of the other's CPU (README.md)."""
 END_LINGER = 0.5
-"""Seconds of wall time the end time is republished before the node exits (a best-effort
-reader that missed one message still gets it)."""
+"""Seconds of wall time the end is republished before the exit (for a reader that missed one)."""
 PARAMETERS = (
     Param('real_time_factor', 1.0, 'sim seconds per wall second (0 = as fast as the '
           'keep_up_with gates allow)', read_only=True, min_value=0.0, max_value=1e6),
@@ -86,7 +63,6 @@ class SimClock(Node):
     """Publishes the paced, gated sim time on ``/clock``."""
 
     def __init__(self, **kwargs: Any) -> None:
-        """``kwargs`` go to ``Node`` (``context``, ``parameter_overrides``...)."""
         super().__init__('sim_clock', **kwargs)
         v = declare_all(self, PARAMETERS)
         require(not self.get_parameter('use_sim_time').value, 'use_sim_time',
@@ -155,11 +131,7 @@ class SimClock(Node):
             self.get_logger().warning(f'keep_up_with {gate.topic}: {exc}', once=True)
 
     def limit_ns(self, wall_s: float) -> int | None:
-        """The lowest limit of the gates that hold now (None: none does).
-
-        A gate that held the clock still ``gate_timeout`` s with no new message is passed
-        over, with a warning, until its next message; the others keep holding.
-        """
+        """The lowest limit of the gates that hold now (None: none); timed-out ones passed over."""
         active = [gate.topic in self._subscribed and self.count_publishers(gate.topic) > 0
                   for gate in self.gates]
         limit, passed = gates_limit(self.gates, active, self.pacer.now_ns, wall_s,

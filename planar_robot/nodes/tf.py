@@ -1,18 +1,10 @@
 """Frame links on the ROS standard topics ``/tf`` and ``/tf_static`` (``tf2_msgs/TFMessage``).
 
-The parts tf2_ros gives a C++ or Python node, over the package's own ``FrameGraph`` (no tf2
-library): ``FrameBroadcaster`` (``/tf``, ``qos.TF``), ``StaticFrameBroadcaster``
-(``/tf_static``: one transient-local message holding every static link the node has sent, as
-tf2's static broadcaster keeps them, so a late joiner gets them all) and ``FrameListener``
-(both topics into a ``FrameGraph``). Topic names are absolute, as tf2 uses them, and
-remappable (``--ros-args -r /tf:=/robot1/tf``).
-
-A clock jump clears the listener (``clear()``) while ``/tf`` messages of the old time line
-may be in the reader's queue, received but not taken yet: tf2_ros' Buffer then stores them
-in the cleared buffer. Here a ``/tf`` message whose DDS reception time (``MessageInfo``,
-system clock) precedes the last ``clear()`` is dropped, and ``received_before_clear`` lets
-the node drop its other inputs (scans) the same way. A sample of the new time line that was
-received before the node saw the jump goes too: the next ones take its place.
+tf2_ros' broadcasters and listener over the package's own ``FrameGraph`` (no tf2 library);
+topic names absolute, as tf2's, and remappable. A clock jump clears the listener while
+``/tf`` messages of the old time line may wait in the reader's queue (tf2_ros' Buffer then
+stores them in the cleared buffer): here one whose DDS reception time precedes the last
+``clear()`` is dropped, and ``received_before_clear`` lets a node drop its scans the same way.
 """
 
 from __future__ import annotations
@@ -51,7 +43,7 @@ class FrameBroadcaster:
 
 
 class StaticFrameBroadcaster:
-    """Publishes static links on ``/tf_static``: every link sent so far, in one message."""
+    """Publishes static links on ``/tf_static``: every link sent so far in one latched message."""
 
     def __init__(self, node: Node, topic: str = TF_STATIC_TOPIC) -> None:
         self._pub = node.create_publisher(TFMessage, topic, TF_STATIC)
@@ -67,11 +59,9 @@ class StaticFrameBroadcaster:
 class FrameListener:
     """Feeds ``/tf`` and ``/tf_static`` into ``graph``; ``on_update()`` after each message.
 
-    Links that cannot enter the graph are reported, never fatal: a bad one (NaN, a loop, an
-    empty or self-referencing id) with a throttled warning; a 3D one (a wheel turning on its
-    axle: its rotation is not about z) once per link, at info level, since the graph is planar.
-    A sample older than the link's history restarts it (a looping bag, a /clock reset).
-    A ``/tf`` message received before the last ``clear()`` is dropped (``stale`` counts them).
+    A link that cannot enter the graph is reported, never fatal: a bad one with a throttled
+    warning, a 3D one (a wheel on its axle) once at info level, since the graph is planar. A
+    ``/tf`` message received before the last ``clear()`` is dropped (``stale`` counts them).
     """
 
     def __init__(self, node: Node, graph: FrameGraph, *,
@@ -93,18 +83,14 @@ class FrameListener:
         ]
 
     def clear(self) -> None:
-        """Forget the dynamic links; keep the static ones (tf2's static cache survives a clear).
-
-        For a clock that jumped back: the history is from another time line.
-        """
+        """Forget the dynamic links; keep the static ones (tf2's static cache survives a clear)."""
         self.graph.clear(keep_static=True)
         self._cleared_ns = time.time_ns()
 
     def received_before_clear(self, info: Mapping[str, Any]) -> bool:
-        """Whether a message with ``info`` (rclpy's ``MessageInfo``) came before the last clear.
+        """Whether a message (rclpy's ``MessageInfo``) was received before the last clear.
 
-        Its ``received_timestamp`` is the DDS reception time on the system clock; an rmw that
-        gives none (0) cannot tell, and the message is kept.
+        ``received_timestamp`` is on the system clock; an rmw that gives none (0) keeps it.
         """
         return 0 < info['received_timestamp'] < self._cleared_ns
 
