@@ -1,8 +1,7 @@
 """Clock jumps a node acts on: its clock going back or changing source, as tf2_ros watches them.
 
-rcl reports a ROS-time jump (a ``/clock`` reset, a looping bag's clock) and a change of
-source (sim time switched on or off) to the clock's jump callbacks; a system clock stepping
-back it does not report (a node that must see that compares its stamps itself).
+rcl reports a ROS-time jump or a change of source to the clock's jump callbacks, not a system
+clock stepping back (a node that must see that compares its stamps itself).
 """
 
 from __future__ import annotations
@@ -28,11 +27,7 @@ def describe(jump: TimeJump) -> str:
 
 
 def on_jump_back(node: Node, callback: Callable[[str], None]) -> JumpHandle:
-    """Call ``callback(describe(jump))`` after ``node``'s clock jumps back or changes source.
-
-    As tf2_ros' Buffer registers it (any jump back, however small). Keep the handle: the
-    callback lives as long as it does.
-    """
+    """``callback(describe(jump))`` after any jump back or change of source; keep the handle."""
     def post(jump: TimeJump) -> None:
         callback(describe(jump))
 

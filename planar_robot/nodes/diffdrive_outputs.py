@@ -1,11 +1,7 @@
 """diffdrive_sim's outputs: one sample of the drive on odom, /tf, joint_states, ground_truth.
 
-Every topic of a sample carries its one stamp: ``odom`` (pose in ``odom_frame``, twist in
-``base_frame``, the covariance diagonals of the settings) and the ``odom_frame -> base_frame``
-link on ``/tf`` carry the odometry's estimate, that ``/tf`` message also the two wheel links
-(``nodes.robot_model``, which publishes the URDF on ``robot_description`` once); ``joint_states``
-the wheel angles and speeds; ``ground_truth`` the true pose in ``world_frame`` (zero covariance),
-only while it has a subscriber.
+Every topic of a sample carries its one stamp; ``odom`` and ``/tf`` the odometry's estimate,
+``ground_truth`` the true pose in ``world_frame`` only while it has a subscriber.
 """
 
 from __future__ import annotations
@@ -34,7 +30,6 @@ class DriveOutputs:
     """The publishers of one simulated base, and the messages of each sample."""
 
     def __init__(self, node: Node, fixed: Fixed, world_frame: str, settings: Settings) -> None:
-        """Create the publishers on ``node`` (no QoS event handlers: ``NO_PUBLISHER_EVENTS``)."""
         self._fixed, self._world_frame = fixed, world_frame
         quiet = {'event_callbacks': NO_PUBLISHER_EVENTS}
         self._odom_pub = node.create_publisher(Odometry, 'odom', STATE, **quiet)

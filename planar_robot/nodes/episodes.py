@@ -1,10 +1,7 @@
 """Warnings once per episode: a condition that holds over a run of inputs is told at its start.
 
-A user driving above a limit sends the same kind of command many times a second; a throttled
-warning (``common.ThrottledWarnings``) repeats every few seconds for as long as the episode
-lasts. ``EpisodeWarnings`` warns when an episode of a kind begins, counts the inputs that
-continue it, and says at info level how many there were when it ends (the first input of that
-kind without the condition).
+A throttled warning would repeat every few seconds for as long as a user drives above a limit;
+this warns once, counts, and says at info level how many there were when the episode ends.
 """
 
 from __future__ import annotations
@@ -18,7 +15,6 @@ class EpisodeWarnings:
     def __init__(self, logger: Any) -> None:
         self._logger = logger
         self._counts: dict[str, int] = {}
-        """Inputs so far in the open episode of each kind."""
 
     def active(self, kind: str) -> bool:
         """Whether an episode of ``kind`` is open."""
@@ -33,11 +29,7 @@ class EpisodeWarnings:
         self._logger.warning(text)
 
     def clear(self, kind: str, text: str) -> None:
-        """An input without the condition: close an open episode, logging ``text`` and its count.
-
-        ``text`` is followed by `` (N in the episode)``, N the inputs that had the condition;
-        nothing is logged when no episode of ``kind`` was open.
-        """
+        """Close an open episode of ``kind``, logging ``text (N in the episode)``; else nothing."""
         count = self._counts.pop(kind, None)
         if count is not None:
             self._logger.info(f'{text} ({count} in the episode)')

@@ -1,12 +1,8 @@
 """Publishers of another type on a node's input topic: one warning each, from the graph.
 
-DDS matches a publisher and a subscription only when their types agree, so a publisher of
-another type on the same topic (``geometry_msgs/msg/Twist`` from teleop_twist_keyboard where
-``diffdrive_sim`` takes ``TwistStamped``) reaches nothing, and neither side hears a word
-unless it has rclpy's incompatible-type event handler (which the hot-path subscriptions leave
-out: ``common.NO_SUBSCRIPTION_EVENTS``). The graph (``get_publishers_info_by_topic``) shows
-the publisher with its node and type: ``ForeignTypeWatch`` looks at it on a steady timer and
-warns once per publishing node and type, naming what would make them meet.
+DDS never matches two types, so a ``Twist`` teleop on ``diffdrive_sim``'s ``TwistStamped``
+``cmd_vel`` reaches nothing and no side hears of it (the hot path has no incompatible-type
+handler: ``common.NO_SUBSCRIPTION_EVENTS``); the graph shows the publisher with its node.
 """
 
 from __future__ import annotations
@@ -19,12 +15,10 @@ PERIOD = 1.0
 
 
 class ForeignTypeWatch:
-    """Warns once per (node, type) publishing on ``topic`` with a type other than ``expected``.
+    """Warns once per (node, type) publishing on ``topic`` another type than ``expected``.
 
-    ``topic``: the subscription's resolved name (``sub.topic_name``); ``expected``: its full
-    type name (``geometry_msgs/msg/TwistStamped``); ``hint``: what makes them meet, appended to
-    the warning (e.g. ``start diffdrive_sim with -p cmd_vel_stamped:=false``). The timer runs
-    on the steady clock, so a paused simulated clock does not stop it.
+    ``topic`` is the resolved name, ``expected`` the full type name; ``hint`` ends the warning.
+    A steady timer: a paused simulated clock does not stop it.
     """
 
     def __init__(self, node: Node, topic: str, expected: str, hint: str,
@@ -34,7 +28,6 @@ class ForeignTypeWatch:
         self.expected = expected
         self._hint = hint
         self.warned: set[tuple[str, str]] = set()
-        """(node's full name, type) already warned about."""
         self._timer = node.create_timer(period, self.check,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 

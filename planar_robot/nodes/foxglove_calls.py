@@ -1,14 +1,11 @@
 """Work the Foxglove SDK's threads hand to the ROS executor's thread, and the answers awaited.
 
-rclpy's EventsExecutor (``rclpy.experimental``, 7.1) holds each entity while it spins: from
-another thread, ``create_client`` (``Node._wake_executor``), ``Executor.create_task`` and
-``Client.call_async`` (``with self.handle``) block for good, and it runs no guard condition
-(``RuntimeError: Guard conditions not supported``). So a client's request to another node
-(parameters, services) is queued here and run by a timer on the executor's thread; the SDK's
-thread waits for the result (a rclpy ``Future`` is waited for until it completes) up to a
-timeout. Publishing (client publish) needs none of this: publishers are not held. No rclpy
-issue reports this yet (github.com/ros2/rclpy/issues); once ``call_async`` from another thread
-works with the EventsExecutor, call the clients directly and delete this module.
+rclpy 7.1's EventsExecutor holds each entity while it spins: from another thread,
+``create_client``, ``Executor.create_task`` and ``Client.call_async`` block for good, and it
+runs no guard condition. So a request to another node is queued here, run by a timer on the
+executor's thread, and waited for by the SDK's thread up to a timeout. No rclpy issue reports
+this yet; once ``call_async`` from another thread works there, call the clients directly and
+delete this module.
 """
 
 from __future__ import annotations
@@ -59,10 +56,9 @@ class RosCalls:
     def call(self, work: Callable[[], Any], timeout: float, what: str) -> Any:
         """``work()`` on the executor thread; its value, or raise.
 
-        ``work`` returns a value; or a ``Future`` (its result is returned); or a list of them
-        (a list of each one's result, or exception: ``CallTimeout`` if it had not completed);
-        or ``NOT_YET`` to be called again at the next poll. ``work``'s own exception is raised
-        here; ``CallTimeout`` names ``what`` if no answer came within ``timeout`` s.
+        ``work`` returns a value, a ``Future`` (its result is returned), a list of them (each one's
+        result or exception; ``CallTimeout`` if not done), or ``NOT_YET`` (called again at the next
+        poll). Its exception is raised here; ``CallTimeout`` names ``what`` after ``timeout`` s.
         """
         done = threading.Event()
         box: dict[str, Any] = {}

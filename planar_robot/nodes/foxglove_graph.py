@@ -1,11 +1,7 @@
 """The ROS graph's services and connections for Foxglove clients (Service Call, Topic Graph).
 
-Every visible service is advertised with its request and response schemas (``ros2msg``, the
-``.srv`` file's halves with their dependencies, as foxglove_bridge sends them). A client's
-call arrives as CDR; rclpy 7.1 has no raw service client, so it is deserialized into the
-request type, called on the node's own client, and the response serialized back: the bytes
-are what the service sent. A call the service does not answer in time fails with a text
-naming the service.
+rclpy 7.1 has no raw service client: a client's CDR request is deserialized, called on the
+node's own client, and the response serialized back.
 """
 
 from __future__ import annotations
@@ -62,7 +58,6 @@ class ServiceBridge:
         self._add, self._remove = add, remove
         self.wanted = wanted
         self.advertised: dict[str, str] = {}
-        """Service name -> type, as advertised."""
         self._skipped: set[str] = set()
         self._clients: dict[str, Client] = {}
 

@@ -1,10 +1,8 @@
 """The graph's parameters for Foxglove clients, through each node's own parameter services.
 
-Names as foxglove_bridge spells them: ``/namespace/node.parameter`` (the node's full name, a
-dot, the parameter's name). Get and set go to the node's ``list_parameters``,
-``get_parameters`` and ``set_parameters`` services, so the node validates a set as it would
-``ros2 param set``: a refusal comes back with the node's own reason. Updates of subscribed
-parameters come from ``/parameter_events``.
+Names as foxglove_bridge spells them, ``/namespace/node.parameter``. A set goes to the node's
+``set_parameters``, so it validates it as for ``ros2 param set`` (a refusal comes back with
+its reason); updates of subscribed parameters come from ``/parameter_events``.
 """
 
 from __future__ import annotations
@@ -82,8 +80,8 @@ def to_foxglove(name: str, value: ParameterValue) -> foxglove.Parameter:
 def to_ros(value: Any, hint: FoxType | None, current: int | None) -> ParameterValue:
     """A Foxglove parameter's value as a ROS one.
 
-    Integers become doubles where ``current`` (the parameter's ROS type, if known) is a
-    double: the app sends ``1`` for ``1.0``.
+    Integers become doubles where ``current`` (the ROS type, if known) is a double: the app sends
+    ``1`` for ``1.0``.
     """
     out = ParameterValue()
     doubles = current in (ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY)
@@ -170,7 +168,7 @@ class ParameterBridge:
 
     def _when_ready(self, node_names: Iterable[str], send: Callable[[_NodeClients, str], Any],
                     deadline_polls: list[int]) -> Callable[[], Any]:
-        """A queued ``work``: ``send`` to every node once all their clients are ready (or late)."""
+        """A queued work: ``send`` to every node once all their clients are ready (or late)."""
         names = list(node_names)
 
         def work() -> Any:
