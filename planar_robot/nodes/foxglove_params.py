@@ -8,7 +8,7 @@ its reason); updates of subscribed parameters come from ``/parameter_events``.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,6 +19,7 @@ from rcl_interfaces.msg import ParameterEvent, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.client import Client
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import qos_profile_parameter_events, qos_profile_services_default
 
 from planar_robot.nodes.foxglove_calls import NOT_YET, POLL, CallTimeout, RosCalls
@@ -26,20 +27,6 @@ from planar_robot.nodes.foxglove_calls import NOT_YET, POLL, CallTimeout, RosCal
 SEPARATOR = '.'
 """Between a node's full name and a parameter's name (``/diffdrive_sim.max_wheel_speed``)."""
 PARAMETER_EVENTS = '/parameter_events'
-
-_FIELDS = {
-    ParameterType.PARAMETER_BOOL: 'bool_value',
-    ParameterType.PARAMETER_INTEGER: 'integer_value',
-    ParameterType.PARAMETER_DOUBLE: 'double_value',
-    ParameterType.PARAMETER_STRING: 'string_value',
-    ParameterType.PARAMETER_BYTE_ARRAY: 'byte_array_value',
-    ParameterType.PARAMETER_BOOL_ARRAY: 'bool_array_value',
-    ParameterType.PARAMETER_INTEGER_ARRAY: 'integer_array_value',
-    ParameterType.PARAMETER_DOUBLE_ARRAY: 'double_array_value',
-    ParameterType.PARAMETER_STRING_ARRAY: 'string_array_value',
-}
-"""The ``ParameterValue`` field holding each type's value."""
-
 
 class ParameterRefused(ValueError):
     """A set the node refused (or could not be asked); the text is the node's reason."""
@@ -60,10 +47,9 @@ def split_name(name: str) -> tuple[str, str]:
 
 def to_foxglove(name: str, value: ParameterValue) -> foxglove.Parameter:
     """A ROS parameter value as a Foxglove parameter (floats keep their type)."""
-    kind = value.type
+    kind, native = value.type, parameter_value_to_python(value)
     if kind == ParameterType.PARAMETER_NOT_SET:
         return foxglove.Parameter(name)
-    native = getattr(value, _FIELDS[kind])
     if kind == ParameterType.PARAMETER_DOUBLE:
         return foxglove.Parameter(name, value=float(native), type=FoxType.Float64)
     if kind == ParameterType.PARAMETER_DOUBLE_ARRAY:
@@ -71,9 +57,6 @@ def to_foxglove(name: str, value: ParameterValue) -> foxglove.Parameter:
                                   type=FoxType.Float64Array)
     if kind == ParameterType.PARAMETER_BYTE_ARRAY:
         return foxglove.Parameter(name, value=b''.join(native), type=FoxType.ByteArray)
-    if kind in (ParameterType.PARAMETER_BOOL_ARRAY, ParameterType.PARAMETER_INTEGER_ARRAY,
-                ParameterType.PARAMETER_STRING_ARRAY):
-        native = list(native)
     return foxglove.Parameter(name, value=native)
 
 
@@ -145,7 +128,6 @@ class ParameterBridge:
         node.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._on_event,
                                  qos_profile_parameter_events)
 
-    # -- on the executor thread -------------------------------------------------------------
     def _clients_of(self, node_name: str) -> _NodeClients:
         clients = self._clients.get(node_name)
         if clients is None:
@@ -166,35 +148,15 @@ class ParameterBridge:
                       if name.endswith('/list_parameters')
                       and name.removesuffix('/list_parameters') != own)
 
-    def _when_ready(self, node_names: Iterable[str], send: Callable[[_NodeClients, str], Any],
-                    deadline_polls: list[int]) -> Callable[[], Any]:
-        """A queued work: ``send`` to every node once all their clients are ready (or late)."""
-        names = list(node_names)
-
-        def work() -> Any:
-            clients = {n: self._clients_of(n) for n in names}
-            deadline_polls[0] -= 1
-            if not all(c.ready() for c in clients.values()) and deadline_polls[0] > 0:
-                return NOT_YET
-            ready = [n for n in names if clients[n].ready()]
-            return [send(clients[n], n) for n in ready] or {}
-
-        return work
-
     def _on_event(self, event: ParameterEvent) -> None:
-        changed = [full_name(event.node, p.name) for p in (
-            *event.new_parameters, *event.changed_parameters)]
-        wanted = [p for p, name in zip((*event.new_parameters, *event.changed_parameters),
-                                       changed, strict=True) if name in self.subscribed]
+        wanted = []
         for p in (*event.new_parameters, *event.changed_parameters):
-            self._types[full_name(event.node, p.name)] = p.value.type
+            name = full_name(event.node, p.name)
+            self._types[name] = p.value.type
+            if name in self.subscribed:
+                wanted.append(to_foxglove(name, p.value))
         if wanted:
-            self.publish([to_foxglove(full_name(event.node, p.name), p.value) for p in wanted])
-
-    # -- on the SDK's threads --------------------------------------------------------------
-    def _polls(self) -> list[int]:
-        """Polls to wait for new clients to match: half the timeout (the answer has the rest)."""
-        return [max(1, round(self.timeout / 2 / POLL))]
+            self.publish(wanted)
 
     def get(self, names: list[str]) -> list[foxglove.Parameter]:
         """The values of ``names`` (``/node.param``); every node's parameters if empty."""
@@ -234,25 +196,27 @@ class ParameterBridge:
         nodes = sorted(wanted) if only is None else sorted(only)
         if not nodes:
             return {}
-        ready: list[str] = []
+        sent: list[str] = []
+        polls = [max(1, round(self.timeout / 2 / POLL))]  # to match; the answer has the rest
 
-        def send_ready(clients: _NodeClients, node: str) -> Any:
-            ready.append(node)
-            return send(clients, node)
+        def work() -> Any:  # send to every node once all their clients are ready (or late)
+            clients = {n: self._clients_of(n) for n in nodes}
+            polls[0] -= 1
+            if not all(c.ready() for c in clients.values()) and polls[0] > 0:
+                return NOT_YET
+            sent[:] = [n for n in nodes if clients[n].ready()]
+            return [send(clients[n], n) for n in sent] or {}
 
         try:
-            results = self.calls.call(self._when_ready(nodes, send_ready, self._polls()),
-                                      self.timeout, f'{service} of {", ".join(nodes)}')
+            results = self.calls.call(work, self.timeout, f'{service} of {", ".join(nodes)}')
         except CallTimeout as exc:
             self.node.get_logger().warning(f'parameters: {exc}')
             return {}
         out: dict[str, Any] = {}
-        answers = dict(zip(ready, results if isinstance(results, list) else [], strict=True))
+        answers = dict(zip(sent, results if isinstance(results, list) else [], strict=True))
         for node in nodes:
             answer = answers.get(node)
-            if answer is None:
-                answer = CallTimeout(f'{node}/{service} is not available')
-            if isinstance(answer, CallTimeout):
+            if answer is None or isinstance(answer, CallTimeout):
                 answer = CallTimeout(f'{node}/{service} did not answer within '
                                      f'{self.timeout:g} s')
             if isinstance(answer, BaseException):
