@@ -10,6 +10,8 @@ from __future__ import annotations
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from planar_robot.graph import full_name
+
 PERIOD = 1.0
 """Seconds of wall time between two looks at the graph."""
 
@@ -21,35 +23,24 @@ class ForeignTypeWatch:
     A steady timer: a paused simulated clock does not stop it.
     """
 
-    def __init__(self, node: Node, topic: str, expected: str, hint: str,
-                 period: float = PERIOD) -> None:
+    def __init__(self, node: Node, topic: str, expected: str, hint: str) -> None:
         self._node = node
         self.topic = topic
         self.expected = expected
         self._hint = hint
         self.warned: set[tuple[str, str]] = set()
-        self._timer = node.create_timer(period, self.check,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        node.create_timer(PERIOD, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def check(self) -> None:
         """Look at the topic's publishers now; warn about each new foreign (node, type)."""
         for info in self._node.get_publishers_info_by_topic(self.topic):
             if info.topic_type == self.expected:
                 continue
-            name = _full_name(info.node_namespace, info.node_name)
+            name = (full_name(info.node_name, info.node_namespace) if info.node_name
+                    else '(a publisher without a node name)')
             if (name, info.topic_type) in self.warned:
                 continue
             self.warned.add((name, info.topic_type))
             self._node.get_logger().warning(
                 f'{name} publishes {info.topic_type} on {self.topic}, which this node takes '
                 f'as {self.expected}: none of its messages arrive; {self._hint}')
-
-    def destroy(self) -> None:
-        """Stop looking."""
-        self._node.destroy_timer(self._timer)
-
-
-def _full_name(namespace: str, name: str) -> str:
-    if not name:
-        return '(a publisher without a node name)'
-    return f'{namespace.rstrip("/")}/{name}'

@@ -34,12 +34,12 @@ class CallTimeout(TimeoutError):
 class RosCalls:
     """Runs queued work on ``node``'s executor thread (a steady-clock timer every ``POLL`` s)."""
 
-    def __init__(self, node: Node, period: float = POLL) -> None:
+    def __init__(self, node: Node) -> None:
         self._queue: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
         self._thread: int | None = None
         self._later: list[Callable[[], None]] = []
         """Jobs to run again at the next poll (``NOT_YET``), on the executor thread only."""
-        node.create_timer(period, self._drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        node.create_timer(POLL, self._drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _drain(self) -> None:
         self._thread = threading.get_ident()

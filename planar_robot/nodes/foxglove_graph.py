@@ -99,12 +99,7 @@ class ServiceBridge:
             self.node.get_logger().warning(f'not advertising service {name}: {why}')
             return None
         self.advertised[name] = types[0]
-        return Service(name, schema=schema, handler=self._handler(name, cls))
-
-    def _handler(self, name: str, srv: Any) -> Callable[[ServiceRequest], bytes]:
-        def handle(request: ServiceRequest) -> bytes:
-            return self.call(name, srv, request)
-        return handle
+        return Service(name, schema=schema, handler=lambda request: self.call(name, cls, request))
 
     def call(self, name: str, srv: Any, request: ServiceRequest) -> bytes:
         """Forward one call (on an SDK thread); the response's CDR, or ``ServiceCallFailed``."""

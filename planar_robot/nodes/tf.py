@@ -23,9 +23,6 @@ from planar_robot.nodes.common import NO_PUBLISHER_EVENTS, ThrottledWarnings
 from planar_robot.qos import TF, TF_STATIC, TF_STATIC_LISTENER
 from planar_robot.se2 import NonPlanarRotationError
 
-__all__ = ['TF_STATIC_TOPIC', 'TF_TOPIC', 'FrameBroadcaster', 'FrameListener',
-           'StaticFrameBroadcaster']
-
 TF_TOPIC = '/tf'
 TF_STATIC_TOPIC = '/tf_static'
 
@@ -33,8 +30,8 @@ TF_STATIC_TOPIC = '/tf_static'
 class FrameBroadcaster:
     """Publishes dynamic links on ``/tf``."""
 
-    def __init__(self, node: Node, topic: str = TF_TOPIC) -> None:
-        self._pub = node.create_publisher(TFMessage, topic, TF,
+    def __init__(self, node: Node) -> None:
+        self._pub = node.create_publisher(TFMessage, TF_TOPIC, TF,
                                           event_callbacks=NO_PUBLISHER_EVENTS)
 
     def send(self, transforms: Iterable[TransformStamped]) -> None:
@@ -45,8 +42,8 @@ class FrameBroadcaster:
 class StaticFrameBroadcaster:
     """Publishes static links on ``/tf_static``: every link sent so far in one latched message."""
 
-    def __init__(self, node: Node, topic: str = TF_STATIC_TOPIC) -> None:
-        self._pub = node.create_publisher(TFMessage, topic, TF_STATIC)
+    def __init__(self, node: Node) -> None:
+        self._pub = node.create_publisher(TFMessage, TF_STATIC_TOPIC, TF_STATIC)
         self._links: dict[str, TransformStamped] = {}
 
     def send(self, transforms: Iterable[TransformStamped]) -> None:
@@ -65,8 +62,7 @@ class FrameListener:
     """
 
     def __init__(self, node: Node, graph: FrameGraph, *,
-                 on_update: Callable[[], None] | None = None,
-                 topic: str = TF_TOPIC, static_topic: str = TF_STATIC_TOPIC) -> None:
+                 on_update: Callable[[], None] | None = None) -> None:
         self.graph = graph
         self._node = node
         self._on_update = on_update
@@ -77,8 +73,8 @@ class FrameListener:
         self.stale = 0
         """``/tf`` messages dropped as received before a ``clear()``."""
         self._subs = [
-            node.create_subscription(TFMessage, topic, self._on_dynamic, TF),
-            node.create_subscription(TFMessage, static_topic, lambda m: self._on_tf(m, True),
+            node.create_subscription(TFMessage, TF_TOPIC, self._on_dynamic, TF),
+            node.create_subscription(TFMessage, TF_STATIC_TOPIC, lambda m: self._on_tf(m, True),
                                      TF_STATIC_LISTENER),
         ]
 
@@ -129,4 +125,3 @@ class FrameListener:
         if restarted:
             self._warn('restart', f'time went backwards on {parent!r} -> {child!r}: '
                        'its history restarts')
-
