@@ -199,7 +199,6 @@ class LiveServer:
             self.log.warning('could not turn off Nagle on the listening socket: small '
                              'messages may wait up to ~40 ms (delayed ACKs)')
 
-    # -- topics ------------------------------------------------------------------------------
     def add_topic(self, topic: str, msgtype: str, definition: str, *,
                   latched_keep: int = 0) -> None:
         """Advertise ``topic`` (its ``ros2msg`` text); ``latched_keep`` > 0: transient local."""
@@ -251,7 +250,6 @@ class LiveServer:
             channel.close()
         self._channels.clear()
 
-    # -- ServerListener ----------------------------------------------------------------------
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         """A client subscribed: replay a transient-local topic's kept messages.
 

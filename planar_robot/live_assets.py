@@ -1,8 +1,7 @@
 """Assets for Foxglove clients: ``package://`` URIs (a URDF's meshes) read from share dirs.
 
-As foxglove_bridge's default ``asset_uri_allowlist``: ``package://<pkg>/<path>`` of a model or
-image file (``ASSET_SUFFIXES``), inside the package's share directory on the ament index (no
-``..``, no link out of it). Anything else is not found.
+As foxglove_bridge's default ``asset_uri_allowlist``: model and image files inside a
+package's share directory (no ``..``, no link out of it); anything else is not found.
 """
 
 from __future__ import annotations

@@ -13,10 +13,9 @@ SDK_LOGGERS = {'foxglove': logging.INFO, 'tungstenite': logging.WARNING}
 
 
 class SdkLogs:
-    """The SDK's log records sent to a ROS logger instead of stderr, until ``close``.
+    """The SDK's log records on a ROS logger instead of stderr, until ``close``.
 
-    ``active()`` false (the ROS context shut down by Ctrl-C): warnings go to stderr, the rest
-    is dropped.
+    ``active()`` false (the context shut down): warnings go to stderr, the rest is dropped.
     """
 
     def __init__(self, logger: Any, active: Callable[[], bool] = lambda: True) -> None:

@@ -14,8 +14,6 @@ from rclpy.node import Node
 
 from planar_robot._typing import SECOND_NS
 
-__all__ = ['SOURCE_CHANGED', 'describe', 'on_jump_back']
-
 SOURCE_CHANGED = 'the clock changed source'
 
 

@@ -34,8 +34,7 @@ NO_PUBLISHER_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 NO_SUBSCRIPTION_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 """``event_callbacks`` for a hot-path endpoint: none of rclpy's default QoS event handlers.
 
-Each is a waitable in every wait set: at 1 kHz commands, 16 of them were most of
-``diffdrive_sim``'s executor overhead (docs/reliability.md, "The 1 kHz stall"). The other end
+Each is a waitable in every wait set (docs/reliability.md, "The 1 kHz stall"); the other end
 still warns of an incompatible endpoint.
 """
 
@@ -60,16 +59,15 @@ THROTTLE = 2.0
 
 
 class ThrottledWarnings:
-    """Warnings at most once per ``period`` s of each kind, counting the ones held back.
+    """Warnings at most once per ``THROTTLE`` s of each kind, counting the ones held back.
 
     Kinds are input and problem (``wheel_cmd:StaleCommandError``), so one kind's flood hides no
     other. Wall time: a paused /clock cannot mute them. ``warn=False`` logs at info level,
     throttled apart (for what is normal in the moment, a node's start).
     """
 
-    def __init__(self, logger: Any, period: float = THROTTLE) -> None:
+    def __init__(self, logger: Any) -> None:
         self._logger = logger
-        self._period = period
         self._last: dict[tuple[str, bool], float] = {}
         self._held: dict[tuple[str, bool], int] = {}
 
@@ -77,7 +75,7 @@ class ThrottledWarnings:
         """Log ``text`` unless one of ``kind`` was logged within the period."""
         now = time.monotonic()
         key = (kind, warn)
-        if now - self._last.get(key, -math.inf) < self._period:
+        if now - self._last.get(key, -math.inf) < THROTTLE:
             self._held[key] = self._held.get(key, 0) + 1
             return
         self._last[key] = now
@@ -90,12 +88,12 @@ class ThrottledWarnings:
             self._logger.info(text)
 
 
-def declare(node: Node, name: str, default: Any, description: str, *,
+def declare(node: Node, name: str, default: Any, description: str,
             read_only: bool = False, min_value: float | None = None,
             max_value: float | None = None, integer: bool = False) -> Any:
-    """Declare ``name`` with a descriptor (a range when bounds are given); its value.
+    """Declare ``name`` with a descriptor (a range if bounds are given); its value.
 
-    An override that violates the range or type raises ``ConfigError`` naming the parameter.
+    ``ConfigError`` names the parameter if an override violates its range or type.
     """
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if min_value is not None or max_value is not None:
@@ -131,9 +129,7 @@ class Param(NamedTuple):
 
 def declare_all(node: Node, table: Iterable[Param]) -> dict[str, Any]:
     """``declare`` every row of ``table``; the values by name."""
-    return {p.name: declare(node, p.name, p.default, p.description, read_only=p.read_only,
-                            min_value=p.min_value, max_value=p.max_value, integer=p.integer)
-            for p in table}
+    return {p.name: declare(node, *p) for p in table}
 
 
 def declare_frame_prefix(node: Node) -> str:
@@ -184,10 +180,7 @@ def make_executor(kind: str, node: Node) -> Executor:
 
 def spin(node: Node, *, executor: Executor | None = None,
          done: Callable[[], int | None] | None = None) -> int:
-    """Spin ``node`` until a signal, shutdown, or ``done()`` gives a status (0 after a signal).
-
-    ``executor`` (default: a ``SingleThreadedExecutor`` in the node's context) is shut down.
-    """
+    """Spin ``node`` until a signal, shutdown, or ``done()`` gives a status (0 after a signal)."""
     if executor is None:
         executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)

@@ -20,8 +20,6 @@ from planar_robot.nodes.robot_model import RobotModelPublisher
 from planar_robot.nodes.tf import FrameBroadcaster
 from planar_robot.qos import STATE
 
-__all__ = ['DriveOutputs']
-
 _EXACT = np.zeros(6)
 """Covariance diagonal of ground truth."""
 

@@ -1,7 +1,7 @@
 """diffdrive_sim's parameters: the table, the validated run-time settings, the fixed ids.
 
-``PARAMETERS`` can change at run time (``Settings`` validates them together, at start and on
-every set); ``FIXED`` (frame ids, joint names, the cmd_vel type) and the geometry are read-only.
+``PARAMETERS`` may change at run time (``Settings`` validates them together); ``FIXED`` and
+the geometry are read-only.
 """
 
 from __future__ import annotations
@@ -24,8 +24,6 @@ from planar_robot.nodes.common import (
 
 MAX_RATE = 10_000.0
 """Largest ``publish_rate`` (Hz)."""
-DEFAULT_POSE_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
-DEFAULT_TWIST_COVARIANCE = [0.001, 0.001, 0.001, 0.001, 0.001, 0.01]
 PARAMETERS = (
     Param('wheel_separation', 0.5, 'distance between the wheels (m), > 0', read_only=True,
           min_value=0.0),
@@ -52,9 +50,9 @@ PARAMETERS = (
     Param('command_lockstep', False, 'on a simulated clock: while stamped commands have a '
           'publisher, odometry never passes the newest one received (the sim waits for its '
           'driver, which must stream ahead or exit)'),
-    Param('pose_covariance_diagonal', DEFAULT_POSE_COVARIANCE,
+    Param('pose_covariance_diagonal', [0.001, 0.001, 0.001, 0.001, 0.001, 0.01],
           'odom pose variances (x y z roll pitch yaw)'),
-    Param('twist_covariance_diagonal', DEFAULT_TWIST_COVARIANCE,
+    Param('twist_covariance_diagonal', [0.001, 0.001, 0.001, 0.001, 0.001, 0.01],
           'odom twist variances (vx vy vz wx wy wz)'),
 )
 """The run-time settings (validated together by ``Settings``; all but geometry changeable)."""
@@ -111,10 +109,7 @@ class Fixed(NamedTuple):
 
 
 def declare_parameters(node: Node) -> tuple[dict[str, Any], Fixed]:
-    """Declare ``PARAMETERS``, ``FIXED`` and ``frame_prefix`` on ``node``; values and ids.
-
-    The ids are checked here (distinct frames, distinct joints); the values by ``Settings``.
-    """
+    """Declare ``PARAMETERS``, ``FIXED`` and ``frame_prefix``; the values and the checked ids."""
     values = declare_all(node, PARAMETERS)
     fixed = declare_all(node, FIXED)
     prefix = declare_frame_prefix(node)

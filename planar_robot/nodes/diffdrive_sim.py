@@ -109,8 +109,6 @@ class DiffDriveSim(Node):
             + ('on arrival' if cfg.look_back == 0.0 else
                f're-integrated up to look_back {cfg.look_back:g} s'))
 
-    # -- commands ------------------------------------------------------------------------
-
     def on_wheel(self, side: str, msg: Float64) -> None:
         """One wheel's rim speed (m/s), applied now."""
         try:
@@ -181,8 +179,6 @@ class DiffDriveSim(Node):
                 f'{kind} asks for wheel speeds ({cmd.asked[0]:.4g}, {cmd.asked[1]:.4g}) m/s, '
                 f'above max_wheel_speed ({limit:g} m/s): scaled down to ({cmd.v_left:.4g}, '
                 f'{cmd.v_right:.4g}) m/s, and so is every {kind} until one is within it'))
-
-    # -- outputs -------------------------------------------------------------------------
 
     def publish_state(self) -> None:
         """Publish a sample at now, and one at each wheel-speed change since the last.
@@ -286,8 +282,6 @@ class DiffDriveSim(Node):
         if self._belief is not None:
             self._belief.reset(self._settings.initial_pose, stamp_ns)
 
-    # -- parameters ----------------------------------------------------------------------
-
     def _candidate(self, params: list[Parameter]) -> Settings:
         values = {p.name: self.get_parameter(p.name).value for p in PARAMETERS}
         values.update({p.name: p.value for p in params if p.name in values})
@@ -312,8 +306,6 @@ class DiffDriveSim(Node):
             self._timer = self.create_timer(1.0 / new.rate, self.publish_state)
         self.get_logger().info('parameters set: ' + ', '.join(
             f'{p.name}={p.value}' for p in params))
-
-    # -- helpers -------------------------------------------------------------------------
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

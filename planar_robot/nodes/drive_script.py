@@ -26,14 +26,7 @@ from planar_robot import PACKAGE, adapters, graph
 from planar_robot._typing import SECOND_NS
 from planar_robot.actions import load_actions
 from planar_robot.drive_model import command_schedule
-from planar_robot.nodes.common import (
-    ConfigError,
-    declare,
-    installed_file,
-    require,
-    run,
-    spin_on,
-)
+from planar_robot.nodes.common import ConfigError, declare, installed_file, require, run, spin_on
 from planar_robot.qos import COMMAND
 
 DEFAULT_ACTIONS = 'config/lab_actions.yaml'

@@ -170,7 +170,6 @@ class FoxgloveServer(Node):
         self.get_logger().info(READY.format(url=self.live.url) + (
             f'; clients may publish on {sorted(allowed)}' if allowed else ''))
 
-    # -- discovery and forwarding ------------------------------------------------------------
     def discover(self) -> None:
         """Serve every new wanted topic; follow the publishers of the served ones."""
         for offer in self.discovery.poll(self.bridged):
@@ -250,7 +249,6 @@ class FoxgloveServer(Node):
                                f'{qos.reliability.name.lower()} / '
                                f'{qos.durability.name.lower()}')
 
-    # -- RosSide: what clients publish ---------------------------------------------------------
     def resolve(self, topic: str) -> str:
         """The full name of ``topic`` in this node's namespace (ValueError if invalid)."""
         try:

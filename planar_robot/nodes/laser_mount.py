@@ -24,11 +24,7 @@ class LaserMount:
 
 
 def declare_laser_mount(node: Node) -> LaserMount:
-    """Declare ``frame_id``, ``base_frame``, ``mount`` and ``frame_prefix`` (read-only), checked.
-
-    Raises ``ConfigError`` naming the parameter: an empty ``frame_id``, a ``base_frame`` that
-    is empty or ``frame_id`` itself, a ``mount`` that is not three finite numbers.
-    """
+    """Declare ``frame_id``, ``base_frame``, ``mount``, ``frame_prefix`` (read-only), checked."""
     frame_id = declare(node, 'frame_id', 'laser', 'frame of the scans (the laser)',
                        read_only=True)
     base_frame = declare(node, 'base_frame', 'base_link', 'frame the laser is mounted on',

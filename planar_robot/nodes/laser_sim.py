@@ -202,8 +202,6 @@ class LaserSim(Node):
             f'{mount_pose.tolist()}; noise {s.range_noise_stddev:g} m, dropout '
             f'{s.dropout_probability:g} (seed {self.seed})')
 
-    # -- scheduling ----------------------------------------------------------------------
-
     def tick(self) -> None:
         """Issue the scans due on the grid (starting it once the chain exists); cast them."""
         now = self._now_ns()
@@ -313,8 +311,6 @@ class LaserSim(Node):
         self._dropped += 1
         self._warn(kind, f'dropped the scan stamped {item.stamp_ns / SECOND_NS:.3f} s '
                    f'({self._dropped} dropped so far): {reason}')
-
-    # -- parameters ----------------------------------------------------------------------
 
     def _candidate(self, params: list[Parameter]) -> LaserSpec:
         values = {name: self.get_parameter(name).value for name in RUNTIME}

@@ -41,8 +41,6 @@ from planar_robot.projection import project_scan
 from planar_robot.qos import COMMAND, STATE
 from planar_robot.se2 import check_pose, compose, invert, matrix_to_pose, pose_to_matrix
 
-__all__ = ['Localizer', 'main']
-
 
 class Localizer(Node):
     """LaserScan + odometry in, ``map -> odom`` and the pose in ``map`` out, one per scan."""

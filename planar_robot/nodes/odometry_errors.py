@@ -1,7 +1,7 @@
 """diffdrive_sim's odometry error model as parameters: declared, validated, built.
 
-The parameters of ``planar_robot.drift``'s model (all 0, the default: exact odometry) and the
-frame of ground truth, all read-only (the robot's calibration does not change while it runs).
+``planar_robot.drift``'s model (all 0, the default: exact) and the truth's frame, read-only:
+a robot's calibration does not change while it runs.
 """
 
 from __future__ import annotations
@@ -19,8 +19,6 @@ from planar_robot.drift import (
 )
 from planar_robot.nodes.common import ConfigError, Param, declare_all, require
 
-__all__ = ['ODOMETRY_ERRORS', 'declare_odometry_errors']
-
 ODOMETRY_ERRORS = (
     Param('world_frame', 'map', "frame of ground_truth (the room's world; no frame_prefix)",
           read_only=True),
@@ -37,16 +35,14 @@ ODOMETRY_ERRORS = (
     Param('odom_noise_seed', 0, 'seed of odom_wheel_noise: grid step k draws from (seed, k)',
           read_only=True, min_value=0, max_value=MAX_SEED, integer=True),
 )
-"""The odometry's error model (``planar_robot.drift``; all 0: exact) and the truth's frame."""
 
 
 def declare_odometry_errors(node: Node, base_frame: str, wheel_separation: float,
                             period_ns: int, pose0: Array, start_ns: int,
                             ) -> tuple[str, DeadReckoning | None]:
-    """Declare ``ODOMETRY_ERRORS`` on ``node``; ``world_frame`` and the dead reckoning.
+    """Declare ``ODOMETRY_ERRORS``; ``world_frame`` and the dead reckoning (None: exact odometry).
 
-    The dead reckoning starts at ``pose0`` at ``start_ns`` on the ``period_ns`` grid; None
-    when the model is exact (the estimate is the truth). Raises ``ConfigError`` naming the
+    It starts at ``pose0`` at ``start_ns`` on the ``period_ns`` grid; ``ConfigError`` names a bad
     parameter.
     """
     values = declare_all(node, ODOMETRY_ERRORS)

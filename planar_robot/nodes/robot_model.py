@@ -18,13 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from planar_robot import adapters
-from planar_robot.nodes.common import (
-    NO_PUBLISHER_EVENTS,
-    ConfigError,
-    Param,
-    declare_all,
-    require,
-)
+from planar_robot.nodes.common import NO_PUBLISHER_EVENTS, ConfigError, Param, declare_all, require
 from planar_robot.qos import ROBOT_DESCRIPTION
 from planar_robot.robot_model import (
     RobotGeometry,

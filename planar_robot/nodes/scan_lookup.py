@@ -39,9 +39,6 @@ from planar_robot.scan_chain import (
     lookup_scan,
 )
 
-__all__ = ['MATCHED', 'RETRY_PERIOD', 'BadScan', 'LookupParameters', 'ScanFrames', 'ScanLookup',
-           'declare_lookup_parameters']
-
 RETRY_PERIOD = 0.05
 """Seconds between timer retries of the pending scans (drop latency past wait_timeout)."""
 MATCHED = '{topic}: {count} publisher{s} matched'

@@ -14,13 +14,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
 from planar_robot import PACKAGE, adapters
-from planar_robot.nodes.common import (
-    ConfigError,
-    declare,
-    installed_file,
-    require,
-    run,
-)
+from planar_robot.nodes.common import ConfigError, declare, installed_file, require, run
 from planar_robot.nodes.laser_mount import declare_laser_mount
 from planar_robot.nodes.tf import StaticFrameBroadcaster
 from planar_robot.qos import SENSOR

@@ -28,13 +28,7 @@ from planar_robot.nodes.scan_lookup import (
     ScanLookup,
     declare_lookup_parameters,
 )
-from planar_robot.occupancy import (
-    MapConfig,
-    MapConfigError,
-    OccupancyMap,
-    config_from,
-    scan_rays,
-)
+from planar_robot.occupancy import MapConfig, MapConfigError, OccupancyMap, config_from, scan_rays
 from planar_robot.qos import MAP
 
 MAX_RATE = 100.0
