@@ -55,10 +55,8 @@ def url(address: str, port: int) -> str:
 class LatchedStore:
     """The newest messages of each transient-local topic, for clients that subscribe late.
 
-    rclpy 7.1 gives no publisher id with a message, so per topic the store keeps the newest
-    ``keep`` messages, ``keep`` = its publishers: each one's last if each publishes once (static
-    frames, a map); one that republishes may push out another's. ``lock`` also orders a replay
-    against live messages.
+    rclpy 7.1 names no publisher of a message, so a topic keeps its newest ``keep`` messages,
+    ``keep`` = its publishers. ``lock`` also orders a replay against live messages.
     """
 
     def __init__(self) -> None:
@@ -251,11 +249,9 @@ class LiveServer:
         self._channels.clear()
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        """A client subscribed: replay a transient-local topic's kept messages.
+        """A client subscribed: replay a transient-local topic's kept messages (store locked).
 
-        The Python ``Client`` has no sink id, so the replay goes to every subscriber of the
-        channel (harmless for static frames and maps). Under the store's lock, no live message
-        overtakes it.
+        The Python ``Client`` has no sink id: the replay goes to every subscriber of the channel.
         """
         topic = self._topic_of_channel.get(channel.id)
         if topic is None or not self.latched.tracks(topic):
@@ -367,11 +363,6 @@ class LiveServer:
     def on_connection_graph_unsubscribe(self) -> None:
         """No client follows the graph any more."""
         self.graph_subscribed = False
-
-    def clients_publishing(self) -> list[str]:
-        """Topics clients publish on now."""
-        with self._client_lock:
-            return sorted({c.topic for c in self._client_channels.values()})
 
 
 def _start_error(options: ServerOptions, sdk_text: str) -> str:

@@ -83,6 +83,12 @@ class FakeRos:
         del self.open[topic]
 
 
+def clients_publishing(live: LiveServer) -> list[str]:
+    """Topics clients publish on now, as the server records them."""
+    with live._client_lock:
+        return sorted({c.topic for c in live._client_channels.values()})
+
+
 @pytest.fixture
 def server() -> Iterator[LiveServer]:
     live = LiveServer(ServerOptions(port=0))
@@ -190,7 +196,7 @@ def test_a_client_publishes_on_an_allowed_topic(publishing: LiveServer, ros: Fak
         assert client.wait(lambda: client.server_info)['capabilities'] == [
             'clientPublish', 'services']
         cid = client.advertise('cmd_vel', TWIST)
-        client.wait(lambda: publishing.clients_publishing() == ['/cmd_vel'])
+        client.wait(lambda: clients_publishing(publishing) == ['/cmd_vel'])
         assert ros.open == {'/cmd_vel': TWIST}
         client.publish(cid, twist(0.5, -0.25))
         client.wait(lambda: ros.sent)
