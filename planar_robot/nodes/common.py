@@ -61,9 +61,8 @@ THROTTLE = 2.0
 class ThrottledWarnings:
     """Warnings at most once per ``THROTTLE`` s of each kind, counting the ones held back.
 
-    Kinds are input and problem (``wheel_cmd:StaleCommandError``), so one kind's flood hides no
-    other. Wall time: a paused /clock cannot mute them. ``warn=False`` logs at info level,
-    throttled apart (for what is normal in the moment, a node's start).
+    Kinds are input and problem (``wheel_cmd:StaleCommandError``); wall time, so a paused /clock
+    cannot mute them. ``warn=False`` logs at info level, throttled apart.
     """
 
     def __init__(self, logger: Any) -> None:
@@ -155,10 +154,7 @@ N = TypeVar('N', bound=Node)
 
 
 def executor_kind(kind: str, warn: Callable[[str], Any] | None = None) -> str:
-    """The executor a node that chose ``kind`` (``'events'`` or ``'single'``) spins.
-
-    ``'single'`` where this rclpy has no ``rclpy.experimental.events_executor``; ``warn`` is told.
-    """
+    """``kind`` (``'events'``, ``'single'``), or ``'single'`` where rclpy has no EventsExecutor."""
     if kind not in ('events', 'single'):
         raise ValueError(f'executor {kind!r} is neither events nor single')
     if kind == 'events' and importlib.util.find_spec('rclpy.experimental.events_executor') \
@@ -198,7 +194,7 @@ def spin(node: Node, *, executor: Executor | None = None,
 
 
 def spin_on(node: Node, kind: str, done: Callable[[], int | None] | None = None) -> int:
-    """``spin`` on the executor ``executor_kind(kind)`` names.
+    """``spin`` on ``executor_kind(kind)``.
 
     ``spin_once`` in a loop: this rclpy's ``EventsExecutor.spin()`` never runs the timers.
     """
@@ -210,10 +206,9 @@ def run(make_node: Callable[[], N], args: Sequence[str] | None = None,
         spin: Callable[[N], int] = spin) -> int:
     """Init, build the node, ``spin`` it, finish it, tear down; its status (0 after a signal).
 
-    The stop is ``planar_robot.shutdown``'s. A node that owns something that must not be lost
-    defines ``finish()``, called once after spinning (also after an error), before the teardown.
-    A ``ConfigError`` (or a core ``ValueError``) while building the node, or a command line rcl
-    refuses, prints ``error: ...`` and returns ``EXIT_CONFIG``.
+    The stop is ``planar_robot.shutdown``'s; a node's ``finish()`` runs once after spinning (also
+    after an error), before the teardown. A ``ValueError`` while building the node, or a command
+    line rcl refuses, prints ``error: ...`` and returns ``EXIT_CONFIG``.
     """
     STOP.install()
     try:

@@ -131,10 +131,9 @@ class ScanLookup:
         self._jump_handle = on_jump_back(node, self.on_time_jump)
 
     def subscribe(self, topic: str = 'scan') -> Subscription:
-        """The ``scan`` subscription into ``add``, logging its matches (``MATCHED``).
+        """The ``scan`` subscription into ``add`` (depth ``queue_size``), logging its matches.
 
-        Its depth is ``queue_size``: a node behind a fast clock holds that many scans, not 5. A
-        best-effort scan sent before the match is lost: a launcher waits for the line.
+        A best-effort scan sent before the match is lost: a launcher waits for ``MATCHED``'s line.
         """
         def matched(info: QoSSubscriptionMatchedInfo) -> None:
             n = info.current_count
@@ -207,8 +206,7 @@ class ScanLookup:
     def lookup(self, msg: LaserScan) -> ScanFrames:
         """The scan's arrays and transforms; ``FrameError`` while the chain does not cover it.
 
-        ``ExtrapolationError`` with ``before``: older than every sample (it never will be covered).
-        ``BadScan`` for bad fields.
+        ``ExtrapolationError`` with ``before``: older than every sample; ``BadScan``: bad fields.
         """
         ranges, intensities = adapters.scan_arrays(msg)
         stamp_ns = adapters.stamp_to_ns(msg.header.stamp)
