@@ -137,25 +137,20 @@ def known_nodes(endpoints: Any) -> tuple[str, ...]:
 
 def connection_graph(node: Node) -> tuple[GraphKey, foxglove.websocket.ConnectionGraph]:
     """The graph's publishers, subscribers and service providers (full node names)."""
-    published: list[tuple[str, tuple[str, ...]]] = []
-    subscribed: list[tuple[str, tuple[str, ...]]] = []
-    for topic, _ in node.get_topic_names_and_types():
-        pubs = known_nodes(node.get_publishers_info_by_topic(topic))
-        subs = known_nodes(node.get_subscriptions_info_by_topic(topic))
-        if pubs:
-            published.append((topic, pubs))
-        if subs:
-            subscribed.append((topic, subs))
+    topics = [topic for topic, _ in node.get_topic_names_and_types()]
+    published = [(t, ids) for t in topics
+                 if (ids := known_nodes(node.get_publishers_info_by_topic(t)))]
+    subscribed = [(t, ids) for t in topics
+                  if (ids := known_nodes(node.get_subscriptions_info_by_topic(t)))]
     providers: dict[str, set[str]] = defaultdict(set)
     for name, namespace in node.get_node_names_and_namespaces():
         for service, _ in node.get_service_names_and_types_by_node(name, namespace):
             providers[service].add(full_name(name, namespace))
     services = [(s, tuple(sorted(p))) for s, p in sorted(providers.items())]
     graph = foxglove.websocket.ConnectionGraph()
-    for topic, ids in published:
-        graph.set_published_topic(topic, list(ids))
-    for topic, ids in subscribed:
-        graph.set_subscribed_topic(topic, list(ids))
-    for service, ids in services:
-        graph.set_advertised_service(service, list(ids))
+    for add, entries in ((graph.set_published_topic, published),
+                         (graph.set_subscribed_topic, subscribed),
+                         (graph.set_advertised_service, services)):
+        for name, ids in entries:
+            add(name, list(ids))
     return (tuple(published), tuple(subscribed), tuple(services)), graph

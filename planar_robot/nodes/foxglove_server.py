@@ -76,6 +76,7 @@ class _Bridged:
 
     name: str
     type: str
+    cls: type
     qos: QoSProfile
     subscription: Subscription | None = None
 
@@ -204,13 +205,13 @@ class FoxgloveServer(Node):
         latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
         self.live.add_topic(offer.name, offer.type, definition,
                             latched_keep=len(offer.publishers) if latched else 0)
-        topic = _Bridged(offer.name, offer.type, qos)
-        self._subscribe(topic, cls)
+        topic = _Bridged(offer.name, offer.type, cls, qos)
+        self._subscribe(topic)
         self.bridged[offer.name] = topic
         self.get_logger().info(f'serving {offer.name} [{offer.type}]'
                                + (' (transient local)' if latched else ''))
 
-    def _subscribe(self, topic: _Bridged, cls: type) -> None:
+    def _subscribe(self, topic: _Bridged) -> None:
         """A raw subscription forwarding to the channel.
 
         No QoS event handlers: rclpy's two per topic, waitables in every wait, were a quarter of
@@ -228,7 +229,7 @@ class FoxgloveServer(Node):
                 forward(name, raw, info['received_timestamp'])
 
         topic.subscription = self.create_subscription(
-            cls, name, callback, topic.qos, raw=True, event_callbacks=NO_SUBSCRIPTION_EVENTS)
+            topic.cls, name, callback, topic.qos, raw=True, event_callbacks=NO_SUBSCRIPTION_EVENTS)
 
     def _follow(self, topic: _Bridged, publishers: Sequence[Any]) -> None:
         """Resubscribe when the publishers' QoS asks for another match; resize the store."""
@@ -239,12 +240,10 @@ class FoxgloveServer(Node):
             self.live.latched.track(topic.name, len(publishers))
         if (qos.reliability, qos.durability) == (topic.qos.reliability, topic.qos.durability):
             return
-        cls = import_message_class(topic.type)
-        assert cls is not None  # it was imported when the topic was first served
         if topic.subscription is not None:
             self.destroy_subscription(topic.subscription)
         topic.qos = qos
-        self._subscribe(topic, cls)
+        self._subscribe(topic)
         self.get_logger().info(f'{topic.name}: publishers changed, now subscribed '
                                f'{qos.reliability.name.lower()} / '
                                f'{qos.durability.name.lower()}')

@@ -32,7 +32,6 @@ class ScanToWorld(Node):
         params = declare_lookup_parameters(self)
         self.global_frame = params.global_frame
         self._cloud_pub = self.create_publisher(PointCloud2, 'cloud', SENSOR)
-        # The frame chain, the wait queue and its drops: shared with scan_to_map.
         self.lookup = ScanLookup(self, params, self.publish_cloud)
         self.graph = self.lookup.graph
         self.lookup.subscribe()
