@@ -224,7 +224,7 @@ class DiffDriveSim(Node):
         self._model.forget(after)
 
     def _hold_retry(self, held: bool) -> None:
-        """While held, look again every ``HOLD_RETRY`` s of wall time (a held clock ticks not)."""
+        """While held, look again every ``HOLD_RETRY`` s of wall time (a held one never ticks)."""
         if held and self._retry is None:
             self._retry = self.create_timer(HOLD_RETRY, self.publish_state,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))

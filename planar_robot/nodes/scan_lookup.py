@@ -169,7 +169,7 @@ class ScanLookup:
         self.add(msg, info)
 
     def add(self, msg: LaserScan, info: Mapping[str, Any] | None = None) -> None:
-        """Queue the scan, try all pending; one DDS received before the last jump is dropped."""
+        """Queue the scan, try all pending (drop it if DDS received it before the last jump)."""
         now = self._node.get_clock().now().nanoseconds
         if info is not None and self.frames.received_before_clear(info):
             self._drop(msg, 'before the jump', 'received before the clock jumped')
