@@ -1,11 +1,7 @@
 """The ROS graph's services and connections for Foxglove clients (Service Call, Topic Graph).
 
-Every visible service is advertised with its request and response schemas (``ros2msg``, the
-``.srv`` file's halves with their dependencies, as foxglove_bridge sends them). A client's
-call arrives as CDR; rclpy 7.1 has no raw service client, so it is deserialized into the
-request type, called on the node's own client, and the response serialized back: the bytes
-are what the service sent. A call the service does not answer in time fails with a text
-naming the service.
+rclpy 7.1 has no raw service client: a client's CDR request is deserialized, called on the
+node's own client, and the response serialized back.
 """
 
 from __future__ import annotations
@@ -62,7 +58,6 @@ class ServiceBridge:
         self._add, self._remove = add, remove
         self.wanted = wanted
         self.advertised: dict[str, str] = {}
-        """Service name -> type, as advertised."""
         self._skipped: set[str] = set()
         self._clients: dict[str, Client] = {}
 
@@ -104,12 +99,7 @@ class ServiceBridge:
             self.node.get_logger().warning(f'not advertising service {name}: {why}')
             return None
         self.advertised[name] = types[0]
-        return Service(name, schema=schema, handler=self._handler(name, cls))
-
-    def _handler(self, name: str, srv: Any) -> Callable[[ServiceRequest], bytes]:
-        def handle(request: ServiceRequest) -> bytes:
-            return self.call(name, srv, request)
-        return handle
+        return Service(name, schema=schema, handler=lambda request: self.call(name, cls, request))
 
     def call(self, name: str, srv: Any, request: ServiceRequest) -> bytes:
         """Forward one call (on an SDK thread); the response's CDR, or ``ServiceCallFailed``."""
@@ -147,25 +137,20 @@ def known_nodes(endpoints: Any) -> tuple[str, ...]:
 
 def connection_graph(node: Node) -> tuple[GraphKey, foxglove.websocket.ConnectionGraph]:
     """The graph's publishers, subscribers and service providers (full node names)."""
-    published: list[tuple[str, tuple[str, ...]]] = []
-    subscribed: list[tuple[str, tuple[str, ...]]] = []
-    for topic, _ in node.get_topic_names_and_types():
-        pubs = known_nodes(node.get_publishers_info_by_topic(topic))
-        subs = known_nodes(node.get_subscriptions_info_by_topic(topic))
-        if pubs:
-            published.append((topic, pubs))
-        if subs:
-            subscribed.append((topic, subs))
+    topics = [topic for topic, _ in node.get_topic_names_and_types()]
+    published = [(t, ids) for t in topics
+                 if (ids := known_nodes(node.get_publishers_info_by_topic(t)))]
+    subscribed = [(t, ids) for t in topics
+                  if (ids := known_nodes(node.get_subscriptions_info_by_topic(t)))]
     providers: dict[str, set[str]] = defaultdict(set)
     for name, namespace in node.get_node_names_and_namespaces():
         for service, _ in node.get_service_names_and_types_by_node(name, namespace):
             providers[service].add(full_name(name, namespace))
     services = [(s, tuple(sorted(p))) for s, p in sorted(providers.items())]
     graph = foxglove.websocket.ConnectionGraph()
-    for topic, ids in published:
-        graph.set_published_topic(topic, list(ids))
-    for topic, ids in subscribed:
-        graph.set_subscribed_topic(topic, list(ids))
-    for service, ids in services:
-        graph.set_advertised_service(service, list(ids))
+    for add, entries in ((graph.set_published_topic, published),
+                         (graph.set_subscribed_topic, subscribed),
+                         (graph.set_advertised_service, services)):
+        for name, ids in entries:
+            add(name, list(ids))
     return (tuple(published), tuple(subscribed), tuple(services)), graph

@@ -1,18 +1,10 @@
 """Frame links on the ROS standard topics ``/tf`` and ``/tf_static`` (``tf2_msgs/TFMessage``).
 
-The parts tf2_ros gives a C++ or Python node, over the package's own ``FrameGraph`` (no tf2
-library): ``FrameBroadcaster`` (``/tf``, ``qos.TF``), ``StaticFrameBroadcaster``
-(``/tf_static``: one transient-local message holding every static link the node has sent, as
-tf2's static broadcaster keeps them, so a late joiner gets them all) and ``FrameListener``
-(both topics into a ``FrameGraph``). Topic names are absolute, as tf2 uses them, and
-remappable (``--ros-args -r /tf:=/robot1/tf``).
-
-A clock jump clears the listener (``clear()``) while ``/tf`` messages of the old time line
-may be in the reader's queue, received but not taken yet: tf2_ros' Buffer then stores them
-in the cleared buffer. Here a ``/tf`` message whose DDS reception time (``MessageInfo``,
-system clock) precedes the last ``clear()`` is dropped, and ``received_before_clear`` lets
-the node drop its other inputs (scans) the same way. A sample of the new time line that was
-received before the node saw the jump goes too: the next ones take its place.
+tf2_ros' broadcasters and listener over the package's own ``FrameGraph`` (no tf2 library);
+topic names absolute, as tf2's, and remappable. A clock jump clears the listener while
+``/tf`` messages of the old time line may wait in the reader's queue (tf2_ros' Buffer then
+stores them in the cleared buffer): here one whose DDS reception time precedes the last
+``clear()`` is dropped, and ``received_before_clear`` lets a node drop its scans the same way.
 """
 
 from __future__ import annotations
@@ -31,9 +23,6 @@ from planar_robot.nodes.common import NO_PUBLISHER_EVENTS, ThrottledWarnings
 from planar_robot.qos import TF, TF_STATIC, TF_STATIC_LISTENER
 from planar_robot.se2 import NonPlanarRotationError
 
-__all__ = ['TF_STATIC_TOPIC', 'TF_TOPIC', 'FrameBroadcaster', 'FrameListener',
-           'StaticFrameBroadcaster']
-
 TF_TOPIC = '/tf'
 TF_STATIC_TOPIC = '/tf_static'
 
@@ -41,8 +30,8 @@ TF_STATIC_TOPIC = '/tf_static'
 class FrameBroadcaster:
     """Publishes dynamic links on ``/tf``."""
 
-    def __init__(self, node: Node, topic: str = TF_TOPIC) -> None:
-        self._pub = node.create_publisher(TFMessage, topic, TF,
+    def __init__(self, node: Node) -> None:
+        self._pub = node.create_publisher(TFMessage, TF_TOPIC, TF,
                                           event_callbacks=NO_PUBLISHER_EVENTS)
 
     def send(self, transforms: Iterable[TransformStamped]) -> None:
@@ -51,10 +40,10 @@ class FrameBroadcaster:
 
 
 class StaticFrameBroadcaster:
-    """Publishes static links on ``/tf_static``: every link sent so far, in one message."""
+    """Publishes static links on ``/tf_static``: every link sent so far in one latched message."""
 
-    def __init__(self, node: Node, topic: str = TF_STATIC_TOPIC) -> None:
-        self._pub = node.create_publisher(TFMessage, topic, TF_STATIC)
+    def __init__(self, node: Node) -> None:
+        self._pub = node.create_publisher(TFMessage, TF_STATIC_TOPIC, TF_STATIC)
         self._links: dict[str, TransformStamped] = {}
 
     def send(self, transforms: Iterable[TransformStamped]) -> None:
@@ -67,16 +56,13 @@ class StaticFrameBroadcaster:
 class FrameListener:
     """Feeds ``/tf`` and ``/tf_static`` into ``graph``; ``on_update()`` after each message.
 
-    Links that cannot enter the graph are reported, never fatal: a bad one (NaN, a loop, an
-    empty or self-referencing id) with a throttled warning; a 3D one (a wheel turning on its
-    axle: its rotation is not about z) once per link, at info level, since the graph is planar.
-    A sample older than the link's history restarts it (a looping bag, a /clock reset).
-    A ``/tf`` message received before the last ``clear()`` is dropped (``stale`` counts them).
+    A link that cannot enter the graph is reported, never fatal: a bad one with a throttled
+    warning, a 3D one (a wheel on its axle) once at info level, since the graph is planar. A
+    ``/tf`` message received before the last ``clear()`` is dropped (``stale`` counts them).
     """
 
     def __init__(self, node: Node, graph: FrameGraph, *,
-                 on_update: Callable[[], None] | None = None,
-                 topic: str = TF_TOPIC, static_topic: str = TF_STATIC_TOPIC) -> None:
+                 on_update: Callable[[], None] | None = None) -> None:
         self.graph = graph
         self._node = node
         self._on_update = on_update
@@ -87,24 +73,20 @@ class FrameListener:
         self.stale = 0
         """``/tf`` messages dropped as received before a ``clear()``."""
         self._subs = [
-            node.create_subscription(TFMessage, topic, self._on_dynamic, TF),
-            node.create_subscription(TFMessage, static_topic, lambda m: self._on_tf(m, True),
+            node.create_subscription(TFMessage, TF_TOPIC, self._on_dynamic, TF),
+            node.create_subscription(TFMessage, TF_STATIC_TOPIC, lambda m: self._on_tf(m, True),
                                      TF_STATIC_LISTENER),
         ]
 
     def clear(self) -> None:
-        """Forget the dynamic links; keep the static ones (tf2's static cache survives a clear).
-
-        For a clock that jumped back: the history is from another time line.
-        """
+        """Forget the dynamic links; keep the static ones (tf2's static cache survives a clear)."""
         self.graph.clear(keep_static=True)
         self._cleared_ns = time.time_ns()
 
     def received_before_clear(self, info: Mapping[str, Any]) -> bool:
-        """Whether a message with ``info`` (rclpy's ``MessageInfo``) came before the last clear.
+        """Whether a message (rclpy's ``MessageInfo``) was received before the last clear.
 
-        Its ``received_timestamp`` is the DDS reception time on the system clock; an rmw that
-        gives none (0) cannot tell, and the message is kept.
+        ``received_timestamp`` is on the system clock; an rmw that gives none (0) keeps it.
         """
         return 0 < info['received_timestamp'] < self._cleared_ns
 
@@ -143,4 +125,3 @@ class FrameListener:
         if restarted:
             self._warn('restart', f'time went backwards on {parent!r} -> {child!r}: '
                        'its history restarts')
-
