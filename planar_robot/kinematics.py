@@ -1,17 +1,8 @@
 """Exact differential-drive kinematics (numpy only, no ROS).
 
-Wheel i rolls at ``v_i = r * phi_dot_i`` (m/s). The body moves at ``v = (v_r + v_l) / 2`` and
-turns at ``w = (v_r - v_l) / l`` (``l`` = wheel separation); the lab text halves twice.
-With both constant over ``t`` the robot follows an arc about the ICC, radius ``R = v / w``::
-
-    x' = x - R sin(th) + R sin(th + w t)
-    y' = y + R cos(th) - R cos(th + w t)
-    th' = th + w t
-
-Written with the half-angle identity this is ``x' = x + v t cos(th + w t / 2) sinc(w t / 2)``
-(and ``sin`` for y), which stays exact as ``w -> 0`` where ``R`` blows up. ``se2.sinc`` uses
-its Taylor series below ``|u| < SERIES_BELOW``: the straight-line branch (``x' = x + v t cos th``
-at ``w = 0``). Both branches agree at the seam to rounding (tested).
+``v = (v_r + v_l) / 2``, ``w = (v_r - v_l) / l`` (the lab text halves twice). The ICC arc
+``x' = x - R sin th + R sin(th + w t)`` (R = v / w) is written with the half-angle identity,
+``x' = x + v t cos(th + w t / 2) sinc(w t / 2)`` (and sin for y), exact as ``w -> 0``.
 """
 
 from __future__ import annotations
@@ -58,11 +49,9 @@ def body_to_wheels(v: ArrayLike, w: ArrayLike, wheel_separation: float) -> tuple
 
 def diffdrive(pose: ArrayLike, v_left: ArrayLike, v_right: ArrayLike, t: ArrayLike,
               wheel_separation: float) -> Array:
-    """Pose after driving ``t`` seconds at constant wheel speeds: the exact ICC arc.
+    """Pose ``(..., 3)`` after ``t`` s at wheel speeds (m/s) from ``pose``: the exact ICC arc.
 
-    ``pose`` ``(..., 3)`` [x, y, theta] (m, m, rad) in the global frame; ``v_left``,
-    ``v_right`` linear wheel speeds (m/s) and ``t`` (s), all broadcast against ``pose[..., 0]``.
-    Returns ``(..., 3)`` with theta wrapped to (-pi, pi].
+    Arguments broadcast against ``pose[..., 0]``; theta is wrapped to (-pi, pi].
     """
     p = check_pose(pose)
     v, w = wheels_to_body(v_left, v_right, wheel_separation)
@@ -78,10 +67,7 @@ def diffdrive(pose: ArrayLike, v_left: ArrayLike, v_right: ArrayLike, t: ArrayLi
 
 
 def check_actions(actions: ArrayLike) -> Array:
-    """Actions as a ``(K, 3)`` array of rows (v_left m/s, v_right m/s, duration s).
-
-    Raises ``ValueError`` naming the row for non-finite values or negative durations.
-    """
+    """``(K, 3)`` rows (v_left m/s, v_right m/s, duration s); ``ValueError`` names a bad row."""
     a = np.asarray(actions, dtype=np.float64)
     if a.ndim == 1 and a.size == 3:
         a = a[None, :]
@@ -105,12 +91,9 @@ class Trajectory(NamedTuple):
 
 def simulate(pose0: ArrayLike, actions: ArrayLike, wheel_separation: float,
              dt: float | None = None) -> Trajectory:
-    """Drive through ``actions`` (rows v_left, v_right, duration) from ``pose0``.
+    """Drive through ``actions`` from ``pose0``: the K+1 boundary poses, or every ``dt`` s.
 
-    ``dt=None``: the K+1 poses at the action boundaries (the lab's table). With ``dt`` (s):
-    within each action a pose every ``dt`` from its start, then its end; a remainder
-    ``duration - k dt`` is integrated too (the lab's ``round(t/dt)`` drops or adds it).
-    Exact integration: the boundary poses do not depend on ``dt``.
+    With ``dt`` each action's end is sampled too (the lab's ``round(t/dt)`` drops it).
     """
     p = check_pose(pose0, 'pose0')
     if p.ndim != 1:
@@ -139,10 +122,7 @@ def simulate(pose0: ArrayLike, actions: ArrayLike, wheel_separation: float,
 
 def pose_at(pose0: ArrayLike, actions: ArrayLike, wheel_separation: float,
             t: ArrayLike) -> Array:
-    """Closed-form pose at times ``t`` (s from the start, any shape) through ``actions``.
-
-    Before 0 the pose is ``pose0``; after the last action the robot stands still.
-    """
+    """Poses at times ``t`` (s from the start, any shape); still before 0 and after the end."""
     a = check_actions(actions)
     boundary = simulate(pose0, a, wheel_separation).poses
     starts = np.concatenate([[0.0], np.cumsum(a[:, 2])])

@@ -1,19 +1,8 @@
 """SE(2): planar poses and 3x3 homogeneous transforms (numpy only, no ROS).
 
-A pose ``(x, y, theta)`` of frame B in frame A is the transform ``B2A`` (a point in B's
-coordinates times ``B2A`` gives its coordinates in A)::
-
-    B2A = [[cos th, -sin th, x],
-           [sin th,  cos th, y],
-           [0,       0,      1]]
-
-Names say the direction: ``laser2odom = base2odom @ laser2base``. Every function accepts
-batches: poses ``(..., 3)``, transforms ``(..., 3, 3)``; the ``*_one`` twins of the
-interpolation take one pair of poses as Python floats. Units are metres and radians.
-
-Motion between two poses: ``exp`` and ``log`` map between a pose and the constant body twist
-``[vx, vy, w]`` that reaches it in unit time (the SE(2) exponential in pose form), and
-``interpolate`` follows that twist (``'arc'``) or the straight chord (``'linear'``).
+The pose ``(x, y, theta)`` of frame B in frame A is the transform ``B2A = [[R(theta), t],
+[0, 0, 1]]``. Poses are ``(..., 3)``, transforms ``(..., 3, 3)``, in m and rad; the ``*_one``
+functions take Python floats.
 """
 
 from __future__ import annotations
@@ -45,11 +34,7 @@ INTERPOLATIONS = ('arc', 'linear')
 
 
 def wrap_angle(angle: ArrayLike) -> Array:
-    """Wrap angles (rad) to (-pi, pi], the convention of ROS messages.
-
-    ``pi - ((pi - a) mod 2 pi)`` outside that range; angles already in it are returned as
-    they are, to the bit. (The lab's ``mod(a, 2 pi)`` gives [0, 2 pi) instead.)
-    """
+    """Wrap angles (rad) to (-pi, pi]; angles already in it are returned to the bit."""
     a = np.asarray(angle, dtype=np.float64)
     wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
     # mod may round up to exactly 2 pi for tiny negative arguments: map -pi back to +pi.
@@ -58,11 +43,7 @@ def wrap_angle(angle: ArrayLike) -> Array:
 
 
 def sinc(u: ArrayLike) -> Array:
-    """``sin(u) / u`` (unnormalized), with its series ``1 - u^2/6 + u^4/120`` for |u| < 1e-3.
-
-    The series' error is below ``u^6 / 5040`` (2e-22 at the seam): both branches agree there
-    to rounding, and ``u = 0`` gives exactly 1.
-    """
+    """``sin(u) / u``, with its series ``1 - u^2/6 + u^4/120`` below ``SERIES_BELOW``."""
     u = np.asarray(u, dtype=np.float64)
     small = np.abs(u) < SERIES_BELOW
     safe = np.where(small, 1.0, u)
@@ -84,27 +65,15 @@ def check_pose(pose: ArrayLike, name: str = 'pose') -> Array:
 def check_transform(A2B: ArrayLike, strict: bool = True, name: str = 'transform') -> Array:
     """Return ``A2B`` as a ``(..., 3, 3)`` float array after checking it is rigid.
 
-    Parameters
-    ----------
-    A2B : array-like, shape (..., 3, 3)
-        Homogeneous transforms from frame A to frame B.
-    strict : bool
-        A rotation part that is not a rotation (``|R^T R - I|`` or ``|det R - 1|`` above
-        ``ORTHONORMAL_TOLERANCE``) raises when True, warns (``UserWarning``) when False.
-    name : str
-        What the error messages call the argument.
-
-    Raises
-    ------
-    ValueError
-        Wrong shape, non-finite entries, a bottom row other than ``[0, 0, 1]``, or (strict)
-        a rotation part that is not orthonormal with determinant +1.
+    Raises ``ValueError`` (``name`` in the message) for a wrong shape, non-finite entries or
+    a bottom row other than ``[0, 0, 1]``; a rotation part off by more than
+    ``ORTHONORMAL_TOLERANCE`` raises when ``strict``, else warns (``UserWarning``).
     """
     T = np.asarray(A2B, dtype=np.float64)
     if T.ndim < 2 or T.shape[-2:] != (3, 3):
         raise ValueError(f'{name} must be a 3x3 homogeneous transform (shape (..., 3, 3)), '
                          f'got shape {T.shape}')
-    if T.ndim == 2:  # one transform: the same checks on Python floats (15 us -> 1.5 us)
+    if T.ndim == 2:  # one transform: the same checks on Python floats, 10 times faster
         rows = T.tolist()
         if not all(math.isfinite(v) for row in rows for v in row):
             raise ValueError(f'{name} must be finite, got {rows}')
@@ -133,10 +102,7 @@ def check_transform(A2B: ArrayLike, strict: bool = True, name: str = 'transform'
 
 
 def _rotation_errors(a: Any, b: Any, c: Any, d: Any) -> tuple[Any, ...]:
-    """How far ``R = [[a, b], [c, d]]`` is from a rotation: ``|R^T R - I|`` entries, ``|det - 1|``.
-
-    Python floats or arrays (one value per transform) alike.
-    """
+    """``|R^T R - I|`` and ``|det R - 1|`` of ``R = [[a, b], [c, d]]`` (floats or arrays)."""
     return (abs(a * a + c * c - 1.0), abs(b * b + d * d - 1.0), abs(a * b + c * d),
             abs(a * d - b * c - 1.0))
 
@@ -157,21 +123,14 @@ def pose_to_matrix(x: ArrayLike, y: ArrayLike, theta: ArrayLike) -> Array:
 
 
 def matrix_to_pose(A2B: ArrayLike, check: bool = True) -> Array:
-    """Pose ``(..., 3)`` = ``[x, y, theta]`` of frame A in B; theta in (-pi, pi].
-
-    ``A2B`` ``(..., 3, 3)`` is checked with ``check_transform`` unless ``check`` is False.
-    """
+    """Pose ``(..., 3)`` ``[x, y, theta]`` of frame A in B, theta in (-pi, pi]."""
     T = check_transform(A2B) if check else np.asarray(A2B, dtype=np.float64)
     theta = wrap_angle(np.arctan2(T[..., 1, 0], T[..., 0, 0]))
     return np.stack([T[..., 0, 2], T[..., 1, 2], theta], axis=-1)
 
 
 def invert(A2B: ArrayLike, check: bool = True) -> Array:
-    """``B2A``, the inverse of rigid transforms ``A2B`` ``(..., 3, 3)``, in closed form.
-
-    ``[[R^T, -R^T t], [0 0 1]]`` (the lab text prints the bottom row as ``0 1 1``; it is
-    ``0 0 1``). ``A2B`` is checked with ``check_transform`` unless ``check`` is False.
-    """
+    """``B2A = [[R^T, -R^T t], [0, 0, 1]]`` of rigid transforms ``A2B`` ``(..., 3, 3)``."""
     T = check_transform(A2B) if check else np.asarray(A2B, dtype=np.float64)
     R = T[..., :2, :2]
     t = T[..., :2, 2]
@@ -184,11 +143,7 @@ def invert(A2B: ArrayLike, check: bool = True) -> Array:
 
 
 def compose(*Ts: ArrayLike) -> Array:
-    """Product ``Ts[0] @ Ts[1] @ ...`` (batches broadcast); ``compose()`` is the identity.
-
-    Chain the frames outside in: ``compose(B2A, C2B)`` is ``C2A``, and
-    ``compose(B2A, C2B, D2C)`` is ``D2A``.
-    """
+    """``Ts[0] @ Ts[1] @ ...`` (batches broadcast): ``compose(B2A, C2B)`` is ``C2A``."""
     out = np.eye(3)
     for T in Ts:
         out = out @ np.asarray(T, dtype=np.float64)
@@ -196,14 +151,7 @@ def compose(*Ts: ArrayLike) -> Array:
 
 
 def relative_pose(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
-    """Pose b expressed in frame a (``T_a^-1 T_b``), both given in a common frame.
-
-    Closed form (the lab's printed T12 has wrong entries; this is the corrected one)::
-
-        theta = th_b - th_a
-        x =  cos th_a (x_b - x_a) + sin th_a (y_b - y_a)
-        y = -sin th_a (x_b - x_a) + cos th_a (y_b - y_a)
-    """
+    """Pose b in frame a (``T_a^-1 T_b``), closed form; both given in a common frame."""
     a = check_pose(pose_a, 'pose_a')
     b = check_pose(pose_b, 'pose_b')
     dx = b[..., 0] - a[..., 0]
@@ -214,14 +162,9 @@ def relative_pose(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
 
 
 def exp(twist: ArrayLike) -> Array:
-    """Pose ``(..., 3)`` reached from the origin in unit time at the constant body twist.
+    """Pose ``(..., 3)`` reached from the origin in unit time at body twist ``[vx, vy, w]``.
 
-    ``twist`` ``(..., 3)`` is ``[vx, vy, w]`` in the moving frame, times the unit time
-    (m, m, rad): ``[v t, 0, w t]`` for a differential drive at ``(v, w)`` for ``t`` s.
-    With ``h = w / 2`` the end pose is ``[x, y] = sinc(h) R(h) [vx, vy]``, ``theta = w``
-    (``R(h)`` the rotation by ``h``): the chord of the arc, of length ``|v| sinc(h)``, points
-    along the mean heading ``h``. At ``w = 0`` it is the straight line ``[vx, vy, 0]``. The
-    heading is not wrapped (``exp`` of a twist turning by 3 pi ends at theta = 3 pi).
+    ``[x, y] = sinc(w / 2) R(w / 2) [vx, vy]``, ``theta = w`` (not wrapped).
     """
     xi = np.asarray(twist, dtype=np.float64)
     h = 0.5 * xi[..., 2]
@@ -232,11 +175,9 @@ def exp(twist: ArrayLike) -> Array:
 
 
 def log(pose: ArrayLike) -> Array:
-    """The constant body twist ``[vx, vy, w]`` ``(..., 3)`` that reaches ``pose`` in unit time.
+    """Body twist ``[vx, vy, w]`` ``(..., 3)`` that reaches ``pose`` in unit time (``exp``^-1).
 
-    The inverse of ``exp`` for headings in (-pi, pi]: ``w`` is the wrapped heading (the
-    shortest turn) and ``[vx, vy] = R(-h) [x, y] / sinc(h)`` with ``h = w / 2``;
-    ``sinc(h) >= 2 / pi`` there, so no singularity, and ``w = 0`` is the straight line.
+    ``w`` is the wrapped heading, so ``sinc(w / 2) >= 2 / pi``: no singularity.
     """
     p = np.asarray(pose, dtype=np.float64)
     w = wrap_angle(p[..., 2])
@@ -251,34 +192,22 @@ def interpolate(pose_a: ArrayLike, pose_b: ArrayLike, fraction: ArrayLike,
                 rule: str = 'arc') -> Array:
     """Poses ``(..., 3)`` a ``fraction`` of the way from ``pose_a`` to ``pose_b`` (0 -> a, 1 -> b).
 
-    ``pose_a``, ``pose_b`` ``(..., 3)`` are poses in one common frame, ``fraction`` broadcasts
-    against their ``[..., 0]``. Rules:
+    ``'arc'``: along the constant body twist ``a @ exp(f log(a^-1 b))``, exact for a
+    differential drive at constant wheel speeds::
 
-    ``'arc'``: along the constant body twist from a to b, ``a @ exp(f * log(a^-1 b))``: exact
-    for a differential-drive robot at constant wheel speeds (a circular arc, or a straight
-    line), whatever the heading. Since 2D rotations commute this reduces to::
-
-        [x, y] = a_xy + f sinc(f h) / sinc(h) * R((f - 1) h) (b_xy - a_xy),
+        [x, y] = a_xy + f sinc(f h) / sinc(h) R((f - 1) h) (b_xy - a_xy),
         theta = th_a + f d,     d = wrap(th_b - th_a),  h = d / 2
 
-    ``'linear'``: tf2's rule, the chord ``a_xy + f (b_xy - a_xy)`` and the shortest yaw
-    ``th_a + f d``; on an arc of speed v, turn rate w and duration dt it is off the arc by the
-    sagitta ``v / w (1 - cos(w dt / 2)) ~ v w dt^2 / 8`` at mid-interval.
-
-    Both rules give the same poses when ``d = 0`` (straight motion), exactly. The turn
-    between a and b is taken as the shortest one (|d| <= pi); theta is not wrapped (it stays
-    within pi of ``th_a``), so ``fraction = 0`` gives ``pose_a`` exactly.
-    ``interpolate(a, b, f, rule) == along_segments(segment_table(a, b), f, rule)``.
+    ``'linear'``: tf2's rule, the chord and ``th_a + f d``. Theta is not wrapped, so
+    ``fraction = 0`` gives ``pose_a`` exactly.
     """
     return along_segments(segment_table(pose_a, pose_b), fraction, rule)
 
 
 def segment_table(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
-    """``(..., 7)`` what ``interpolate`` needs of each pair of poses, whatever the fraction.
+    """``(..., 7)`` rows ``[x_a, y_a, th_a, dx, dy, d, sinc(d / 2)]`` of pairs of poses (m, rad).
 
-    Rows ``[x_a, y_a, th_a, dx, dy, d, sinc(d / 2)]`` with ``[dx, dy] = b_xy - a_xy`` (m) and
-    ``d = wrap(th_b - th_a)`` (rad). Many stamps between few samples (a scan's beams) then
-    pay for the pairs once: ``along_segments(table.take(segment, axis=0), fraction)``.
+    ``[dx, dy] = b_xy - a_xy``, ``d = wrap(th_b - th_a)``: made once per pair of samples.
     """
     a = np.asarray(pose_a, dtype=np.float64)
     b = np.asarray(pose_b, dtype=np.float64)
@@ -289,10 +218,7 @@ def segment_table(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
 
 
 def along_segments(table: ArrayLike, fraction: ArrayLike, rule: str = 'arc') -> Array:
-    """Poses ``(..., 3)`` at ``fraction`` along the pairs of ``segment_table`` ``(..., 7)``.
-
-    The formulas of ``interpolate``; ``fraction`` broadcasts against ``table[..., 0]``.
-    """
+    """Poses ``(..., 3)`` at ``fraction`` along ``segment_table`` rows, as ``interpolate``."""
     if rule not in INTERPOLATIONS:
         raise ValueError(f'rule must be one of {INTERPOLATIONS}, got {rule!r}')
     t = np.asarray(table, dtype=np.float64)
@@ -353,11 +279,9 @@ def _sinc_one(u: float) -> float:
 
 
 Rigid = tuple[Any, Any]
-"""A rigid transform ``A2B`` as complex numbers ``(q, t)``: ``q = cos th + 1j sin th``,
-``t = x + 1j y``; a point ``p`` (complex) maps to ``q p + t``, the complex form of
-``[R t; 0 1]``. Python complex for one transform, ``(M,)`` complex arrays for M: one
-composition code for both (the frame graph's chains: a few multiplications instead of a 3x3
-matrix product per link and stamp)."""
+"""A rigid transform as complex ``(q, t) = (e^(i th), x + iy)``: point ``p`` maps to ``q p + t``.
+
+Python complex for one transform, ``(M,)`` complex arrays for M: one code for both."""
 RIGID_IDENTITY: Rigid = (1.0 + 0.0j, 0.0j)
 
 
@@ -381,12 +305,7 @@ def invert_rigid(A2B: Rigid) -> Rigid:
 
 
 def transform_points(A2B: ArrayLike, points_A: ArrayLike, check: bool = True) -> Array:
-    """``points_B`` ``(N, 2)``: points ``(N, 2)`` given in frame A, expressed in frame B.
-
-    ``A2B @ [px, py, 1]^T`` per point. ``A2B`` is one ``(3, 3)`` transform or ``(N, 3, 3)``,
-    one per point (per-beam projection); it is checked with ``check_transform`` unless
-    ``check`` is False.
-    """
+    """``(N, 2)`` points in frame B of ``points_A`` ``(N, 2)``; ``A2B`` (3, 3) or one per point."""
     T = check_transform(A2B) if check else np.asarray(A2B, dtype=np.float64)
     pts = np.asarray(points_A, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
@@ -424,10 +343,8 @@ PLANAR_TOLERANCE = 1e-6
 def planar_yaw(q: ArrayLike, tolerance: float = PLANAR_TOLERANCE) -> float:
     """Yaw (rad, (-pi, pi]) of a quaternion ``[x, y, z, w]`` that rotates about z only.
 
-    Raises ``ValueError`` for a non-finite or zero quaternion, and its subclass
-    ``NonPlanarRotationError`` for one that also rolls or pitches (``|x|`` or ``|y|`` of the
-    normalized quaternion above ``tolerance``): such a 3D link (a wheel turning on its
-    axle) has no planar pose.
+    Raises ``ValueError`` for a non-finite or zero quaternion, ``NonPlanarRotationError``
+    when the normalized ``|x|`` or ``|y|`` exceeds ``tolerance`` (a wheel turning on its axle).
     """
     v = np.asarray(q, dtype=np.float64)
     norm = float(np.linalg.norm(v)) if v.shape == (4,) else 0.0
