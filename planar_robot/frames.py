@@ -1,21 +1,9 @@
 """A small frame graph with time-stamped SE(2) links, as tf2 keeps them (numpy only, no ROS).
 
-Each link is ``parent -> child`` and holds ``child2parent`` (the child's pose in the parent).
-Frames form a tree; ``lookup(target, source, stamp)`` returns ``source2target`` composed
-along the chain in either direction. A static link holds for all time. A dynamic link is
-interpolated between its two samples around the stamp (``se2.interpolate``):
-
-- ``'arc'`` (default): along the constant body twist between them, ``a @ exp(f log(a^-1 b))``,
-  exact for a differential-drive robot whose wheel speeds are constant over the interval
-  (a circular arc), and the same as the linear rule when it drives straight;
-- ``'linear'``: tf2's rule, the chord in x, y and the shortest arc in yaw, off a true arc by
-  about ``v w dt^2 / 8`` at mid-interval.
-
-Stamps are integer nanoseconds (ROS time), so interpolation at 1.7e9 s loses nothing. A
-lookup at one stamp runs on Python floats (no numpy until the returned matrix); an array of
-stamps (per-beam times) is vectorized over the samples it touches. Chains are composed as
-complex numbers (rotation ``e^(i th)``, translation ``x + iy``), static runs once per chain;
-each pair of samples' interpolation constants (``se2.segment_one``) are made on arrival.
+Each link ``parent -> child`` holds ``child2parent``; frames form a tree. A static link holds
+for all time, a dynamic one is interpolated between the samples around the stamp
+(``se2.interpolate``, ``'arc'`` or tf2's ``'linear'``). Stamps are int ns. One stamp runs on
+Python floats, an array of stamps is vectorized; chains compose as ``se2.Rigid``.
 """
 
 from __future__ import annotations
@@ -68,8 +56,7 @@ class FrameLoopError(FrameError):
 class ExtrapolationError(FrameError):
     """A stamp outside a dynamic link's samples by more than the tolerance.
 
-    ``before``: the earliest stamp asked precedes the link's first sample (the history
-    will never cover it; a stamp past the last sample may be covered once newer ones come).
+    ``before``: it precedes the first sample, so the history will never cover it.
     """
 
     def __init__(self, message: str, parent: str, child: str, before: bool = False) -> None:
@@ -104,14 +91,11 @@ _Plan = tuple[tuple[_Step, ...], tuple[_Step, ...]]
 
 
 class FrameGraph:
-    """Time-stamped links between named frames, with bounded history.
+    """Time-stamped links between named frames, each keeping ``history_ns`` of samples.
 
-    ``history_ns``: how far back a dynamic link keeps samples (default 10 s).
-    ``tolerance_ns``: how far past its first/last sample a link may be looked up, holding
-    that sample (default 0: no extrapolation at all).
-    ``interpolation``: ``'arc'`` (constant twist, default) or ``'linear'`` (tf2's rule).
-    A sample older than the newest by more than ``history_ns`` means time went backwards
-    (a bag looped, /clock was reset): the link's history restarts from it.
+    A link may be looked up ``tolerance_ns`` past its first/last sample (holding it). A
+    sample older than the newest by more than ``history_ns`` (a bag looped, /clock reset)
+    restarts the link's history.
     """
 
     def __init__(self, history_ns: int = 10 * SECOND_NS, tolerance_ns: int = 0,
@@ -128,8 +112,7 @@ class FrameGraph:
         self.interpolation = interpolation
         self._links: dict[str, _Link] = {}
         self._plans: dict[tuple[str, str], _Plan] = {}
-        """(target, source) -> its chains, static runs composed; cleared when a link changes
-        parent or kind, or a static link its value."""
+        """(target, source) -> its chains; cleared when the tree or a static value changes."""
 
     @property
     def frames(self) -> set[str]:
@@ -143,11 +126,9 @@ class FrameGraph:
 
     def set_transform(self, parent: str, child: str, stamp_ns: int, pose: ArrayLike,
                       static: bool = False) -> bool:
-        """Add ``child``'s pose [x, y, theta] in ``parent`` at ``stamp_ns``.
+        """Add ``child``'s pose [x, y, theta] in ``parent``; True if it restarted the history.
 
-        Returns True when the sample restarted the link's history (time went backwards).
-        Raises ``FrameLoopError`` for a link that would make a loop, ``ValueError`` for a
-        non-finite pose or an empty or self-referencing frame id.
+        Raises ``FrameLoopError`` for a loop, ``ValueError`` for a bad pose or frame id.
         """
         if not parent or not child:
             raise ValueError(f'frame ids must be non-empty, got {parent!r} -> {child!r}')
@@ -264,8 +245,7 @@ class FrameGraph:
     def lookup(self, target: str, source: str, stamp_ns: ArrayLike) -> Array:
         """``source2target`` at ``stamp_ns``: (3, 3) for one stamp, (M, 3, 3) for an array.
 
-        Raises ``UnknownFrameError``, ``ConnectivityError`` or ``ExtrapolationError`` (all
-        ``FrameError``).
+        Raises ``UnknownFrameError``, ``ConnectivityError`` or ``ExtrapolationError``.
         """
         up, down = self._plan(target, source)
         if isinstance(stamp_ns, (int, np.integer)) or np.ndim(stamp_ns) == 0:
@@ -297,18 +277,14 @@ class FrameGraph:
 
     def _rigid_one(self, link: _Link, stamp: int) -> Rigid:
         """``child2parent`` of a dynamic link at one stamp, as Python complex numbers."""
-        return rigid(*self._pose_one(link, stamp))
-
-    def _pose_one(self, link: _Link, stamp: int) -> tuple[float, float, float]:
-        """``child2parent`` of a dynamic link at one stamp, as (x, y, theta)."""
         stamps = link.stamps
         j = bisect_right(stamps, stamp)
         if 0 < j < len(stamps):
             t0 = stamps[j - 1]
-            return along_one(link.segments[j - 1], (stamp - t0) / (stamps[j] - t0),
-                             self.interpolation)
+            return rigid(*along_one(link.segments[j - 1], (stamp - t0) / (stamps[j] - t0),
+                                    self.interpolation))
         self._check_covered(link, stamp, stamp)
-        return link.poses[0] if j == 0 else link.poses[-1]
+        return rigid(*(link.poses[0] if j == 0 else link.poses[-1]))
 
     def _rigids(self, link: _Link, stamps: NDArray[np.int64]) -> Rigid:
         """``child2parent`` of a dynamic link at each stamp, as ``(M,)`` complex arrays."""
