@@ -1,36 +1,18 @@
 """Occupancy grid mapping: log-odds cells that scans of beams update (numpy only, no ROS).
 
-The map is a grid of square cells of side ``resolution`` (m) in the global frame (``odom``).
-Cells sit on a fixed lattice: lattice cell ``(I, J)`` covers ``[x0 + I res, x0 + (I + 1) res)
-x [y0 + J res, y0 + (J + 1) res)`` where ``(x0, y0)`` is ``MapConfig.origin``; a point
-belongs to the cell ``floor((p - (x0, y0)) / res)``. The map holds a window of that lattice:
-grid cell ``(i, j)`` (``i`` along x, ``j`` along y) is lattice cell ``(i0 + i, j0 + j)``, and
-arrays are ``(height, width)``, indexed ``[j, i]``, row-major with x fastest: exactly the
-layout of ``nav_msgs/OccupancyGrid.data``, whose ``info.origin`` is the lower-left corner of
-grid cell (0, 0) (``OccupancyMap.origin``). A fixed map (``size`` given) is one window; a
-growing map (no ``size``) enlarges its window by whole ``block`` x ``block`` lattice blocks
-so that every scan fits, and a cell keeps its world position (its lattice cell) for ever.
+Lattice cell ``(I, J)`` is ``floor((p - MapConfig.origin) / resolution)``; the map holds a
+window of the lattice, ``(height, width)`` arrays indexed ``[j, i]`` as
+``nav_msgs/OccupancyGrid.data``. A growing map (no ``size``) grows by whole blocks, and a
+cell keeps its lattice cell for ever. One ``integrate`` call is one scan of beams
+(origin -> endpoint, world m). The rules (each one tested):
 
-Each cell keeps a log-odds ``l = log(p / (1 - p))`` of being occupied, 0 (p = 0.5) before
-any observation, and whether it was ever observed. One call of ``integrate`` is one scan:
-a set of beams, each from its own sensor origin to its endpoint (world m), so a moving laser
-with per-beam transforms is just per-beam origins. The rules (each one tested):
-
-1. A beam's cells are its *chain* (``cell_chains``): the 4-connected chain of lattice cells
-   the segment from origin to endpoint passes through, from the origin's cell to the
-   endpoint's cell, each once.
-2. A beam with a return (``hit`` True) marks its endpoint's cell a *hit* and the rest of its
-   chain a *miss*; a beam without one (``hit`` False: free space up to ``range_max``) marks
-   its whole chain, endpoint cell included, a miss.
-3. Within one scan, every beam adds ``MapConfig.hit`` to its hit cell and ``MapConfig.miss``
-   to each of its miss cells (so a cell gets at most one miss per beam, and as many hits as
-   beams end in it), except that a cell that is some beam's hit cell in this scan gets no
-   miss from this scan. The scan's updates are summed, then every cell is clamped to
-   ``[min_logodds, max_logodds]``.
+1. A beam's cells are its 4-connected chain (``cell_chains``), origin's cell to endpoint's.
+2. A beam with a return marks its end cell a hit and the rest a miss; one without
+   (free space up to ``range_max``) marks its whole chain a miss.
+3. Each beam adds ``hit`` to its hit cell and ``miss`` to its miss cells, except that a hit
+   cell of this scan gets no miss from it; the sum is clamped to ``[min_logodds,
+   max_logodds]``.
 4. A cell is observed from the first scan that gives it a hit or a miss on.
-
-Conversion to ``nav_msgs/OccupancyGrid`` values: ``-1`` for a never observed cell, else
-``floor(100 p + 0.5)`` with ``p = 1 / (1 + exp(-l))`` (0..100, int8).
 """
 
 from __future__ import annotations
@@ -77,16 +59,13 @@ class MapConfig:
     max_logodds: float = 3.5
     """Upper clamp of a cell's log-odds (> 0; 3.5 ~ p = 0.97)."""
     size: tuple[float, float] | None = None
-    """Fixed map's (width, height), m, covered by ``ceil(size / resolution)`` cells; ``None``:
-    the map grows as the beams reach new cells."""
+    """Fixed map's (width, height), m; ``None``: the map grows as the beams reach new cells."""
     origin: tuple[float, float] = (0.0, 0.0)
-    """Corner of lattice cell (0, 0), m: a fixed map's lower-left corner, or a lattice point of
-    a growing map."""
+    """Corner of lattice cell (0, 0), m (a fixed map's lower-left corner)."""
     block: int = 64
     """A growing map grows by whole blocks of ``block`` x ``block`` cells (>= 1)."""
     max_cells: int = 10_000_000
-    """Largest map, cells (>= 1; 13 bytes each): a scan that would grow the map beyond it is
-    refused (10^7 cells: 158 m x 158 m at 0.05 m, 130 MB)."""
+    """Largest map, cells (>= 1; 13 bytes each): a scan that would grow it beyond is refused."""
     max_beam_cells: int = 20_000
     """Longest beam chain, cells (>= 1): a scan with a longer beam is refused."""
 
@@ -140,10 +119,7 @@ def _pair(field: str, value: object) -> Array:
 
 
 def logodds_to_occupancy(logodds: ArrayLike, observed: ArrayLike) -> NDArray[np.int8]:
-    """``nav_msgs/OccupancyGrid`` values (int8, same shape) of log-odds cells.
-
-    ``-1`` where ``observed`` is False, else ``floor(100 p + 0.5)``, ``p = 1 / (1 + e^-l)``.
-    """
+    """``nav_msgs/OccupancyGrid`` int8 values: -1 unobserved, else ``floor(100 p + 0.5)``."""
     lo = np.asarray(logodds, dtype=np.float64)
     seen = np.asarray(observed, dtype=bool)
     if lo.shape != seen.shape:
@@ -153,11 +129,7 @@ def logodds_to_occupancy(logodds: ArrayLike, observed: ArrayLike) -> NDArray[np.
 
 
 def config_from(values: Mapping[str, Any]) -> MapConfig:
-    """A ``MapConfig`` from parameters named as its fields (``scan_to_map``'s, a params file's).
-
-    Absent ones take the defaults; a ``size`` of [0, 0] is a growing map. Raises
-    ``MapConfigError`` naming the first bad field.
-    """
+    """A ``MapConfig`` from parameters named as its fields; a ``size`` of [0, 0] is growing."""
     d = MapConfig()
     size = [float(v) for v in values.get('size', (0.0, 0.0))]
     origin = [float(v) for v in values.get('origin', d.origin)]
@@ -249,13 +221,10 @@ class OccupancyMap:
 
     def integrate(self, origins: ArrayLike, endpoints: ArrayLike,
                   hit: ArrayLike | None = None) -> None:
-        """Add one scan of beams (rules in the module docstring).
+        """Add one scan of beams: ``(2,)`` or ``(N, 2)`` origins to ``(N, 2)`` ends (m, global).
 
-        ``origins``: sensor position (m, global frame), ``(2,)`` for the whole scan or
-        ``(N, 2)``, one per beam; ``endpoints``: ``(N, 2)`` beam ends (m, global frame);
-        ``hit``: ``(N,)`` bool, True where the endpoint is a return (default: all). Raises
-        ``ValueError`` for a non-finite value, a bad shape, a beam longer than
-        ``max_beam_cells`` or a map that would exceed ``max_cells``; the map is unchanged then.
+        ``hit`` ``(N,)`` bool: the endpoint is a return (default: all). Raises ``ValueError``
+        (map unchanged) for bad input, a beam over ``max_beam_cells`` or a map over ``max_cells``.
         """
         ends = np.asarray(endpoints, dtype=np.float64)
         if ends.ndim != 2 or ends.shape[1] != 2:
@@ -361,11 +330,7 @@ class OccupancyMap:
 
 def _crop(flat: NDArray[np.int64], lo: Sequence[int], width: int, w_lo: Sequence[int],
           w_hi: Sequence[int]) -> NDArray[np.int64]:
-    """Flat indices of the window at lattice ``lo`` (rows ``width`` long) in a window within.
-
-    The inner window spans lattice cells ``w_lo .. w_hi - 1``; cells outside it get its size
-    (the index one past its last cell).
-    """
+    """Indices at lattice ``lo`` (rows ``width``) in window ``w_lo .. w_hi - 1``, out: size."""
     j, i = np.divmod(flat, width)
     i += lo[0] - w_lo[0]
     j += lo[1] - w_lo[1]
@@ -377,15 +342,10 @@ def _crop(flat: NDArray[np.int64], lo: Sequence[int], width: int, w_lo: Sequence
 def scan_rays(ranges: ArrayLike, angle_min: float, angle_increment: float, range_min: float,
               range_max: float, laser2global: ArrayLike, free_no_return: bool = False,
               check: bool = True) -> tuple[Array, Array, NDArray[np.bool_]]:
-    """A laser scan's beams as ``integrate`` arguments ``(origins, endpoints, hit)``.
+    """A scan's beams as ``integrate`` arguments ``(origins, endpoints, hit)``, in beam order.
 
-    Valid beams (``scan.valid_mask``: finite, ``range_min <= r <= range_max``) are returns.
-    With ``free_no_return``, beams with no return (``r = +inf``, REP-117) become free-space
-    beams ending at ``range_max`` (needs a finite ``range_max``); other beams (NaN, -inf,
-    finite but out of bounds) give nothing. ``laser2global``: ``(3, 3)`` or ``(N, 3, 3)``
-    (per beam, as ``projection.project_scan``; ``check=False`` skips its rigidity check, for
-    a frame graph's lookups). Returns ``(2,)`` or ``(M, 2)`` origins (m), ``(M, 2)``
-    endpoints (m, global frame) and ``(M,)`` hit flags, in beam order.
+    Valid beams are returns; with ``free_no_return``, +inf beams (REP-117: no return) are
+    free space to ``range_max``. ``laser2global`` as ``projection.project_scan``.
     """
     r = np.asarray(ranges, dtype=np.float64)
     no_return = np.isposinf(r) if free_no_return else np.zeros(r.shape, dtype=bool)

@@ -1,11 +1,7 @@
 """Laser scans to world points and point-cloud records (numpy only, no ROS).
 
-Beam ``i`` at angle ``a_i = angle_min + i * angle_increment`` with range ``r_i`` is the laser
-point ``p_i = [r_i cos a_i, r_i sin a_i, 1]``; its world point is ``laser2global_i @ p_i``,
-where ``laser2global_i = base2global(t_i) @ laser2base`` is looked up at the beam's time
-``t_i = stamp + i * time_increment`` (one transform for the whole scan when the scan is
-instantaneous, ``time_increment == 0``). Only valid beams (``scan.valid_mask``) become points;
-each keeps its beam index. No per-beam Python loop anywhere.
+A valid beam's world point is ``laser2global_i @ [r_i cos a_i, r_i sin a_i, 1]``, with one
+transform per scan or one per beam time; each point keeps its beam index.
 """
 
 from __future__ import annotations
@@ -30,11 +26,7 @@ INDEX_DTYPE = np.dtype('<u4')
 
 
 def beam_stamps(stamp_ns: int, beams: int, time_increment: float) -> NDArray[np.int64]:
-    """``(beams,)`` acquisition times (int ns) ``stamp + round(i * time_increment * 1e9)``.
-
-    ``stamp_ns`` is the time of beam 0 (sensor_msgs/LaserScan: the header stamp is the
-    acquisition time of the first ray); ``time_increment`` (s) may be negative.
-    """
+    """``(beams,)`` times (int ns) ``stamp + round(i * time_increment * 1e9)``; beam 0 at stamp."""
     if not np.isfinite(time_increment):
         raise ValueError(f'time_increment must be finite, got {time_increment}')
     offsets = np.rint(np.arange(beams, dtype=np.float64) * (time_increment * SECOND_NS))
@@ -44,18 +36,11 @@ def beam_stamps(stamp_ns: int, beams: int, time_increment: float) -> NDArray[np.
 def project_scan(ranges: ArrayLike, angle_min: float, angle_increment: float,
                  range_min: float, range_max: float, laser2global: ArrayLike,
                  check: bool = True) -> tuple[Array, NDArray[np.intp]]:
-    """World points of a scan's valid beams.
+    """``(M, 2)`` points (m, global frame) of the valid beams and their ``(M,)`` indices.
 
-    ``ranges`` ``(N,)`` m; ``laser2global`` one rigid ``(3, 3)`` transform for the scan or
-    ``(N, 3, 3)``, one per beam, checked with ``se2.check_transform`` unless ``check`` is
-    False (a frame graph's lookups are rigid by construction). Returns ``(M, 2)`` points
-    (m, global frame) and the ``(M,)`` indices of the valid beams they come from, in beam
-    order. Raises ``ValueError`` for non-finite angles or transforms of the wrong shape.
-
-    The valid beams' points ``p_i = r_i (cos a_i + 1j sin a_i)`` (cached directions) are
-    rotated and shifted as complex numbers, ``(c + 1j s) p_i + (x + 1j y)`` with ``c, s, x,
-    y`` the transform's ``[0, 0], [1, 0], [0, 2], [1, 2]``: the products and sums of
-    ``T @ [px, py, 1]`` for a rigid ``T``, in three array operations.
+    ``ranges`` ``(N,)`` m; ``laser2global`` ``(3, 3)`` or ``(N, 3, 3)``, one per beam (not
+    checked with ``check=False``: a frame graph's lookups are rigid). Points are rotated as
+    complex numbers, ``(c + 1j s) p_i + (x + 1j y)``. Raises ``ValueError`` for bad input.
     """
     r, index, T = _valid_beams(ranges, angle_min, angle_increment, range_min, range_max,
                                laser2global, check)
@@ -68,12 +53,7 @@ def scan_cloud(ranges: ArrayLike, angle_min: float, angle_increment: float,
                range_min: float, range_max: float, laser2global: ArrayLike,
                intensities: ArrayLike | None = None, z: float = 0.0,
                check: bool = True) -> np.ndarray:
-    """``cloud_array(*project_scan(...), intensities, z)`` in one pass: the same records.
-
-    The arguments are those of ``project_scan`` and ``cloud_array``. The shifted points are
-    rounded to float32 straight into the records (the sum is formed in float64 and rounded
-    once, as in ``cloud_array``).
-    """
+    """``cloud_array(*project_scan(...), intensities, z)`` in one pass: the same records."""
     r, index, T = _valid_beams(ranges, angle_min, angle_increment, range_min, range_max,
                                laser2global, check)
     rotated, shift = _rotated(r, index, angle_min, angle_increment, T)
@@ -106,10 +86,7 @@ def _valid_beams(ranges: ArrayLike, angle_min: float, angle_increment: float,
 
 def _rotated(r: Array, index: NDArray[np.intp], angle_min: float, angle_increment: float,
              laser2global: Array) -> tuple[NDArray[np.complex128], Any]:
-    """The valid beams' points rotated into the global frame, as complex, and the shift.
-
-    The shift is one complex number for one transform, ``(M,)`` for one per beam.
-    """
+    """The valid beams' points rotated into the global frame (complex) and the shift(s)."""
     rotated = r.take(index) * beam_phasors(r.size, float(angle_min),
                                            float(angle_increment)).take(index)
     if laser2global.ndim == 2:
@@ -127,10 +104,7 @@ def _rotated(r: Array, index: NDArray[np.intp], angle_min: float, angle_incremen
 
 @functools.lru_cache(maxsize=2)
 def cloud_dtype(intensity: bool = False) -> np.dtype:
-    """Record of one cloud point: x, y, z float32 (m)[, intensity float32], index uint32.
-
-    Packed little-endian, 16 bytes (20 with intensity); field offsets follow the order.
-    """
+    """Packed little-endian record: x, y, z float32 (m)[, intensity float32], index uint32."""
     names = ['x', 'y', 'z'] + (['intensity'] if intensity else []) + ['index']
     formats = ['<f4'] * (len(names) - 1) + [INDEX_DTYPE.str]
     return np.dtype({'names': names, 'formats': formats})
@@ -138,10 +112,9 @@ def cloud_dtype(intensity: bool = False) -> np.dtype:
 
 def cloud_array(points: ArrayLike, index: ArrayLike, intensities: ArrayLike | None = None,
                 z: float = 0.0) -> np.ndarray:
-    """Structured ``(M,)`` cloud records from ``(M, 2)`` points (m) and ``(M,)`` beam indices.
+    """``(M,)`` cloud records of ``(M, 2)`` points (m) and beam indices, all at height ``z``.
 
-    ``intensities`` is the scan's full ``(N,)`` array (picked by ``index``) or None; ``z`` is
-    the height given to every point (planar world).
+    ``intensities``: the scan's full ``(N,)`` array (picked by ``index``) or None.
     """
     pts = np.asarray(points, dtype=np.float64)
     idx = np.asarray(index)
@@ -154,11 +127,7 @@ def cloud_array(points: ArrayLike, index: ArrayLike, intensities: ArrayLike | No
 
 def _records(block: NDArray[np.float32], index: ArrayLike, intensities: ArrayLike | None,
              z: float) -> np.ndarray:
-    """Fill z, intensity, index of the ``(M, 4 or 5)`` float32 ``block``; view it as records.
-
-    x and y are set already. Every field of ``cloud_dtype`` is 4 bytes, so a record is a row
-    of the block (the index column is written through a uint32 view).
-    """
+    """Fill z, intensity, index of the float32 ``block`` rows (x, y set); view it as records."""
     if z != 0.0:
         block[:, 2] = z
     if intensities is not None:

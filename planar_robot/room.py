@@ -1,31 +1,16 @@
 """A planar room as wall segments, and a vectorized ray caster (numpy + PyYAML, no ROS).
 
-The room is a set of line segments in the world frame (``odom``, metres): walls given as
-segments, and boxes (rectangles, possibly rotated) expanded to their four sides. It is the
-ground truth the project's ``data/laserscan.dat`` is generated from, so tests can check that
-world points land on the walls.
-
-Ray casting, for a ray ``o + t d`` (``|d| = 1``, ``t >= 0``) and a segment ``a + s e``
-(``e = b - a``, ``0 <= s <= 1``), with ``w = a - o`` and ``c(u, v) = u_x v_y - u_y v_x``::
-
-    t = c(w, e) / c(d, e)        s = c(w, d) / c(d, e)
-
-A ray hits the segment iff ``c(d, e) != 0``, ``t > 0`` and ``0 <= s <= 1``; its range is the
-smallest such ``t`` over all segments (``inf`` when it hits nothing). Rays parallel to a
-segment never hit it (a grazing ray sees the segment's end through the adjoining side).
-``RayCaster`` evaluates this for N rays and K segments as ``(K, N)`` arrays, the per-segment
-terms made once: ``c(d, e)`` and ``c(a, d)`` are products of the ``(N, 2)`` directions with
-``(K, 2)`` constants, and ``c(w, e) = c(a, e) - c(o, e)``.
-
-YAML layout (see ``data/room.yaml``); walls and boxes are given in the room's own frame,
-placed at ``pose`` in the world frame (default: the identity)::
+A ray ``o + t d`` hits a segment ``a + s e`` (``0 <= s <= 1``) at ``t = c(w, e) / c(d, e)``,
+``s = c(w, d) / c(d, e)``, with ``w = a - o`` and ``c(u, v) = u_x v_y - u_y v_x``; a ray
+parallel to a segment never hits it. YAML layout (``data/room.yaml``), in the room's frame
+placed at ``pose`` in the world (default: the identity)::
 
     name: lab_room
     frame: odom                 # the world frame's name
-    pose: [5.0, -7.0, -0.785]   # the room's frame in the world: [x m, y m, yaw rad]
+    pose: [5.0, -7.0, -0.785]   # [x m, y m, yaw rad]
     walls:                      # segments [[x1, y1], [x2, y2]], m
       - [[-9.55, 1.16], [2.0, 1.16]]
-    boxes:                      # rectangles: center [x, y] m, size [sx, sy] m, yaw rad
+    boxes:                      # center [x, y] m, size [sx, sy] m, yaw rad
       - {center: [-1.5, -6.9], size: [0.8, 0.8], yaw: 0.0}
 """
 
@@ -66,10 +51,7 @@ class Room:
     frame: str = 'odom'
 
     def cast(self, laser2world: ArrayLike, angles: ArrayLike) -> Array:
-        """``(N,)`` ranges (m) of beams at ``angles`` (rad, laser frame).
-
-        The laser is at ``laser2world`` (3, 3); a beam that hits nothing gets ``inf``.
-        """
+        """``(N,)`` ranges (m, ``inf``: no hit) of beams at ``angles`` from ``laser2world``."""
         T = np.asarray(laser2world, dtype=np.float64)
         if T.shape != (3, 3):
             raise ValueError(f'laser2world must be a (3, 3) transform, got shape {T.shape}')
@@ -87,12 +69,9 @@ class Room:
 
     def hit_points(self, laser2world: ArrayLike, angles: ArrayLike, range_min: float = 0.0,
                    range_max: float = math.inf) -> Array:
-        """``(N, 2)`` exact points (m, world frame) where beams at ``angles`` meet the walls.
+        """``(N, 2)`` points (m, world) where beams at ``angles`` (rad) meet the walls.
 
-        ``laser2world``: the laser's pose, ``(3, 3)`` for all beams or ``(N, 3, 3)``, one per
-        beam (a moving laser: its pose at each beam's time); ``angles`` ``(N,)`` rad, laser
-        frame. A beam that hits nothing, or whose true range is outside ``[range_min,
-        range_max]`` (the laser does not see that far), gets a row of NaN.
+        ``laser2world`` (3, 3) or one per beam; no hit within ``[range_min, range_max]``: NaN.
         """
         T = np.asarray(laser2world, dtype=np.float64)
         a = np.atleast_1d(np.asarray(angles, dtype=np.float64))
@@ -117,11 +96,7 @@ def box_segments(center: ArrayLike, size: ArrayLike, yaw: float = 0.0) -> Array:
 
 
 class RayCaster:
-    """Casts rays against fixed segments ``(K, 2, 2)`` (one frame, m); per-segment terms once.
-
-    ``cast(origins, directions)`` is the module's ray-segment formula for N rays at a time,
-    vectorized over ``(K, N)`` in chunks of ``CHUNK`` elements.
-    """
+    """Casts rays against fixed segments ``(K, 2, 2)`` (m); per-segment terms made once."""
 
     def __init__(self, segments: ArrayLike) -> None:
         seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
@@ -142,10 +117,8 @@ class RayCaster:
              max_range: float = math.inf) -> Array:
         """``(N,)`` distance (m) along each ray to the first segment it hits (``inf``: none).
 
-        ``origins`` ``(2,)`` or ``(N, 2)`` m and ``directions`` ``(N, 2)`` unit vectors, in the
-        segments' frame. With a finite ``max_range`` (m) and more than ``CULL_ABOVE``
-        segments, segments farther than ``max_range`` from every origin are skipped: a ray
-        whose first hit is beyond ``max_range`` may then report ``inf`` instead.
+        ``origins`` ``(2,)`` or ``(N, 2)``, ``directions`` ``(N, 2)`` unit vectors. Above
+        ``CULL_ABOVE`` segments a hit beyond a finite ``max_range`` may come back ``inf``.
         """
         d = np.asarray(directions, dtype=np.float64)
         if d.ndim != 2 or d.shape[1] != 2:
@@ -203,11 +176,7 @@ class RayCaster:
 
 
 def cast_rays(segments: ArrayLike, origins: ArrayLike, angles: ArrayLike) -> Array:
-    """``(N,)`` distance (m) along each ray to the first segment it hits (``inf``: none).
-
-    ``segments`` ``(K, 2, 2)``; ``origins`` ``(2,)`` or ``(N, 2)``; ``angles`` ``(N,)`` rad,
-    all in one frame (``RayCaster(segments).cast`` with the directions of ``angles``).
-    """
+    """``RayCaster(segments).cast`` from ``origins`` ``(2,)`` or ``(N, 2)`` at ``angles`` (rad)."""
     ang = np.atleast_1d(np.asarray(angles, dtype=np.float64))
     o = np.asarray(origins, dtype=np.float64)
     if o.shape != (2,):
@@ -221,10 +190,7 @@ def distance_to_segments(segments: ArrayLike, points: ArrayLike) -> Array:
 
 
 def segment_distances(segments: ArrayLike, points: ArrayLike) -> Array:
-    """``(M, K)`` Euclidean distance (m) of each of ``(M, 2)`` points to each of ``(K, 2, 2)``.
-
-    The foot of point p on segment a + s e is at ``s = clip((p - a) . e / |e|^2, 0, 1)``.
-    """
+    """``(M, K)`` Euclidean distance (m) of each of ``(M, 2)`` points to each of ``(K, 2, 2)``."""
     seg = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2:
@@ -238,25 +204,21 @@ def segment_distances(segments: ArrayLike, points: ArrayLike) -> Array:
 
 
 def _pair(value: Any, where: str) -> Array:
-    arr = np.asarray(value, dtype=np.float64) if _is_numeric(value) else None
+    arr = _floats(value)
     if arr is None or arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise ValueError(f'{where}: expected two finite numbers [a, b], got {value!r}')
     return arr
 
 
-def _is_numeric(value: Any) -> bool:
+def _floats(value: Any) -> Array | None:
     try:
-        np.asarray(value, dtype=np.float64)
+        return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        return False
-    return True
+        return None
 
 
 def load_room(path: str | os.PathLike[str]) -> Room:
-    """Read a room YAML file (layout in the module docstring).
-
-    Raises ``ValueError`` naming the file and the offending entry (``walls[2]``, ...).
-    """
+    """Read a room YAML file; ``ValueError`` names the file and entry (``walls[2]``, ...)."""
     p = Path(path)
     doc = yaml_file.load(p)
     if not isinstance(doc, dict):
@@ -285,7 +247,7 @@ def load_room(path: str | os.PathLike[str]) -> Room:
         raise ValueError(f'{p}: no walls and no boxes')
     room2world = np.eye(3)
     if 'pose' in doc:
-        pose = np.asarray(doc['pose'], dtype=np.float64) if _is_numeric(doc['pose']) else None
+        pose = _floats(doc['pose'])
         if pose is None or pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f'{p}: pose: expected [x, y, yaw], got {doc["pose"]!r}')
         room2world = pose_to_matrix(*pose)

@@ -1,12 +1,8 @@
 """Laser scans: ``laserscan.dat`` I/O, polar ranges to points, validity (numpy only, no ROS).
 
-File format: plain text, ranges in metres separated by any whitespace (spaces, tabs, CRLF).
-One row is one scan; a single column is one scan too; several rows are several scans of
-equal length. ``nan``/``inf`` tokens are kept (they are invalid beams, not parse errors).
-
-Beam ``i`` is at ``angle_min + i * angle_increment`` in the laser frame (REP-103: x forward,
-y left, angles counter-clockwise). A beam is valid iff its range is finite and
-``range_min <= r <= range_max`` (both bounds inclusive, as in sensor_msgs/LaserScan's docs).
+A scan file is whitespace-separated ranges (m), one scan per row (a single column is one
+scan); ``nan``/``inf`` are invalid beams, not parse errors. A beam is valid iff finite and
+``range_min <= r <= range_max``, both bounds inclusive as sensor_msgs/LaserScan's docs say.
 """
 
 from __future__ import annotations
@@ -45,10 +41,9 @@ class ScanFileError(ValueError):
 
 
 def load_scan(path: str | os.PathLike[str]) -> Array:
-    """Read a scan file; return ``(S, N)`` ranges (m): S scans of N beams.
+    """``(S, N)`` ranges (m) of a scan file: S scans of N beams.
 
-    Raises ``ScanFileError`` (a ``ValueError``) for a missing, unreadable, empty or
-    malformed file, naming the file, the 1-based line and the 1-based column (token number).
+    Raises ``ScanFileError`` naming the file, 1-based line and token for a bad file.
     """
     p = Path(path)
     try:
@@ -122,9 +117,7 @@ def beam_angles(beams: int, angle_min: float, angle_increment: float) -> Array:
 def valid_mask(ranges: ArrayLike, range_min: float, range_max: float) -> NDArray[np.bool_]:
     """``(N,)`` True where the range is finite and ``range_min <= r <= range_max``.
 
-    With both bounds finite the two comparisons alone say it (NaN fails both, +-inf one):
-    ``isfinite`` runs only for an infinite or NaN bound. (NumPy compares with NaN without a
-    floating-point warning, 1.26 as 2.x.)
+    With finite bounds the comparisons alone say it (NaN fails both, +-inf one).
     """
     r = np.asarray(ranges, dtype=np.float64)
     mask = r >= range_min
@@ -136,11 +129,7 @@ def valid_mask(ranges: ArrayLike, range_min: float, range_max: float) -> NDArray
 
 def scan_points(ranges: ArrayLike, angle_min: float, angle_increment: float,
                 range_min: float, range_max: float) -> tuple[Array, NDArray[np.bool_]]:
-    """Polar ranges to Cartesian points in the laser frame.
-
-    Returns ``(N, 2)`` points (m, laser frame) and the ``(N,)`` validity mask; invalid beams
-    get NaN points, so they can never be mistaken for obstacles.
-    """
+    """``(N, 2)`` points (m, laser frame) of ranges and the ``(N,)`` mask; invalid ones NaN."""
     r = check_ranges(ranges)
     mask = valid_mask(r, range_min, range_max)
     rr = np.where(mask, r, np.nan)
@@ -149,10 +138,7 @@ def scan_points(ranges: ArrayLike, angle_min: float, angle_increment: float,
 
 @functools.lru_cache(maxsize=16)
 def beam_directions(beams: int, angle_min: float, angle_increment: float) -> Array:
-    """``(N, 2)`` unit vectors ``[cos a_i, sin a_i]`` of the beams (read-only, cached).
-
-    A sensor's geometry does not change from scan to scan: the trig is computed once.
-    """
+    """``(N, 2)`` unit vectors ``[cos a_i, sin a_i]`` of the beams (read-only, cached)."""
     a = beam_angles(beams, angle_min, angle_increment)
     directions = np.stack([np.cos(a), np.sin(a)], axis=-1)
     directions.setflags(write=False)
@@ -161,11 +147,7 @@ def beam_directions(beams: int, angle_min: float, angle_increment: float) -> Arr
 
 @functools.lru_cache(maxsize=16)
 def beam_phasors(beams: int, angle_min: float, angle_increment: float) -> NDArray[np.complex128]:
-    """``(N,)`` the beam directions as complex numbers ``cos a_i + 1j sin a_i`` (cached).
-
-    The same values as ``beam_directions``, viewed as complex (read-only): a rigid
-    transform applied to a scan is then one complex product per beam.
-    """
+    """``(N,)`` ``beam_directions`` viewed as complex ``cos a_i + 1j sin a_i`` (read-only)."""
     return beam_directions(beams, angle_min, angle_increment).view(np.complex128)[:, 0]
 
 
