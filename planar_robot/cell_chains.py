@@ -1,13 +1,9 @@
 """Which lattice cells a segment passes through: 4-connected cell chains, vectorized (numpy only).
 
-The lattice has square cells of unit side: cell ``(I, J)`` covers ``[I, I + 1) x [J, J + 1)``
-(points in cell units, ``(p - origin) / resolution`` for a map). A segment's *chain* is the
-4-connected chain of cells the segment from its start to its end passes through
-(Amanatides-Woo), from the start's cell to the end's cell, ``|dI| + |dJ| + 1`` cells, each
-once. Where the segment passes exactly through a lattice corner, the chain steps through the
-side cell whose index along the segment's minor axis (the axis along which it moves less) is
-the corner's. ``occupancy.OccupancyMap`` traces its beams with ``trace``; ``chain_cells`` is
-the same for any segments (``lab.map_score``'s walls).
+Cell ``(I, J)`` covers ``[I, I + 1) x [J, J + 1)`` (points in cell units). A segment's chain
+is the 4-connected chain of cells it passes through (Amanatides-Woo), start cell to end cell,
+``|dI| + |dJ| + 1`` cells, each once; through a lattice corner it steps through the side cell
+with the corner's index along the minor axis (the one it moves less along).
 """
 
 from __future__ import annotations
@@ -27,8 +23,7 @@ class Chains(NamedTuple):
     """The chains of N segments as flat cell indices of a window of the lattice."""
 
     flat: NDArray[np.int64]
-    """``(T,)`` window-local flat index ``(J - lo_J) * width + (I - lo_I)`` of every chain
-    cell, segment by segment, each chain in order; ``T = sum(length)``."""
+    """``(sum(length),)`` flat index ``(J - lo_J) * width + (I - lo_I)`` of every chain cell."""
     length: NDArray[np.int64]
     """``(N,)`` cells per chain, ``|dI| + |dJ| + 1``."""
     end: NDArray[np.int64]
@@ -38,20 +33,12 @@ class Chains(NamedTuple):
 def trace(q: Array, c: Array, lo: Sequence[int], width: int) -> Chains:
     """Chains of segments ``q[:, 0] -> q[:, 1]`` (lattice cell units) in a window.
 
-    ``q`` is ``(2, 2, N)``: component (x, y), then point (start, end), then segment, so that
-    every per-segment quantity below is one contiguous row. ``c = floor(q)`` are the start and
-    end cells. The window's lattice cell ``lo`` has flat index 0 and rows ``width`` long; every
-    chain cell must lie in it. A chain is ``n`` steps along the segment's major axis (the one
-    it moves more along; x on a tie) and ``r`` along its minor axis, from the start cell to the
-    end cell, so its flat indices are the cumulative sum of steps of ``+-1`` or ``+-width``.
-    Only where the minor steps go is computed: the segment crosses minor lattice line ``m``
-    (``m = 1..r``) ``u_m`` major cells past the start column's entry side; the number of major
-    lines it crossed before is ``k_m = ceil(u_m) - 1`` moving up the minor axis, ``floor(u_m)``
-    moving down (so at a corner, ``u_m`` integral, the chain goes minor-first up and
-    major-first down: through the side cell with the corner's minor index), and minor step
-    ``m`` is step ``k_m + m`` of the chain. Each step is decided once, from one number, so a
-    chain is 4-connected, has each cell once, and ends exactly in the end cell, whatever the
-    rounding.
+    ``q`` ``(2, 2, N)``: (x, y), (start, end), segment, so per-segment values are contiguous
+    rows; ``c = floor(q)``. Lattice cell ``lo`` has flat index 0, rows are ``width`` long.
+    A chain is the cumulative sum of ``n`` major steps (``+-1`` or ``+-width``) and ``r``
+    minor ones; minor step ``m`` is step ``k_m + m``, with ``k_m = ceil(u_m) - 1`` going up,
+    ``floor(u_m)`` going down (``u_m``: where it crosses minor line m). Each step is decided
+    once, from one number, so the chain ends in the end cell whatever the rounding.
     """
     d = q[:, 1] - q[:, 0]                               # (2, N)
     steep = np.abs(d[1]) > np.abs(d[0])
@@ -101,12 +88,7 @@ def trace(q: Array, c: Array, lo: Sequence[int], width: int) -> Chains:
 
 
 def chain_cells(starts: ArrayLike, ends: ArrayLike) -> tuple[NDArray[np.intp], ...]:
-    """The chains (the module docstring) of segments ``starts -> ends``.
-
-    ``starts``, ``ends``: ``(N, 2)`` points in lattice cell units (``(p - origin) / res``).
-    Returns ``(beam, I, J)``, ``(M,)`` int arrays: segment index and lattice cell of each
-    chain cell, segment by segment, each chain in order from start to end.
-    """
+    """``(M,)`` ``(beam, I, J)`` of the chain cells of ``(N, 2)`` ``starts -> ends`` (cells)."""
     q0 = np.asarray(starts, dtype=np.float64)
     q1 = np.asarray(ends, dtype=np.float64)
     if q0.ndim != 2 or q0.shape[1] != 2 or q1.shape != q0.shape:
