@@ -1,8 +1,4 @@
-"""The simulated base's drive configuration: geometry and command limits, validated.
-
-``DriveConfig`` is what ``drive_model.DriveModel`` integrates with and what ``diffdrive_sim``'s
-parameters become; an invalid field raises ``DriveConfigError`` naming it.
-"""
+"""The simulated base's drive configuration: geometry and command limits, validated."""
 
 from __future__ import annotations
 
@@ -49,8 +45,7 @@ class DriveConfig:
     look_ahead: float = 1.0
     """How far in the future a command may be stamped, s (>= 0)."""
     look_back: float = 0.0
-    """Re-integration window, s (>= 0): a command stamped up to this late is integrated from its
-    stamp (rewriting states already given); 0 (default, causal): late commands apply on arrival."""
+    """Re-integration window, s (>= 0): a late command is integrated from its stamp (0: causal)."""
 
     def __post_init__(self) -> None:
         """Validate every field; raise ``DriveConfigError`` naming the first bad one."""

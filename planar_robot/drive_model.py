@@ -1,42 +1,15 @@
 """The differential-drive command timeline behind ``diffdrive_sim`` (numpy only, no ROS).
 
-Commands are wheel speeds ``(v_left, v_right)`` (m/s) stamped in integer nanoseconds. Each
-holds until the next one (zero-order hold), so the wheel speeds are piecewise constant and
-the pose at any stamp is an exact chain of ICC arcs (``kinematics.diffdrive`` per piece)::
-
-    commands   c0@t0        c1@t1            c2@t2
-    pieces     |--- c0 ---|---- c1 ----|---- c2 ---------------> (held)
-    state_at(t) = diffdrive(state at the start of t's piece, piece speeds, t - start)
-
-The timeline answers ``state_at(stamp)`` for any stamp from its oldest kept state on, so a
-node can publish the pose *at a message's stamp*. Commands may come early or late:
-
-- one stamped in the future (up to ``look_ahead``) waits in the timeline until its stamp;
-- one stamped in the past is applied when it arrives (at ``now``): the timeline is causal,
-  a state it gave for a stamp before ``now`` never changes. One stamped ``cmd_timeout`` or
-  more before ``now`` (it would have expired) or before the timeline's start (creation,
-  ``reset``, ``reconfigure``, ``continue_from``) is refused (``StaleCommandError``);
-- opt-in, ``look_back > 0``: one stamped up to ``look_back`` in the past is instead inserted
-  at its stamp and everything after it re-integrated from the last state before it, so
-  states already given for later stamps change (older ones: ``StaleCommandError``).
-
-Besides the commands the timeline holds
-
-- ``cmd_timeout``: ``cmd_timeout`` s after the latest command's stamp without a newer one the
-  target drops to zero (0 disables);
-- ``max_wheel_speed``: a command whose faster wheel exceeds it is scaled down, both wheels by
-  the same factor, so the path's curvature is kept (0 disables);
-- ``max_wheel_acceleration``: each wheel steps toward its target by at most
-  ``max_wheel_acceleration * acceleration_step`` every ``acceleration_step`` s, starting at the
-  command's stamp: a staircase of constant pieces, so integration stays exact for the model
-  it defines (0 disables; it needs a speed limit so every ramp is finite).
-
-Everything is a function of the set of commands (ties at one stamp: the later arrival wins),
-not of their arrival order. The timeline is one list of segments (constant-speed pieces:
-start stamp, pose and wheel angles there, the speeds, target and latest command held); a
-segment that starts at a command or timeout stamp is a restart point, and a new command
-regenerates the segments from the last restart point at or before its stamp, from the hold
-entering it.
+Wheel-speed commands stamped in int ns hold until the next (zero-order hold), so the pose at
+any stamp is an exact chain of ICC arcs, and ``state_at(stamp)`` gives the pose *at a
+message's stamp*. A command stamped ahead (up to ``look_ahead``) waits for its stamp; a late
+one applies on arrival (causal: a state given never changes), unless ``look_back > 0``
+re-integrates from its stamp. One stamped before the timeline's start (creation, ``reset``,
+``reconfigure``, ``continue_from``) or ``cmd_timeout`` late is refused. The timeline also
+applies ``cmd_timeout``, ``max_wheel_speed`` (scaling both wheels, keeping the curvature) and
+``max_wheel_acceleration`` (a staircase of constant pieces, so integration stays exact).
+Everything is a function of the set of commands, not their arrival order (ties: the later
+arrival wins); a new command regenerates the pieces from the last restart point before it.
 """
 
 from __future__ import annotations
@@ -70,8 +43,7 @@ __all__ = [
 ]
 
 MAX_SPEED = 299_792_458.0
-"""m/s, the speed of light: a faster wheel speed is garbage, not a command. Refusing it keeps
-the integration finite (1e308 m/s is a finite float whose ICC arc overflows to inf/NaN)."""
+"""m/s, the speed of light: refusing faster wheels keeps the ICC arc from overflowing."""
 
 
 class CommandError(DriveModelError):
@@ -144,8 +116,7 @@ class _Segment(NamedTuple):
     hold: Hold
     """Speeds, target and latest command through the piece."""
     restart: bool
-    """Whether it starts at a command or timeout stamp (or the origin): the schedule can be
-    regenerated from here, from the hold entering it and the commands stamped here or later."""
+    """Starts at a command or timeout stamp (or the origin): the schedule can restart here."""
 
 
 def _start(segment: _Segment) -> int:
@@ -153,19 +124,13 @@ def _start(segment: _Segment) -> int:
 
 
 class DriveModel:
-    """The command timeline of one differential-drive base: one list of ``_Segment``.
-
-    ``pose0`` [x, y, theta] (m, m, rad) at ``stamp_ns`` with the wheels at rest; queries and
-    commands use integer-nanosecond ROS time.
-    """
+    """The command timeline of one base from ``pose0`` (m, m, rad) at ``stamp_ns``, at rest."""
 
     def __init__(self, config: DriveConfig, pose0: ArrayLike, stamp_ns: int,
                  wheel_angles: ArrayLike = (0.0, 0.0)) -> None:
         self._config = config
         self._seq = 0
         self.reset(pose0, stamp_ns, wheel_angles)
-
-    # -- queries -------------------------------------------------------------------------
 
     @property
     def config(self) -> DriveConfig:
@@ -199,11 +164,7 @@ class DriveModel:
         return self._segments[self._find(int(stamp_ns))].hold.target
 
     def speed_changes(self, after_ns: int, before_ns: int) -> list[int]:
-        """Stamps in ``(after_ns, before_ns)`` where the wheel speeds change, increasing, ns.
-
-        Between two consecutive ones (and the ends) the speeds are constant: the motion is one
-        arc. Commands that leave the speeds as they were (a steady stream) are not changes.
-        """
+        """Stamps (ns) in ``(after_ns, before_ns)`` where the wheel speeds change, increasing."""
         k = 0 if after_ns < self.start_ns else self._find(int(after_ns)) + 1
         previous = self._segments[k - 1].hold.speeds if k else self._origin.speeds
         changes = []
@@ -215,14 +176,11 @@ class DriveModel:
             previous = seg.hold.speeds
         return changes
 
-    # -- commands ------------------------------------------------------------------------
-
     def command(self, v_left: float, v_right: float, stamp_ns: int, now_ns: int) -> Command:
-        """Apply rim speeds ``(v_left, v_right)`` (m/s) from ``stamp_ns`` on (0: ``now_ns``).
+        """Apply rim speeds (m/s) from ``stamp_ns`` on (0: ``now_ns``).
 
-        Raises ``NonFiniteCommandError``, ``TooFastCommandError``, ``StaleCommandError`` or
-        ``FutureCommandError`` (state unchanged) for a non-finite speed, one beyond
-        ``MAX_SPEED``, or a stamp outside the windows around ``now_ns``.
+        Raises a ``CommandError`` subclass (state unchanged) for a non-finite speed, one
+        beyond ``MAX_SPEED``, or a stamp outside the windows around ``now_ns``.
         """
         vl, vr = float(v_left), float(v_right)
         if not (math.isfinite(vl) and math.isfinite(vr)):
@@ -266,13 +224,8 @@ class DriveModel:
         if side not in ('left', 'right'):
             raise ValueError(f"side must be 'left' or 'right', got {side!r}")
         vl, vr = self.target_at(max(int(now_ns), self.start_ns))
-        if side == 'left':
-            vl = speed
-        else:
-            vr = speed
+        vl, vr = (speed, vr) if side == 'left' else (vl, speed)
         return self.command(vl, vr, now_ns, now_ns)
-
-    # -- maintenance ---------------------------------------------------------------------
 
     def forget(self, now_ns: int) -> None:
         """Drop history older than the look-back window before ``now_ns`` (keeps memory flat)."""
@@ -301,10 +254,7 @@ class DriveModel:
         self._segments = [_Segment(int(stamp_ns), pose0, a.copy(), AT_REST, True)]
 
     def reconfigure(self, config: DriveConfig, now_ns: int) -> None:
-        """Use ``config`` from ``now_ns`` on; commands stamped at ``now_ns`` or later are kept.
-
-        The state at ``now_ns`` becomes the oldest kept one (no look-back across a change).
-        """
+        """Use ``config`` from ``now_ns`` on, the oldest kept state; later commands are kept."""
         now_ns = max(int(now_ns), self.start_ns)
         state = self.state_at(now_ns)
         entering = self._hold_entering(now_ns)
@@ -318,11 +268,8 @@ class DriveModel:
     def continue_from(self, state: DriveState, stamp_ns: int) -> None:
         """Go on at ``stamp_ns`` from ``state`` as if no time had passed; drop pending commands.
 
-        For a clock that jumped (back, or to another source): ``state`` is the last one given
-        out before the jump, ``stamp_ns`` the time after it. The base keeps its pose, wheel
-        angles and speeds, and the command in effect at ``state.stamp_ns`` (what is left of
-        its ``cmd_timeout`` too: the command's stamp moves with the clock). Commands stamped
-        before ``stamp_ns`` are refused from now on (``StaleCommandError``).
+        For a clock jump: the command in effect and what is left of its ``cmd_timeout`` move
+        with the clock; commands stamped before ``stamp_ns`` are refused from now on.
         """
         stamp_ns = int(stamp_ns)
         hold = self._segments[self._find(max(int(state.stamp_ns), self.start_ns))].hold
@@ -337,13 +284,8 @@ class DriveModel:
                                    self._origin, True)]
         self._regenerate(0)
 
-    # -- internals -----------------------------------------------------------------------
-
     def _find(self, stamp_ns: int, restart: bool = False) -> int:
-        """Index of the segment holding ``stamp_ns`` (``restart``: the last restart at or before).
-
-        Raises ``StampOutOfRangeError`` before the oldest kept segment.
-        """
+        """Index of the segment holding ``stamp_ns`` (``restart``: the last restart point)."""
         if stamp_ns < self._segments[0].start_ns:
             raise StampOutOfRangeError(
                 f'stamp {stamp_ns} ns is {(self.start_ns - stamp_ns) / SECOND_NS:.6f} s '
@@ -364,10 +306,7 @@ class DriveModel:
         return self._segments[k - 1].hold if k else self._origin
 
     def _regenerate(self, r: int) -> None:
-        """Rebuild every segment from restart segment ``r`` on.
-
-        From the hold entering it and the commands stamped at its start or later.
-        """
+        """Rebuild every segment from restart segment ``r`` on."""
         seg = self._segments[r]
         entering = self._segments[r - 1].hold if r else self._origin
         events = self._events[bisect_left(self._events, (seg.start_ns,)):]
@@ -393,13 +332,9 @@ FEW_PIECES = 8
 
 def command_schedule(actions: ArrayLike, t0_ns: int, period_ns: int,
                      ) -> tuple[NDArray[np.int64], Array]:
-    """Stamped commands that drive ``actions`` (rows v_left m/s, v_right m/s, duration s).
+    """``(N,)`` stamps (ns) and ``(N, 2)`` rim speeds (m/s) that drive ``actions``.
 
-    Action i runs over ``[b_i, b_i+1)`` with ``b_i = t0_ns + sum of earlier durations``
-    (each rounded to ns); it is commanded at ``b_i`` and then every ``period_ns`` within
-    its interval (a steady stream, as a teleop sends), and a zero command is stamped at the
-    end. Zero-duration rows send nothing. Returns ``(N,)`` stamps (ns, increasing) and
-    ``(N, 2)`` rim speeds (m/s).
+    Each action is sent at its start and every ``period_ns`` in it; a zero command ends them.
     """
     a = check_actions(actions)
     if not period_ns > 0:

@@ -1,10 +1,7 @@
 """The drive timeline's constant-speed pieces: their schedule and exact integration (numpy only).
 
-A piece holds the wheel speeds constant from its start to the next piece's start, so the base
-moves on one ICC arc through it (``kinematics.diffdrive``). ``schedule`` says where the pieces
-start and what each holds, from the commands (zero-order hold, ``cmd_timeout``, the speed
-limit, the acceleration staircase; ``drive_model``'s docstring gives the rules), and
-``integrate`` where the base is at each start. ``drive_model.DriveModel`` keeps the pieces.
+A piece holds the wheel speeds constant to the next piece's start: one ICC arc. ``schedule``
+places the pieces (rules in ``drive_model``), ``integrate`` gives the state at each start.
 """
 
 from __future__ import annotations
@@ -43,10 +40,7 @@ AT_REST = Hold(ZERO, ZERO, None)
 
 
 def limit(speeds: Speeds, max_wheel_speed: float) -> Speeds:
-    """``speeds`` scaled down, both by one factor, so the faster is ``max_wheel_speed`` at most.
-
-    The ratio of the two (the path's curvature) is kept; ``max_wheel_speed`` 0: no limit.
-    """
+    """``speeds`` scaled by one factor (keeping the curvature) to ``max_wheel_speed`` (0: off)."""
     peak = max(abs(speeds[0]), abs(speeds[1]))
     if max_wheel_speed <= 0.0 or peak <= max_wheel_speed:
         return speeds
@@ -58,11 +52,9 @@ def schedule(t: int, entering: Hold, events: list[Event], *, timeout_ns: int, st
              dv: float, max_wheel_speed: float) -> tuple[list[int], list[Hold], list[bool]]:
     """Piece starts (ns), holds and restart flags from ``t`` on (``events`` stamped >= t).
 
-    ``entering``: the hold just before ``t``. At each command or timeout stamp: the commands
-    stamped there (the later arrival wins), then the timeout (``timeout_ns`` after the latest
-    command; 0: none); then constant speed, or the staircase toward the target, ``dv`` m/s
-    every ``step_ns`` (``dv`` 0: no staircase). A piece that starts at a command or timeout
-    stamp is a restart point (flag True).
+    ``entering``: the hold just before ``t``. At each command or timeout stamp the later
+    arrival wins, then the timeout; then the staircase, ``dv`` m/s per ``step_ns`` (0: none).
+    Pieces starting at a command or timeout stamp are restart points.
     """
     speed, target, last = entering
     starts: list[int] = []
@@ -104,12 +96,10 @@ def _step(speed: Speeds, target: Speeds, dv: float) -> Speeds:
 
 def integrate(pose0: Array, angles0: Array, starts: list[int], speeds: Array,
               wheel_separation: float, wheel_radius: float) -> tuple[Array, Array]:
-    """States (M, 3) and (M, 2) at each piece start, from ``pose0``/``angles0`` at the first.
+    """Poses (M, 3) and wheel angles (M, 2) at each piece start, from the first's.
 
-    ``speeds`` (M, 2): each piece's rim speeds, m/s; poses [x, y, theta] (m, m, rad, odometry
-    frame), wheel angles rad. Heading first (a sum of ``w dt``), then each piece's chord from
-    its start heading (``diffdrive`` from the origin), summed: one vectorized pass, same
-    arithmetic as chaining ``diffdrive`` piece by piece.
+    ``speeds`` (M, 2) rim speeds, m/s. Headings are a sum of ``w dt``, positions a sum of
+    chords (``diffdrive`` from the origin): one vectorized pass.
     """
     m = len(starts)
     if m == 1:
@@ -130,11 +120,9 @@ def integrate(pose0: Array, angles0: Array, starts: list[int], speeds: Array,
 def integrate_few(pose0: Array, angles0: Array, starts: list[int], speeds: list[Speeds],
                   wheel_separation: float, wheel_radius: float,
                   ) -> tuple[list[Array], list[Array]]:
-    """``integrate`` on Python floats, for a few pieces (a command in a stream).
+    """``integrate`` on Python floats for a few pieces: the same operations in the same order.
 
-    The same operations in the same order (``cumsum`` adds in sequence, ``np.sin`` and
-    ``np.cos`` as in ``diffdrive``), so the same bits, without numpy's per-call cost on
-    arrays of two or three pieces (bench/bench_diffdrive.py, C).
+    So the same bits (``cumsum`` adds in sequence; ``np.sin``, ``np.cos`` as ``diffdrive``).
     """
     if len(starts) == 1:
         return [pose0.copy()], [angles0.copy()]
