@@ -1,16 +1,13 @@
 """Actions files: timed wheel-speed actions as YAML (numpy + PyYAML, no ROS).
 
-An action is a row ``(v_left m/s, v_right m/s, duration s)``: both wheels' rim speeds held
-for the duration. A file gives them as ``actions``, either at the top level or in a node's
-``ros__parameters`` (a ROS parameters file), as rows or as one flat list of triples::
+An action is a row ``(v_left m/s, v_right m/s, duration s)``. A file gives ``actions`` at the
+top level or in a node's ``ros__parameters``, as rows or one flat list of triples::
 
     actions: [[0.1, 0.5, 2.0], [0.5, 0.1, 2.0]]          # top level, rows
 
     drive_script:                                        # a node's section, flat triples
       ros__parameters:
         actions: [0.1, 0.5, 2.0, 0.5, 0.1, 2.0]
-
-``drive_script``, ``plot_bag --actions`` and ``lab_demo`` all read them with ``load_actions``.
 """
 
 from __future__ import annotations
@@ -36,11 +33,7 @@ class ActionsError(ValueError):
 
 
 def parse_actions(value: object) -> Array:
-    """``(K, 3)`` actions from a YAML value: rows of 3, or a flat list of 3K numbers.
-
-    Raises ``ValueError`` for an empty list, a length that is not a multiple of 3, rows that
-    are not 3 long, non-numbers, non-finite values or a negative duration (naming the row).
-    """
+    """``(K, 3)`` actions from rows of 3 or a flat list of 3K numbers; else ``ValueError``."""
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -57,12 +50,10 @@ def parse_actions(value: object) -> Array:
 
 
 def load_actions(path: str | os.PathLike[str], node: str = DEFAULT_NODE) -> Array:
-    """The ``(K, 3)`` actions of a YAML file (see the module docstring for the layouts).
+    """The ``(K, 3)`` actions of a YAML file; ``ActionsError`` names the file.
 
-    Where ``actions`` is looked for, in order: the top level; ``node``'s parameters (``/**``
-    then its own section); the one section that has them. Two places at once (top level and a
-    section, or several sections none of which is ``node``'s) are an error, as is none.
-    Raises ``ActionsError`` (a ``ValueError``) naming the file.
+    Looked for at the top level, then in ``node``'s parameters, then in the one section that
+    has them; two places at once, or none, is an error.
     """
     try:
         doc = params_file.read(path, 'actions')
@@ -97,11 +88,7 @@ def _names(found: dict[str, object]) -> str:
 
 def write_actions(path: str | os.PathLike[str], actions: ArrayLike, note: str = '',
                   node: str = DEFAULT_NODE) -> Path:
-    """Write ``(K, 3)`` actions as ``<node>: ros__parameters: actions:`` rows; the path.
-
-    ``note`` becomes a comment on the first line. Every float is written with ``repr``
-    precision, so ``load_actions`` reads back the same numbers.
-    """
+    """Write ``(K, 3)`` actions as ``<node>: ros__parameters:`` rows, ``note`` as a comment."""
     rows = [[float(v) for v in row] for row in check_actions(actions)]
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -112,11 +99,7 @@ def write_actions(path: str | os.PathLike[str], actions: ArrayLike, note: str = 
 
 
 def speed_up(actions: ArrayLike, factor: float) -> Array:
-    """``(K, 3)`` actions each ``factor`` times faster for ``1 / factor`` of its time.
-
-    The wheel speeds scale by ``factor``, the durations by ``1 / factor``: every action
-    drives the same arc (same distance per wheel), so the path and the end pose are the same.
-    """
+    """``(K, 3)`` actions ``factor`` times faster for ``1 / factor`` of the time: the same path."""
     if not (np.isfinite(factor) and factor > 0.0):
         raise ValueError(f'speed-up factor must be a finite number > 0, got {factor}')
     out = np.array(check_actions(actions), dtype=np.float64)

@@ -1,33 +1,10 @@
 """A simulated 2D laser scanner (numpy only, no ROS): beam times, ranges, noise, the scan grid.
 
-Geometry and timing are ``sensor_msgs/LaserScan``'s: beam ``i`` points at
-``a_i = angle_min + i * angle_increment`` (laser frame) and is measured at
-``t_i = stamp + i * time_increment`` (the header stamp is the first beam's time; a negative
-``time_increment`` sweeps the other way, beam N-1 first; 0 is an instantaneous scan).
-
-Beam ``i``'s exact range is where the ray from the laser's pose at ``t_i``,
-``laser2world_i = [R(q_i) | o_i]``, first meets the room: origin ``o_i``, direction
-``q_i e^(i a_i)`` (complex), cast with ``room.RayCaster``. What the laser reports, REP-117:
-
-- a hit ``r`` with ``range_min <= r <= range_max``: ``r`` (plus ``N(0, range_noise_stddev^2)``
-  noise), classified after the noise and after rounding to float32 (the wire's type, so the
-  receiver's validity test agrees with the sender's);
-- no hit, or the first hit farther than ``range_max``: ``+inf`` ("no object detected");
-- a hit closer than ``range_min``: ``-inf`` ("too close to quantify");
-- a dropped beam (each with probability ``dropout_probability``): ``NaN`` ("an erroneous or
-  missing measurement"): a beam that got no echo it could trust.
-
-Noise is reproducible: scan ``k`` draws from ``numpy.random.default_rng([seed, k])``, so
-scan k's noise is the same for one seed whatever happened to the scans before it.
-
-``LaserSpec.as_sent()`` rounds the fields a ``LaserScan`` carries as float32 (angles, time
-increment, range bounds, scan time): a laser that casts with the sent values casts exactly
-the beams a receiver reconstructs from the message (angles, times and validity bounds).
-
-``ScanGrid``: scans are stamped on a grid of ``1 / scan_rate`` from the first one,
-``T_k = T_0 + round(k * 1e9 / scan_rate)`` ns, whatever the jitter of the timer that issues
-them; a scan stamped T can be cast once the frame chain covers its last beam time
-(``T + sweep_ns()[1]``), as a real laser publishes after its sweep.
+Beam i is cast from the laser's pose at its time ``stamp + i * time_increment``. Reported
+values follow REP-117: a hit in ``[range_min, range_max]`` (after the noise and float32
+rounding, so the receiver's validity test agrees), ``+inf`` for none within ``range_max``,
+``-inf`` closer than ``range_min``, ``NaN`` for a dropped beam. Scan k's noise comes from
+``default_rng([seed, k])``, whatever happened to the scans before it.
 """
 
 from __future__ import annotations
@@ -84,7 +61,7 @@ class LaserSpec:
     dropout_probability: float = 0.0
     """0..1: each beam's chance to be dropped (NaN)."""
     hit_intensity: float | None = None
-    """Intensity of every return (0 for beams without one); None: no intensities."""
+    """Intensity of every return (0 for the other beams); None: no intensities."""
 
     def __post_init__(self) -> None:
         """Raise ``LaserSpecError`` naming the first field that cannot work."""
@@ -132,7 +109,7 @@ class LaserSpec:
                    **fields)  # type: ignore[arg-type]
 
     def as_sent(self) -> LaserSpec:
-        """This spec with the fields a ``LaserScan`` carries as float32 rounded to float32."""
+        """This spec with the float32 fields of a ``LaserScan`` rounded: it casts what is sent."""
         return replace(self, angle_min=_f32(self.angle_min),
                        angle_increment=_f32(self.angle_increment),
                        range_min=_f32(self.range_min), range_max=_f32(self.range_max),
@@ -159,11 +136,9 @@ class LaserSpec:
 
 
 def cast_scan(caster: RayCaster, laser2world: ArrayLike, spec: LaserSpec) -> Array:
-    """``(N,)`` exact ranges (m) of the beams: the first hit along each, ``inf`` for none.
+    """``(N,)`` exact ranges (m, ``inf``: no hit) from ``laser2world`` (3, 3) or one per beam.
 
-    ``laser2world``: one rigid ``(3, 3)`` transform for the whole scan (instantaneous) or
-    ``(N, 3, 3)``, beam i's laser pose at its time, in the caster's frame. Hits farther than
-    ``spec.range_max`` may come back as ``inf`` (``RayCaster.cast``'s culling).
+    Hits beyond ``spec.range_max`` may come back ``inf`` (``RayCaster.cast``'s culling).
     """
     T = np.asarray(laser2world, dtype=np.float64)
     if T.shape != (3, 3) and T.shape != (spec.beams, 3, 3):
@@ -187,10 +162,9 @@ def scan_rng(seed: int, index: int) -> np.random.Generator:
 
 
 def measure(exact: ArrayLike, spec: LaserSpec, rng: np.random.Generator | None = None) -> Array:
-    """``(N,)`` ranges as the laser reports them (REP-117, module docstring), float32 values.
+    """``(N,)`` float32-valued ranges as reported (REP-117) of ``cast_scan``'s ``exact`` (m).
 
-    ``exact`` ``(N,)`` m: ``cast_scan``'s ranges (``inf``: nothing hit). ``rng`` draws N
-    normals (noise on) then N uniforms (dropout on); it is needed only when either is on.
+    ``rng`` draws N normals (noise on) then N uniforms (dropout on).
     """
     r = np.array(exact, dtype=np.float64)
     if r.shape != (spec.beams,):
@@ -220,11 +194,7 @@ def scan_intensities(ranges: ArrayLike, spec: LaserSpec) -> Array | None:
 
 
 class ScanGrid:
-    """Scan stamps on a grid: ``T_k = T_0 + round(k * 1e9 / rate)`` ns from the first one.
-
-    ``start(t0)`` sets ``T_0``; ``due(now)`` returns the scans stamped at or before ``now``
-    not returned yet, in order. Nothing is issued before ``start``.
-    """
+    """Scan stamps ``T_k = T_0 + round(k * 1e9 / rate)`` ns, whatever the timer's jitter."""
 
     def __init__(self, rate_hz: float) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
@@ -261,11 +231,7 @@ class ScanGrid:
             self.next_index - 1)
 
     def due(self, now_ns: int, limit: int) -> tuple[list[tuple[int, int]], int]:
-        """The scans due at ``now_ns``: ``([(k, T_k), ...], skipped)``, oldest first.
-
-        At most the ``limit`` newest; ``skipped`` counts the older ones left out (a clock
-        that leapt forward).
-        """
+        """The ``limit`` newest scans due, oldest first: ``([(k, T_k), ...], skipped)``."""
         if self.t0_ns is None or now_ns < self.stamp(self.next_index):
             return [], 0
         newest = math.floor((now_ns - self.t0_ns) * self.rate_hz / SECOND_NS)

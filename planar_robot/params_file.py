@@ -1,14 +1,7 @@
 """ROS 2 parameter files read as plain YAML (PyYAML, no ROS): one node's ``ros__parameters``.
 
-A parameters file maps node names to sections; each section holds ``ros__parameters``::
-
-    /**:                       # every node
-      ros__parameters: {wheel_radius: 0.05}
-    diffdrive_sim:             # one node (also written /diffdrive_sim)
-      ros__parameters: {initial_pose: [0.0, 0.0, 0.785]}
-
-``node_params`` merges them in ROS's order: ``/**`` first, then the node's own section, which
-wins. Namespaced layouts (``/ns: node: ros__parameters:``) are not read.
+Sections ``/**`` (every node) and ``node`` or ``/node`` are merged in ROS's order, the node's
+own winning; namespaced layouts (``/ns: node: ros__parameters:``) are not read.
 """
 
 from __future__ import annotations
@@ -30,11 +23,7 @@ class ParamsFileError(ValueError):
 
 
 def read(path: str | os.PathLike[str], what: str = 'parameters') -> dict[str, Any]:
-    """The YAML document of ``path`` (a mapping; an empty file is ``{}``).
-
-    Raises ``ParamsFileError`` ``'<path>: cannot read <what>: ...'`` when the file is missing,
-    is not YAML or its top level is not a mapping.
-    """
+    """The YAML mapping of ``path`` (empty: ``{}``); ``ParamsFileError`` if not one."""
     try:
         doc = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:

@@ -1,13 +1,7 @@
 """Scans and the frame chain: the lookup at a scan's beam times, and scans waiting for it.
 
-A scan's transforms are looked up at its stamp, or per beam (``stamp + i * time_increment``,
-``projection.beam_stamps``) when ``time_increment`` != 0 (``lookup_scan``). A scan the chain
-does not cover yet waits in a ``FrameQueue``: bounded (the oldest goes when it is full),
-tried again whenever the caller asks (a frame arrived, a timer), dropped once it has waited
-``wait_ns`` or at once when no frame can ever cover it: stamped before every sample of its
-chain (``ExtrapolationError.before``), or ``NeverReady`` (bad fields). Pure core (numpy only):
-``scan_lookup`` (scan_to_world, scan_to_map, localizer) and ``laser_sim`` queue their scans
-here; the lab's offline analysis looks its recorded scans up the same way.
+A scan the chain does not cover yet waits in a bounded ``FrameQueue``, tried again when the
+caller asks, dropped after ``wait_ns`` or at once when no frame can ever cover it.
 """
 
 from __future__ import annotations
@@ -42,11 +36,7 @@ class NeverReady(ValueError):
 
 
 def scan_stamps(stamp_ns: int, beams: int, time_increment: float) -> int | IntArray:
-    """The times a scan's transforms are looked up at: its stamp, or ``(beams,)`` beam times.
-
-    ``time_increment`` 0: every beam at the stamp (one transform); else
-    ``projection.beam_stamps``.
-    """
+    """The stamp (``time_increment`` 0) or the ``(beams,)`` beam times a scan is looked up at."""
     return beam_stamps(stamp_ns, beams, time_increment) if time_increment != 0.0 else stamp_ns
 
 
@@ -54,8 +44,7 @@ def lookup_scan(graph: FrameGraph, target: str, source: str, stamp_ns: int, beam
                 time_increment: float) -> Array:
     """``source2target`` for a scan: ``(3, 3)`` at its stamp, or ``(beams, 3, 3)`` per beam.
 
-    Raises ``FrameError`` while the chain does not cover the scan (``ExtrapolationError``
-    with ``before``: it never will) and ``ValueError`` for a non-finite ``time_increment``.
+    Raises ``FrameError`` while the chain does not cover it, ``ValueError`` for a bad increment.
     """
     return graph.lookup(target, source, scan_stamps(stamp_ns, beams, time_increment))
 
@@ -72,12 +61,9 @@ class _Entry(Generic[T]):
 class FrameQueue(Generic[T]):
     """Items waiting for the frame chain, oldest first: at most ``size``, each ``wait_ns``.
 
-    ``push`` queues one; ``process(now_ns, attempt, ready, drop)`` tries each in order:
-    ``attempt(item)`` returns its result (``ready(item, result)`` gets it) or raises
-    ``FrameError`` (the item waits, until ``wait_ns`` have passed since its ``since_ns``:
-    then ``drop(item, EXPIRED, error)``; an ``ExtrapolationError`` whose ``before`` is set
-    drops it at once, ``TOO_OLD``) or ``NeverReady`` (``drop(item, BAD, error)``). Items that
-    become ready together go to ``ready`` in queue order.
+    ``process`` tries each in order: ``attempt(item)``'s result goes to ``ready``; a
+    ``FrameError`` keeps it waiting (``EXPIRED`` after ``wait_ns``, ``TOO_OLD`` at once for an
+    ``ExtrapolationError.before``), ``NeverReady`` drops it as ``BAD``.
     """
 
     def __init__(self, size: int, wait_ns: int) -> None:

@@ -1,22 +1,10 @@
 """A simulated clock's arithmetic (no ROS): pacing, keep-up gates, and wall -> sim mapping.
 
-``ClockPacer`` says which sim time a clock source publishes next: ``start`` plus the wall
-time elapsed times ``real_time_factor``, on a grid of ``step``, never past ``start +
-duration``, and never past the lowest *gate*: a topic the clock keeps up with. A gate
-``odom:0.05`` holds the clock at most 0.05 s ahead of the newest header stamp seen on
-``odom`` (the simulator's output: the clock waits for it); ``wheel_cmd:-0.25`` at least
-0.25 s behind the newest command stamp (a driver that sends ahead: the clock never passes
-a command it has not seen). A gate holds only while its topic has publishers; one that holds
-the clock still too long with no new message is passed over until its next (``gates_limit``).
-
-Whenever the clock is held back (paused, gated, at its end), the pacing starts again from
-where it stands: the factor is a maximum, the clock never races to make up lost time.
-Factor 0: as fast as the gates allow (each publish goes to the gates' limit; one step per
-publish without a gate).
-
-``SimTimeline`` maps a wall time (a message's DDS receive time) to the sim time the clock
-showed then, from the ``/clock`` messages seen with their receive times: how ``bag_record
---use-sim-time`` stamps log times.
+``ClockPacer``: ``start`` plus wall time times ``real_time_factor``, on a ``step`` grid, never
+past the end or the lowest gate. A gate ``odom:0.05`` holds the clock at most 0.05 s ahead of
+the newest stamp on ``odom``, ``wheel_cmd:-0.25`` 0.25 s behind it. Held back, the pacing
+restarts where it stands: the clock never races to make up lost time. ``SimTimeline`` maps a
+receive (wall) time to the sim time ``/clock`` showed then (``bag_record --use-sim-time``).
 """
 
 from __future__ import annotations
@@ -48,8 +36,7 @@ class Gate:
     newest_ns: int | None = None
     """Newest header stamp seen (None: none yet)."""
     since_ns: int | None = None
-    """The clock's time when publishers were first seen without a message (a negative lead
-    holds there until the first message comes)."""
+    """The clock's time when publishers were first seen, before any message."""
     stalled_since: float | None = None
     """Wall time (s) from which this gate has held the clock still with no new message."""
     passed: bool = False
@@ -58,9 +45,8 @@ class Gate:
     def limit(self, active: bool, now_ns: int) -> int | None:
         """The highest time the clock may publish (None: no limit), ``active``: has publishers.
 
-        Before the topic's first message the clock is held where it stood when the
-        publishers appeared, plus a positive lead (so a node that has yet to say something
-        is not outrun: its lead must be long enough for its first message).
+        Before the first message: where the clock stood when publishers appeared, plus a
+        positive lead (a node that has yet to speak is not outrun).
         """
         if not active:
             self.since_ns = self.stalled_since = None
@@ -83,11 +69,9 @@ def gates_limit(gates: Sequence[Gate], active: Sequence[bool], now_ns: int, wall
                 timeout_s: float = 0.0) -> tuple[int | None, list[Gate]]:
     """The lowest limit of ``gates`` (None: none holds) and the gates passed over just now.
 
-    ``active[i]``: gate ``i``'s topic has publishers; ``now_ns`` the clock's time, ``wall_s``
-    a monotonic wall time. With ``timeout_s`` > 0, a gate that has held the clock still
-    (limit <= ``now_ns``) for ``timeout_s`` of wall time without a newer message is passed
-    over until its next one: a node that lost its message (or will not speak) stops holding
-    the clock, while a gate whose topic still advances, however slowly, keeps holding it.
+    ``active[i]``: gate i's topic has publishers; ``wall_s`` monotonic. A gate that held the
+    clock still for ``timeout_s`` (> 0) wall s without a new message is passed over until
+    its next one, so a silent node stops holding the clock.
     """
     lowest: int | None = None
     passed: list[Gate] = []
@@ -124,9 +108,8 @@ def parse_gate(spec: str) -> Gate:
 
 
 def header_stamp_ns(raw: bytes) -> int:
-    """The stamp (ns) of a serialized message that starts with a ``std_msgs/Header``.
+    """Stamp (ns) of a CDR message that starts with a ``Header`` or is a ``Clock``.
 
-    Or a ``rosgraph_msgs/Clock``: CDR, 4-byte encapsulation then ``int32 sec, uint32 nanosec``.
     Raises ``ValueError`` for fewer than 12 bytes.
     """
     if len(raw) < 12:
@@ -137,10 +120,9 @@ def header_stamp_ns(raw: bytes) -> int:
 
 
 class ClockPacer:
-    """The times a clock source publishes: paced by wall time, on a step grid, gated.
+    """The times a clock source publishes from ``start_ns`` (``duration_ns`` 0: no end).
 
-    ``start_ns`` is published first; ``duration_ns`` 0 = no end. ``factor`` >= 0 (0: as fast
-    as the gates allow). Times are integers (ns); wall times from a monotonic clock.
+    ``factor`` 0: as fast as the gates allow (one step per publish without a gate).
     """
 
     def __init__(self, start_ns: int, step_ns: int, factor: float, duration_ns: int = 0,
@@ -204,10 +186,7 @@ class SimTimeline:
         return len(self._wall)
 
     def add(self, wall_ns: int, sim_ns: int) -> None:
-        """The clock showed ``sim_ns`` from wall time ``wall_ns`` on.
-
-        Out-of-order ones are dropped: a receive time never goes back on one subscription.
-        """
+        """The clock showed ``sim_ns`` from ``wall_ns`` on (out-of-order samples are dropped)."""
         if self._wall and wall_ns < self._wall[-1]:
             return
         self._wall.append(wall_ns)
