@@ -71,52 +71,46 @@ class StampOutOfRangeError(DriveModelError):
 
 
 class DriveState(NamedTuple):
-    """The base at one stamp."""
+    """The base at ``stamp_ns``: pose, wheel angles and speeds, body ``v`` m/s and ``w`` rad/s.
+
+    (3,) pose in odom (m, m, rad in (-pi, pi]); (2,) [left, right] wheel angles (rad, not
+    wrapped) and rim speeds (m/s).
+    """
 
     stamp_ns: int
-    """ROS time, ns."""
     pose: Array
-    """(3,) [x, y, theta] of the base in the odometry frame, m, m, rad in (-pi, pi]."""
     wheel_angles: Array
-    """(2,) [left, right] joint angles, rad (not wrapped)."""
     wheel_speeds: Array
-    """(2,) [left, right] rim speeds in effect, m/s."""
     v: float
-    """Body forward speed in the base frame, m/s."""
     w: float
-    """Body yaw rate, rad/s."""
 
 
 class Command(NamedTuple):
-    """A command as the timeline accepted it."""
+    """A command as accepted: its stamp (0 became ``now``) and rim speeds after the limit.
+
+    ``late_ns``: how long after its stamp it applied; ``asked``: the speeds before the limit.
+    """
 
     stamp_ns: int
-    """The stamp it applies at (a zero stamp is replaced by ``now``), ns."""
     v_left: float
-    """Left rim speed after the speed limit, m/s."""
     v_right: float
-    """Right rim speed after the speed limit, m/s."""
     limited: bool
-    """Whether the speed limit scaled it down."""
     late_ns: int = 0
-    """How long after its stamp it was applied (on arrival; 0: at its stamp), ns."""
     asked: tuple[float, float] = (0.0, 0.0)
-    """(left, right) rim speeds asked for, before the speed limit, m/s."""
 
 
 class _Segment(NamedTuple):
-    """One piece of the timeline: constant wheel speeds from ``start_ns`` to the next start."""
+    """A piece of constant wheel speeds from ``start_ns``: the state there and what it holds.
+
+    ``restart``: it starts at a command or timeout stamp (or the origin), so the schedule
+    can be regenerated from here.
+    """
 
     start_ns: int
-    """Where the piece starts, ns."""
     pose: Array
-    """(3,) [x, y, theta] of the base at ``start_ns`` in the odometry frame, m, m, rad."""
     wheel_angles: Array
-    """(2,) [left, right] joint angles at ``start_ns``, rad."""
     hold: Hold
-    """Speeds, target and latest command through the piece."""
     restart: bool
-    """Starts at a command or timeout stamp (or the origin): the schedule can restart here."""
 
 
 def _start(segment: _Segment) -> int:

@@ -74,27 +74,22 @@ class LaserSpec:
                      'dropout_probability'):
             if not math.isfinite(getattr(self, name)):
                 raise LaserSpecError(name, f'must be finite, got {getattr(self, name)}')
-        if self.angle_increment <= 0.0:
-            raise LaserSpecError('angle_increment', f'must be > 0, got {self.angle_increment}')
-        span = (self.beams - 1) * self.angle_increment
+        span = (self.beams - 1) * self.angle_increment  # <= 0 when angle_increment is bad
         if span > 2.0 * math.pi * (1.0 + 1e-7):
             raise LaserSpecError('angle_max', f'the beams span {span:.9g} rad, more than a '
                                  'full turn (2 pi)')
-        if self.range_min < 0.0:
-            raise LaserSpecError('range_min', f'must be >= 0, got {self.range_min}')
-        if not self.range_max > self.range_min:
-            raise LaserSpecError('range_max', f'must exceed range_min ({self.range_min}), '
-                                 f'got {self.range_max}')
-        if self.scan_time < 0.0:
-            raise LaserSpecError('scan_time', f'must be >= 0, got {self.scan_time}')
-        if self.range_noise_stddev < 0.0:
-            raise LaserSpecError('range_noise_stddev',
-                                 f'must be >= 0, got {self.range_noise_stddev}')
-        if not 0.0 <= self.dropout_probability <= 1.0:
-            raise LaserSpecError('dropout_probability',
-                                 f'must be in [0, 1], got {self.dropout_probability}')
-        if self.hit_intensity is not None and not math.isfinite(self.hit_intensity):
-            raise LaserSpecError('hit_intensity', f'must be finite, got {self.hit_intensity}')
+        for name, ok, rule in (
+                ('angle_increment', self.angle_increment > 0.0, '> 0'),
+                ('range_min', self.range_min >= 0.0, '>= 0'),
+                ('range_max', self.range_max > self.range_min,
+                 f'exceed range_min ({self.range_min})'),
+                ('scan_time', self.scan_time >= 0.0, '>= 0'),
+                ('range_noise_stddev', self.range_noise_stddev >= 0.0, '>= 0'),
+                ('dropout_probability', 0.0 <= self.dropout_probability <= 1.0, 'in [0, 1]'),
+                ('hit_intensity', self.hit_intensity is None or math.isfinite(self.hit_intensity),
+                 'finite')):
+            if not ok:
+                raise LaserSpecError(name, f'must be {rule}, got {getattr(self, name)}')
 
     @classmethod
     def spanning(cls, beams: int, angle_min: float, angle_max: float,

@@ -20,9 +20,9 @@ __all__ = [
     'INTERPOLATIONS', 'NonPlanarRotationError', 'ORTHONORMAL_TOLERANCE', 'RIGID_IDENTITY', 'Rigid',
     'SERIES_BELOW',
     'Segment', 'along_one', 'along_segments', 'check_pose', 'check_transform', 'compose',
-    'compose_rigid', 'exp', 'interpolate', 'invert', 'invert_rigid', 'log', 'matrix_to_pose',
-    'planar_yaw', 'pose_to_matrix', 'quaternion_to_yaw', 'relative_pose', 'rigid', 'segment_one',
-    'segment_table', 'sinc', 'transform_points', 'wrap_angle', 'yaw_to_quaternion',
+    'compose_rigid', 'interpolate', 'invert', 'invert_rigid', 'matrix_to_pose', 'planar_yaw',
+    'pose_to_matrix', 'quaternion_to_yaw', 'rigid', 'segment_one', 'segment_table', 'sinc',
+    'transform_points', 'wrap_angle', 'yaw_to_quaternion',
 ]
 
 ORTHONORMAL_TOLERANCE = 1e-6
@@ -148,44 +148,6 @@ def compose(*Ts: ArrayLike) -> Array:
     for T in Ts:
         out = out @ np.asarray(T, dtype=np.float64)
     return out
-
-
-def relative_pose(pose_a: ArrayLike, pose_b: ArrayLike) -> Array:
-    """Pose b in frame a (``T_a^-1 T_b``), closed form; both given in a common frame."""
-    a = check_pose(pose_a, 'pose_a')
-    b = check_pose(pose_b, 'pose_b')
-    dx = b[..., 0] - a[..., 0]
-    dy = b[..., 1] - a[..., 1]
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])],
-                    axis=-1)
-
-
-def exp(twist: ArrayLike) -> Array:
-    """Pose ``(..., 3)`` reached from the origin in unit time at body twist ``[vx, vy, w]``.
-
-    ``[x, y] = sinc(w / 2) R(w / 2) [vx, vy]``, ``theta = w`` (not wrapped).
-    """
-    xi = np.asarray(twist, dtype=np.float64)
-    h = 0.5 * xi[..., 2]
-    k = sinc(h)
-    c, s = np.cos(h), np.sin(h)
-    return np.stack([k * (c * xi[..., 0] - s * xi[..., 1]),
-                     k * (s * xi[..., 0] + c * xi[..., 1]), xi[..., 2]], axis=-1)
-
-
-def log(pose: ArrayLike) -> Array:
-    """Body twist ``[vx, vy, w]`` ``(..., 3)`` that reaches ``pose`` in unit time (``exp``^-1).
-
-    ``w`` is the wrapped heading, so ``sinc(w / 2) >= 2 / pi``: no singularity.
-    """
-    p = np.asarray(pose, dtype=np.float64)
-    w = wrap_angle(p[..., 2])
-    h = 0.5 * w
-    k = sinc(h)
-    c, s = np.cos(h), np.sin(h)
-    return np.stack([(c * p[..., 0] + s * p[..., 1]) / k,
-                     (-s * p[..., 0] + c * p[..., 1]) / k, w], axis=-1)
 
 
 def interpolate(pose_a: ArrayLike, pose_b: ArrayLike, fraction: ArrayLike,

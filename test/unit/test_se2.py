@@ -15,6 +15,40 @@ angle = st.floats(-10.0, 10.0, allow_nan=False)
 poses = st.tuples(coord, coord, angle)
 
 
+# The SE(2) exponential and the relative pose in closed form: the references of the tests
+# (the package itself interpolates with ``se2.interpolate``'s closed form).
+def relative_pose(pose_a: object, pose_b: object) -> np.ndarray:
+    """Pose b in frame a (``T_a^-1 T_b``), closed form; both given in a common frame."""
+    a = se2.check_pose(pose_a, 'pose_a')
+    b = se2.check_pose(pose_b, 'pose_b')
+    dx = b[..., 0] - a[..., 0]
+    dy = b[..., 1] - a[..., 1]
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, se2.wrap_angle(b[..., 2] - a[..., 2])],
+                    axis=-1)
+
+
+def exp(twist: object) -> np.ndarray:
+    """Pose ``(..., 3)`` reached from the origin in unit time at body twist ``[vx, vy, w]``."""
+    xi = np.asarray(twist, dtype=np.float64)
+    h = 0.5 * xi[..., 2]
+    k = se2.sinc(h)
+    c, s = np.cos(h), np.sin(h)
+    return np.stack([k * (c * xi[..., 0] - s * xi[..., 1]),
+                     k * (s * xi[..., 0] + c * xi[..., 1]), xi[..., 2]], axis=-1)
+
+
+def log(pose: object) -> np.ndarray:
+    """Body twist ``[vx, vy, w]`` ``(..., 3)`` that reaches ``pose`` in unit time (``exp``^-1)."""
+    p = np.asarray(pose, dtype=np.float64)
+    w = se2.wrap_angle(p[..., 2])
+    h = 0.5 * w
+    k = se2.sinc(h)
+    c, s = np.cos(h), np.sin(h)
+    return np.stack([(c * p[..., 0] + s * p[..., 1]) / k,
+                     (-s * p[..., 0] + c * p[..., 1]) / k, w], axis=-1)
+
+
 def test_pose_to_matrix_is_the_lab_matrix() -> None:
     x, y, th = 5.0, -7.0, -np.pi / 4
     expected = np.array([[np.cos(th), -np.sin(th), x],
@@ -117,7 +151,7 @@ def test_compose_is_associative(a: tuple, b: tuple, c: tuple) -> None:
 @settings(max_examples=200)
 @given(poses, poses)
 def test_relative_pose_closed_form_and_round_trip(a: tuple, b: tuple) -> None:
-    rel = se2.relative_pose(a, b)
+    rel = relative_pose(a, b)
     # Against the matrix product T_a^-1 T_b (the lab's T12, corrected).
     Ta, Tb = se2.pose_to_matrix(*a), se2.pose_to_matrix(*b)
     expected = se2.matrix_to_pose(se2.invert(Ta) @ Tb)
@@ -130,7 +164,7 @@ def test_relative_pose_closed_form_and_round_trip(a: tuple, b: tuple) -> None:
 def test_relative_pose_lab_errata_entries() -> None:
     x1, y1, th1 = 1.0, 2.0, 0.3
     x2, y2, th2 = -0.5, 4.0, 1.9
-    rel = se2.relative_pose([x1, y1, th1], [x2, y2, th2])
+    rel = relative_pose([x1, y1, th1], [x2, y2, th2])
     expected = [np.cos(th1) * (x2 - x1) + np.sin(th1) * (y2 - y1),
                 -np.sin(th1) * (x2 - x1) + np.cos(th1) * (y2 - y1), th2 - th1]
     assert_allclose(rel, expected, rtol=0, atol=1e-12)
@@ -266,7 +300,7 @@ def test_exp_is_the_diffdrive_arc(v_left: float, v_right: float, t: float) -> No
     L = 0.4
     v, w = (v_right + v_left) / 2, (v_right - v_left) / L
     expected = kinematics.diffdrive([0.0, 0.0, 0.0], v_left, v_right, t, L)
-    got = se2.exp([v * t, 0.0, w * t])
+    got = exp([v * t, 0.0, w * t])
     assert_allclose(got[:2], expected[:2], rtol=0, atol=1e-12)
     assert np.cos(got[2] - expected[2]) == pytest.approx(1.0, abs=1e-15)
 
@@ -276,19 +310,19 @@ twists = st.tuples(coord, coord, st.floats(-np.pi + 1e-6, np.pi, allow_nan=False
 
 @given(twists)
 def test_log_inverts_exp(twist: tuple[float, float, float]) -> None:
-    assert_allclose(se2.log(se2.exp(twist)), twist, rtol=0, atol=1e-9)
+    assert_allclose(log(exp(twist)), twist, rtol=0, atol=1e-9)
 
 
 @given(poses)
 def test_exp_inverts_log(pose: tuple[float, float, float]) -> None:
-    back = se2.exp(se2.log(pose))
+    back = exp(log(pose))
     assert_allclose(se2.pose_to_matrix(*back), se2.pose_to_matrix(*pose), rtol=0, atol=1e-9)
 
 
 def test_exp_log_batches() -> None:
     xi = np.random.default_rng(5).uniform(-3, 3, (4, 7, 3))
-    assert se2.exp(xi).shape == (4, 7, 3)
-    assert_allclose(se2.log(se2.exp(xi)), xi, rtol=0, atol=1e-12)
+    assert exp(xi).shape == (4, 7, 3)
+    assert_allclose(log(exp(xi)), xi, rtol=0, atol=1e-12)
 
 
 @settings(max_examples=200)
@@ -324,8 +358,8 @@ def test_interpolate_ends(a: tuple, b: tuple, rule: str) -> None:
 def test_arc_interpolation_follows_one_twist(a: tuple, b: tuple, f: float) -> None:
     # The definition: a @ exp(f log(a^-1 b)), by matrices.
     Ta = se2.pose_to_matrix(*a)
-    twist = se2.log(se2.relative_pose(a, b))
-    expected = Ta @ se2.pose_to_matrix(*se2.exp(f * twist))
+    twist = log(relative_pose(a, b))
+    expected = Ta @ se2.pose_to_matrix(*exp(f * twist))
     got = se2.interpolate(a, b, f, 'arc')
     assert_allclose(se2.pose_to_matrix(*got), expected, rtol=0, atol=1e-9)
 
