@@ -22,12 +22,9 @@ __all__ = ['Chains', 'chain_cells', 'trace']
 class Chains(NamedTuple):
     """The chains of N segments as flat cell indices of a window of the lattice."""
 
-    flat: NDArray[np.int64]
-    """``(sum(length),)`` flat index ``(J - lo_J) * width + (I - lo_I)`` of every chain cell."""
-    length: NDArray[np.int64]
-    """``(N,)`` cells per chain, ``|dI| + |dJ| + 1``."""
-    end: NDArray[np.int64]
-    """``(N,)`` flat index of each segment's end cell (its chain's last)."""
+    flat: NDArray[np.int64]  # (sum(length),) flat index (J - lo_J) width + (I - lo_I)
+    length: NDArray[np.int64]  # (N,) cells per chain, |dI| + |dJ| + 1
+    end: NDArray[np.int64]  # (N,) flat index of each segment's end cell (its chain's last)
 
 
 def trace(q: Array, c: Array, lo: Sequence[int], width: int) -> Chains:

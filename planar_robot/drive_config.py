@@ -30,22 +30,14 @@ class DriveConfigError(DriveModelError):
 class DriveConfig:
     """Geometry and command handling of the simulated base (SI units: m, s)."""
 
-    wheel_separation: float = 0.5
-    """Distance between the wheels' contact points, m (> 0)."""
-    wheel_radius: float = 0.05
-    """Wheel radius, m (> 0): converts rim speed to joint speed for the joint angles."""
-    cmd_timeout: float = 0.5
-    """Silence after the latest command's stamp that stops the wheels, s (0 disables)."""
-    max_wheel_speed: float = 0.0
-    """Largest wheel rim speed, m/s (0 disables)."""
-    max_wheel_acceleration: float = 0.0
-    """Largest wheel rim acceleration, m/s^2 (0 disables; needs ``max_wheel_speed``)."""
-    acceleration_step: float = 0.001
-    """Duration of one staircase step of an acceleration-limited ramp, s (> 0)."""
-    look_ahead: float = 1.0
-    """How far in the future a command may be stamped, s (>= 0)."""
-    look_back: float = 0.0
-    """Re-integration window, s (>= 0): a late command is integrated from its stamp (0: causal)."""
+    wheel_separation: float = 0.5  # distance between the wheels' contact points, m (> 0)
+    wheel_radius: float = 0.05  # m (> 0): rim speed to joint speed
+    cmd_timeout: float = 0.5  # s after the latest command's stamp that stops the wheels (0: off)
+    max_wheel_speed: float = 0.0  # largest wheel rim speed, m/s (0 disables)
+    max_wheel_acceleration: float = 0.0  # rim, m/s^2 (0: off; needs max_wheel_speed)
+    acceleration_step: float = 0.001  # s (> 0): one step of a limited ramp
+    look_ahead: float = 1.0  # how far in the future a command may be stamped, s (>= 0)
+    look_back: float = 0.0  # s (>= 0): a command this late is integrated from its stamp
 
     def __post_init__(self) -> None:
         """Validate every field; raise ``DriveConfigError`` naming the first bad one."""

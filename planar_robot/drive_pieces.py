@@ -28,12 +28,9 @@ Event = tuple[int, int, float, float]
 class Hold(NamedTuple):
     """What the timeline holds through a piece (and what a restart continues from)."""
 
-    speeds: Speeds
-    """Rim speeds in effect: the command, or the acceleration staircase's current step, m/s."""
-    target: Speeds
-    """Commanded rim speeds after the speed limit (zero after a timeout), m/s."""
-    last_cmd_ns: int | None
-    """Stamp of the latest command applied (None: none since the origin), ns."""
+    speeds: Speeds  # rim speeds in effect (the command or a staircase step), m/s
+    target: Speeds  # commanded rim speeds after the speed limit (zero after a timeout), m/s
+    last_cmd_ns: int | None  # stamp of the latest command applied (None: none), ns
 
 
 AT_REST = Hold(ZERO, ZERO, None)

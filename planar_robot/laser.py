@@ -44,24 +44,15 @@ class LaserSpec:
     """A laser's beams, timing and measurement model; checked on construction."""
 
     beams: int
-    angle_min: float
-    """rad, laser frame."""
-    angle_increment: float
-    """rad, > 0."""
-    range_min: float = 0.02
-    """m, >= 0."""
-    range_max: float = 30.0
-    """m, finite, > range_min."""
-    time_increment: float = 0.0
-    """s between beams (may be negative; 0: every beam at the stamp)."""
-    scan_time: float = 0.0
-    """s between scans, as sent (0: not given)."""
-    range_noise_stddev: float = 0.0
-    """m, >= 0: Gaussian noise on every hit."""
-    dropout_probability: float = 0.0
-    """0..1: each beam's chance to be dropped (NaN)."""
-    hit_intensity: float | None = None
-    """Intensity of every return (0 for the other beams); None: no intensities."""
+    angle_min: float  # rad, laser frame
+    angle_increment: float  # rad, > 0
+    range_min: float = 0.02  # m, >= 0
+    range_max: float = 30.0  # m, finite, > range_min
+    time_increment: float = 0.0  # s between beams (may be negative; 0: every beam at the stamp)
+    scan_time: float = 0.0  # s between scans, as sent (0: not given)
+    range_noise_stddev: float = 0.0  # m, >= 0: Gaussian noise on every hit
+    dropout_probability: float = 0.0  # 0..1: each beam's chance to be dropped (NaN)
+    hit_intensity: float | None = None  # every return's intensity (the others 0); None: off
 
     def __post_init__(self) -> None:
         """Raise ``LaserSpecError`` naming the first field that cannot work."""

@@ -48,26 +48,16 @@ class MapConfigError(ValueError):
 class MapConfig:
     """Occupancy map parameters (m, log-odds). Defaults: OctoMap's sensor model."""
 
-    resolution: float = 0.05
-    """Cell side, m (> 0)."""
-    hit: float = 0.85
-    """Log-odds added to a beam's hit cell (> 0; 0.85 ~ p = 0.7)."""
-    miss: float = -0.4
-    """Log-odds added to each cell a beam passes through (< 0; -0.4 ~ p = 0.4)."""
-    min_logodds: float = -2.0
-    """Lower clamp of a cell's log-odds (< 0; -2 ~ p = 0.12)."""
-    max_logodds: float = 3.5
-    """Upper clamp of a cell's log-odds (> 0; 3.5 ~ p = 0.97)."""
-    size: tuple[float, float] | None = None
-    """Fixed map's (width, height), m; ``None``: the map grows as the beams reach new cells."""
-    origin: tuple[float, float] = (0.0, 0.0)
-    """Corner of lattice cell (0, 0), m (a fixed map's lower-left corner)."""
-    block: int = 64
-    """A growing map grows by whole blocks of ``block`` x ``block`` cells (>= 1)."""
-    max_cells: int = 10_000_000
-    """Largest map, cells (>= 1; 13 bytes each): a scan that would grow it beyond is refused."""
-    max_beam_cells: int = 20_000
-    """Longest beam chain, cells (>= 1): a scan with a longer beam is refused."""
+    resolution: float = 0.05  # cell side, m (> 0)
+    hit: float = 0.85  # log-odds added to a beam's hit cell (> 0; 0.85 ~ p = 0.7)
+    miss: float = -0.4  # log-odds added to each cell a beam passes through (< 0; -0.4 ~ p = 0.4)
+    min_logodds: float = -2.0  # lower clamp of a cell's log-odds (< 0; -2 ~ p = 0.12)
+    max_logodds: float = 3.5  # upper clamp of a cell's log-odds (> 0; 3.5 ~ p = 0.97)
+    size: tuple[float, float] | None = None  # fixed (width, height), m; None: grows with the beams
+    origin: tuple[float, float] = (0.0, 0.0)  # corner of lattice cell (0, 0), m
+    block: int = 64  # a growing map grows by whole blocks of block x block cells (>= 1)
+    max_cells: int = 10_000_000  # largest map (13 B a cell): a scan beyond is refused
+    max_beam_cells: int = 20_000  # longest beam chain, cells: a longer beam is refused
 
     def __post_init__(self) -> None:
         """Validate every field; raise ``MapConfigError`` naming the first bad one."""

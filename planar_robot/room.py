@@ -106,10 +106,8 @@ class RayCaster:
         self.segments = seg
         a = seg[:, 0, :]
         e = seg[:, 1, :] - a
-        self._e_perp = np.stack([e[:, 1], -e[:, 0]], axis=-1)
-        """(K, 2): ``d @ e_perp = c(d, e)``."""
-        self._a_perp = np.stack([-a[:, 1], a[:, 0]], axis=-1)
-        """(K, 2): ``d @ a_perp = c(a, d)``."""
+        self._e_perp = np.stack([e[:, 1], -e[:, 0]], axis=-1)  # (K, 2): d @ e_perp = c(d, e)
+        self._a_perp = np.stack([-a[:, 1], a[:, 0]], axis=-1)  # (K, 2): d @ a_perp = c(a, d)
         self._c_ae = (a[:, 0] * e[:, 1] - a[:, 1] * e[:, 0])[:, None]
         self._parallel = (_PARALLEL_EPS * np.linalg.norm(e, axis=-1))[:, None]
 

@@ -52,10 +52,8 @@ def lookup_scan(graph: FrameGraph, target: str, source: str, stamp_ns: int, beam
 @dataclass
 class _Entry(Generic[T]):
     item: T
-    since_ns: int
-    """The wait starts here (node clock, ns): the item goes ``wait_ns`` after it."""
-    error: str = ''
-    """Why the last try failed."""
+    since_ns: int  # the wait starts here (node clock, ns): the item goes wait_ns after it
+    error: str = ''  # why the last try failed
 
 
 class FrameQueue(Generic[T]):

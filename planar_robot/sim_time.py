@@ -31,16 +31,11 @@ class Gate:
     """One topic the clock keeps up with: at most ``lead_ns`` ahead of its newest stamp."""
 
     topic: str
-    lead_ns: int
-    """Signed: > 0 the clock may run ahead of the newest stamp, < 0 it stays behind it."""
-    newest_ns: int | None = None
-    """Newest header stamp seen (None: none yet)."""
-    since_ns: int | None = None
-    """The clock's time when publishers were first seen, before any message."""
-    stalled_since: float | None = None
-    """Wall time (s) from which this gate has held the clock still with no new message."""
-    passed: bool = False
-    """Passed over (it held the clock still too long): no limit until its next message."""
+    lead_ns: int  # signed: > 0 the clock may run ahead of the newest stamp, < 0 it stays behind it
+    newest_ns: int | None = None  # newest header stamp seen (None: none yet)
+    since_ns: int | None = None  # clock time when publishers appeared, before any message
+    stalled_since: float | None = None  # wall time (s) since it held the clock still
+    passed: bool = False  # held the clock too long: no limit until its next message
 
     def limit(self, active: bool, now_ns: int) -> int | None:
         """The highest time the clock may publish (None: no limit), ``active``: has publishers.
@@ -138,8 +133,7 @@ class ClockPacer:
         self.start_ns = int(start_ns)
         self.end_ns = self.start_ns + int(duration_ns) if duration_ns else None
         self.now_ns = self.start_ns
-        self._anchor: tuple[int, int] | None = None
-        """(wall ns, sim ns) the pacing counts from; None: restart at the next call."""
+        self._anchor: tuple[int, int] | None = None  # (wall, sim) ns paced from; None: restart
 
     @property
     def finished(self) -> bool:
