@@ -149,8 +149,7 @@ class OccupancyMap:
                              np.ceil(np.asarray(c.size, dtype=np.float64) / c.resolution - 1e-9))
         else:
             width = height = 0
-        self._i0 = 0
-        self._j0 = 0
+        self._i0 = self._j0 = 0
         self._logodds = np.zeros((height, width), dtype=np.float64)
         self._observed = np.zeros((height, width), dtype=bool)
         self._hits = np.zeros((height, width), dtype=np.int32)

@@ -132,12 +132,10 @@ def matrix_to_pose(A2B: ArrayLike, check: bool = True) -> Array:
 def invert(A2B: ArrayLike, check: bool = True) -> Array:
     """``B2A = [[R^T, -R^T t], [0, 0, 1]]`` of rigid transforms ``A2B`` ``(..., 3, 3)``."""
     T = check_transform(A2B) if check else np.asarray(A2B, dtype=np.float64)
-    R = T[..., :2, :2]
-    t = T[..., :2, 2]
-    Rt = np.swapaxes(R, -1, -2)
+    Rt = np.swapaxes(T[..., :2, :2], -1, -2)
     out = np.zeros(T.shape)
     out[..., :2, :2] = Rt
-    out[..., :2, 2] = -np.einsum('...ij,...j->...i', Rt, t)
+    out[..., :2, 2] = -np.einsum('...ij,...j->...i', Rt, T[..., :2, 2])
     out[..., 2, 2] = 1.0
     return out
 
