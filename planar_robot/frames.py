@@ -78,14 +78,8 @@ class _Link:
     """``se2.segment_one`` of samples i and i + 1, made once when either arrives."""
 
 
-@dataclass
-class _Static:
-    """A run of consecutive static links of a chain, composed once: ``lower2upper``."""
-
-    rigid: Rigid
-
-
-_Step = _Link | _Static
+_Step = _Link | Rigid
+"""A dynamic link, or a run of static links composed once (``lower2upper``)."""
 _Plan = tuple[tuple[_Step, ...], tuple[_Step, ...]]
 """The steps up from the source and from the target to their common ancestor, bottom first."""
 
@@ -232,14 +226,14 @@ class FrameGraph:
             link = self._links[child]
             if not link.static:
                 if run is not None:
-                    steps.append(_Static(run))
+                    steps.append(run)
                     run = None
                 steps.append(link)
                 continue
             link2parent = rigid(*link.poses[0])
             run = link2parent if run is None else compose_rigid(link2parent, run)
         if run is not None:
-            steps.append(_Static(run))
+            steps.append(run)
         return tuple(steps)
 
     def lookup(self, target: str, source: str, stamp_ns: ArrayLike) -> Array:
@@ -330,5 +324,5 @@ def _chain(steps: tuple[_Step, ...], at: Callable[[_Link, Any], Rigid], stamps: 
     """``bottom2top`` of a chain (steps bottom first), dynamic links ``at(link, stamps)``."""
     out = RIGID_IDENTITY
     for step in steps:
-        out = compose_rigid(step.rigid if isinstance(step, _Static) else at(step, stamps), out)
+        out = compose_rigid(at(step, stamps) if isinstance(step, _Link) else step, out)
     return out
