@@ -1,15 +1,10 @@
 """The differential-drive command timeline behind ``diffdrive_sim`` (numpy only, no ROS).
 
-Wheel-speed commands stamped in int ns hold until the next (zero-order hold), so the pose at
-any stamp is an exact chain of ICC arcs, and ``state_at(stamp)`` gives the pose *at a
-message's stamp*. A command stamped ahead (up to ``look_ahead``) waits for its stamp; a late
-one applies on arrival (causal: a state given never changes), unless ``look_back > 0``
-re-integrates from its stamp. One stamped before the timeline's start (creation, ``reset``,
-``reconfigure``, ``continue_from``) or ``cmd_timeout`` late is refused. The timeline also
-applies ``cmd_timeout``, ``max_wheel_speed`` (scaling both wheels, keeping the curvature) and
-``max_wheel_acceleration`` (a staircase of constant pieces, so integration stays exact).
-Everything is a function of the set of commands, not their arrival order (ties: the later
-arrival wins); a new command regenerates the pieces from the last restart point before it.
+Stamped wheel speeds hold until the next command, so the pose at any stamp is an exact chain
+of ICC arcs. A command stamped ahead (up to ``look_ahead``) waits for its stamp; a late one
+applies on arrival (a state given never changes) unless ``look_back`` re-integrates from its
+stamp; one before the timeline's start or ``cmd_timeout`` late is refused. The result is a
+function of the set of commands, not of their arrival order (ties: the later arrival wins).
 """
 
 from __future__ import annotations

@@ -87,9 +87,8 @@ _Plan = tuple[tuple[_Step, ...], tuple[_Step, ...]]
 class FrameGraph:
     """Time-stamped links between named frames, each keeping ``history_ns`` of samples.
 
-    A link may be looked up ``tolerance_ns`` past its first/last sample (holding it). A
-    sample older than the newest by more than ``history_ns`` (a bag looped, /clock reset)
-    restarts the link's history.
+    Looked up to ``tolerance_ns`` past its first/last sample (holding it). A sample older
+    than ``history_ns`` before the newest (a bag looped) restarts the link's history.
     """
 
     def __init__(self, history_ns: int = 10 * SECOND_NS, tolerance_ns: int = 0,

@@ -152,14 +152,10 @@ def interpolate(pose_a: ArrayLike, pose_b: ArrayLike, fraction: ArrayLike,
                 rule: str = 'arc') -> Array:
     """Poses ``(..., 3)`` a ``fraction`` of the way from ``pose_a`` to ``pose_b`` (0 -> a, 1 -> b).
 
-    ``'arc'``: along the constant body twist ``a @ exp(f log(a^-1 b))``, exact for a
-    differential drive at constant wheel speeds::
-
-        [x, y] = a_xy + f sinc(f h) / sinc(h) R((f - 1) h) (b_xy - a_xy),
-        theta = th_a + f d,     d = wrap(th_b - th_a),  h = d / 2
-
-    ``'linear'``: tf2's rule, the chord and ``th_a + f d``. Theta is not wrapped, so
-    ``fraction = 0`` gives ``pose_a`` exactly.
+    ``'arc'``: along the constant body twist ``a @ exp(f log(a^-1 b))`` (exact for a
+    differential drive at constant wheel speeds), in closed form ``[x, y] = a_xy + f sinc(f h)
+    / sinc(h) R((f - 1) h) (b_xy - a_xy)``, ``h = d / 2``; ``'linear'``: tf2's chord. Theta is
+    ``th_a + f d``, ``d = wrap(th_b - th_a)``, not wrapped: ``fraction = 0`` gives ``pose_a``.
     """
     return along_segments(segment_table(pose_a, pose_b), fraction, rule)
 
