@@ -1,34 +1,11 @@
 """Odometry that errs: dead reckoning from wheels it mismeasures (numpy only, no ROS).
 
-A differential-drive base's odometry counts each wheel's turns, multiplies them by the wheel
-radius it *believes* and integrates the arcs with the wheel separation it believes. The true
-base moves with the true wheels (``drive_model``); the odometry's estimate drifts from it.
-
-Systematic part (Borenstein's UMBmark errors): the believed radii are ``r (1 + e_left)`` and
-``r (1 + e_right)``, the believed separation ``b' = b (1 + e_sep)``. A wheel that truly rolls
-``d`` is believed to roll ``d (1 + e)``.
-
-Random part: time is cut on the publish grid, steps ``[k T, (k + 1) T)`` (``T`` = the sim's
-publish period, ns, ``k = stamp // T``). Over step ``k`` each wheel's believed travel gets
-zero-mean Gaussian noise proportional to its true travel, ``sigma z_k d`` with ``z_k`` a
-standard normal per wheel drawn from ``(seed, k)`` alone (``step_normals``: a counter-based
-SplitMix64 stream, then Box-Muller), so a run is the same whatever the clock's pace and
-whichever stamps are sampled. Within a step the believed wheel speeds are the true ones
-times ``f = 1 + e + sigma z_k``: piecewise constant, so the estimate is again a chain of
-exact ICC arcs, with travels ``(d_l f_l, d_r f_r)`` and separation ``b'``
-(``kinematics.diffdrive`` with the travels as speeds over 1 s)::
-
-    dtheta = (d_r f_r - d_l f_l) / b'     ds = (d_r f_r + d_l f_l) / 2
-    x' = x + ds sinc(dtheta / 2) cos(theta + dtheta / 2)      (and sin for y)
-
-The noise's variance, for the tests' closed forms: a straight run of N whole steps, each wheel
-``d`` per step, no bias. The heading is linear in the z's, so exactly
-``theta_N ~ Normal(0, 2 N (sigma d / b')^2)``. To first order in the (small) heading, the
-lateral offset is ``y_N = d sum_j (N - j + 1/2) dtheta_j`` (j = 1..N) and the distance
-``x_N = sum_j ds_j``, so ``Var y_N = 2 (sigma d^2 / b')^2 (N^3 / 3 - N / 12)``,
-``Var x_N = N (sigma d)^2 / 2`` and ``Cov(y_N, theta_N) = 2 (sigma d / b')^2 d N^2 / 2``.
-The noise's statistics depend on the grid: at a finer ``T`` the same route has more, smaller
-steps and drifts less.
+A wheel that truly rolls ``d`` is believed to roll ``d f``, ``f = 1 + e + sigma z_k``: a bias
+``e`` (Borenstein's UMBmark errors; the separation is believed ``b (1 + e_sep)``) and, over
+publish-grid step ``k = stamp // T``, a standard normal ``z_k`` per wheel drawn from
+``(seed, k)`` alone, so a run is the same whatever the clock's pace and the stamps sampled.
+``f`` is constant within a step, so the estimate is again a chain of exact ICC arcs. The
+noise depends on the grid: at a finer ``T`` the same route drifts less.
 """
 
 from __future__ import annotations
@@ -70,17 +47,11 @@ class OdometryErrorsError(ValueError):
 class OdometryErrors:
     """What the odometry gets wrong (fractions; 0 everywhere: exact odometry)."""
 
-    left_radius: float = 0.0
-    """Believed left wheel radius is ``r (1 + left_radius)``."""
-    right_radius: float = 0.0
-    """Believed right wheel radius is ``r (1 + right_radius)``."""
-    separation: float = 0.0
-    """Believed wheel separation is ``b (1 + separation)``."""
-    wheel_noise: float = 0.0
-    """Standard deviation of a wheel's travel error over one grid step, as a fraction of that
-    step's travel (Gaussian, zero mean)."""
-    seed: int = 0
-    """Seed of the noise: step k's draws are a function of (seed, k) only."""
+    left_radius: float = 0.0  # believed left wheel radius: r (1 + left_radius)
+    right_radius: float = 0.0  # believed right wheel radius: r (1 + right_radius)
+    separation: float = 0.0  # believed wheel separation: b (1 + separation)
+    wheel_noise: float = 0.0  # std of a wheel's travel error over a step / that travel
+    seed: int = 0  # step k's draws are a function of (seed, k) only
 
     def __post_init__(self) -> None:
         """Validate every field; raise ``OdometryErrorsError`` naming the first bad one."""
@@ -129,11 +100,8 @@ def _splitmix64(x: np.ndarray) -> np.ndarray:
 def step_normals(seed: ArrayLike, steps: ArrayLike) -> Array:
     """``(..., 2)`` independent standard normals [left, right] for grid steps ``steps`` (>= 0).
 
-    Element ``2 k + j`` of SplitMix64's stream from state ``mix(seed)`` gives uniform ``u_j``
-    (53 bits, in (0, 1)); Box-Muller turns ``(u_0, u_1)`` into two normals. A function of
-    ``(seed, k)`` alone: integer arithmetic, the same on every machine (the floats to the
-    platform's ``log``, ``cos`` and ``sin``). ``seed`` (in [0, 2**63)) broadcasts against
-    ``steps`` (many runs at once).
+    Box-Muller of elements ``2 k``, ``2 k + 1`` of SplitMix64's stream from ``mix(seed)``:
+    integer arithmetic, the same on every machine. ``seed`` broadcasts against ``steps``.
     """
     s, k = np.broadcast_arrays(np.asarray(seed, dtype=np.int64),
                                np.asarray(steps, dtype=np.int64))
@@ -154,12 +122,9 @@ def step_normals(seed: ArrayLike, steps: ArrayLike) -> Array:
 
 def believed_arcs(pose0: ArrayLike, travel_left: ArrayLike, travel_right: ArrayLike,
                   separation: float) -> Array:
-    """``(..., N + 1, 3)`` poses through N consecutive arcs of wheel travels ``(..., N)``, m.
+    """``(..., N + 1, 3)`` poses from ``pose0`` through N arcs of wheel travels ``(..., N)``, m.
 
-    ``pose0`` [x, y, theta] (m, m, rad); each arc is ``diffdrive`` with the travels as
-    speeds over 1 s and wheel separation ``separation``. Heading first (a sum), then each
-    arc's chord from its start heading, summed: one vectorized pass (leading axes: many
-    runs at once).
+    Each arc is ``diffdrive`` with the travels as speeds over 1 s; one vectorized pass.
     """
     p = check_pose(pose0, 'pose0')
     dl, dr = np.broadcast_arrays(np.atleast_1d(np.asarray(travel_left, dtype=np.float64)),
@@ -175,12 +140,7 @@ def believed_arcs(pose0: ArrayLike, travel_left: ArrayLike, travel_right: ArrayL
 
 
 class DeadReckoning:
-    """The odometry's estimate, sampled along the true wheels' piecewise-constant speeds.
-
-    ``sample(stamp, speeds)`` integrates the speeds held since the previous sample up to
-    ``stamp``, cut at the grid steps, and holds ``speeds`` from there (the caller samples at
-    every speed change, as ``diffdrive_sim`` publishes).
-    """
+    """The odometry's estimate, sampled at every change of the true wheel speeds."""
 
     def __init__(self, errors: OdometryErrors, wheel_separation: float, period_ns: int,
                  pose0: ArrayLike, stamp_ns: int) -> None:
@@ -196,19 +156,17 @@ class DeadReckoning:
         self.pose = check_pose(pose0, 'pose0').astype(np.float64).copy()
         self.stamp_ns = int(stamp_ns)
         self.speeds = np.zeros(2)
-        self._step: tuple[int, int, Array] | None = None
-        """(grid period, step, its factors): the last step's, reused within the step."""
+        self._step: tuple[int, int, Array] | None = None  # (period, step, factors) last drawn
 
     def continue_at(self, stamp_ns: int) -> None:
         """Go on from the current estimate at ``stamp_ns`` as if no time had passed."""
         self.stamp_ns = int(stamp_ns)
 
     def sample(self, stamp_ns: int, wheel_speeds: ArrayLike) -> tuple[Array, float, float]:
-        """The estimate at ``stamp_ns``: ``(pose (3,), v m/s, w rad/s)``; then hold the speeds.
+        """The estimate at ``stamp_ns``, ``(pose (3,), v m/s, w rad/s)``; then hold the speeds.
 
-        ``wheel_speeds`` [left, right] true rim speeds (m/s) from ``stamp_ns`` on. The twist is
-        the believed one there. A stamp before the previous one (a clock jump back) moves
-        nothing: the estimate goes on from where it was.
+        ``wheel_speeds``: true rim speeds (m/s) from ``stamp_ns`` on. A stamp before the
+        previous one (a clock jump back) moves nothing.
         """
         stamp_ns = int(stamp_ns)
         if stamp_ns > self.stamp_ns and np.any(self.speeds != 0.0):

@@ -1,25 +1,15 @@
 """The robot as a URDF, built from its geometry, and its wheel links at given angles (no ROS).
 
-The model is what RViz's RobotModel and Foxglove's 3D panel draw from ``robot_description``
-(a ``std_msgs/String``) and the link frames on ``/tf``::
+::
 
     base_link ─┬─ left_wheel_joint  (continuous, axis +y) ── left_wheel    at (0, +l/2, r)
                ├─ right_wheel_joint (continuous, axis +y) ── right_wheel   at (0, -l/2, r)
                └─ laser_joint       (fixed) ──────────────── laser         at the mount
 
-``base_link`` sits on the ground between the wheels' contact points (REP-105's planar robot:
-the odometry pose is its pose), x forward, z up. A wheel turning by ``phi`` (rad, positive
-rolling forward: rim speed ``r * phi_dot``) rotates its link by ``phi`` about the axle, the
-link's y axis, so ``base_link -> wheel`` is the translation above and the rotation
-``axle_rotation(phi)``. The laser joint is planar (z = 0: the scan plane is the ground
-plane of the 2D frame chain) with the mount's yaw; the laser's drawing sits on top of the
-base. Link names carry ``frame_prefix`` (``robot1/base_link``), so they are the frame ids on
-``/tf`` and a viewer needs no prefix setting; joint names do not (``joint_states`` names them,
-in the robot's namespace).
-
-The shapes other than the wheels are drawn to scale with the wheels: a body box between them,
-a caster sphere at the back, a bar across each wheel (so it is seen turning) and a tab on the
-laser pointing along its x axis (the beam at angle 0).
+``base_link`` is on the ground between the wheels' contact points (the odometry pose). A
+wheel rolling forward by ``phi`` rotates its link by ``axle_rotation(phi)``. The laser joint
+is at z = 0, the scan plane. Link names carry ``frame_prefix`` (they are the /tf frame ids),
+joint names do not (``joint_states`` names them in the robot's namespace).
 """
 
 from __future__ import annotations
@@ -50,22 +40,17 @@ class RobotModelError(ValueError):
 class RobotGeometry:
     """What the model is built from: sizes (m, rad) and names, as the simulator's parameters."""
 
-    wheel_separation: float
-    """Distance between the wheels' contact points, m (> 0)."""
-    wheel_radius: float
-    """m (> 0)."""
-    laser_mount: tuple[float, float, float] = (0.2, 0.0, math.pi)
-    """The laser's pose in the base frame [x m, y m, yaw rad]."""
-    frame_prefix: str = ''
-    """Put before every link name (``robot1/``)."""
+    wheel_separation: float  # between the wheels' contact points, m (> 0)
+    wheel_radius: float  # m (> 0)
+    laser_mount: tuple[float, float, float] = (0.2, 0.0, math.pi)  # in the base frame, m, rad
+    frame_prefix: str = ''  # before every link name (robot1/)
     base_link: str = 'base_link'
     left_wheel_link: str = 'left_wheel'
     right_wheel_link: str = 'right_wheel'
     laser_link: str = 'laser'
     left_wheel_joint: str = 'left_wheel_joint'
     right_wheel_joint: str = 'right_wheel_joint'
-    name: str = 'planar_robot'
-    """The ``<robot name>``."""
+    name: str = 'planar_robot'  # the <robot name>
 
     def __post_init__(self) -> None:
         """Validate; raise ``RobotModelError`` naming the first bad field."""
