@@ -1,33 +1,17 @@
 """Map files as nav2_map_server reads and writes them: a YAML file and a PGM image (numpy only).
 
-The format (nav2_map_server ``map_io.cpp``, ``loadMapYaml`` / ``loadMapFromFile`` /
-``tryWriteMapToFile``; the keys of ``map_server``'s ROS 1 wiki page):
+The rules of nav2_map_server's ``map_io.cpp``: image row ``y`` is grid row ``height - 1 - y``;
+a pixel's shade is its value over maxval, its occupancy ``occ = shade`` with ``negate``, else
+``1 - shade``. Loading, ``trinary``: 100 if ``occupied_thresh < occ``, 0 if ``occ <
+free_thresh``, else -1 (``scale``: else ``occ`` scaled between the thresholds to 0..100;
+``raw``: ``round(shade * 255)`` if in 0..100, else -1). Saving, ``trinary``: unknown 205,
+``<= rint(100 free_thresh)`` 254, ``>= rint(100 occupied_thresh)`` 0, else 205; ``raw``: the
+value, 255 for unknown.
 
-- the YAML holds ``image`` (the image file; a relative path is relative to the YAML's
-  folder), ``resolution`` (m per pixel), ``origin`` ``[x, y, yaw]`` (the lower-left pixel's
-  lower-left corner in the map frame, m and rad), ``occupied_thresh`` and ``free_thresh``
-  (0..1), ``negate`` (0 or 1, or a bool) and ``mode`` (``trinary``, the default when the key
-  is absent, ``scale`` or ``raw``);
-- the image's first row is the map's top: image row ``y`` is grid row ``height - 1 - y``
-  (``OccupancyGrid.data[width * (height - y - 1) + x]``);
-- loading: a pixel's *shade* is its value over the image's maxval (0 black .. 1 white), its
-  occupancy ``occ = shade`` with ``negate``, else ``1 - shade``. ``trinary``: 100 if
-  ``occupied_thresh < occ``, 0 if ``occ < free_thresh``, else -1. ``scale`` (a PGM has no
-  alpha: every pixel opaque): 100 and 0 as in trinary, else ``rint((occ - free_thresh) /
-  (occupied_thresh - free_thresh) * 100)``. ``raw``: ``round(shade * 255)`` if in 0..100,
-  else -1;
-- saving (``trinary``, what ``map_saver`` writes by default): a cell outside 0..100 (-1,
-  unknown) is grey 205, a cell ``<= rint(100 free_thresh)`` is 254 (free), a cell ``>=
-  rint(100 occupied_thresh)`` is 0 (occupied), the rest 205. ``raw``: the cell's value, 255
-  for unknown. ``negate`` is written 0. The image is a binary PGM (``P5``, maxval 255).
-
-One difference from map_saver, on purpose: the default ``free_thresh`` written is 0.196 (ROS
-1's map_saver), not nav2's 0.25. Grey 205 has ``occ = 50 / 255 = 0.19608``: below 0.25, so a
-map saved with nav2's defaults reloads its unknown cells as free (slam_toolbox issue 587,
-navigation2 PR 5138); below 0.196 it does not, so a saved map reloads as it was (tested).
-
-Files are written to a temporary name in the target folder and renamed into place, image
-first: a failed save leaves any earlier map whole.
+The default ``free_thresh`` written is ROS 1's 0.196, not nav2's 0.25: grey 205 has ``occ =
+0.19608``, so with 0.25 a saved map reloads its unknown cells as free (slam_toolbox issue
+587, navigation2 PR 5138). Files are written to a temporary name and renamed into place,
+image first: a failed save leaves any earlier map whole.
 """
 
 from __future__ import annotations
@@ -67,12 +51,9 @@ class MapFileError(ValueError):
 class GridMap:
     """An occupancy grid as ``nav_msgs/OccupancyGrid`` holds it."""
 
-    values: NDArray[np.int8]
-    """``(height, width)`` cells, row 0 the bottom (lowest y), -1 unknown, else 0..100."""
-    resolution: float
-    """Cell side, m."""
-    origin: Array
-    """``(3,)`` ``[x m, y m, yaw rad]``: cell (0, 0)'s lower-left corner in the map frame."""
+    values: NDArray[np.int8]  # (height, width), row 0 the bottom; -1 unknown, else 0..100
+    resolution: float  # cell side, m
+    origin: Array  # (3,) [x m, y m, yaw rad] of cell (0, 0)'s lower-left corner
 
     @property
     def width(self) -> int:
@@ -94,11 +75,7 @@ def _check_thresholds(occupied_thresh: float, free_thresh: float, where: str) ->
 def grid_to_pixels(values: ArrayLike, mode: str = 'trinary',
                    occupied_thresh: float = OCCUPIED_THRESH,
                    free_thresh: float = FREE_THRESH) -> NDArray[np.uint8]:
-    """``(height, width)`` grid values (row 0 the bottom) -> image pixels (row 0 the top).
-
-    The saving rules of the module docstring (``trinary`` or ``raw``; ``scale`` needs an
-    alpha channel, which a PGM has not).
-    """
+    """``(height, width)`` grid values -> image pixels, ``trinary`` or ``raw`` (module rules)."""
     v = np.asarray(values)
     if v.ndim != 2:
         raise MapFileError(f'grid values must be (height, width), got shape {v.shape}')
@@ -119,10 +96,7 @@ def grid_to_pixels(values: ArrayLike, mode: str = 'trinary',
 def pixels_to_grid(pixels: ArrayLike, maxval: int = 255, mode: str = 'trinary',
                    negate: bool = False, occupied_thresh: float = OCCUPIED_THRESH,
                    free_thresh: float = FREE_THRESH) -> NDArray[np.int8]:
-    """Image pixels (row 0 the top) -> ``(height, width)`` grid values (row 0 the bottom).
-
-    The loading rules of the module docstring.
-    """
+    """Image pixels -> ``(height, width)`` grid values (the module's loading rules)."""
     p = np.asarray(pixels)
     if p.ndim != 2:
         raise MapFileError(f'image must be 2D (grey), got shape {p.shape}')
@@ -152,12 +126,7 @@ def write_pgm(path: str | os.PathLike[str], pixels: ArrayLike, comment: str = ''
 
 
 def read_pgm(path: str | os.PathLike[str]) -> tuple[NDArray[np.uint16], int]:
-    """``(pixels (height, width), maxval)`` of a binary (``P5``) or plain (``P2``) PGM.
-
-    The header is the magic, width, height and maxval, separated by whitespace, with ``#``
-    comments to the end of a line; one whitespace byte ends it. Maxval above 255 is two
-    bytes a pixel, big-endian (Netpbm).
-    """
+    """``(pixels (height, width), maxval)`` of a binary (``P5``) or plain (``P2``) PGM."""
     p = Path(path)
     try:
         data = p.read_bytes()
@@ -206,11 +175,7 @@ def read_pgm(path: str | os.PathLike[str]) -> tuple[NDArray[np.uint16], int]:
 def save_map(path: str | os.PathLike[str], grid: GridMap, *, mode: str = 'trinary',
              occupied_thresh: float = OCCUPIED_THRESH,
              free_thresh: float = FREE_THRESH) -> tuple[Path, Path]:
-    """Write ``grid`` as ``<stem>.yaml`` + ``<stem>.pgm``; returns their paths.
-
-    ``path`` is the YAML file (``maps/room.yaml``) or its stem (``maps/room``); its folder
-    must exist. The YAML names the image by its file name (relative, as map_saver does).
-    """
+    """Write ``grid`` as ``<stem>.yaml`` + ``<stem>.pgm`` (``path``: either or the stem)."""
     p = Path(path)
     stem = p.with_suffix('') if p.suffix == '.yaml' else p
     yaml_path, image_path = stem.with_name(stem.name + '.yaml'), stem.with_name(stem.name + '.pgm')
@@ -249,10 +214,7 @@ def is_map_yaml(doc: object) -> bool:
 
 
 def load_map(path: str | os.PathLike[str]) -> GridMap:
-    """Read a map YAML and its image (the rules of the module docstring).
-
-    Raises ``MapFileError`` naming the file and the key or the image's problem.
-    """
+    """Read a map YAML and its image; ``MapFileError`` names the file and the key."""
     p = Path(path)
     doc = yaml_file.load(p, MapFileError)
     if not isinstance(doc, dict):
