@@ -1,33 +1,13 @@
 """Scan matching against a map: the robot's correction ``odom2map`` by Gauss-Newton (numpy only).
 
-The method: iterative closest line (point-to-line ICP) with the association precomputed on
-a grid. Why this one: the lab's world is a room of straight walls and boxes, known exactly
-(``data/room.yaml``). Matching scan points to those lines is exact: a point on a wall has
-residual 0 whatever the grid, so the estimate is limited by the ranges, not by a map's cell
-size (a likelihood field on a 0.05 m grid, or a particle filter's spread, is not; AMCL's
-results are several cm). A particle filter would also solve a global lost-robot problem,
-which the issue does not pose: the start pose is given (a parameter or ``/initialpose``),
-off by up to 0.5 m and 20 deg, inside the basin of ICP with a shrinking gate. Gauss-Newton
-with the association looked up per point (one array index) is a few vectorized operations
-per iteration: well above the 200 scans/s the node needs.
-
-The map is a ``match_field.MatchField``: a constraint line ``n . p = c`` per cell of a grid
-over the map (the nearest wall's, or on a map_server map a line fitted to the occupied
-cells) and the distance of the cell's centre to the map.
-
-``match(field, points_odom, odom2map)``: the scan's points in ``odom`` (``(M, 2)``, m), the
-current estimate ``odom2map`` ``[x, y, theta]``; per iteration, each point ``p = R p_o + t`` is
-looked up in its cell, its line gives the residual ``r = n . p - c`` and the Jacobian row
-``[n_x, n_y, n . (R' p_o)]`` (``R' p_o = perp(p - t)``), and points farther
-from the map than the gate are left out. The gate shrinks from ``gate_max`` by halves to
-``gate_min`` over the iterations (far points first pull the estimate into the basin, then
-only close ones refine it); each residual is weighted by Cauchy's ``1 / (1 + (r / s)^2)``
-(``s = robust_scale``). The step solves ``H d = -g`` with ``H = J' W J``, ``g = J' W r`` and
-``odom2map += d``, until the step is below ``tolerance`` at the final gate.
-
-The covariance of ``odom2map`` is ``sigma^2 H^-1`` with ``sigma^2`` the weighted residual
-variance (floored at ``sigma_min^2``); ``pose_covariance`` moves it to ``base_link``'s pose in
-``map`` (the Jacobian of ``odom2map`` composed with the fixed ``base2odom``).
+Point-to-line ICP against a ``match_field.MatchField`` (a line ``n . p = c`` per cell): exact
+on the room's straight walls, so the estimate is limited by the ranges, not by a cell size;
+the start pose is given, so no global search is needed. Per iteration each point ``p = R p_o
++ t`` has residual ``r = n . p - c`` and Jacobian row ``[n_x, n_y, n . perp(p - t)]``; points
+farther from the map than the gate (halved from ``gate_max`` to ``gate_min``: far points
+first pull the estimate into the basin) are left out, the rest weighted by Cauchy's ``1 / (1 +
+(r / s)^2)``; ``H d = -g``, ``H = J' W J``, ``g = J' W r``. The covariance is ``sigma^2
+H^-1``, ``sigma^2`` the weighted residual variance (at least ``sigma_min^2``).
 """
 
 from __future__ import annotations
@@ -49,20 +29,13 @@ __all__ = ['MatchConfig', 'MatchResult', 'match', 'match_reference', 'pose_covar
 class MatchConfig:
     """The matcher's settings (module docstring)."""
 
-    gate_max: float = 1.0
-    """Points farther than this from the map (m) are left out at the first iteration."""
-    gate_min: float = 0.1
-    """The gate's final value, m."""
-    robust_scale: float = 0.05
-    """``s`` of the Cauchy weight, m."""
-    iterations: int = 30
-    """Gauss-Newton iterations per scan at most."""
-    tolerance: float = 1e-7
-    """Stop once a step moves less than this (m, and rad) at the final gate."""
-    min_points: int = 20
-    """Fewer points within the gate: no estimate."""
-    sigma_min: float = 0.002
-    """Floor of the residual standard deviation in the covariance, m."""
+    gate_max: float = 1.0  # the first iteration's gate, m
+    gate_min: float = 0.1  # the gate's final value, m
+    robust_scale: float = 0.05  # s of the Cauchy weight, m
+    iterations: int = 30  # Gauss-Newton iterations per scan at most
+    tolerance: float = 1e-7  # stop once a step moves less (m, and rad) at the final gate
+    min_points: int = 20  # fewer points within the gate: no estimate
+    sigma_min: float = 0.002  # floor of the residual standard deviation, m
 
     def __post_init__(self) -> None:
         """Check every field; ``ValueError`` names the first bad one."""
@@ -81,18 +54,12 @@ class MatchConfig:
 class MatchResult:
     """One scan's match."""
 
-    odom2map: Array
-    """``(3,)`` ``[x, y, theta]`` the estimate (the input when ``ok`` is False)."""
-    covariance: Array
-    """``(3, 3)`` of ``odom2map``'s ``[x, y, theta]`` (m^2, rad^2)."""
-    inliers: int
-    """Points within the final gate."""
-    iterations: int
-    """Gauss-Newton steps made."""
-    rms: float
-    """RMS residual of the inliers at the estimate, m."""
-    ok: bool
-    """False when too few points were within the gate (the estimate is unchanged)."""
+    odom2map: Array  # (3,) [x, y, theta], the estimate (the input when not ok)
+    covariance: Array  # (3, 3) of odom2map (m^2, rad^2)
+    inliers: int  # points within the final gate
+    iterations: int  # Gauss-Newton steps made
+    rms: float  # RMS residual of the inliers at the estimate, m
+    ok: bool  # False: too few points within the gate (the estimate is unchanged)
 
 
 def _gate(k: int, config: MatchConfig) -> float:
@@ -107,14 +74,10 @@ def _final_iteration(config: MatchConfig) -> int:
 
 
 class _Linear(NamedTuple):
-    J: Array
-    """``(R, 3)`` Jacobian rows of the used lines."""
-    r: Array
-    """``(R,)`` residuals, m."""
-    w: Array
-    """``(R,)`` Cauchy weights."""
-    count: int
-    """Points within the gate."""
+    J: Array  # (R, 3) Jacobian rows of the used lines
+    r: Array  # (R,) residuals, m
+    w: Array  # (R,) Cauchy weights
+    count: int  # points within the gate
 
 
 def _linearize(field: MatchField, po: Array, x: Array, gate: float, scale: float) -> _Linear:
@@ -204,11 +167,9 @@ def search(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLike, pivot
            angle_step: float = math.radians(2.0), sigma: float = 0.1) -> Array:
     """The best ``odom2map`` on a grid of corrections around ``odom2map`` (correlative search).
 
-    Candidates turn the scan about ``pivot`` (``(2,)``, the robot's position in ``map``, m)
-    by ``-angle..angle`` in ``angle_step`` (rad) and shift it by ``-radius..radius`` in
-    ``step`` (m) along x and y; each scores ``sum exp(-d^2 / (2 sigma^2))`` over the points,
-    ``d`` the distance of their cell to the map (outside the field: 0). Returns the best
-    candidate's ``[x, y, theta]``: a start for ``match`` within its basin.
+    Candidates turn the scan about ``pivot`` (the robot in ``map``, m) by ``-angle..angle``
+    (rad) and shift it by ``-radius..radius`` (m); each scores ``sum exp(-d^2 / (2 sigma^2))``
+    over the points, ``d`` their cell's distance to the map. A start for ``match``.
     """
     po = np.asarray(points_odom, dtype=np.float64).reshape(-1, 2)
     po = po[np.all(np.isfinite(po), axis=1)]
@@ -307,11 +268,9 @@ def match_reference(field: MatchField, points_odom: ArrayLike, odom2map: ArrayLi
 
 
 def pose_covariance(odom2map: ArrayLike, covariance: ArrayLike, base_in_map: ArrayLike) -> Array:
-    """``(3, 3)`` covariance of ``base_link``'s ``[x, y, theta]`` in ``map``.
+    """``(3, 3)`` covariance of ``base_link``'s ``[x, y, theta]`` in ``map`` (``base_in_map``).
 
-    ``base2map = odom2map @ base2odom`` with ``base2odom`` known: a change ``d`` of
-    ``odom2map``'s ``[x, y, theta]`` moves the base by ``[dx - dth (y_b - y), dy + dth (x_b -
-    x), dth]``, ``(x_b, y_b)`` the base's position in ``map``.
+    A change of ``odom2map`` moves the base by ``[dx - dth (y_b - y), dy + dth (x_b - x), dth]``.
     """
     t = np.asarray(odom2map, dtype=np.float64).reshape(3)
     b = np.asarray(base_in_map, dtype=np.float64).reshape(-1)

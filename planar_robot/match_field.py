@@ -1,21 +1,9 @@
 """The map as scan matching sees it: constraint lines on a grid over the map (numpy only).
 
-``MatchField``: a grid over the map (cell side ``resolution``, the lower-left corner of cell
-``(0, 0)`` at ``lo``), holding for each cell its *constraint line* ``n . p = c`` (``n`` a unit
-normal) and the distance of the cell's centre to the map; ``localization.match`` looks each
-scan point up in its cell (one array index) and uses that line:
-
-- from a room's segments (``from_segments``): the two segments nearest to the cell's centre
-  and their lines (``n`` the normal, ``c = n . a``). A point uses the line of the one of the
-  two it is nearer to (near a corner, a cell's nearest segment is not always the point's;
-  only in ``ambiguous`` cells can it be the second), and its residual is its signed distance
-  to that line: 0 for a point on a wall;
-- from an occupancy grid (``from_grid``, a map_server map): the nearest occupied cell
-  (jump flooding, ``log2`` passes over 3 x 3 neighbours) and the line fitted to the occupied
-  cells around it (through their centroid, along their principal axis): point-to-line
-  again, limited by the map's cells.
-
-``field_from_file`` builds the field of a map_server YAML or of a room file.
+Each cell holds a constraint line ``n . p = c`` and its centre's distance to the map. From a
+room's segments: the lines of the two segments nearest to the cell's centre, a point using
+the one it is nearer to (only in ``ambiguous`` cells can it be the second). From an
+occupancy grid: the line fitted to the occupied cells around the nearest one (jump flooding).
 """
 
 from __future__ import annotations
@@ -41,24 +29,16 @@ __all__ = ['LINE_WINDOW', 'MatchField', 'field_from_file']
 class MatchField:
     """Constraint lines per cell of a grid over the map (module docstring)."""
 
-    lo: Array
-    """``(2,)`` lower-left corner of cell (0, 0), map frame, m."""
-    resolution: float
-    """Cell side, m."""
-    normals: Array
-    """``(H, W, 2, 2)`` two unit normals (or zeros) per cell, ``[j, i, line, xy]``."""
-    offsets: Array
-    """``(H, W, 2)`` ``c`` of each line ``n . p = c``, m."""
-    distance: Array
-    """``(H, W)`` distance (m) of each cell's centre to the map."""
-    segments: Array | None = None
-    """A segment field's ``(K, 2, 2)`` segments (m); None for a grid field."""
-    candidates: NDArray[np.intp] | None = None
-    """A segment field's ``(H, W, 2)`` two segments nearest to each cell's centre."""
+    lo: Array  # (2,) lower-left corner of cell (0, 0), map frame, m
+    resolution: float  # cell side, m
+    normals: Array  # (H, W, 2, 2) two unit normals (or zeros) per cell, [j, i, line, xy]
+    offsets: Array  # (H, W, 2) c of each line n . p = c, m
+    distance: Array  # (H, W) distance (m) of each cell's centre to the map
+    segments: Array | None = None  # a segment field's (K, 2, 2) segments, m
+    candidates: NDArray[np.intp] | None = None  # (H, W, 2) two segments nearest each centre
     ambiguous: NDArray[np.bool_] | None = None
-    """A segment field's ``(H, W)``: cells where a point may be nearer to the second
-    candidate (their distances differ by at most the cell's diagonal; elsewhere the first
-    is every point's nearer, by the triangle inequality)."""
+    """``(H, W)``: the candidates' distances differ by at most the cell's diagonal, so a point
+    may be nearer to the second (elsewhere the first, by the triangle inequality)."""
 
     @functools.cached_property
     def flat_candidates(self) -> NDArray[np.intp]:
@@ -142,12 +122,9 @@ class MatchField:
     @classmethod
     def from_grid(cls, values: ArrayLike, resolution: float, origin: ArrayLike,
                   occupied_above: int = 50) -> MatchField:
-        """A field over an occupancy grid ``(H, W)`` (row 0 the bottom), occupied above a value.
+        """A field over the cells of a ``(H, W)`` grid (row 0 the bottom) above ``occupied_above``.
 
-        Cells whose value exceeds ``occupied_above`` are the map.
-
-        ``origin`` ``[x, y, yaw]``: cell (0, 0)'s corner; the yaw must be 0 (map_server's
-        maps are axis-aligned; a rotated one is refused).
+        ``origin`` ``[x, y, yaw]``: cell (0, 0)'s corner; a yaw other than 0 is refused.
         """
         v = np.asarray(values)
         o = np.asarray(origin, dtype=np.float64).reshape(-1)
@@ -220,21 +197,15 @@ def _jump_flood(occupied: NDArray[np.bool_]) -> NDArray[np.intp]:
     h, w = occupied.shape
     jj, ii = np.mgrid[0:h, 0:w]
     best = np.where(occupied, jj * w + ii, -1)
-    step = 1 << max(int(math.ceil(math.log2(max(h, w)))) - 1, 0)
-    steps = []
-    while step >= 1:
-        steps.append(step)
-        step //= 2
-    for s in steps + [1]:  # one extra pass of 1 fixes most of the flood's rare misses
+    top = max(int(math.ceil(math.log2(max(h, w)))) - 1, 0)
+    for s in [1 << k for k in range(top, -1, -1)] + [1]:  # an extra 1 fixes most rare misses
         for dj in (-s, 0, s):
             for di in (-s, 0, s):
                 if (dj == 0 and di == 0) or abs(dj) >= h or abs(di) >= w:
                     continue
                 cand = np.full((h, w), -1)
-                ys = slice(max(dj, 0), h + min(dj, 0))
-                yd = slice(max(-dj, 0), h + min(-dj, 0))
-                xs = slice(max(di, 0), w + min(di, 0))
-                xd = slice(max(-di, 0), w + min(-di, 0))
+                ys, yd = slice(max(dj, 0), h + min(dj, 0)), slice(max(-dj, 0), h + min(-dj, 0))
+                xs, xd = slice(max(di, 0), w + min(di, 0)), slice(max(-di, 0), w + min(-di, 0))
                 cand[yd, xd] = best[ys, xs]
                 ok = cand >= 0
                 d_cand = np.where(ok, (cand // w - jj) ** 2 + (cand % w - ii) ** 2, np.inf)
@@ -246,10 +217,8 @@ def _jump_flood(occupied: NDArray[np.bool_]) -> NDArray[np.intp]:
 
 def field_from_file(path: str | os.PathLike[str], resolution: float = 0.02) -> tuple[
         MatchField, str]:
-    """The field of a map file and a line describing it.
+    """The field of a map_server YAML or a room file (at ``resolution`` m) and a line on it.
 
-    A map_server YAML (it has an ``image`` key: ``map_io.load_map``) gives a point field at
-    its own resolution; a room file (``room.load_room``) a line field at ``resolution`` m.
     Raises ``ValueError`` naming the file.
     """
     p = Path(path)
