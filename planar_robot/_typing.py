@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['SECOND_NS', 'TIME_MAX_NS', 'Array', 'IntArray', 'sec_nanosec', 'seconds',
-           'stamp_to_ns']
+__all__ = ['SECOND_NS', 'TIME_MAX_NS', 'Array', 'FieldError', 'IntArray', 'sec_nanosec',
+           'seconds', 'stamp_to_ns']
 
 Array = NDArray[np.float64]
 """A float64 array; docstrings give its shape, frame and unit."""
@@ -16,6 +16,15 @@ SECOND_NS = 1_000_000_000
 """Nanoseconds in a second: ROS time is integer nanoseconds."""
 TIME_MAX_NS = 2**63 - 1
 """The latest time an int64 of nanoseconds holds (rosbag2's ``time_point::max``)."""
+
+
+class FieldError(ValueError):
+    """A configuration with a bad field: the message is ``'<field>: <detail>'``."""
+
+    def __init__(self, field: str, detail: str) -> None:
+        super().__init__(f'{field}: {detail}')
+        self.field = field
+        self.detail = detail
 
 
 def stamp_to_ns(stamp: object) -> int:

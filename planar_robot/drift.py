@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planar_robot._typing import Array
+from planar_robot._typing import Array, FieldError
 from planar_robot.kinematics import diffdrive, wheels_to_body
 from planar_robot.se2 import check_pose, wrap_angle
 
@@ -34,13 +34,8 @@ _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 
 
-class OdometryErrorsError(ValueError):
+class OdometryErrorsError(FieldError):
     """An invalid error model; the message names the field."""
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(f'{field}: {message}')
-        self.field = field
-        self.detail = message
 
 
 @dataclass(frozen=True)

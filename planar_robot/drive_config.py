@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from planar_robot._typing import SECOND_NS
+from planar_robot._typing import SECOND_NS, FieldError
 
 __all__ = ['MAX_RAMP_STEPS', 'DriveConfig', 'DriveConfigError', 'DriveModelError']
 
@@ -17,13 +17,8 @@ class DriveModelError(ValueError):
     """Base of the drive model's errors."""
 
 
-class DriveConfigError(DriveModelError):
+class DriveConfigError(DriveModelError, FieldError):
     """An invalid drive configuration; the message names the field."""
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(f'{field}: {message}')
-        self.field = field
-        self.detail = message
 
 
 @dataclass(frozen=True)

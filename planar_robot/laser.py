@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planar_robot._typing import SECOND_NS, Array
+from planar_robot._typing import SECOND_NS, Array, FieldError
 from planar_robot.projection import beam_stamps
 from planar_robot.room import RayCaster
 from planar_robot.scan import angle_increment_for, beam_angles, beam_phasors
@@ -26,13 +26,8 @@ __all__ = ['LaserSpec', 'LaserSpecError', 'ScanGrid', 'cast_scan', 'measure', 's
 MAX_BEAMS = 100_000
 
 
-class LaserSpecError(ValueError):
+class LaserSpecError(FieldError):
     """A laser configuration that cannot work; ``field`` names the offending one."""
-
-    def __init__(self, field: str, detail: str) -> None:
-        super().__init__(f'{field}: {detail}')
-        self.field = field
-        self.detail = detail
 
 
 def _f32(value: float) -> float:

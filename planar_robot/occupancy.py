@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planar_robot._typing import Array
+from planar_robot._typing import Array, FieldError
 from planar_robot.cell_chains import trace
 from planar_robot.projection import project_scan
 
@@ -35,13 +35,8 @@ __all__ = [
 ]
 
 
-class MapConfigError(ValueError):
+class MapConfigError(FieldError):
     """An invalid map configuration; the message names the field."""
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(f'{field}: {message}')
-        self.field = field
-        self.detail = message
 
 
 @dataclass(frozen=True)
