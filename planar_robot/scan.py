@@ -48,16 +48,13 @@ def load_scan(path: str | os.PathLike[str]) -> Array:
     p = Path(path)
     try:
         text = p.read_text(encoding='utf-8')
-    except IsADirectoryError:
-        raise ScanFileError(p, 'is a directory, not a scan file') from None
-    except FileNotFoundError:
-        raise ScanFileError(p, 'no such file') from None
-    except PermissionError:
-        raise ScanFileError(p, 'permission denied') from None
     except UnicodeDecodeError as exc:
         raise ScanFileError(p, f'not a text file ({exc.reason} at byte {exc.start})') from None
     except OSError as exc:
-        raise ScanFileError(p, f'cannot be read: {exc.strerror or exc}') from None
+        why = {IsADirectoryError: 'is a directory, not a scan file',
+               FileNotFoundError: 'no such file', PermissionError: 'permission denied',
+               }.get(type(exc), f'cannot be read: {exc.strerror or exc}')
+        raise ScanFileError(p, why) from None
     rows: list[Array] = []
     line_numbers: list[int] = []
     for number, line in enumerate(text.splitlines(), start=1):
