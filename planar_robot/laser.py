@@ -65,17 +65,17 @@ class LaserSpec:
             raise LaserSpecError('angle_max', f'the beams span {span:.9g} rad, more than a '
                                  'full turn (2 pi)')
         for name, ok, rule in (
-                ('angle_increment', self.angle_increment > 0.0, '> 0'),
-                ('range_min', self.range_min >= 0.0, '>= 0'),
+                ('angle_increment', self.angle_increment > 0.0, 'be > 0'),
+                ('range_min', self.range_min >= 0.0, 'be >= 0'),
                 ('range_max', self.range_max > self.range_min,
                  f'exceed range_min ({self.range_min})'),
-                ('scan_time', self.scan_time >= 0.0, '>= 0'),
-                ('range_noise_stddev', self.range_noise_stddev >= 0.0, '>= 0'),
-                ('dropout_probability', 0.0 <= self.dropout_probability <= 1.0, 'in [0, 1]'),
+                ('scan_time', self.scan_time >= 0.0, 'be >= 0'),
+                ('range_noise_stddev', self.range_noise_stddev >= 0.0, 'be >= 0'),
+                ('dropout_probability', 0.0 <= self.dropout_probability <= 1.0, 'be in [0, 1]'),
                 ('hit_intensity', self.hit_intensity is None or math.isfinite(self.hit_intensity),
-                 'finite')):
+                 'be finite')):
             if not ok:
-                raise LaserSpecError(name, f'must be {rule}, got {getattr(self, name)}')
+                raise LaserSpecError(name, f'must {rule}, got {getattr(self, name)}')
 
     @classmethod
     def spanning(cls, beams: int, angle_min: float, angle_max: float,
