@@ -8,14 +8,10 @@ from numpy.typing import NDArray
 __all__ = ['SECOND_NS', 'TIME_MAX_NS', 'Array', 'FieldError', 'IntArray', 'sec_nanosec',
            'seconds', 'stamp_to_ns']
 
-Array = NDArray[np.float64]
-"""A float64 array; docstrings give its shape, frame and unit."""
-IntArray = NDArray[np.int64]
-"""An int64 array (stamps in nanoseconds)."""
-SECOND_NS = 1_000_000_000
-"""Nanoseconds in a second: ROS time is integer nanoseconds."""
-TIME_MAX_NS = 2**63 - 1
-"""The latest time an int64 of nanoseconds holds (rosbag2's ``time_point::max``)."""
+Array = NDArray[np.float64]  # a float64 array; docstrings give its shape, frame and unit
+IntArray = NDArray[np.int64]  # an int64 array (stamps in nanoseconds)
+SECOND_NS = 1_000_000_000  # nanoseconds in a second: ROS time is integer nanoseconds
+TIME_MAX_NS = 2**63 - 1  # the latest int64 ns (rosbag2's time_point::max)
 
 
 class FieldError(ValueError):

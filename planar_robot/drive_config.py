@@ -9,8 +9,7 @@ from planar_robot._typing import SECOND_NS, FieldError
 
 __all__ = ['MAX_RAMP_STEPS', 'DriveConfig', 'DriveConfigError', 'DriveModelError']
 
-MAX_RAMP_STEPS = 100_000
-"""Most staircase steps a full-range ramp (-max to +max wheel speed) may take."""
+MAX_RAMP_STEPS = 100_000  # most staircase steps of a full-range ramp (-max to +max)
 
 
 class DriveModelError(ValueError):

@@ -37,8 +37,7 @@ __all__ = [
     'command_schedule',
 ]
 
-MAX_SPEED = 299_792_458.0
-"""m/s, the speed of light: refusing faster wheels keeps the ICC arc from overflowing."""
+MAX_SPEED = 299_792_458.0  # m/s, the speed of light: faster wheels would overflow the ICC arc
 
 
 class CommandError(DriveModelError):
@@ -315,8 +314,7 @@ class DriveModel:
         self._segments[r:] = [_Segment(t, pose, ang, hold, rs) for t, pose, ang, hold, rs
                               in zip(starts, poses, angles, holds, restarts)]
 
-FEW_PIECES = 8
-"""Up to this many pieces a regeneration integrates on Python floats (``integrate_few``)."""
+FEW_PIECES = 8  # up to this many pieces a regeneration integrates on Python floats (integrate_few)
 
 
 def command_schedule(actions: ArrayLike, t0_ns: int, period_ns: int,

@@ -18,8 +18,7 @@ from planar_robot.se2 import check_pose, wrap_angle
 __all__ = ['AT_REST', 'Event', 'Hold', 'Speeds', 'integrate', 'integrate_few', 'limit',
            'schedule']
 
-Speeds = tuple[float, float]
-"""(left, right) rim speeds, m/s."""
+Speeds = tuple[float, float]  # (left, right) rim speeds, m/s
 ZERO: Speeds = (0.0, 0.0)
 Event = tuple[int, int, float, float]
 """A command in the timeline: ``(stamp ns, arrival sequence number, v_left, v_right m/s)``."""

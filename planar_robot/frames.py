@@ -78,8 +78,7 @@ class _Link:
     """``se2.segment_one`` of samples i and i + 1, made once when either arrives."""
 
 
-_Step = _Link | Rigid
-"""A dynamic link, or a run of static links composed once (``lower2upper``)."""
+_Step = _Link | Rigid  # a dynamic link, or a run of static links composed once (lower2upper)
 _Plan = tuple[tuple[_Step, ...], tuple[_Step, ...]]
 """The steps up from the source and from the target to their common ancestor, bottom first."""
 

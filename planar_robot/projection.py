@@ -21,8 +21,7 @@ __all__ = [
     'INDEX_DTYPE', 'beam_stamps', 'cloud_array', 'cloud_dtype', 'project_scan', 'scan_cloud',
 ]
 
-INDEX_DTYPE = np.dtype('<u4')
-"""Beam index field type in cloud records (uint32)."""
+INDEX_DTYPE = np.dtype('<u4')  # beam index field type in cloud records (uint32)
 
 
 def beam_stamps(stamp_ns: int, beams: int, time_increment: float) -> NDArray[np.int64]:

@@ -34,12 +34,9 @@ __all__ = ['RayCaster', 'Room', 'box_segments', 'cast_rays', 'distance_to_segmen
            'load_room', 'segment_distances']
 
 
-_PARALLEL_EPS = 1e-12
-"""|c(d, e)| / |e| below this: the ray is parallel to the segment (no hit)."""
-CHUNK = 1 << 15
-"""Elements (rays x segments) a ``RayCaster`` works on at once: its temporaries stay in cache."""
-CULL_ABOVE = 64
-"""Segments above which ``RayCaster.cast`` with a finite ``max_range`` culls the far ones."""
+_PARALLEL_EPS = 1e-12  # |c(d, e)| / |e| below this: the ray is parallel to the segment (no hit)
+CHUNK = 1 << 15  # rays x segments a RayCaster works on at once (temporaries in cache)
+CULL_ABOVE = 64  # segments above which RayCaster.cast with a finite max_range culls the far ones
 
 
 @dataclass(frozen=True)

@@ -21,14 +21,10 @@ __all__ = ['BAD', 'EXPIRED', 'FULL', 'TOO_OLD', 'FrameQueue', 'NeverReady', 'loo
 T = TypeVar('T')
 R = TypeVar('R')
 
-TOO_OLD = 'too old'
-"""Drop kind: stamped before every sample of its chain (at a start: the frames came later)."""
-EXPIRED = 'no transform'
-"""Drop kind: the chain did not cover it within the wait."""
-FULL = 'queue full'
-"""Drop kind: pushed out of a full queue (the oldest goes)."""
-BAD = 'bad'
-"""Drop kind: ``NeverReady``, the item can never be used."""
+TOO_OLD = 'too old'  # drop kind: stamped before every sample of its chain
+EXPIRED = 'no transform'  # drop kind: the chain did not cover it within the wait
+FULL = 'queue full'  # drop kind: pushed out of a full queue (the oldest goes)
+BAD = 'bad'  # drop kind: NeverReady, the item can never be used
 
 
 class NeverReady(ValueError):

@@ -25,12 +25,9 @@ __all__ = [
     'transform_points', 'wrap_angle', 'yaw_to_quaternion',
 ]
 
-ORTHONORMAL_TOLERANCE = 1e-6
-"""Largest entry of ``|R^T R - I|`` and ``|det R - 1|`` a transform's rotation may have."""
-SERIES_BELOW = 1e-3
-"""|u| (rad) below which ``sinc`` uses its Taylor series (the straight-line branch)."""
-INTERPOLATIONS = ('arc', 'linear')
-"""The rules of ``interpolate``: constant twist (exact on arcs) or chord plus shortest yaw."""
+ORTHONORMAL_TOLERANCE = 1e-6  # largest |R^T R - I| entry and |det R - 1| of a rotation
+SERIES_BELOW = 1e-3  # |u| (rad) below which sinc uses its Taylor series (the straight-line branch)
+INTERPOLATIONS = ('arc', 'linear')  # interpolate's rules: constant twist, or tf2's chord
 
 
 def wrap_angle(angle: ArrayLike) -> Array:
@@ -292,8 +289,7 @@ class NonPlanarRotationError(ValueError):
     """A rotation that also rolls or pitches: it has no planar (yaw-only) form."""
 
 
-PLANAR_TOLERANCE = 1e-6
-"""Largest |x|, |y| of a unit quaternion still taken as a rotation about z alone."""
+PLANAR_TOLERANCE = 1e-6  # largest |x|, |y| of a unit quaternion taken as a rotation about z
 
 
 def planar_yaw(q: ArrayLike, tolerance: float = PLANAR_TOLERANCE) -> float:
