@@ -175,7 +175,10 @@ def read_pgm(path: str | os.PathLike[str]) -> tuple[NDArray[np.uint16], int]:
 def save_map(path: str | os.PathLike[str], grid: GridMap, *, mode: str = 'trinary',
              occupied_thresh: float = OCCUPIED_THRESH,
              free_thresh: float = FREE_THRESH) -> tuple[Path, Path]:
-    """Write ``grid`` as ``<stem>.yaml`` + ``<stem>.pgm`` (``path``: either or the stem)."""
+    """Write ``grid`` as ``<stem>.yaml`` + ``<stem>.pgm``; ``path``: the YAML or its stem.
+
+    The folder must exist; the YAML names the image by its file name, as map_saver does.
+    """
     p = Path(path)
     stem = p.with_suffix('') if p.suffix == '.yaml' else p
     yaml_path, image_path = stem.with_name(stem.name + '.yaml'), stem.with_name(stem.name + '.pgm')
