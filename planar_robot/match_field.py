@@ -149,15 +149,6 @@ class MatchField:
         offsets[..., 0] = line_c.reshape(-1)[nearest]
         return cls(lo, float(resolution), normals, offsets, distance)
 
-    def cells(self, points: Array) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
-        """``(j, i, inside)`` of ``(M, 2)`` map points (indices clipped where not inside)."""
-        f = np.floor((points - self.lo) / self.resolution)
-        h, w = self.shape
-        inside = (f[:, 0] >= 0) & (f[:, 0] < w) & (f[:, 1] >= 0) & (f[:, 1] < h)
-        i = np.clip(f[:, 0], 0, w - 1).astype(np.intp)
-        j = np.clip(f[:, 1], 0, h - 1).astype(np.intp)
-        return j, i, inside
-
 
 LINE_WINDOW = 2
 """Cells on each side of an occupied cell whose occupied cells its local line is fitted to."""
