@@ -1,56 +1,37 @@
-"""The simulated base's drive configuration: geometry and command limits, validated.
-
-``DriveConfig`` is what ``drive_model.DriveModel`` integrates with and what ``diffdrive_sim``'s
-parameters become; an invalid field raises ``DriveConfigError`` naming it.
-"""
+"""The simulated base's drive configuration: geometry and command limits, validated."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
 
-from planar_robot._typing import SECOND_NS
+from planar_robot._typing import SECOND_NS, FieldError
 
 __all__ = ['MAX_RAMP_STEPS', 'DriveConfig', 'DriveConfigError', 'DriveModelError']
 
-MAX_RAMP_STEPS = 100_000
-"""Most staircase steps a full-range ramp (-max to +max wheel speed) may take."""
+MAX_RAMP_STEPS = 100_000  # most staircase steps of a full-range ramp (-max to +max)
 
 
 class DriveModelError(ValueError):
     """Base of the drive model's errors."""
 
 
-class DriveConfigError(DriveModelError):
+class DriveConfigError(DriveModelError, FieldError):
     """An invalid drive configuration; the message names the field."""
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(f'{field}: {message}')
-        self.field = field
-        self.detail = message
 
 
 @dataclass(frozen=True)
 class DriveConfig:
     """Geometry and command handling of the simulated base (SI units: m, s)."""
 
-    wheel_separation: float = 0.5
-    """Distance between the wheels' contact points, m (> 0)."""
-    wheel_radius: float = 0.05
-    """Wheel radius, m (> 0): converts rim speed to joint speed for the joint angles."""
-    cmd_timeout: float = 0.5
-    """Silence after the latest command's stamp that stops the wheels, s (0 disables)."""
-    max_wheel_speed: float = 0.0
-    """Largest wheel rim speed, m/s (0 disables)."""
-    max_wheel_acceleration: float = 0.0
-    """Largest wheel rim acceleration, m/s^2 (0 disables; needs ``max_wheel_speed``)."""
-    acceleration_step: float = 0.001
-    """Duration of one staircase step of an acceleration-limited ramp, s (> 0)."""
-    look_ahead: float = 1.0
-    """How far in the future a command may be stamped, s (>= 0)."""
-    look_back: float = 0.0
-    """Re-integration window, s (>= 0): a command stamped up to this late is integrated from its
-    stamp (rewriting states already given); 0 (default, causal): late commands apply on arrival."""
+    wheel_separation: float = 0.5  # distance between the wheels' contact points, m (> 0)
+    wheel_radius: float = 0.05  # m (> 0): rim speed to joint speed
+    cmd_timeout: float = 0.5  # s after the latest command's stamp that stops the wheels (0: off)
+    max_wheel_speed: float = 0.0  # largest wheel rim speed, m/s (0 disables)
+    max_wheel_acceleration: float = 0.0  # rim, m/s^2 (0: off; needs max_wheel_speed)
+    acceleration_step: float = 0.001  # s (> 0): one step of a limited ramp
+    look_ahead: float = 1.0  # how far in the future a command may be stamped, s (>= 0)
+    look_back: float = 0.0  # s (>= 0): a command this late is integrated from its stamp
 
     def __post_init__(self) -> None:
         """Validate every field; raise ``DriveConfigError`` naming the first bad one."""
