@@ -293,27 +293,29 @@ def test_a_leap_ahead_issues_the_newest_scans_and_counts_the_skipped() -> None:
 # -- specs and the caster ----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(('fields', 'field'), [
-    ({'beams': 1}, 'beams'),
-    ({'beams': 2.5}, 'beams'),
-    ({'angle_increment': 0.0}, 'angle_increment'),
-    ({'angle_increment': math.nan}, 'angle_increment'),
-    ({'angle_increment': 0.1, 'beams': 100}, 'angle_max'),
-    ({'range_min': -0.1}, 'range_min'),
-    ({'range_max': 0.01}, 'range_max'),
-    ({'range_max': math.inf}, 'range_max'),
-    ({'time_increment': math.inf}, 'time_increment'),
-    ({'scan_time': -1.0}, 'scan_time'),
-    ({'range_noise_stddev': -0.01}, 'range_noise_stddev'),
-    ({'dropout_probability': 1.5}, 'dropout_probability'),
-    ({'hit_intensity': math.nan}, 'hit_intensity'),
+@pytest.mark.parametrize(('fields', 'message'), [
+    ({'beams': 1}, 'beams: must be an integer in 2..100000, got 1'),
+    ({'beams': 2.5}, 'beams: must be an integer in 2..100000, got 2.5'),
+    ({'angle_increment': 0.0}, 'angle_increment: must be > 0, got 0.0'),
+    ({'angle_increment': math.nan}, 'angle_increment: must be finite, got nan'),
+    ({'angle_increment': 0.1, 'beams': 100},
+     'angle_max: the beams span 9.9 rad, more than a full turn (2 pi)'),
+    ({'range_min': -0.1}, 'range_min: must be >= 0, got -0.1'),
+    ({'range_max': 0.01}, 'range_max: must exceed range_min (0.02), got 0.01'),
+    ({'range_max': math.inf}, 'range_max: must be finite, got inf'),
+    ({'time_increment': math.inf}, 'time_increment: must be finite, got inf'),
+    ({'scan_time': -1.0}, 'scan_time: must be >= 0, got -1.0'),
+    ({'range_noise_stddev': -0.01}, 'range_noise_stddev: must be >= 0, got -0.01'),
+    ({'dropout_probability': 1.5}, 'dropout_probability: must be in [0, 1], got 1.5'),
+    ({'hit_intensity': math.nan}, 'hit_intensity: must be finite, got nan'),
 ])
-def test_a_bad_spec_names_its_field(fields: dict[str, float], field: str) -> None:
+def test_a_bad_spec_names_its_field_and_what_is_wrong(fields: dict[str, float],
+                                                      message: str) -> None:
     base = {'beams': 10, 'angle_min': 0.0, 'angle_increment': 0.01}
     with pytest.raises(LaserSpecError) as err:
         LaserSpec(**{**base, **fields})  # type: ignore[arg-type]
-    assert err.value.field == field
-    assert str(err.value).startswith(f'{field}: ')
+    assert err.value.field == message.partition(':')[0]
+    assert str(err.value) == message
 
 
 def test_spanning_names_angle_max_when_it_is_not_above_angle_min() -> None:
