@@ -1,34 +1,12 @@
 """How a process of the package stops: its signals, what it owns, a teardown with a bound.
 
-One policy for every node (``nodes.common.run``) and the bag CLIs (``bag_record``,
-``bag_play``), in this order:
-
-1. The first SIGINT or SIGTERM asks the process to stop (``STOP.requested``); its main loop
-   notices within one spin period. Nothing is raised from a handler, so no stop can be cut
-   half way by a ``KeyboardInterrupt``.
-2. What the process owns that must not be lost (a bag being written, a map file: a node's
-   ``finish()``) is finished while ``STOP.holding()`` says so, before any DDS teardown.
-3. The DDS teardown (``destroy_node``, rclpy's shutdown) runs under ``STOP.teardown(status)``:
-   if it has not ended within ``TEARDOWN_TIMEOUT``, or ``STOP_TIMEOUT`` after the first signal,
-   the process leaves at once.
-4. A further signal within ``GRACE`` of the first is the same stop (``ros2 launch`` forwards
-   the terminal's Ctrl-C to a process that got it already; an impatient user presses twice);
-   one later than that makes the process leave at once, in any phase.
-
-"Leaving at once" is ``os._exit`` after one line on stderr that says why and where the main
-thread was (its innermost Python frames). The status then is the one the process was about to
-return (0 after a signal) when nothing it owns was still open, else ``128 + signal``
-(``EXIT_INTERRUPTED``: 130 after Ctrl-C, 143 after SIGTERM; README, "What a stop
-guarantees").
-
-A watchdog thread does this, not the signal handlers: Python runs a handler only in the main
-thread, between two bytecodes, and the main thread may be stuck in C (Fast DDS's participant
-teardown spinning in ``DomainParticipant::set_listener``; eProsima/Fast-DDS#6513). The
-interpreter's C handler still writes each signal's number to ``signal.set_wakeup_fd``, which
-the watchdog reads. When the stuck C code holds the GIL (rclpy's ``Node.destroy`` does not
-release it, and one such teardown was met in a subscription's ``destroy``), no Python thread
-runs at all: ``BACKSTOP`` later, faulthandler's C watchdog prints every thread's stack and
-exits 1 (``EXIT_BACKSTOP``).
+One policy for every node (``nodes.common.run``) and the bag CLIs; README, "What a stop
+guarantees", states it and its exit statuses. A watchdog thread, not the signal handlers,
+enforces the bounds: Python runs a handler only in the main thread, between two bytecodes, and
+the main thread may be stuck in C (eProsima/Fast-DDS#6513); the interpreter's C handler still
+writes each signal's number to ``signal.set_wakeup_fd``, which the watchdog reads. A teardown
+stuck in C that holds the GIL stops every Python thread: faulthandler's C watchdog
+(``BACKSTOP``) then ends the process.
 """
 
 from __future__ import annotations
@@ -49,36 +27,28 @@ from types import FrameType
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 """The signals that stop a process of the package."""
 STACKS_SIGNAL = signal.SIGUSR1
-"""The package's executables print every thread's Python stack to their log on this signal
-(``faulthandler``, registered by ``STOP.install``): ``kill -USR1 <pid>`` shows where one is.
-``processes.Process.stop`` sends it to a process that does not exit in time."""
+"""Every thread's Python stack to the log (``kill -USR1 <pid>``; registered by ``install``)."""
 GRACE = 1.0
 """Seconds after the first signal in which another one is the same stop, not a second one."""
 TEARDOWN_TIMEOUT = 3.0
 """Seconds the DDS teardown may take before the process leaves at once (``os._exit``)."""
 STOP_TIMEOUT = 3.5
-"""Seconds after the first signal by which the teardown must be over (never less than
-``MIN_TEARDOWN`` once it starts): with ``BACKSTOP``, the process is gone 4 s after the signal
-unless what it owns took longer to finish, before ``ros2 launch``'s SIGTERM (5 s after its
-SIGINT, then SIGKILL 5 s later)."""
+"""Seconds after the first signal by which the teardown must be over (at least
+``MIN_TEARDOWN`` once it starts): with ``BACKSTOP``, before ``ros2 launch``'s SIGTERM at 5 s."""
 MIN_TEARDOWN = 0.5
 """Seconds a teardown gets at least, however late its ``finish()`` ended."""
 BACKSTOP = 0.5
-"""Seconds after the teardown's deadline at which faulthandler's C thread ends the process,
-for a teardown stuck in C code that holds the GIL (then the watchdog thread cannot run)."""
+"""Seconds after the teardown's deadline at which faulthandler's C thread ends the process."""
 EXIT_BACKSTOP = 1
 """Exit status after the backstop (faulthandler's ``_exit(1)``, not chosen here)."""
 STACK_FRAMES = 4
 """Innermost frames of the main thread that the forced-exit line names."""
 _WAKE = 0
-"""Byte the process writes into its own wakeup pipe to make the watchdog look again."""
+"""Byte written into the wakeup pipe to make the watchdog look again."""
 
 
 def exit_interrupted(signum: int) -> int:
-    """``EXIT_INTERRUPTED``: the status of a forced exit that left something open, 128 + signal.
-
-    What a shell reports for a process ended by that signal (130 for SIGINT, 143 for SIGTERM).
-    """
+    """``EXIT_INTERRUPTED``: a forced exit that left something open, as a shell reports it."""
     return 128 + signum
 
 
@@ -111,18 +81,11 @@ class StopPolicy:
 
     @property
     def requested(self) -> bool:
-        """Whether a stop was asked for (SIGINT or SIGTERM since ``install``).
-
-        Set by the watchdog, and by the Python-level handler in the main thread too, so that a
-        main loop sees its stop even while the watchdog waits for the GIL.
-        """
+        """SIGINT or SIGTERM came since ``install`` (set in the main thread too: see it early)."""
         return self.signum is not None or self._seen
 
     def install(self) -> None:
-        """Take SIGINT/SIGTERM over and start the watchdog (main thread only; else nothing).
-
-        Also registers ``STACKS_SIGNAL``: every thread's stack to stderr, on demand.
-        """
+        """Take SIGINT/SIGTERM over, register ``STACKS_SIGNAL``, start the watchdog (main only)."""
         if threading.current_thread() is not threading.main_thread():
             return
         faulthandler.register(STACKS_SIGNAL, all_threads=True)
@@ -143,9 +106,8 @@ class StopPolicy:
     def done(self) -> None:
         """At the end of ``main``: SIGINT/SIGTERM ignored until the process exits.
 
-        The interpreter's finalization would restore their default action, and a signal
-        then (``ros2 launch`` stopping a node that just ended by itself) would turn its exit
-        status into -2. The backstop covers that exit if it was armed.
+        Finalization restores their default action, and a signal then (``ros2 launch`` stopping
+        a node that just ended) would turn the exit status into -2.
         """
         if threading.current_thread() is threading.main_thread() and self._installed:
             for sig in SIGNALS:
@@ -162,11 +124,8 @@ class StopPolicy:
     def exit(self, status: int) -> None:
         """End the process now with ``status``, its stop done: stdio flushed, then ``os._exit``.
 
-        Called once what it owns is finished and the DDS teardown is over. The interpreter's
-        own exit would then only garbage-collect (rclpy's context, Fast DDS's singletons),
-        which with several nodes stopping at once took seconds, past ``ros2 launch``'s SIGTERM
-        on a loaded machine (docs/reliability.md, "Stopping"). From a thread other than the
-        main one (an in-process caller): nothing, the caller returns.
+        The interpreter's own exit would only garbage-collect, which can outlast ``ros2
+        launch``'s SIGTERM (docs/reliability.md, "Stopping"). Off the main thread: nothing.
         """
         if threading.current_thread() is not threading.main_thread() or not self._installed:
             return
@@ -186,11 +145,10 @@ class StopPolicy:
 
     @contextlib.contextmanager
     def teardown(self, status: int) -> Iterator[None]:
-        """The DDS teardown: the process leaves with ``status`` if it lasts too long.
+        """The DDS teardown: the process leaves with ``status`` past its deadline.
 
-        Too long: ``TEARDOWN_TIMEOUT``, or past ``STOP_TIMEOUT`` after the first signal (but
-        ``MIN_TEARDOWN`` at least). Also arms faulthandler's backstop (``BACKSTOP`` later,
-        exit 1). Nested uses keep the first deadline.
+        The deadline: ``TEARDOWN_TIMEOUT``, or ``STOP_TIMEOUT`` after the first signal (but
+        ``MIN_TEARDOWN`` at least); also arms the backstop. Nested uses keep the first one.
         """
         if self._deadline is not None or not self._installed:
             yield
@@ -236,10 +194,7 @@ class StopPolicy:
         return f'it began {deadline - self._teardown_at:.1f} s before'
 
     def _on_python_signal(self, _signum: int, _frame: FrameType | None) -> None:
-        """The Python-level handler (main thread): the stop flag, nothing more.
-
-        The watchdog, which reads every signal from the wakeup fd, decides the rest.
-        """
+        """The Python-level handler: the stop flag only; the watchdog decides the rest."""
         self._seen = True
 
     def _on_signal(self, signum: int) -> None:
