@@ -1,16 +1,9 @@
 """ROS domain ids for the package's runs: the user's range, each claimed once, none in use.
 
-The ids come from ``PLANAR_ROBOT_DOMAIN_IDS`` (``20-39``, or a list such as ``5,7,40-49``;
-unset or empty: ``1-100``). ``claim_domain_ids`` hands out ids of that set that no other run
-holds (an exclusive lock file each, under ``LOCK_DIR``, so concurrent demos, test runs and
-benches on one machine never share one) and in which no DDS participant of this host is
-present: a Fast DDS (or any RTPS) participant binds UDP ports of its domain
-(``PORT_BASE + DOMAIN_GAIN * domain + offset``, the RTPS well-known port formula), which
-``/proc/net/udp`` and ``/proc/net/udp6`` list. Participants on other hosts, or on shared
-memory only, are not seen; a UDP socket of another program that happens to use such a port
-makes its domain look busy (ids above 101 share ports with Linux's ephemeral range).
-
-Standard library only: the demo, the tests and the benches claim ids before any ROS import.
+An id is claimed with an exclusive lock file under ``LOCK_DIR``; an id is in use when this
+host's UDP tables show a port of its domain (RTPS well-known port formula). Participants on
+other hosts or on shared memory only are not seen. Standard library only: ids are claimed
+before any ROS import.
 """
 
 from __future__ import annotations
@@ -25,19 +18,17 @@ import tempfile
 from typing import IO
 
 ENV = 'PLANAR_ROBOT_DOMAIN_IDS'
-"""The environment variable that names the domain ids the package's runs may use."""
+"""The domain ids the package's runs may use: ``20-39``, or a list such as ``5,7,40-49``."""
 DOMAIN_IDS = range(1, 101)
 """The ids used when ``ENV`` is unset or empty."""
 MAX_DOMAIN_ID = 232
 """The largest id whose RTPS ports fit in 16 bits (7400 + 250 * 232 + 261 < 65536)."""
 LOCK_DIR = Path(tempfile.gettempdir()) / 'planar_robot_domains'
 PORT_BASE = 7400
-"""RTPS port formula: PB, the first port of domain 0."""
+"""RTPS port formula ``PORT_BASE + DOMAIN_GAIN * domain + offset``: PB, DG."""
 DOMAIN_GAIN = 250
-"""RTPS port formula: DG, the ports of one domain."""
 PARTICIPANT_OFFSETS = (0, 1)
-"""Offsets d0 and d2 (multicast metatraffic and user traffic); unicast ports are at 10 and up
-(d1 = 10, d3 = 11, plus 2 per participant index)."""
+"""Offsets d0 and d2 (multicast); unicast ones are ``UNICAST_OFFSET`` and up."""
 UNICAST_OFFSET = 10
 UDP_TABLES = ('/proc/net/udp', '/proc/net/udp6')
 
@@ -47,10 +38,7 @@ class DomainError(RuntimeError):
 
 
 def parse_domain_ids(text: str) -> list[int]:
-    """The ids of a spec such as ``20-39`` or ``5,7,40-49`` (ranges inclusive), in order, once.
-
-    Raises ``DomainError`` naming ``ENV`` for anything else, or an id outside 0..232.
-    """
+    """The ids of a spec such as ``20-39`` or ``5,7,40-49``, in order, once; ``DomainError``."""
     ids: dict[int, None] = {}
     for part in text.split(','):
         first, sep, last = part.strip().partition('-')
@@ -103,10 +91,9 @@ def domains_in_use(tables: Iterable[str | os.PathLike[str]] = UDP_TABLES) -> set
 
 @contextlib.contextmanager
 def claim_domain_ids(count: int) -> Iterator[list[int]]:
-    """Hold exclusive locks on ``count`` free ROS domain ids (of ``domain_ids()``) for the block.
+    """Hold exclusive locks on ``count`` free ids of ``domain_ids()``, tried in random order.
 
-    Free: no other claim holds it and no participant is in it. The ids are tried in random
-    order (concurrent runs rarely contend). Raises ``DomainError`` when fewer are free.
+    Raises ``DomainError`` when fewer are free.
     """
     LOCK_DIR.mkdir(exist_ok=True)
     ids = domain_ids()

@@ -1,10 +1,7 @@
 """Console entry points: a missing Python dependency is one line, not a traceback.
 
 Each tool is imported when it runs, so a missing package is named with the command that
-installs it. In the pip world (``make setup``) every dependency is in the venv. In a ROS 2
-workspace the ROS ones come from the install, numpy/PyYAML/matplotlib/Pillow from rosdep
-(package.xml), and the few with no rosdep key from ``requirements-workspace.txt`` (README, "In
-a ROS 2 Jazzy workspace").
+installs it (README, "In a ROS 2 Jazzy workspace").
 """
 
 from __future__ import annotations
@@ -19,20 +16,15 @@ from planar_robot import PACKAGE
 __all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'GENERATOR', 'MISSING_HINT', 'run_main']
 
 BLAS_THREADS = {'OPENBLAS_NUM_THREADS': '1'}
-"""Set for each tool before it imports numpy, unless the environment sets them already. The
-nodes do numpy on small arrays, one process per node: numpy's OpenBLAS thread pool (a thread
-per core) gives them nothing and costs every process its start (docs/performance.md)."""
+"""Set before numpy is imported unless already set: on small arrays a thread pool only costs
+every process its start (docs/performance.md)."""
 
 GENERATOR = 'rosidl_generator_py.generate_py_impl'
-"""The message code generator. ``rosidl_generator_py``'s ``__init__`` imports it when it can
-(with rosidl_parser, lark and empy) and goes on without it when it cannot (its ``except
-ImportError``, for installs without the generator's dependencies). A tool runs generated
-message code and never generates any: ``run_main`` has it take that branch.
+"""The message code generator, which ``rosidl_generator_py``'s ``__init__`` imports unless it
+cannot (its ``except ImportError``); a tool never generates code, so it takes that branch.
 
-A workaround (docs/performance.md has its cost): rclpy's ``Node()`` reaches the generator
-through its type-description service, in every process. It goes, with
-``_import_without_generator``, once ``rosidl_generator_py`` imports ``generate_py_impl``
-lazily (docs/performance.md names the upstream threads)."""
+A workaround, deleted with ``_import_without_generator`` once ``rosidl_generator_py`` imports
+it lazily (docs/performance.md: its cost, the upstream threads)."""
 
 EXIT_MISSING = 2
 """Exit status of a tool that cannot start: a Python package it needs is missing."""
@@ -50,11 +42,7 @@ MISSING_HINT = {
 
 
 def run_main(module: str, prog: str, function: str = 'main') -> int:
-    """Import ``module`` and return ``module.function()``; a missing dependency is one line.
-
-    ``BLAS_THREADS`` go into the environment first (values already set are kept), and
-    ``rosidl_generator_py`` is imported without its ``GENERATOR``.
-    """
+    """Import ``module`` (after ``BLAS_THREADS``, without ``GENERATOR``); ``module.function()``."""
     for name, value in BLAS_THREADS.items():
         os.environ.setdefault(name, value)
     _import_without_generator()
@@ -73,12 +61,7 @@ def run_main(module: str, prog: str, function: str = 'main') -> int:
 
 
 def _import_without_generator() -> None:
-    """Import ``rosidl_generator_py`` with its ``GENERATOR`` blocked, then lift the block.
-
-    Message classes need its ``import_type_support`` only; a later import of ``GENERATOR``
-    itself still works. Nothing happens if ``rosidl_generator_py`` is imported already or is not
-    installed.
-    """
+    """Import ``rosidl_generator_py`` with its ``GENERATOR`` blocked, then lift the block."""
     if 'rosidl_generator_py' in sys.modules or GENERATOR in sys.modules:
         return
     sys.modules[GENERATOR] = None  # type: ignore[assignment]  # an import of it: ImportError

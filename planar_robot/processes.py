@@ -1,9 +1,7 @@
 """Running the package's executables in private ROS domains (used by the demo and the tests).
 
-Domain ids come from ``planar_robot.domains`` (the user's range, each claimed once, none in
-use); every child gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, and dies with the process
-that started it (``die_with_parent``). Executables are resolved as ``ros2 run planar_robot
-NAME`` resolves them (ament index).
+Every child gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and dies with the process that
+started it (``die_with_parent``).
 """
 
 from __future__ import annotations
@@ -40,10 +38,7 @@ DDS_PROFILE = 'config/fastdds.xml'
 
 
 def dds_env(base: dict[str, str] | None = None) -> dict[str, str]:
-    """``FASTRTPS_DEFAULT_PROFILES_FILE`` = the package's profile, unless ``base`` sets one.
-
-    Empty when it is set already, or the package is not installed.
-    """
+    """``FASTRTPS_DEFAULT_PROFILES_FILE``: the package's profile; empty if set or not installed."""
     env = os.environ if base is None else base
     if env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
         return {}
@@ -83,10 +78,7 @@ def executable(name: str) -> str:
 def param_value(value: Any) -> str:
     """``value`` as the right-hand side of ``-p name:=value`` (YAML, as ``ros2 run`` parses it).
 
-    Booleans become ``true``/``false``, sequences ``[a, b]``, ``inf`` ``.inf``, and a string
-    that YAML would read as another type (``'1.0'``, ``'true'``) is quoted, so it stays a string.
-    In a sequence of numbers with one float the integers are written as floats (``[0, 0.5]``
-    becomes ``[0.0, 0.5]``, a double array: ROS parameters have no mixed arrays).
+    A number sequence with one float is all floats: ROS parameters have no mixed arrays.
     """
     import yaml
 
@@ -103,11 +95,7 @@ def param_value(value: Any) -> str:
 
 def ros_args(params: Mapping[str, Any] | None = None, remaps: Mapping[str, str] | None = None,
              namespace: str | None = None, node_name: str | None = None) -> list[str]:
-    """``--ros-args`` for ``params`` (``-p``), ``remaps`` (``-r``), a namespace and a node name.
-
-    Empty when there is nothing to pass. Several ``--ros-args`` sections on one command line
-    are allowed (rcl reads them all), so this can follow arguments that have their own.
-    """
+    """``--ros-args`` for ``params`` (``-p``), ``remaps`` (``-r``), namespace and name, or []."""
     args: list[str] = []
     if namespace is not None:
         args += ['-r', f'__ns:={namespace}']
@@ -128,12 +116,9 @@ def netns_exec(netns: str) -> list[str]:
 
 
 ORPHAN_SIGNAL = signal.SIGKILL
-"""The signal a started process gets when the process that started it dies (a test run killed
-by a timeout, a demo killed): nothing is left running in a domain that is claimed again."""
+"""What a started process gets when its starter dies: nothing outlives a claimed domain."""
 SETPRIV = shutil.which('setpriv')
-"""util-linux's ``setpriv``: ``setpriv --pdeathsig SIG -- argv`` sets the signal and execs
-argv (same pid). Without it the child sets it itself before exec (``preexec_fn``), which makes
-``subprocess`` fork instead of vfork: much slower from a large process (a test run's)."""
+"""util-linux's ``setpriv``; without it a ``preexec_fn`` makes ``subprocess`` fork, not vfork."""
 PR_SET_PDEATHSIG = 1
 """prctl(2) option: the signal the calling process gets when its parent thread exits."""
 _spawner_lock = threading.Lock()
@@ -141,10 +126,7 @@ _spawner: ThreadPoolExecutor | None = None
 
 
 def _die_with(prctl: Any, parent: int) -> None:
-    """In the child, before exec: ``ORPHAN_SIGNAL`` once ``parent`` dies (even before now).
-
-    ``prctl``: libc's, looked up in the parent (no loader lock taken after the fork).
-    """
+    """In the child, before exec: ``ORPHAN_SIGNAL`` once ``parent`` dies (libc's ``prctl``)."""
     if prctl(PR_SET_PDEATHSIG, int(ORPHAN_SIGNAL), 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), 'prctl(PR_SET_PDEATHSIG) failed')
     if os.getppid() != parent:  # it died between fork and prctl
@@ -154,12 +136,8 @@ def _die_with(prctl: Any, parent: int) -> None:
 def die_with_parent(argv: Sequence[str], **popen_kwargs: Any) -> subprocess.Popen[str]:
     """``subprocess.Popen(argv, **popen_kwargs)`` whose child gets ``ORPHAN_SIGNAL`` on our death.
 
-    ``PR_SET_PDEATHSIG``, through ``SETPRIV`` (or a ``preexec_fn`` without it). The kernel
-    sends it when the *thread* that forked the child exits, so a call from any thread but the
-    main one forks from one long-lived spawner thread instead: a child of a worker thread
-    outlives the worker. The setting survives ``exec`` (not that of a set-user-ID program, e.g.
-    ``sudo``); the child's pid is the program's. Through ``setpriv``, a parent that dies in the
-    first moment of the child's life, before ``setpriv`` has made its call, leaves it running.
+    The kernel sends it when the *thread* that forked the child exits, so calls off the main
+    thread fork from one long-lived spawner thread. It does not survive a set-user-ID ``exec``.
     """
     if SETPRIV is not None:
         popen = functools.partial(subprocess.Popen, [
@@ -180,11 +158,8 @@ def die_with_parent(argv: Sequence[str], **popen_kwargs: Any) -> subprocess.Pope
 class Process:
     """A package executable started in its own session; stdout and stderr go to a log file.
 
-    It gets ``ORPHAN_SIGNAL`` if the process that started it dies first (``die_with_parent``).
-
-    ``prefix`` is prepended to the command line (e.g. ``netns_exec('hostA')``); the prefix
-    must exec the executable (``ip netns exec`` does), so signals reach it. ``label``: its
-    ``name`` in messages when several run one executable (default the executable's name).
+    ``prefix`` (``netns_exec('hostA')``) must exec the executable, so signals reach it;
+    ``label``: its ``name`` in messages (default the executable's).
     """
 
     def __init__(self, name: str, args: list[str], env: dict[str, str], log_dir: Path,
@@ -220,11 +195,7 @@ class Process:
         return self.popen.wait(timeout=timeout)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT) -> int:
-        """Send ``sig`` (default SIGINT, as Ctrl-C), SIGKILL after ``timeout`` s; the status.
-
-        Before the SIGKILL, ``STACKS_SIGNAL``: a node of the package writes where it hung
-        to its log (another program may die of it: it was to be killed anyway).
-        """
+        """Send ``sig``; after ``timeout`` s ``STACKS_SIGNAL`` (where it hung), SIGKILL; status."""
         if self.popen.poll() is None:
             self.popen.send_signal(sig)
             try:
