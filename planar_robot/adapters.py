@@ -1,8 +1,6 @@
 """The only place that converts between core values (numpy) and ROS messages.
 
-The readers of message fields (``transform_to_pose``, ``odometry_to_pose``, ``scan_arrays``,
-``point_cloud_array``) live in ``msgfields``, without rclpy, for rosbags messages too; they
-are re-exported here.
+The readers of message fields live in ``msgfields`` (no rclpy) and are re-exported here.
 """
 
 from __future__ import annotations
@@ -77,10 +75,7 @@ def tf_message(transforms: Iterable[TransformStamped]) -> TFMessage:
 def odometry(pose: NDArray[np.float64], v: float, w: float, frame_id: str, child_frame_id: str,
              stamp_ns: int, pose_variance: NDArray[np.float64],
              twist_variance: NDArray[np.float64]) -> Odometry:
-    """``nav_msgs/Odometry``: pose in ``frame_id``, twist (v, w) in ``child_frame_id``.
-
-    ``pose_variance``/``twist_variance`` are the 6 diagonal entries (x y z roll pitch yaw).
-    """
+    """``nav_msgs/Odometry``: pose in ``frame_id``, twist in ``child_frame_id``; 6 variances."""
     msg = Odometry()
     msg.header = header(frame_id, stamp_ns)
     msg.child_frame_id = child_frame_id
@@ -102,11 +97,7 @@ PLANAR_COVARIANCE = (0, 1, 5)
 
 def pose_with_covariance(pose: NDArray[np.float64], covariance: NDArray[np.float64],
                          frame_id: str, stamp_ns: int) -> PoseWithCovarianceStamped:
-    """``geometry_msgs/PoseWithCovarianceStamped`` of a planar pose and its ``(3, 3)`` covariance.
-
-    ``covariance`` over ``[x, y, theta]`` goes to the 6 x 6 matrix's x, y and yaw rows and
-    columns; z, roll and pitch stay 0, as AMCL sends them.
-    """
+    """``PoseWithCovarianceStamped`` of a pose and its ``(3, 3)`` covariance (z, roll, pitch 0)."""
     msg = PoseWithCovarianceStamped()
     msg.header = header(frame_id, stamp_ns)
     msg.pose.pose.position.x = float(pose[0])
@@ -124,8 +115,7 @@ def pose_with_covariance_to_pose(msg: PoseWithCovarianceStamped) -> tuple[
         str, int, NDArray[np.float64], NDArray[np.float64]]:
     """``(frame_id, stamp_ns, [x, y, theta], (3, 3) covariance)`` of a planar pose message.
 
-    Raises ``ValueError`` when the orientation is not a rotation about z alone or a value is
-    not finite (RViz's and Foxglove's initial poses are planar).
+    Raises ``ValueError`` when the orientation is not about z alone or a value is not finite.
     """
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     yaw = planar_yaw([q.x, q.y, q.z, q.w])
@@ -149,10 +139,7 @@ def joint_state(names: list[str], positions: NDArray[np.float64],
 
 
 def joint_velocities(msg: JointState, names: list[str]) -> NDArray[np.float64]:
-    """Velocities (rad/s) of joints ``names`` in a ``JointState``, in that order.
-
-    Raises ``ValueError`` if a joint is missing or the message has no velocity for it.
-    """
+    """Velocities (rad/s) of joints ``names`` in a ``JointState``; ``ValueError`` if one lacks."""
     if len(msg.velocity) != len(msg.name):
         raise ValueError(f'JointState has {len(msg.name)} names but {len(msg.velocity)} '
                          'velocities')
@@ -194,11 +181,9 @@ _NP_TO_FIELD = {dtype: datatype for datatype, dtype in POINT_FIELD_DTYPES.items(
 def point_cloud(points: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud2:
     """An unorganized ``PointCloud2`` (height 1) from a structured numpy array, one field each.
 
-    The ``PointField``s are made once per record layout and shared by the clouds of that
-    layout (each cloud gets its own list): treat them as read-only. ``data`` is set as an
-    ``array.array('B')``: the generated setter copies it at C speed in every mode, where it
-    walks ``bytes`` element by element in Python under ``ROS_PYTHON_CHECK_FIELDS=1`` (and a
-    memoryview or a numpy array always), a thousand times slower (docs/performance.md).
+    The ``PointField``s are shared by the clouds of one layout: treat them as read-only.
+    ``data`` is an ``array.array('B')``, which the generated setter copies at C speed in every
+    mode (``bytes`` it walks in Python under ``ROS_PYTHON_CHECK_FIELDS=1``; docs/performance.md).
     """
     if points.dtype.names is None or points.ndim != 1:
         raise ValueError('points must be a 1-D structured array (one named field per '
@@ -228,10 +213,9 @@ def _point_fields(dtype: np.dtype) -> tuple[PointField, ...]:
 
 def map_metadata(resolution: float, width: int, height: int, origin: NDArray[np.float64],
                  stamp_ns: int) -> MapMetaData:
-    """``nav_msgs/MapMetaData`` of a ``width`` x ``height`` grid of ``resolution`` m cells.
+    """``nav_msgs/MapMetaData`` of a grid of ``resolution`` m cells, not rotated.
 
-    ``origin``: ``(2,)`` world position (m) of cell (0, 0)'s lower-left corner (the grid is
-    not rotated: identity orientation); ``map_load_time``: ``stamp_ns``.
+    ``origin``: ``(2,)`` world position (m) of cell (0, 0)'s lower-left corner.
     """
     info = MapMetaData()
     info.map_load_time.sec, info.map_load_time.nanosec = sec_nanosec(stamp_ns)
@@ -245,14 +229,10 @@ def map_metadata(resolution: float, width: int, height: int, origin: NDArray[np.
 
 def occupancy_grid(values: NDArray[np.int8], resolution: float, origin: NDArray[np.float64],
                    frame_id: str, stamp_ns: int) -> OccupancyGrid:
-    """A ``nav_msgs/OccupancyGrid`` of ``(height, width)`` int8 values (-1, 0..100).
+    """A ``nav_msgs/OccupancyGrid`` of ``(height, width)`` int8 values (-1, 0..100), ``[j, i]``.
 
-    ``values[j, i]`` is cell ``(i, j)`` (row-major, x fastest, as the message's ``data``);
-    ``origin`` and the stamp as in ``map_metadata`` (the header and ``map_load_time`` both get
-    ``stamp_ns``). ``data`` is set as an ``array.array('b')`` filled from the array's buffer:
-    the generated setter takes it as it is when ``ROS_PYTHON_CHECK_FIELDS=1`` and copies it
-    at C speed otherwise, where it walks a numpy array element by element in Python (and
-    refuses it, and ``bytes``, under the checks; docs/performance.md).
+    ``origin`` as in ``map_metadata``. ``data`` is an ``array.array('b')``: the generated setter
+    copies it at C speed, where it walks a numpy array in Python (docs/performance.md).
     """
     grid = np.asarray(values)
     if grid.dtype != np.int8 or grid.ndim != 2:

@@ -1,9 +1,6 @@
 """Message fields as arrays, for rclpy and rosbags messages alike (duck-typed, no rclpy import).
 
-An rclpy message (the nodes, through ``adapters``) and one deserialized by rosbags (the
-offline analysis, ``lab.bagdata``) carry the same fields, so one function reads both: it
-only touches the fields, never the class. ``adapters`` re-exports these beside the
-functions that build rclpy messages; ``lab.bagdata`` imports them here, without rclpy.
+The nodes read them through ``adapters``, the offline analysis (``lab.bagdata``) here.
 """
 
 from __future__ import annotations
@@ -32,9 +29,8 @@ POINT_FIELD_DTYPES: dict[int, np.dtype] = {
 def transform_to_pose(msg: Any) -> tuple[str, str, int, NDArray[np.float64]]:
     """``(parent, child, stamp_ns, pose)`` of a planar ``TransformStamped`` (z dropped).
 
-    Raises ``ValueError`` (``se2.NonPlanarRotationError``) when the rotation is not about z
-    alone (a 3D link such as a wheel on its axle has no planar pose) or not a finite
-    quaternion.
+    Raises ``ValueError`` (``se2.NonPlanarRotationError``) when the rotation is not a finite
+    one about z alone (a wheel on its axle has no planar pose).
     """
     t, r = msg.transform.translation, msg.transform.rotation
     yaw = planar_yaw([r.x, r.y, r.z, r.w])
@@ -50,10 +46,7 @@ def odometry_to_pose(msg: Any) -> tuple[int, NDArray[np.float64]]:
 
 
 def scan_arrays(msg: Any) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """``(ranges, intensities or None)`` of a ``LaserScan`` as float64 arrays.
-
-    Intensities are None unless there is one per range (REP-117 allows none at all).
-    """
+    """``(ranges, intensities)`` of a ``LaserScan``, float64; intensities None unless one each."""
     ranges = np.asarray(msg.ranges, dtype=np.float64)
     if len(msg.intensities) != ranges.size:
         return ranges, None
@@ -61,9 +54,8 @@ def scan_arrays(msg: Any) -> tuple[NDArray[np.float64], NDArray[np.float64] | No
 
 
 def point_cloud_array(msg: Any, names: Collection[str] | None = None) -> np.ndarray:
-    """The structured numpy array of an unorganized ``PointCloud2``, in its byte order.
+    """The structured array of an unorganized ``PointCloud2`` (its fields in ``names``, or all).
 
-    ``names``: only the fields of these names that the cloud has (default: every field).
     Raises ``ValueError`` for a field of a datatype ``sensor_msgs/PointField`` does not define.
     """
     fields = [f for f in msg.fields if names is None or f.name in names]
@@ -83,10 +75,9 @@ def point_cloud_array(msg: Any, names: Collection[str] | None = None) -> np.ndar
 def grid_arrays(msg: Any) -> tuple[NDArray[np.int8], float, Array, float]:
     """``(values, resolution, origin, yaw)`` of an ``OccupancyGrid``.
 
-    ``values`` ``(height, width)`` int8 (-1 unknown, 0..100), row-major: cell ``(i, j)`` is
-    ``values[j, i]``; ``resolution`` m; ``origin`` ``(2,)`` m, cell (0, 0)'s corner in the
-    header's frame; ``yaw`` rad, the grid's turn there (0 for an identity orientation).
-    Raises ``ValueError`` when ``data`` does not hold ``width * height`` cells.
+    ``values`` ``(height, width)`` int8 (-1 unknown, 0..100), cell ``(i, j)`` at ``[j, i]``;
+    ``resolution`` m; ``origin`` ``(2,)`` m, cell (0, 0)'s corner in the header's frame; ``yaw``
+    rad. Raises ``ValueError`` when ``data`` does not hold ``width * height`` cells.
     """
     info = msg.info
     width, height = int(info.width), int(info.height)

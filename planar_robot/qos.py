@@ -19,8 +19,7 @@ SENSOR = qos_profile_sensor_data
 
 STATE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                    history=HistoryPolicy.KEEP_LAST)
-"""Odometry and joint states: reliable, keep last 1000 (20 s at 50 Hz: on a clock many times
-faster than real time, a slow reader still catches up without a loss)."""
+"""Odometry and joint states: reliable, keep last 1000 (20 s at 50 Hz, for fast clocks)."""
 
 COMMAND = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
@@ -33,27 +32,22 @@ LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 
 MAP = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
-"""Maps (``map``, ``map_metadata``) as map_server offers them: reliable, transient-local, the
-last one only, so a late RViz or Foxglove gets the current map."""
+"""Maps (``map``, ``map_metadata``) as map_server offers them: the last one, latched."""
 
 ROBOT_DESCRIPTION = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                history=HistoryPolicy.KEEP_LAST)
-"""``robot_description`` (the URDF) as robot_state_publisher offers it: reliable,
-transient-local, the last one only, so RViz or Foxglove connecting at any time gets it."""
+"""``robot_description`` (the URDF) as robot_state_publisher offers it: the last one, latched."""
 
 TF = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-"""``/tf``: tf2's dynamic broadcaster and listener QoS (reliable, volatile) but keep last 1000
-instead of 100 (depth is no matching rule: tf2's nodes interoperate): on a clock 20x faster a
-50 Hz robot sends 1000 links a second, and a listener 0.1 s behind would lose samples (the
-arcs between the ones left are not the robot's: the survey's map loses its precision)."""
+"""``/tf``: tf2's QoS (reliable, volatile) but keep last 1000, not 100 (depth is no matching
+rule): on a clock 20x faster a 50 Hz robot sends 1000 links a second."""
 
 TF_STATIC = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
                        history=HistoryPolicy.KEEP_LAST)
-"""``/tf_static`` as tf2's static broadcaster offers it: one message holding all of a node's
-static links, transient-local so a late joiner gets it."""
+"""``/tf_static`` as tf2's static broadcaster offers it: one latched message per node."""
 
 TF_STATIC_LISTENER = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -62,17 +56,11 @@ TF_STATIC_LISTENER = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABL
 
 CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-"""``/clock`` from ``sim_clock``: the newest time only; reliable, which rclpy's best-effort
-``use_sim_time`` subscription and a reliable one (a recorder) both match."""
+"""``/clock`` from ``sim_clock``: the newest time; reliable, which any subscription matches."""
 
 
 def as_discovered(profile: QoSProfile) -> QoSProfile:
-    """``profile`` as discovery reports it: unspecified (0) durations are infinite.
-
-    A local profile keeps deadline, lifespan and liveliness lease at 0 ("the default"), which
-    DDS applies as infinite and the graph reports as ``Infinite``; comparing the two with
-    ``qos_check_compatible`` needs one spelling.
-    """
+    """``profile`` as discovery reports it (for ``qos_check_compatible``): 0 durations infinite."""
     out = copy.copy(profile)
     for name in ('deadline', 'lifespan', 'liveliness_lease_duration'):
         if getattr(getattr(out, name), 'nanoseconds', 0) == 0:
@@ -83,8 +71,7 @@ def as_discovered(profile: QoSProfile) -> QoSProfile:
 def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:
     """The QoS a recorder subscribes with to match ``offers``, as rosbag2 adapts it.
 
-    Reliable iff every publisher is reliable, transient-local iff every one is (so latched
-    topics such as frames_static are received), keep-last ``depth``.
+    Reliable iff every publisher is, transient-local iff every one is; keep-last ``depth``.
     """
     reliable = bool(offers) and all(
         o.reliability == ReliabilityPolicy.RELIABLE for o in offers)

@@ -12,10 +12,9 @@ from rclpy.subscription import Subscription
 def take_queued(sub: Subscription) -> tuple[Any, Any] | None:
     """The next message ``sub`` has already received, ``(message, info)``, or None.
 
-    Not public API: rclpy's own take (``Executor._take_subscription`` makes this call), reached
-    through the subscription's handle. No public call takes what is queued, and an executor
-    cycle per message costs a hundred times more CPU than this take (``bench/bench_bag.py``
-    prints both; docs/performance.md). Delete it if rclpy gains a public take.
+    Not public API: rclpy's own take (as ``Executor._take_subscription``), through the handle;
+    an executor cycle per message costs a hundred times more (docs/performance.md). Delete it
+    if rclpy gains a public take.
     """
     with sub.handle:
         return sub.handle.take_message(sub.msg_type, sub.raw)
@@ -24,12 +23,10 @@ def take_queued(sub: Subscription) -> tuple[Any, Any] | None:
 def draining_subscription(node: Node, msg_type: Any, topic: str,
                           callback: Callable[[Any], None], qos: Any, *, limit: int,
                           **kwargs: Any) -> Subscription:
-    """``node.create_subscription`` whose callback also takes what is already queued behind.
+    """``node.create_subscription`` whose callback then takes up to ``limit`` queued messages.
 
-    After the message the executor took, ``callback`` runs on each message already received
-    (``take_queued``), in order, up to ``limit`` of them: a backlog is cleared at the cost of
-    the callbacks instead of one executor cycle per message (which, once a stream outpaces the
-    executor, only lets the backlog grow). ``limit`` bounds how long the timers wait.
+    A backlog is cleared at the cost of the callbacks, not an executor cycle each (which lets
+    it grow once a stream outpaces the executor); ``limit`` bounds how long the timers wait.
     """
     sub: Subscription | None = None
 
