@@ -1,10 +1,7 @@
 """Topics of the live ROS graph as they appear: which are wanted, their type and publishers.
 
-Shared by the recorder (``bag_record``) and the live viewer server (``foxglove_server``): both
-poll the graph, take each wanted topic once it has a publisher (its offered QoS is known only
-then) and subscribe with a QoS matched to those publishers (``qos.subscription_qos``).
-A publisher asks which nodes its topic's subscriptions belong to (``drive_script`` waits for
-its simulator): ``subscriptions_for``, ``node_of``.
+Shared by the recorder and ``foxglove_server``: a wanted topic is taken once it has a publisher
+(its offered QoS is known only then). ``subscriptions_for`` and ``node_of`` name the other end.
 """
 
 from __future__ import annotations
@@ -28,20 +25,14 @@ Skip = Callable[[str, str], None]
 class TopicFilter:
     """Which topics (full names) are wanted, as rosbag2 selects them.
 
-    ``exclude`` wins; then an exact name in ``names``; then ``regex`` (``re.search``, which may
-    select hidden ``/_`` topics); with neither names nor regex, every visible topic (hidden ones
-    too with ``include_hidden``).
+    ``exclude`` wins; then an exact name in ``names``; then ``regex`` (``re.search``, hidden
+    topics too); with neither, every visible topic (hidden ones too with ``include_hidden``).
     """
 
     names: frozenset[str] = field(default_factory=frozenset)
     regex: re.Pattern[str] | None = None
     exclude: re.Pattern[str] | None = None
     include_hidden: bool = False
-
-    @property
-    def selects_all(self) -> bool:
-        """True when neither names nor a regex were given (every visible topic)."""
-        return not self.names and self.regex is None
 
     def wanted(self, name: str) -> bool:
         """True iff topic ``name`` (a full name) is wanted."""
@@ -51,7 +42,7 @@ class TopicFilter:
             return True
         if self.regex is not None:
             return bool(self.regex.search(name))
-        if not self.selects_all:
+        if self.names:
             return False
         return self.include_hidden or not topic_or_service_is_hidden(name)
 
@@ -64,7 +55,7 @@ class TopicOffer:
     type: str
     """ROS 2 full type name, ``pkg/msg/Type``."""
     publishers: tuple[Any, ...]
-    """``rclpy.topic_endpoint_info.TopicEndpointInfo`` of each publisher (``qos_profile``...)."""
+    """``TopicEndpointInfo`` of each publisher."""
 
     @property
     def offered_qos(self) -> list[Any]:
@@ -107,10 +98,7 @@ class TopicDiscovery:
 
 
 UNKNOWN_NODE_NAME = '_NODE_NAME_UNKNOWN_'
-"""The node name the graph gives an endpoint before it knows its node (rmw_dds_common's
-placeholder, until the other participant's ``ros_discovery_info`` arrives)."""
-
-
+"""rmw_dds_common's node name of an endpoint until its participant's discovery info arrives."""
 NOT_NAMED_YET = '(a node not named yet)'
 """How a log names an endpoint's node that discovery has not named yet."""
 
@@ -121,21 +109,14 @@ def full_name(name: str, namespace: str) -> str:
 
 
 def node_of(info: Any) -> str | None:
-    """The fully qualified name (``/ns/name``) of an endpoint's node, None while unknown.
-
-    ``info``: a ``TopicEndpointInfo``.
-    """
+    """The full name (``/ns/name``) of a ``TopicEndpointInfo``'s node, None while unknown."""
     if info.node_name == UNKNOWN_NODE_NAME:
         return None
     return full_name(info.node_name, info.node_namespace)
 
 
 def subscriptions_for(node: Node, topic: str, offered: QoSProfile) -> list[Any]:
-    """The subscriptions of ``topic`` the graph shows that a publisher ``offered`` can match.
-
-    ``TopicEndpointInfo`` each; those whose QoS is incompatible with ``offered`` (they will
-    never match it) are left out.
-    """
+    """The subscriptions (``TopicEndpointInfo``) of ``topic`` a publisher ``offered`` can match."""
     offered = as_discovered(offered)
     return [info for info in node.get_subscriptions_info_by_topic(topic)
             if qos_check_compatible(offered, info.qos_profile)[0] != QoSCompatibility.ERROR]

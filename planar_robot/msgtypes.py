@@ -1,7 +1,6 @@
 """Message types by name: classes, definitions, hashes and CDR decoding (rosbags' Jazzy typestore).
 
-Shared by the bags, the recorder and the live view; no rclpy here. Type names are ROS 2 full
-names, ``pkg/msg/Type``.
+No rclpy here. Type names are ROS 2 full names, ``pkg/msg/Type``.
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
-CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 SCHEMA_ENCODING = 'ros2msg'
 MESSAGE_ENCODING = 'cdr'
@@ -33,11 +31,10 @@ def typestore() -> Typestore:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def _msg_file(msgtype: str) -> Path | None:
-    """The installed ``share/<pkg>/msg/<Type>.msg`` of ``msgtype`` on ``AMENT_PREFIX_PATH``."""
-    pkg, kind, name = msgtype.split('/')
+def _share_file(pkg: str, kind: str, filename: str) -> Path | None:
+    """The first ``share/<pkg>/<kind>/<filename>`` on ``AMENT_PREFIX_PATH``, or None."""
     for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
-        path = Path(prefix) / 'share' / pkg / kind / f'{name}.msg'
+        path = Path(prefix) / 'share' / pkg / kind / filename
         if path.is_file():
             return path
     return None
@@ -45,25 +42,22 @@ def _msg_file(msgtype: str) -> Path | None:
 
 _SRV_SEPARATOR = re.compile(r'^---[ \t]*$\n?', re.MULTILINE)
 SERVICE_PARTS = ('_Request', '_Response')
-"""Suffixes of a service's two message types (``std_srvs/srv/Empty_Request``), as rosidl
-names them."""
+"""Suffixes of a service's two message types (``std_srvs/srv/Empty_Request``)."""
 
 
 def _msg_text(msgtype: str) -> str | None:
     """The ``.msg`` text of ``msgtype``; a service's part is its ``.srv`` file's half."""
-    path = _msg_file(msgtype)
+    pkg, kind, name = msgtype.split('/')
+    path = _share_file(pkg, kind, f'{name}.msg')
     if path is not None:
         return path.read_text()
-    pkg, kind, name = msgtype.split('/')
     part = next((s for s in SERVICE_PARTS if name.endswith(s)), None)
-    if kind != 'srv' or part is None:
+    srv = None if kind != 'srv' or part is None else _share_file(
+        pkg, 'srv', f'{name.removesuffix(part)}.srv')
+    if srv is None:
         return None
-    for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
-        srv = Path(prefix) / 'share' / pkg / 'srv' / f'{name.removesuffix(part)}.srv'
-        if srv.is_file():
-            request, response = _SRV_SEPARATOR.split(srv.read_text(), maxsplit=1)
-            return request if part == '_Request' else response
-    return None
+    request, response = _SRV_SEPARATOR.split(srv.read_text(), maxsplit=1)
+    return request if part == '_Request' else response
 
 
 EMPTY_MEMBER = 'uint8 structure_needs_at_least_one_member\n'
@@ -73,8 +67,8 @@ EMPTY_MEMBER = 'uint8 structure_needs_at_least_one_member\n'
 def _parse_msg(text: str, msgtype: str) -> dict[str, Any]:
     """Rosbags field definitions of ``.msg`` ``text`` named ``msgtype`` (or a service's part).
 
-    A service's part is parsed as ``pkg/msg/Type_Request`` (so that its relative field types
-    name ``pkg/msg/...``, as rosidl resolves them) and filed under its own name.
+    A service's part is parsed as ``pkg/msg/Type_Request``, so that its relative field types
+    name ``pkg/msg/...`` as rosidl resolves them.
     """
     pkg, kind, name = msgtype.split('/')
     parsed = get_types_from_msg(text, f'{pkg}/msg/{name}')
@@ -99,10 +93,9 @@ def _referenced_types(fielddef: Any) -> list[str]:
 
 
 def ensure_type(msgtype: str) -> None:
-    """Make ``msgtype`` (and its dependencies) known to the typestore; raise ``UnknownTypeError``.
+    """Make ``msgtype`` and its dependencies known (installed ``.msg``/``.srv`` files if need be).
 
-    Types missing from the Jazzy store are read from installed ``.msg`` files (a service's
-    ``_Request`` / ``_Response`` from its ``.srv`` file).
+    Raises ``UnknownTypeError``.
     """
     store = typestore()
     if msgtype in store.fielddefs:
