@@ -1,8 +1,6 @@
 """rosbag2-compatible MCAP bags: writer, reader, recorder, player, repair (``planar_robot.bag``).
 
-The errors are re-exported here (as rosbags' ``rosbag2/__init__.py`` does); the classes live in
-their modules (``bag.reader.BagReader``, ``bag.writer.BagWriter``), imported on use so that the
-command lines start fast.
+Only the errors are re-exported: the classes are imported on use, so the command lines start fast.
 """
 
 from planar_robot.bag.errors import (

@@ -1,9 +1,6 @@
 """Every error of the bag package, under one base: ``BagError``.
 
-As rosbags keeps ``ReaderError``/``WriterError`` in ``rosbag2/errors.py``: callers catch
-``BagError`` for anything a bag (or its writing) can go wrong with, or a subclass for one kind.
-``UnknownTypeError`` (a type with no definition) belongs to ``planar_robot.msgtypes``, which
-the live view shares; it is re-exported here.
+``UnknownTypeError`` belongs to ``planar_robot.msgtypes`` (the live view shares it).
 """
 
 from __future__ import annotations

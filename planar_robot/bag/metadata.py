@@ -1,9 +1,7 @@
 """rosbag2 ``metadata.yaml`` (format version 9, as Jazzy writes it) for MCAP bag directories.
 
-The content is what rosbags' ``Writer(version=9)`` writes for the same topics (a golden test
-holds them together); what this module adds is what rosbags' writer cannot do: the per-file
-entries of a bag split into several files, kept up to date as each file closes, and an atomic
-write (temp file, fsync, rename) so a crash never leaves a half-written metadata.yaml.
+What rosbags' ``Writer(version=9)`` writes (a golden test holds them together), plus what it
+cannot do: per-file entries kept up to date as each file of a split bag closes, atomic writes.
 """
 
 from __future__ import annotations
@@ -19,8 +17,7 @@ from planar_robot._typing import TIME_MAX_NS
 from planar_robot.bag import qos_yaml
 from planar_robot.msgtypes import MESSAGE_ENCODING, SCHEMA_ENCODING
 
-if TYPE_CHECKING:  # rosbags' own types of the file; importing them at run time would load its
-    # rosbag2 reader, which the recorder does not need to start
+if TYPE_CHECKING:  # at run time they would load rosbags' reader, which a recorder does not need
     from rosbags.rosbag2.metadata import Duration, FileInformation, StartingTime
     from rosbags.rosbag2.metadata import Metadata as BagInformation
 
@@ -34,10 +31,7 @@ NO_TIME = TIME_MAX_NS
 
 @dataclass
 class TopicInfo:
-    """One topic of a bag: name, type, offered QoS (rosbag2 dicts), type hash, message count.
-
-    What the writer registers and what the reader and repair merge from the files' channels.
-    """
+    """One topic of a bag: name, type, offered QoS (rosbag2 dicts), type hash, message count."""
 
     name: str
     type: str
@@ -74,10 +68,7 @@ def _span(start_ns: int, end_ns: int, count: int) -> tuple[StartingTime, Duratio
 
 def bag_information(topics: list[TopicInfo], files: list[FileInfo],
                     custom_data: dict[str, str] | None = None) -> BagInformation:
-    """The ``rosbag2_bagfile_information`` mapping (also the MCAP ``rosbag2`` metadata record).
-
-    Compression fields stay empty: MCAP chunk compression is a storage detail, as in rosbag2.
-    """
+    """The ``rosbag2_bagfile_information`` mapping (also the MCAP ``rosbag2`` metadata record)."""
     count = sum(f.count for f in files)
     start = min((f.start_ns for f in files if f.count), default=NO_TIME)
     end = max((f.end_ns for f in files if f.count), default=0)
@@ -138,7 +129,7 @@ def read_metadata(bag_dir: Path) -> BagInformation:
     """The ``rosbag2_bagfile_information`` mapping of ``bag_dir/metadata.yaml``.
 
     Raises ``FileNotFoundError`` without one, ``ValueError`` when it is not rosbag2 metadata
-    or of a version newer than 9 (as rosbags' reader refuses it).
+    of version 9 or older.
     """
     path = Path(bag_dir) / METADATA_FILE
     try:

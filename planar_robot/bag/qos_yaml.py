@@ -1,8 +1,6 @@
 """Offered QoS profiles as rosbag2 stores them (metadata.yaml version 9 and MCAP channel metadata).
 
-A profile is a ``QosDict`` with rosbag2's keys; policies are lower-case names (version 9),
-durations ``{sec, nsec}``. Parsing (versions 8 and 9) is rosbags' own (``parse_qos`` then
-``dump_qos_v9``); writing is the same YAML as rosbags' writer, ``[]`` for no profile. No rclpy.
+A ``QosDict`` has lower-case policy names and ``{sec, nsec}`` durations. Parsing is rosbags'.
 """
 
 from __future__ import annotations
@@ -13,7 +11,7 @@ import yaml
 
 from planar_robot._typing import sec_nanosec
 
-if TYPE_CHECKING:  # rosbags' types (of its rosbag2 reader, imported where a profile is parsed)
+if TYPE_CHECKING:  # rosbags' reader is imported where a profile is parsed
     from rosbags.rosbag2.metadata import QosDict, QosTimeDict
 
 
@@ -41,25 +39,20 @@ def profile(*, history: str, depth: int, reliability: str, durability: str, dead
 
 
 def dump(profiles: list[QosDict]) -> str:
-    """The YAML text of ``profiles`` (the ``offered_qos_profiles`` channel metadata value).
-
-    No profile is ``[]``, as rosbags and rosbag2 write it.
-    """
+    """The YAML text of ``profiles`` (``offered_qos_profiles``); ``[]`` for none, as rosbag2."""
     if not profiles:
         return '[]'
     return yaml.safe_dump(list(profiles), default_flow_style=False, sort_keys=False).strip()
 
 
 def parse(value: str | list[QosDict] | None) -> list[QosDict]:
-    """Profiles from channel metadata text or a metadata.yaml list (versions 8 and 9).
+    """Version 9 profiles from channel metadata text or a metadata.yaml list (versions 8, 9).
 
-    Version 8 stores policies as rmw enum integers; they become version 9 names. Raises
-    ``ValueError`` when the value is not a list of complete profiles.
+    Raises ``ValueError`` when the value is not a list of complete profiles.
     """
     if not value:
         return []
-    # Here, not at the top: rosbags' rosbag2 reader (0.05-0.09 s of CPU to import) is for the
-    # tools that read bags; recorders and the nodes that adapt QoS to publishers never parse.
+    # Here, not at the top: recorders and nodes never parse, and rosbags' reader is slow to load
     from rosbags.rosbag2 import ReaderError
     from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 
@@ -72,8 +65,7 @@ def parse(value: str | list[QosDict] | None) -> list[QosDict]:
         raise ValueError(f'offered_qos_profiles is not YAML: {exc}') from None
     except ReaderError as exc:
         raise ValueError(str(exc)) from None
-    except (KeyError, TypeError, AttributeError) as exc:
-        # rosbags' parse_qos meets a profile without a key, or a key of the wrong kind
+    except (KeyError, TypeError, AttributeError) as exc:  # parse_qos on an incomplete profile
         raise ValueError(f'offered_qos_profiles has an incomplete profile '
                          f'({type(exc).__name__}: {exc}): {value!r}') from None
 

@@ -1,8 +1,6 @@
 """Read MCAP bags (our own, ``ros2 bag record -s mcap``'s, lone files) robustly, in log time order.
 
-A bag is a directory of ``.mcap`` files (or one file), each read by ``mcap_file.McapFile``
-(through its summary, or scanned up to its damage). What could not be read is listed in
-``BagReader.problems``, so callers can report it and fail.
+What could not be read is listed in ``BagReader.problems``, so callers can report it and fail.
 """
 
 from __future__ import annotations
@@ -30,11 +28,7 @@ class BagMessage:
 
 
 def bag_files(path: Path | str) -> list[Path]:
-    """The ``.mcap`` files of a bag: a lone file, or a directory's files in recording order.
-
-    A directory's order comes from its metadata.yaml when present, else from the ``_<i>``
-    index in the file names.
-    """
+    """The ``.mcap`` files of a bag in recording order (metadata.yaml's, else the ``_<i>``)."""
     path = Path(path)
     if path.is_file():
         return [path]
@@ -60,11 +54,8 @@ def bag_files(path: Path | str) -> list[Path]:
 class BagReader:
     """A bag (directory of ``.mcap`` files or a lone ``.mcap``) opened for reading.
 
-    ``topics`` (name -> ``metadata.TopicInfo``) is known after opening. ``problems`` lists
-    what could not be read (damaged or unfinished files at open, damaged chunks as
-    ``messages()`` meets them);
-    ``notes`` what is odd but harmless (a directory without metadata.yaml). Its properties
-    and ``messages()`` raise ``BagReadError`` unless it is open.
+    ``problems``: what could not be read (at open, and as ``messages()`` meets it); ``notes``:
+    what is odd but harmless. Properties and ``messages()`` raise ``BagReadError`` unless open.
     """
 
     def __init__(self, path: Path | str) -> None:
@@ -93,7 +84,7 @@ class BagReader:
                                f'`with BagReader(path) as bag:`)')
 
     def open(self) -> BagReader:
-        """Open every file of the bag and merge their topics (once: open again is a no-op)."""
+        """Open every file of the bag and merge their topics (again: a no-op)."""
         if self._open:
             return self
         if self.path.is_dir():
@@ -158,10 +149,7 @@ class BagReader:
 
     def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
                  stop_ns: int | None = None) -> Iterator[BagMessage]:
-        """Messages of ``topics`` (all by default) logged in ``[start_ns, stop_ns)``, in order.
-
-        Files are read one after the other (a split bag's files follow each other in time).
-        """
+        """Messages of ``topics`` (default all) logged in ``[start_ns, stop_ns)``, file by file."""
         self._check_open()
         wanted = None if topics is None else list(topics)
         for file in self.files:
@@ -177,10 +165,9 @@ class BagReader:
 
 def merge_topics(topics: dict[str, meta.TopicInfo], file: McapFile, counts: dict[int, int],
                  notes: list[str]) -> None:
-    """Add the channels of ``file`` to ``topics`` (name -> TopicInfo) with their ``counts``.
+    """Add the channels of ``file`` to ``topics`` with their ``counts``; the first one wins.
 
-    A topic's first channel gives its type, encodings, hash and offered QoS; an unreadable
-    QoS is noted in ``notes`` and taken as none.
+    An unreadable offered QoS is noted in ``notes`` and taken as none.
     """
     for cid, channel in sorted(file.channels.items()):
         topic = topics.get(channel.topic)
