@@ -53,11 +53,8 @@ def parser() -> argparse.ArgumentParser:
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     """``argv`` (without ``--ros-args``) parsed; the bag may come before or after the options.
 
-    ``--topics`` and ``--remap`` take one or more values, so a bag named after them is taken
-    as their last value (argparse's rule). Without a bag of its own, the bag is that last
-    value when it is one: a ``--remap`` value without ``:=``, or a ``--topics`` value that
-    is an existing file or directory (a topic list keeps at least one topic). Exits 2 with
-    the usage when there is no bag.
+    After ``--topics``/``--remap`` argparse takes the bag as their last value: it is the bag if
+    it is a ``--remap`` without ``:=``, or an existing path after another topic. Exits 2 without.
     """
     p = parser()
     args = p.parse_args(argv)
@@ -133,8 +130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from planar_robot.shutdown import STOP
 
-    STOP.install()  # the stop policy (planar_robot.shutdown); a player owns nothing to finish
-    stop = STOP
+    STOP.install()  # a player owns nothing to finish
     rclpy.init(args=['bag_play', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bag_play', enable_rosout=False, start_parameter_services=False)
     player = None
@@ -150,18 +146,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_DAMAGED
         if args.wait_for_subscribers > 0:
             report = player.wait_for_matches(args.wait_for_subscribers,
-                                             lambda: stop.requested, every_topic=True)
-            if not report.ready and not stop.requested:
+                                             lambda: STOP.requested, every_topic=True)
+            if not report.ready and not STOP.requested:
                 say('warning: not every topic has a subscriber; playing anyway')
         elif args.match_timeout > 0:
-            report = player.wait_for_matches(args.match_timeout, lambda: stop.requested)
+            report = player.wait_for_matches(args.match_timeout, lambda: STOP.requested)
             _say_matches(say, report, args.match_timeout)
         if args.delay > 0:
             deadline = time.monotonic() + args.delay
-            while time.monotonic() < deadline and not stop.requested:
+            while time.monotonic() < deadline and not STOP.requested:
                 time.sleep(0.01)
         known = len(bag.problems)
-        stats = player.play(lambda: stop.requested)
+        stats = player.play(lambda: STOP.requested)
         late = {} if stats.stopped else player.wait_for_acks()
         if late:
             say(f'warning: {ack_warning(late)}')
@@ -169,8 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             + (f', {stats.clock_messages} /clock' if options.clock else '')
             + (' (stopped)' if stats.stopped else ''))
         if bag.problems:
-            fresh = bag.problems[known:]
-            for problem in fresh:
+            for problem in bag.problems[known:]:
                 say(f'warning: {problem}')
             expected = sum(t.count for n, t in bag.topics.items() if n in player.publishers)
             say(f'error: {args.bag} is damaged: played the readable part '

@@ -1,9 +1,7 @@
 """Publish a bag's messages back onto the graph with their recorded timing (log time).
 
-Serialized bytes are published as they are (``publisher.publish(bytes)``), never decoded.
-Each topic is published with the QoS its recorded publishers offered (transient-local for
-static/latched topics). With a clock, ``/clock`` carries the bag time at a fixed rate, so
-nodes with ``use_sim_time`` follow the bag.
+Serialized bytes are published as they are, with the QoS their recorded publishers offered;
+with a clock, ``/clock`` carries the bag time at a fixed rate.
 """
 
 from __future__ import annotations
@@ -41,11 +39,8 @@ SPIN_NS = 300_000
 SLICE_S = 0.05
 """The longest single sleep, so a stop request is seen quickly."""
 MATCH_TIMEOUT_S = 4.0
-"""Default bound of the wait, before the first message, for the graph's subscriptions to match.
-
-Discovery of the participants already running usually takes 0.1-0.5 s here, but when the
-new participant's initial announcements go unanswered it waits for a periodic announcement
-(Fast DDS: every 3 s): measured up to 3.2 s (2 of 30 starts over 2 s) on this machine."""
+"""Default bound of the wait, before the first message, for the graph's subscriptions to match:
+past Fast DDS's periodic announcement (every 3 s), when the first ones go unanswered."""
 SETTLE_S = 0.1
 """How long the matched graph must stay unchanged before playing starts (see wait_for_matches)."""
 POLL_S = 0.005
@@ -109,10 +104,7 @@ class MatchReport:
 
 
 def _wait_until(target_ns: int, stop: Callable[[], bool]) -> bool:
-    """Sleep, then busy-wait the last ``SPIN_NS``, until ``perf_counter_ns() >= target_ns``.
-
-    Returns False when ``stop()`` became true first.
-    """
+    """Sleep, then busy-wait the last ``SPIN_NS``, until ``target_ns``; False on ``stop()``."""
     while True:
         remaining = target_ns - time.perf_counter_ns()
         if remaining <= 0:
@@ -138,10 +130,6 @@ class Player:
         self._clock_pub: Publisher | None = None
         self._clock_cls: type | None = None
         self._setup()
-
-    def _target(self, name: str) -> str:
-        remap = self.options.remap
-        return remap.get(name, remap.get(name.lstrip('/'), name))
 
     def _setup(self) -> None:
         wanted = None
@@ -170,7 +158,8 @@ class Player:
             self._skip(name, f'type {topic.type} cannot be imported in this Python')
             return
         qos = ros_qos.replay_qos(topic.offered_qos)
-        target = self._target(name)
+        remap = self.options.remap
+        target = remap.get(name, remap.get(name.lstrip('/'), name))
         self.publishers[name] = self.node.create_publisher(cls, target, qos)
         latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
         latched_note = ' (transient local)' if latched else ''
@@ -204,17 +193,10 @@ class Player:
                          every_topic: bool = False) -> MatchReport:
         """Wait up to ``timeout`` s until each publisher matched what the graph shows; report.
 
-        The default before playing: a subscriber that was running before ``bag_play`` gets
-        the first message too (published before the match, it would be lost). The player's
-        node has just joined, so the graph fills as discovery finds the other participants:
-        wait until the graph shows at least one subscription of a played topic, every such
-        subscription (with a compatible QoS) is matched by its publisher, and this has held
-        for ``SETTLE_S`` (other participants answering the same discovery round, and a
-        best-effort reader matching the new writer back: measured up to 6 ms after the
-        writer here; a reliable reader recovers samples sent before it matched, through the
-        writer's heartbeats). Topics nobody subscribes to (``/rosout``, ``/parameter_events``)
-        are not waited for. ``every_topic``: also wait until every publisher has a match
-        (``--wait-for-subscribers``). Returns when ready, at ``timeout`` or on ``stop()``.
+        So that a subscriber already running gets the first message too. Ready: the graph shows
+        a subscription of a played topic, every compatible one is matched, and this held for
+        ``SETTLE_S`` (a best-effort reader matches the new writer back a little later).
+        ``every_topic``: also every publisher has a match (``--wait-for-subscribers``).
         """
         start = time.monotonic()
         deadline = start + timeout
@@ -241,10 +223,8 @@ class Player:
     def wait_for_acks(self, timeout: float = ACK_TIMEOUT_S) -> dict[str, list[str]]:
         """Wait up to ``timeout`` s until every reliable subscriber has acknowledged all.
 
-        Exiting right after the last publish would otherwise lose the samples still in
-        flight to reliable readers. Returns the played topics not acknowledged in time, each
-        with the reliable subscribers the graph shows on it (full node names; DDS does not
-        say which of them is behind): empty when everything was acknowledged.
+        Returns the topics not acknowledged in time, each with the reliable subscribers the
+        graph shows on it (DDS does not say which one is behind).
         """
         from rclpy.duration import Duration
 
@@ -338,8 +318,7 @@ def ack_warning(late: dict[str, list[str]], timeout: float = ACK_TIMEOUT_S) -> s
 class _ReadAhead:
     """Read messages in a thread ahead of the publishing loop (chunk decoding is slow).
 
-    While active, the interpreter's GIL switch interval is short, so the publishing thread
-    wakes on time even while a chunk is being decoded. ``get()`` returns None at the end.
+    While active, the GIL switch interval is short, so the publishing thread wakes on time.
     """
 
     SWITCH_INTERVAL_S = 1e-4
@@ -355,23 +334,19 @@ class _ReadAhead:
     def _run(self) -> None:
         try:
             for message in self._messages:
-                while not self._done.is_set():
-                    try:
-                        self._queue.put(message, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
+                self._put(message)
                 if self._done.is_set():
                     return
         except BaseException as exc:  # noqa: BLE001 handed to the consumer in get()
             self._error = exc
         finally:
-            self._put_end()
+            self._put(None)
 
-    def _put_end(self) -> None:
+    def _put(self, item: BagMessage | None) -> None:
+        """Queue ``item``, unless the consumer stops first."""
         while not self._done.is_set():
             try:
-                self._queue.put(None, timeout=0.1)
+                self._queue.put(item, timeout=0.1)
                 return
             except queue.Full:
                 continue
