@@ -1,9 +1,7 @@
 """One ``.mcap`` file read robustly: through its summary, or scanned up to its damage.
 
-A complete file is read through its summary (chunk index); a file without a valid summary
-(killed recorder, truncated copy) is read sequentially with the mcap library's stream reader
-up to its last complete chunk. Chunks that fail their CRC or decompression are skipped, and
-what could not be read is reported (``McapFile.messages``'s ``report``, ``FileSummary.problems``).
+A file without a valid summary (killed recorder, truncated copy) is read sequentially up to
+its last complete chunk. Chunks that fail their CRC or decompression are skipped and reported.
 """
 
 from __future__ import annotations
@@ -33,14 +31,12 @@ FOOTER_TAIL = 8 + 4
 """Bytes after the summary CRC region: the footer's CRC field and the closing magic."""
 EMPTY_FILE = 'empty file (0 B): nothing was written to it (its recorder killed at once?)'
 
-# What damaged bytes make the mcap library raise: framing and CRC errors (McapError,
-# CRCValidationError is a ValueError), short reads (EOFError, struct.error), bad lengths and
-# codes (ValueError), undecodable strings, the disk. Not KeyError & co: those are bugs.
+# What damaged bytes make the mcap library raise (CRCValidationError is a ValueError); not
+# KeyError & co: those are bugs.
 READ_ERRORS: tuple[type[BaseException], ...] = (McapError, ValueError, struct.error, EOFError,
                                                  OSError, UnicodeDecodeError)
-# What a damaged compressed chunk makes the decompressors raise: zstandard its ZstdError,
-# lz4.frame a bare RuntimeError. Caught around chunk decompression only (and, from mcap's
-# iteration, only once a chunk check has confirmed the damage).
+# What a damaged compressed chunk makes zstandard and lz4.frame (a bare RuntimeError) raise:
+# caught around chunk decompression only, or once a chunk check confirmed the damage.
 DECOMPRESS_ERRORS: tuple[type[BaseException], ...] = (RuntimeError,)
 try:
     import zstandard
@@ -57,13 +53,12 @@ class FileSummary:
     path: Path
     size: int
     indexed: bool
-    """True when the file has a valid summary (finished writer); False when it was scanned."""
+    """True when the file has a valid summary; False when it was scanned."""
     compressions: set[str] = field(default_factory=set)
     chunk_count: int = 0
     counts: dict[int, int] = field(default_factory=dict)
     start_ns: int = meta.NO_TIME
     end_ns: int = 0
-    readable_bytes: int = 0
     problems: list[str] = field(default_factory=list)
     """What is wrong with the file: truncation, damaged chunks, a missing summary."""
 
@@ -117,7 +112,6 @@ class McapFile:
         self._fh: IO[bytes] | None = None
         self._summary: Summary | None = None
         self.info: FileSummary | None = None
-        self.readable_bytes = 0
 
     def __enter__(self) -> McapFile:
         """Open; return self."""
@@ -181,8 +175,7 @@ class McapFile:
         assert stats is not None
         self.schemas = dict(summary.schemas)
         self.channels = dict(summary.channels)
-        info = FileSummary(self.path, size, indexed=True, readable_bytes=size,
-                           chunk_count=len(summary.chunk_indexes),
+        info = FileSummary(self.path, size, indexed=True, chunk_count=len(summary.chunk_indexes),
                            counts=dict(stats.channel_message_counts))
         info.compressions = {c.compression or 'none' for c in summary.chunk_indexes}
         if stats.message_count:
@@ -196,14 +189,14 @@ class McapFile:
 
         Stops at the first framing error (truncation); skips chunks that fail their checks,
         and, undecompressed, chunks wholly outside ``[start_ns, stop_ns)``. Describes every loss
-        in ``report``; ``self.readable_bytes`` ends at the last good record.
+        in ``report``.
         """
         fh = self._fh
         assert fh is not None
         fh.seek(0)
         size = self.path.stat().st_size
         records = StreamReader(fh, emit_chunks=True, record_size_limit=size).records
-        self.readable_bytes = len(MAGIC)
+        readable = len(MAGIC)  # bytes up to the end of the last good record
         while True:
             try:
                 record = next(records)
@@ -213,30 +206,29 @@ class McapFile:
                 cut = isinstance(exc, EndOfFile | struct.error)
                 detail = '' if cut else f': {type(exc).__name__} {exc}'.rstrip()
                 report.append(f'{self.path.name}: {"truncated" if cut else "damaged"} after '
-                              f'byte {self.readable_bytes} of {size} '
-                              f'({size - self.readable_bytes} B unreadable{detail})')
+                              f'byte {readable} of {size} '
+                              f'({size - readable} B unreadable{detail})')
                 return
+            at, readable = readable, fh.tell()
             if isinstance(record, Chunk):
                 if not _in_range(record.message_start_time, record.message_end_time,
                                  start_ns, stop_ns):
-                    self.readable_bytes = fh.tell()
                     continue
                 try:
                     inner = _chunk_records(record)
                 except CHUNK_ERRORS as exc:
-                    report.append(f'{self.path.name}: chunk '
-                                  f'{seconds(record.message_start_time)} s..'
-                                  f'{seconds(record.message_end_time)} s at byte '
-                                  f'{self.readable_bytes} unreadable ({exc})')
-                    self.readable_bytes = fh.tell()
+                    report.append(self._chunk_problem(record, at, exc))
                     continue
-                self.readable_bytes = fh.tell()
                 yield record.message_start_time, inner, record
+            elif isinstance(record, Footer):
+                return
             else:
-                self.readable_bytes = fh.tell()
-                if isinstance(record, Footer):
-                    return
                 yield (record.log_time if isinstance(record, Message) else 0), [record], None
+
+    def _chunk_problem(self, chunk: Chunk | ChunkIndex, at: int, why: BaseException) -> str:
+        """The report line of a chunk at byte ``at`` that could not be read."""
+        return (f'{self.path.name}: chunk {seconds(chunk.message_start_time)} s..'
+                f'{seconds(chunk.message_end_time)} s at byte {at} unreadable ({why})')
 
     def _scan(self, size: int) -> FileSummary:
         info = FileSummary(self.path, size, indexed=False)
@@ -250,7 +242,6 @@ class McapFile:
                     info.counts[record.channel_id] = info.counts.get(record.channel_id, 0) + 1
                     info.start_ns = min(info.start_ns, record.log_time)
                     info.end_ns = max(info.end_ns, record.log_time)
-        info.readable_bytes = self.readable_bytes
         if not info.problems:
             info.problems.append(f'{self.path.name}: unfinished (no summary: the recorder was '
                                  f'killed?); messages not yet in a complete chunk are lost')
@@ -267,9 +258,8 @@ class McapFile:
                           ) -> Iterator[tuple[Channel, Message]]:
         """Messages of a file without a (valid) summary, merged into log time order.
 
-        mcap's own readers cannot do this part: its ``NonSeekingReader`` sorts the whole file
-        in memory and stops at the first damaged chunk. Chunks (in file order) may overlap in
-        time; a heap holds what was read until no later chunk can come before it.
+        Not mcap's ``NonSeekingReader``: it sorts the whole file in memory and stops at the
+        first damaged chunk. A heap holds what was read until no later chunk can come before it.
         """
         heap: list[tuple[int, int, Message]] = []
         seq = 0
@@ -328,11 +318,9 @@ class McapFile:
                           ) -> Iterator[tuple[Channel, Message]]:
         """Messages through mcap's ``SeekingReader.iter_messages(log_time_order=True)``.
 
-        The library drops chunks by time and topic before decompressing them and merges
-        overlapping chunks. A damaged chunk stops its iteration: that chunk is found (each
-        candidate checked in the library's order), reported, left out of the summary, and the
-        iteration resumes where it stopped (after the messages of its log time already
-        given). An error no chunk check confirms is raised: a bug is not reported as damage.
+        A damaged chunk stops its iteration: that chunk is found, reported, left out of the
+        summary, and the iteration resumes where it stopped. An error no chunk check confirms
+        is raised: a bug is not reported as damage.
         """
         fh = self._fh
         assert fh is not None and self._summary is not None
@@ -362,10 +350,7 @@ class McapFile:
                 if found is None:  # no chunk is damaged: not the file's fault, a bug
                     raise
                 index, why = found
-                report.append(f'{self.path.name}: chunk '
-                              f'{seconds(index.message_start_time)} s..'
-                              f'{seconds(index.message_end_time)} s at byte '
-                              f'{index.chunk_start_offset} unreadable ({why})')
+                report.append(self._chunk_problem(index, index.chunk_start_offset, why))
                 summary = copy.copy(summary)
                 summary.chunk_indexes = [c for c in summary.chunk_indexes if c is not index]
 
