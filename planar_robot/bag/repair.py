@@ -1,9 +1,7 @@
 """Repair a bag left by a killed recorder: a proper summary for each file, a new metadata.yaml.
 
-A file whose summary is valid is kept as it is. A file without one (or with a damaged one)
-is rewritten from its readable part (every complete, intact chunk) with the mcap Writer, the
-original kept as ``<file>.broken`` unless asked otherwise. metadata.yaml is then rebuilt from
-the files' contents (topics, types, offered QoS, counts, time ranges).
+A file without a valid summary is rewritten from its complete, intact chunks (the original
+kept as ``<file>.broken`` unless asked otherwise); metadata.yaml is rebuilt from the files.
 """
 
 from __future__ import annotations
@@ -33,44 +31,23 @@ class RepairReport:
     metadata_path: Path | None = None
 
 
-def _rewrite(file: McapFile, out_path: Path, compression: str) -> None:
-    """Write the readable messages of ``file`` into a new, finished MCAP at ``out_path``."""
-    report: list[str] = []
+def _rewrite(file: McapFile | None, out_path: Path, compression: str) -> None:
+    """Write the readable messages of ``file`` (None: a 0-byte one) into a finished MCAP."""
     with open(out_path, 'xb') as stream:
         writer = Writer(stream, compression=COMPRESSIONS[compression], enable_crcs=True)
         writer.start(profile=PROFILE, library='planar_robot bag_repair')
-        schema_ids: dict[int, int] = {}
-        channel_ids: dict[int, int] = {}
-        for sid, schema in sorted(file.schemas.items()):
-            schema_ids[sid] = writer.register_schema(schema.name, schema.encoding, schema.data)
-        for cid, channel in sorted(file.channels.items()):
-            channel_ids[cid] = writer.register_channel(
-                channel.topic, channel.message_encoding, schema_ids.get(channel.schema_id, 0),
-                dict(channel.metadata))
-        for channel, message in file.messages(report):
-            writer.add_message(channel_ids[channel.id], message.log_time, message.data,
-                               message.publish_time, message.sequence)
+        if file is not None:
+            schema_ids = {sid: writer.register_schema(s.name, s.encoding, s.data)
+                          for sid, s in sorted(file.schemas.items())}
+            channel_ids = {cid: writer.register_channel(
+                c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0), dict(c.metadata))
+                for cid, c in sorted(file.channels.items())}
+            for channel, message in file.messages([]):
+                writer.add_message(channel_ids[channel.id], message.log_time, message.data,
+                                   message.publish_time, message.sequence)
         writer.finish()
         stream.flush()
         os.fsync(stream.fileno())
-
-
-def _write_empty(out_path: Path) -> None:
-    """Write a finished MCAP without channels at ``out_path`` (for a 0-byte file)."""
-    with open(out_path, 'xb') as stream:
-        writer = Writer(stream, enable_crcs=True)
-        writer.start(profile=PROFILE, library='planar_robot bag_repair')
-        writer.finish()
-        stream.flush()
-        os.fsync(stream.fileno())
-
-
-def _topics(files: list[McapFile], notes: list[str]) -> list[meta.TopicInfo]:
-    topics: dict[str, meta.TopicInfo] = {}
-    for file in files:
-        assert file.info is not None
-        merge_topics(topics, file, file.info.counts, notes)
-    return list(topics.values())
 
 
 def repair_bag(path: Path | str, keep_broken: bool = True,
@@ -100,10 +77,7 @@ def repair_bag(path: Path | str, keep_broken: bool = True,
                 tmp = file_path.with_suffix('.mcap.repairing')
                 tmp.unlink(missing_ok=True)
                 try:
-                    if info is None:
-                        _write_empty(tmp)
-                    else:
-                        _rewrite(file, tmp, compression)
+                    _rewrite(None if info is None else file, tmp, compression)
                 except BaseException:
                     file.close()
                     tmp.unlink(missing_ok=True)  # a full disk: give back the space it took
@@ -121,12 +95,15 @@ def repair_bag(path: Path | str, keep_broken: bool = True,
                                        file.info.message_count))
         report.message_count = sum(f.count for f in infos)
         if path.is_dir():
-            custom: dict[str, str] | None = None
             try:
                 custom = meta.read_metadata(bag_dir).get('custom_data')
             except (OSError, ValueError):
                 custom = None
-            info_map = meta.bag_information(_topics(files, report.problems), infos, custom)
+            topics: dict[str, meta.TopicInfo] = {}
+            for file in files:
+                assert file.info is not None
+                merge_topics(topics, file, file.info.counts, report.problems)
+            info_map = meta.bag_information(list(topics.values()), infos, custom)
             report.metadata_path = meta.write_metadata(bag_dir, info_map)
     finally:
         for file in files:
