@@ -60,11 +60,6 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _status(writer_count: int, size: int, rate: float, topics: int, output: str) -> str:
-    return (f'recording {output}: {topics} topics, {writer_count} msgs, '
-            f'{human_bytes(size)}, {rate:.0f} msg/s')
-
-
 def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -91,7 +86,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return EXIT_USAGE
 
-    STOP.install()  # the stop policy (planar_robot.shutdown): the bag is finished first
+    STOP.install()  # the bag is finished first
     rclpy.init(args=['bag_record', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bag_record', enable_rosout=False,
                              start_parameter_services=False)
@@ -130,8 +125,8 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
                     count = writer.message_count
                     rate = (count - last_count) / max(now - last_time, 1e-9)
                     last_count, last_time = count, now
-                    status.show(_status(count, writer.size, rate, len(recorder.topics),
-                                        output))
+                    status.show(f'recording {output}: {len(recorder.topics)} topics, '
+                                f'{count} msgs, {human_bytes(writer.size)}, {rate:.0f} msg/s')
             recorder.drain_all()
         except (KeyboardInterrupt, ExternalShutdownException):
             recorder.drain_all()

@@ -1,23 +1,10 @@
 """Record topics of a live graph into a ``BagWriter``: raw subscriptions, discovery polling.
 
-Messages are never deserialized: each subscription is ``raw=True`` (CDR bytes). Log time is the
-DDS reception time (as rosbag2), publish time the source time. ``/tf`` and ``/tf_static`` are
-recorded as they come, like every other topic.
-
-How messages are taken (the CPU a message costs is what limits a recorder at low rates):
-
-1. ``wait_for_data``: block in ``executor.spin_once`` until a message comes (no busy loop; when
-   nothing arrives the process wakes only every ``IDLE_WAKE_S`` for discovery and signals).
-   The executor's callback writes that first message.
-2. While messages flow, the loop sleeps ``batch_window()`` (at most ``BATCH_MAX_S``, less when
-   the queue could overflow) and then ``drain_all()`` takes every queued message at once, so a
-   batch costs one wake-up instead of one executor cycle per message.
-
-Step 2 takes with ``subscriptions.take_queued`` (rclpy's own take, through the subscription's
-handle: not public API). Through the public ``spin_once`` each message would cost an executor
-cycle, and rclpy's ``EventsExecutor`` cannot pass the ``MessageInfo`` that gives the log time;
-``bench/bench_bag.py`` prints both ways ("public API only"), and docs/performance.md keeps
-the figures.
+Messages stay CDR bytes (``raw=True``). Log time is the DDS reception time (as rosbag2),
+publish time the source time. The loop: ``wait_for_data`` blocks in ``executor.spin_once``
+until a message comes (waking every ``IDLE_WAKE_S``); while messages flow, it sleeps
+``batch_window()`` and ``drain_all()`` takes every queued one (``subscriptions.take_queued``),
+one wake-up per batch instead of an executor cycle per message (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -45,7 +32,7 @@ from planar_robot.subscriptions import take_queued
 
 Log = Callable[[str], None]
 CLOCK_READER = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.BEST_EFFORT)
-"""``/clock`` for the log times: every clock message (best effort matches every publisher)."""
+"""``/clock`` for the log times (best effort matches every publisher)."""
 TIMELINE_KEEP_NS = 10 * 1_000_000_000
 """Wall time of /clock history kept to map late-taken messages (10 s)."""
 IDLE_WAKE_S = 0.5
@@ -55,8 +42,8 @@ BATCH_MAX_S = 0.1
 QUEUE_MARGIN = 4
 """A batch window holds at most 1/QUEUE_MARGIN of the subscription queue depth at the rate seen."""
 BATCH_MESSAGES = 256
-"""A batch window holds about this many messages at the rate seen: the wake-up is shared by
-enough of them, and taking them stays short (the DDS threads keep the CPU they need)."""
+"""A batch window holds about this many messages at the rate seen: enough to share a wake-up,
+few enough that the DDS threads keep the CPU they need."""
 
 
 @dataclass
@@ -74,9 +61,9 @@ class RecordOptions:
     """Subscription queue depth (keep-last): the burst the recorder absorbs without loss."""
     discovery_period: float = 0.5
     use_sim_time: bool = False
-    """Log times from ``/clock``: each message's DDS receive time mapped to the sim time the
-    clock showed then (``sim_time.SimTimeline``), so a bag of a fast run replays at its
-    simulated pace. Messages that come before the first ``/clock`` are logged at its time."""
+    """Log times from ``/clock``: the sim time at each DDS receive time (before the first
+    ``/clock``: its time)."""
+
 
 @dataclass
 class _Topic:
@@ -105,22 +92,17 @@ class Recorder:
         self.topics: dict[str, _Topic] = {}
         self._next_discovery = 0.0
         self.received = 0
-        self._rate = 0.0
-        """Messages per second the last batch came at."""
+        self._rate = 0.0  # messages per second the last batch came at
         self._last_drain = time.monotonic()
         self.timeline: SimTimeline | None = None
         self._clock_sub: Subscription | None = None
-        self._early: list[tuple[_Topic, bytes, dict[str, Any]]] = []
-        """Messages received before the first /clock (use_sim_time), written once it comes."""
+        self._early: list[tuple[_Topic, bytes, dict[str, Any]]] = []  # before the first /clock
         if options.use_sim_time:
             self.timeline = SimTimeline()
             self._clock_sub = node.create_subscription(
                 ClockMsg, '/clock', self._on_clock, CLOCK_READER, raw=True)
 
     # -- discovery ---------------------------------------------------------------------------
-    def _skip(self, name: str, reason: str) -> None:
-        self.discovery.skip(name, reason)
-
     def discover(self) -> int:
         """Subscribe to every wanted topic that has a publisher now; return how many were new."""
         new = 0
@@ -132,7 +114,7 @@ class Recorder:
     def _subscribe(self, name: str, msgtype: str, infos: list[Any]) -> bool:
         cls = import_message_class(msgtype)
         if cls is None:
-            self._skip(name, f'type {msgtype} cannot be imported in this Python')
+            self.discovery.skip(name, f'type {msgtype} cannot be imported in this Python')
             return False
         offers = [info.qos_profile for info in infos]
         offered = [ros_qos.offered_qos(q) for q in offers]
@@ -142,7 +124,7 @@ class Recorder:
         try:
             self.writer.add_topic(name, msgtype, offered, type_hash=type_hash)
         except UnknownTypeError as exc:
-            self._skip(name, f'no message definition: {exc}')
+            self.discovery.skip(name, f'no message definition: {exc}')
             return False
         topic = _Topic(name, msgtype)
         qos = subscription_qos(offers, self.options.depth)
@@ -189,10 +171,7 @@ class Recorder:
         self._write(topic, raw, info)
 
     def _drain_clock(self) -> None:
-        """Take every /clock message already received (use_sim_time).
-
-        The log times of the messages written next are mapped with them.
-        """
+        """Take every /clock message already received (use_sim_time), to map the next ones."""
         if self._clock_sub is not None:
             while (item := take_queued(self._clock_sub)) is not None:
                 self._on_clock(*item)
@@ -218,10 +197,7 @@ class Recorder:
         return taken
 
     def wait_for_data(self, executor: Executor, timeout: float | None = None) -> bool:
-        """Block until a message comes; True when one was written.
-
-        ``timeout`` defaults to ``IDLE_WAKE_S`` or the discovery period, whichever is shorter.
-        """
+        """Block until a message comes (by default ``IDLE_WAKE_S`` at most); True if written."""
         before = self.received
         if timeout is None:
             timeout = min(IDLE_WAKE_S, self.options.discovery_period)
@@ -230,11 +206,9 @@ class Recorder:
         return self.received != before
 
     def batch_window(self) -> float:
-        """Seconds to let the next batch build (``BATCH_MAX_S`` or less).
+        """Seconds to let the next batch build: ``BATCH_MAX_S``, less at high rates.
 
-        Less at rates that would bring more than ``BATCH_MESSAGES`` in that time, or more
-        than ``1 / QUEUE_MARGIN`` of the subscription queue depth (keep-last: an overflow
-        loses messages).
+        At most ``BATCH_MESSAGES`` and ``1 / QUEUE_MARGIN`` of the queue depth (an overflow loses).
         """
         if self._rate <= 0:
             return BATCH_MAX_S

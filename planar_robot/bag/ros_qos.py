@@ -19,8 +19,7 @@ REPLAY_DEPTH = LATCHED.depth
 
 
 def _ns(value: Duration | object) -> int:
-    ns = getattr(value, 'nanoseconds', 0)
-    return int(ns)
+    return int(getattr(value, 'nanoseconds', 0))
 
 
 def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
@@ -33,14 +32,13 @@ def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
 
 
-def replay_qos(offered: list[qos_yaml.QosDict], depth: int = REPLAY_DEPTH) -> QoSProfile:
+def replay_qos(offered: list[qos_yaml.QosDict]) -> QoSProfile:
     """The QoS a player publishes a recorded topic with, from its recorded offered profiles.
 
-    Transient-local iff every recorded publisher was (static/latched topics), reliable unless
-    a recorded publisher was best effort; lifespan/deadline/liveliness left at defaults.
+    Transient-local iff every recorded publisher was, reliable unless one was best effort.
     """
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_LAST, depth=REPLAY_DEPTH,
         reliability=(ReliabilityPolicy.RELIABLE if qos_yaml.is_reliable(offered)
                      else ReliabilityPolicy.BEST_EFFORT),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos_yaml.is_latched(offered)

@@ -9,11 +9,11 @@ from typing import TextIO
 
 def human_bytes(n: float) -> str:
     """``n`` bytes as B/KiB/MiB/GiB with 1 decimal."""
-    for unit in ('B', 'KiB', 'MiB', 'GiB'):
-        if abs(n) < 1024 or unit == 'GiB':
+    for unit in ('B', 'KiB', 'MiB'):
+        if abs(n) < 1024:
             return f'{n:.0f} {unit}' if unit == 'B' else f'{n:.1f} {unit}'
         n /= 1024
-    return f'{n:.1f} GiB'  # pragma: no cover
+    return f'{n:.1f} GiB'
 
 
 class StatusLine:
@@ -27,9 +27,8 @@ class StatusLine:
         self._last = 0.0
         self._width = 0
 
-    def due(self, now: float | None = None) -> bool:
-        """True when the next ``show`` would print."""
-        now = time.monotonic() if now is None else now
+    def due(self, now: float) -> bool:
+        """True when the next ``show`` would print at ``time.monotonic()`` ``now``."""
         return now - self._last >= self.period
 
     def show(self, message: str, force: bool = False) -> None:

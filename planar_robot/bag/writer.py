@@ -1,10 +1,8 @@
 """Write rosbag2-compatible MCAP bag directories with the mcap library's Writer.
 
-Layout as rosbag2 (Jazzy) writes it: ``DIR/metadata.yaml`` plus ``DIR/DIR_<i>.mcap`` files,
-profile ``ros2``, one ``ros2msg`` schema per type, one ``cdr`` channel per topic with
-``offered_qos_profiles`` and ``topic_type_hash`` metadata, a ``rosbag2`` metadata record.
-Unlike rosbag2 (and rosbags' MCAP writer) chunks carry CRCs, and chunks are closed by size
-*and* age, so a killed recorder leaves a file readable up to its last complete chunk.
+Layout as rosbag2 (Jazzy) writes it (``DIR/metadata.yaml``, ``DIR/DIR_<i>.mcap``). Unlike
+rosbag2's, chunks carry CRCs and are closed by size *and* age, so a killed recorder leaves a
+file readable up to its last complete chunk.
 """
 
 from __future__ import annotations
@@ -62,9 +60,8 @@ class WriterOptions:
 class _CountingStream:
     """The stream under the mcap Writer: counts what reaches it (its size, without a seek).
 
-    The mcap Writer writes to its stream only when it closes a chunk (or writes the header
-    and the summary), so a change of ``position`` across ``add_message`` says that it closed
-    the chunk by size.
+    The mcap Writer writes only when it closes a chunk (or the header and summary), so a change
+    of ``position`` across ``add_message`` says that it closed the chunk by size.
     """
 
     def __init__(self, raw: IO[bytes]) -> None:
@@ -72,7 +69,6 @@ class _CountingStream:
         self.position = 0
 
     def write(self, data: bytes | memoryview) -> int:
-        """Write ``data``; count it."""
         written = self.inner.write(data)
         self.position += len(data)
         return written
@@ -82,7 +78,6 @@ class _CountingStream:
         return self.position
 
     def flush(self) -> None:
-        """Hand the buffered bytes to the OS."""
         self.inner.flush()
 
     def sync(self) -> None:
@@ -97,7 +92,6 @@ class _CountingStream:
             os.fsync(fd)
 
     def close(self) -> None:
-        """Close the file."""
         self.inner.close()
 
 
@@ -146,9 +140,6 @@ class BagWriter:
     >>> with BagWriter(path) as bag:
     ...     bag.add_topic('/chatter', 'std_msgs/msg/String', offered_qos)
     ...     bag.write('/chatter', log_time_ns, cdr_bytes)
-
-    Chunks are closed by the mcap Writer once larger than ``chunk_size``, and by ``tick()``
-    once older than ``chunk_interval``; a split closes the file and starts the next one.
     """
 
     def __init__(self, bag_dir: Path | str, options: WriterOptions | None = None,
@@ -159,8 +150,6 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self.topics: dict[str, meta.TopicInfo] = {}
         self.files: list[meta.FileInfo] = []
-        self.bytes_written = 0
-        """Payload bytes (serialized messages) accepted."""
         self._file: _File | None = None
         self._closed_size = 0
         self._broken: BagWriteError | None = None
@@ -213,18 +202,15 @@ class BagWriter:
             except OSError:  # the disk that broke the bag refuses the close too: said already
                 pass
             raise self._broken
-        self._guard(lambda: file.close(self.information()))
-        self._closed_size += file.size()
-        self._guard(lambda: meta.write_metadata(self.path, self.information()))
+        self._finish(file)
 
     # -- writing -----------------------------------------------------------------------------
     def add_topic(self, name: str, msgtype: str, offered_qos: list[qos_yaml.QosDict], *,
                   type_hash: str = '') -> meta.TopicInfo:
         """Register ``name`` (a channel in every file from now on); return its TopicInfo.
 
-        ``type_hash``: the ``RIHS01_...`` hash the publishers announced (default: computed
-        from the definition). Raises ``UnknownTypeError`` when no definition of ``msgtype``
-        is known and ``BagWriteError`` when ``name`` is registered already.
+        ``type_hash`` defaults to the definition's. Raises ``UnknownTypeError`` when no
+        definition of ``msgtype`` is known, ``BagWriteError`` when ``name`` is registered.
         """
         if name in self.topics:
             raise BagWriteError(f'topic {name!r} is registered already in bag {self.path}')
@@ -241,8 +227,7 @@ class BagWriter:
               publish_time_ns: int | None = None) -> None:
         """Append one serialized message of a registered ``topic``, logged at ``log_time_ns``.
 
-        ``publish_time_ns`` defaults to ``log_time_ns``. Raises ``BagWriteError`` for a topic
-        not registered with ``add_topic``, or when the disk refuses.
+        Raises ``BagWriteError`` for a topic not registered, or when the disk refuses.
         """
         file = self._file
         if file is None or self._broken is not None:
@@ -267,7 +252,6 @@ class BagWriter:
             file.chunk_open = False  # the mcap Writer closed the chunk by size
         file.info.add(log_time_ns)
         self.topics[topic].count += 1
-        self.bytes_written += len(payload)
 
     def tick(self) -> None:
         """Close the open chunk when it is older than ``chunk_interval``; call it periodically."""
@@ -324,8 +308,11 @@ class BagWriter:
         return bool(self._split_ns) and log_time_ns - file.info.start_ns >= self._split_ns
 
     def _split(self) -> _File:
-        file = self._require_file()
+        self._finish(self._require_file())
+        return self._open_file()
+
+    def _finish(self, file: _File) -> None:
+        """Close ``file`` (summary, ``rosbag2`` record) and write metadata.yaml."""
         self._guard(lambda: file.close(self.information()))
         self._closed_size += file.size()
         self._guard(lambda: meta.write_metadata(self.path, self.information()))
-        return self._open_file()
