@@ -76,10 +76,7 @@ def executable(name: str) -> str:
 
 
 def param_value(value: Any) -> str:
-    """``value`` as the right-hand side of ``-p name:=value`` (YAML, as ``ros2 run`` parses it).
-
-    A number sequence with one float is all floats: ROS parameters have no mixed arrays.
-    """
+    """``value`` as YAML for ``-p name:=value``; numbers all floats if one is (no mixed arrays)."""
     import yaml
 
     if isinstance(value, os.PathLike):
@@ -106,13 +103,6 @@ def ros_args(params: Mapping[str, Any] | None = None, remaps: Mapping[str, str] 
     for name, value in (params or {}).items():
         args += ['-p', f'{name}:={param_value(value)}']
     return ['--ros-args', *args] if args else []
-
-
-def netns_exec(netns: str) -> list[str]:
-    """The command prefix that runs a command in network namespace ``netns`` (as root)."""
-    if not netns or '/' in netns or netns in ('.', '..'):
-        raise ValueError(f'not a network namespace name: {netns!r}')
-    return ['ip', 'netns', 'exec', netns]
 
 
 ORPHAN_SIGNAL = signal.SIGKILL
@@ -158,7 +148,7 @@ def die_with_parent(argv: Sequence[str], **popen_kwargs: Any) -> subprocess.Pope
 class Process:
     """A package executable started in its own session; stdout and stderr go to a log file.
 
-    ``prefix`` (``netns_exec('hostA')``) must exec the executable, so signals reach it;
+    ``prefix`` (``ip netns exec hostA``) must exec the executable, so signals reach it;
     ``label``: its ``name`` in messages (default the executable's).
     """
 

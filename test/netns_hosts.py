@@ -27,7 +27,7 @@ import sys
 import time
 from typing import IO, Any
 
-from planar_robot.processes import die_with_parent, domain_env, netns_exec
+from planar_robot.processes import die_with_parent, domain_env
 
 POOL = ipaddress.ip_network('10.213.0.0/16')
 """Where the pairs' /30 networks are chosen (clear of the machine's own routes)."""
@@ -45,6 +45,13 @@ _counter = itertools.count()
 
 class NetnsError(RuntimeError):
     """An ``ip`` command failed; the message holds the command and what it printed."""
+
+
+def netns_exec(netns: str) -> list[str]:
+    """The command prefix that runs a command in network namespace ``netns`` (as root)."""
+    if not netns or '/' in netns or netns in ('.', '..'):
+        raise ValueError(f'not a network namespace name: {netns!r}')
+    return ['ip', 'netns', 'exec', netns]
 
 
 @dataclass(frozen=True)

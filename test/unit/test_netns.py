@@ -82,3 +82,13 @@ def test_host_env_refuses_an_unknown_range() -> None:
 def test_a_host_runs_commands_through_ip_netns_exec() -> None:
     host = netns.Host('planar_robot-1-0-a', 'prv10a', '10.213.0.1')
     assert host.prefix == ['ip', 'netns', 'exec', 'planar_robot-1-0-a']
+
+
+@pytest.mark.parametrize('name', ['', 'a/b', '.', '..'])
+def test_netns_exec_refuses_names_that_are_not_namespaces(name: str) -> None:
+    with pytest.raises(ValueError, match='not a network namespace name'):
+        netns.netns_exec(name)
+
+
+def test_netns_exec_is_ip_netns_exec() -> None:
+    assert netns.netns_exec('host_a') == ['ip', 'netns', 'exec', 'host_a']

@@ -17,7 +17,6 @@ from planar_robot.processes import (
     Process,
     domain_env,
     executable,
-    netns_exec,
     param_value,
     ros_args,
 )
@@ -128,16 +127,6 @@ def test_without_prefix_the_executable_is_the_command(tmp_path: Path) -> None:
     assert proc.wait(timeout=30) == 0, proc.output
     assert proc.output.startswith('usage: bag_info'), proc.output
     assert proc.stop() == 0
-
-
-@pytest.mark.parametrize('name', ['', 'a/b', '.', '..'])
-def test_netns_exec_refuses_names_that_are_not_namespaces(name: str) -> None:
-    with pytest.raises(ValueError, match='not a network namespace name'):
-        netns_exec(name)
-
-
-def test_netns_exec_is_ip_netns_exec() -> None:
-    assert netns_exec('host_a') == ['ip', 'netns', 'exec', 'host_a']
 
 
 @pytest.mark.parametrize(('value', 'text'), [
