@@ -186,11 +186,5 @@ def merge_topics(topics: dict[str, meta.TopicInfo], file: McapFile, counts: dict
         topic.count += counts.get(cid, 0)
 
 
-def read_all(path: Path | str, topics: Iterable[str] | None = None) -> list[BagMessage]:
-    """Every readable message of a bag (convenience for tests and small bags)."""
-    with BagReader(path) as bag:
-        return list(bag.messages(topics))
-
-
 __all__ = ['BagMessage', 'BagReadError', 'BagReader', 'EmptyFileError', 'bag_files',
-           'merge_topics', 'read_all']
+           'merge_topics']

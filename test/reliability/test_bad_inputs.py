@@ -31,7 +31,7 @@ from std_msgs.msg import Float64
 
 from planar_robot import adapters, kinematics
 from planar_robot.bag.info_cli import main as info_main
-from planar_robot.bag.reader import read_all
+from planar_robot.bag.reader import BagMessage, BagReader
 from planar_robot.bag.repair_cli import main as repair_main
 from planar_robot.bag.ros_qos import offered_qos
 from planar_robot.bag.writer import BagWriter
@@ -60,6 +60,12 @@ S = 1_000_000_000
 START = (1.0, -2.0, 0.5)
 JOINTS = ['left_wheel_joint', 'right_wheel_joint']
 EXACT = 1e-6
+
+
+def read_all(path: Path) -> list[BagMessage]:
+    """Every readable message of a bag."""
+    with BagReader(path) as bag:
+        return list(bag.messages())
 """m / rad: the simulator integrates exactly; this bounds the round-off of a run."""
 
 

@@ -40,7 +40,7 @@ from planar_robot.bag.errors import BagReadError, BagWriteError
 from planar_robot.bag.info_cli import main as info_main
 from planar_robot.bag.mcap_file import McapFile
 from planar_robot.bag.metadata import NO_TIME, read_metadata
-from planar_robot.bag.reader import BagReader, read_all
+from planar_robot.bag.reader import BagMessage, BagReader
 from planar_robot.bag.repair import repair_bag
 from planar_robot.bag.repair_cli import main as repair_main
 from planar_robot.bag.writer import BagWriter, WriterOptions
@@ -49,6 +49,12 @@ from planar_robot.msgtypes import TF_TYPE, decode, message_definition
 STORE = get_typestore(Stores.ROS2_JAZZY)
 T0 = 1_700_000_000_000_000_000
 INF = 2**63 - 1
+
+
+def read_all(path: Path | str) -> list[BagMessage]:
+    """Every readable message of a bag."""
+    with BagReader(path) as bag:
+        return list(bag.messages())
 
 
 def offered(history: str, depth: int, reliability: str, durability: str,
