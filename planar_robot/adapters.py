@@ -213,10 +213,7 @@ def _point_fields(dtype: np.dtype) -> tuple[PointField, ...]:
 
 def map_metadata(resolution: float, width: int, height: int, origin: NDArray[np.float64],
                  stamp_ns: int) -> MapMetaData:
-    """``nav_msgs/MapMetaData`` of a grid of ``resolution`` m cells, not rotated.
-
-    ``origin``: ``(2,)`` world position (m) of cell (0, 0)'s lower-left corner.
-    """
+    """``nav_msgs/MapMetaData``, not rotated; ``origin`` ``(2,)`` m: cell (0, 0)'s lower left."""
     info = MapMetaData()
     info.map_load_time.sec, info.map_load_time.nanosec = sec_nanosec(stamp_ns)
     info.resolution = float(resolution)

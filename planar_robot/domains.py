@@ -69,8 +69,8 @@ def domain_of_port(port: int) -> int | None:
     return domain if offset in PARTICIPANT_OFFSETS or offset >= UNICAST_OFFSET else None
 
 
-def bound_udp_ports(tables: Iterable[str | os.PathLike[str]] = UDP_TABLES) -> set[int]:
-    """The local ports of this network namespace's UDP sockets (``/proc/net/udp*`` tables)."""
+def domains_in_use(tables: Iterable[str | os.PathLike[str]] = UDP_TABLES) -> set[int]:
+    """Domains in which this network namespace has a DDS participant (``/proc/net/udp*``)."""
     ports: set[int] = set()
     for table in tables:
         try:
@@ -81,20 +81,12 @@ def bound_udp_ports(tables: Iterable[str | os.PathLike[str]] = UDP_TABLES) -> se
             fields = line.split()
             if len(fields) > 1 and ':' in fields[1]:
                 ports.add(int(fields[1].rpartition(':')[2], 16))
-    return ports
-
-
-def domains_in_use(tables: Iterable[str | os.PathLike[str]] = UDP_TABLES) -> set[int]:
-    """Domains in which some process of this host has a DDS participant (its UDP ports)."""
-    return {d for d in map(domain_of_port, bound_udp_ports(tables)) if d is not None}
+    return {d for d in map(domain_of_port, ports) if d is not None}
 
 
 @contextlib.contextmanager
 def claim_domain_ids(count: int) -> Iterator[list[int]]:
-    """Hold exclusive locks on ``count`` free ids of ``domain_ids()``, tried in random order.
-
-    Raises ``DomainError`` when fewer are free.
-    """
+    """Hold locks on ``count`` free ids of ``domain_ids()`` (random order), or ``DomainError``."""
     LOCK_DIR.mkdir(exist_ok=True)
     ids = domain_ids()
     busy = domains_in_use()

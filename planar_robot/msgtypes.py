@@ -93,10 +93,7 @@ def _referenced_types(fielddef: Any) -> list[str]:
 
 
 def ensure_type(msgtype: str) -> None:
-    """Make ``msgtype`` and its dependencies known (installed ``.msg``/``.srv`` files if need be).
-
-    Raises ``UnknownTypeError``.
-    """
+    """Make ``msgtype`` and its dependencies known (from installed files); ``UnknownTypeError``."""
     store = typestore()
     if msgtype in store.fielddefs:
         return

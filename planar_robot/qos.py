@@ -69,10 +69,7 @@ def as_discovered(profile: QoSProfile) -> QoSProfile:
 
 
 def subscription_qos(offers: Sequence[QoSProfile], depth: int) -> QoSProfile:
-    """The QoS a recorder subscribes with to match ``offers``, as rosbag2 adapts it.
-
-    Reliable iff every publisher is, transient-local iff every one is; keep-last ``depth``.
-    """
+    """A recorder's QoS for ``offers`` (as rosbag2): reliable, transient-local iff every one is."""
     reliable = bool(offers) and all(
         o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
     latched = bool(offers) and all(

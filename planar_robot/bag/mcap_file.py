@@ -357,10 +357,7 @@ class McapFile:
     def messages(self, report: list[str], topics: Iterable[str] | None = None,
                  start_ns: int | None = None, stop_ns: int | None = None,
                  ) -> Iterator[tuple[Channel, Message]]:
-        """``(channel, message)`` logged in ``[start_ns, stop_ns)``, in log time order.
-
-        Readable chunks only; what could not be read is appended to ``report``.
-        """
+        """``(channel, message)`` logged in ``[start_ns, stop_ns)``, in order; losses to report."""
         if self._fh is None:
             raise BagReadError(f'{self.path} is not open')
         wanted = None if topics is None else set(topics)

@@ -126,11 +126,7 @@ def write_metadata(bag_dir: Path, info: BagInformation) -> Path:
 
 
 def read_metadata(bag_dir: Path) -> BagInformation:
-    """The ``rosbag2_bagfile_information`` mapping of ``bag_dir/metadata.yaml``.
-
-    Raises ``FileNotFoundError`` without one, ``ValueError`` when it is not rosbag2 metadata
-    of version 9 or older.
-    """
+    """``bag_dir/metadata.yaml``; ``FileNotFoundError``, ``ValueError`` (not rosbag2, or > 9)."""
     path = Path(bag_dir) / METADATA_FILE
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8'))

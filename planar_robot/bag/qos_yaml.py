@@ -46,10 +46,7 @@ def dump(profiles: list[QosDict]) -> str:
 
 
 def parse(value: str | list[QosDict] | None) -> list[QosDict]:
-    """Version 9 profiles from channel metadata text or a metadata.yaml list (versions 8, 9).
-
-    Raises ``ValueError`` when the value is not a list of complete profiles.
-    """
+    """Version 9 profiles of channel metadata text or a metadata.yaml list; ``ValueError``."""
     if not value:
         return []
     # Here, not at the top: recorders and nodes never parse, and rosbags' reader is slow to load

@@ -52,10 +52,7 @@ def _rewrite(file: McapFile | None, out_path: Path, compression: str) -> None:
 
 def repair_bag(path: Path | str, keep_broken: bool = True,
                compression: str = 'zstd') -> RepairReport:
-    """Repair the bag directory (or lone ``.mcap``) at ``path``; return what was done.
-
-    Raises ``BagReadError`` when there is no MCAP file to repair.
-    """
+    """Repair the bag directory (or lone ``.mcap``) at ``path``; ``BagReadError`` without one."""
     path = Path(path)
     bag_dir = path if path.is_dir() else path.parent
     report = RepairReport(path)

@@ -33,10 +33,7 @@ def offered_qos(profile: QoSProfile) -> qos_yaml.QosDict:
 
 
 def replay_qos(offered: list[qos_yaml.QosDict]) -> QoSProfile:
-    """The QoS a player publishes a recorded topic with, from its recorded offered profiles.
-
-    Transient-local iff every recorded publisher was, reliable unless one was best effort.
-    """
+    """A player's QoS: transient-local iff every recorded publisher was, best effort if one was."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=REPLAY_DEPTH,
         reliability=(ReliabilityPolicy.RELIABLE if qos_yaml.is_reliable(offered)

@@ -8,6 +8,7 @@ file readable up to its last complete chunk.
 from __future__ import annotations
 
 from collections.abc import Callable
+import contextlib
 from dataclasses import dataclass
 import errno
 from io import BufferedWriter, RawIOBase
@@ -197,10 +198,8 @@ class BagWriter:
         if file is None:
             return
         if self._broken is not None:
-            try:
+            with contextlib.suppress(OSError):  # the disk that broke the bag: said already
                 file.stream.close()
-            except OSError:  # the disk that broke the bag refuses the close too: said already
-                pass
             raise self._broken
         self._finish(file)
 
@@ -225,15 +224,13 @@ class BagWriter:
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview, *,
               publish_time_ns: int | None = None) -> None:
-        """Append one serialized message of a registered ``topic``, logged at ``log_time_ns``.
-
-        Raises ``BagWriteError`` for a topic not registered, or when the disk refuses.
-        """
+        """Append a message of a registered ``topic``; ``BagWriteError`` (unknown topic, disk)."""
         file = self._file
         if file is None or self._broken is not None:
             file = self._require_file()
         if (self._split_size or self._split_ns) and self._should_split(file, log_time_ns):
-            file = self._split()
+            self._finish(file)
+            file = self._open_file()
         channel = file.channels.get(topic)
         if channel is None:
             raise BagWriteError(f'topic {topic!r} is not registered in bag {self.path} '
@@ -291,8 +288,7 @@ class BagWriter:
             raise self._failed(exc) from exc
 
     def _open_file(self) -> _File:
-        index = len(self.files)
-        path = self.path / f'{self.path.name}_{index}.mcap'
+        path = self.path / f'{self.path.name}_{len(self.files)}.mcap'
         file = self._guard(lambda: _File(path, self.options, self._opener))
         self._file = file
         self.files.append(file.info)
@@ -306,10 +302,6 @@ class BagWriter:
         if self._split_size and file.size() >= self._split_size:
             return True
         return bool(self._split_ns) and log_time_ns - file.info.start_ns >= self._split_ns
-
-    def _split(self) -> _File:
-        self._finish(self._require_file())
-        return self._open_file()
 
     def _finish(self, file: _File) -> None:
         """Close ``file`` (summary, ``rosbag2`` record) and write metadata.yaml."""
