@@ -15,22 +15,15 @@ import time
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import (
-    DurabilityPolicy,
-    QoSCompatibility,
-    QoSProfile,
-    ReliabilityPolicy,
-    qos_check_compatible,
-)
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from planar_robot._typing import sec_nanosec
 from planar_robot.bag import metadata as meta
 from planar_robot.bag import ros_qos
 from planar_robot.bag.metadata import TopicInfo
 from planar_robot.bag.reader import BagMessage, BagReader
-from planar_robot.graph import NOT_NAMED_YET, node_of
+from planar_robot.graph import NOT_NAMED_YET, node_of, subscriptions_for
 from planar_robot.msgtypes import import_message_class
-from planar_robot.qos import as_discovered
 
 Log = Callable[[str], None]
 CLOCK_TOPIC = '/clock'
@@ -132,9 +125,8 @@ class Player:
         self._setup()
 
     def _setup(self) -> None:
-        wanted = None
-        if self.options.topics is not None:
-            wanted = {self.node.resolve_topic_name(t) for t in self.options.topics}
+        topics = self.options.topics
+        wanted = None if topics is None else {self.node.resolve_topic_name(t) for t in topics}
         for name, topic in sorted(self.bag.topics.items()):
             if wanted is not None and name not in wanted:
                 continue
@@ -162,9 +154,9 @@ class Player:
         target = remap.get(name, remap.get(name.lstrip('/'), name))
         self.publishers[name] = self.node.create_publisher(cls, target, qos)
         latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
-        latched_note = ' (transient local)' if latched else ''
         renamed = f' as {target}' if target != name else ''
-        self.log(f'playing {name}{renamed} [{topic.type}]{latched_note}')
+        self.log(f'playing {name}{renamed} [{topic.type}]'
+                 + (' (transient local)' if latched else ''))
 
     def _skip(self, name: str, reason: str) -> None:
         self.skipped[name] = reason
@@ -179,12 +171,7 @@ class Player:
         view = MatchReport()
         for pub in self._all_publishers():
             name = pub.topic_name
-            offered = as_discovered(pub.qos_profile)
-            shown = 0
-            for info in self.node.get_subscriptions_info_by_topic(name):
-                verdict, _ = qos_check_compatible(offered, info.qos_profile)
-                shown += verdict != QoSCompatibility.ERROR
-            view.shown[name] = shown
+            view.shown[name] = len(subscriptions_for(self.node, name, pub.qos_profile))
             view.matched[name] = pub.get_subscription_count()
         return view
 
@@ -263,9 +250,8 @@ class Player:
         while True:
             published = stats.published
             self._play_once(stats, stop)
-            if stats.stopped or not self.options.loop or not self.publishers:
-                return stats
-            if stats.published == published:  # a pass with nothing to play: so are the next
+            if (stats.stopped or not self.options.loop or not self.publishers
+                    or stats.published == published):  # nothing played: nor would the next
                 return stats
             if stop():
                 stats.stopped = True
@@ -277,7 +263,7 @@ class Player:
             return
         bag_t0 = self.bag.start_ns + int(round(opts.start_offset * 1e9))
         with _ReadAhead(self.bag.messages(list(self.publishers), start_ns=bag_t0)) as ahead:
-            first = ahead.get()  # the first chunk is read before the clock starts
+            message = ahead.get()  # the first chunk is read before the clock starts
             wall_t0 = time.perf_counter_ns()
             clock_period = int(1e9 / (opts.clock_rate * opts.rate)) if self._clock_pub else 0
             next_clock = wall_t0
@@ -285,7 +271,6 @@ class Player:
             def bag_time(wall_ns: int) -> int:
                 return bag_t0 + int((wall_ns - wall_t0) * opts.rate)
 
-            message = first
             while message is not None:
                 target = wall_t0 + int((message.log_time - bag_t0) / opts.rate)
                 while clock_period and next_clock <= target:

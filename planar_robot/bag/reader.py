@@ -44,8 +44,7 @@ def bag_files(path: Path | str) -> list[Path]:
         m = re.search(r'_(\d+)\.mcap$', p.name)
         return (int(m.group(1)) if m else -1, p.name)
 
-    extra = sorted((p for p in path.glob('*.mcap') if p not in listed), key=index)
-    files = listed + extra
+    files = listed + sorted((p for p in path.glob('*.mcap') if p not in listed), key=index)
     if not files:
         raise BagReadError(f'{path}: no .mcap file in this bag directory')
     return files

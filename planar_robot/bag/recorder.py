@@ -70,7 +70,6 @@ class _Topic:
     name: str
     type: str
     subscription: Subscription | None = None
-    received: int = 0
 
 
 class Recorder:
@@ -105,11 +104,8 @@ class Recorder:
     # -- discovery ---------------------------------------------------------------------------
     def discover(self) -> int:
         """Subscribe to every wanted topic that has a publisher now; return how many were new."""
-        new = 0
-        for offer in self.discovery.poll(self.topics):
-            if self._subscribe(offer.name, offer.type, list(offer.publishers)):
-                new += 1
-        return new
+        return sum(self._subscribe(offer.name, offer.type, list(offer.publishers))
+                   for offer in self.discovery.poll(self.topics))
 
     def _subscribe(self, name: str, msgtype: str, infos: list[Any]) -> bool:
         cls = import_message_class(msgtype)
@@ -162,7 +158,6 @@ class Recorder:
             log_time = sim
         publish_time = info.get('source_timestamp') or log_time
         self.writer.write(topic.name, log_time, raw, publish_time_ns=publish_time)
-        topic.received += 1
         self.received += 1
 
     def _on_message(self, topic: _Topic, raw: bytes, info: dict[str, Any]) -> None:
