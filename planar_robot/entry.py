@@ -7,6 +7,7 @@ installs it (README, "In a ROS 2 Jazzy workspace").
 from __future__ import annotations
 
 from collections.abc import Callable
+import functools
 import importlib
 import os
 import sys
@@ -16,15 +17,12 @@ from planar_robot import PACKAGE
 __all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'GENERATOR', 'MISSING_HINT', 'run_main']
 
 BLAS_THREADS = {'OPENBLAS_NUM_THREADS': '1'}
-"""Set before numpy is imported unless already set: on small arrays a thread pool only costs
-every process its start (docs/performance.md)."""
+"""Set before numpy is imported unless set: a thread pool only slows the start (small arrays)."""
 
 GENERATOR = 'rosidl_generator_py.generate_py_impl'
 """The message code generator, which ``rosidl_generator_py``'s ``__init__`` imports unless it
-cannot (its ``except ImportError``); a tool never generates code, so it takes that branch.
-
-A workaround, deleted with ``_import_without_generator`` once ``rosidl_generator_py`` imports
-it lazily (docs/performance.md: its cost, the upstream threads)."""
+cannot; a tool never generates code. A workaround: it goes with ``_import_without_generator``
+once the import is lazy (docs/performance.md)."""
 
 EXIT_MISSING = 2
 """Exit status of a tool that cannot start: a Python package it needs is missing."""
@@ -84,12 +82,7 @@ def _requirements_file() -> str:
 
 
 def _tool(module: str, prog: str) -> Callable[[], int]:
-    def entry() -> int:
-        return run_main(module, prog)
-
-    entry.__name__ = prog
-    entry.__doc__ = f'``{prog}``: ``{module}.main()``.'
-    return entry
+    return functools.partial(run_main, module, prog)
 
 
 diffdrive_sim = _tool('planar_robot.nodes.diffdrive_sim', 'diffdrive_sim')

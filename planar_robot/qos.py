@@ -41,8 +41,7 @@ ROBOT_DESCRIPTION = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 TF = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-"""``/tf``: tf2's QoS (reliable, volatile) but keep last 1000, not 100 (depth is no matching
-rule): on a clock 20x faster a 50 Hz robot sends 1000 links a second."""
+"""``/tf``: tf2's QoS but keep last 1000 (depth is no matching rule), for 50 Hz on a 20x clock."""
 
 TF_STATIC = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL,

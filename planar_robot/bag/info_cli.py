@@ -54,10 +54,8 @@ def describe(bag: BagReader) -> str:
                      f'Count: {topic.count} | Serialization Format: {topic.serialization_format}')
     if not bag.topics:
         lines.append('Topic information:')
-    for problem in bag.problems:
-        lines.append(f'Problem:           {problem}')
-    for note in bag.notes:
-        lines.append(f'Note:              {note}')
+    lines += [f'Problem:           {problem}' for problem in bag.problems]
+    lines += [f'Note:              {note}' for note in bag.notes]
     return '\n'.join(lines)
 
 

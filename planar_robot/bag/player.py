@@ -32,8 +32,7 @@ SPIN_NS = 300_000
 SLICE_S = 0.05
 """The longest single sleep, so a stop request is seen quickly."""
 MATCH_TIMEOUT_S = 4.0
-"""Default bound of the wait, before the first message, for the graph's subscriptions to match:
-past Fast DDS's periodic announcement (every 3 s), when the first ones go unanswered."""
+"""Default bound of the wait for the graph's subscriptions to match (past Fast DDS's 3 s)."""
 SETTLE_S = 0.1
 """How long the matched graph must stay unchanged before playing starts (see wait_for_matches)."""
 POLL_S = 0.005

@@ -42,8 +42,7 @@ BATCH_MAX_S = 0.1
 QUEUE_MARGIN = 4
 """A batch window holds at most 1/QUEUE_MARGIN of the subscription queue depth at the rate seen."""
 BATCH_MESSAGES = 256
-"""A batch window holds about this many messages at the rate seen: enough to share a wake-up,
-few enough that the DDS threads keep the CPU they need."""
+"""A batch window holds about this many messages at the rate seen (the DDS threads need CPU)."""
 
 
 @dataclass
@@ -61,8 +60,7 @@ class RecordOptions:
     """Subscription queue depth (keep-last): the burst the recorder absorbs without loss."""
     discovery_period: float = 0.5
     use_sim_time: bool = False
-    """Log times from ``/clock``: the sim time at each DDS receive time (before the first
-    ``/clock``: its time)."""
+    """Log times from ``/clock``: the sim time at each DDS receive time (or the first one's)."""
 
 
 @dataclass
