@@ -60,7 +60,15 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bag_record``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        argv, ros_args = argv[:i], argv[i:]
+    args = parser().parse_args(argv)
+
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -157,17 +165,6 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         STOP.done()
     STOP.exit(code)
     return code
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``bag_record``; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args: list[str] = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
-    args = parser().parse_args(argv)
-    return _record(args, ros_args)
 
 
 if __name__ == '__main__':
