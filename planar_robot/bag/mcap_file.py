@@ -283,20 +283,12 @@ class McapFile:
             yield self.channels[message.channel_id], message
 
     # -- indexed reading ---------------------------------------------------------------------
-    def _check_chunk(self, index: ChunkIndex) -> None:
-        """Read, decompress and CRC-check the chunk of ``index``; raise what fails."""
-        fh = self._fh
-        assert fh is not None
-        fh.seek(index.chunk_start_offset)
-        chunk = next(StreamReader(fh, skip_magic=True, emit_chunks=True).records)
-        if not isinstance(chunk, Chunk):
-            raise McapError(f'no chunk at byte {index.chunk_start_offset}')
-        _chunk_records(chunk)
-
     def _first_damaged_chunk(self, summary: Summary, topics: set[str] | None,
                              start_ns: int | None, stop_ns: int | None,
                              ) -> tuple[ChunkIndex, BaseException] | None:
         """The chunk mcap's reader failed on: the first bad one it would read, in its order."""
+        fh = self._fh
+        assert fh is not None
         wanted = None if topics is None else {
             cid for cid, ch in summary.channels.items() if ch.topic in topics}
         for index in sorted(summary.chunk_indexes,
@@ -307,8 +299,12 @@ class McapFile:
             if wanted is not None and index.message_index_offsets and not (
                     wanted & set(index.message_index_offsets)):
                 continue
-            try:
-                self._check_chunk(index)
+            try:  # read, decompress and CRC-check it
+                fh.seek(index.chunk_start_offset)
+                chunk = next(StreamReader(fh, skip_magic=True, emit_chunks=True).records)
+                if not isinstance(chunk, Chunk):
+                    raise McapError(f'no chunk at byte {index.chunk_start_offset}')
+                _chunk_records(chunk)
             except CHUNK_ERRORS as exc:
                 return index, exc
         return None

@@ -121,9 +121,6 @@ class Player:
         self.skipped: dict[str, str] = {}
         self._clock_pub: Publisher | None = None
         self._clock_cls: type | None = None
-        self._setup()
-
-    def _setup(self) -> None:
         topics = self.options.topics
         wanted = None if topics is None else {self.node.resolve_topic_name(t) for t in topics}
         for name, topic in sorted(self.bag.topics.items()):
@@ -133,7 +130,7 @@ class Player:
         if wanted is not None:
             for name in sorted(wanted - set(self.bag.topics)):
                 self.warn(f'topic {name} is not in the bag')
-        if self.options.clock:
+        if options.clock:
             from rosgraph_msgs.msg import Clock
 
             self._clock_cls = Clock
@@ -219,15 +216,11 @@ class Player:
         for name, pub in self.publishers.items():
             left = max(0.0, deadline - time.monotonic())
             if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                late[name] = self._reliable_subscribers(pub.topic_name)
+                late[name] = list(dict.fromkeys(  # each node once
+                    node_of(info) or NOT_NAMED_YET
+                    for info in self.node.get_subscriptions_info_by_topic(pub.topic_name)
+                    if info.qos_profile.reliability == ReliabilityPolicy.RELIABLE))
         return late
-
-    def _reliable_subscribers(self, topic: str) -> list[str]:
-        """Full names of the nodes with a reliable subscription to ``topic``, once each."""
-        names = (node_of(info) or NOT_NAMED_YET
-                 for info in self.node.get_subscriptions_info_by_topic(topic)
-                 if info.qos_profile.reliability == ReliabilityPolicy.RELIABLE)
-        return list(dict.fromkeys(names))
 
     def close(self) -> None:
         """Destroy the publishers (the node stays the caller's)."""
