@@ -60,12 +60,15 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _status(writer_count: int, size: int, rate: float, topics: int, output: str) -> str:
-    return (f'recording {output}: {topics} topics, {writer_count} msgs, '
-            f'{human_bytes(size)}, {rate:.0f} msg/s')
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``bag_record``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        argv, ros_args = argv[:i], argv[i:]
+    args = parser().parse_args(argv)
 
-
-def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -91,7 +94,7 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         print(f'error: {exc}', file=sys.stderr)
         return EXIT_USAGE
 
-    STOP.install()  # the stop policy (planar_robot.shutdown): the bag is finished first
+    STOP.install()  # the bag is finished first
     rclpy.init(args=['bag_record', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bag_record', enable_rosout=False,
                              start_parameter_services=False)
@@ -130,8 +133,8 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
                     count = writer.message_count
                     rate = (count - last_count) / max(now - last_time, 1e-9)
                     last_count, last_time = count, now
-                    status.show(_status(count, writer.size, rate, len(recorder.topics),
-                                        output))
+                    status.show(f'recording {output}: {len(recorder.topics)} topics, '
+                                f'{count} msgs, {human_bytes(writer.size)}, {rate:.0f} msg/s')
             recorder.drain_all()
         except (KeyboardInterrupt, ExternalShutdownException):
             recorder.drain_all()
@@ -162,17 +165,6 @@ def _record(args: argparse.Namespace, ros_args: list[str]) -> int:
         STOP.done()
     STOP.exit(code)
     return code
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``bag_record``; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args: list[str] = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
-    args = parser().parse_args(argv)
-    return _record(args, ros_args)
 
 
 if __name__ == '__main__':

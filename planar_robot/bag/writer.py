@@ -1,15 +1,14 @@
 """Write rosbag2-compatible MCAP bag directories with the mcap library's Writer.
 
-Layout as rosbag2 (Jazzy) writes it: ``DIR/metadata.yaml`` plus ``DIR/DIR_<i>.mcap`` files,
-profile ``ros2``, one ``ros2msg`` schema per type, one ``cdr`` channel per topic with
-``offered_qos_profiles`` and ``topic_type_hash`` metadata, a ``rosbag2`` metadata record.
-Unlike rosbag2 (and rosbags' MCAP writer) chunks carry CRCs, and chunks are closed by size
-*and* age, so a killed recorder leaves a file readable up to its last complete chunk.
+Layout as rosbag2 (Jazzy) writes it (``DIR/metadata.yaml``, ``DIR/DIR_<i>.mcap``). Unlike
+rosbag2's, chunks carry CRCs and are closed by size *and* age, so a killed recorder leaves a
+file readable up to its last complete chunk.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+import contextlib
 from dataclasses import dataclass
 import errno
 from io import BufferedWriter, RawIOBase
@@ -62,9 +61,8 @@ class WriterOptions:
 class _CountingStream:
     """The stream under the mcap Writer: counts what reaches it (its size, without a seek).
 
-    The mcap Writer writes to its stream only when it closes a chunk (or writes the header
-    and the summary), so a change of ``position`` across ``add_message`` says that it closed
-    the chunk by size.
+    The mcap Writer writes only when it closes a chunk (or the header and summary), so a change
+    of ``position`` across ``add_message`` says that it closed the chunk by size.
     """
 
     def __init__(self, raw: IO[bytes]) -> None:
@@ -72,7 +70,6 @@ class _CountingStream:
         self.position = 0
 
     def write(self, data: bytes | memoryview) -> int:
-        """Write ``data``; count it."""
         written = self.inner.write(data)
         self.position += len(data)
         return written
@@ -82,7 +79,6 @@ class _CountingStream:
         return self.position
 
     def flush(self) -> None:
-        """Hand the buffered bytes to the OS."""
         self.inner.flush()
 
     def sync(self) -> None:
@@ -97,7 +93,6 @@ class _CountingStream:
             os.fsync(fd)
 
     def close(self) -> None:
-        """Close the file."""
         self.inner.close()
 
 
@@ -146,9 +141,6 @@ class BagWriter:
     >>> with BagWriter(path) as bag:
     ...     bag.add_topic('/chatter', 'std_msgs/msg/String', offered_qos)
     ...     bag.write('/chatter', log_time_ns, cdr_bytes)
-
-    Chunks are closed by the mcap Writer once larger than ``chunk_size``, and by ``tick()``
-    once older than ``chunk_interval``; a split closes the file and starts the next one.
     """
 
     def __init__(self, bag_dir: Path | str, options: WriterOptions | None = None,
@@ -159,8 +151,6 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self.topics: dict[str, meta.TopicInfo] = {}
         self.files: list[meta.FileInfo] = []
-        self.bytes_written = 0
-        """Payload bytes (serialized messages) accepted."""
         self._file: _File | None = None
         self._closed_size = 0
         self._broken: BagWriteError | None = None
@@ -208,23 +198,18 @@ class BagWriter:
         if file is None:
             return
         if self._broken is not None:
-            try:
+            with contextlib.suppress(OSError):  # the disk that broke the bag: said already
                 file.stream.close()
-            except OSError:  # the disk that broke the bag refuses the close too: said already
-                pass
             raise self._broken
-        self._guard(lambda: file.close(self.information()))
-        self._closed_size += file.size()
-        self._guard(lambda: meta.write_metadata(self.path, self.information()))
+        self._finish(file)
 
     # -- writing -----------------------------------------------------------------------------
     def add_topic(self, name: str, msgtype: str, offered_qos: list[qos_yaml.QosDict], *,
                   type_hash: str = '') -> meta.TopicInfo:
         """Register ``name`` (a channel in every file from now on); return its TopicInfo.
 
-        ``type_hash``: the ``RIHS01_...`` hash the publishers announced (default: computed
-        from the definition). Raises ``UnknownTypeError`` when no definition of ``msgtype``
-        is known and ``BagWriteError`` when ``name`` is registered already.
+        ``type_hash`` defaults to the definition's. Raises ``UnknownTypeError`` when no
+        definition of ``msgtype`` is known, ``BagWriteError`` when ``name`` is registered.
         """
         if name in self.topics:
             raise BagWriteError(f'topic {name!r} is registered already in bag {self.path}')
@@ -239,16 +224,13 @@ class BagWriter:
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview, *,
               publish_time_ns: int | None = None) -> None:
-        """Append one serialized message of a registered ``topic``, logged at ``log_time_ns``.
-
-        ``publish_time_ns`` defaults to ``log_time_ns``. Raises ``BagWriteError`` for a topic
-        not registered with ``add_topic``, or when the disk refuses.
-        """
+        """Append a message of a registered ``topic``; ``BagWriteError`` (unknown topic, disk)."""
         file = self._file
         if file is None or self._broken is not None:
             file = self._require_file()
         if (self._split_size or self._split_ns) and self._should_split(file, log_time_ns):
-            file = self._split()
+            self._finish(file)
+            file = self._open_file()
         channel = file.channels.get(topic)
         if channel is None:
             raise BagWriteError(f'topic {topic!r} is not registered in bag {self.path} '
@@ -267,7 +249,6 @@ class BagWriter:
             file.chunk_open = False  # the mcap Writer closed the chunk by size
         file.info.add(log_time_ns)
         self.topics[topic].count += 1
-        self.bytes_written += len(payload)
 
     def tick(self) -> None:
         """Close the open chunk when it is older than ``chunk_interval``; call it periodically."""
@@ -307,8 +288,7 @@ class BagWriter:
             raise self._failed(exc) from exc
 
     def _open_file(self) -> _File:
-        index = len(self.files)
-        path = self.path / f'{self.path.name}_{index}.mcap'
+        path = self.path / f'{self.path.name}_{len(self.files)}.mcap'
         file = self._guard(lambda: _File(path, self.options, self._opener))
         self._file = file
         self.files.append(file.info)
@@ -323,9 +303,8 @@ class BagWriter:
             return True
         return bool(self._split_ns) and log_time_ns - file.info.start_ns >= self._split_ns
 
-    def _split(self) -> _File:
-        file = self._require_file()
+    def _finish(self, file: _File) -> None:
+        """Close ``file`` (summary, ``rosbag2`` record) and write metadata.yaml."""
         self._guard(lambda: file.close(self.information()))
         self._closed_size += file.size()
         self._guard(lambda: meta.write_metadata(self.path, self.information()))
-        return self._open_file()
