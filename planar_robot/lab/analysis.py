@@ -1,11 +1,6 @@
 """A recorded scenario against its closed form: read the bag back, analyse, render figures.
 
-``analyse(run, ...)`` reads the run's bag (``bagdata``, rosbags: an independent reader),
-runs the analyses the scenario's ``lab_scenario.analyses`` names (``ANALYSES``), and renders
-the figures (``plot_bag.render_bag``). Every analysis is ``(BagData, Run) -> dict``; its keys
-go into the scenario's entry of ``report.json`` (``report.py`` renders the known ones):
-``sensing`` and ``locomotion`` (``pose_analysis``), ``map`` (``map_analysis``),
-``localization`` (``localization``), ``survey`` (``survey``).
+Every analysis is ``(BagData, Run) -> dict``; its keys go into the scenario's report entry.
 """
 
 from __future__ import annotations
@@ -27,8 +22,6 @@ from planar_robot.lab.survey import analyse_survey
 __all__ = ['ANALYSES', 'Analysis', 'analyse', 'check']
 
 Analysis = Callable[[bagdata.BagData, Run], dict[str, Any]]
-"""An analysis: the bag read back and the run -> its entries of the scenario's report."""
-
 
 ANALYSES: dict[str, Analysis] = {
     'localization': localization.analyse_localization,
@@ -39,9 +32,7 @@ ANALYSES: dict[str, Analysis] = {
 }
 """The analyses a scenario's ``lab_scenario.analyses`` may name."""
 NEEDS_DRIVER = frozenset({'locomotion'})
-"""Analyses that compare what a driver drove."""
 NEEDS_NODE = {'survey': LASER, 'localization': 'localizer'}
-"""Analyses that need a node in the scenario."""
 
 
 def check(scenario: Scenario) -> None:
@@ -61,8 +52,7 @@ def check(scenario: Scenario) -> None:
 def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
     """Read the run's bag back, run its analyses, render its figures: its report entry.
 
-    Several robots: the analyses and figures of each (``robots``: name -> its entries and
-    figures, ``<prefix><robot>_*``, from its namespace's topics and its prefixed frames), and
+    Several robots: each one's entry under ``robots`` (figures ``<prefix><robot>_*``), and
     ``trajectories`` (every robot's path) from the whole bag.
     """
     check(run.scenario)
@@ -122,8 +112,8 @@ def _analyse_robot(data: bagdata.BagData, run: Run, max_frames: int, figures_dir
     room_file = room_file_of(run.scenario)
     rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames, room,
                                    '' if room_file is None else str(room_file), prefix)
-    result['figures'] = {name: str(path) for name, path in rendered.files.items()}
+    files = dict(rendered.files)
     if 'localization' in run.scenario.analyses:
-        result['figures'].update({name: str(path) for name, path in localization.render(
-            data, run, figures_dir, prefix, room).items()})
+        files.update(localization.render(data, run, figures_dir, prefix, room))
+    result['figures'] = {name: str(path) for name, path in files.items()}
     return result

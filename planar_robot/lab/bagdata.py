@@ -1,13 +1,7 @@
 """Read a project bag back into arrays: poses, scans, clouds, maps, links, commands.
 
-Reads through the package's one bag reader (``planar_robot.bag.reader.BagReader``: MCAP bag
-directories and lone files, ours and ``ros2 bag record``'s), decodes with rosbags' Jazzy
-typestore (``msgtypes.decode``) and reads the fields with the nodes' readers (``msgfields``);
-no rclpy. Topics are found by message type (so remapped or
-namespaced recordings work); when several topics carry one type the conventional name wins
-(``/odom``, ``/scan``, ``/cloud``, ``/map``). Stamps are int nanoseconds from the message
-headers; poses are ``[x, y, theta]``. The tests read every bag the project writes with rosbags
-and the mcap library directly, as independent readers.
+No rclpy. Topics are found by type (remapped recordings work); of several, the conventional
+name wins (``PREFERRED``). Stamps are int ns from the headers; poses ``[x, y, theta]``.
 """
 
 from __future__ import annotations
@@ -55,10 +49,7 @@ PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud', MAP: '/map'}
 
 
 class BagDataError(BagError, ValueError):
-    """A bag whose content cannot be read as asked; the message names the bag or topic.
-
-    A topic of another type than asked, several candidates for one, a damaged bag.
-    """
+    """A bag whose content cannot be read as asked; the message names the bag or topic."""
 
 
 class Poses(NamedTuple):
@@ -95,10 +86,7 @@ class Scan(NamedTuple):
 
 
 class Cloud(NamedTuple):
-    """One ``PointCloud2``: its (N, 2) x, y points (m) in ``frame_id``.
-
-    ``index`` (N,): each point's beam index when the cloud has an ``index`` field, else None.
-    """
+    """One ``PointCloud2``: (N, 2) points (m) in ``frame_id``; (N,) beam ``index`` or None."""
 
     stamp_ns: int
     frame_id: str
@@ -109,9 +97,8 @@ class Cloud(NamedTuple):
 class GridMap(NamedTuple):
     """One ``OccupancyGrid``: ``values`` (height, width) int8 (-1 unknown, 0..100), row-major.
 
-    Cell ``(i, j)`` is ``values[j, i]``; it covers ``[i, i + 1) x [j, j + 1)`` times
-    ``resolution`` m in the grid's frame, whose origin is at ``origin`` (m) turned by ``yaw``
-    (rad) in ``frame_id``.
+    Cell ``(i, j)`` is ``values[j, i]``; the grid's corner is at ``origin`` (m), turned by
+    ``yaw`` (rad), in ``frame_id``.
     """
 
     stamp_ns: int
@@ -152,13 +139,11 @@ class BagData:
     odom: Poses | None = None
     """The robot's odometry (``/odom`` or the only Odometry topic; None when several)."""
     odoms: dict[str, Poses] = field(default_factory=dict)
-    """Every Odometry topic's, by topic (several robots: ``/robot1/odom``, ...)."""
     notes: list[str] = field(default_factory=list)
     """Choices the reader could not make (several topics of one type, none named)."""
     scans: list[Scan] = field(default_factory=list)
     clouds: list[Cloud] = field(default_factory=list)
     maps: list[GridMap] = field(default_factory=list)
-    """Every map, in bag order."""
     links: list[Link] = field(default_factory=list)
     link_topics: list[str] = field(default_factory=list)
     commands: Commands | None = None
@@ -172,12 +157,12 @@ class BagData:
 
     def frame_graph(self, tolerance_ns: int = SECOND_NS // 10,
                     interpolation: str = 'arc') -> FrameGraph:
-        """The bag's links in a ``FrameGraph`` holding the whole recording (``frame_graph``)."""
+        """``frame_graph`` of the bag's links."""
         return frame_graph(self.links, tolerance_ns=tolerance_ns, interpolation=interpolation)
 
 
 def _check_whole(reader: BagReader, path: str | os.PathLike[str], allow_damaged: bool) -> None:
-    """``BagDataError`` when reading met damage (a chunk found bad on the way) not allowed."""
+    """``BagDataError`` when reading met damage and ``allow_damaged`` is false."""
     if reader.problems and not allow_damaged:
         raise BagDataError(f'{path} is damaged ({"; ".join(reader.problems)}); '
                            f'run `bag_repair {path}`, or read it with allow_damaged=True')
@@ -198,9 +183,8 @@ def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None,
                notes: list[str] | None = None) -> str | None:
     """The topic carrying ``msgtype``: ``topic`` if given, else the preferred or only one.
 
-    Returns None when no topic has that type; raises ``BagDataError`` when ``topic`` has
-    another type, or when several topics qualify and none has the conventional name (with
-    ``notes``: None then, and the reason appended to ``notes``).
+    None when no topic has that type. ``BagDataError`` when ``topic`` has another type, or
+    several qualify and none is preferred (with ``notes``: None, the reason appended).
     """
     if topic is not None:
         if types.get(topic) != msgtype:
@@ -219,11 +203,6 @@ def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None,
         raise BagDataError(why)
     notes.append(why)
     return None
-
-
-def _present(types: dict[str, str], topic: str, msgtype: str) -> str | None:
-    """``topic`` if the bag has it with ``msgtype``, else None."""
-    return topic if types.get(topic) == msgtype else None
 
 
 def topic_counts(path: str | os.PathLike[str], allow_damaged: bool = False) -> dict[str, int]:
@@ -284,30 +263,15 @@ def _is_static(topic: str) -> bool:
     return topic.rstrip('/').endswith('_static')
 
 
-def _link_topics(types: dict[str, str]) -> list[str]:
-    """The frame-link topics to read: ``frames``/``frames_static`` if any, else ``/tf*``.
-
-    Bags recorded before the links moved to ``/tf`` carry them both ways (``frames`` as sent,
-    ``/tf`` as the recorder re-encoded them); reading one family avoids duplicates.
-    """
-    stamped = sorted(t for t, ty in types.items() if ty == TRANSFORM)
-    return stamped or sorted(t for t, ty in types.items() if ty == TF)
-
-
 def load(path: str | os.PathLike[str], odom_topic: str | None = None,
          scan_topic: str | None = None, cloud_topic: str | None = None,
          command_topic: str = '/wheel_cmd', map_topic: str | None = None,
          allow_damaged: bool = False, namespace: str = '') -> BagData:
     """Read the whole bag once: counts, types, odometry, scans, clouds, links, commands.
 
-    ``command_topic``: the stamped wheel commands (``JointState``), by name (``joint_states``
-    has the same type). ``namespace`` (``/robot1``): one robot's topics of a bag of several
-    (``<namespace>/odom``, ``/scan``, ``/cloud``, ``/map``, ``/wheel_cmd``, where not given);
-    without one, a type several topics carry is left unread, with a note (``notes``).
-    Every Odometry topic is read (``odoms``). A damaged or unfinished bag raises
-    ``BagDataError`` (and a path that is no bag ``BagReadError``, both ``BagError``) unless
-    ``allow_damaged``: then what is readable is read and ``BagData.problems`` says what was
-    not.
+    ``command_topic`` is by name (``joint_states`` has its type). ``namespace`` (``/robot1``):
+    that robot's topics where not given. A damaged bag raises ``BagDataError`` unless
+    ``allow_damaged`` (then ``BagData.problems`` says what was not read).
     """
     reader = _open(path, allow_damaged)
     with reader:
@@ -317,7 +281,8 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             if not ns.startswith('/'):
                 ns = '/' + ns
             odom_topic, scan_topic, cloud_topic, map_topic = (
-                given if given is not None else _present(types, f'{ns}/{name}', msgtype)
+                given if given is not None
+                else f'{ns}/{name}' if types.get(f'{ns}/{name}') == msgtype else None
                 for given, name, msgtype in ((odom_topic, 'odom', ODOMETRY),
                                              (scan_topic, 'scan', SCAN),
                                              (cloud_topic, 'cloud', CLOUD),
@@ -334,7 +299,9 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             'map': pick_topic(types, MAP, map_topic, notes),
         }
         odom_topics = sorted(t for t, ty in types.items() if ty == ODOMETRY)
-        link_topics = _link_topics(types)
+        # TransformStamped topics if any, else /tf*: older bags carry the links both ways.
+        link_topics = (sorted(t for t, ty in types.items() if ty == TRANSFORM)
+                       or sorted(t for t, ty in types.items() if ty == TF))
         if types.get(command_topic) == JOINT_STATE:
             topics['commands'] = command_topic
         wanted = ({t for t in topics.values() if t is not None} | set(link_topics)
@@ -391,12 +358,9 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
 
 def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10,
                 interpolation: str = 'arc') -> FrameGraph:
-    """A ``FrameGraph`` with every link (history spanning all of them).
+    """A ``FrameGraph`` holding every link; ``interpolation``: ``'arc'`` or ``'linear'``.
 
-    ``tolerance_ns``: lookups up to that far outside a dynamic link's samples hold the
-    nearest one (a scan stamped just before the first pose of a robot standing still).
-    ``interpolation``: the graph's rule between samples, ``'arc'`` (constant twist) or
-    ``'linear'`` (tf2's chord), to re-project a recording either way.
+    ``tolerance_ns``: how far outside a link's samples a lookup holds the nearest one.
     """
     stamps = [link.stamp_ns for link in links] or [0]
     graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
@@ -408,11 +372,7 @@ def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10,
 
 def scan_frames(graph: FrameGraph, scans: Iterable[Scan],
                 target: str) -> Iterator[tuple[Scan, Array | None]]:
-    """Each scan with its ``laser2target`` at its beam times (``scan_chain.lookup_scan``).
-
-    ``(3, 3)``, or ``(N, 3, 3)`` when the scan has a ``time_increment``; None where
-    ``graph`` does not cover the scan.
-    """
+    """Each scan with its ``laser2target``: (3, 3), (N, 3, 3) per beam, or None if not covered."""
     for scan in scans:
         try:
             laser2target = lookup_scan(graph, target, scan.frame_id, scan.stamp_ns,

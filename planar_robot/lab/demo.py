@@ -1,30 +1,8 @@
 """lab_demo: the lab end to end. Live nodes, one bag per scenario, figures and a report.
 
-``python -m planar_robot.lab.demo`` (``make demo``, ``ros2 run planar_robot lab_demo``) runs
-the scenarios of the config folder (``config/<name>.yaml`` files with a ``lab_scenario``
-section: sensing, then locomotion) one after the other, each in a ROS domain of its own
-(claimed with the test fixtures' lock files, so parallel test runs are never disturbed) with
-DDS on loopback. Then it reads the bags back, compares them with the closed form, renders the
-figures and writes ``<run>/report.md`` and ``<run>/report.json``.
-
-The parts: ``scenario`` (the config files), ``runner`` (processes and waits, with the
-``monitor`` node), ``analysis`` (bag vs closed form, figures), ``report`` (JSON, markdown);
-this module is the command line only.
-
-Every scenario runs on a simulated clock (``sim_clock``, every node with ``use_sim_time``);
-``--real-time-factor K`` runs it K times faster than real time (0: as fast as the nodes keep
-up) with the same stamps and poses: the clock waits for the simulator and the driver.
-
-``--locomotion-speedup K`` drives every action K times faster for 1/K of its duration: the
-same arcs, so the same path and end pose, in 16/K s.
-
-``--robots N`` runs N robots in each scenario (``fleet``: robot k in ``/robot<k>`` with frames
-``robot<k>/*``, 1 m to the left of robot k - 1, even robots driving the actions mirrored), one
-recorder for them all; the report gives each robot's figures against its own closed form.
-
-``--live`` starts ``foxglove_server`` (``--live-port``, default 8765, loopback) beside each
-scenario and prints the URL to open in Foxglove; a port already in use is an error (exit 2)
-before anything starts.
+The command line only: each scenario of the config folder runs in a domain of its own
+(``runner``), then its bag is read back and analysed (``analysis``) into ``<run>/report.md``
+and ``report.json`` (``report``). Exit status 2 for a bad command line, 1 for a failed run.
 """
 
 from __future__ import annotations
@@ -108,7 +86,7 @@ def _run_dir(out: Path | None) -> Path:
 
 
 def _port_in_use(port: int) -> bool:
-    """Whether something listens on 127.0.0.1:``port`` (connections closing do not count)."""
+    """Whether something listens on 127.0.0.1:``port`` (closing connections do not count)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
         probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -125,7 +103,7 @@ def _terminate(signum: int, frame: Any) -> None:
 
 
 class _UsageError(Exception):
-    """A command line that names something the config folder does not have (exit 2)."""
+    """A command line naming what the config folder does not have (exit 2)."""
 
 
 def _scenarios(config_dir: Path, choice: str) -> list[Scenario]:

@@ -1,24 +1,7 @@
 """plot_bag: the lab's figures from any bag the project records.
 
-``plot_bag BAG -o DIR`` reads BAG back (``bagdata``, rosbags) and writes what its data allows:
-
-- several robots (Odometry on several topics, e.g. ``/robot1/odom``, ``/robot2/odom``):
-  ``trajectories.png``, every robot's path; ``--namespace /robot1`` draws one robot's
-  figures as below;
-- scans: ``scan_laser.png`` (the last scan in the laser frame);
-- scans + frame links: ``positions.png`` (robot and laser in the global frame) and
-  ``scan_global.png`` (the cloud recorded with that scan, or the scan projected through the
-  recorded links when there is no cloud);
-- odometry that moves: ``trajectory.png`` and ``motion.gif``; with ``--actions`` the
-  closed-form poses at the action boundaries are overlaid (from ``--initial-pose``, default
-  the first recorded pose);
-- occupancy grids (``nav_msgs/OccupancyGrid``, ``/map`` preferred): ``map.png`` (the last
-  map) and, with maps of two stamps or more, ``map_growth.gif``; the room's segments are
-  drawn over them with ``--room FILE``, or by default (``--room auto``) the installed
-  ``data/room.yaml`` when its frame is the map's (``odom``); ``--room none`` draws none.
-- odometry that moves and clouds: ``clouds.png`` (every cloud over the room plan, coloured
-  by time, with the trajectory), and the GIF shows each scan as the robot sweeps it; the
-  room (``--room``) is drawn under them too. ``--prefix P`` puts P before every file name.
+``plot_bag BAG -o DIR`` writes every figure the bag's data allows (the README lists them)
+and says why it skipped the others.
 """
 
 from __future__ import annotations
@@ -60,11 +43,10 @@ class Motion:
     """[x, y, theta] at the start of the first action (m, m, rad, global frame)."""
     actions: Array
     """(K, 3) rows (v_left m/s, v_right m/s, duration s)."""
-    wheel_separation: float
-    """m."""
+    wheel_separation: float  # m
 
     def boundary_poses(self) -> Array:
-        """(K + 1, 3) closed-form poses at the action boundaries (``kinematics.simulate``)."""
+        """(K + 1, 3) closed-form poses at the action boundaries."""
         return kinematics.simulate(self.pose0, self.actions, self.wheel_separation).poses
 
     def pose_at(self, t: Any) -> Array:
@@ -79,16 +61,11 @@ class Motion:
 
 @dataclass
 class Rendered:
-    """The files written and, for each figure not drawn, why not."""
+    """The files written, why each figure not drawn was not, notes (the room drawn)."""
 
     files: dict[str, Path] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
     notes: dict[str, str] = field(default_factory=dict)
-    """What a figure drawn shows besides the bag's data (the room it was drawn with)."""
-
-
-def _chosen_scan(data: BagData) -> Scan:
-    return data.scans[-1]
 
 
 def _global_frame(data: BagData) -> str:
@@ -103,11 +80,11 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str
     """Scan in the laser frame; robot, laser and scan in the global frame."""
     if not data.scans:
         several = [n for n in data.notes if 'LaserScan' in n]
-        for name in ('scan_laser', 'positions', 'scan_global'):
-            rendered.skipped[name] = (f'{several[0]} (--namespace)' if several
-                                      else 'no LaserScan in the bag')
+        rendered.skipped.update(dict.fromkeys(
+            ('scan_laser', 'positions', 'scan_global'),
+            f'{several[0]} (--namespace)' if several else 'no LaserScan in the bag'))
         return
-    scan = _chosen_scan(data)
+    scan = data.scans[-1]
     laser = scan.frame_id
     pts_laser = scan.points()
     rendered.files['scan_laser'] = figures.render_scan_laser(
@@ -116,15 +93,14 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str
     base = graph.parent_of(laser)
     world = _global_frame(data)
     if base is None:
-        for name in ('positions', 'scan_global'):
-            rendered.skipped[name] = f'no frame link to {laser!r} in the bag'
+        rendered.skipped.update(dict.fromkeys(('positions', 'scan_global'),
+                                              f'no frame link to {laser!r} in the bag'))
         return
     try:
         laser2world = graph.lookup(world, laser, scan.stamp_ns)
         base2world = graph.lookup(world, base, scan.stamp_ns)
     except FrameError as exc:
-        for name in ('positions', 'scan_global'):
-            rendered.skipped[name] = f'frames: {exc}'
+        rendered.skipped.update(dict.fromkeys(('positions', 'scan_global'), f'frames: {exc}'))
         return
     laser_pose, base_pose = se2.matrix_to_pose(laser2world), se2.matrix_to_pose(base2world)
     names = {'global_frame': world, 'base_frame': base, 'laser_frame': laser}
@@ -154,11 +130,7 @@ def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
                   motion: Motion | None = None,
                   max_frames: int = animation.GIF_MAX_FRAMES, segments: Array | None = None,
                   prefix: str = '') -> None:
-    """Trajectory (with the closed-form boundary poses), the clouds, the animation.
-
-    A bag of several robots (Odometry on several topics) also gives ``trajectories``, every
-    robot's path in one figure.
-    """
+    """Trajectory (with the closed-form boundary poses), clouds, animation; ``trajectories``."""
     moved = {topic: o for topic, o in data.odoms.items()
              if o.poses.shape[0] >= 2 and np.any(np.ptp(o.poses, axis=0) >= MOVED_M)}
     if len(data.odoms) > 1:
@@ -175,13 +147,11 @@ def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
         reason = ('no Odometry in the bag' if not data.odoms else
                   f'{len(data.odoms)} robots: choose one with --namespace'
                   if odom is None else 'a single Odometry message')
-        for name in names:
-            rendered.skipped[name] = reason
+        rendered.skipped.update(dict.fromkeys(names, reason))
         return
-    span = np.ptp(odom.poses, axis=0)
-    if np.all(span < MOVED_M):
-        for name in names:
-            rendered.skipped[name] = f'the robot did not move (odometry spans < {MOVED_M} m)'
+    if np.all(np.ptp(odom.poses, axis=0) < MOVED_M):
+        rendered.skipped.update(dict.fromkeys(
+            names, f'the robot did not move (odometry spans < {MOVED_M} m)'))
         return
     boundary = None if motion is None else motion.boundary_poses()
     rendered.files['trajectory'] = figures.render_trajectory(
@@ -204,10 +174,7 @@ def render_motion(data: BagData, out_dir: Path, rendered: Rendered,
 
 
 def moving_span(poses: Array, times: Array, pad: float = 0.5) -> slice:
-    """The samples from ``pad`` s before the robot first moves to ``pad`` s after it stops.
-
-    Moving: the pose differs from the first (or, for the end, the last) by more than 1e-9.
-    """
+    """The samples from ``pad`` s before the robot first moves to ``pad`` s after it stops."""
     away = np.any(np.abs(poses - poses[0]) > 1e-9, axis=1)
     still_at_end = np.all(np.abs(poses - poses[-1]) <= 1e-9, axis=1)
     if not away.any():
@@ -227,7 +194,7 @@ def _image(grid: GridMap) -> map_figures.MapImage:
 def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room | None = None,
                    room_source: str = '', max_frames: int = animation.GIF_MAX_FRAMES,
                    prefix: str = '') -> None:
-    """The last map (with the room's segments) and, from maps of 2 stamps or more, its growth."""
+    """The last map (with the room's segments) and, given maps of 2 stamps or more, its growth."""
     if not data.maps:
         rendered.skipped['map'] = rendered.skipped['map_growth'] = 'no OccupancyGrid in the bag'
         return
@@ -263,8 +230,8 @@ def installed_room() -> Path | None:
 def room_for(choice: str, data: BagData) -> tuple[Room | None, str]:
     """The room ``--room`` asks for, and where it came from ('' for none).
 
-    ``none``: no room; ``auto``: the installed ``data/room.yaml`` if the bag has a map in
-    that room's frame (else none); anything else is a room file (``ValueError`` if bad).
+    ``auto``: the installed room if the bag's last map is in its frame; ``ValueError`` for a
+    bad room file.
     """
     if choice == ROOM_NONE:
         return None, ''
@@ -282,10 +249,7 @@ def room_for(choice: str, data: BagData) -> tuple[Room | None, str]:
 def render_bag(data: BagData, out_dir: str | os.PathLike[str], motion: Motion | None = None,
                max_frames: int = animation.GIF_MAX_FRAMES, room: Room | None = None,
                room_source: str = '', prefix: str = '') -> Rendered:
-    """Every figure ``data`` allows, written under ``out_dir`` (file names after ``prefix``).
-
-    ``room`` is drawn under the clouds and the animation and over the maps.
-    """
+    """Every figure ``data`` allows, written under ``out_dir`` (file names after ``prefix``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rendered = Rendered()

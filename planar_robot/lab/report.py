@@ -1,10 +1,7 @@
 """The demo's report: ``report.json`` (every number) and ``report.md`` (the same, readable).
 
-The report is a dictionary: ``created``, ``run_dir`` and ``scenarios`` (name -> the entry
-``analysis.analyse`` made; with several robots, each robot's analyses are in its entry under
-``robots``, name -> entry, and the markdown has a subsection per robot). Each analysis has a
-markdown section (``SECTIONS``) and summary lines for the end of the run (``SUMMARIES``); an
-analysis without them is in the JSON only.
+The report is ``created``, ``run_dir`` and ``scenarios`` (name -> ``analysis.analyse``'s
+entry). An analysis without a ``SECTIONS`` / ``SUMMARIES`` entry is in the JSON only.
 """
 
 from __future__ import annotations
@@ -18,7 +15,6 @@ __all__ = ['SECTIONS', 'SUMMARIES', 'figure_paths', 'fmt_pose', 'render_markdown
            'write']
 
 Entry = dict[str, Any]
-"""One scenario's entry of the report."""
 
 
 def fmt_pose(p: Sequence[float]) -> str:
@@ -303,10 +299,7 @@ def _analysis_sections(entry: Entry, analyses: Sequence[str] | None = None) -> l
 
 
 def summary(report: dict[str, Any]) -> list[str]:
-    """The lines the demo prints at the end: each analysis's figures, then the bag.
-
-    Several robots: each robot's lines, named ``<scenario>/<robot>``.
-    """
+    """The lines the demo prints at the end (per robot: ``<scenario>/<robot>``), then the bag."""
     lines: list[str] = []
     for name, s in report['scenarios'].items():
         entries = {f'{name}/{robot}': r for robot, r in s.get('robots', {}).items()} or {name: s}

@@ -1,32 +1,10 @@
 """Run one scenario through the live nodes and record it: processes, waits, exit statuses.
 
-``run_scenario`` starts, in the scenario's ROS domain with DDS on loopback, separate
-processes from the installed executables (``lib/planar_robot/<exe>``, found as ``ros2 run``
-finds them; ``planar_robot.processes``):
-
-0. ``sim_clock``, paused at 0 s, every node on it (``lockstep``: its gates, the nodes'
-   sim-time parameters, a run the same at any factor);
-1. ``bag_record`` into ``<run>/bags/<scenario>``; then the scenario's nodes, each given
-   ``--params-file robot.yaml --params-file <scenario>.yaml``;
-2. with them the driver, if any, with its actions (sped up ``speedup`` times: the same
-   arcs) written to ``<run>/params/``; it waits for its ``wheel_cmd`` subscribers (the
-   simulator, the recorder and the monitor) and picks its start on the
-   paused clock. Once the recorder is subscribed to the scenario's topics and every driver's
-   first command is out, the clock starts (without a driver: once the recorder is); the run
-   waits for the drivers to finish plus ``settle`` s of odometry (sim time; the clock stops
-   there, ``lockstep.end_s``); then for ``min_clouds`` clouds, if any;
-3. stops everything (SIGINT, the recorder first) and checks every exit status.
-
-Several robots (``RunOptions.robots``, ``fleet``): robot k's nodes and driver run in
-``/robot<k>`` with a parameters file of their own (``<run>/params/<scenario>_robot<k>.yaml``)
-and its actions (``<scenario>_robot<k>_actions.yaml``), logs in
-``<run>/logs/<scenario>/robot<k>/``; the one recorder waits for every robot's topics; the run
-waits for every driver and for every robot's odometry and clouds.
-
-Live (``RunOptions.live_port``): ``foxglove_server`` starts beside the recorder, the run waits
-for its ready line and says the URL to open; the drivers then also wait for its
-``wheel_cmd`` subscription (it subscribes to every topic), so the recorder is never the one
-left out. It stops with the rest.
+In the scenario's domain, DDS on loopback: ``sim_clock`` (paused, ``lockstep``), the recorder,
+the scenario's nodes, each robot's driver (``fleet``) and, live, ``foxglove_server``. The
+clock starts once the recorder listens and every driver's first command is out (or the scan
+consumers matched); the run ends ``settle`` s after the drivers finish, or at ``min_clouds``
+clouds. Everything then gets SIGINT, the recorder first, and every exit status is checked.
 """
 
 from __future__ import annotations
@@ -64,31 +42,25 @@ RECORDER = 'bag_record'
 SCAN_CONSUMERS = ('scan_to_world', 'scan_to_map', 'localizer')
 """Nodes that subscribe to the scans: the clock starts once they have."""
 MATCH_SETTLE_S = 0.1
-"""s after the scan consumers matched before the clock runs: the publisher's side of a match
-follows the subscriber's by a few ms."""
+"""s after the scan consumers matched: the publisher's side of a match follows by a few ms."""
 LIVE = 'foxglove_server'
 LAYOUT = 'foxglove_layout.json'
-"""The Foxglove layout in the config folder."""
 RECORDER_DRAIN = 0.5
-"""Wall seconds between the end of a run (clock stopped or paused) and stopping the recorder."""
+"""Wall s between the end of a run and stopping the recorder (it reads in 0.1 s batches)."""
 STARTUP_TIMEOUT = 30.0
-"""s for the recorder to subscribe to a scenario's topics (process start + discovery)."""
+"""Wall s for each wait of a run (process start + discovery)."""
 CLEAN_EXITS = (0, -signal.SIGINT)
-"""Exit statuses of a process stopped with SIGINT that shut down cleanly."""
 
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How to run a scenario (the same for every scenario of a demo run)."""
+    """How to run a scenario (the same for every scenario of a demo run): the CLI's options."""
 
     speedup: float = 1.0
-    """Each action this many times faster for 1/speedup of its time (scenarios that drive)."""
     robots: int = 1
-    """Robots per scenario (``fleet``); 1: the scenario as configured."""
     live_port: int | None = None
-    """Run ``foxglove_server`` on this port beside each scenario; None: not."""
+    """``foxglove_server``'s port; None: no server."""
     real_time_factor: float = 1.0
-    """sim_clock's factor: sim seconds per wall second (0: as fast as the graph keeps up)."""
 
 
 class Progress:
@@ -105,7 +77,7 @@ class Progress:
 
 def wait_until(monitor: Monitor, children: Sequence[Process], done: Callable[[], bool],
                timeout: float, what: str, allowed_exits: Sequence[str] = ()) -> None:
-    """Spin ``monitor`` until ``done()``; fail if a child dies or ``timeout`` s pass.
+    """Spin ``monitor`` until ``done()``; ``DemoError`` if a child dies or ``timeout`` s pass.
 
     ``allowed_exits``: children that may exit with status 0 meanwhile (a finished driver).
     """
@@ -158,8 +130,6 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
             clock = Process(CLOCK, clock_args(run, options.real_time_factor), env, run.log_dir,
                             log_name=f'{CLOCK}.log')
             children.append(clock)
-            # The drivers at once: each waits for every wheel_cmd subscriber (the recorder's
-            # among them) and picks its start on the paused clock.
             drivers = (_start_drivers(run, children, env, say, live is not None)
                        if scenario.driver else [])
             say(f'{tag}: started {", ".join(c.name for c in children)}; logs in {run.log_dir}')
@@ -194,7 +164,6 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
             at_end = end is not None and clock.exited() == 0  # it stops there
             run.sim_s = end if at_end else monitor.now_ns() / SECOND_NS
             run.drive_wall_s = monitor.drive_wall_s
-            # The recorder takes its messages in batches (up to 0.1 s): let it have the last.
             deadline = time.monotonic() + RECORDER_DRAIN
             while time.monotonic() < deadline:
                 monitor.spin(0.05)
@@ -215,13 +184,10 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
 
 
 def _start_clock(run: Run, monitor: Monitor, children: list[Process], say: Progress) -> None:
-    """Resume the paused clock once the graph is ready.
+    """Resume the paused clock once its service is up and each scan consumer logged its match.
 
-    The clock's service is up, and each scan consumer has matched its robot's ``scan``
-    publisher: it logs the match (``scan_lookup.MATCHED``), seen from its own side (the
-    graph this process sees does not say whether the two matched each other; a best-effort
-    scan sent before they match is lost, and then the map misses it and the clock waits for
-    its cloud). ``MATCH_SETTLE_S`` more lets the publisher's side of the match complete.
+    A best-effort scan sent before the match is lost; this process's graph cannot tell whether
+    two other processes matched, so the consumer's own log line (``MATCHED``) is the sign.
     """
     wait_until(monitor, children, monitor.clock_ready, STARTUP_TIMEOUT, f'{CLOCK} to serve')
     by_name = {c.name: c for c in children}
@@ -269,16 +235,13 @@ def _prepare(run: Run, params_dir: Path, options: RunOptions) -> None:
 
 
 def _driver_overrides(run: Run, r: RobotRun, live: bool) -> dict[str, object]:
-    """The driver's actions file and the ``wheel_cmd`` subscribers it waits for.
+    """The driver's actions file and its ``wheel_cmd`` subscribers to wait for.
 
-    The simulator and the recorder; with ``live``, ``foxglove_server`` too (it subscribes to
-    every topic: two of three could otherwise be the simulator and the server).
+    The simulator, the recorder, the monitor and, ``live``, ``foxglove_server`` (else it could
+    be counted in the recorder's place).
     """
     overrides = run.scenario.driver_overrides(recorded=True, actions_file=r.actions_file)
-    # ... and the monitor (it starts the clock once it sees the first command).
-    overrides['min_subscribers'] += 1
-    if live:
-        overrides['min_subscribers'] += 1
+    overrides['min_subscribers'] += 2 if live else 1
     return overrides
 
 
@@ -316,7 +279,6 @@ def _drive(run: Run, monitor: Monitor, children: list[Process], drivers: list[Pr
     """Start the clock once every driver is out; wait for them and ``settle`` s of odom."""
     scenario = run.scenario
     names = tuple(d.name for d in drivers)
-    # Their starts are picked on the paused clock: the same stamps at any factor.
     wait_until(monitor, children, lambda: monitor.wheel_cmds > 0, STARTUP_TIMEOUT,
                f'the first command of {" and ".join(names)}')
     _start_clock(run, monitor, children, say)
@@ -353,16 +315,11 @@ def _start_live(port: int, env: dict[str, str], log_dir: Path) -> Process:
 
 
 def _wait_live(monitor: Monitor, children: Sequence[Process], live: Process) -> str:
-    """Wait for ``foxglove_server``'s ready line; the URL it says (a port in use: it exits 2)."""
+    """Wait for ``foxglove_server``'s ready line; the URL it says."""
     from planar_robot.nodes.foxglove_server import READY_PATTERN
 
-    url: list[str] = []
-
-    def ready() -> bool:
-        found = READY_PATTERN.search(live.output)
-        if found:
-            url.append(found.group(1))
-        return bool(found)
-
-    wait_until(monitor, children, ready, STARTUP_TIMEOUT, f'{LIVE} to listen')
-    return url[0]
+    wait_until(monitor, children, lambda: READY_PATTERN.search(live.output) is not None,
+               STARTUP_TIMEOUT, f'{LIVE} to listen')
+    found = READY_PATTERN.search(live.output)
+    assert found is not None  # the output only grows
+    return found.group(1)

@@ -1,9 +1,7 @@
 """Lab scenarios as their config files describe them (no ROS: PyYAML only).
 
-A scenario is ``<config>/<name>.yaml``, a ROS parameters file: every node the scenario starts
-gets ``--params-file <config>/robot.yaml --params-file <config>/<name>.yaml``. Its
-``lab_scenario`` section (no node has that name) says what makes the scenario; ``lab_demo``
-and ``launch/lab.launch.py`` both read it through ``Scenario.load``::
+A scenario is ``<config>/<name>.yaml``, a ROS parameters file whose ``lab_scenario`` section
+(no node has that name) says what makes the scenario::
 
     lab_scenario:
       ros__parameters:
@@ -19,8 +17,7 @@ and ``launch/lab.launch.py`` both read it through ``Scenario.load``::
         figure_prefix: survey_         # put before its figures' file names (default '')
 
 A scenario ends when its driver has finished (plus ``settle``) and ``min_clouds`` clouds have
-been published; it needs at least one of the two. Adding a scenario is adding such a file
-(and, for a new kind of check, an analysis named in ``lab.analysis.ANALYSES``).
+been published; it needs at least one of the two.
 """
 
 from __future__ import annotations
@@ -46,7 +43,7 @@ KEYS = ('description', 'order', 'nodes', 'topics', 'driver', 'actions_file', 'se
 
 
 def share_dir() -> Path:
-    """The installed ``share/planar_robot`` (``make setup`` / ``colcon build``)."""
+    """The installed ``share/planar_robot``; ``ScenarioError`` if not installed."""
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
     try:
@@ -67,7 +64,6 @@ class Scenario:
 
     name: str
     params_file: Path
-    """``<config>/<name>.yaml``."""
     robot_file: Path
     """``<config>/robot.yaml``: parameters every node shares (geometry)."""
     description: str
@@ -76,22 +72,15 @@ class Scenario:
     driver: str
     """'' when nothing drives the robot."""
     actions_file: Path | None
-    """The driver's actions (absolute), None without a driver."""
     settle: float
-    """s of odometry recorded after the driver finishes."""
     min_clouds: int
     analyses: tuple[str, ...]
     order: int = DEFAULT_ORDER
     figure_prefix: str = ''
-    """Put before the file names of its figures, so scenarios that draw the same figures do
-    not overwrite each other's in one run folder."""
 
     @classmethod
     def load(cls, config_dir: str | os.PathLike[str], name: str) -> Scenario:
-        """Read and check ``<config_dir>/<name>.yaml`` (and that ``robot.yaml`` is there).
-
-        Raises ``ScenarioError`` naming the file and the key.
-        """
+        """Read and check ``<config_dir>/<name>.yaml``; ``ScenarioError`` names file and key."""
         config = Path(config_dir)
         path = config / f'{name}.yaml'
         robot = config / ROBOT_FILE
@@ -174,10 +163,9 @@ class Scenario:
 
     def driver_overrides(self, recorded: bool,
                          actions_file: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-        """Parameters the driver gets on top of the files: its actions and whom to wait for.
+        """The driver's parameters on top of the files: its actions, whom to wait for.
 
-        The driver waits for the simulator and, when ``recorded``, the recorder too, so the
-        bag has every command. ``actions_file`` replaces the scenario's.
+        It waits for the simulator and, ``recorded``, the recorder (the bag has every command).
         """
         if not self.driver:
             raise ScenarioError(f'{self.params_file}: scenario {self.name!r} has no driver')
@@ -204,11 +192,7 @@ def _number(p: dict[str, Any], key: str, where: str, default: float,
 
 
 def available(config_dir: str | os.PathLike[str]) -> tuple[str, ...]:
-    """The scenarios in ``config_dir`` (files with a ``lab_scenario`` section), in ``order``.
-
-    Ties keep the alphabetical order of the names. Raises ``ScenarioError`` for a scenario
-    file that cannot be read, and when there is none.
-    """
+    """The scenarios in ``config_dir``, by ``order`` then name; ``ScenarioError``: none, bad."""
     config = Path(config_dir)
     found: list[tuple[int, str]] = []
     for path in sorted(config.glob('*.yaml')):
