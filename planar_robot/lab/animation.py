@@ -1,8 +1,4 @@
-"""The lab's motion GIF: the robot's path, heading and scans frame by frame (blitted).
-
-``render_animation`` draws what stays once and each frame only what moves; Pillow writes the
-GIF. ``animation_frames`` picks the frames of any GIF of the lab (``map_figures`` too).
-"""
+"""The lab's motion GIF: the robot's path, heading and scans frame by frame (blitted)."""
 
 from __future__ import annotations
 
@@ -17,11 +13,11 @@ from planar_robot.lab.drawing import CLOSED_FORM_COLOR, POINT_COLOR, ROBOT_COLOR
 __all__ = ['GIF_MAX_FRAMES', 'SCAN_COLOR', 'TRAIL_COLOR', 'animation_frames', 'render_animation']
 
 GIF_MAX_FRAMES = 60
-"""Upper bound on the animation's frames: the motion is subsampled to stay small."""
 TRAIL_COLOR = '0.75'
-"""The points of the scans already swept, in the animation."""
+"""The points of the scans already swept."""
 SCAN_COLOR = 'tab:purple'
-"""The latest scan, in the animation."""
+"""The latest scan."""
+ARROW_M = 0.4
 
 
 def animation_frames(times: ArrayLike, max_frames: int = GIF_MAX_FRAMES) -> NDArray[np.intp]:
@@ -37,17 +33,12 @@ def animation_frames(times: ArrayLike, max_frames: int = GIF_MAX_FRAMES) -> NDAr
 def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
                      boundary_poses: ArrayLike | None = None, global_frame: str = 'odom',
                      max_frames: int = GIF_MAX_FRAMES, fps: float = 10.0,
-                     arrow_length: float = 0.4, size: float = 4.5,
-                     title: str = 'Robot motion',
                      scans: list[tuple[float, ArrayLike]] | None = None,
                      segments: ArrayLike | None = None) -> Path:
     """Animated GIF of the motion: the path so far, the robot and its heading, time in the title.
 
-    ``times`` ``(M,)`` s and ``poses`` ``(M, 3)`` (global frame); at most ``max_frames``
-    frames, evenly spaced in time (Pillow writer, ``fps`` frames per second). With ``scans``
-    (``(t s, (M, 2) points)`` in time order, on the clock of ``times``, global frame) each
-    frame shows the latest scan at its time and, in grey, the scans swept before it; with
-    ``segments`` ``(K, 2, 2)`` the room is drawn.
+    ``times`` ``(M,)`` s, ``poses`` ``(M, 3)``, ``scans`` ``(t s, (N, 2) points)`` in time
+    order on the clock of ``times``, ``segments`` ``(K, 2, 2)`` m; all in the global frame.
     """
     from PIL import Image
 
@@ -57,18 +48,17 @@ def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
         raise ValueError(f'times must have shape ({p.shape[0]},), got {t.shape}')
     scan_t, clouds = drawing.check_scans(scans or [])
     frames = animation_frames(t, max_frames)
-    fig, ax = drawing.figure((size, size))
+    fig, ax = drawing.figure((4.5, 4.5))
     fig.set_dpi(80)
-    # Fixed limits (the path, the scans and the room, plus an arrow's length): the view does
-    # not jump.
+    # Fixed limits: the view does not jump.
     extent = [p[:, :2], *(c for c in clouds if c.size)]
     if segments is not None:
         room = drawing.check_segments(segments)
         drawing.draw_room(ax, room)
         extent.append(room.reshape(-1, 2))
     every = np.concatenate(extent)
-    lo = every.min(axis=0) - arrow_length - 0.1
-    hi = every.max(axis=0) + arrow_length + 0.1
+    lo = every.min(axis=0) - ARROW_M - 0.1
+    hi = every.max(axis=0) + ARROW_M + 0.1
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect('equal', adjustable='box')
@@ -86,18 +76,17 @@ def render_animation(times: ArrayLike, poses: ArrayLike, path: PathLike, *,
     ax.plot(p[0, 0], p[0, 1], 'o', ms=8.0, mfc='tab:green', mec='k', label='start')
     (trail,) = ax.plot([], [], '-', color=POINT_COLOR, lw=1.5, label='path so far')
     (robot,) = ax.plot([], [], 'o', ms=9.0, mfc=ROBOT_COLOR, mec='k', label='robot')
-    heading = ax.quiver([p[0, 0]], [p[0, 1]], [np.cos(p[0, 2])], [np.sin(p[0, 2])], color='k',
-                        angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.008)
+    heading = drawing.arrows(ax, p[:1], 'k', ARROW_M, width=0.008)
+    title = 'Robot motion'
     drawing.labels(ax, global_frame, title)
     fig.legend(loc='outside lower center', ncols=2, fontsize='x-small')
     # Lay the figure out once for the longest title; per-frame constrained layout is slow.
     ax.set_title(f'{title}, t = {t[-1] - t[0]:5.2f} s')
     fig.canvas.draw()
     fig.set_layout_engine('none')
-    # Blitting: everything that stays is drawn once; each frame draws only what moves on
-    # a copy of it, the same pixels. Ours and not matplotlib's FuncAnimation: saved with
-    # PillowWriter it draws the whole figure for every frame (bench/bench_figures.py).
-    # (in the order a full draw takes them: by zorder, then as added)
+    # Blitting: what stays is drawn once, each frame only what moves (in a full draw's order:
+    # by zorder, then as added). FuncAnimation saved with PillowWriter draws the whole figure
+    # for every frame (bench/bench_figures.py).
     moving = sorted([*([trail_pts, scan] if clouds else []), trail, robot, heading],
                     key=lambda a: a.get_zorder()) + [ax.title]
     for artist in moving:

@@ -1,19 +1,19 @@
 """The lab figures' shared drawing: one Agg figure, colours, labels, the file, checked arrays.
 
-Every figure of the lab (``figures``, ``animation``, ``map_figures``, ``localization_figure``)
-draws on its own ``Figure`` made by ``figure`` (no global pyplot state, safe to call from any
-thread), labels its axes with ``labels`` and writes its file with ``save``. Axes are equal
-(metres on both) and gridded. Poses are ``[x, y, theta]`` (m, m, rad).
+Each figure has its own ``Figure`` (no pyplot state: safe from any thread). Poses are
+``[x, y, theta]`` (m, m, rad).
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.quiver import Quiver
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -22,8 +22,8 @@ from planar_robot.se2 import check_pose
 
 __all__ = [
     'CLOSED_FORM_COLOR', 'DPI', 'LASER_COLOR', 'POINT_COLOR', 'PathLike', 'ROBOT_COLOR',
-    'ROOM_COLOR', 'check_points', 'check_poses', 'check_scans', 'check_segments', 'draw_room',
-    'evenly', 'figure', 'labels', 'save',
+    'ROOM_COLOR', 'arrows', 'check_points', 'check_poses', 'check_scans', 'check_segments',
+    'draw_room', 'evenly', 'figure', 'labels', 'save',
 ]
 
 PathLike = str | os.PathLike[str]
@@ -61,6 +61,14 @@ def save(fig: Figure, path: PathLike) -> Path:
     return out
 
 
+def arrows(ax: Axes, poses: Array, color: str, length: float, width: float = 0.004,
+           **kwargs: Any) -> Quiver:
+    """An arrow ``length`` m long along the heading of each of the ``(M, 3)`` poses."""
+    return ax.quiver(poses[:, 0], poses[:, 1], np.cos(poses[:, 2]), np.sin(poses[:, 2]),
+                     color=color, angles='xy', scale_units='xy', scale=1.0 / length,
+                     width=width, **kwargs)
+
+
 def check_points(points: ArrayLike, name: str) -> Array:
     """``points`` as an ``(N, 2)`` float array; ``ValueError`` naming ``name`` if not."""
     p = np.asarray(points, dtype=np.float64)
@@ -78,10 +86,7 @@ def check_poses(poses: ArrayLike, name: str) -> Array:
 
 
 def evenly(values: Array, count: int) -> NDArray[np.intp]:
-    """Indices of about ``count`` samples evenly spaced in non-decreasing ``values``.
-
-    The first and last samples are included; repeated values (a robot at rest) give one.
-    """
+    """Indices of about ``count`` samples evenly spaced in non-decreasing ``values``, ends in."""
     if values.size <= count:
         return np.arange(values.size)
     targets = np.linspace(values[0], values[-1], count)

@@ -1,8 +1,6 @@
 """The lab's still figures of scans and trajectories: arrays in, PNG files out.
 
-Every function takes numpy arrays in a named frame and a file path, draws one figure
-(``drawing.figure``), writes the file and returns its path. Each drawn element has a legend
-entry. Poses are ``[x, y, theta]`` (m, m, rad).
+Each function draws one figure of arrays in a named frame and returns the file's path.
 """
 
 from __future__ import annotations
@@ -31,14 +29,14 @@ __all__ = [
 TIME_MAP = 'viridis'
 ARROW_COUNT = 16
 """Heading arrows drawn along a measured trajectory (evenly spaced along the motion)."""
+ARROW_M = 0.15
 
 
-def _scatter_points(ax: Axes, points: Array, label: str) -> int:
-    """Plot the finite points (NaN marks an invalid beam); return how many were drawn."""
+def _scatter_points(ax: Axes, points: Array, label: str) -> None:
+    """Plot the finite points (NaN marks an invalid beam)."""
     finite = np.all(np.isfinite(points), axis=1)
     ax.plot(points[finite, 0], points[finite, 1], 'o', ms=3.0, color=POINT_COLOR,
             label=f'{label} ({int(finite.sum())} points)')
-    return int(finite.sum())
 
 
 def _pose_marker(ax: Axes, pose: Array, color: str, label: str, arrow: float,
@@ -49,22 +47,21 @@ def _pose_marker(ax: Axes, pose: Array, color: str, label: str, arrow: float,
               angles='xy', scale_units='xy', scale=1.0 / arrow, width=0.006, zorder=zorder)
 
 
-def render_scan_laser(points_laser: ArrayLike, path: PathLike, *, laser_frame: str = 'laser',
-                      title: str = 'Laser scan in the laser frame') -> Path:
+def render_scan_laser(points_laser: ArrayLike, path: PathLike, *,
+                      laser_frame: str = 'laser') -> Path:
     """Scan points ``(N, 2)`` (m, laser frame; NaN rows = invalid beams) with the sensor origin."""
     pts = drawing.check_points(points_laser, 'points_laser')
     fig, ax = drawing.figure()
     _scatter_points(ax, pts, 'scan')
     _pose_marker(ax, np.zeros(3), LASER_COLOR, f'{laser_frame} origin (x forward)', 0.5)
-    drawing.labels(ax, laser_frame, title)
+    drawing.labels(ax, laser_frame, 'Laser scan in the laser frame')
     ax.legend(loc='best', fontsize='small')
     return drawing.save(fig, path)
 
 
 def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike, *,
                      global_frame: str = 'odom', base_frame: str = 'base_link',
-                     laser_frame: str = 'laser', margin: float = 0.5,
-                     title: str | None = None) -> Path:
+                     laser_frame: str = 'laser') -> Path:
     """Robot and laser poses (m, m, rad; both in the global frame), arrows along their x axes."""
     base = drawing.check_poses(np.atleast_2d(base_pose), 'base_pose')[0]
     laser = drawing.check_poses(np.atleast_2d(laser_pose), 'laser_pose')[0]
@@ -79,11 +76,10 @@ def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike
                  f'laser {laser_frame} ({laser[0]:.2f}, {laser[1]:.2f}, {laser[2]:.3f} rad)',
                  0.15, zorder=4.0)
     centre = 0.5 * (base[:2] + laser[:2])
-    half = margin + 0.5 * float(np.max(np.abs(laser[:2] - base[:2])))
+    half = 0.5 + 0.5 * float(np.max(np.abs(laser[:2] - base[:2])))
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
-    drawing.labels(ax, global_frame,
-                   title or f'Robot and laser in the global frame ({global_frame})')
+    drawing.labels(ax, global_frame, f'Robot and laser in the global frame ({global_frame})')
     ax.legend(loc='upper right', fontsize='small', title='arrows: x axis of each frame',
               title_fontsize='small')
     return drawing.save(fig, path)
@@ -92,7 +88,7 @@ def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike
 def render_scan_global(points_global: ArrayLike, base_pose: ArrayLike, laser_pose: ArrayLike,
                        path: PathLike, *, global_frame: str = 'odom',
                        base_frame: str = 'base_link', laser_frame: str = 'laser',
-                       points_label: str = 'scan', title: str | None = None) -> Path:
+                       points_label: str = 'scan', title: str = '') -> Path:
     """Scan points ``(N, 2)`` (m, global frame) with the robot and laser poses (global frame)."""
     pts = drawing.check_points(points_global, 'points_global')
     base = drawing.check_poses(np.atleast_2d(base_pose), 'base_pose')[0]
@@ -109,8 +105,7 @@ def render_scan_global(points_global: ArrayLike, base_pose: ArrayLike, laser_pos
 def motion_length(poses: Array, turn_radius: float = 0.1) -> Array:
     """(M,) cumulative motion along ``poses``: path length plus ``turn_radius`` * |turn| (m).
 
-    Turning in place counts as the arc a point ``turn_radius`` m from the centre travels, so
-    arrows spread over turns in place too, and none pile up while the robot stands still.
+    So heading arrows spread over turns in place too, and none pile up at rest.
     """
     step = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
     turn = np.abs(np.diff(np.unwrap(poses[:, 2])))
@@ -118,10 +113,7 @@ def motion_length(poses: Array, turn_radius: float = 0.1) -> Array:
 
 
 def _boundary_labels(boundary: Array, tol: float = 1e-3) -> list[tuple[str, Array]]:
-    """Number the boundary poses (0 = start, k = after action k); coinciding ones share a label.
-
-    A turn in place leaves the position unchanged: its two poses get one label ``'5,6'``.
-    """
+    """Number the boundary poses (0 = start, k = after action k); coinciding ones share ``5,6``."""
     groups: list[tuple[list[int], Array]] = []
     for i, xy in enumerate(boundary[:, :2]):
         for members, at in groups:
@@ -134,47 +126,35 @@ def _boundary_labels(boundary: Array, tol: float = 1e-3) -> list[tuple[str, Arra
 
 
 def render_trajectory(poses: ArrayLike, path: PathLike, *,
-                      boundary_poses: ArrayLike | None = None, global_frame: str = 'odom',
-                      arrows: int = ARROW_COUNT, arrow_length: float = 0.15,
-                      title: str = 'Robot trajectory') -> Path:
+                      boundary_poses: ArrayLike | None = None, global_frame: str = 'odom') -> Path:
     """Measured trajectory ``(M, 3)`` (global frame) with start/end markers and heading arrows.
 
-    ``arrows`` heading arrows are spaced evenly along the motion (``motion_length``).
-    ``boundary_poses`` ``(K + 1, 3)``: the closed-form poses at the action boundaries,
-    drawn as numbered open circles with their own arrows.
+    ``boundary_poses`` ``(K + 1, 3)``: the closed-form poses at the action boundaries.
     """
     p = drawing.check_poses(poses, 'poses')
     fig, ax = drawing.figure()
     ax.plot(p[:, 0], p[:, 1], '-', color=POINT_COLOR, lw=1.5,
             label=f'measured ({p.shape[0]} poses)')
-    idx = drawing.evenly(motion_length(p), arrows)
-    ax.quiver(p[idx, 0], p[idx, 1], np.cos(p[idx, 2]), np.sin(p[idx, 2]), color='k',
-              angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.004,
-              label='heading (measured)')
+    drawing.arrows(ax, p[drawing.evenly(motion_length(p), ARROW_COUNT)], 'k', ARROW_M,
+                   label='heading (measured)')
     if boundary_poses is not None:
         b = drawing.check_poses(boundary_poses, 'boundary_poses')
         ax.plot(b[:, 0], b[:, 1], 'o', ms=11.0, mfc='none', mec=CLOSED_FORM_COLOR, mew=2.0,
                 label='closed form, action boundaries')
-        ax.quiver(b[:, 0], b[:, 1], np.cos(b[:, 2]), np.sin(b[:, 2]), color=CLOSED_FORM_COLOR,
-                  angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.004)
+        drawing.arrows(ax, b, CLOSED_FORM_COLOR, ARROW_M)
         for label, (x, y) in _boundary_labels(b):
             ax.annotate(label, (x, y), textcoords='offset points', xytext=(8, -12),
                         fontsize='small', color=CLOSED_FORM_COLOR, weight='bold')
     ax.plot(p[0, 0], p[0, 1], 'o', ms=10.0, mfc='tab:green', mec='k', label='start')
     ax.plot(p[-1, 0], p[-1, 1], 'o', ms=10.0, mfc=ROBOT_COLOR, mec='k', label='end')
-    drawing.labels(ax, global_frame, title)
+    drawing.labels(ax, global_frame, 'Robot trajectory')
     ax.legend(loc='best', fontsize='small')
     return drawing.save(fig, path)
 
 
 def render_trajectories(trajectories: dict[str, ArrayLike], path: PathLike, *,
-                        global_frame: str = 'odom', arrow_length: float = 0.15,
-                        title: str = 'Robot trajectories') -> Path:
-    """Several robots' trajectories ``name -> (M, 3)`` in one figure, a colour each.
-
-    Each starts at a circle and ends at a square, with its name; ``global_frame`` labels the
-    axes (the robots' odometry frames share its origin).
-    """
+                        global_frame: str = 'odom') -> Path:
+    """Several robots' trajectories ``name -> (M, 3)`` in one figure, a colour each."""
     if not trajectories:
         raise ValueError('trajectories must name at least one robot')
     fig, ax = drawing.figure()
@@ -184,25 +164,22 @@ def render_trajectories(trajectories: dict[str, ArrayLike], path: PathLike, *,
         p = drawing.check_poses(poses, f'trajectories[{name!r}]')
         color = colors[k % len(colors)]
         ax.plot(p[:, 0], p[:, 1], '-', color=color, lw=1.5, label=f'{name} ({p.shape[0]} poses)')
-        idx = drawing.evenly(motion_length(p), ARROW_COUNT)
-        ax.quiver(p[idx, 0], p[idx, 1], np.cos(p[idx, 2]), np.sin(p[idx, 2]), color=color,
-                  angles='xy', scale_units='xy', scale=1.0 / arrow_length, width=0.004)
+        drawing.arrows(ax, p[drawing.evenly(motion_length(p), ARROW_COUNT)], color, ARROW_M)
         ax.plot(p[0, 0], p[0, 1], 'o', ms=9.0, mfc=color, mec='k')
         ax.plot(p[-1, 0], p[-1, 1], 's', ms=9.0, mfc=color, mec='k')
         ax.annotate(name, (p[0, 0], p[0, 1]), textcoords='offset points', xytext=(8, 6),
                     fontsize='small', color=color, weight='bold')
-    drawing.labels(ax, global_frame, title + ' (start: circle, end: square)')
+    drawing.labels(ax, global_frame, 'Robot trajectories (start: circle, end: square)')
     ax.legend(loc='best', fontsize='small')
     return drawing.save(fig, path)
 
 
 def render_clouds(scans: list[tuple[float, ArrayLike]], poses: ArrayLike, path: PathLike, *,
-                  segments: ArrayLike | None = None, global_frame: str = 'odom',
-                  title: str = 'Clouds over the room, coloured by time') -> Path:
+                  segments: ArrayLike | None = None, global_frame: str = 'odom') -> Path:
     """Every cloud's points over the room plan, coloured by their time, with the trajectory.
 
-    ``scans``: ``(t s, (M, 2) points)`` in time order (global frame); ``poses`` ``(P, 3)``
-    the trajectory (global frame); ``segments`` ``(K, 2, 2)`` the room (global frame, m).
+    ``scans``: ``(t s, (M, 2) points)`` in time order; ``poses`` ``(P, 3)``; ``segments``
+    ``(K, 2, 2)`` m; all in the global frame.
     """
     times, clouds = drawing.check_scans(scans)
     p = drawing.check_poses(poses, 'poses')
@@ -219,6 +196,6 @@ def render_clouds(scans: list[tuple[float, ArrayLike]], poses: ArrayLike, path: 
     ax.plot(p[:, 0], p[:, 1], '-', color=ROBOT_COLOR, lw=1.5, label='trajectory (base_link)')
     ax.plot(p[0, 0], p[0, 1], 'o', ms=8.0, mfc='tab:green', mec='k', label='start')
     ax.plot(p[-1, 0], p[-1, 1], 'o', ms=8.0, mfc=ROBOT_COLOR, mec='k', label='end')
-    drawing.labels(ax, global_frame, title)
+    drawing.labels(ax, global_frame, 'Clouds over the room, coloured by time')
     ax.legend(loc='best', fontsize='small')
     return drawing.save(fig, path)

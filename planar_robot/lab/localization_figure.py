@@ -1,9 +1,7 @@
 """The localization figure: truth, dead reckoning and localized paths, and their errors in time.
 
-Arrays in, a PNG out (matplotlib, Agg canvas, no pyplot), in the style of the lab's other figures
-(``lab/drawing``'s room drawing and file helpers): the left panel draws the room and the three
-paths in ``map``; the right panels the position error (m) and the heading error (deg) of the
-localized and the dead-reckoned base against the truth over time, with the goals as lines.
+Left, the room and the three paths; right, the position (m) and heading (deg) errors against
+the truth over time, with the goals as lines.
 """
 
 from __future__ import annotations
@@ -15,7 +13,8 @@ from matplotlib.figure import Figure
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planar_robot.lab.drawing import DPI, ROBOT_COLOR, PathLike, check_segments, draw_room, save
+from planar_robot.lab import drawing
+from planar_robot.lab.drawing import ROBOT_COLOR, PathLike
 
 __all__ = ['DEAD_RECKONING_COLOR', 'LOCALIZED_COLOR', 'TRUTH_COLOR', 'render_localization']
 
@@ -29,22 +28,21 @@ def render_localization(truth: ArrayLike, reckoned: ArrayLike, localized: ArrayL
                         localized_t: ArrayLike, localized_err: ArrayLike, path: PathLike, *,
                         segments: ArrayLike | None = None, frame: str = 'map',
                         goals: tuple[float, float] | None = None) -> Path:
-    """Draw the figure (module docstring) to ``path``.
+    """Draw the figure to ``path``.
 
-    ``truth``, ``reckoned``, ``localized``: ``(M_k, 3)`` poses in ``frame`` (m, rad);
-    ``*_t`` ``(M_k,)`` s; ``*_err`` ``(M_k, 2)`` [position m, heading deg]; ``segments``
-    ``(K, 2, 2)`` the room; ``goals`` (m, deg): the worst-case bounds drawn as lines.
+    Poses ``(M_k, 3)`` in ``frame`` (m, rad); ``*_t`` ``(M_k,)`` s; ``*_err`` ``(M_k, 2)``
+    [position m, heading deg]; ``segments`` ``(K, 2, 2)`` m; ``goals`` (m, deg): worst bounds.
     """
     paths = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in (truth, reckoned,
                                                                       localized)]
-    fig = Figure(figsize=(12.0, 5.6), dpi=DPI, layout='constrained')
+    fig = Figure(figsize=(12.0, 5.6), dpi=drawing.DPI, layout='constrained')
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(2, 2, width_ratios=(1.1, 1.0))
     ax = fig.add_subplot(grid[:, 0])
     ax.set_aspect('equal', adjustable='datalim')
     ax.grid(True, alpha=0.4)
     if segments is not None:
-        draw_room(ax, check_segments(segments))
+        drawing.draw_room(ax, drawing.check_segments(segments))
     styles = (('truth (ground_truth)', TRUTH_COLOR, '-', 2.2),
               ('dead reckoning (odom)', DEAD_RECKONING_COLOR, '--', 1.4),
               ('localized (map -> odom -> base_link)', LOCALIZED_COLOR, '-', 1.2))
@@ -55,9 +53,7 @@ def render_localization(truth: ArrayLike, reckoned: ArrayLike, localized: ArrayL
     if paths[0].size:
         ax.plot(paths[0][0, 0], paths[0][0, 1], 'o', ms=8.0, mfc='tab:green', mec='k',
                 label='start')
-    ax.set_xlabel(f'x [m] ({frame} frame)')
-    ax.set_ylabel(f'y [m] ({frame} frame)')
-    ax.set_title('Truth, dead reckoning and the localizer over the room')
+    drawing.labels(ax, frame, 'Truth, dead reckoning and the localizer over the room')
     ax.legend(loc='best', fontsize='small')
     series = ((np.asarray(reckoned_t, dtype=np.float64),
                np.asarray(reckoned_err, dtype=np.float64).reshape(-1, 2),
@@ -78,4 +74,4 @@ def render_localization(truth: ArrayLike, reckoned: ArrayLike, localized: ArrayL
         axe.set_ylabel(f'{title} [{unit}]')
         axe.set_xlabel('time [s]')
         axe.legend(loc='best', fontsize='small')
-    return save(fig, path)
+    return drawing.save(fig, path)

@@ -1,7 +1,6 @@
 """The lab's occupancy map figures: one map as a PNG, the map growing as a GIF.
 
-Free cells white, occupied black (gray in between, ``1 - v / 100``), never observed light
-blue; the room's segments drawn over the map.
+Free cells white, occupied black (gray ``1 - v / 100`` between), never observed light blue.
 """
 
 from __future__ import annotations
@@ -12,6 +11,7 @@ from typing import NamedTuple
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.colors import to_rgb
+from matplotlib.figure import Figure
 from matplotlib.image import AxesImage
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -27,22 +27,17 @@ from planar_robot.lab.drawing import ROOM_COLOR, PathLike
 __all__ = ['MAP_UNKNOWN_COLOR', 'MapImage', 'map_rgb', 'render_map', 'render_map_growth']
 
 MAP_UNKNOWN_COLOR = '#a9c4de'
-"""Never observed cells (-1): light blue, apart from the grays of p = 0 (white) .. 1 (black)."""
+"""Never observed cells (-1): apart from the grays."""
 
 
 class MapImage(NamedTuple):
-    """An occupancy grid to draw: ``values`` (height, width) int8 (-1, 0..100), row-major.
-
-    Cell ``(i, j)`` = ``values[j, i]`` covers ``[i, i + 1) x [j, j + 1)`` x ``resolution`` m
-    in the grid frame, placed at ``origin`` (m) turned by ``yaw`` (rad) in the global frame.
-    """
+    """An occupancy grid to draw, as ``bagdata.GridMap`` (in the global frame), stamped in s."""
 
     values: NDArray[np.int8]
     resolution: float
     origin: Array
     yaw: float = 0.0
     stamp_s: float = 0.0
-    """Time of the map (s, for the animation's titles)."""
 
     def corners(self) -> Array:
         """``(4, 2)`` corners of the grid (m, global frame)."""
@@ -61,14 +56,6 @@ def map_rgb(values: ArrayLike) -> Array:
     rgb = np.repeat(gray[..., None], 3, axis=-1)
     rgb[v < 0] = to_rgb(MAP_UNKNOWN_COLOR)
     return rgb
-
-
-def _map_artist(ax: Axes, grid: MapImage) -> AxesImage:
-    height, width = np.shape(grid.values)
-    image = ax.imshow(map_rgb(grid.values), origin='lower', interpolation='nearest',
-                      extent=(0.0, width * grid.resolution, 0.0, height * grid.resolution))
-    _place(ax, image, grid)
-    return image
 
 
 def _place(ax: Axes, image: AxesImage, grid: MapImage) -> None:
@@ -121,58 +108,53 @@ def _map_image(grid: MapImage) -> MapImage:
     return grid._replace(values=values, origin=origin)
 
 
-def render_map(grid: MapImage, path: PathLike, *, segments: ArrayLike | None = None,
-               global_frame: str = 'odom', room_label: str = 'room walls',
-               title: str | None = None) -> Path:
-    """The occupancy grid as an image (m, global frame), the room's segments over it.
-
-    Free cells white, occupied black (gray in between, ``1 - v / 100``), unknown light blue;
-    ``segments`` ``(K, 2, 2)`` (m, global frame) drawn as lines.
-    """
-    g = _map_image(grid)
-    fig, ax = drawing.figure((7.0, 6.4))
+def _map_axes(size: tuple[float, float], shown: MapImage, grids: list[MapImage],
+              segments: ArrayLike | None, room_label: str, global_frame: str,
+              title: str) -> tuple[Figure, Axes, AxesImage]:
+    """A figure of ``shown`` and the segments, its view holding every one of ``grids``."""
+    fig, ax = drawing.figure(size)
     ax.set_aspect('equal', adjustable='box')
-    _map_artist(ax, g)
+    image = ax.imshow(map_rgb(shown.values), origin='lower', interpolation='nearest')
+    _place(ax, image, shown)
     seg = _room(ax, segments, room_label)
-    _limits(ax, [g], seg)
-    height, width = g.values.shape
-    drawing.labels(ax, global_frame, title or f'Occupancy map in {global_frame} ({width} x '
-                   f'{height} cells of {g.resolution:g} m)')
+    _limits(ax, grids, seg)
+    drawing.labels(ax, global_frame, title)
     _map_legend(ax, seg, room_label)
+    return fig, ax, image
+
+
+def render_map(grid: MapImage, path: PathLike, *, segments: ArrayLike | None = None,
+               global_frame: str = 'odom', room_label: str = 'room walls') -> Path:
+    """The occupancy grid as an image, ``segments`` ``(K, 2, 2)`` over it (m, global frame)."""
+    g = _map_image(grid)
+    height, width = g.values.shape
+    fig, _, _ = _map_axes((7.0, 6.4), g, [g], segments, room_label, global_frame,
+                          f'Occupancy map in {global_frame} ({width} x {height} cells of '
+                          f'{g.resolution:g} m)')
     return drawing.save(fig, path)
 
 
 def render_map_growth(grids: list[MapImage], path: PathLike, *,
                       segments: ArrayLike | None = None, global_frame: str = 'odom',
-                      room_label: str = 'room walls', max_frames: int = GIF_MAX_FRAMES,
-                      fps: float = 5.0, size: float = 5.0,
-                      title: str = 'Occupancy map') -> Path:
-    """Animated GIF of successive maps (the map growing), at most ``max_frames`` of them.
-
-    Frames are evenly spaced in the maps' ``stamp_s`` (last included); the view holds every
-    map and the segments, so it does not jump.
-    """
+                      room_label: str = 'room walls', max_frames: int = GIF_MAX_FRAMES) -> Path:
+    """Animated GIF of successive maps, at most ``max_frames`` evenly spaced in ``stamp_s``."""
     from matplotlib.animation import PillowWriter
 
     if not grids:
         raise ValueError('no maps to animate')
     gs = [_map_image(g) for g in grids]
     frames = animation_frames(np.array([g.stamp_s for g in gs]), max_frames)
-    fig, ax = drawing.figure((size, size))
+    title = 'Occupancy map'
+    fig, ax, image = _map_axes((5.0, 5.0), gs[frames[0]], gs, segments, room_label,
+                               global_frame, title)
     fig.set_dpi(80)
-    ax.set_aspect('equal', adjustable='box')
-    image = _map_artist(ax, gs[frames[0]])
-    seg = _room(ax, segments, room_label)
-    _limits(ax, gs, seg)
-    drawing.labels(ax, global_frame, title)
-    _map_legend(ax, seg, room_label)
     t0 = gs[0].stamp_s
     ax.set_title(f'{title}, t = {gs[-1].stamp_s - t0:6.2f} s')
     fig.canvas.draw()
     fig.set_layout_engine('none')
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    writer = PillowWriter(fps=fps)
+    writer = PillowWriter(fps=5.0)
     with writer.saving(fig, str(out), dpi=80):
         for i in frames:
             _place(ax, image, gs[i])
