@@ -28,10 +28,7 @@ def motion_of(run: Run) -> plot_bag.Motion | None:
 
 
 def room_file_of(scenario: Scenario) -> Path | None:
-    """The room file laser_sim scans in ``scenario`` (its ``room_file``, or the installed one).
-
-    None when the scenario runs no laser_sim.
-    """
+    """The room file laser_sim scans in ``scenario`` (default the installed); None: no laser."""
     if LASER not in scenario.nodes:
         return None
     return Path(scenario.node_params(LASER).get('room_file')
@@ -39,7 +36,7 @@ def room_file_of(scenario: Scenario) -> Path | None:
 
 
 def room_of(scenario: Scenario) -> Room | None:
-    """The room laser_sim scans in ``scenario`` (``room_file_of``); None without laser_sim."""
+    """The room of ``room_file_of``; ``DemoError`` for a bad file."""
     path = room_file_of(scenario)
     if path is None:
         return None

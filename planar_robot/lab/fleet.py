@@ -1,24 +1,7 @@
 """Several robots in one scenario (``lab_demo --robots N``): who starts where, who drives what.
 
-No ROS here (numpy and PyYAML). The rule, simple and deterministic:
-
-- robot k (k = 1..N) runs in namespace ``/robot<k>`` with ``frame_prefix`` ``robot<k>/``
-  (``robot1/odom -> robot1/base_link -> robot1/laser``; ``/tf`` and ``/tf_static`` are shared);
-- it starts at the scenario's ``diffdrive_sim`` ``initial_pose`` moved ``(k - 1) * SPACING``
-  (1 m) to that pose's left (its base frame's +y), with the same heading: the robots stand
-  side by side on a line;
-- odd k drive the scenario's actions, even k the same actions mirrored (left and right wheel
-  speeds swapped): the mirror image of the path about the start heading, so neighbours turn
-  away from each other. Every robot's actions last as long, so they all finish together.
-
-The survey's room (``data/room.yaml``) holds two robots so (more than 1 m from every wall
-and box); a third drives through the boxes (the simulator has no collisions; the report's
-clearance says so). One robot (N = 1) is the scenario as configured: no namespace, no prefix.
-
-A namespaced node does not get the scenario file's ``<node>:`` sections (rcl matches them to
-the node's full name, ``/<node>``), so each robot gets a parameters file of its own
-(``params_document``): one section per node under its full name (``/robot1/diffdrive_sim``),
-the scenario's parameters for it (``robot.yaml``'s, then its own) plus the robot's.
+No ROS (numpy, PyYAML). The rule is the README's. Each robot gets a parameters file of its
+own (``params_document``): a namespaced node does not get the scenario file's ``<node>:``.
 """
 
 from __future__ import annotations
@@ -40,9 +23,8 @@ __all__ = ['GLOBAL_TOPICS', 'MAX_ROBOTS', 'SIMULATOR', 'SPACING', 'Robot', 'flee
            'node_parameters', 'params_document', 'write_params']
 
 SPACING = 1.0
-"""m between two neighbours' start positions, along the scenario's start pose's left."""
+"""m between two neighbours' start positions, along the start pose's left."""
 MAX_ROBOTS = 8
-"""Robots at most (each is one to five processes on this computer)."""
 GLOBAL_TOPICS = ('/tf', '/tf_static')
 """Topics every robot shares (tf2's): not namespaced."""
 SIMULATOR = 'diffdrive_sim'
@@ -60,7 +42,6 @@ class Robot:
     pose: tuple[float, float, float]
     """Start pose ``(x m, y m, theta rad)`` in its own (prefixed) odom frame."""
     mirrored: bool
-    """Drives the scenario's actions with the wheels swapped."""
 
     @property
     def name(self) -> str:
@@ -137,8 +118,7 @@ def node_parameters(scenario: Scenario, robot: Robot, node: str,
                     extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Every parameter ``node`` of ``robot`` gets: the scenario's, the robot's, ``extra``.
 
-    A localizer's ``initial_pose`` (in the shared ``map``) moves with its robot: by the
-    robot's offset from the scenario's start (the robots stand side by side, same heading).
+    A localizer's ``initial_pose`` (in the shared ``map``) moves by the robot's offset.
     """
     params = {**scenario.node_params(node), **robot.overrides(node), **(extra or {})}
     if node == LOCALIZER and robot.name and 'initial_pose' in params:
@@ -151,10 +131,7 @@ def node_parameters(scenario: Scenario, robot: Robot, node: str,
 
 def params_document(scenario: Scenario, robot: Robot, nodes: Iterable[str],
                     extra: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
-    """A ROS parameters document for ``robot``'s ``nodes``, keyed by their full names.
-
-    ``extra``: more parameters by node (the driver's actions file).
-    """
+    """A ROS parameters document for ``robot``'s ``nodes`` (``extra`` by node), by full name."""
     extra = extra or {}
     return {f'{robot.namespace}/{node}': {'ros__parameters': node_parameters(
         scenario, robot, node, extra.get(node))} for node in nodes}

@@ -1,14 +1,8 @@
 """The localization scenario's check: localized and dead-reckoned base_link against ground truth.
 
-From the bag alone (``bagdata``): the truth is ``ground_truth`` (``nav_msgs/Odometry`` in
-``map``, the simulator's true pose), dead reckoning is ``odom`` (the drifting estimate, in
-``odom``, which coincides with ``map`` at the start), and the localized pose at each of the
-localizer's ``map -> odom`` links on ``/tf`` is that link composed with ``odom ->
-base_link`` at the link's stamp (REP-105's chain, what a tf2 user sees). Poses between two
-samples of a topic follow the arc between them (``se2.interpolate``). The errors are the
-distance between the positions and the wrapped heading difference; the localized ones are
-given over the run (every link) and from 3 s after the first wheel command on (the issue's
-"after 3 s of driving"), dead reckoning's over every odometry sample.
+From the bag alone: the truth is ``/ground_truth`` (in ``map``), dead reckoning ``odom``, and
+the localized pose at each ``map -> odom`` link that link composed with the odometry at its
+stamp (REP-105's chain). Between samples poses follow the arc (``se2.interpolate``).
 """
 
 from __future__ import annotations
@@ -30,18 +24,14 @@ __all__ = ['GOALS', 'SETTLE_S', 'Track', 'analyse_localization', 'poses_at', 're
            'tracks']
 
 GOALS = {'rms_m': 0.02, 'rms_deg': 0.5, 'max_m': 0.05, 'max_deg': 1.5, 'drift_m': 0.3}
-"""The issue's goals: localized RMS and worst (m, deg), and dead reckoning drifting at least
-``drift_m`` (m, at its worst) so that there is something to correct."""
+"""Localized RMS and worst (m, deg); dead reckoning's worst at least ``drift_m``."""
 SETTLE_S = 3.0
-"""s of driving after which the localized pose must be within the goals (any start)."""
+"""s of driving after which the localized pose must be within the goals."""
 TRUTH_TOPIC = '/ground_truth'
 
 
 def poses_at(samples: bagdata.Poses, stamps_ns: np.ndarray) -> Array:
-    """``(M, 3)`` poses of ``samples`` at ``stamps_ns`` (arc between samples; ends held).
-
-    A stamp before the first or after the last sample gets that sample's pose.
-    """
+    """``(M, 3)`` poses of ``samples`` at ``stamps_ns`` (arc between samples; ends held)."""
     s = samples.stamps_ns
     t = np.asarray(stamps_ns, dtype=np.int64)
     hi = np.clip(np.searchsorted(s, t, side='left'), 1, s.size - 1) if s.size > 1 else \
@@ -65,7 +55,7 @@ class Track:
         self.heading_deg = np.degrees(np.abs(se2.wrap_angle(poses[:, 2] - truth[:, 2])))
 
     def stats(self, keep: np.ndarray | None = None) -> dict[str, float | int]:
-        """RMS, worst and final errors (m, deg) over the samples ``keep`` selects (all)."""
+        """RMS, worst and final errors (m, deg) over the samples ``keep`` selects (default all)."""
         m = self.position_m if keep is None else self.position_m[keep]
         d = self.heading_deg if keep is None else self.heading_deg[keep]
         if m.size == 0:
@@ -78,10 +68,7 @@ class Track:
 
 def tracks(data: bagdata.BagData, map_frame: str, odom_frame: str, base_frame: str,
            truth_topic: str = TRUTH_TOPIC) -> tuple[Track, Track]:
-    """``(localized, dead reckoning)`` of the bag against its ground truth.
-
-    Raises ``BagDataError`` when the bag lacks the truth, the odometry or the links.
-    """
+    """``(localized, dead reckoning)`` against the truth; ``BagDataError`` if one is missing."""
     truth = data.odoms.get(truth_topic)
     if truth is None:
         raise bagdata.BagDataError(f'{data.path}: no {truth_topic} (nav_msgs/Odometry): '
@@ -105,10 +92,7 @@ def tracks(data: bagdata.BagData, map_frame: str, odom_frame: str, base_frame: s
 
 
 def _with_truth(data: bagdata.BagData, run: Run) -> bagdata.BagData:
-    """``data`` holding the robot's ground truth (read again from the bag when missing).
-
-    One robot's view of a fleet's bag holds that robot's odometry only.
-    """
+    """``data`` with the robot's ground truth (a fleet robot's view holds its odometry only)."""
     topic = run.robot.topic(TRUTH_TOPIC)
     if topic in data.odoms or topic not in data.types:
         return data
@@ -116,20 +100,20 @@ def _with_truth(data: bagdata.BagData, run: Run) -> bagdata.BagData:
     return data if truth is None else replace(data, odoms={**data.odoms, topic: truth})
 
 
-def _frames(run: Run) -> tuple[str, str, str]:
-    """``(map, odom, base)`` frames of the run's (first) robot, as the localizer has them."""
+def _tracks(data: bagdata.BagData, run: Run) -> tuple[str, str, Track, Track]:
+    """The map and odom frames of the run's (first) robot as its localizer has them, ``tracks``."""
     params = run.scenario.node_params('localizer')
     prefix = run.robot.frame_prefix
-    return (str(params.get('map_frame', 'map')),
-            prefix + str(params.get('global_frame', 'odom')),
-            prefix + str(params.get('base_frame', 'base_link')))
+    map_frame = str(params.get('map_frame', 'map'))
+    odom_frame = prefix + str(params.get('global_frame', 'odom'))
+    return map_frame, odom_frame, *tracks(
+        _with_truth(data, run), map_frame, odom_frame,
+        prefix + str(params.get('base_frame', 'base_link')), run.robot.topic(TRUTH_TOPIC))
 
 
 def analyse_localization(data: bagdata.BagData, run: Run) -> dict[str, Any]:
-    """The ``localization`` entry of the scenario's report (module docstring)."""
-    map_frame, odom_frame, base_frame = _frames(run)
-    localized, reckoned = tracks(_with_truth(data, run), map_frame, odom_frame, base_frame,
-                                 run.robot.topic(TRUTH_TOPIC))
+    """The ``localization`` entry of the scenario's report."""
+    map_frame, odom_frame, localized, reckoned = _tracks(data, run)
     out: dict[str, Any] = {'map_frame': map_frame, 'odom_frame': odom_frame,
                            'localized': localized.stats(),
                            'dead_reckoning': reckoned.stats(), 'goals': dict(GOALS)}
@@ -152,9 +136,7 @@ def render(data: bagdata.BagData, run: Run, figures_dir: Path, prefix: str,
     """The localization figure of the run (``<prefix>paths.png``): name -> file."""
     from planar_robot.lab.localization_figure import render_localization
 
-    map_frame, odom_frame, base_frame = _frames(run)
-    localized, reckoned = tracks(_with_truth(data, run), map_frame, odom_frame, base_frame,
-                                 run.robot.topic(TRUTH_TOPIC))
+    map_frame, _, localized, reckoned = _tracks(data, run)
     t0 = int(reckoned.stamps_ns[0]) if reckoned.stamps_ns.size else 0
     path = render_localization(
         reckoned.truth, reckoned.poses, localized.poses,

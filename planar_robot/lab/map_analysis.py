@@ -1,11 +1,7 @@
 """The recorded map against the room the laser saw, and the same map rebuilt offline.
 
-``map``: the last recorded ``/map`` against the room the laser saw (``laser_sim``'s
-``room_file``, default the installed ``data/room.yaml``): ``map_score.score_map``'s
-precision and recalls, ``recall_hits`` over the true hit points of every scan the map
-holds (``true_hit_points``: each beam ray-cast in the room from the laser's pose at its
-time, from the recorded frame links: the simulator's exact pose). Independent of the map
-and of the recorded ranges and clouds.
+Scored (``map_score``) over the true hit points: each beam ray-cast in the room from the
+laser's recorded pose, independent of the map and of the recorded ranges.
 """
 
 from __future__ import annotations
@@ -33,15 +29,12 @@ MAP_GOALS = {'precision': 0.98, 'recall_hits': 0.95}
 
 def true_hit_points(data: bagdata.BagData, room: Room, global_frame: str,
                     until_ns: int | None = None) -> tuple[Array, int, int]:
-    """Where the beams of the bag's scans really met the room's walls (m, ``global_frame``).
+    """Where the beams of the scans stamped up to ``until_ns`` met the walls (m, ``global_frame``).
 
-    Every scan stamped at or before ``until_ns`` (default: all): its beams' angles
-    (``angle_min + i * angle_increment``) and times (``stamp + i * time_increment``), the
-    laser's pose at each from the recorded links, ray-cast in ``room`` (``Room.hit_points``,
-    within the scan's range limits). Returns ``(M, 2)`` points (NaN rows: no wall in range),
-    the scans used and the scans left out for want of frames.
+    Each beam ray-cast from the laser's recorded pose at its time. Returns ``(M, 2)`` points
+    (NaN rows: no wall in range), the scans used and those left out for want of frames.
     """
-    graph = data.frame_graph(tolerance_ns=0)   # the true pose: no holding past the samples
+    graph = data.frame_graph(tolerance_ns=0)   # the true pose: no holding
     points: list[Array] = []
     used = skipped = 0
     scans = (s for s in data.scans if until_ns is None or s.stamp_ns <= until_ns)
@@ -56,7 +49,7 @@ def true_hit_points(data: bagdata.BagData, room: Room, global_frame: str,
 
 
 def score_final_map(data: bagdata.BagData, room: Room) -> dict[str, Any]:
-    """The bag's last map scored against ``room`` (the ``map`` entry of the report)."""
+    """The ``map`` entry of the report: the bag's last map scored against ``room``."""
     if not data.maps:
         raise DemoError(f'{data.path}: no OccupancyGrid recorded')
     final = data.maps[-1]
@@ -98,11 +91,9 @@ REBUILD_SEED = 12
 
 def rebuild_map(data: bagdata.BagData, config: MapConfig, global_frame: str, until_ns: int,
                 noise_m: float = 0.0, seed: int = REBUILD_SEED) -> OccupancyMap:
-    """The map the bag's scans make through its links (the ``scan_to_map`` core, offline).
+    """The map the scans up to ``until_ns`` make through the bag's links (``scan_to_map``'s core).
 
-    Every scan stamped at or before ``until_ns``, each beam at its own time; ``noise_m``
-    adds seeded Gaussian noise to the finite ranges (as ``laser_sim``'s
-    ``range_noise_stddev`` would have). Scans the links do not cover are left out.
+    ``noise_m``: seeded Gaussian noise on the finite ranges (as ``range_noise_stddev``).
     """
     graph = data.frame_graph(tolerance_ns=0)
     grid = OccupancyMap(config)
@@ -123,10 +114,8 @@ def rebuild_map(data: bagdata.BagData, config: MapConfig, global_frame: str, unt
 def analyse_map(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     """The last ``/map`` against the room the laser saw; the same map rebuilt offline.
 
-    The offline rebuild runs ``scan_to_map``'s core on the bag's scans with the scenario's
-    map parameters: without noise it must give the recorded map (cells that differ are
-    counted: scans the recorder and the node did not both get), and with
-    ``REBUILD_NOISE_M`` of range noise it scores the map a noisy laser would give.
+    Rebuilt without noise it must be the recorded map (``cells_differing``: scans the recorder
+    and the node did not both get); with ``REBUILD_NOISE_M`` it scores a noisy laser's.
     """
     room, path = map_room(run)
     out = score_final_map(data, room)

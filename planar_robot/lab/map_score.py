@@ -1,19 +1,11 @@
 """A map's quality against the room it was made in: precision and recalls (lab evaluation).
 
-*Precision* is the share of occupied cells (value > 50) whose centre is within one cell
-(``resolution``) of a room segment. The room's *boundary cells* are the cells of the segments'
-chains (``cell_chains``); a boundary cell is *seen* when it was observed (value
-!= -1). *Recall* is the share of seen boundary cells that are occupied; ``recall_one_cell`` the
-share that have an occupied cell in their 3 x 3 neighbourhood (the one-cell tolerance precision
-has: a wall oblique to the grid crosses two cells per column, and the thin side of such a cell
-is crossed by beams that end on the wall in the next cell, so it may rightly end up free).
-Given the *true hit points* (``seen_points``: where the beams really met the walls, e.g.
-``Room.hit_points`` ray-cast from the laser's true pose at each beam's time, independent of the
-map and of the measured ranges), ``recall_hits`` is the share of the cells holding at least one
-true hit point that are occupied: the cells the laser saw of the walls, however thin the sliver
-of wall they hold (a cell outside the grid counts as not occupied).
-
-Cells and values are ``planar_robot.occupancy``'s, a segment's chain ``planar_robot.cell_chains``'.
+*Precision*: the share of occupied cells (value > 50) whose centre is within one cell of a
+segment. *Recall*: the share of the seen (value != -1) boundary cells (the segments'
+``cell_chains``) that are occupied; ``recall_one_cell`` counts an occupied 3 x 3 neighbour
+(a wall oblique to the grid crosses two cells per column, and the thin side may rightly be
+free). ``recall_hits``: the share of the cells holding a true hit point (where beams really
+met the walls, independent of the map and the ranges) that are occupied.
 """
 
 from __future__ import annotations
@@ -39,12 +31,10 @@ class RoomLike(Protocol):
 
     @property
     def segments(self) -> Array:
-        """``(K, 2, 2)`` wall segments, m, global frame."""
-        ...
+        """``(K, 2, 2)`` wall segments, m."""
 
     def distance(self, points: ArrayLike) -> Array:
         """``(M,)`` distance (m) of ``(M, 2)`` points to the nearest segment."""
-        ...
 
 
 @dataclass(frozen=True)
@@ -52,42 +42,28 @@ class MapScore:
     """A map scored against a room (definitions in the module docstring)."""
 
     precision: float
-    """Occupied cells within one cell of a segment / occupied cells (nan: none occupied)."""
+    """nan when no cell is occupied (the recalls: none seen, no hit point)."""
     recall: float
-    """Occupied seen boundary cells / seen boundary cells (nan: none seen)."""
     recall_one_cell: float
-    """Seen boundary cells with an occupied cell in their 3 x 3 neighbourhood / seen boundary
-    cells (nan: none seen): recall with the one-cell tolerance precision has."""
     occupied: int
-    """Cells with a value above ``OCCUPIED_ABOVE``."""
     occupied_on_walls: int
-    """Of those, cells whose centre is within ``resolution`` of a segment."""
     boundary: int
-    """Grid cells on the chains of the room's segments."""
     boundary_seen: int
-    """Of those, cells observed (value != -1)."""
     boundary_seen_occupied: int
-    """Of those, cells occupied."""
     boundary_seen_near_occupied: int
-    """Seen boundary cells with an occupied cell in their 3 x 3 neighbourhood."""
     recall_hits: float = math.nan
-    """Occupied hit cells / hit cells (the cells holding a true hit point; nan: no
-    ``seen_points`` given, or none)."""
     hit_cells: int = 0
-    """Distinct cells holding at least one true hit point (inside the grid or not)."""
+    """Distinct cells holding a true hit point, inside the grid or not."""
     hit_cells_occupied: int = 0
-    """Of those, cells occupied."""
 
 
 def score_map(values: ArrayLike, resolution: float, origin: ArrayLike, room: RoomLike,
               seen_points: ArrayLike | None = None) -> MapScore:
-    """Precision and recall of an occupancy grid against the room's segments.
+    """Precision and recalls of an occupancy grid against the room's segments.
 
-    ``values``: ``(height, width)`` int8 ``nav_msgs/OccupancyGrid`` values (row-major, x
-    fastest); ``resolution`` m; ``origin`` ``(2,)`` lower-left corner (m) of cell (0, 0) in the
-    room's frame. Works on a map read back from a bag as well as on ``OccupancyMap``.
-    ``seen_points``: ``(M, 2)`` true hit points (m, room's frame; rows with NaN are beams
-    that saw no wall and are left out) for ``recall_hits``.
+    ``values`` ``(height, width)`` int8, row-major; ``resolution`` m; ``origin`` ``(2,)``
+    corner of cell (0, 0), m; ``seen_points`` ``(M, 2)`` true hit points (NaN rows left out);
+    all in the room's frame. ``ValueError`` for a bad grid.
     """
     grid = np.asarray(values)
     if grid.ndim != 2:
@@ -130,7 +106,7 @@ def score_map(values: ArrayLike, resolution: float, origin: ArrayLike, room: Roo
 
 def _hit_cells(occupied: NDArray[np.bool_], resolution: float, corner: Array,
                seen_points: ArrayLike | None) -> tuple[float, int, int]:
-    """``(recall_hits, hit cells, occupied hit cells)`` of the true hit points (or nan, 0, 0)."""
+    """``(recall_hits, hit cells, occupied hit cells)``; (nan, 0, 0) without points."""
     if seen_points is None:
         return math.nan, 0, 0
     points = np.asarray(seen_points, dtype=np.float64)

@@ -1,14 +1,13 @@
 """A small rclpy node in a scenario's domain: graph queries, odometry stamps, cloud count.
 
-``with Monitor(domain_id) as monitor:`` gives a node in a private ``Context`` on that domain
-(no signal handlers: the demo handles Ctrl-C), shut down when the block ends. With several
-robots (``Monitor(domain_id, ['/robot1', '/robot2'])``) it watches each robot's ``odom`` and
-``cloud``; ``last_odom_ns`` and ``clouds`` are then the laggard's.
+A private ``Context`` without signal handlers (the demo handles Ctrl-C). With several robots'
+namespaces, ``last_odom_ns``, ``clouds`` and ``wheel_cmds`` are the laggard's.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
+from functools import partial
 import time
 from types import TracebackType
 from typing import Any
@@ -27,16 +26,15 @@ class Monitor:
 
     def __init__(self, domain_id: int, namespaces: Sequence[str] = ('',),
                  sim_time: bool = False) -> None:
-        """``sim_time``: the node runs on ``/clock`` (``use_sim_time``), like the scenario's."""
+        """``sim_time``: the node runs on ``/clock``, like the scenario's."""
         self.domain_id = domain_id
         self.sim_time = sim_time
-        self._cmds = dict.fromkeys(tuple(namespaces), 0)
+        self.namespaces = tuple(namespaces)
+        self._cmds = dict.fromkeys(self.namespaces, 0)
         self._cmd_stamps: list[int] = []
         """The first and the last wheel command stamps (any robot), ns."""
         self._clock = SimTimeline()
         """/clock as this node received it (wall -> sim), for the drive's wall time."""
-        self.namespaces = tuple(namespaces)
-        """The robots' namespaces ('': the one robot, topics ``odom`` and ``cloud``)."""
         self._clouds = dict.fromkeys(self.namespaces, 0)
         self._odom_ns: dict[str, int | None] = dict.fromkeys(self.namespaces, None)
         self._context: Any = None
@@ -44,7 +42,7 @@ class Monitor:
         self._executor: Any = None
 
     def open(self) -> Monitor:
-        """Start the node and its subscriptions (``odom``, ``cloud``); ``self``."""
+        """Start the node and its subscriptions; ``self``."""
         from nav_msgs.msg import Odometry
         import rclpy
         from rclpy.context import Context
@@ -70,11 +68,11 @@ class Monitor:
             self._executor.add_node(self._node)
             for ns in self.namespaces:
                 self._node.create_subscription(Odometry, _topic(ns, 'odom'),
-                                               self._odom_callback(ns), STATE)
+                                               partial(self._on_odom, ns), STATE)
                 self._node.create_subscription(PointCloud2, _topic(ns, 'cloud'),
-                                               self._cloud_callback(ns), SENSOR, raw=True)
+                                               partial(self._on_cloud, ns), SENSOR, raw=True)
                 self._node.create_subscription(JointState, _topic(ns, 'wheel_cmd'),
-                                               self._cmd_callback(ns), COMMAND, raw=True)
+                                               partial(self._on_cmd, ns), COMMAND, raw=True)
             self._pause = self._node.create_client(SetBool, f'{CLOCK_NODE}/set_paused')
             if self.sim_time:
                 self._node.create_subscription(Clock, '/clock', self._on_clock, CLOCK_READER,
@@ -102,7 +100,7 @@ class Monitor:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
-        """``close()``, whatever ended the block."""
+        """``close()``."""
         self.close()
 
     def _check_open(self) -> Any:
@@ -110,38 +108,29 @@ class Monitor:
             raise RuntimeError('Monitor is not open: use it in a with block')
         return self._node
 
-    def _odom_callback(self, ns: str) -> Callable[[Any], None]:
-        def on_odom(msg: Any) -> None:
-            self._odom_ns[ns] = stamp_to_ns(msg.header.stamp)
-        return on_odom
+    def _on_odom(self, ns: str, msg: Any) -> None:
+        self._odom_ns[ns] = stamp_to_ns(msg.header.stamp)
 
-    def _cloud_callback(self, ns: str) -> Callable[[bytes], None]:
-        def on_cloud(raw: bytes) -> None:
-            self._clouds[ns] += 1
-        return on_cloud
+    def _on_cloud(self, ns: str, raw: bytes) -> None:
+        self._clouds[ns] += 1
 
-    def _cmd_callback(self, ns: str) -> Callable[[bytes], None]:
-        def on_cmd(raw: bytes) -> None:
-            self._cmds[ns] += 1
-            stamp = header_stamp_ns(raw)
-            first, last = self._cmd_stamps or (stamp, stamp)
-            self._cmd_stamps = [min(first, stamp), max(last, stamp)]
-        return on_cmd
+    def _on_cmd(self, ns: str, raw: bytes) -> None:
+        self._cmds[ns] += 1
+        stamp = header_stamp_ns(raw)
+        first, last = self._cmd_stamps or (stamp, stamp)
+        self._cmd_stamps = [min(first, stamp), max(last, stamp)]
 
     def _on_clock(self, raw: bytes, info: dict[str, Any]) -> None:
         self._clock.add(info.get('received_timestamp') or time.time_ns(), header_stamp_ns(raw))
 
     @property
     def wheel_cmds(self) -> int:
-        """Wheel commands received since ``open`` (several robots: the fewest of a robot)."""
+        """Wheel commands received since ``open``."""
         return min(self._cmds.values())
 
     @property
     def drive_wall_s(self) -> float | None:
-        """Wall time the clock took from the first to the last wheel command's stamp, s.
-
-        None before both came (or without a clock).
-        """
+        """Wall s the clock took from the first to the last wheel command's stamp (None before)."""
         if not self._cmd_stamps:
             return None
         first, last = (self._clock.wall_at(s) for s in self._cmd_stamps)
@@ -167,20 +156,17 @@ class Monitor:
 
     @property
     def clouds(self) -> int:
-        """Clouds received since ``open`` (several robots: the fewest any robot sent)."""
+        """Clouds received since ``open``."""
         return min(self._clouds.values())
 
     @property
     def last_odom_ns(self) -> int | None:
-        """Stamp of the latest odometry received, ns (None before the first).
-
-        Several robots: the oldest of their latest (None until each has sent one).
-        """
+        """Stamp of the latest odometry received, ns (None until each robot sent one)."""
         stamps = [s for s in self._odom_ns.values() if s is not None]
         return min(stamps) if len(stamps) == len(self._odom_ns) else None
 
     def now_ns(self) -> int:
-        """The node clock's now, ns (the nodes' clock too: /clock's with ``sim_time``)."""
+        """The node clock's now, ns."""
         return int(self._check_open().get_clock().now().nanoseconds)
 
     def subscribed_topics(self, node_name: str, topics: Sequence[str]) -> set[str]:

@@ -1,10 +1,8 @@
 """The robot's poses read back against the closed form: sensing and locomotion.
 
-- ``sensing``: the robot, the laser and the cloud at the last scan that has a cloud, from the
-  recorded ``/tf`` / ``/tf_static`` and ``/cloud``, against the configured pose and mount;
-- ``locomotion``: every ``/odom`` pose against ``kinematics.pose_at`` (the actions the driver
-  was given, from the configured start pose; aligned on the first ``/wheel_cmd`` stamp) and
-  the final pose against ``kinematics.simulate``.
+``sensing``: the robot, laser and cloud at the last scan with a cloud against the configured
+pose and mount; ``locomotion``: every ``/odom`` pose against ``kinematics.pose_at`` from the
+first ``/wheel_cmd`` stamp.
 """
 
 from __future__ import annotations
@@ -25,7 +23,7 @@ __all__ = ['analyse_locomotion', 'analyse_sensing', 'pose_error']
 
 
 def pose_error(measured: Array, expected: Array) -> dict[str, float]:
-    """Components and norms of ``measured - expected`` (heading wrapped to (-pi, pi])."""
+    """Components and norms of ``measured - expected`` (m; heading wrapped, rad)."""
     d = np.asarray(measured, dtype=np.float64) - np.asarray(expected, dtype=np.float64)
     dtheta = float(se2.wrap_angle(d[2]))
     return {'dx': float(d[0]), 'dy': float(d[1]), 'distance': float(np.hypot(d[0], d[1])),

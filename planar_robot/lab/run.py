@@ -19,7 +19,7 @@ class RobotRun:
     """(K, 3) actions its driver was given (sped up), None without a driver."""
     actions_file: Path | None = None
     params_file: Path | None = None
-    """Its parameters file (several robots); None: the scenario's files (one robot)."""
+    """None: the scenario's files (one robot)."""
 
 
 @dataclass
@@ -34,17 +34,14 @@ class Run:
     speedup: float = 1.0
     real_time_factor: float = 1.0
     sim_s: float = 0.0
-    """Sim time the scenario ran (from the clock's start to the stop), s."""
     drive_wall_s: float | None = None
     """Wall time from the first to the last wheel command the monitor saw, s."""
     actions: Array | None = None
-    """(K, 3) actions the driver was given (sped up), None without a driver."""
     actions_file: Path | None = None
     exits: dict[str, int] = field(default_factory=dict)
     robots: list[RobotRun] = field(default_factory=list)
     """Every robot (one when alone); ``actions`` / ``actions_file`` are the first's."""
     live_url: str = ''
-    """The Foxglove URL the run offered ('' without ``live_port``)."""
 
     @property
     def robot(self) -> Robot:
@@ -52,6 +49,6 @@ class Run:
         return self.robots[0].robot if self.robots else fleet(self.scenario)[0]
 
     def for_robot(self, robot: RobotRun) -> Run:
-        """This run seen as ``robot``'s alone (its actions): what an analysis of it gets."""
+        """This run seen as ``robot``'s alone: what an analysis of it gets."""
         return replace(self, actions=robot.actions, actions_file=robot.actions_file,
                        robots=[robot])

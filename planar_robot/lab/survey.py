@@ -1,10 +1,7 @@
 """The survey: the clouds and scans against the room's walls and the closed-form robot.
 
-``survey``: every cloud point's distance to the nearest segment of the room laser_sim
-scanned, as recorded (scan_to_world, arc interpolation) and with the bag's scans
-re-projected through the bag's links under both rules (arc, tf2's linear); each scan
-against the closed-form robot (its beams cast from the true pose at their times); the
-trajectory's clearance to the room.
+Every cloud point's distance to the room, as recorded and re-projected under both rules
+(arc, tf2's linear); each scan cast again from the closed-form robot; the clearance.
 """
 
 from __future__ import annotations
@@ -40,10 +37,9 @@ def distance_stats(room: Room, points: Array) -> dict[str, float | int]:
 
 def reproject(data: bagdata.BagData, scans: list[bagdata.Scan], world: str,
               rule: str) -> tuple[Array, int]:
-    """The ``scans`` projected into ``world`` through the bag's links under ``rule``.
+    """``(M, 2)`` points of ``scans`` in ``world`` (each beam at its time, under ``rule``).
 
-    Each beam through the chain at its own time (``stamp + i * time_increment``), in
-    float64; returns the ``(M, 2)`` points and how many scans the links do not cover.
+    And how many scans the links do not cover.
     """
     graph = data.frame_graph(tolerance_ns=0, interpolation=rule)
     points: list[Array] = []
@@ -95,17 +91,13 @@ def _truth(data: bagdata.BagData, run: Run, room: Room, mount: Array) -> dict[st
 
 
 def _tick_ns(data: bagdata.BagData) -> int:
-    """The median time between the recorded odometry samples (ns)."""
+    """The median time between the odometry samples, ns."""
     assert data.odom is not None
     return int(np.median(np.diff(data.odom.stamps_ns)))
 
 
 def _clearance(room: Room, poses: Array, mount: Array) -> dict[str, Any]:
-    """How close the base and the laser came to the room, and whether they stayed in it.
-
-    Inside: rays in four directions from every base position hit the room (it is closed
-    around the robot).
-    """
+    """How close the base and the laser came to the room; inside: rays four ways hit it."""
     laser = se2.pose_to_matrix(poses[:, 0], poses[:, 1], poses[:, 2]) @ se2.pose_to_matrix(
         *mount)
     step = max(poses.shape[0] // 500, 1)
@@ -119,12 +111,7 @@ def _clearance(room: Room, poses: Array, mount: Array) -> dict[str, Any]:
 
 
 def analyse_survey(data: bagdata.BagData, run: Run) -> dict[str, Any]:
-    """The survey's figures: ``{'survey': {...}}``.
-
-    The clouds against the room's walls (as recorded; re-projected, arc and linear), the
-    scans against the closed-form robot (noise off, with a driver), the trajectory's
-    clearance to the room.
-    """
+    """``{'survey': ...}``: the module docstring's figures."""
     scenario = run.scenario
     room = room_of(scenario)
     if room is None:
