@@ -1,12 +1,8 @@
 """pytest fixtures and helpers for integration tests over real DDS.
 
-Every test that uses them gets a ROS domain id of its own (``planar_robot.domains``: one of
-``PLANAR_ROBOT_DOMAIN_IDS``, claimed with a lock file so concurrent test runs on one machine
-never share one, and with no participant in it yet) and, for its duration only,
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the package's quick-discovery Fast DDS profile
-in ``os.environ`` (``dds_env``), so its in-process nodes discover as its spawned ones do. The
-fixtures are registered by the pytest plugin ``planar_robot.testing.plugin`` (entry point
-``planar_robot``), which also attaches the logs of the processes a failing test started.
+Every test that uses them gets a ROS domain id of its own (``planar_robot.domains``) and,
+for its duration only, loopback and quick discovery in ``os.environ`` (``dds_env``).
+Registered by ``planar_robot.testing.plugin``; the README lists them.
 """
 
 from __future__ import annotations
@@ -32,14 +28,12 @@ from planar_robot.processes import (  # noqa: F401 (re-exported for tests)
 
 NOT_NODES = frozenset({'bag_info', 'bag_repair', 'plot_bag', 'lab_demo'})
 """Executables that are not ROS nodes: ``spawn`` never gives them ``use_sim_time``."""
-
 SIM_CLOCK_NODE = '/sim_clock'
-"""The fully qualified name of the ``sim_clock`` node the ``sim_clock`` fixture starts."""
 
 
 @dataclasses.dataclass
 class TestRun:
-    """What one test started: its processes (logs attached on failure) and its clock."""
+    """What one test started: its processes and its clock."""
 
     __test__ = False  # not a test class
 
@@ -48,15 +42,14 @@ class TestRun:
 
 
 RUN = pytest.StashKey[TestRun]()
-"""``item.stash[RUN]``: the test's ``TestRun`` (set by the ``spawn`` fixture)."""
+"""``item.stash[RUN]``: the test's ``TestRun`` (set by ``spawn``)."""
 
 
 def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, period: float = 0.01,
              spin: Callable[[float], None] | None = None) -> Any:
-    """Poll ``predicate`` until it returns a truthy value or ``timeout`` s pass; return it.
+    """Poll ``predicate`` (``spin(period)`` between) until truthy; return it.
 
-    ``spin(period)`` (e.g. an executor's ``spin_once``) is called between polls.
-    Raises ``TimeoutError`` on timeout.
+    ``TimeoutError`` after ``timeout`` wall s.
     """
     deadline = time.monotonic() + timeout
     while True:
@@ -154,8 +147,6 @@ def start_sim(spawn: Callable[..., Process], node: Any, spin: Callable[[float], 
               timeout: float = 15.0, **spawn_kwargs: Any) -> tuple[Process, list[Any]]:
     """Start ``diffdrive_sim`` at ``pose`` (plus ``-p`` params); wait for its first odom.
 
-    ``spawn_kwargs`` go to ``spawn`` (``params``, ``remaps``, ``namespace``, ...).
-
     Returns the process and the list the test node's odom messages are appended to.
     """
     from nav_msgs.msg import Odometry
@@ -174,18 +165,10 @@ def start_sim(spawn: Callable[..., Process], node: Any, spin: Callable[[float], 
 @pytest.fixture
 def spawn(ros_env: dict[str, str], tmp_path: Path,
           request: pytest.FixtureRequest) -> Iterator[Callable[..., Process]]:
-    """Start package executables as ``ros2 run planar_robot NAME ARGS`` would; stopped after.
+    """Start package executables as ``ros2 run planar_robot NAME ARGS`` would (README).
 
-    ``spawn(name, *args, params=None, remaps=None, namespace=None, node_name=None,
-    use_sim_time=None, env=None)``: ``args`` go to the executable as they are (e.g.
-    ``'--ros-args', '-p', 'publish_rate:=20.0'``); ``params`` (``-p``, values written as YAML:
-    ``{'initial_pose': [1.0, 0.0, 0.0]}``), ``remaps`` (``-r from:=to``), ``namespace``
-    (``-r __ns:=``) and ``node_name`` (``-r __node:=``) are appended in one ``--ros-args``
-    section. ``use_sim_time=None`` follows the test: ``true`` once the test has started a
-    ``sim_clock`` (not for the CLIs that are no nodes), else nothing is passed. Each process
-    runs in this test's domain with loopback discovery and logs to a file; the logs are
-    attached to the report of a failing test. At teardown each gets SIGINT (SIGKILL after
-    10 s); an exit status other than 0 or -SIGINT is printed to stderr with the log's end.
+    ``use_sim_time=None`` follows the test: true once it started a ``sim_clock``. At teardown
+    each gets SIGINT; a bad exit status is printed to stderr with the log's end.
     """
     run = TestRun()
     request.node.stash[RUN] = run
@@ -212,10 +195,7 @@ def spawn(ros_env: dict[str, str], tmp_path: Path,
 
 
 class SimClock:
-    """A running ``sim_clock`` node (``/clock`` at ``factor`` times real time) and its controls.
-
-    Waits and reads go through the test node, which is on sim time from its start on.
-    """
+    """A running ``sim_clock`` node and its controls, through the test node (on sim time)."""
 
     def __init__(self, process: Process, node: Any, spin: Callable[[float], None],
                  factor: float, step: float, start: float, gates: list[str]) -> None:
@@ -236,11 +216,11 @@ class SimClock:
             raise RuntimeError(f'sim_clock exited with status {status}:\n{self.process.tail()}')
 
     def now_ns(self) -> int:
-        """The sim time the test node has seen last, in nanoseconds."""
+        """The sim time the test node has seen last, ns."""
         return self._node.get_clock().now().nanoseconds
 
     def now(self) -> float:
-        """The sim time the test node has seen last, in seconds."""
+        """The sim time the test node has seen last, s."""
         return self.now_ns() / 1e9
 
     def wait_ready(self, running: bool, timeout: float) -> None:
@@ -301,14 +281,8 @@ def sim_clock(spawn: Callable[..., Process], node: Any, spin: Callable[[float], 
               request: pytest.FixtureRequest) -> Callable[..., SimClock]:
     """``sim_clock(factor=1.0, step=0.001, start=0.0, duration=0.0, paused=False, **more)``.
 
-    Starts the package's ``sim_clock`` node in this test's domain (``/clock`` at ``factor``
-    times real time, 0 = as fast as possible; ``step`` s of sim time per message; ``more``:
-    its other parameters, e.g. ``keep_up_with=['/odom:0.05']``, gates that hold the clock
-    at most 0.05 s ahead of the newest ``/odom`` stamp, so a simulator that falls behind is
-    waited for and a run gives the same stamps at any factor), puts the
-    test node on sim time, and makes every later ``spawn`` of a node pass
-    ``use_sim_time:=true``. Returns once the clock's ``~/set_paused`` service is up and (unless
-    ``paused``) the test node has seen sim time pass ``start``. One clock per test.
+    Starts ``sim_clock`` (README), puts the test node on sim time; returns once its service
+    is up and (unless ``paused``) sim time passed ``start``. One clock per test.
     """
     from rclpy.parameter import Parameter
 
@@ -367,11 +341,7 @@ def collect_links(node: Any, static: bool = False) -> list[Any]:
 
 @dataclasses.dataclass
 class TickingClock:
-    """``/clock`` from a test's node: ``step_ns`` of sim time each ``period`` s of wall time.
-
-    ``ns`` is the time of the last tick; set it back (``clock.ns -= 100 * SECOND_NS``) and the
-    next tick is that far back: a clock reset, a looping bag.
-    """
+    """``/clock`` from a test's node: ``step_ns`` each tick; set ``ns`` back for a clock reset."""
 
     ns: int
     step_ns: int

@@ -1,27 +1,12 @@
 """A client of the Foxglove WebSocket protocol, written from its published spec (tests, bench).
 
-The spec (foxglove/ws-protocol ``docs/spec.md``): after the handshake the server sends a JSON
-``serverInfo`` and ``advertise`` messages (channels: ``id``, ``topic``, ``encoding``,
-``schemaName``, ``schema``, ``schemaEncoding``); the client sends ``subscribe``
-(``subscriptions``: ``id``, ``channelId``) and gets binary Message Data frames: opcode ``0x01``,
-uint32 subscription id, uint64 log time (ns), payload (all little-endian). With the
-``clientPublish`` capability a client ``advertise``-s channels and sends binary frames of
-opcode ``0x01``, uint32 client channel id, payload. With ``parameters``: ``getParameters`` /
-``setParameters`` (``id``) answered by ``parameterValues``; with ``services``:
-``advertiseServices`` and binary calls (opcode ``0x02``: uint32 service id, uint32 call id,
-uint32 encoding length, encoding, payload) answered by opcode ``0x03`` (same layout) or a JSON
-``serviceCallFailure``; with ``connectionGraph``: ``connectionGraphUpdate``; with ``time``:
-binary opcode ``0x02`` frames (uint64 ns); ``fetchAsset`` (``requestId``) is answered by opcode
-``0x04`` (uint32 request id, uint8 status 0 ok / 1 error, uint32 error length, error, data).
+The spec: foxglove/ws-protocol ``docs/spec.md`` (little-endian binary frames, opcodes below).
+A reader thread stamps each frame as it arrives (``time.time_ns``), so latency figures do not
+depend on when the test looks.
 
-A reader thread takes every frame as it arrives and stamps it (``time.time_ns``), so latency
-figures do not depend on when the test looks.
-
-A subscription the server refuses with "Unknown channel ID: N" for a channel it has advertised is
-sent again (at most ``RESUBSCRIBE`` times): the Foxglove SDK's server sends a channel's
-``advertise`` to a connected client before it adds the channel to that client's table
-(``ConnectedClient::advertise_channels`` in foxglove-sdk's ``connected_client.rs``), so a client
-that subscribes at once can be told the channel is unknown (seen once in CI under load).
+A subscription refused as "Unknown channel ID: N" for an advertised channel is sent again (at
+most ``RESUBSCRIBE`` times): the Foxglove SDK advertises a channel to a client before adding it
+to that client's table (foxglove-sdk ``connected_client.rs``, ``advertise_channels``).
 """
 
 from __future__ import annotations
@@ -46,18 +31,14 @@ from planar_robot.live import SUBPROTOCOL
 MESSAGE_DATA = 0x01
 TIME = 0x02
 SERVICE_CALL_RESPONSE = 0x03
-FETCH_ASSET_RESPONSE = 0x04
-SERVICE_CALL_REQUEST = 0x02
-"""A client's opcode (the server's 0x02 is TIME)."""
+SERVICE_CALL_REQUEST = 0x02  # a client's opcode (the server's 0x02 is TIME)
 _DATA_HEADER = struct.Struct('<BIQ')
 _CLIENT_DATA_HEADER = struct.Struct('<BI')
 _TIME = struct.Struct('<BQ')
 _SERVICE_HEADER = struct.Struct('<BIII')
-_ASSET_HEADER = struct.Struct('<BIBI')
 POLL = 0.01
-"""Seconds between two checks of a ``wait`` predicate when no frame comes."""
+"""s between two checks of a ``wait`` predicate when no frame comes."""
 RESUBSCRIBE = 3
-"""Times a subscription refused as an unknown (but advertised) channel is sent again."""
 _UNKNOWN_CHANNEL = re.compile(r'Unknown channel ID: (\d+)')
 T = TypeVar('T')
 
@@ -72,7 +53,6 @@ class Received:
     """ns, as the server logged it."""
     data: bytes
     received_ns: int
-    """``time.time_ns()`` when the reader thread got the frame."""
 
 
 class FoxgloveClient:
@@ -84,25 +64,21 @@ class FoxgloveClient:
                                             open_timeout=timeout, max_size=None, legacy=True)
         self.server_info: dict[str, Any] | None = None
         self.channels: dict[int, dict[str, Any]] = {}
-        """Advertised channels by id (removed when unadvertised)."""
         self.statuses: list[dict[str, Any]] = []
         self.messages: list[Received] = []
         self._topics: dict[int, str] = {}
         self._channel_of: dict[int, int] = {}
         """Subscription id -> channel id, for the subscriptions sent."""
         self.resubscribed: dict[int, int] = {}
-        """Channel id -> times its subscription was sent again (see the module docstring)."""
+        """Channel id -> times its subscription was sent again."""
         self.services: dict[int, dict[str, Any]] = {}
-        """Advertised services by id."""
         self.parameter_values: dict[str, list[dict[str, Any]]] = {}
         """``parameterValues`` answers by request id (``''``: updates of followed ones)."""
         self.service_responses: dict[int, tuple[str, bytes] | str] = {}
         """Call id -> ``(encoding, payload)``, or the failure's message."""
         self.graph_updates: list[dict[str, Any]] = []
         self.times: list[int] = []
-        """Server times received (ns)."""
-        self.assets: dict[int, tuple[bytes, str]] = {}
-        """Request id -> ``(data, error)``."""
+        """Server times received, ns."""
         self._next_subscription = 1
         self._next_client_channel = 1
         self._next_call = 1
@@ -141,11 +117,6 @@ class FoxgloveClient:
             start = _SERVICE_HEADER.size
             self.service_responses[call] = (frame[start:start + n].decode(),
                                             frame[start + n:])
-        elif frame[0] == FETCH_ASSET_RESPONSE:
-            _, request, status, n = _ASSET_HEADER.unpack_from(frame)
-            start = _ASSET_HEADER.size
-            error = frame[start:start + n].decode()
-            self.assets[request] = (frame[start + n:], error if status else '')
 
     def _on_json(self, msg: dict[str, Any]) -> None:
         op = msg.get('op')
@@ -186,11 +157,7 @@ class FoxgloveClient:
         self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
 
     def wait(self, predicate: Callable[[], T], timeout: float = 10.0) -> T:
-        """Wait until ``predicate()`` is truthy; return it.
-
-        Called under the client's lock at each frame received and every ``POLL`` s (for
-        predicates on other state, such as the server's).
-        """
+        """Wait until ``predicate()`` is truthy (under the lock, at each frame and ``POLL``)."""
         deadline = time.monotonic() + timeout
         with self._changed:
             while True:
@@ -226,13 +193,6 @@ class FoxgloveClient:
                 subs.append({'id': sid, 'channelId': cid})
         self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': subs}))
         return [s['id'] for s in subs]
-
-    def unsubscribe(self, *subscription_ids: int) -> None:
-        """End subscriptions."""
-        with self._changed:
-            for sid in subscription_ids:
-                self._channel_of.pop(sid, None)
-        self.ws.send(json.dumps({'op': 'unsubscribe', 'subscriptionIds': list(subscription_ids)}))
 
     def advertise(self, topic: str, schema_name: str, encoding: str = 'cdr') -> int:
         """Advertise a client channel (clientPublish); its id."""
@@ -293,14 +253,6 @@ class FoxgloveClient:
         """Subscribe to connection graph updates (in ``graph_updates``)."""
         self.ws.send(json.dumps({'op': 'subscribeConnectionGraph'}))
 
-    def fetch_asset(self, uri: str, timeout: float = 10.0) -> tuple[bytes, str]:
-        """``(data, error)`` of asset ``uri`` (error empty when found)."""
-        with self._changed:
-            request = self._next_call
-            self._next_call += 1
-        self.ws.send(json.dumps({'op': 'fetchAsset', 'uri': uri, 'requestId': request}))
-        return self.wait(lambda: self.assets.get(request), timeout)
-
     def close(self) -> None:
         """Close the connection and wait for the reader."""
         self.ws.close()
@@ -323,11 +275,7 @@ def _schema_store(schema_name: str, schema: str) -> Typestore:
 
 
 def decode_with_schema(channel: dict[str, Any], data: bytes) -> Any:
-    """Decode CDR ``data`` with only what ``channel`` advertised (as a viewer does).
-
-    A typestore is built from the channel's ``ros2msg`` schema text alone, so a definition
-    missing a dependency fails here.
-    """
+    """Decode CDR ``data`` with only the schema ``channel`` advertised (as a viewer does)."""
     if channel['schemaEncoding'] != 'ros2msg' or channel['encoding'] != 'cdr':
         raise ValueError(f'not a ros2msg/cdr channel: {channel}')
     store = _schema_store(channel['schemaName'], channel['schema'])
@@ -336,10 +284,7 @@ def decode_with_schema(channel: dict[str, Any], data: bytes) -> Any:
 
 def start_server(spawn: Callable[..., Any], *params: str,
                  timeout: float = 15.0) -> tuple[Any, str]:
-    """``foxglove_server`` on a free port via the ``spawn`` fixture; the process and its URL.
-
-    ``params`` are more ``name:=value``; returns once the server printed that it listens.
-    """
+    """``foxglove_server`` on a free port via ``spawn``, once it listens; the process, its URL."""
     from planar_robot.nodes.foxglove_server import READY_PATTERN, server_args
     from planar_robot.testing.fixtures import wait_for
 

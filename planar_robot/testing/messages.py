@@ -16,9 +16,7 @@ __all__ = ['occupancy_grid_arrays']
 def occupancy_grid_arrays(msg: Any) -> tuple[NDArray[np.int8], float, Array]:
     """``(values (height, width) int8, resolution m, origin (2,) m)`` of an ``OccupancyGrid``.
 
-    ``msgfields.grid_arrays`` of a grid the project made: raises ``ValueError`` when ``data``
-    does not hold ``width * height`` cells or the grid's origin is rotated (the project's
-    grids never are).
+    ``ValueError`` for a bad size or a rotated origin (the project's grids never are).
     """
     values, resolution, origin, yaw = grid_arrays(msg)
     if yaw != 0.0:

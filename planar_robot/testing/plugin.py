@@ -1,17 +1,9 @@
 """The pytest plugin of planar_robot (a ``pytest11`` entry point named after this module).
 
-Installed with the package, it is loaded by every pytest run in an environment that has
-planar_robot (``source setup.bash``, or a ROS workspace's ``install/setup.bash``); with
-``PYTEST_DISABLE_PLUGIN_AUTOLOAD=1`` load it with ``-p planar_robot.testing.plugin``. The
-entry point has the module's name, so ``-p planar_robot.testing.plugin`` or a conftest's
-``pytest_plugins = ['planar_robot.testing.plugin']`` next to it registers it once, not twice
-(``-p no:planar_robot.testing.plugin`` turns it off). It provides the
-fixtures of ``planar_robot.testing.fixtures`` (``domain_id``, ``ros_env``, ``ros_context``,
-``node``, ``spin``, ``spawn``, ``sim_clock``; helpers ``wait_for``, ``collect``, ...), which
-keep DDS discovery on loopback (and quick: the package's Fast DDS profile, unless
-``FASTRTPS_DEFAULT_PROFILES_FILE`` names one) in the tests that use them, and attaches the
-logs of the processes a failing test started to its report. It changes nothing else: a test
-run that uses none of its fixtures gets the environment it was started with.
+The entry point has the module's name, so ``-p planar_robot.testing.plugin`` or
+``pytest_plugins`` registers it once, not twice. It registers the fixtures of
+``planar_robot.testing.fixtures`` and attaches the logs of a failing test's processes to its
+report; a run that uses none of its fixtures is left as it was started.
 """
 
 from __future__ import annotations

@@ -1,12 +1,8 @@
 """An independent reference for the tests: the lab's differential drive, written literally.
 
-The package integrates with ``kinematics.diffdrive`` (the chord form, ``sin(u)/u`` with a
-series near 0, vectorized); tests of the core and of the live nodes compare against this
-module instead, which shares none of that arithmetic: the lab's R = v / w form, one scalar
-step at a time, with the straight line as its own case (w == 0 exactly).
-
-The R form loses precision when ``0 < |w t|`` is tiny (R = v / w huge): give it plans whose
-turning rate is exactly 0 or well away from it.
+It shares none of ``kinematics.diffdrive``'s arithmetic: the R = v / w form, one scalar step
+at a time, the straight line as its own case (w == 0 exactly). R loses precision when
+``0 < |w t|`` is tiny: give it plans whose turning rate is 0 or well away from it.
 """
 
 from __future__ import annotations
@@ -31,9 +27,7 @@ def lab_step(x: float, y: float, th: float, vl: float, vr: float, t: float,
              sep: float) -> tuple[float, float, float]:
     """The pose after driving rim speeds ``(vl, vr)`` (m/s) for ``t`` s from ``(x, y, th)``.
 
-    ``sep``: wheel separation, m. The lab's formula: v = (vr + vl) / 2, w = (vr - vl) / sep,
-    R = v / w; x' = x - R sin th + R sin(th + w t), y' = y + R cos th - R cos(th + w t),
-    th' = th + w t (wrapped to (-pi, pi]); for w == 0 the straight line.
+    ``sep``: wheel separation, m. R = v / w; for w == 0 the straight line.
     """
     v = (vr + vl) / 2.0
     w = (vr - vl) / sep
@@ -45,12 +39,10 @@ def lab_step(x: float, y: float, th: float, vl: float, vr: float, t: float,
 
 
 def lab_pose_at(start: ArrayLike, actions: ArrayLike, sep: float, times: ArrayLike) -> Array:
-    """The poses at ``times`` (s after the first action begins) of a robot driving ``actions``.
+    """(N, 3) poses at (N,) ``times`` (s from the first action) of a robot driving ``actions``.
 
-    ``start``: (3,) [x m, y m, theta rad]; ``actions``: (K, 3) rows (v_left m/s, v_right m/s,
-    duration s), run one after the other from time 0. Before 0 the robot stands at ``start``;
-    after the last action it stands where that left it. Returns (N, 3) for (N,) ``times``
-    (a scalar time gives (3,)).
+    ``start`` (3,) [x m, y m, theta rad]; ``actions`` (K, 3) (v_left m/s, v_right m/s,
+    duration s). Held at ``start`` before 0 and at the end after the last action.
     """
     start_pose = tuple(float(c) for c in np.asarray(start, dtype=np.float64))
     rows = np.asarray(actions, dtype=np.float64).reshape(-1, 3)
