@@ -15,18 +15,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from planar_robot import msgfields
 from planar_robot import scan as scan_core
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.bag.errors import BagError
 from planar_robot.bag.reader import BagReader
 from planar_robot.frames import FrameError, FrameGraph
-from planar_robot.msgfields import (
-    grid_arrays,
-    odometry_to_pose,
-    point_cloud_array,
-    scan_arrays,
-    transform_to_pose,
-)
 from planar_robot.msgtypes import decode
 from planar_robot.scan_chain import lookup_scan
 from planar_robot.se2 import NonPlanarRotationError
@@ -34,7 +28,7 @@ from planar_robot.se2 import NonPlanarRotationError
 __all__ = [
     'CLOUD', 'JOINT_STATE', 'MAP', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData',
     'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'frame_graph',
-    'load', 'pick_topic', 'scan_frames', 'topic_counts',
+    'load', 'pick_topic', 'scan_frames',
 ]
 
 
@@ -205,23 +199,12 @@ def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None,
     return None
 
 
-def topic_counts(path: str | os.PathLike[str], allow_damaged: bool = False) -> dict[str, int]:
-    """Messages per topic, counted by reading every record (not from the metadata)."""
-    reader = _open(path, allow_damaged)
-    with reader:
-        counts = dict.fromkeys(sorted(reader.topics), 0)
-        for message in reader.messages():
-            counts[message.topic] += 1
-        _check_whole(reader, path, allow_damaged)
-    return counts
-
-
 def _stamp(header: Any) -> int:
     return stamp_to_ns(header.stamp)
 
 
 def _scan(msg: Any) -> Scan:
-    return Scan(_stamp(msg.header), msg.header.frame_id, scan_arrays(msg)[0],
+    return Scan(_stamp(msg.header), msg.header.frame_id, msgfields.scan_arrays(msg)[0],
                 float(msg.angle_min), float(msg.angle_increment), float(msg.range_min),
                 float(msg.range_max), float(msg.time_increment))
 
@@ -231,7 +214,7 @@ def _cloud(msg: Any) -> Cloud:
     if 'x' not in names or 'y' not in names:
         raise BagDataError(f'PointCloud2 without x and y fields (fields: {names})')
     try:
-        arr = point_cloud_array(msg, ('x', 'y', 'index'))
+        arr = msgfields.point_cloud_array(msg, ('x', 'y', 'index'))
     except ValueError as exc:
         raise BagDataError(f'PointCloud2 stamped {_stamp(msg.header)} ns: {exc}') from None
     xy = np.stack([arr['x'], arr['y']], axis=-1).astype(np.float64)
@@ -241,7 +224,7 @@ def _cloud(msg: Any) -> Cloud:
 
 def _grid_map(msg: Any) -> GridMap:
     try:
-        values, resolution, origin, yaw = grid_arrays(msg)
+        values, resolution, origin, yaw = msgfields.grid_arrays(msg)
     except ValueError as exc:
         raise BagDataError(f'OccupancyGrid stamped {_stamp(msg.header)} ns: {exc}') from None
     return GridMap(_stamp(msg.header), msg.header.frame_id, values, resolution, origin, yaw)
@@ -252,7 +235,7 @@ def _links(transforms: list[Any], static: bool) -> list[Link]:
     out = []
     for msg in transforms:
         try:
-            parent, child, stamp_ns, pose = transform_to_pose(msg)
+            parent, child, stamp_ns, pose = msgfields.transform_to_pose(msg)
         except NonPlanarRotationError:
             continue
         out.append(Link(stamp_ns, parent, child, pose, static))
@@ -322,7 +305,7 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             msg = decode(message.data, types[topic])
             if topic in odom_samples:
                 stamps, poses, frames = odom_samples[topic]
-                stamp_ns, pose = odometry_to_pose(msg)
+                stamp_ns, pose = msgfields.odometry_to_pose(msg)
                 stamps.append(stamp_ns)
                 poses.append(pose)
                 frames[0] = (msg.header.frame_id, msg.child_frame_id)

@@ -13,13 +13,7 @@ from numpy.typing import ArrayLike
 
 from planar_robot._typing import Array
 from planar_robot.lab import drawing
-from planar_robot.lab.drawing import (
-    CLOSED_FORM_COLOR,
-    LASER_COLOR,
-    POINT_COLOR,
-    ROBOT_COLOR,
-    PathLike,
-)
+from planar_robot.lab.drawing import CLOSED_FORM_COLOR, LASER_COLOR, POINT_COLOR, ROBOT_COLOR
 
 __all__ = [
     'ARROW_COUNT', 'motion_length', 'render_clouds', 'render_positions', 'render_scan_global',
@@ -47,7 +41,7 @@ def _pose_marker(ax: Axes, pose: Array, color: str, label: str, arrow: float,
               angles='xy', scale_units='xy', scale=1.0 / arrow, width=0.006, zorder=zorder)
 
 
-def render_scan_laser(points_laser: ArrayLike, path: PathLike, *,
+def render_scan_laser(points_laser: ArrayLike, path: drawing.PathLike, *,
                       laser_frame: str = 'laser') -> Path:
     """Scan points ``(N, 2)`` (m, laser frame; NaN rows = invalid beams) with the sensor origin."""
     pts = drawing.check_points(points_laser, 'points_laser')
@@ -59,7 +53,7 @@ def render_scan_laser(points_laser: ArrayLike, path: PathLike, *,
     return drawing.save(fig, path)
 
 
-def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike, *,
+def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: drawing.PathLike, *,
                      global_frame: str = 'odom', base_frame: str = 'base_link',
                      laser_frame: str = 'laser') -> Path:
     """Robot and laser poses (m, m, rad; both in the global frame), arrows along their x axes."""
@@ -86,7 +80,7 @@ def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: PathLike
 
 
 def render_scan_global(points_global: ArrayLike, base_pose: ArrayLike, laser_pose: ArrayLike,
-                       path: PathLike, *, global_frame: str = 'odom',
+                       path: drawing.PathLike, *, global_frame: str = 'odom',
                        base_frame: str = 'base_link', laser_frame: str = 'laser',
                        points_label: str = 'scan', title: str = '') -> Path:
     """Scan points ``(N, 2)`` (m, global frame) with the robot and laser poses (global frame)."""
@@ -125,7 +119,7 @@ def _boundary_labels(boundary: Array, tol: float = 1e-3) -> list[tuple[str, Arra
     return [(','.join(map(str, members)), at) for members, at in groups]
 
 
-def render_trajectory(poses: ArrayLike, path: PathLike, *,
+def render_trajectory(poses: ArrayLike, path: drawing.PathLike, *,
                       boundary_poses: ArrayLike | None = None, global_frame: str = 'odom') -> Path:
     """Measured trajectory ``(M, 3)`` (global frame) with start/end markers and heading arrows.
 
@@ -152,7 +146,7 @@ def render_trajectory(poses: ArrayLike, path: PathLike, *,
     return drawing.save(fig, path)
 
 
-def render_trajectories(trajectories: dict[str, ArrayLike], path: PathLike, *,
+def render_trajectories(trajectories: dict[str, ArrayLike], path: drawing.PathLike, *,
                         global_frame: str = 'odom') -> Path:
     """Several robots' trajectories ``name -> (M, 3)`` in one figure, a colour each."""
     if not trajectories:
@@ -174,8 +168,9 @@ def render_trajectories(trajectories: dict[str, ArrayLike], path: PathLike, *,
     return drawing.save(fig, path)
 
 
-def render_clouds(scans: list[tuple[float, ArrayLike]], poses: ArrayLike, path: PathLike, *,
-                  segments: ArrayLike | None = None, global_frame: str = 'odom') -> Path:
+def render_clouds(scans: list[tuple[float, ArrayLike]], poses: ArrayLike,
+                  path: drawing.PathLike, *, segments: ArrayLike | None = None,
+                  global_frame: str = 'odom') -> Path:
     """Every cloud's points over the room plan, coloured by their time, with the trajectory.
 
     ``scans``: ``(t s, (M, 2) points)`` in time order; ``poses`` ``(P, 3)``; ``segments``

@@ -16,13 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from planar_robot import PACKAGE, kinematics, se2
+from planar_robot import kinematics, se2
 from planar_robot._typing import SECOND_NS, Array
 from planar_robot.actions import load_actions
 from planar_robot.bag.errors import BagError, UnknownTypeError
 from planar_robot.frames import FrameError
 from planar_robot.lab import animation, figures, map_figures
 from planar_robot.lab.bagdata import BagData, GridMap, Scan, load
+from planar_robot.lab.errors import ScenarioError
+from planar_robot.lab.scenario import share_dir
 from planar_robot.room import Room, load_room
 
 __all__ = ['ROOM_AUTO', 'ROOM_NONE', 'Motion', 'Rendered', 'installed_room', 'main',
@@ -217,12 +219,8 @@ def render_mapping(data: BagData, out_dir: Path, rendered: Rendered, room: Room 
 def installed_room() -> Path | None:
     """The installed ``share/planar_robot/data/room.yaml``, or None if not installed."""
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-    except ImportError:
-        return None
-    try:
-        path = Path(get_package_share_directory(PACKAGE)) / INSTALLED_ROOM
-    except PackageNotFoundError:
+        path = share_dir() / INSTALLED_ROOM
+    except (ImportError, ScenarioError):
         return None
     return path if path.is_file() else None
 

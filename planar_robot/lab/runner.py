@@ -20,16 +20,10 @@ from typing import IO
 
 from planar_robot._typing import SECOND_NS
 from planar_robot.actions import load_actions, speed_up, write_actions
+from planar_robot.lab import lockstep
 from planar_robot.lab.errors import DemoError
 from planar_robot.lab.fleet import fleet, write_params
-from planar_robot.lab.lockstep import (
-    CLOCK,
-    DRIVER_SIM_TIME,
-    END_MARGIN,
-    clock_args,
-    end_s,
-    sim_params,
-)
+from planar_robot.lab.lockstep import CLOCK, DRIVER_SIM_TIME, END_MARGIN
 from planar_robot.lab.monitor import Monitor
 from planar_robot.lab.run import RobotRun, Run
 from planar_robot.lab.scenario import Scenario, default_config_dir
@@ -104,7 +98,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
               robots=[RobotRun(robot) for robot in fleet(scenario, options.robots)])
     run.bag.parent.mkdir(parents=True, exist_ok=True)
     _prepare(run, run_dir / 'params', options)
-    sim_args = sim_params(run, run_dir / 'params')
+    sim_args = lockstep.sim_params(run, run_dir / 'params')
     env = domain_env(domain_id)
     started = time.monotonic()
     say(f'{tag}: {scenario.description} (ROS_DOMAIN_ID={domain_id}, loopback only)')
@@ -127,8 +121,8 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                     children.append(Process(name, [*_node_args(run, r), *sim_args], env,
                                             run.log_dir / r.robot.name, log_name=f'{name}.log',
                                             label=r.robot.label(name)))
-            clock = Process(CLOCK, clock_args(run, options.real_time_factor), env, run.log_dir,
-                            log_name=f'{CLOCK}.log')
+            clock = Process(CLOCK, lockstep.clock_args(run, options.real_time_factor), env,
+                            run.log_dir, log_name=f'{CLOCK}.log')
             children.append(clock)
             drivers = (_start_drivers(run, children, env, say, live is not None)
                        if scenario.driver else [])
@@ -160,7 +154,7 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                     + (' (the fewest of a robot)' if len(run.robots) > 1 else ''))
                 if clock.exited() is None:
                     monitor.set_paused(True)  # done: time stands still while all stops
-            end = end_s(run)
+            end = lockstep.end_s(run)
             at_end = end is not None and clock.exited() == 0  # it stops there
             run.sim_s = end if at_end else monitor.now_ns() / SECOND_NS
             run.drive_wall_s = monitor.drive_wall_s
@@ -287,7 +281,7 @@ def _drive(run: Run, monitor: Monitor, children: list[Process], drivers: list[Pr
     wait_until(monitor, children, lambda: all(d.exited() is not None for d in drivers),
                longest / max(run.real_time_factor, 1.0) + STARTUP_TIMEOUT,
                f'{" and ".join(names)} to finish', ended)
-    end = end_s(run)
+    end = lockstep.end_s(run)
     assert end is not None
     until = min(monitor.now_ns() + round(scenario.settle * SECOND_NS),
                 round((end - END_MARGIN) * SECOND_NS))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 
 from matplotlib.colors import to_rgb
@@ -13,6 +14,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from planar_robot import kinematics, se2
+from planar_robot.bag.reader import BagReader
 from planar_robot.lab import animation, bagdata, drawing, figures, plot_bag
 
 LAB_ACTIONS = [[0.1, 0.5, 2.0], [0.5, 0.1, 2.0], [0.2, 0.2, 2.0], [1.0, 0.0, 4.0],
@@ -298,7 +300,8 @@ def test_bagdata_reads_back_what_was_written(lab_bag: tuple) -> None:
     n = traj.times.size
     dynamic, static = data.link_topics
     assert data.counts == {'/cloud': 3, dynamic: n, static: 1, '/odom': n, '/scan': 3}
-    assert bagdata.topic_counts(path) == data.counts
+    with BagReader(path) as reader:  # every record counted, not the metadata
+        assert Counter(m.topic for m in reader.messages()) == data.counts
     assert data.odom is not None and data.odom.frame_id == 'odom'
     assert_allclose(data.odom.times(), traj.times, atol=1e-9)
     assert_allclose(data.odom.poses, traj.poses, atol=1e-12)
