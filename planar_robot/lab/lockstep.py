@@ -71,11 +71,9 @@ def clock_rate(factor: float) -> float:
 
 def clock_args(run: Run, factor: float) -> list[str]:
     """``sim_clock``'s arguments: paused at 0, ``factor``, the gates."""
-    gates = [f'{r.robot.topic("/odom")}:{ODOM_LEAD:g}' for r in run.robots]
-    if '/cloud' in run.scenario.topics:
-        gates += [f'{r.robot.topic("/cloud")}:{CLOUD_LEAD:g}' for r in run.robots]
-    if '/pose' in run.scenario.topics:   # the localizer's: a scan waiting is never timed out
-        gates += [f'{r.robot.topic("/pose")}:{CLOUD_LEAD:g}' for r in run.robots]
+    leads = [('/odom', ODOM_LEAD), *((t, CLOUD_LEAD) for t in ('/cloud', '/pose')
+                                     if t in run.scenario.topics)]  # /pose: the localizer's
+    gates = [f'{r.robot.topic(t)}:{lead:g}' for t, lead in leads for r in run.robots]
     args = ['--ros-args', '-p', f'real_time_factor:={float(factor)!r}', '-p', 'paused:=true',
             '-p', f'max_rate:={clock_rate(factor)!r}', '-p', f'gate_timeout:={GATE_TIMEOUT!r}']
     end = end_s(run)

@@ -22,7 +22,7 @@ from planar_robot.actions import load_actions
 from planar_robot.bag.errors import BagError, UnknownTypeError
 from planar_robot.frames import FrameError
 from planar_robot.lab import animation, figures, map_figures
-from planar_robot.lab.bagdata import BagData, GridMap, Scan, load
+from planar_robot.lab.bagdata import BagData, GridMap, load
 from planar_robot.lab.errors import ScenarioError
 from planar_robot.lab.scenario import share_dir
 from planar_robot.room import Room, load_room
@@ -70,14 +70,6 @@ class Rendered:
     notes: dict[str, str] = field(default_factory=dict)
 
 
-def _global_frame(data: BagData) -> str:
-    if data.clouds:
-        return data.clouds[-1].frame_id
-    if data.odom is not None:
-        return data.odom.frame_id
-    return 'odom'
-
-
 def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str = '') -> None:
     """Scan in the laser frame; robot, laser and scan in the global frame."""
     if not data.scans:
@@ -93,7 +85,8 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str
         pts_laser, out_dir / f'{prefix}scan_laser.png', laser_frame=laser)
     graph = data.frame_graph()
     base = graph.parent_of(laser)
-    world = _global_frame(data)
+    world = (data.clouds[-1].frame_id if data.clouds
+             else 'odom' if data.odom is None else data.odom.frame_id)
     if base is None:
         rendered.skipped.update(dict.fromkeys(('positions', 'scan_global'),
                                               f'no frame link to {laser!r} in the bag'))
@@ -108,7 +101,7 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str
     names = {'global_frame': world, 'base_frame': base, 'laser_frame': laser}
     rendered.files['positions'] = figures.render_positions(
         base_pose, laser_pose, out_dir / f'{prefix}positions.png', **names)
-    cloud = _cloud_for(data, scan)
+    cloud = next((c.points for c in reversed(data.clouds) if c.stamp_ns == scan.stamp_ns), None)
     if cloud is not None:
         pts_world, label = cloud, 'cloud'
         title = f'Scan in the global frame ({world}): the recorded cloud'
@@ -118,14 +111,6 @@ def render_sensing(data: BagData, out_dir: Path, rendered: Rendered, prefix: str
     rendered.files['scan_global'] = figures.render_scan_global(
         pts_world, base_pose, laser_pose, out_dir / f'{prefix}scan_global.png', points_label=label,
         title=title, **names)
-
-
-def _cloud_for(data: BagData, scan: Scan) -> Array | None:
-    """The recorded cloud of ``scan`` (same stamp), or None."""
-    for cloud in reversed(data.clouds):
-        if cloud.stamp_ns == scan.stamp_ns:
-            return cloud.points
-    return None
 
 
 def render_motion(data: BagData, out_dir: Path, rendered: Rendered,

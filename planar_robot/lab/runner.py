@@ -114,7 +114,10 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
                 env, run.log_dir, log_name=f'{RECORDER}.log'))
             live = None
             if options.live_port is not None:
-                live = _start_live(options.live_port, env, run.log_dir)
+                from planar_robot.nodes.foxglove_server import server_args
+
+                live = Process(LIVE, server_args(options.live_port, '127.0.0.1'), env,
+                               run.log_dir, log_name=f'{LIVE}.log')
                 children.append(live)
             for r in run.robots:
                 for name in scenario.nodes:
@@ -129,7 +132,10 @@ def run_scenario(scenario: Scenario, run_dir: Path, domain_id: int, say: Progres
             say(f'{tag}: started {", ".join(c.name for c in children)}; logs in {run.log_dir}')
             if live is not None:
                 run.live_url = _wait_live(monitor, children, live)
-                say(f'{tag}: open Foxglove -> {run.live_url} (layout: {_layout(scenario)})')
+                layout = scenario.params_file.parent / LAYOUT  # else the installed one
+                if not layout.is_file():
+                    layout = default_config_dir() / LAYOUT
+                say(f'{tag}: open Foxglove -> {run.live_url} (layout: {layout})')
             topics = list(dict.fromkeys(r.robot.topic(t) for r in run.robots
                                         for t in scenario.topics))  # in order, once each
             wait_until(monitor, children,
@@ -293,19 +299,6 @@ def _drive(run: Run, monitor: Monitor, children: list[Process], drivers: list[Pr
                f'{scenario.settle:g} s of odometry after the last action', ended)
     say(f'{scenario.name}: {" and ".join(names)} finished; '
         + ('every robot' if len(drivers) > 1 else 'robot') + ' at rest')
-
-
-def _layout(scenario: Scenario) -> Path:
-    """The Foxglove layout: the scenario's config folder's, else the installed one."""
-    path = scenario.params_file.parent / LAYOUT
-    return path if path.is_file() else default_config_dir() / LAYOUT
-
-
-def _start_live(port: int, env: dict[str, str], log_dir: Path) -> Process:
-    """``foxglove_server`` on ``port`` (loopback) in the scenario's domain."""
-    from planar_robot.nodes.foxglove_server import server_args
-
-    return Process(LIVE, server_args(port, '127.0.0.1'), env, log_dir, log_name=f'{LIVE}.log')
 
 
 def _wait_live(monitor: Monitor, children: Sequence[Process], live: Process) -> str:

@@ -61,7 +61,8 @@ def _truth(data: bagdata.BagData, run: Run, room: Room, mount: Array) -> dict[st
     t0 = int(data.commands.stamps_ns[0])
     changes = t0 + np.rint(np.concatenate([[0.0], np.cumsum(motion.actions[:, 2])])
                            * SECOND_NS).astype(np.int64)
-    tick = _tick_ns(data)
+    assert data.odom is not None
+    tick = int(np.median(np.diff(data.odom.stamps_ns)))  # the odometry's period, ns
     laser2base = se2.pose_to_matrix(*mount)
     worst: list[float] = []
     across: list[bool] = []
@@ -88,12 +89,6 @@ def _truth(data: bagdata.BagData, run: Run, room: Room, mount: Array) -> dict[st
         'max_range_error_elsewhere_m': float(err[~crossing].max(initial=0.0)),
         'beams_unlike': unlike, 'pose_sample_ns': tick,
     }
-
-
-def _tick_ns(data: bagdata.BagData) -> int:
-    """The median time between the odometry samples, ns."""
-    assert data.odom is not None
-    return int(np.median(np.diff(data.odom.stamps_ns)))
 
 
 def _clearance(room: Room, poses: Array, mount: Array) -> dict[str, Any]:
