@@ -24,12 +24,8 @@ __all__ = ['ANALYSES', 'Analysis', 'analyse', 'check']
 Analysis = Callable[[bagdata.BagData, Run], dict[str, Any]]
 
 ANALYSES: dict[str, Analysis] = {
-    'localization': localization.analyse_localization,
-    'locomotion': analyse_locomotion,
-    'map': analyse_map,
-    'sensing': analyse_sensing,
-    'survey': analyse_survey,
-}
+    'localization': localization.analyse_localization, 'locomotion': analyse_locomotion,
+    'map': analyse_map, 'sensing': analyse_sensing, 'survey': analyse_survey}
 """The analyses a scenario's ``lab_scenario.analyses`` may name."""
 NEEDS_DRIVER = frozenset({'locomotion'})
 NEEDS_NODE = {'survey': LASER, 'localization': 'localizer'}
@@ -58,19 +54,12 @@ def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
     check(run.scenario)
     data = bagdata.load(run.bag)
     result: dict[str, Any] = {
-        'description': run.scenario.description,
-        'bag': str(run.bag),
-        'domain_id': run.domain_id,
-        'wall_s': run.wall_s,
-        'real_time_factor': run.real_time_factor,
-        'sim_s': run.sim_s,
-        'drive_wall_s': run.drive_wall_s,
-        'logs': str(run.log_dir),
-        'duration_s': data.duration_s,
-        'counts': data.counts,
-        'types': data.types,
-        'analyses': list(run.scenario.analyses),
-    }
+        'description': run.scenario.description, 'bag': str(run.bag),
+        'domain_id': run.domain_id, 'wall_s': run.wall_s,
+        'real_time_factor': run.real_time_factor, 'sim_s': run.sim_s,
+        'drive_wall_s': run.drive_wall_s, 'logs': str(run.log_dir),
+        'duration_s': data.duration_s, 'counts': data.counts, 'types': data.types,
+        'analyses': list(run.scenario.analyses)}
     if len(run.robots) <= 1:
         if run.actions_file is not None:
             result['actions_file'] = str(run.actions_file)

@@ -57,8 +57,7 @@ def analyse_sensing(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     except FrameError as exc:
         raise DemoError(f'{data.path}: frames at the last scan: {exc}') from None
     out: dict[str, Any] = {
-        'scan_stamp_ns': scan.stamp_ns,
-        'beams': int(scan.ranges.size),
+        'scan_stamp_ns': scan.stamp_ns, 'beams': int(scan.ranges.size),
         'valid_beams': int(np.isfinite(scan.points()[:, 0]).sum()),
         'robot_pose': _pose_entry(measured_base, base2world),
         'laser_pose': _pose_entry(measured_laser, se2.matrix_to_pose(laser2world_T)),
@@ -71,10 +70,8 @@ def analyse_sensing(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     index = cloud.index if cloud.index is not None else np.flatnonzero(np.isfinite(pts[:, 0]))
     expected = se2.transform_points(laser2world_T, pts[index])
     out['cloud'] = {
-        'points': int(cloud.points.shape[0]),
-        'frame_id': cloud.frame_id,
-        'max_error_m': float(np.max(np.abs(cloud.points - expected))) if index.size else 0.0,
-    }
+        'points': int(cloud.points.shape[0]), 'frame_id': cloud.frame_id,
+        'max_error_m': float(np.max(np.abs(cloud.points - expected))) if index.size else 0.0}
     return out
 
 
@@ -97,19 +94,12 @@ def analyse_locomotion(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     heading = np.abs(se2.wrap_angle(d[:, 2]))
     after = t >= motion.duration
     return {
-        'speedup': run.speedup,
-        'actions': motion.actions.tolist(),
-        'wheel_separation': motion.wheel_separation,
-        'initial_pose': motion.pose0.tolist(),
+        'speedup': run.speedup, 'actions': motion.actions.tolist(),
+        'wheel_separation': motion.wheel_separation, 'initial_pose': motion.pose0.tolist(),
         'boundary_poses': boundary.tolist(),
         'final_pose': _pose_entry(data.odom.poses[-1], boundary[-1]),
-        'final_pose_stamp_s': float(t[-1]),
-        'at_rest_poses': int(after.sum()),
+        'final_pose_stamp_s': float(t[-1]), 'at_rest_poses': int(after.sum()),
         'trajectory': {
-            't0_ns': t0_ns,
-            'poses': int(t.size),
-            'commands': int(data.commands.stamps_ns.size),
+            't0_ns': t0_ns, 'poses': int(t.size), 'commands': int(data.commands.stamps_ns.size),
             'max_position_error_m': float(position.max()),
-            'max_heading_error_rad': float(heading.max()),
-        },
-    }
+            'max_heading_error_rad': float(heading.max())}}

@@ -220,20 +220,12 @@ def _localization_summary(name: str, s: Entry) -> list[str]:
 
 
 SECTIONS: dict[str, Callable[[Entry], list[str]]] = {
-    'localization': _localization_section,
-    'locomotion': _locomotion_section,
-    'sensing': _sensing_section,
-    'survey': _survey_section,
-    'map': _map_section,
-}
+    'localization': _localization_section, 'locomotion': _locomotion_section,
+    'sensing': _sensing_section, 'survey': _survey_section, 'map': _map_section}
 """Markdown lines of each analysis's results, by analysis name."""
 SUMMARIES: dict[str, Callable[[str, Entry], list[str]]] = {
-    'localization': _localization_summary,
-    'locomotion': _locomotion_summary,
-    'sensing': _sensing_summary,
-    'survey': _survey_summary,
-    'map': _map_summary,
-}
+    'localization': _localization_summary, 'locomotion': _locomotion_summary,
+    'sensing': _sensing_summary, 'survey': _survey_summary, 'map': _map_summary}
 """The lines the demo prints at the end for each analysis (scenario name, entry)."""
 
 

@@ -87,8 +87,7 @@ def _truth(data: bagdata.BagData, run: Run, room: Room, mount: Array) -> dict[st
         'scans_off': int(off.sum()), 'scans_across_a_change': int(crossing.sum()),
         'scans_off_across_a_change': int((off & crossing).sum()),
         'max_range_error_elsewhere_m': float(err[~crossing].max(initial=0.0)),
-        'beams_unlike': unlike, 'pose_sample_ns': tick,
-    }
+        'beams_unlike': unlike, 'pose_sample_ns': tick}
 
 
 def _clearance(room: Room, poses: Array, mount: Array) -> dict[str, Any]:
@@ -134,15 +133,12 @@ def analyse_survey(data: bagdata.BagData, run: Run) -> dict[str, Any]:
         'room': {'name': room.name, 'segments': int(room.segments.shape[0])},
         'noise': noise, 'goal_m': ON_A_WALL_M,
         'scans': len(data.scans), 'clouds': len(data.clouds),
-        'reprojected_scans': len(projected), 'not_covered': missed,
-        'distance': distance,
+        'reprojected_scans': len(projected), 'not_covered': missed, 'distance': distance,
         'ratio_linear_to_recorded': {
             k: (distance['linear'][k] / rec[k] if rec[k] > 0.0 else None)
             for k in ('max_m', 'p99_m')},
         'goal_met': bool(rec['max_m'] <= ON_A_WALL_M),
-        'trajectory': _clearance(room, data.odom.poses, mount),
-        'truth': None,
-    }
+        'trajectory': _clearance(room, data.odom.poses, mount), 'truth': None}
     if noise['range_noise_stddev'] == 0.0 and run.actions is not None \
             and data.commands is not None:
         out['truth'] = _truth(data, run, room, mount)
