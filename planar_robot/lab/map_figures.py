@@ -78,9 +78,7 @@ def _map_legend(ax: Axes, segments: Array | None, room_label: str) -> None:
 def _room(ax: Axes, segments: ArrayLike | None, label: str) -> Array | None:
     if segments is None:
         return None
-    seg = np.asarray(segments, dtype=np.float64)
-    if seg.ndim != 3 or seg.shape[1:] != (2, 2):
-        raise ValueError(f'segments must have shape (K, 2, 2), got {seg.shape}')
+    seg = drawing.check_segments(segments)
     ax.add_collection(LineCollection(seg, colors=ROOM_COLOR, linewidths=1.0, alpha=0.9,
                                      label=label))
     return seg
@@ -114,8 +112,8 @@ def _map_axes(size: tuple[float, float], shown: MapImage, grids: list[MapImage],
     """A figure of ``shown`` and the segments, its view holding every one of ``grids``."""
     fig, ax = drawing.figure(size)
     ax.set_aspect('equal', adjustable='box')
-    image = ax.imshow(map_rgb(shown.values), origin='lower', interpolation='nearest')
-    _place(ax, image, shown)
+    image = ax.imshow(np.zeros((1, 1, 3)), origin='lower', interpolation='nearest')
+    _place(ax, image, shown)  # the data, extent and pose of the grid
     seg = _room(ax, segments, room_label)
     _limits(ax, grids, seg)
     drawing.labels(ax, global_frame, title)

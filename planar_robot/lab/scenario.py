@@ -87,11 +87,7 @@ class Scenario:
         for f in (path, robot):
             if not f.is_file():
                 raise ScenarioError(f'{f}: no such file (run `make setup`)')
-        try:
-            doc = params_file.read(path)
-        except params_file.ParamsFileError as exc:
-            raise ScenarioError(str(exc)) from None
-        section = params_file.sections(doc).get(SECTION)
+        section = _section(path)
         if section is None:
             raise ScenarioError(f'{path}: no {SECTION}.ros__parameters section: not a scenario')
         return cls._from_section(name, path, robot, section)
@@ -173,6 +169,14 @@ class Scenario:
                 'min_subscribers': 2 if recorded else 1}
 
 
+def _section(path: Path) -> dict[str, Any] | None:
+    """The ``lab_scenario`` parameters of ``path``; ``ScenarioError`` if it cannot be read."""
+    try:
+        return params_file.sections(params_file.read(path)).get(SECTION)
+    except params_file.ParamsFileError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
 def _names(p: dict[str, Any], key: str, where: str) -> tuple[str, ...]:
     value = p.get(key) or []
     if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
@@ -196,11 +200,7 @@ def available(config_dir: str | os.PathLike[str]) -> tuple[str, ...]:
     config = Path(config_dir)
     found: list[tuple[int, str]] = []
     for path in sorted(config.glob('*.yaml')):
-        try:
-            doc = params_file.read(path)
-        except params_file.ParamsFileError as exc:
-            raise ScenarioError(str(exc)) from None
-        if SECTION in params_file.sections(doc):
+        if _section(path) is not None:
             found.append((Scenario.load(config, path.stem).order, path.stem))
     if not found:
         raise ScenarioError(f'{config}: no scenario files (none has a {SECTION} section)')

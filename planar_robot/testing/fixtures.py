@@ -108,7 +108,6 @@ def ros_context(domain_id: int) -> Iterator[Any]:
 
 @pytest.fixture
 def node(ros_context: Any, request: pytest.FixtureRequest) -> Iterator[Any]:
-    """A test node in the private context."""
     import rclpy
 
     name = 'test_' + ''.join(c if c.isalnum() else '_' for c in request.node.name)[:50]
@@ -138,7 +137,6 @@ def collect(node: Any, msg_type: type, topic: str, qos: Any) -> list[Any]:
 
 
 def now_ns(node: Any) -> int:
-    """The node clock's time in nanoseconds."""
     return node.get_clock().now().nanoseconds
 
 
@@ -216,7 +214,6 @@ class SimClock:
             raise RuntimeError(f'sim_clock exited with status {status}:\n{self.process.tail()}')
 
     def now_ns(self) -> int:
-        """The sim time the test node has seen last, ns."""
         return self._node.get_clock().now().nanoseconds
 
     def now(self) -> float:
@@ -347,7 +344,6 @@ class TickingClock:
     step_ns: int
 
     def tick(self, publisher: Any) -> None:
-        """Advance by one step and publish it."""
         from rosgraph_msgs.msg import Clock
 
         from planar_robot import adapters

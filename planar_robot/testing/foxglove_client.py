@@ -176,7 +176,6 @@ class FoxgloveClient:
                                        if c['topic'] == topic), None), timeout)
 
     def received(self, topic: str) -> list[Received]:
-        """Messages received so far on ``topic``."""
         with self._changed:
             return [m for m in self.messages if m.topic == topic]
 
@@ -203,11 +202,9 @@ class FoxgloveClient:
         return cid
 
     def unadvertise(self, *channel_ids: int) -> None:
-        """Withdraw client channels."""
         self.ws.send(json.dumps({'op': 'unadvertise', 'channelIds': list(channel_ids)}))
 
     def publish(self, channel_id: int, data: bytes) -> None:
-        """Send one message on a client channel."""
         self.ws.send(_CLIENT_DATA_HEADER.pack(MESSAGE_DATA, channel_id) + data)
 
     def get_parameters(self, *names: str, timeout: float = 10.0) -> list[dict[str, Any]]:
@@ -254,7 +251,6 @@ class FoxgloveClient:
         self.ws.send(json.dumps({'op': 'subscribeConnectionGraph'}))
 
     def close(self) -> None:
-        """Close the connection and wait for the reader."""
         self.ws.close()
         self._reader.join(timeout=5.0)
 
