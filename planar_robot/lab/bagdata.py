@@ -275,12 +275,9 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             if odom_topic is None:
                 raise BagDataError(f'{path}: no Odometry on {ns}/odom (namespace {ns!r})')
         notes: list[str] = []
-        topics = {
-            'odom': pick_topic(types, ODOMETRY, odom_topic, notes),
-            'scan': pick_topic(types, SCAN, scan_topic, notes),
-            'cloud': pick_topic(types, CLOUD, cloud_topic, notes),
-            'map': pick_topic(types, MAP, map_topic, notes),
-        }
+        topics = {key: pick_topic(types, msgtype, given, notes) for key, msgtype, given in (
+            ('odom', ODOMETRY, odom_topic), ('scan', SCAN, scan_topic),
+            ('cloud', CLOUD, cloud_topic), ('map', MAP, map_topic))}
         odom_topics = sorted(t for t, ty in types.items() if ty == ODOMETRY)
         # TransformStamped topics if any, else /tf*: older bags carry the links both ways.
         link_topics = (sorted(t for t, ty in types.items() if ty == TRANSFORM)
@@ -293,8 +290,8 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
         cmd_velocities: list[Array] = []
         cmd_names: list[str] = []
         counts = dict.fromkeys(sorted(types), 0)
-        odom_samples: dict[str, tuple[list[int], list[Array], list[tuple[str, str]]]] = {
-            t: ([], [], [('', '')]) for t in odom_topics}
+        odom_samples: dict[str, list[tuple[int, Array]]] = {t: [] for t in odom_topics}
+        odom_frames: dict[str, tuple[str, str]] = {}
         data = BagData(Path(path), counts, types, reader.start_ns, reader.end_ns,
                        link_topics=link_topics, problems=reader.problems, notes=notes)
         for message in reader.messages():
@@ -304,11 +301,8 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
                 continue
             msg = decode(message.data, types[topic])
             if topic in odom_samples:
-                stamps, poses, frames = odom_samples[topic]
-                stamp_ns, pose = msgfields.odometry_to_pose(msg)
-                stamps.append(stamp_ns)
-                poses.append(pose)
-                frames[0] = (msg.header.frame_id, msg.child_frame_id)
+                odom_samples[topic].append(msgfields.odometry_to_pose(msg))
+                odom_frames[topic] = (msg.header.frame_id, msg.child_frame_id)
             elif topic == topics['scan']:
                 data.scans.append(_scan(msg))
             elif topic == topics['cloud']:
@@ -324,11 +318,12 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             else:
                 data.links.extend(_links([msg], _is_static(topic)))
         _check_whole(reader, path, allow_damaged)
-    for topic, (stamps, poses, frames) in odom_samples.items():
-        if poses:
-            order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
-            data.odoms[topic] = Poses(np.asarray(stamps, dtype=np.int64)[order],
-                                      np.vstack(poses)[order], *frames[0])
+    for topic, samples in odom_samples.items():
+        if samples:
+            stamps = np.array([stamp for stamp, _ in samples], dtype=np.int64)
+            order = np.argsort(stamps, kind='stable')
+            data.odoms[topic] = Poses(stamps[order], np.vstack([p for _, p in samples])[order],
+                                      *odom_frames[topic])
     data.odom = data.odoms.get(topics['odom']) if topics['odom'] else None
     if cmd_stamps:
         width = max(v.size for v in cmd_velocities)

@@ -254,7 +254,7 @@ def _node_args(run: Run, r: RobotRun) -> list[str]:
 
 
 def _start_drivers(run: Run, children: list[Process], env: dict[str, str], say: Progress,
-                   live: bool = False) -> list[Process]:
+                   live: bool) -> list[Process]:
     """Start each robot's driver with its actions (they wait for their subscribers)."""
     scenario = run.scenario
     drivers = []
@@ -291,12 +291,9 @@ def _drive(run: Run, monitor: Monitor, children: list[Process], drivers: list[Pr
     assert end is not None
     until = min(monitor.now_ns() + round(scenario.settle * SECOND_NS),
                 round((end - END_MARGIN) * SECOND_NS))
-
-    def settled() -> bool:
-        return monitor.last_odom_ns is not None and monitor.last_odom_ns >= until
-
-    wait_until(monitor, children, settled, STARTUP_TIMEOUT,
-               f'{scenario.settle:g} s of odometry after the last action', ended)
+    wait_until(monitor, children,
+               lambda: monitor.last_odom_ns is not None and monitor.last_odom_ns >= until,
+               STARTUP_TIMEOUT, f'{scenario.settle:g} s of odometry after the last action', ended)
     say(f'{scenario.name}: {" and ".join(names)} finished; '
         + ('every robot' if len(drivers) > 1 else 'robot') + ' at rest')
 

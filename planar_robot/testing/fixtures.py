@@ -196,12 +196,10 @@ class SimClock:
     """A running ``sim_clock`` node and its controls, through the test node (on sim time)."""
 
     def __init__(self, process: Process, node: Any, spin: Callable[[float], None],
-                 factor: float, step: float, start: float, gates: list[str]) -> None:
+                 start: float, gates: list[str]) -> None:
         from std_srvs.srv import SetBool
 
         self.process = process
-        self.factor = factor
-        self.step = step
         self.start = start
         self.gate_topics = ['/' + g.rpartition(':')[0].lstrip('/') for g in gates if g]
         self._node = node
@@ -295,8 +293,7 @@ def sim_clock(spawn: Callable[..., Process], node: Any, spin: Callable[[float], 
         proc = spawn('sim_clock', params=params, use_sim_time=False,
                      node_name=SIM_CLOCK_NODE.lstrip('/'), namespace='/')
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, True)])
-        clock = SimClock(proc, node, spin, float(factor), float(step), float(start),
-                         list(more.get('keep_up_with', [])))
+        clock = SimClock(proc, node, spin, float(start), list(more.get('keep_up_with', [])))
         run.sim_clock = clock
         clock.wait_ready(running=not paused, timeout=timeout)
         return clock
