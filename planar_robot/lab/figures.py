@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -41,6 +42,13 @@ def _pose_marker(ax: Axes, pose: Array, color: str, label: str, arrow: float,
               angles='xy', scale_units='xy', scale=1.0 / arrow, width=0.006, zorder=zorder)
 
 
+def _finish(fig: Figure, ax: Axes, frame: str, title: str, path: drawing.PathLike) -> Path:
+    """Label the axes in ``frame``, add the legend, write the file; its path."""
+    drawing.labels(ax, frame, title)
+    ax.legend(loc='best', fontsize='small')
+    return drawing.save(fig, path)
+
+
 def render_scan_laser(points_laser: ArrayLike, path: drawing.PathLike, *,
                       laser_frame: str = 'laser') -> Path:
     """Scan points ``(N, 2)`` (m, laser frame; NaN rows = invalid beams) with the sensor origin."""
@@ -48,9 +56,7 @@ def render_scan_laser(points_laser: ArrayLike, path: drawing.PathLike, *,
     fig, ax = drawing.figure()
     _scatter_points(ax, pts, 'scan')
     _pose_marker(ax, np.zeros(3), LASER_COLOR, f'{laser_frame} origin (x forward)', 0.5)
-    drawing.labels(ax, laser_frame, 'Laser scan in the laser frame')
-    ax.legend(loc='best', fontsize='small')
-    return drawing.save(fig, path)
+    return _finish(fig, ax, laser_frame, 'Laser scan in the laser frame', path)
 
 
 def render_positions(base_pose: ArrayLike, laser_pose: ArrayLike, path: drawing.PathLike, *,
@@ -91,9 +97,8 @@ def render_scan_global(points_global: ArrayLike, base_pose: ArrayLike, laser_pos
     _scatter_points(ax, pts, points_label)
     _pose_marker(ax, base, ROBOT_COLOR, f'robot {base_frame}', 0.8)
     _pose_marker(ax, laser, LASER_COLOR, f'laser {laser_frame}', 0.8)
-    drawing.labels(ax, global_frame, title or f'Scan in the global frame ({global_frame})')
-    ax.legend(loc='best', fontsize='small')
-    return drawing.save(fig, path)
+    return _finish(fig, ax, global_frame,
+                   title or f'Scan in the global frame ({global_frame})', path)
 
 
 def motion_length(poses: Array, turn_radius: float = 0.1) -> Array:
@@ -141,9 +146,7 @@ def render_trajectory(poses: ArrayLike, path: drawing.PathLike, *,
                         fontsize='small', color=CLOSED_FORM_COLOR, weight='bold')
     ax.plot(p[0, 0], p[0, 1], 'o', ms=10.0, mfc='tab:green', mec='k', label='start')
     ax.plot(p[-1, 0], p[-1, 1], 'o', ms=10.0, mfc=ROBOT_COLOR, mec='k', label='end')
-    drawing.labels(ax, global_frame, 'Robot trajectory')
-    ax.legend(loc='best', fontsize='small')
-    return drawing.save(fig, path)
+    return _finish(fig, ax, global_frame, 'Robot trajectory', path)
 
 
 def render_trajectories(trajectories: dict[str, ArrayLike], path: drawing.PathLike, *,
@@ -163,9 +166,7 @@ def render_trajectories(trajectories: dict[str, ArrayLike], path: drawing.PathLi
         ax.plot(p[-1, 0], p[-1, 1], 's', ms=9.0, mfc=color, mec='k')
         ax.annotate(name, (p[0, 0], p[0, 1]), textcoords='offset points', xytext=(8, 6),
                     fontsize='small', color=color, weight='bold')
-    drawing.labels(ax, global_frame, 'Robot trajectories (start: circle, end: square)')
-    ax.legend(loc='best', fontsize='small')
-    return drawing.save(fig, path)
+    return _finish(fig, ax, global_frame, 'Robot trajectories (start: circle, end: square)', path)
 
 
 def render_clouds(scans: list[tuple[float, ArrayLike]], poses: ArrayLike,
@@ -191,6 +192,4 @@ def render_clouds(scans: list[tuple[float, ArrayLike]], poses: ArrayLike,
     ax.plot(p[:, 0], p[:, 1], '-', color=ROBOT_COLOR, lw=1.5, label='trajectory (base_link)')
     ax.plot(p[0, 0], p[0, 1], 'o', ms=8.0, mfc='tab:green', mec='k', label='start')
     ax.plot(p[-1, 0], p[-1, 1], 'o', ms=8.0, mfc=ROBOT_COLOR, mec='k', label='end')
-    drawing.labels(ax, global_frame, 'Clouds over the room, coloured by time')
-    ax.legend(loc='best', fontsize='small')
-    return drawing.save(fig, path)
+    return _finish(fig, ax, global_frame, 'Clouds over the room, coloured by time', path)
