@@ -72,10 +72,9 @@ def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
         one = bagdata.load(run.bag, namespace=r.robot.namespace)
         own = replace(one, odoms={} if one.odom is None else {
             f'{r.robot.namespace}/odom': one.odom})  # its figures, not everyone's
-        entry: dict[str, Any] = {'namespace': r.robot.namespace,
-                                 'frame_prefix': r.robot.frame_prefix,
-                                 'initial_pose': list(r.robot.pose),
-                                 'mirrored': r.robot.mirrored}
+        entry: dict[str, Any] = {
+            'namespace': r.robot.namespace, 'frame_prefix': r.robot.frame_prefix,
+            'initial_pose': list(r.robot.pose), 'mirrored': r.robot.mirrored}
         if r.actions_file is not None:
             entry['actions_file'] = str(r.actions_file)
         if r.params_file is not None:

@@ -252,7 +252,7 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
         lines.append('')
         robots = s.get('robots', {})
         if not robots:
-            lines += _analysis_sections(s)
+            lines += _analysis_sections(s, s.get('analyses', ()))
         for robot, r in robots.items():
             actions = ('' if 'actions_file' not in r else
                        '; the actions mirrored (wheels swapped)' if r['mirrored'] else
@@ -281,13 +281,9 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
     return '\n'.join(lines)
 
 
-def _analysis_sections(entry: Entry, analyses: Sequence[str] | None = None) -> list[str]:
-    """The markdown of each analysis of ``entry`` (a scenario's, or one robot's of it)."""
-    lines: list[str] = []
-    for analysis in entry.get('analyses', ()) if analyses is None else analyses:
-        if analysis in SECTIONS:
-            lines += SECTIONS[analysis](entry)
-    return lines
+def _analysis_sections(entry: Entry, analyses: Sequence[str]) -> list[str]:
+    """The markdown of each of ``analyses`` of ``entry`` (a scenario's, or one robot's)."""
+    return [line for a in analyses if a in SECTIONS for line in SECTIONS[a](entry)]
 
 
 def summary(report: dict[str, Any]) -> list[str]:
@@ -309,12 +305,9 @@ def summary(report: dict[str, Any]) -> list[str]:
 
 def figure_paths(report: dict[str, Any]) -> list[str]:
     """Every figure file of the report (each robot's too), sorted, once each."""
-    paths = set()
-    for s in report['scenarios'].values():
-        paths |= set(s['figures'].values())
-        for r in s.get('robots', {}).values():
-            paths |= set(r['figures'].values())
-    return sorted(paths)
+    return sorted({path for s in report['scenarios'].values()
+                   for entry in (s, *s.get('robots', {}).values())
+                   for path in entry['figures'].values()})
 
 
 def write(report: dict[str, Any], run_dir: Path) -> tuple[Path, Path]:
