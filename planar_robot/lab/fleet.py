@@ -85,9 +85,7 @@ class Robot:
     def describe(self, drives: bool = True) -> str:
         """One line: name, namespace, start pose and, if ``drives``, which actions."""
         x, y, th = self.pose
-        actions = ''
-        if drives:
-            actions = ', the actions mirrored' if self.mirrored else ', the actions'
+        actions = '' if not drives else ', the actions' + (' mirrored' if self.mirrored else '')
         return (f'{self.name or "robot"} in {self.namespace or "/"} at ({x:.3f} m, {y:.3f} m, '
                 f'{th:.3f} rad){actions}')
 
