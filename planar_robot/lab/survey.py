@@ -37,10 +37,7 @@ def distance_stats(room: Room, points: Array) -> dict[str, float | int]:
 
 def reproject(data: bagdata.BagData, scans: list[bagdata.Scan], world: str,
               rule: str) -> tuple[Array, int]:
-    """``(M, 2)`` points of ``scans`` in ``world`` (each beam at its time, under ``rule``).
-
-    And how many scans the links do not cover.
-    """
+    """``(M, 2)`` points of ``scans`` in ``world`` (each beam at its time) and the scans missed."""
     graph = data.frame_graph(tolerance_ns=0, interpolation=rule)
     points: list[Array] = []
     missed = 0

@@ -47,10 +47,7 @@ RUN = pytest.StashKey[TestRun]()
 
 def wait_for(predicate: Callable[[], Any], timeout: float = 10.0, period: float = 0.01,
              spin: Callable[[float], None] | None = None) -> Any:
-    """Poll ``predicate`` (``spin(period)`` between) until truthy; return it.
-
-    ``TimeoutError`` after ``timeout`` wall s.
-    """
+    """Poll ``predicate`` (``spin(period)`` between) until truthy; ``TimeoutError`` after."""
     deadline = time.monotonic() + timeout
     while True:
         value = predicate()
@@ -143,10 +140,7 @@ def now_ns(node: Any) -> int:
 def start_sim(spawn: Callable[..., Process], node: Any, spin: Callable[[float], None],
               pose: tuple[float, float, float], *params: str,
               timeout: float = 15.0, **spawn_kwargs: Any) -> tuple[Process, list[Any]]:
-    """Start ``diffdrive_sim`` at ``pose`` (plus ``-p`` params); wait for its first odom.
-
-    Returns the process and the list the test node's odom messages are appended to.
-    """
+    """``diffdrive_sim`` at ``pose``, once its first odom came: the process and the odom list."""
     from nav_msgs.msg import Odometry
 
     from planar_robot.qos import STATE

@@ -14,10 +14,7 @@ __all__ = ['occupancy_grid_arrays']
 
 
 def occupancy_grid_arrays(msg: Any) -> tuple[NDArray[np.int8], float, Array]:
-    """``(values (height, width) int8, resolution m, origin (2,) m)`` of an ``OccupancyGrid``.
-
-    ``ValueError`` for a bad size or a rotated origin (the project's grids never are).
-    """
+    """``(values (H, W) int8, resolution m, origin (2,) m)``; ``ValueError`` if bad or rotated."""
     values, resolution, origin, yaw = grid_arrays(msg)
     if yaw != 0.0:
         q = msg.info.origin.orientation

@@ -25,10 +25,7 @@ def wrap(theta: float) -> float:
 
 def lab_step(x: float, y: float, th: float, vl: float, vr: float, t: float,
              sep: float) -> tuple[float, float, float]:
-    """The pose after driving rim speeds ``(vl, vr)`` (m/s) for ``t`` s from ``(x, y, th)``.
-
-    ``sep``: wheel separation, m. R = v / w; for w == 0 the straight line.
-    """
+    """The pose after rim speeds ``(vl, vr)`` m/s for ``t`` s, wheels ``sep`` m apart (R = v/w)."""
     v = (vr + vl) / 2.0
     w = (vr - vl) / sep
     if w == 0.0:
