@@ -63,7 +63,7 @@ class Motion:
 
 @dataclass
 class Rendered:
-    """The files written, why each figure not drawn was not, notes (the room drawn)."""
+    """The files written, why each other figure was skipped, notes (the room drawn)."""
 
     files: dict[str, Path] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)

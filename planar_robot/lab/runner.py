@@ -2,9 +2,9 @@
 
 In the scenario's domain, DDS on loopback: ``sim_clock`` (paused, ``lockstep``), the recorder,
 the scenario's nodes, each robot's driver (``fleet``) and, live, ``foxglove_server``. The
-clock starts once the recorder listens and every driver's first command is out (or the scan
-consumers matched); the run ends ``settle`` s after the drivers finish, or at ``min_clouds``
-clouds. Everything then gets SIGINT, the recorder first, and every exit status is checked.
+clock starts once the recorder listens, every driver's first command is out and the scan
+consumers matched; the run ends ``settle`` s after the drivers finish and once ``min_clouds``
+clouds came. Everything then gets SIGINT, the recorder first; every exit status is checked.
 """
 
 from __future__ import annotations
