@@ -34,10 +34,9 @@ def poses_at(samples: bagdata.Poses, stamps_ns: np.ndarray) -> Array:
     """``(M, 3)`` poses of ``samples`` at ``stamps_ns`` (arc between samples; ends held)."""
     s = samples.stamps_ns
     t = np.asarray(stamps_ns, dtype=np.int64)
-    hi = np.clip(np.searchsorted(s, t, side='left'), 1, s.size - 1) if s.size > 1 else \
-        np.zeros(t.size, dtype=np.intp)
     if s.size == 1:
         return np.repeat(samples.poses[:1], t.size, axis=0)
+    hi = np.clip(np.searchsorted(s, t, side='left'), 1, s.size - 1)
     lo = hi - 1
     span = (s[hi] - s[lo]).astype(np.float64)
     fraction = np.clip((t - s[lo]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
