@@ -27,8 +27,8 @@ from planar_robot.se2 import NonPlanarRotationError
 
 __all__ = [
     'CLOUD', 'JOINT_STATE', 'MAP', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData',
-    'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'frame_graph',
-    'load', 'pick_topic', 'scan_frames',
+    'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'load',
+    'pick_topic', 'scan_frames',
 ]
 
 
@@ -151,8 +151,16 @@ class BagData:
 
     def frame_graph(self, tolerance_ns: int = SECOND_NS // 10,
                     interpolation: str = 'arc') -> FrameGraph:
-        """``frame_graph`` of the bag's links."""
-        return frame_graph(self.links, tolerance_ns=tolerance_ns, interpolation=interpolation)
+        """A ``FrameGraph`` holding every link; ``interpolation``: ``'arc'`` or ``'linear'``.
+
+        ``tolerance_ns``: how far outside a link's samples a lookup holds the nearest one.
+        """
+        stamps = [link.stamp_ns for link in self.links] or [0]
+        graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
+                           tolerance_ns=tolerance_ns, interpolation=interpolation)
+        for k in sorted(self.links, key=lambda k: k.stamp_ns):
+            graph.set_transform(k.parent, k.child, k.stamp_ns, k.pose, static=k.static)
+        return graph
 
 
 def _check_whole(reader: BagReader, path: str | os.PathLike[str], allow_damaged: bool) -> None:
@@ -332,20 +340,6 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             velocities[i, :v.size] = v
         data.commands = Commands(np.asarray(cmd_stamps, dtype=np.int64), velocities, cmd_names)
     return data
-
-
-def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10,
-                interpolation: str = 'arc') -> FrameGraph:
-    """A ``FrameGraph`` holding every link; ``interpolation``: ``'arc'`` or ``'linear'``.
-
-    ``tolerance_ns``: how far outside a link's samples a lookup holds the nearest one.
-    """
-    stamps = [link.stamp_ns for link in links] or [0]
-    graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
-                       tolerance_ns=tolerance_ns, interpolation=interpolation)
-    for link in sorted(links, key=lambda k: k.stamp_ns):
-        graph.set_transform(link.parent, link.child, link.stamp_ns, link.pose, static=link.static)
-    return graph
 
 
 def scan_frames(graph: FrameGraph, scans: Iterable[Scan],
