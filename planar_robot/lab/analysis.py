@@ -1,11 +1,6 @@
 """A recorded scenario against its closed form: read the bag back, analyse, render figures.
 
-``analyse(run, ...)`` reads the run's bag (``bagdata``, rosbags: an independent reader),
-runs the analyses the scenario's ``lab_scenario.analyses`` names (``ANALYSES``), and renders
-the figures (``plot_bag.render_bag``). Every analysis is ``(BagData, Run) -> dict``; its keys
-go into the scenario's entry of ``report.json`` (``report.py`` renders the known ones):
-``sensing`` and ``locomotion`` (``pose_analysis``), ``map`` (``map_analysis``),
-``localization`` (``localization``), ``survey`` (``survey``).
+Every analysis is ``(BagData, Run) -> dict``; its keys go into the scenario's report entry.
 """
 
 from __future__ import annotations
@@ -27,21 +22,13 @@ from planar_robot.lab.survey import analyse_survey
 __all__ = ['ANALYSES', 'Analysis', 'analyse', 'check']
 
 Analysis = Callable[[bagdata.BagData, Run], dict[str, Any]]
-"""An analysis: the bag read back and the run -> its entries of the scenario's report."""
-
 
 ANALYSES: dict[str, Analysis] = {
-    'localization': localization.analyse_localization,
-    'locomotion': analyse_locomotion,
-    'map': analyse_map,
-    'sensing': analyse_sensing,
-    'survey': analyse_survey,
-}
+    'localization': localization.analyse_localization, 'locomotion': analyse_locomotion,
+    'map': analyse_map, 'sensing': analyse_sensing, 'survey': analyse_survey}
 """The analyses a scenario's ``lab_scenario.analyses`` may name."""
 NEEDS_DRIVER = frozenset({'locomotion'})
-"""Analyses that compare what a driver drove."""
 NEEDS_NODE = {'survey': LASER, 'localization': 'localizer'}
-"""Analyses that need a node in the scenario."""
 
 
 def check(scenario: Scenario) -> None:
@@ -61,26 +48,18 @@ def check(scenario: Scenario) -> None:
 def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
     """Read the run's bag back, run its analyses, render its figures: its report entry.
 
-    Several robots: the analyses and figures of each (``robots``: name -> its entries and
-    figures, ``<prefix><robot>_*``, from its namespace's topics and its prefixed frames), and
+    Several robots: each one's entry under ``robots`` (figures ``<prefix><robot>_*``), and
     ``trajectories`` (every robot's path) from the whole bag.
     """
     check(run.scenario)
     data = bagdata.load(run.bag)
     result: dict[str, Any] = {
-        'description': run.scenario.description,
-        'bag': str(run.bag),
-        'domain_id': run.domain_id,
-        'wall_s': run.wall_s,
-        'real_time_factor': run.real_time_factor,
-        'sim_s': run.sim_s,
-        'drive_wall_s': run.drive_wall_s,
-        'logs': str(run.log_dir),
-        'duration_s': data.duration_s,
-        'counts': data.counts,
-        'types': data.types,
-        'analyses': list(run.scenario.analyses),
-    }
+        'description': run.scenario.description, 'bag': str(run.bag),
+        'domain_id': run.domain_id, 'wall_s': run.wall_s,
+        'real_time_factor': run.real_time_factor, 'sim_s': run.sim_s,
+        'drive_wall_s': run.drive_wall_s, 'logs': str(run.log_dir),
+        'duration_s': data.duration_s, 'counts': data.counts, 'types': data.types,
+        'analyses': list(run.scenario.analyses)}
     if len(run.robots) <= 1:
         if run.actions_file is not None:
             result['actions_file'] = str(run.actions_file)
@@ -93,10 +72,9 @@ def analyse(run: Run, max_frames: int, figures_dir: Path) -> dict[str, Any]:
         one = bagdata.load(run.bag, namespace=r.robot.namespace)
         own = replace(one, odoms={} if one.odom is None else {
             f'{r.robot.namespace}/odom': one.odom})  # its figures, not everyone's
-        entry: dict[str, Any] = {'namespace': r.robot.namespace,
-                                 'frame_prefix': r.robot.frame_prefix,
-                                 'initial_pose': list(r.robot.pose),
-                                 'mirrored': r.robot.mirrored}
+        entry: dict[str, Any] = {
+            'namespace': r.robot.namespace, 'frame_prefix': r.robot.frame_prefix,
+            'initial_pose': list(r.robot.pose), 'mirrored': r.robot.mirrored}
         if r.actions_file is not None:
             entry['actions_file'] = str(r.actions_file)
         if r.params_file is not None:
@@ -122,8 +100,8 @@ def _analyse_robot(data: bagdata.BagData, run: Run, max_frames: int, figures_dir
     room_file = room_file_of(run.scenario)
     rendered = plot_bag.render_bag(data, figures_dir, motion_of(run), max_frames, room,
                                    '' if room_file is None else str(room_file), prefix)
-    result['figures'] = {name: str(path) for name, path in rendered.files.items()}
+    files = dict(rendered.files)
     if 'localization' in run.scenario.analyses:
-        result['figures'].update({name: str(path) for name, path in localization.render(
-            data, run, figures_dir, prefix, room).items()})
+        files.update(localization.render(data, run, figures_dir, prefix, room))
+    result['figures'] = {name: str(path) for name, path in files.items()}
     return result

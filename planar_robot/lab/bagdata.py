@@ -1,13 +1,7 @@
 """Read a project bag back into arrays: poses, scans, clouds, maps, links, commands.
 
-Reads through the package's one bag reader (``planar_robot.bag.reader.BagReader``: MCAP bag
-directories and lone files, ours and ``ros2 bag record``'s), decodes with rosbags' Jazzy
-typestore (``msgtypes.decode``) and reads the fields with the nodes' readers (``msgfields``);
-no rclpy. Topics are found by message type (so remapped or
-namespaced recordings work); when several topics carry one type the conventional name wins
-(``/odom``, ``/scan``, ``/cloud``, ``/map``). Stamps are int nanoseconds from the message
-headers; poses are ``[x, y, theta]``. The tests read every bag the project writes with rosbags
-and the mcap library directly, as independent readers.
+No rclpy. Topics are found by type (remapped recordings work); of several, the conventional
+name wins (``PREFERRED``). Stamps are int ns from the headers; poses ``[x, y, theta]``.
 """
 
 from __future__ import annotations
@@ -21,26 +15,20 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from planar_robot import msgfields
 from planar_robot import scan as scan_core
 from planar_robot._typing import SECOND_NS, Array, stamp_to_ns
 from planar_robot.bag.errors import BagError
 from planar_robot.bag.reader import BagReader
 from planar_robot.frames import FrameError, FrameGraph
-from planar_robot.msgfields import (
-    grid_arrays,
-    odometry_to_pose,
-    point_cloud_array,
-    scan_arrays,
-    transform_to_pose,
-)
 from planar_robot.msgtypes import decode
 from planar_robot.scan_chain import lookup_scan
 from planar_robot.se2 import NonPlanarRotationError
 
 __all__ = [
     'CLOUD', 'JOINT_STATE', 'MAP', 'ODOMETRY', 'SCAN', 'TF', 'TRANSFORM', 'BagData',
-    'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'frame_graph',
-    'load', 'pick_topic', 'scan_frames', 'topic_counts',
+    'BagDataError', 'Cloud', 'Commands', 'GridMap', 'Link', 'Poses', 'Scan', 'load',
+    'pick_topic', 'scan_frames',
 ]
 
 
@@ -55,10 +43,7 @@ PREFERRED = {ODOMETRY: '/odom', SCAN: '/scan', CLOUD: '/cloud', MAP: '/map'}
 
 
 class BagDataError(BagError, ValueError):
-    """A bag whose content cannot be read as asked; the message names the bag or topic.
-
-    A topic of another type than asked, several candidates for one, a damaged bag.
-    """
+    """A bag whose content cannot be read as asked; the message names the bag or topic."""
 
 
 class Poses(NamedTuple):
@@ -95,10 +80,7 @@ class Scan(NamedTuple):
 
 
 class Cloud(NamedTuple):
-    """One ``PointCloud2``: its (N, 2) x, y points (m) in ``frame_id``.
-
-    ``index`` (N,): each point's beam index when the cloud has an ``index`` field, else None.
-    """
+    """One ``PointCloud2``: (N, 2) points (m) in ``frame_id``; (N,) beam ``index`` or None."""
 
     stamp_ns: int
     frame_id: str
@@ -109,9 +91,8 @@ class Cloud(NamedTuple):
 class GridMap(NamedTuple):
     """One ``OccupancyGrid``: ``values`` (height, width) int8 (-1 unknown, 0..100), row-major.
 
-    Cell ``(i, j)`` is ``values[j, i]``; it covers ``[i, i + 1) x [j, j + 1)`` times
-    ``resolution`` m in the grid's frame, whose origin is at ``origin`` (m) turned by ``yaw``
-    (rad) in ``frame_id``.
+    Cell ``(i, j)`` is ``values[j, i]``; the grid's corner is at ``origin`` (m), turned by
+    ``yaw`` (rad), in ``frame_id``.
     """
 
     stamp_ns: int
@@ -152,13 +133,11 @@ class BagData:
     odom: Poses | None = None
     """The robot's odometry (``/odom`` or the only Odometry topic; None when several)."""
     odoms: dict[str, Poses] = field(default_factory=dict)
-    """Every Odometry topic's, by topic (several robots: ``/robot1/odom``, ...)."""
     notes: list[str] = field(default_factory=list)
     """Choices the reader could not make (several topics of one type, none named)."""
     scans: list[Scan] = field(default_factory=list)
     clouds: list[Cloud] = field(default_factory=list)
     maps: list[GridMap] = field(default_factory=list)
-    """Every map, in bag order."""
     links: list[Link] = field(default_factory=list)
     link_topics: list[str] = field(default_factory=list)
     commands: Commands | None = None
@@ -172,12 +151,20 @@ class BagData:
 
     def frame_graph(self, tolerance_ns: int = SECOND_NS // 10,
                     interpolation: str = 'arc') -> FrameGraph:
-        """The bag's links in a ``FrameGraph`` holding the whole recording (``frame_graph``)."""
-        return frame_graph(self.links, tolerance_ns=tolerance_ns, interpolation=interpolation)
+        """A ``FrameGraph`` holding every link; ``interpolation``: ``'arc'`` or ``'linear'``.
+
+        ``tolerance_ns``: how far outside a link's samples a lookup holds the nearest one.
+        """
+        stamps = [link.stamp_ns for link in self.links] or [0]
+        graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
+                           tolerance_ns=tolerance_ns, interpolation=interpolation)
+        for k in sorted(self.links, key=lambda k: k.stamp_ns):
+            graph.set_transform(k.parent, k.child, k.stamp_ns, k.pose, static=k.static)
+        return graph
 
 
 def _check_whole(reader: BagReader, path: str | os.PathLike[str], allow_damaged: bool) -> None:
-    """``BagDataError`` when reading met damage (a chunk found bad on the way) not allowed."""
+    """``BagDataError`` when reading met damage and ``allow_damaged`` is false."""
     if reader.problems and not allow_damaged:
         raise BagDataError(f'{path} is damaged ({"; ".join(reader.problems)}); '
                            f'run `bag_repair {path}`, or read it with allow_damaged=True')
@@ -198,9 +185,8 @@ def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None,
                notes: list[str] | None = None) -> str | None:
     """The topic carrying ``msgtype``: ``topic`` if given, else the preferred or only one.
 
-    Returns None when no topic has that type; raises ``BagDataError`` when ``topic`` has
-    another type, or when several topics qualify and none has the conventional name (with
-    ``notes``: None then, and the reason appended to ``notes``).
+    None when no topic has that type. ``BagDataError`` when ``topic`` has another type, or
+    several qualify and none is preferred (with ``notes``: None, the reason appended).
     """
     if topic is not None:
         if types.get(topic) != msgtype:
@@ -221,28 +207,12 @@ def pick_topic(types: dict[str, str], msgtype: str, topic: str | None = None,
     return None
 
 
-def _present(types: dict[str, str], topic: str, msgtype: str) -> str | None:
-    """``topic`` if the bag has it with ``msgtype``, else None."""
-    return topic if types.get(topic) == msgtype else None
-
-
-def topic_counts(path: str | os.PathLike[str], allow_damaged: bool = False) -> dict[str, int]:
-    """Messages per topic, counted by reading every record (not from the metadata)."""
-    reader = _open(path, allow_damaged)
-    with reader:
-        counts = dict.fromkeys(sorted(reader.topics), 0)
-        for message in reader.messages():
-            counts[message.topic] += 1
-        _check_whole(reader, path, allow_damaged)
-    return counts
-
-
 def _stamp(header: Any) -> int:
     return stamp_to_ns(header.stamp)
 
 
 def _scan(msg: Any) -> Scan:
-    return Scan(_stamp(msg.header), msg.header.frame_id, scan_arrays(msg)[0],
+    return Scan(_stamp(msg.header), msg.header.frame_id, msgfields.scan_arrays(msg)[0],
                 float(msg.angle_min), float(msg.angle_increment), float(msg.range_min),
                 float(msg.range_max), float(msg.time_increment))
 
@@ -252,7 +222,7 @@ def _cloud(msg: Any) -> Cloud:
     if 'x' not in names or 'y' not in names:
         raise BagDataError(f'PointCloud2 without x and y fields (fields: {names})')
     try:
-        arr = point_cloud_array(msg, ('x', 'y', 'index'))
+        arr = msgfields.point_cloud_array(msg, ('x', 'y', 'index'))
     except ValueError as exc:
         raise BagDataError(f'PointCloud2 stamped {_stamp(msg.header)} ns: {exc}') from None
     xy = np.stack([arr['x'], arr['y']], axis=-1).astype(np.float64)
@@ -262,7 +232,7 @@ def _cloud(msg: Any) -> Cloud:
 
 def _grid_map(msg: Any) -> GridMap:
     try:
-        values, resolution, origin, yaw = grid_arrays(msg)
+        values, resolution, origin, yaw = msgfields.grid_arrays(msg)
     except ValueError as exc:
         raise BagDataError(f'OccupancyGrid stamped {_stamp(msg.header)} ns: {exc}') from None
     return GridMap(_stamp(msg.header), msg.header.frame_id, values, resolution, origin, yaw)
@@ -273,7 +243,7 @@ def _links(transforms: list[Any], static: bool) -> list[Link]:
     out = []
     for msg in transforms:
         try:
-            parent, child, stamp_ns, pose = transform_to_pose(msg)
+            parent, child, stamp_ns, pose = msgfields.transform_to_pose(msg)
         except NonPlanarRotationError:
             continue
         out.append(Link(stamp_ns, parent, child, pose, static))
@@ -284,30 +254,15 @@ def _is_static(topic: str) -> bool:
     return topic.rstrip('/').endswith('_static')
 
 
-def _link_topics(types: dict[str, str]) -> list[str]:
-    """The frame-link topics to read: ``frames``/``frames_static`` if any, else ``/tf*``.
-
-    Bags recorded before the links moved to ``/tf`` carry them both ways (``frames`` as sent,
-    ``/tf`` as the recorder re-encoded them); reading one family avoids duplicates.
-    """
-    stamped = sorted(t for t, ty in types.items() if ty == TRANSFORM)
-    return stamped or sorted(t for t, ty in types.items() if ty == TF)
-
-
 def load(path: str | os.PathLike[str], odom_topic: str | None = None,
          scan_topic: str | None = None, cloud_topic: str | None = None,
          command_topic: str = '/wheel_cmd', map_topic: str | None = None,
          allow_damaged: bool = False, namespace: str = '') -> BagData:
     """Read the whole bag once: counts, types, odometry, scans, clouds, links, commands.
 
-    ``command_topic``: the stamped wheel commands (``JointState``), by name (``joint_states``
-    has the same type). ``namespace`` (``/robot1``): one robot's topics of a bag of several
-    (``<namespace>/odom``, ``/scan``, ``/cloud``, ``/map``, ``/wheel_cmd``, where not given);
-    without one, a type several topics carry is left unread, with a note (``notes``).
-    Every Odometry topic is read (``odoms``). A damaged or unfinished bag raises
-    ``BagDataError`` (and a path that is no bag ``BagReadError``, both ``BagError``) unless
-    ``allow_damaged``: then what is readable is read and ``BagData.problems`` says what was
-    not.
+    ``command_topic`` is by name (``joint_states`` has its type). ``namespace`` (``/robot1``):
+    that robot's topics where not given. A damaged bag raises ``BagDataError`` unless
+    ``allow_damaged`` (then ``BagData.problems`` says what was not read).
     """
     reader = _open(path, allow_damaged)
     with reader:
@@ -317,7 +272,8 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             if not ns.startswith('/'):
                 ns = '/' + ns
             odom_topic, scan_topic, cloud_topic, map_topic = (
-                given if given is not None else _present(types, f'{ns}/{name}', msgtype)
+                given if given is not None
+                else f'{ns}/{name}' if types.get(f'{ns}/{name}') == msgtype else None
                 for given, name, msgtype in ((odom_topic, 'odom', ODOMETRY),
                                              (scan_topic, 'scan', SCAN),
                                              (cloud_topic, 'cloud', CLOUD),
@@ -327,14 +283,13 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             if odom_topic is None:
                 raise BagDataError(f'{path}: no Odometry on {ns}/odom (namespace {ns!r})')
         notes: list[str] = []
-        topics = {
-            'odom': pick_topic(types, ODOMETRY, odom_topic, notes),
-            'scan': pick_topic(types, SCAN, scan_topic, notes),
-            'cloud': pick_topic(types, CLOUD, cloud_topic, notes),
-            'map': pick_topic(types, MAP, map_topic, notes),
-        }
+        topics = {key: pick_topic(types, msgtype, given, notes) for key, msgtype, given in (
+            ('odom', ODOMETRY, odom_topic), ('scan', SCAN, scan_topic),
+            ('cloud', CLOUD, cloud_topic), ('map', MAP, map_topic))}
         odom_topics = sorted(t for t, ty in types.items() if ty == ODOMETRY)
-        link_topics = _link_topics(types)
+        # TransformStamped topics if any, else /tf*: older bags carry the links both ways.
+        link_topics = (sorted(t for t, ty in types.items() if ty == TRANSFORM)
+                       or sorted(t for t, ty in types.items() if ty == TF))
         if types.get(command_topic) == JOINT_STATE:
             topics['commands'] = command_topic
         wanted = ({t for t in topics.values() if t is not None} | set(link_topics)
@@ -343,8 +298,8 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
         cmd_velocities: list[Array] = []
         cmd_names: list[str] = []
         counts = dict.fromkeys(sorted(types), 0)
-        odom_samples: dict[str, tuple[list[int], list[Array], list[tuple[str, str]]]] = {
-            t: ([], [], [('', '')]) for t in odom_topics}
+        odom_samples: dict[str, list[tuple[int, Array]]] = {t: [] for t in odom_topics}
+        odom_frames: dict[str, tuple[str, str]] = {}
         data = BagData(Path(path), counts, types, reader.start_ns, reader.end_ns,
                        link_topics=link_topics, problems=reader.problems, notes=notes)
         for message in reader.messages():
@@ -354,11 +309,8 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
                 continue
             msg = decode(message.data, types[topic])
             if topic in odom_samples:
-                stamps, poses, frames = odom_samples[topic]
-                stamp_ns, pose = odometry_to_pose(msg)
-                stamps.append(stamp_ns)
-                poses.append(pose)
-                frames[0] = (msg.header.frame_id, msg.child_frame_id)
+                odom_samples[topic].append(msgfields.odometry_to_pose(msg))
+                odom_frames[topic] = (msg.header.frame_id, msg.child_frame_id)
             elif topic == topics['scan']:
                 data.scans.append(_scan(msg))
             elif topic == topics['cloud']:
@@ -374,11 +326,12 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
             else:
                 data.links.extend(_links([msg], _is_static(topic)))
         _check_whole(reader, path, allow_damaged)
-    for topic, (stamps, poses, frames) in odom_samples.items():
-        if poses:
-            order = np.argsort(np.asarray(stamps, dtype=np.int64), kind='stable')
-            data.odoms[topic] = Poses(np.asarray(stamps, dtype=np.int64)[order],
-                                      np.vstack(poses)[order], *frames[0])
+    for topic, samples in odom_samples.items():
+        if samples:
+            stamps = np.array([stamp for stamp, _ in samples], dtype=np.int64)
+            order = np.argsort(stamps, kind='stable')
+            data.odoms[topic] = Poses(stamps[order], np.vstack([p for _, p in samples])[order],
+                                      *odom_frames[topic])
     data.odom = data.odoms.get(topics['odom']) if topics['odom'] else None
     if cmd_stamps:
         width = max(v.size for v in cmd_velocities)
@@ -389,30 +342,9 @@ def load(path: str | os.PathLike[str], odom_topic: str | None = None,
     return data
 
 
-def frame_graph(links: list[Link], tolerance_ns: int = SECOND_NS // 10,
-                interpolation: str = 'arc') -> FrameGraph:
-    """A ``FrameGraph`` with every link (history spanning all of them).
-
-    ``tolerance_ns``: lookups up to that far outside a dynamic link's samples hold the
-    nearest one (a scan stamped just before the first pose of a robot standing still).
-    ``interpolation``: the graph's rule between samples, ``'arc'`` (constant twist) or
-    ``'linear'`` (tf2's chord), to re-project a recording either way.
-    """
-    stamps = [link.stamp_ns for link in links] or [0]
-    graph = FrameGraph(history_ns=max(stamps) - min(stamps) + SECOND_NS,
-                       tolerance_ns=tolerance_ns, interpolation=interpolation)
-    for link in sorted(links, key=lambda k: k.stamp_ns):
-        graph.set_transform(link.parent, link.child, link.stamp_ns, link.pose, static=link.static)
-    return graph
-
-
 def scan_frames(graph: FrameGraph, scans: Iterable[Scan],
                 target: str) -> Iterator[tuple[Scan, Array | None]]:
-    """Each scan with its ``laser2target`` at its beam times (``scan_chain.lookup_scan``).
-
-    ``(3, 3)``, or ``(N, 3, 3)`` when the scan has a ``time_increment``; None where
-    ``graph`` does not cover the scan.
-    """
+    """Each scan with its ``laser2target``: (3, 3), (N, 3, 3) per beam, or None if not covered."""
     for scan in scans:
         try:
             laser2target = lookup_scan(graph, target, scan.frame_id, scan.stamp_ns,

@@ -1,10 +1,8 @@
 """The robot's poses read back against the closed form: sensing and locomotion.
 
-- ``sensing``: the robot, the laser and the cloud at the last scan that has a cloud, from the
-  recorded ``/tf`` / ``/tf_static`` and ``/cloud``, against the configured pose and mount;
-- ``locomotion``: every ``/odom`` pose against ``kinematics.pose_at`` (the actions the driver
-  was given, from the configured start pose; aligned on the first ``/wheel_cmd`` stamp) and
-  the final pose against ``kinematics.simulate``.
+``sensing``: the robot, laser and cloud at the last scan with a cloud against the configured
+pose and mount; ``locomotion``: every ``/odom`` pose against ``kinematics.pose_at`` from the
+first ``/wheel_cmd`` stamp.
 """
 
 from __future__ import annotations
@@ -25,7 +23,7 @@ __all__ = ['analyse_locomotion', 'analyse_sensing', 'pose_error']
 
 
 def pose_error(measured: Array, expected: Array) -> dict[str, float]:
-    """Components and norms of ``measured - expected`` (heading wrapped to (-pi, pi])."""
+    """Components and norms of ``measured - expected`` (m; heading wrapped, rad)."""
     d = np.asarray(measured, dtype=np.float64) - np.asarray(expected, dtype=np.float64)
     dtheta = float(se2.wrap_angle(d[2]))
     return {'dx': float(d[0]), 'dy': float(d[1]), 'distance': float(np.hypot(d[0], d[1])),
@@ -59,8 +57,7 @@ def analyse_sensing(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     except FrameError as exc:
         raise DemoError(f'{data.path}: frames at the last scan: {exc}') from None
     out: dict[str, Any] = {
-        'scan_stamp_ns': scan.stamp_ns,
-        'beams': int(scan.ranges.size),
+        'scan_stamp_ns': scan.stamp_ns, 'beams': int(scan.ranges.size),
         'valid_beams': int(np.isfinite(scan.points()[:, 0]).sum()),
         'robot_pose': _pose_entry(measured_base, base2world),
         'laser_pose': _pose_entry(measured_laser, se2.matrix_to_pose(laser2world_T)),
@@ -73,10 +70,8 @@ def analyse_sensing(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     index = cloud.index if cloud.index is not None else np.flatnonzero(np.isfinite(pts[:, 0]))
     expected = se2.transform_points(laser2world_T, pts[index])
     out['cloud'] = {
-        'points': int(cloud.points.shape[0]),
-        'frame_id': cloud.frame_id,
-        'max_error_m': float(np.max(np.abs(cloud.points - expected))) if index.size else 0.0,
-    }
+        'points': int(cloud.points.shape[0]), 'frame_id': cloud.frame_id,
+        'max_error_m': float(np.max(np.abs(cloud.points - expected))) if index.size else 0.0}
     return out
 
 
@@ -99,19 +94,12 @@ def analyse_locomotion(data: bagdata.BagData, run: Run) -> dict[str, Any]:
     heading = np.abs(se2.wrap_angle(d[:, 2]))
     after = t >= motion.duration
     return {
-        'speedup': run.speedup,
-        'actions': motion.actions.tolist(),
-        'wheel_separation': motion.wheel_separation,
-        'initial_pose': motion.pose0.tolist(),
+        'speedup': run.speedup, 'actions': motion.actions.tolist(),
+        'wheel_separation': motion.wheel_separation, 'initial_pose': motion.pose0.tolist(),
         'boundary_poses': boundary.tolist(),
         'final_pose': _pose_entry(data.odom.poses[-1], boundary[-1]),
-        'final_pose_stamp_s': float(t[-1]),
-        'at_rest_poses': int(after.sum()),
+        'final_pose_stamp_s': float(t[-1]), 'at_rest_poses': int(after.sum()),
         'trajectory': {
-            't0_ns': t0_ns,
-            'poses': int(t.size),
-            'commands': int(data.commands.stamps_ns.size),
+            't0_ns': t0_ns, 'poses': int(t.size), 'commands': int(data.commands.stamps_ns.size),
             'max_position_error_m': float(position.max()),
-            'max_heading_error_rad': float(heading.max()),
-        },
-    }
+            'max_heading_error_rad': float(heading.max())}}

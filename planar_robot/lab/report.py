@@ -1,10 +1,7 @@
 """The demo's report: ``report.json`` (every number) and ``report.md`` (the same, readable).
 
-The report is a dictionary: ``created``, ``run_dir`` and ``scenarios`` (name -> the entry
-``analysis.analyse`` made; with several robots, each robot's analyses are in its entry under
-``robots``, name -> entry, and the markdown has a subsection per robot). Each analysis has a
-markdown section (``SECTIONS``) and summary lines for the end of the run (``SUMMARIES``); an
-analysis without them is in the JSON only.
+The report is ``created``, ``run_dir`` and ``scenarios`` (name -> ``analysis.analyse``'s
+entry). An analysis without a ``SECTIONS`` / ``SUMMARIES`` entry is in the JSON only.
 """
 
 from __future__ import annotations
@@ -18,7 +15,6 @@ __all__ = ['SECTIONS', 'SUMMARIES', 'figure_paths', 'fmt_pose', 'render_markdown
            'write']
 
 Entry = dict[str, Any]
-"""One scenario's entry of the report."""
 
 
 def fmt_pose(p: Sequence[float]) -> str:
@@ -224,20 +220,12 @@ def _localization_summary(name: str, s: Entry) -> list[str]:
 
 
 SECTIONS: dict[str, Callable[[Entry], list[str]]] = {
-    'localization': _localization_section,
-    'locomotion': _locomotion_section,
-    'sensing': _sensing_section,
-    'survey': _survey_section,
-    'map': _map_section,
-}
+    'localization': _localization_section, 'locomotion': _locomotion_section,
+    'sensing': _sensing_section, 'survey': _survey_section, 'map': _map_section}
 """Markdown lines of each analysis's results, by analysis name."""
 SUMMARIES: dict[str, Callable[[str, Entry], list[str]]] = {
-    'localization': _localization_summary,
-    'locomotion': _locomotion_summary,
-    'sensing': _sensing_summary,
-    'survey': _survey_summary,
-    'map': _map_summary,
-}
+    'localization': _localization_summary, 'locomotion': _locomotion_summary,
+    'sensing': _sensing_summary, 'survey': _survey_summary, 'map': _map_summary}
 """The lines the demo prints at the end for each analysis (scenario name, entry)."""
 
 
@@ -264,7 +252,7 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
         lines.append('')
         robots = s.get('robots', {})
         if not robots:
-            lines += _analysis_sections(s)
+            lines += _analysis_sections(s, s.get('analyses', ()))
         for robot, r in robots.items():
             actions = ('' if 'actions_file' not in r else
                        '; the actions mirrored (wheels swapped)' if r['mirrored'] else
@@ -293,20 +281,13 @@ def render_markdown(report: dict[str, Any], run_dir: Path) -> str:
     return '\n'.join(lines)
 
 
-def _analysis_sections(entry: Entry, analyses: Sequence[str] | None = None) -> list[str]:
-    """The markdown of each analysis of ``entry`` (a scenario's, or one robot's of it)."""
-    lines: list[str] = []
-    for analysis in entry.get('analyses', ()) if analyses is None else analyses:
-        if analysis in SECTIONS:
-            lines += SECTIONS[analysis](entry)
-    return lines
+def _analysis_sections(entry: Entry, analyses: Sequence[str]) -> list[str]:
+    """The markdown of each of ``analyses`` of ``entry`` (a scenario's, or one robot's)."""
+    return [line for a in analyses if a in SECTIONS for line in SECTIONS[a](entry)]
 
 
 def summary(report: dict[str, Any]) -> list[str]:
-    """The lines the demo prints at the end: each analysis's figures, then the bag.
-
-    Several robots: each robot's lines, named ``<scenario>/<robot>``.
-    """
+    """The lines the demo prints at the end (per robot: ``<scenario>/<robot>``), then the bag."""
     lines: list[str] = []
     for name, s in report['scenarios'].items():
         entries = {f'{name}/{robot}': r for robot, r in s.get('robots', {}).items()} or {name: s}
@@ -324,12 +305,9 @@ def summary(report: dict[str, Any]) -> list[str]:
 
 def figure_paths(report: dict[str, Any]) -> list[str]:
     """Every figure file of the report (each robot's too), sorted, once each."""
-    paths = set()
-    for s in report['scenarios'].values():
-        paths |= set(s['figures'].values())
-        for r in s.get('robots', {}).values():
-            paths |= set(r['figures'].values())
-    return sorted(paths)
+    return sorted({path for s in report['scenarios'].values()
+                   for entry in (s, *s.get('robots', {}).values())
+                   for path in entry['figures'].values()})
 
 
 def write(report: dict[str, Any], run_dir: Path) -> tuple[Path, Path]:

@@ -1,10 +1,7 @@
 """The survey: the clouds and scans against the room's walls and the closed-form robot.
 
-``survey``: every cloud point's distance to the nearest segment of the room laser_sim
-scanned, as recorded (scan_to_world, arc interpolation) and with the bag's scans
-re-projected through the bag's links under both rules (arc, tf2's linear); each scan
-against the closed-form robot (its beams cast from the true pose at their times); the
-trajectory's clearance to the room.
+Every cloud point's distance to the room, as recorded and re-projected under both rules
+(arc, tf2's linear); each scan cast again from the closed-form robot; the clearance.
 """
 
 from __future__ import annotations
@@ -40,11 +37,7 @@ def distance_stats(room: Room, points: Array) -> dict[str, float | int]:
 
 def reproject(data: bagdata.BagData, scans: list[bagdata.Scan], world: str,
               rule: str) -> tuple[Array, int]:
-    """The ``scans`` projected into ``world`` through the bag's links under ``rule``.
-
-    Each beam through the chain at its own time (``stamp + i * time_increment``), in
-    float64; returns the ``(M, 2)`` points and how many scans the links do not cover.
-    """
+    """``(M, 2)`` points of ``scans`` in ``world`` (each beam at its time) and the scans missed."""
     graph = data.frame_graph(tolerance_ns=0, interpolation=rule)
     points: list[Array] = []
     missed = 0
@@ -65,7 +58,8 @@ def _truth(data: bagdata.BagData, run: Run, room: Room, mount: Array) -> dict[st
     t0 = int(data.commands.stamps_ns[0])
     changes = t0 + np.rint(np.concatenate([[0.0], np.cumsum(motion.actions[:, 2])])
                            * SECOND_NS).astype(np.int64)
-    tick = _tick_ns(data)
+    assert data.odom is not None
+    tick = int(np.median(np.diff(data.odom.stamps_ns)))  # the odometry's period, ns
     laser2base = se2.pose_to_matrix(*mount)
     worst: list[float] = []
     across: list[bool] = []
@@ -90,22 +84,11 @@ def _truth(data: bagdata.BagData, run: Run, room: Room, mount: Array) -> dict[st
         'scans_off': int(off.sum()), 'scans_across_a_change': int(crossing.sum()),
         'scans_off_across_a_change': int((off & crossing).sum()),
         'max_range_error_elsewhere_m': float(err[~crossing].max(initial=0.0)),
-        'beams_unlike': unlike, 'pose_sample_ns': tick,
-    }
-
-
-def _tick_ns(data: bagdata.BagData) -> int:
-    """The median time between the recorded odometry samples (ns)."""
-    assert data.odom is not None
-    return int(np.median(np.diff(data.odom.stamps_ns)))
+        'beams_unlike': unlike, 'pose_sample_ns': tick}
 
 
 def _clearance(room: Room, poses: Array, mount: Array) -> dict[str, Any]:
-    """How close the base and the laser came to the room, and whether they stayed in it.
-
-    Inside: rays in four directions from every base position hit the room (it is closed
-    around the robot).
-    """
+    """How close the base and the laser came to the room; inside: rays four ways hit it."""
     laser = se2.pose_to_matrix(poses[:, 0], poses[:, 1], poses[:, 2]) @ se2.pose_to_matrix(
         *mount)
     step = max(poses.shape[0] // 500, 1)
@@ -119,12 +102,7 @@ def _clearance(room: Room, poses: Array, mount: Array) -> dict[str, Any]:
 
 
 def analyse_survey(data: bagdata.BagData, run: Run) -> dict[str, Any]:
-    """The survey's figures: ``{'survey': {...}}``.
-
-    The clouds against the room's walls (as recorded; re-projected, arc and linear), the
-    scans against the closed-form robot (noise off, with a driver), the trajectory's
-    clearance to the room.
-    """
+    """``{'survey': ...}``: the module docstring's figures."""
     scenario = run.scenario
     room = room_of(scenario)
     if room is None:
@@ -152,15 +130,12 @@ def analyse_survey(data: bagdata.BagData, run: Run) -> dict[str, Any]:
         'room': {'name': room.name, 'segments': int(room.segments.shape[0])},
         'noise': noise, 'goal_m': ON_A_WALL_M,
         'scans': len(data.scans), 'clouds': len(data.clouds),
-        'reprojected_scans': len(projected), 'not_covered': missed,
-        'distance': distance,
+        'reprojected_scans': len(projected), 'not_covered': missed, 'distance': distance,
         'ratio_linear_to_recorded': {
             k: (distance['linear'][k] / rec[k] if rec[k] > 0.0 else None)
             for k in ('max_m', 'p99_m')},
         'goal_met': bool(rec['max_m'] <= ON_A_WALL_M),
-        'trajectory': _clearance(room, data.odom.poses, mount),
-        'truth': None,
-    }
+        'trajectory': _clearance(room, data.odom.poses, mount), 'truth': None}
     if noise['range_noise_stddev'] == 0.0 and run.actions is not None \
             and data.commands is not None:
         out['truth'] = _truth(data, run, room, mount)
