@@ -37,8 +37,11 @@ import threading
 import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# The protocol client the tests use (test/foxglove_client.py, not installed with the package).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 
 from executor_launch import KINDS, prefix  # noqa: E402
+from foxglove_client import FoxgloveClient  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
@@ -50,7 +53,6 @@ from planar_robot.nodes.foxglove_server import (  # noqa: E402
     server_args,
 )
 from planar_robot.processes import Process, domain_env  # noqa: E402
-from planar_robot.testing.foxglove_client import FoxgloveClient  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # The frame links' topics, named once (the move to /tf, /tf_static changes these lines).

@@ -26,6 +26,7 @@ import sys
 import threading
 from typing import Any
 
+from foxglove_client import FoxgloveClient, decode_with_schema
 from mcap.reader import make_reader
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
@@ -42,7 +43,6 @@ from planar_robot.lab.lockstep import ODOM_LEAD, clock_rate
 from planar_robot.lab.monitor import Monitor
 from planar_robot.room import load_room
 from planar_robot.testing.fixtures import wait_for
-from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
 
 SPEEDUP = 4.0
 FACTOR = 10.0

@@ -1,6 +1,6 @@
 """Driving the graph through foxglove_server: client publish, parameters, services, graph, time.
 
-A client of the Foxglove WebSocket protocol (``testing.foxglove_client``) does what the app's
+A client of the Foxglove WebSocket protocol (``test/foxglove_client.py``) does what the app's
 Teleop, Parameters, Service Call and Topic Graph panels do; the test node checks the effect on
 the ROS side (the simulator's odometry, its parameter as its own service reports it).
 """
@@ -11,6 +11,7 @@ import math
 import re
 from typing import Any
 
+from foxglove_client import FoxgloveClient, start_server
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import Parameter as RosParameter
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -22,7 +23,6 @@ from std_srvs.srv import Empty, Trigger
 from planar_robot import adapters
 from planar_robot.qos import CLOCK
 from planar_robot.testing.fixtures import now_ns, start_sim, wait_for
-from planar_robot.testing.foxglove_client import FoxgloveClient, start_server
 
 TWIST = 'geometry_msgs/msg/Twist'
 TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'

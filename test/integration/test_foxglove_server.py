@@ -1,6 +1,6 @@
 """foxglove_server over real DDS, watched by a client of the Foxglove WebSocket protocol.
 
-The client (``planar_robot.testing.foxglove_client``, written from the protocol spec) connects
+The client (``test/foxglove_client.py``, written from the protocol spec) connects
 after the nodes started, as a student opening Foxglove would, and decodes what it gets with
 the advertised ``ros2msg`` schema alone.
 """
@@ -15,6 +15,12 @@ import socket
 import time
 from typing import Any
 
+from foxglove_client import (
+    FoxgloveClient,
+    Received,
+    decode_with_schema,
+    start_server,
+)
 from geometry_msgs.msg import Twist
 import numpy as np
 from numpy.testing import assert_allclose
@@ -32,12 +38,6 @@ from planar_robot.qos import LATCHED, SENSOR, TF_STATIC_LISTENER
 from planar_robot.room import load_room
 from planar_robot.scan import load_scan
 from planar_robot.testing.fixtures import wait_for
-from planar_robot.testing.foxglove_client import (
-    FoxgloveClient,
-    Received,
-    decode_with_schema,
-    start_server,
-)
 
 ROOT = Path(__file__).resolve().parents[2]
 STARTUP = 15.0

@@ -8,11 +8,11 @@ import struct
 import threading
 from typing import Any
 
+from foxglove_client import RESUBSCRIBE, FoxgloveClient
 import pytest
 from websockets.sync.server import ServerConnection, serve
 
 from planar_robot.live import SUBPROTOCOL
-from planar_robot.testing.foxglove_client import RESUBSCRIBE, FoxgloveClient
 
 CHANNEL = {'id': 8, 'topic': '/tf', 'encoding': 'cdr', 'schemaName': 'tf2_msgs/msg/TFMessage',
            'schema': 'geometry_msgs/TransformStamped[] transforms', 'schemaEncoding': 'ros2msg'}

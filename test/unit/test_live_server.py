@@ -9,6 +9,7 @@ import socket
 import threading
 import time
 
+from foxglove_client import FoxgloveClient, decode_with_schema
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -28,7 +29,6 @@ from planar_robot.live import (
 from planar_robot.live_nodelay import listening_sockets
 from planar_robot.msgtypes import message_definition
 from planar_robot.testing.fixtures import wait_for
-from planar_robot.testing.foxglove_client import FoxgloveClient, decode_with_schema
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 ODOM = 'nav_msgs/msg/Odometry'
