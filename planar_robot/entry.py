@@ -6,7 +6,7 @@ installs it (README, "In a ROS 2 Jazzy workspace").
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 import functools
 import importlib
 import os
@@ -14,7 +14,8 @@ import sys
 
 from planar_robot import PACKAGE
 
-__all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'GENERATOR', 'MISSING_HINT', 'run_main']
+__all__ = ['BLAS_THREADS', 'EXIT_MISSING', 'GENERATOR', 'MISSING_HINT', 'run_main',
+           'split_ros_args']
 
 BLAS_THREADS = {'OPENBLAS_NUM_THREADS': '1'}
 """Set before numpy is imported unless set: a thread pool only slows the start (small arrays)."""
@@ -56,6 +57,15 @@ def run_main(module: str, prog: str, function: str = 'main') -> int:
               f'(needed by {module}); install it with: {command}', file=sys.stderr)
         return EXIT_MISSING
     return int(main() or 0)
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """A CLI's own arguments and its ``--ros-args ...`` tail (without loading rclpy)."""
+    argv = list(argv)
+    if '--ros-args' not in argv:
+        return argv, []
+    i = argv.index('--ros-args')
+    return argv[:i], argv[i:]
 
 
 def _import_without_generator() -> None:

@@ -9,6 +9,8 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
+from planar_robot.entry import split_ros_args
+
 if TYPE_CHECKING:
     from planar_robot.bag.player import MatchReport
 
@@ -97,11 +99,7 @@ def _say_matches(say: Callable[[str], None], report: MatchReport, timeout: float
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``bag_play``; 0 when all played, 1 for a damaged bag, 2 for bad usage."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args: list[str] = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
+    argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
 
     from planar_robot.bag.errors import BagReadError

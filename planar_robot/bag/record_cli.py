@@ -13,6 +13,7 @@ import time
 from planar_robot.bag.errors import BagWriteError
 from planar_robot.bag.status import StatusLine, human_bytes
 from planar_robot.bag.writer import COMPRESSIONS, WriterOptions
+from planar_robot.entry import split_ros_args
 from planar_robot.shutdown import STOP
 
 EXIT_OK = 0
@@ -62,11 +63,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``bag_record``; returns the exit status."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args: list[str] = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
+    argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)
 
     import rclpy

@@ -9,7 +9,7 @@ import sys
 from ament_index_python.packages import get_package_share_directory
 import pytest
 
-from planar_robot.entry import EXIT_MISSING
+from planar_robot.entry import EXIT_MISSING, split_ros_args
 
 
 def run_without(module: str, entry: str, *argv: str) -> subprocess.CompletedProcess[str]:
@@ -107,3 +107,15 @@ def test_a_tool_runs_message_code_without_the_message_generator() -> None:
     assert done.returncode == 0, done.stderr
     # CDR: a 4-byte header, a 4-byte length, 'hi' and its NUL
     assert done.stdout.splitlines() == ['11 False False', 'generator True']
+
+
+@pytest.mark.parametrize(('argv', 'own', 'ros'), [
+    (['-o', 'bag', '/odom'], ['-o', 'bag', '/odom'], []),
+    (['bag', '--rate', '2', '--ros-args', '-r', '__ns:=/r1'], ['bag', '--rate', '2'],
+     ['--ros-args', '-r', '__ns:=/r1']),
+    (['--ros-args'], [], ['--ros-args']),
+    ([], [], []),
+])
+def test_split_ros_args_keeps_the_ros_args_tail_apart(argv: list[str], own: list[str],
+                                                      ros: list[str]) -> None:
+    assert split_ros_args(argv) == (own, ros)
