@@ -90,6 +90,8 @@ def publish(seconds: float) -> None:
     # SIGINT (the end of the load) as KeyboardInterrupt, not rclpy's context shutdown: that
     # made the next publish raise "publisher's context is invalid"
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    # ... also when started from a background job, which inherits SIGINT ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     node = rclpy.create_node('bench_lab_load')
     ranges = load_scan(ROOT / 'data' / 'laserscan.dat')[0]
     inc = angle_increment_for(ranges.size, -math.pi / 2, math.pi / 2)
