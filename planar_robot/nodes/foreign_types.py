@@ -10,7 +10,7 @@ from __future__ import annotations
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from planar_robot.graph import full_name
+from planar_robot.graph import node_of
 
 PERIOD = 1.0
 """Seconds of wall time between two looks at the graph."""
@@ -36,8 +36,9 @@ class ForeignTypeWatch:
         for info in self._node.get_publishers_info_by_topic(self.topic):
             if info.topic_type == self.expected:
                 continue
-            name = (full_name(info.node_name, info.node_namespace) if info.node_name
-                    else '(a publisher without a node name)')
+            name = node_of(info)
+            if name is None:  # not named by discovery yet: the next look warns with its name
+                continue
             if (name, info.topic_type) in self.warned:
                 continue
             self.warned.add((name, info.topic_type))
